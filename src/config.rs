@@ -1,0 +1,856 @@
+//! Configuration of the lab: payload, cables, vehicles, limits, network, control, planning, API.
+//!
+//! Loaded from TOML (`config/default.toml` is the paper's lab) with [`Config::load`] or
+//! [`Config::from_toml_str`]. Unknown keys are rejected by serde; the physical and logical
+//! consistency checks live in [`Config::validate`], and every error names the field
+//! (as a dotted path, e.g. `payload.x3p_m`) and the reason.
+//!
+//! Units are in the field names (`_m`, `_kg`, `_n`, `_s`, `_hz`, `_rad`) wherever they could be
+//! ambiguous. Angles are radians.
+
+use serde::{Deserialize, Serialize};
+use std::net::SocketAddr;
+use std::path::Path;
+
+/// Standard gravity (m/s^2), the `g0` of DESIGN.md.
+pub const GRAVITY_M_S2: f64 = 9.80665;
+
+/// Why a configuration was rejected.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config file {path}: {source}")]
+    Io {
+        /// Path that was being read.
+        path: String,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+    /// The TOML did not parse or did not match the schema (includes unknown keys).
+    #[error("config {origin}: {message}")]
+    Parse {
+        /// File path or `<string>`.
+        origin: String,
+        /// The parser's message (names the key and the line).
+        message: String,
+    },
+    /// A value parsed but is physically or logically invalid.
+    #[error("config field `{field}`: {reason}")]
+    Invalid {
+        /// Dotted path of the offending field, e.g. `payload.x3p_m`.
+        field: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+}
+
+impl ConfigError {
+    /// Builds an [`ConfigError::Invalid`] for `field`.
+    pub fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        ConfigError::Invalid {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// The dotted field path, when the error is about one field.
+    pub fn field(&self) -> Option<&str> {
+        match self {
+            ConfigError::Invalid { field, .. } => Some(field),
+            _ => None,
+        }
+    }
+}
+
+/// The whole configuration. Every section has defaults equal to the paper's lab, so an empty
+/// file is a valid configuration.
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// The rigid payload and its cables.
+    pub payload: PayloadConfig,
+    /// Feasibility limits shared by planning, control and the failsafe.
+    pub limits: LimitsConfig,
+    /// The flight volume.
+    pub workspace: WorkspaceConfig,
+    /// The identified quadrotor model (paper Sect. 6.1), shared with the simulator.
+    pub vehicle: VehicleConfig,
+    /// MAVLink endpoints and link timing.
+    pub network: NetworkConfig,
+    /// Motion capture input.
+    pub mocap: MocapConfig,
+    /// The control loop (paper Sects. 4, 5.2, 6.1).
+    pub control: ControlConfig,
+    /// The sampling-based planner (paper Sect. 5.1).
+    pub planner: PlannerConfig,
+    /// Team failsafe thresholds.
+    pub failsafe: FailsafeConfig,
+    /// The operator HTTP API.
+    pub api: ApiConfig,
+}
+
+/// The payload plate and its cables (DESIGN Sect. 1). Attachment points are given in the payload
+/// frame B: P1 = 0, P2 = (x2p, 0, 0), P3 = (x3p, y3p, 0).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PayloadConfig {
+    /// x of attachment point P2 in B (m). Must exceed `x3p_m`.
+    pub x2p_m: f64,
+    /// x of attachment point P3 in B (m).
+    pub x3p_m: f64,
+    /// y of attachment point P3 in B (m). Must be positive.
+    pub y3p_m: f64,
+    /// Payload mass (kg).
+    pub mass_kg: f64,
+    /// Centre of mass (x, y) in B (m), in the plane of the attachment points and strictly inside
+    /// the triangle. `None`: the centroid.
+    pub centre_of_mass_m: Option<[f64; 2]>,
+    /// Free length of cable i, from P_i to robot i (m).
+    pub cable_lengths_m: [f64; 3],
+    /// Inertia about the centre of mass in B (kg m^2), row-major 3x3. `None`: a uniform thin
+    /// triangular plate with the attachment points as corners.
+    pub inertia_kg_m2: Option<[[f64; 3]; 3]>,
+}
+
+impl Default for PayloadConfig {
+    fn default() -> Self {
+        PayloadConfig {
+            x2p_m: 1.0,
+            x3p_m: 0.5,
+            y3p_m: 0.87,
+            mass_kg: 0.25,
+            centre_of_mass_m: None,
+            cable_lengths_m: [1.0; 3],
+            inertia_kg_m2: None,
+        }
+    }
+}
+
+/// Feasibility limits: the set Q_M of the paper plus what real vehicles need (DESIGN Sect. 8).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct LimitsConfig {
+    /// Maximum cable tension lambda_max (N). Default: the Hummingbird's 0.2 kg payload capacity
+    /// times g0.
+    pub max_tension_n: f64,
+    /// Cone margin delta (dimensionless cone coordinate eta): the planner keeps configurations
+    /// whose every eta_ij is at least delta, and the control law activates the cone constraint of
+    /// eta_ij when it falls below delta.
+    pub cone_delta: f64,
+    /// Minimum distance between any two robots (m): rotor disc clearance.
+    pub min_separation_m: f64,
+    /// Largest payload roll or pitch a trajectory may ask for (rad).
+    pub max_tilt_rad: f64,
+}
+
+impl Default for LimitsConfig {
+    fn default() -> Self {
+        LimitsConfig {
+            max_tension_n: 0.2 * GRAVITY_M_S2,
+            cone_delta: 0.05,
+            min_separation_m: 0.6,
+            max_tilt_rad: 0.6,
+        }
+    }
+}
+
+/// The flight volume, an axis-aligned box in the world frame (z up).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct WorkspaceConfig {
+    /// Lower corner (x, y, z) in W (m).
+    pub min_m: [f64; 3],
+    /// Upper corner (x, y, z) in W (m).
+    pub max_m: [f64; 3],
+}
+
+impl Default for WorkspaceConfig {
+    fn default() -> Self {
+        // The paper's 6.7 m x 4.4 m x 2.75 m room, centred on the origin in x and y.
+        WorkspaceConfig {
+            min_m: [-3.35, -2.2, 0.0],
+            max_m: [3.35, 2.2, 2.75],
+        }
+    }
+}
+
+impl WorkspaceConfig {
+    /// True when `p` (W, m) is inside the box, boundary included.
+    pub fn contains(&self, p: [f64; 3]) -> bool {
+        (0..3).all(|k| p[k] >= self.min_m[k] && p[k] <= self.max_m[k])
+    }
+}
+
+/// The identified quadrotor model (paper Sect. 6.1, eq. 16) with Hummingbird-class defaults.
+/// The ground station uses it to turn forces into setpoints; the simulator flies it.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct VehicleConfig {
+    /// Number of vehicles in the team. The mechanics are for three.
+    pub count: usize,
+    /// Vehicle mass without payload (kg).
+    pub mass_kg: f64,
+    /// Body inertia diagonal (Ixx, Iyy, Izz) about the centre of mass (kg m^2).
+    pub inertia_kg_m2: [f64; 3],
+    /// Roll command scale alpha_max: roll_d = v1 * alpha_max (rad).
+    pub alpha_max_rad: f64,
+    /// Pitch command scale beta_max: pitch_d = v2 * beta_max (rad).
+    pub beta_max_rad: f64,
+    /// Yaw-rate command scale gamma_inc: yaw rate command = v3 * gamma_inc (rad/s).
+    pub gamma_inc_rad_s: f64,
+    /// Maximum collective thrust f_max: f_z = v4 * f_max (N).
+    pub f_max_n: f64,
+    /// Onboard attitude loop proportional gains K_p (roll, pitch, yaw) (N m / rad).
+    pub attitude_kp: [f64; 3],
+    /// Onboard attitude loop rate gains K_v (roll, pitch, yaw) (N m s / rad).
+    pub attitude_kv: [f64; 3],
+}
+
+impl Default for VehicleConfig {
+    fn default() -> Self {
+        VehicleConfig {
+            count: 3,
+            mass_kg: 0.5,
+            inertia_kg_m2: [0.0035, 0.0035, 0.006],
+            alpha_max_rad: 0.5,
+            beta_max_rad: 0.5,
+            gamma_inc_rad_s: 1.0,
+            f_max_n: 10.0,
+            attitude_kp: [0.35, 0.35, 0.06],
+            attitude_kv: [0.045, 0.045, 0.03],
+        }
+    }
+}
+
+/// One vehicle's MAVLink endpoint pair, as the ground station sees it.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleLinkConfig {
+    /// MAVLink system id of the vehicle (1..=254).
+    pub system_id: u8,
+    /// MAVLink component id of the vehicle's autopilot (1 = MAV_COMP_ID_AUTOPILOT1).
+    #[serde(default = "default_autopilot_component")]
+    pub component_id: u8,
+    /// Local address the ground station binds for this vehicle (PX4 offboard port 14540+i).
+    pub listen: SocketAddr,
+    /// The vehicle's address the ground station sends to (PX4 SITL: 14580+i).
+    pub remote: SocketAddr,
+}
+
+fn default_autopilot_component() -> u8 {
+    1
+}
+
+/// MAVLink endpoints and link timing (DESIGN Sect. 10).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct NetworkConfig {
+    /// The ground station's MAVLink system id.
+    pub gcs_system_id: u8,
+    /// The ground station's component id (190 = MAV_COMP_ID_MISSIONPLANNER).
+    pub gcs_component_id: u8,
+    /// Heartbeat period in both directions (s).
+    pub heartbeat_period_s: f64,
+    /// A vehicle is lost after this long without a heartbeat (s).
+    pub heartbeat_timeout_s: f64,
+    /// Time to wait for a COMMAND_ACK before retrying (s).
+    pub command_timeout_s: f64,
+    /// Retries after the first attempt before a command is reported as timed out.
+    pub command_retries: u32,
+    /// MAVLink 2 signing: path to a file holding the 32-byte secret key as 64 hex digits.
+    /// `None`: signing off.
+    pub signing_key_file: Option<String>,
+    /// One entry per vehicle, in vehicle order.
+    pub vehicles: Vec<VehicleLinkConfig>,
+}
+
+impl Default for NetworkConfig {
+    fn default() -> Self {
+        NetworkConfig {
+            gcs_system_id: 255,
+            gcs_component_id: 190,
+            heartbeat_period_s: 1.0,
+            heartbeat_timeout_s: 3.0,
+            command_timeout_s: 0.5,
+            command_retries: 3,
+            signing_key_file: None,
+            vehicles: (0..3u16)
+                .map(|i| VehicleLinkConfig {
+                    system_id: (i + 1) as u8,
+                    component_id: 1,
+                    listen: SocketAddr::from(([127, 0, 0, 1], 14540 + i)),
+                    remote: SocketAddr::from(([127, 0, 0, 1], 14580 + i)),
+                })
+                .collect(),
+        }
+    }
+}
+
+/// Motion capture input: a MAVLink source (the simulator plays the paper's Vicon).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct MocapConfig {
+    /// Address the ground station binds to receive motion capture.
+    pub listen: SocketAddr,
+    /// MAVLink system id of the motion capture source.
+    pub system_id: u8,
+    /// Component id of the payload body. Robot i is tracked as the component equal to its
+    /// vehicle's system id.
+    pub payload_component_id: u8,
+    /// Nominal motion capture rate (Hz).
+    pub rate_hz: f64,
+    /// Motion capture is stale after this long without a sample (s).
+    pub timeout_s: f64,
+}
+
+impl Default for MocapConfig {
+    fn default() -> Self {
+        MocapConfig {
+            listen: SocketAddr::from(([127, 0, 0, 1], 14600)),
+            system_id: 250,
+            payload_component_id: 100,
+            rate_hz: 100.0,
+            timeout_s: 0.25,
+        }
+    }
+}
+
+/// The control loop: per-robot law (eq. 15), path following (Sect. 5.2), PID (Sect. 6.1).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlConfig {
+    /// Control loop rate (Hz); the paper's link ran at 20 Hz. At most 200.
+    pub rate_hz: f64,
+    /// Diagonal of the velocity gain K of eq. (11) (1/s).
+    pub gain_k: [f64; 3],
+    /// Robot speed limit applied to the law's output (m/s).
+    pub max_speed_m_s: f64,
+    /// Path speed v_path in waypoints per second: the look-ahead is ds = v_path * dt.
+    pub path_speed_wp_s: f64,
+    /// Position PID proportional gain (N/m).
+    pub pid_kp: f64,
+    /// Position PID integral gain (N/(m s)).
+    pub pid_ki: f64,
+    /// Velocity-error (derivative) gain (N s/m).
+    pub pid_kd: f64,
+    /// Bound on the integral term's force (N).
+    pub pid_integral_limit_n: f64,
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        ControlConfig {
+            rate_hz: 20.0,
+            gain_k: [1.0; 3],
+            max_speed_m_s: 0.5,
+            path_speed_wp_s: 0.25,
+            pid_kp: 6.0,
+            pid_ki: 1.0,
+            pid_kd: 4.0,
+            pid_integral_limit_n: 1.5,
+        }
+    }
+}
+
+/// The sampling-based planner (paper Sect. 5.1).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerConfig {
+    /// Samples of (x1^, y1^, y2^) drawn per waypoint.
+    pub samples: usize,
+    /// Seed of the sampler's random generator.
+    pub seed: u64,
+    /// Lower bounds of (x1^, y1^, y2^), the normalized cable directions (dimensionless).
+    pub param_min: [f64; 3],
+    /// Upper bounds of (x1^, y1^, y2^) (dimensionless).
+    pub param_max: [f64; 3],
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        PlannerConfig {
+            samples: 2000,
+            seed: 1,
+            param_min: [-1.5; 3],
+            param_max: [1.5; 3],
+        }
+    }
+}
+
+/// Team failsafe thresholds: crossing any of them makes every vehicle hold.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct FailsafeConfig {
+    /// Hold the team when the measured cone margin falls below this (dimensionless, may be
+    /// negative to tolerate measurement noise).
+    pub min_cone_margin: f64,
+    /// Hold the team when an estimated cable tension exceeds `limits.max_tension_n` times this.
+    pub tension_factor: f64,
+    /// A threshold must be crossed for this long before the failsafe fires (s).
+    pub persistence_s: f64,
+}
+
+impl Default for FailsafeConfig {
+    fn default() -> Self {
+        FailsafeConfig {
+            min_cone_margin: -0.05,
+            tension_factor: 1.5,
+            persistence_s: 0.25,
+        }
+    }
+}
+
+/// The operator HTTP + websocket API.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ApiConfig {
+    /// Address to serve on.
+    pub bind: SocketAddr,
+    /// Directory of the persistent store.
+    pub data_dir: String,
+    /// Bearer token for mutating endpoints. `None`: read from the environment variable named by
+    /// `token_env`.
+    pub token: Option<String>,
+    /// Environment variable holding the bearer token when `token` is not set.
+    pub token_env: String,
+    /// Telemetry websocket rate (Hz).
+    pub telemetry_hz: f64,
+    /// Largest accepted request body (bytes).
+    pub max_body_bytes: usize,
+}
+
+impl Default for ApiConfig {
+    fn default() -> Self {
+        ApiConfig {
+            bind: SocketAddr::from(([127, 0, 0, 1], 8080)),
+            data_dir: "data".to_string(),
+            token: None,
+            token_env: "SKYHOOK_TOKEN".to_string(),
+            telemetry_hz: 20.0,
+            max_body_bytes: 1 << 20,
+        }
+    }
+}
+
+impl Config {
+    /// Reads, parses and validates a TOML file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Config, ConfigError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// Parses and validates TOML text.
+    pub fn from_toml_str(text: &str) -> Result<Config, ConfigError> {
+        Self::parse(text, "<string>")
+    }
+
+    fn parse(text: &str, origin: &str) -> Result<Config, ConfigError> {
+        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            origin: origin.to_string(),
+            message: one_line(&e.to_string()),
+        })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Checks every field; the first problem found is returned, naming its field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.payload.validate()?;
+        self.limits.validate()?;
+        self.workspace.validate()?;
+        self.vehicle.validate()?;
+        self.network.validate(self.vehicle.count)?;
+        self.mocap.validate(&self.network)?;
+        self.control.validate()?;
+        self.planner.validate()?;
+        self.failsafe.validate()?;
+        self.api.validate()?;
+        Ok(())
+    }
+}
+
+/// Collapses a multi-line parser message (toml prints a source excerpt) into one line.
+fn one_line(message: &str) -> String {
+    message
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.chars().all(|c| c == '|' || c == '^' || c == ' '))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn finite(field: &str, v: f64) -> Result<f64, ConfigError> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(ConfigError::invalid(field, format!("must be a finite number, got {v}")))
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<f64, ConfigError> {
+    finite(field, v)?;
+    if v > 0.0 {
+        Ok(v)
+    } else {
+        Err(ConfigError::invalid(field, format!("must be positive, got {v}")))
+    }
+}
+
+fn non_negative(field: &str, v: f64) -> Result<f64, ConfigError> {
+    finite(field, v)?;
+    if v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(ConfigError::invalid(field, format!("must not be negative, got {v}")))
+    }
+}
+
+impl PayloadConfig {
+    /// Centre of mass (x, y) in B (m): the configured one or the centroid.
+    pub fn centre_of_mass(&self) -> [f64; 2] {
+        self.centre_of_mass_m
+            .unwrap_or([(self.x2p_m + self.x3p_m) / 3.0, self.y3p_m / 3.0])
+    }
+
+    /// Barycentric weights (w1, w2, w3) of the centre of mass (DESIGN Sect. 1).
+    pub fn barycentric_weights(&self) -> [f64; 3] {
+        let [xc, yc] = self.centre_of_mass();
+        let w3 = yc / self.y3p_m;
+        let w2 = (xc - self.x3p_m * w3) / self.x2p_m;
+        [1.0 - w2 - w3, w2, w3]
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        positive("payload.x2p_m", self.x2p_m)?;
+        finite("payload.x3p_m", self.x3p_m)?;
+        finite("payload.y3p_m", self.y3p_m)?;
+        if self.y3p_m.abs() < 1e-6 {
+            return Err(ConfigError::invalid(
+                "payload.y3p_m",
+                "attachment points are collinear (y3p = 0): P3 must lie off the P1-P2 axis",
+            ));
+        }
+        if self.y3p_m < 0.0 {
+            return Err(ConfigError::invalid(
+                "payload.y3p_m",
+                format!("must be positive (frame B has P3 at y > 0), got {}", self.y3p_m),
+            ));
+        }
+        if self.x2p_m <= self.x3p_m {
+            return Err(ConfigError::invalid(
+                "payload.x3p_m",
+                format!(
+                    "the paper's frame needs x2p > x3p, got x2p = {} and x3p = {}",
+                    self.x2p_m, self.x3p_m
+                ),
+            ));
+        }
+        positive("payload.mass_kg", self.mass_kg)?;
+        for (i, &l) in self.cable_lengths_m.iter().enumerate() {
+            positive(&format!("payload.cable_lengths_m[{i}]"), l)?;
+        }
+        if let Some([xc, yc]) = self.centre_of_mass_m {
+            finite("payload.centre_of_mass_m[0]", xc)?;
+            finite("payload.centre_of_mass_m[1]", yc)?;
+            let w = self.barycentric_weights();
+            if w.iter().any(|&wi| wi <= 1e-6) {
+                return Err(ConfigError::invalid(
+                    "payload.centre_of_mass_m",
+                    format!(
+                        "({xc}, {yc}) is not strictly inside the attachment triangle \
+                         (barycentric weights {:.3}, {:.3}, {:.3})",
+                        w[0], w[1], w[2]
+                    ),
+                ));
+            }
+        }
+        if let Some(j) = self.inertia_kg_m2 {
+            for (r, row) in j.iter().enumerate() {
+                for (c, &v) in row.iter().enumerate() {
+                    finite(&format!("payload.inertia_kg_m2[{r}][{c}]"), v)?;
+                }
+            }
+            let m = nalgebra::Matrix3::from_fn(|r, c| j[r][c]);
+            if (m - m.transpose()).abs().max() > 1e-9 {
+                return Err(ConfigError::invalid(
+                    "payload.inertia_kg_m2",
+                    "must be symmetric",
+                ));
+            }
+            if m.symmetric_eigenvalues().min() <= 0.0 {
+                return Err(ConfigError::invalid(
+                    "payload.inertia_kg_m2",
+                    "must be positive definite",
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl LimitsConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        positive("limits.max_tension_n", self.max_tension_n)?;
+        non_negative("limits.cone_delta", self.cone_delta)?;
+        non_negative("limits.min_separation_m", self.min_separation_m)?;
+        positive("limits.max_tilt_rad", self.max_tilt_rad)?;
+        if self.max_tilt_rad >= std::f64::consts::FRAC_PI_2 {
+            return Err(ConfigError::invalid(
+                "limits.max_tilt_rad",
+                format!("must be below pi/2 (payload on its side), got {}", self.max_tilt_rad),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl WorkspaceConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        for k in 0..3 {
+            finite(&format!("workspace.min_m[{k}]"), self.min_m[k])?;
+            finite(&format!("workspace.max_m[{k}]"), self.max_m[k])?;
+            if self.max_m[k] <= self.min_m[k] {
+                return Err(ConfigError::invalid(
+                    format!("workspace.max_m[{k}]"),
+                    format!(
+                        "must exceed workspace.min_m[{k}] = {}, got {}",
+                        self.min_m[k], self.max_m[k]
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl VehicleConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        if self.count != 3 {
+            return Err(ConfigError::invalid(
+                "vehicle.count",
+                format!("the mechanics are those of three robots, got {}", self.count),
+            ));
+        }
+        positive("vehicle.mass_kg", self.mass_kg)?;
+        for k in 0..3 {
+            positive(&format!("vehicle.inertia_kg_m2[{k}]"), self.inertia_kg_m2[k])?;
+            positive(&format!("vehicle.attitude_kp[{k}]"), self.attitude_kp[k])?;
+            positive(&format!("vehicle.attitude_kv[{k}]"), self.attitude_kv[k])?;
+        }
+        for (name, v) in [
+            ("vehicle.alpha_max_rad", self.alpha_max_rad),
+            ("vehicle.beta_max_rad", self.beta_max_rad),
+        ] {
+            positive(name, v)?;
+            if v >= std::f64::consts::FRAC_PI_2 {
+                return Err(ConfigError::invalid(name, format!("must be below pi/2, got {v}")));
+            }
+        }
+        positive("vehicle.gamma_inc_rad_s", self.gamma_inc_rad_s)?;
+        positive("vehicle.f_max_n", self.f_max_n)?;
+        if self.f_max_n <= self.mass_kg * GRAVITY_M_S2 {
+            return Err(ConfigError::invalid(
+                "vehicle.f_max_n",
+                format!(
+                    "{} N cannot lift the vehicle's own weight {:.3} N",
+                    self.f_max_n,
+                    self.mass_kg * GRAVITY_M_S2
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl NetworkConfig {
+    fn validate(&self, vehicle_count: usize) -> Result<(), ConfigError> {
+        if self.gcs_system_id == 0 {
+            return Err(ConfigError::invalid(
+                "network.gcs_system_id",
+                "0 is the broadcast id",
+            ));
+        }
+        positive("network.heartbeat_period_s", self.heartbeat_period_s)?;
+        positive("network.heartbeat_timeout_s", self.heartbeat_timeout_s)?;
+        if self.heartbeat_timeout_s <= self.heartbeat_period_s {
+            return Err(ConfigError::invalid(
+                "network.heartbeat_timeout_s",
+                "must exceed network.heartbeat_period_s",
+            ));
+        }
+        positive("network.command_timeout_s", self.command_timeout_s)?;
+        if self.vehicles.len() != vehicle_count {
+            return Err(ConfigError::invalid(
+                "network.vehicles",
+                format!(
+                    "{} entries for vehicle.count = {vehicle_count}",
+                    self.vehicles.len()
+                ),
+            ));
+        }
+        for (i, v) in self.vehicles.iter().enumerate() {
+            if v.system_id == 0 || v.system_id == 255 {
+                return Err(ConfigError::invalid(
+                    format!("network.vehicles[{i}].system_id"),
+                    format!("must be in 1..=254, got {}", v.system_id),
+                ));
+            }
+            if v.system_id == self.gcs_system_id {
+                return Err(ConfigError::invalid(
+                    format!("network.vehicles[{i}].system_id"),
+                    "equals network.gcs_system_id",
+                ));
+            }
+            for (j, w) in self.vehicles.iter().enumerate().take(i) {
+                if w.system_id == v.system_id {
+                    return Err(ConfigError::invalid(
+                        format!("network.vehicles[{i}].system_id"),
+                        format!("{} is already used by network.vehicles[{j}]", v.system_id),
+                    ));
+                }
+                if w.listen == v.listen {
+                    return Err(ConfigError::invalid(
+                        format!("network.vehicles[{i}].listen"),
+                        format!("{} is already used by network.vehicles[{j}]", v.listen),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl MocapConfig {
+    fn validate(&self, network: &NetworkConfig) -> Result<(), ConfigError> {
+        positive("mocap.rate_hz", self.rate_hz)?;
+        positive("mocap.timeout_s", self.timeout_s)?;
+        if self.system_id == 0 {
+            return Err(ConfigError::invalid("mocap.system_id", "0 is the broadcast id"));
+        }
+        if network.vehicles.iter().any(|v| v.system_id == self.system_id) {
+            return Err(ConfigError::invalid(
+                "mocap.system_id",
+                "equals a vehicle's system id",
+            ));
+        }
+        if network
+            .vehicles
+            .iter()
+            .any(|v| v.system_id == self.payload_component_id)
+        {
+            return Err(ConfigError::invalid(
+                "mocap.payload_component_id",
+                "equals a vehicle's system id, which tracks that robot",
+            ));
+        }
+        if network.vehicles.iter().any(|v| v.listen == self.listen) {
+            return Err(ConfigError::invalid(
+                "mocap.listen",
+                "equals a vehicle link's listen address",
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl ControlConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        positive("control.rate_hz", self.rate_hz)?;
+        if self.rate_hz > 200.0 {
+            return Err(ConfigError::invalid(
+                "control.rate_hz",
+                format!("at most 200 Hz, got {}", self.rate_hz),
+            ));
+        }
+        for k in 0..3 {
+            positive(&format!("control.gain_k[{k}]"), self.gain_k[k])?;
+        }
+        positive("control.max_speed_m_s", self.max_speed_m_s)?;
+        positive("control.path_speed_wp_s", self.path_speed_wp_s)?;
+        non_negative("control.pid_kp", self.pid_kp)?;
+        non_negative("control.pid_ki", self.pid_ki)?;
+        non_negative("control.pid_kd", self.pid_kd)?;
+        non_negative("control.pid_integral_limit_n", self.pid_integral_limit_n)?;
+        Ok(())
+    }
+}
+
+impl PlannerConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        if self.samples == 0 {
+            return Err(ConfigError::invalid("planner.samples", "must be at least 1"));
+        }
+        for k in 0..3 {
+            finite(&format!("planner.param_min[{k}]"), self.param_min[k])?;
+            finite(&format!("planner.param_max[{k}]"), self.param_max[k])?;
+            if self.param_max[k] <= self.param_min[k] {
+                return Err(ConfigError::invalid(
+                    format!("planner.param_max[{k}]"),
+                    format!("must exceed planner.param_min[{k}] = {}", self.param_min[k]),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl FailsafeConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        finite("failsafe.min_cone_margin", self.min_cone_margin)?;
+        positive("failsafe.tension_factor", self.tension_factor)?;
+        non_negative("failsafe.persistence_s", self.persistence_s)?;
+        Ok(())
+    }
+}
+
+impl ApiConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        if self.data_dir.trim().is_empty() {
+            return Err(ConfigError::invalid("api.data_dir", "must not be empty"));
+        }
+        if let Some(t) = &self.token
+            && t.len() < 16
+        {
+            return Err(ConfigError::invalid(
+                "api.token",
+                "must be at least 16 characters",
+            ));
+        }
+        positive("api.telemetry_hz", self.telemetry_hz)?;
+        if self.max_body_bytes < 1024 {
+            return Err(ConfigError::invalid(
+                "api.max_body_bytes",
+                format!("at least 1024 bytes, got {}", self.max_body_bytes),
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_is_valid_and_matches_the_paper() {
+        let c = Config::default();
+        c.validate().unwrap();
+        assert_eq!(c.payload.x2p_m, 1.0);
+        let w = c.payload.barycentric_weights();
+        for wi in w {
+            assert!((wi - 1.0 / 3.0).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn one_line_flattens_toml_messages() {
+        let err = Config::from_toml_str("[payload]\nmass_kg = \"heavy\"\n").unwrap_err();
+        let s = err.to_string();
+        assert!(!s.contains('\n'), "{s}");
+        assert!(s.contains("mass_kg"), "{s}");
+    }
+}

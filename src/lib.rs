@@ -1,0 +1,23 @@
+//! # skyhook
+//!
+//! A ground station for teams of quadrotors that carry one rigid payload on cables: the system of
+//! Fink, Michael, Kim and Kumar, "Planning and Control for Cooperative Manipulation and
+//! Transportation with Aerial Robots" (ISRR 2009), as a MAVLink gateway.
+//!
+//! Layers point one way: [`mechanics`] <- control, planning <- gateway <- api. The math modules
+//! are pure (no I/O, no clock, no async). Conventions (frames, units, the corrected control
+//! constraint) follow `DESIGN.md`; [`frames`] is the only place that knows MAVLink's NED/FRD.
+//!
+//! | module | what it holds |
+//! |---|---|
+//! | [`config`] | the lab's configuration, loaded from TOML and validated field by field |
+//! | [`frames`] | world (z up) / NED and FLU / FRD conversions, Euler angles, quaternions |
+//! | [`mechanics`] | payload model, statics, inverse and direct problems, cone constraints, stability |
+//! | [`solve`] | the mechanics as stateless calls with JSON reports (CLI and API share them) |
+//! | [`cli`] | parsing of command-line point lists |
+
+pub mod cli;
+pub mod config;
+pub mod frames;
+pub mod mechanics;
+pub mod solve;

@@ -1,0 +1,116 @@
+//! Cone constraints (Proposition 1, eqs. 9-10, DESIGN Sect. 5).
+//!
+//! For robot i, `A_i = [p_i - p_j, p_i - p_k, e3]` (j < k, both != i) and
+//! `eta_i = A_i^{-1} (q_i - p_i)`. The equilibrium found by the SOCP is the unique pose of the
+//! rigid payload when every eta_ij > 0; min_ij eta_ij is the cone margin.
+
+use super::Vec3;
+use nalgebra::Matrix3;
+use serde::Serialize;
+
+/// The other two attachment indices (j, k), j < k, for robot i.
+pub const fn others(i: usize) -> (usize, usize) {
+    match i {
+        0 => (1, 2),
+        1 => (0, 2),
+        _ => (0, 1),
+    }
+}
+
+/// Cone coordinates of all three robots.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ConeReport {
+    /// eta[i] = (eta_i1, eta_i2, eta_i3): coefficients of q_i - p_i on p_i - p_j, p_i - p_k
+    /// (dimensionless) and e3 (m). NaN when A_i is singular (payload plane vertical).
+    pub eta: [[f64; 3]; 3],
+    /// min_ij eta_ij; NaN when some A_i is singular.
+    pub margin: f64,
+}
+
+impl ConeReport {
+    /// True when Proposition 1 guarantees a unique payload pose (every eta_ij > 0).
+    pub fn unique(&self) -> bool {
+        self.margin > 0.0
+    }
+
+    /// Robot i's smallest cone coordinate.
+    pub fn robot_margin(&self, i: usize) -> f64 {
+        let e = self.eta[i];
+        if e.iter().any(|x| x.is_nan()) {
+            f64::NAN
+        } else {
+            e[0].min(e[1]).min(e[2])
+        }
+    }
+}
+
+/// `A_i = [p_i - p_j, p_i - p_k, e3]`.
+pub fn cone_matrix(attachments: &[Vec3; 3], i: usize) -> Matrix3<f64> {
+    let (j, k) = others(i);
+    let p = attachments;
+    Matrix3::from_columns(&[p[i] - p[j], p[i] - p[k], Vec3::z()])
+}
+
+/// `eta_i = A_i^{-1} (q_i - p_i)`, or `None` when A_i is singular.
+pub fn robot_eta(attachments: &[Vec3; 3], robot: &Vec3, i: usize) -> Option<Vec3> {
+    let a = cone_matrix(attachments, i);
+    let inv = a.try_inverse()?;
+    let eta = inv * (robot - attachments[i]);
+    eta.iter().all(|x| x.is_finite()).then_some(eta)
+}
+
+/// Cone coordinates of every robot and the margin.
+pub fn cone_report(attachments: &[Vec3; 3], robots: &[Vec3; 3]) -> ConeReport {
+    let mut eta = [[f64::NAN; 3]; 3];
+    let mut margin = f64::INFINITY;
+    for i in 0..3 {
+        match robot_eta(attachments, &robots[i], i) {
+            Some(e) => {
+                eta[i] = [e.x, e.y, e.z];
+                margin = margin.min(e.min());
+            }
+            None => margin = f64::NAN,
+        }
+    }
+    ConeReport { eta, margin }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn eta_reconstructs_the_cable_vector() {
+        let p = [
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(1.0, 0.1, 1.1),
+            Vec3::new(0.5, 0.87, 0.9),
+        ];
+        let q = [
+            Vec3::new(-0.3, -0.2, 1.9),
+            Vec3::new(1.4, -0.2, 2.0),
+            Vec3::new(0.5, 1.3, 1.8),
+        ];
+        let r = cone_report(&p, &q);
+        for i in 0..3 {
+            let a = cone_matrix(&p, i);
+            let e = Vec3::from(r.eta[i]);
+            assert!((a * e + p[i] - q[i]).norm() < 1e-12);
+        }
+        assert!(r.unique(), "{r:?}");
+        // A robot straight above the centroid is outside its cone.
+        let c = (p[0] + p[1] + p[2]) / 3.0 + Vec3::z();
+        let r2 = cone_report(&p, &[c, q[1], q[2]]);
+        assert!(!r2.unique());
+        assert!(r2.robot_margin(0) < 0.0);
+    }
+
+    #[test]
+    fn vertical_payload_is_singular() {
+        let p = [Vec3::zeros(), Vec3::new(0.0, 0.0, 1.0), Vec3::new(1.0, 0.0, 0.5)];
+        let q = p.map(|x| x + Vec3::new(0.0, 1.0, 0.0));
+        let r = cone_report(&p, &q);
+        assert!(r.margin.is_nan());
+        assert!(!r.unique());
+    }
+}

@@ -1,0 +1,187 @@
+//! Stability of an equilibrium (paper Sect. 5.1, DESIGN Sect. 7): the reduced Hessian of the
+//! potential energy on the taut-cable manifold and the natural frequencies.
+//!
+//! The pose is perturbed by x = (dr, phi) with `R = exp([phi]x) R0`. With d_i = R0 (P_i - C) and
+//! v_i = q_i - p_i, the cable constraints h_i = (|q_i - p_i|^2 - l_i^2) / 2 have gradients
+//! `[-v_i ; -(d_i x v_i)]` and Hessians `Jp_i^T Jp_i` (Jp_i = [I, -[d_i]x]) minus, in the rotation
+//! block, `(v_i d_i^T + d_i v_i^T) / 2 - (v_i . d_i) I`. The potential U = m g0 e3 . r is linear,
+//! so the Hessian of the Lagrangian is H_L = sum_i mu_i H_i with mu_i = T_i / l_i, and the
+//! reduced Hessian is H = Z^T H_L Z, Z an orthonormal basis of the tangent space (the null space
+//! of the 3x6 constraint Jacobian). The equilibrium is stable iff eig_min(H) > 0.
+
+use super::{Payload, Pose, Vec3};
+use nalgebra::{Matrix3, Matrix6, Matrix6x3, SMatrix, SymmetricEigen, Vector6};
+
+/// The reduced Hessian and what follows from it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Stability {
+    /// H = Z^T H_L Z (J; mixed units of m and rad, as in the paper).
+    pub hessian: Matrix3<f64>,
+    /// Orthonormal tangent basis Z (6x3) in (dr, phi) coordinates.
+    pub tangent: Matrix6x3<f64>,
+    /// Eigenvalues of H, ascending.
+    pub eigenvalues: [f64; 3],
+    /// Natural frequencies (Hz) from the generalized eigenproblem (H, Z^T M Z), ascending;
+    /// NaN for a mode with a negative eigenvalue (unstable).
+    pub natural_frequencies_hz: [f64; 3],
+}
+
+impl Stability {
+    /// Smallest eigenvalue of H; D_frequency = -eig_min.
+    pub fn eig_min(&self) -> f64 {
+        self.eigenvalues[0]
+    }
+
+    /// True when the equilibrium is a strict local minimum of the potential energy.
+    pub fn stable(&self) -> bool {
+        self.eig_min() > 0.0
+    }
+}
+
+fn skew(v: &Vec3) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+/// The 3x6 constraint Jacobian (rows grad h_i^T).
+pub fn constraint_jacobian(
+    payload: &Payload,
+    pose: &Pose,
+    robots_m: &[Vec3; 3],
+) -> SMatrix<f64, 3, 6> {
+    let p = payload.attachments_world(pose);
+    let mut g = SMatrix::<f64, 3, 6>::zeros();
+    for i in 0..3 {
+        let d = p[i] - pose.position_m;
+        let v = robots_m[i] - p[i];
+        let m = d.cross(&v);
+        g.fixed_view_mut::<1, 3>(i, 0).copy_from(&(-v.transpose()));
+        g.fixed_view_mut::<1, 3>(i, 3).copy_from(&(-m.transpose()));
+    }
+    g
+}
+
+/// Hessian of the Lagrangian, sum_i mu_i H_i, with mu_i = T_i / l_i.
+pub fn lagrangian_hessian(
+    payload: &Payload,
+    pose: &Pose,
+    robots_m: &[Vec3; 3],
+    tensions_n: &[f64; 3],
+) -> Matrix6<f64> {
+    let p = payload.attachments_world(pose);
+    let lengths = payload.cable_lengths_m();
+    let mut hl = Matrix6::zeros();
+    for i in 0..3 {
+        let d = p[i] - pose.position_m;
+        let v = robots_m[i] - p[i];
+        let mu = tensions_n[i] / lengths[i];
+        let sd = skew(&d);
+        // Jp^T Jp with Jp = [I, -S]: [[I, -S], [S, -S^2]] since S^T = -S.
+        let mut h = Matrix6::zeros();
+        h.fixed_view_mut::<3, 3>(0, 0).copy_from(&Matrix3::identity());
+        h.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-sd));
+        h.fixed_view_mut::<3, 3>(3, 0).copy_from(&sd);
+        let rot = -sd * sd - ((v * d.transpose() + d * v.transpose()) * 0.5)
+            + Matrix3::identity() * v.dot(&d);
+        h.fixed_view_mut::<3, 3>(3, 3).copy_from(&rot);
+        hl += h * mu;
+    }
+    hl
+}
+
+/// An orthonormal basis of the null space of the 3x6 Jacobian `g` (full-rank rows), from the
+/// Householder QR of g^T: the last three columns of the full Q.
+pub fn tangent_basis(g: &SMatrix<f64, 3, 6>) -> Matrix6x3<f64> {
+    let qr = g.transpose().qr();
+    let mut qt = Matrix6::<f64>::identity();
+    qr.q_tr_mul(&mut qt);
+    // Rows 3..6 of Q^T are the orthogonal complement of range(g^T).
+    qt.fixed_view::<3, 6>(3, 0).transpose()
+}
+
+/// Stability of the equilibrium with the payload at `pose`, robots at `robots_m` and cable
+/// tensions `tensions_n` (N) (e.g. from the inverse problem).
+pub fn stability(
+    payload: &Payload,
+    pose: &Pose,
+    robots_m: &[Vec3; 3],
+    tensions_n: &[f64; 3],
+) -> Stability {
+    let g = constraint_jacobian(payload, pose, robots_m);
+    let z = tangent_basis(&g);
+    let hl = lagrangian_hessian(payload, pose, robots_m, tensions_n);
+    let h = z.transpose() * hl * z;
+    let h = (h + h.transpose()) * 0.5;
+    let eigenvalues = sorted(SymmetricEigen::new(h).eigenvalues.into());
+
+    // Generalized eigenproblem H y = w^2 Mz y with Mz = Z^T M Z, M = diag(m I, J_world).
+    let mut mass = Matrix6::zeros();
+    mass.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&(Matrix3::identity() * payload.mass_kg()));
+    mass.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&payload.inertia_world(pose));
+    let mz = z.transpose() * mass * z;
+    let natural_frequencies_hz = match mz.cholesky() {
+        Some(ch) => {
+            let l_inv = ch.l().try_inverse().unwrap_or_else(Matrix3::identity);
+            let a = l_inv * h * l_inv.transpose();
+            let a = (a + a.transpose()) * 0.5;
+            sorted(SymmetricEigen::new(a).eigenvalues.into()).map(|w2| {
+                if w2 >= 0.0 {
+                    w2.sqrt() / (2.0 * std::f64::consts::PI)
+                } else {
+                    f64::NAN
+                }
+            })
+        }
+        None => [f64::NAN; 3],
+    };
+    Stability {
+        hessian: h,
+        tangent: z,
+        eigenvalues,
+        natural_frequencies_hz,
+    }
+}
+
+fn sorted(mut v: [f64; 3]) -> [f64; 3] {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v
+}
+
+/// The pose displaced by x = (dr, phi): position + dr, rotation exp([phi]x) R0.
+pub fn perturb(pose: &Pose, x: &Vector6<f64>) -> Pose {
+    let dr = Vec3::new(x[0], x[1], x[2]);
+    let phi = Vec3::new(x[3], x[4], x[5]);
+    Pose {
+        position_m: pose.position_m + dr,
+        world_from_body: nalgebra::Rotation3::new(phi) * pose.world_from_body,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::PayloadConfig;
+    use crate::mechanics::inverse::{InverseParams, solve_inverse};
+
+    #[test]
+    fn tangent_basis_is_orthonormal_and_tangent() {
+        let payload = Payload::from_config(&PayloadConfig::default());
+        let pose = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.2, 0.1, 0.0);
+        let sol = *solve_inverse(&payload, &pose, &InverseParams::from_array([-0.4, -0.3, -0.3]))
+            .unwrap()
+            .solution()
+            .unwrap();
+        let g = constraint_jacobian(&payload, &pose, &sol.robots_m);
+        let z = tangent_basis(&g);
+        assert!((g * z).norm() < 1e-12);
+        assert!((z.transpose() * z - Matrix3::identity()).norm() < 1e-12);
+        // The multipliers balance gravity: grad U + G^T mu = 0.
+        let mu = Vec3::from_fn(|i, _| sol.tensions_n[i] / payload.cable_lengths_m()[i]);
+        let grad_u = Vector6::new(0.0, 0.0, payload.weight_n(), 0.0, 0.0, 0.0);
+        assert!((grad_u + g.transpose() * mu).norm() < 1e-12);
+        let s = stability(&payload, &pose, &sol.robots_m, &sol.tensions_n);
+        assert!(s.stable(), "{s:?}");
+        assert!(s.natural_frequencies_hz.iter().all(|f| f.is_finite() && *f > 0.0));
+    }
+}
