@@ -15,9 +15,11 @@
 //! | [`mechanics`] | payload model, statics, inverse and direct problems, cone constraints, stability |
 //! | [`solve`] | the mechanics as stateless calls with JSON reports (CLI and API share them) |
 //! | [`cli`] | parsing of command-line point lists |
+//! | [`link`] | MAVLink 2 codec (bytes in, bytes out, signing) and PX4 mode encoding, shared with the simulator |
 
 pub mod cli;
 pub mod config;
 pub mod frames;
+pub mod link;
 pub mod mechanics;
 pub mod solve;

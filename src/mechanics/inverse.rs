@@ -53,6 +53,8 @@ pub struct InverseSolution {
 }
 
 /// The answer to an inverse problem: a configuration, or the reason none exists.
+// Boxing the solution would cost the `Copy` the planner's hot loop relies on.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum InverseOutcome {
     /// The closed form gave a configuration (check its feasibility separately).
