@@ -1,0 +1,165 @@
+//! `firmware-sim`: simulated quadrotors carrying a payload, speaking MAVLink like PX4 SITL.
+//!
+//! Parses the command line, loads the lab and simulator configurations, builds the scenario and
+//! runs it in real time until stopped (Ctrl-C) or for `--duration` seconds, printing one status
+//! line per second.
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, ValueEnum};
+use firmware_sim::runner::{Endpoints, RunOptions, run_realtime};
+use firmware_sim::{Scenario, Sim, SimConfig};
+use nalgebra::Vector3;
+use skyhook::cli::parse_points;
+use skyhook::config::Config;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum ScenarioArg {
+    /// Armed and holding position, payload at rest under the vehicles.
+    Hover,
+}
+
+#[derive(Parser)]
+#[command(
+    name = "firmware-sim",
+    version,
+    about = "Software-in-the-loop quadrotors, cables and payload speaking MAVLink like PX4 SITL"
+)]
+struct Cli {
+    /// Lab configuration (TOML): payload, vehicles, network, motion capture.
+    #[arg(long, default_value = "config/default.toml")]
+    config: PathBuf,
+    /// Simulator configuration (TOML, see config/sim.toml). Omitted: the built-in defaults.
+    #[arg(long)]
+    sim: Option<PathBuf>,
+    /// Override one simulator setting, e.g. `--set autopilot.com_of_loss_t_s=0.5` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
+    /// Number of vehicles.
+    #[arg(long, default_value_t = 3)]
+    vehicles: usize,
+    /// How the run starts.
+    #[arg(long, value_enum, default_value = "hover")]
+    scenario: ScenarioArg,
+    /// Vehicle positions in the world frame, z up (m): "x,y,z;x,y,z;x,y,z". Omitted: a hover
+    /// configuration over the middle of the workspace with the payload at 1 m.
+    #[arg(long, allow_hyphen_values = true)]
+    robots: Option<String>,
+    /// Initial yaw of the vehicles (rad).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    yaw: f64,
+    /// Fly without the payload and cables.
+    #[arg(long)]
+    no_payload: bool,
+    /// Also send every vehicle's output to this address (e.g. QGroundControl: 127.0.0.1:14550).
+    #[arg(long)]
+    gcs: Option<SocketAddr>,
+    /// Seed of the random processes.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Stop after this many seconds (default: run until stopped).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// No status lines.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let lab = Config::load(&cli.config)
+        .with_context(|| format!("argument `--config` ({})", cli.config.display()))?;
+    let mut overrides = cli.overrides.clone();
+    if let Some(g) = cli.gcs {
+        overrides.push(format!("link.gcs_address=\"{g}\""));
+    }
+    if let Some(s) = cli.seed {
+        overrides.push(format!("seed={s}"));
+    }
+    let cfg = match &cli.sim {
+        Some(path) => SimConfig::load_with_overrides(path, &overrides)
+            .with_context(|| format!("argument `--sim` ({})", path.display()))?,
+        None => SimConfig::from_toml_with_overrides("", &overrides).context("argument `--set`")?,
+    };
+    if cli.vehicles == 0 || cli.vehicles > 254 {
+        bail!("argument `--vehicles`: 1 to 254, got {}", cli.vehicles);
+    }
+    if let Some(d) = cli.duration
+        && !(d.is_finite() && d > 0.0)
+    {
+        bail!("argument `--duration`: must be a positive number of seconds, got {d}");
+    }
+    if !cli.yaw.is_finite() {
+        bail!("argument `--yaw`: must be finite");
+    }
+    let robots = match &cli.robots {
+        Some(text) => parse_points("--robots", text, cli.vehicles)?
+            .into_iter()
+            .map(Vector3::from)
+            .collect(),
+        None => Scenario::default_robots(&lab, cli.vehicles),
+    };
+    let mut scenario = match cli.scenario {
+        ScenarioArg::Hover => Scenario::hover(robots),
+    };
+    scenario.yaw_rad = cli.yaw;
+    scenario.payload = !cli.no_payload;
+    let mut sim = Sim::new(&lab, &cfg, &scenario).context("building the simulation")?;
+    let endpoints = Endpoints::from_configs(&lab, &cfg, cli.vehicles);
+    if !cli.quiet {
+        let s = sim.settle_report();
+        println!(
+            "firmware-sim: {} vehicles, payload {} (settled in {:.1} s simulated), physics {} Hz",
+            cli.vehicles,
+            if sim.payload().is_some() { "on" } else { "off" },
+            s.time_s,
+            cfg.physics.rate_hz
+        );
+        for (i, (bind, to)) in endpoints.vehicles.iter().enumerate() {
+            println!(
+                "  vehicle {} (system id {}): bound {bind}, sending to {to}{}",
+                i,
+                i + 1,
+                endpoints
+                    .gcs
+                    .map(|g| format!(" and {g}"))
+                    .unwrap_or_default()
+            );
+        }
+        println!(
+            "  motion capture (system id {}): sending to {}",
+            lab.mocap.system_id, endpoints.mocap_to
+        );
+    }
+    let options = RunOptions {
+        duration_s: cli.duration,
+        status_period_s: if cli.quiet { 0.0 } else { 1.0 },
+        ..RunOptions::default()
+    };
+    let stop = AtomicBool::new(false);
+    let report = run_realtime(&mut sim, &endpoints, &options, &stop, |line| {
+        println!("{line}")
+    })?;
+    if !cli.quiet {
+        println!(
+            "firmware-sim: stopped at t={:.1} s; {} datagrams received, {} sent, {} send errors",
+            sim.time_s(),
+            report.received,
+            report.sent,
+            report.send_errors
+        );
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("firmware-sim: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

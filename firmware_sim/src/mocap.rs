@@ -1,0 +1,210 @@
+//! The motion-capture source (the paper's Vicon at 100 Hz) as a MAVLink sender.
+//!
+//! System id `mocap.system_id` (250); one component per tracked body: vehicle i is the
+//! component equal to its system id (i + 1), the payload is `mocap.payload_component_id` (100).
+//! Each capture is one ODOMETRY (#331) per body, one frame per datagram (GUIDE conventions):
+//! frame_id MAV_FRAME_LOCAL_NED, child_frame_id MAV_FRAME_BODY_FRD, position NED (m),
+//! q = [w, x, y, z] NED from FRD, velocity and rates in body FRD, time_usec the capture time on
+//! the simulator's clock (us since start), estimator_type MAV_ESTIMATOR_TYPE_MOCAP. The payload's
+//! body frame B (x toward P2, z up the plate's normal) is treated as an FLU body, so its FRD frame
+//! is B with y and z flipped, and its position is that of the centre of mass C.
+//!
+//! Realism: Gaussian noise on position (per axis) and attitude (a small rotation about a random
+//! body axis, per axis sigma), and a constant latency between capture and sending. Velocities
+//! are reported noise-free. The pose covariance carries the noise variances (NaN in its first
+//! entry when the noise is off, "unknown" per the message definition).
+
+use crate::noise::normal;
+use crate::physics::RigidBody;
+use nalgebra::{Rotation3, UnitQuaternion, Vector3};
+use rand_chacha::ChaCha8Rng;
+use skyhook::frames::{ned_frd_from_world_flu, ned_from_world, q_ned_frd};
+use skyhook::link::common::{self, MavEstimatorType, MavFrame};
+use skyhook::link::{Encoder, MavMessage};
+use std::collections::VecDeque;
+
+/// A tracked body and its MAVLink identity.
+#[derive(Debug)]
+struct Tracker {
+    encoder: Encoder,
+}
+
+/// The motion-capture system.
+#[derive(Debug)]
+pub struct MocapSource {
+    trackers: Vec<Tracker>,
+    period_s: f64,
+    next_s: f64,
+    latency_s: f64,
+    noise_position_m: f64,
+    noise_attitude_rad: f64,
+    queue: VecDeque<(f64, Vec<u8>)>,
+}
+
+impl MocapSource {
+    /// A source for `component_ids` (one per tracked body, in the order bodies are passed to
+    /// [`MocapSource::capture`]) at `rate_hz`.
+    pub fn new(
+        system_id: u8,
+        component_ids: &[u8],
+        rate_hz: f64,
+        latency_s: f64,
+        noise_position_m: f64,
+        noise_attitude_rad: f64,
+    ) -> MocapSource {
+        MocapSource {
+            trackers: component_ids
+                .iter()
+                .map(|&c| Tracker {
+                    encoder: Encoder::new(system_id, c),
+                })
+                .collect(),
+            period_s: 1.0 / rate_hz,
+            next_s: 0.0,
+            latency_s,
+            noise_position_m,
+            noise_attitude_rad,
+            queue: VecDeque::new(),
+        }
+    }
+
+    /// True when a capture is due at `now_s`.
+    pub fn due(&self, now_s: f64) -> bool {
+        now_s + 1e-9 >= self.next_s
+    }
+
+    /// Captures every body if a sample is due at `now_s` (bodies in tracker order).
+    pub fn capture(&mut self, now_s: f64, bodies: &[RigidBody], rng: &mut ChaCha8Rng) {
+        if !self.due(now_s) {
+            return;
+        }
+        self.next_s += self.period_s;
+        if self.next_s <= now_s {
+            self.next_s = now_s + self.period_s;
+        }
+        let release = now_s + self.latency_s;
+        for (tracker, body) in self.trackers.iter_mut().zip(bodies) {
+            let mut b = *body;
+            if self.noise_position_m > 0.0 {
+                let s = self.noise_position_m;
+                b.position_m += Vector3::new(normal(rng), normal(rng), normal(rng)) * s;
+            }
+            if self.noise_attitude_rad > 0.0 {
+                let s = self.noise_attitude_rad;
+                let d = Vector3::new(normal(rng), normal(rng), normal(rng)) * s;
+                b.attitude *= UnitQuaternion::from_scaled_axis(d);
+            }
+            let msg = odometry(now_s, &b, self.noise_position_m, self.noise_attitude_rad);
+            self.queue
+                .push_back((release, tracker.encoder.encode(&msg)));
+        }
+    }
+
+    /// Moves every datagram whose latency has passed at `now_s` to `sink`.
+    pub fn release(&mut self, now_s: f64, mut sink: impl FnMut(Vec<u8>)) {
+        while let Some((t, _)) = self.queue.front() {
+            if *t > now_s + 1e-9 {
+                break;
+            }
+            if let Some((_, bytes)) = self.queue.pop_front() {
+                sink(bytes);
+            }
+        }
+    }
+}
+
+/// The ODOMETRY message of a body captured at `capture_s` (s since the simulator started).
+pub fn odometry(
+    capture_s: f64,
+    body: &RigidBody,
+    noise_position_m: f64,
+    noise_attitude_rad: f64,
+) -> MavMessage {
+    let rot: Rotation3<f64> = body.attitude.to_rotation_matrix();
+    let p = ned_from_world(&body.position_m);
+    let q = q_ned_frd(&rot);
+    let ned_from_frd = ned_frd_from_world_flu(&rot);
+    let v_frd = ned_from_frd.inverse() * ned_from_world(&body.velocity_m_s);
+    let w_frd = skyhook::frames::frd_from_flu(&body.rates_body_rad_s);
+    let mut pose_covariance = [0.0f32; 21];
+    if noise_position_m == 0.0 && noise_attitude_rad == 0.0 {
+        pose_covariance[0] = f32::NAN;
+    } else {
+        let vp = (noise_position_m * noise_position_m) as f32;
+        let va = (noise_attitude_rad * noise_attitude_rad) as f32;
+        // Upper triangle of the 6x6 covariance, row-major: diagonal at 0, 6, 11, 15, 18, 20.
+        for (i, v) in [(0, vp), (6, vp), (11, vp), (15, va), (18, va), (20, va)] {
+            pose_covariance[i] = v;
+        }
+    }
+    let mut velocity_covariance = [0.0f32; 21];
+    velocity_covariance[0] = f32::NAN;
+    MavMessage::ODOMETRY(common::ODOMETRY_DATA {
+        time_usec: (capture_s.max(0.0) * 1e6).round() as u64,
+        x: p.x as f32,
+        y: p.y as f32,
+        z: p.z as f32,
+        q,
+        vx: v_frd.x as f32,
+        vy: v_frd.y as f32,
+        vz: v_frd.z as f32,
+        rollspeed: w_frd.x as f32,
+        pitchspeed: w_frd.y as f32,
+        yawspeed: w_frd.z as f32,
+        pose_covariance,
+        velocity_covariance,
+        frame_id: MavFrame::MAV_FRAME_LOCAL_NED,
+        child_frame_id: MavFrame::MAV_FRAME_BODY_FRD,
+        reset_counter: 0,
+        estimator_type: MavEstimatorType::MAV_ESTIMATOR_TYPE_MOCAP,
+        quality: 100,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use skyhook::frames::{rotation_angle_between, world_flu_from_q_ned_frd, world_from_ned};
+
+    #[test]
+    fn odometry_round_trips_through_the_frames() {
+        let mut b = RigidBody::at_rest(
+            Vector3::new(1.0, -2.0, 1.5),
+            UnitQuaternion::from_euler_angles(0.1, -0.2, 0.7),
+        );
+        b.velocity_m_s = Vector3::new(0.3, 0.2, -0.1);
+        b.rates_body_rad_s = Vector3::new(0.05, 0.1, -0.2);
+        let MavMessage::ODOMETRY(o) = odometry(1.25, &b, 0.0, 0.0) else {
+            panic!()
+        };
+        assert_eq!(o.time_usec, 1_250_000);
+        let p = world_from_ned(&Vector3::new(o.x as f64, o.y as f64, o.z as f64));
+        assert!((p - b.position_m).norm() < 1e-6);
+        let r = world_flu_from_q_ned_frd(o.q).unwrap();
+        assert!(rotation_angle_between(&r, &b.attitude.to_rotation_matrix()) < 1e-6);
+        // Body FRD velocity back to world.
+        let v_frd = Vector3::new(o.vx as f64, o.vy as f64, o.vz as f64);
+        let v_w = world_from_ned(&(ned_frd_from_world_flu(&r) * v_frd));
+        assert!((v_w - b.velocity_m_s).norm() < 1e-6);
+        assert!(o.pose_covariance[0].is_nan());
+        assert_eq!(o.estimator_type, MavEstimatorType::MAV_ESTIMATOR_TYPE_MOCAP);
+    }
+
+    #[test]
+    fn latency_delays_and_rate_paces() {
+        use rand::SeedableRng;
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let mut m = MocapSource::new(250, &[1, 100], 100.0, 0.02, 0.0, 0.0);
+        let b = RigidBody::at_rest(Vector3::zeros(), UnitQuaternion::identity());
+        let mut sent = Vec::new();
+        let dt = 0.001;
+        for k in 0..1000 {
+            let t = k as f64 * dt;
+            m.capture(t, &[b, b], &mut rng);
+            m.release(t, |d| sent.push((t, d)));
+        }
+        // 100 captures of 2 bodies in 1 s, minus the two still in flight at the end.
+        assert_eq!(sent.len(), 2 * 98);
+        assert!((sent[0].0 - 0.02).abs() < 1e-9);
+    }
+}

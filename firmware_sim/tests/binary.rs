@@ -1,0 +1,162 @@
+//! The real binary over real UDP on loopback: it binds one socket per vehicle, sends heartbeats
+//! and motion capture to the configured addresses, answers commands to the configured
+//! ground-station address (not to whoever sent them), and prints status lines.
+
+use skyhook::link::common::{self, MavCmd, MavResult};
+use skyhook::link::{Decoder, Encoder, MavMessage};
+use std::net::{SocketAddr, UdpSocket};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn free_port() -> u16 {
+    UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn listener() -> UdpSocket {
+    let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+    s.set_nonblocking(true).unwrap();
+    s
+}
+
+#[test]
+fn the_binary_flies_three_vehicles_over_udp() {
+    let gs: Vec<UdpSocket> = (0..3).map(|_| listener()).collect();
+    let mocap = listener();
+    let vehicle_ports: Vec<u16> = (0..3).map(|_| free_port()).collect();
+    let mut lab = String::new();
+    for i in 0..3 {
+        lab += &format!(
+            "[[network.vehicles]]\nsystem_id = {}\nlisten = \"{}\"\nremote = \"127.0.0.1:{}\"\n\n",
+            i + 1,
+            gs[i].local_addr().unwrap(),
+            vehicle_ports[i]
+        );
+    }
+    lab += &format!("[mocap]\nlisten = \"{}\"\n", mocap.local_addr().unwrap());
+    let dir = std::env::temp_dir().join(format!("firmware-sim-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let lab_path = dir.join("lab.toml");
+    std::fs::write(&lab_path, lab).unwrap();
+
+    let child = Command::new(env!("CARGO_BIN_EXE_firmware-sim"))
+        .arg("--config")
+        .arg(&lab_path)
+        .args(["--duration", "4", "--seed", "3"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+
+    let mut decoders: Vec<Decoder> = (0..3).map(|_| Decoder::new()).collect();
+    let mut mocap_dec = Decoder::new();
+    let mut heartbeats = [0usize; 3];
+    let mut odometry = 0usize;
+    let mut version_acked = false;
+    let mut version_seen = false;
+    let mut buf = [0u8; 2048];
+    // Send the command from a socket that is not the configured ground station: the reply
+    // must still go to the configured address.
+    let stranger = listener();
+    let mut enc = Encoder::new(255, 190);
+    let request = enc.encode(&MavMessage::COMMAND_LONG(common::COMMAND_LONG_DATA {
+        param1: 148.0,
+        command: MavCmd::MAV_CMD_REQUEST_MESSAGE,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    }));
+    let vehicle0: SocketAddr = format!("127.0.0.1:{}", vehicle_ports[0]).parse().unwrap();
+    let start = Instant::now();
+    let mut next_request = Duration::from_millis(500);
+    while start.elapsed() < Duration::from_millis(3000) {
+        if start.elapsed() >= next_request && !version_acked {
+            stranger.send_to(&request, vehicle0).unwrap();
+            next_request += Duration::from_millis(300);
+        }
+        for (i, s) in gs.iter().enumerate() {
+            while let Ok((n, _)) = s.recv_from(&mut buf) {
+                for f in decoders[i].decode(&buf[..n]).frames {
+                    assert_eq!(f.header.system_id, (i + 1) as u32);
+                    match f.message {
+                        MavMessage::HEARTBEAT(_) => heartbeats[i] += 1,
+                        MavMessage::AUTOPILOT_VERSION(_) => version_seen = true,
+                        MavMessage::COMMAND_ACK(a) => {
+                            assert_eq!(a.command, MavCmd::MAV_CMD_REQUEST_MESSAGE);
+                            assert_eq!(a.result, MavResult::MAV_RESULT_ACCEPTED);
+                            version_acked = true;
+                        }
+                        _ => {}
+                    }
+                }
+            }
+        }
+        while let Ok((n, _)) = mocap.recv_from(&mut buf) {
+            for f in mocap_dec.decode(&buf[..n]).frames {
+                assert_eq!(f.header.system_id, 250);
+                if matches!(f.message, MavMessage::ODOMETRY(_)) {
+                    odometry += 1;
+                }
+            }
+        }
+        let _ = stranger
+            .recv_from(&mut buf)
+            .map(|_| panic!("a reply went to the sender"));
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let out = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for (i, &n) in heartbeats.iter().enumerate() {
+        assert!(n >= 2, "vehicle {i}: {n} heartbeats\n{stdout}");
+    }
+    assert!(odometry > 400, "{odometry} ODOMETRY frames");
+    assert!(version_seen && version_acked);
+    assert!(
+        stdout.contains("1 ARMED HOLD") && stdout.contains("payload z="),
+        "{stdout}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_arguments_are_clear_errors() {
+    let run = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_firmware-sim"))
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).to_string()
+    };
+    let e = run(&["--config", "/nonexistent/lab.toml"]);
+    assert!(e.contains("--config"), "{e}");
+    let e = run(&[
+        "--config",
+        "../config/default.toml",
+        "--robots",
+        "0,0,1;1,0",
+    ]);
+    assert!(e.contains("--robots"), "{e}");
+    let e = run(&[
+        "--config",
+        "../config/default.toml",
+        "--set",
+        "physics.rate_hz=-5",
+    ]);
+    assert!(e.contains("physics.rate_hz"), "{e}");
+    let e = run(&[
+        "--config",
+        "../config/default.toml",
+        "--robots",
+        "0,0,2;9,0,2;0,1,2",
+    ]);
+    assert!(e.contains("robots[1]"), "{e}");
+}

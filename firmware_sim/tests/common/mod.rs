@@ -1,0 +1,219 @@
+//! A minimal in-memory ground station for tests: real MAVLink bytes into the simulator core on
+//! its virtual clock, everything it sends decoded and logged.
+
+#![allow(dead_code)]
+
+use firmware_sim::{Destination, Scenario, Sim, SimConfig};
+use skyhook::config::Config;
+use skyhook::frames::q_ned_frd;
+use skyhook::link::common::{self, AttitudeTargetTypemask, MavCmd, MavResult};
+use skyhook::link::{Decoder, Encoder, Frame, MavMessage};
+
+/// One frame the simulator sent.
+#[derive(Debug, Clone)]
+pub struct Rx {
+    /// Simulated time it came out (s).
+    pub t: f64,
+    /// Which link.
+    pub from: Destination,
+    /// The frame.
+    pub frame: Frame,
+}
+
+/// The test ground station.
+pub struct Gs {
+    pub sim: Sim,
+    enc: Encoder,
+    vehicle_dec: Vec<Decoder>,
+    mocap_dec: Decoder,
+    pub log: Vec<Rx>,
+    pub decode_errors: usize,
+}
+
+/// The default lab and simulator with a hover start.
+pub fn hover() -> Gs {
+    hover_with(SimConfig::default())
+}
+
+/// The default lab, `cfg`, a hover start.
+pub fn hover_with(cfg: SimConfig) -> Gs {
+    let lab = Config::default();
+    let robots = Scenario::default_robots(&lab, 3);
+    Gs::new(Sim::new(&lab, &cfg, &Scenario::hover(robots)).unwrap())
+}
+
+impl Gs {
+    pub fn new(sim: Sim) -> Gs {
+        let n = sim.vehicle_count();
+        Gs {
+            sim,
+            enc: Encoder::new(255, 190),
+            vehicle_dec: (0..n).map(|_| Decoder::new()).collect(),
+            mocap_dec: Decoder::new(),
+            log: Vec::new(),
+            decode_errors: 0,
+        }
+    }
+
+    /// Sends `msg` on vehicle i's link, from system 255, component 190.
+    pub fn send(&mut self, i: usize, msg: &MavMessage) {
+        let bytes = self.enc.encode(msg);
+        self.sim.handle_datagram(i, &bytes);
+    }
+
+    /// Sends raw bytes on vehicle i's link.
+    pub fn send_raw(&mut self, i: usize, bytes: &[u8]) {
+        self.sim.handle_datagram(i, bytes);
+    }
+
+    /// Decodes everything the simulator sent into the log.
+    pub fn pump(&mut self) {
+        let mut out = Vec::new();
+        self.sim.poll_outbound(&mut out);
+        let t = self.sim.time_s();
+        for o in out {
+            let dec = match o.to {
+                Destination::Vehicle(i) => &mut self.vehicle_dec[i],
+                Destination::Mocap => &mut self.mocap_dec,
+            };
+            let d = dec.decode(&o.bytes);
+            self.decode_errors += d.errors.len();
+            for frame in d.frames {
+                self.log.push(Rx {
+                    t,
+                    from: o.to,
+                    frame,
+                });
+            }
+        }
+    }
+
+    /// Runs `duration_s` in steps of `dt_s`, calling `each(gs)` before every step.
+    pub fn run(&mut self, duration_s: f64, dt_s: f64, mut each: impl FnMut(&mut Gs)) {
+        let n = (duration_s / dt_s).round() as usize;
+        for _ in 0..n {
+            each(self);
+            self.sim.step(dt_s);
+            self.pump();
+        }
+    }
+
+    /// Runs without sending anything.
+    pub fn idle(&mut self, duration_s: f64) {
+        self.run(duration_s, 0.01, |_| {});
+    }
+
+    /// Forgets the log.
+    pub fn clear(&mut self) {
+        self.log.clear();
+    }
+
+    /// A COMMAND_LONG to vehicle i (system i+1, component 1).
+    pub fn command(&mut self, i: usize, command: MavCmd, p: [f32; 7]) {
+        let msg = MavMessage::COMMAND_LONG(common::COMMAND_LONG_DATA {
+            param1: p[0],
+            param2: p[1],
+            param3: p[2],
+            param4: p[3],
+            param5: p[4],
+            param6: p[5],
+            param7: p[6],
+            command,
+            target_system: (i + 1) as u8,
+            target_component: 1,
+            confirmation: 0,
+        });
+        self.send(i, &msg);
+    }
+
+    /// Sends a command and returns the result of its ACK (within 50 ms of simulated time).
+    pub fn command_ack(&mut self, i: usize, command: MavCmd, p: [f32; 7]) -> Option<MavResult> {
+        let from = self.log.len();
+        self.command(i, command, p);
+        self.run(0.05, 0.005, |_| {});
+        self.log[from..]
+            .iter()
+            .find_map(|r| match &r.frame.message {
+                MavMessage::COMMAND_ACK(a)
+                    if a.command == command && r.from == Destination::Vehicle(i) =>
+                {
+                    Some(a.result)
+                }
+                _ => None,
+            })
+    }
+
+    /// Frames from vehicle i's link.
+    pub fn from_vehicle(&self, i: usize) -> impl Iterator<Item = &Rx> {
+        self.log
+            .iter()
+            .filter(move |r| r.from == Destination::Vehicle(i))
+    }
+
+    /// Every COMMAND_ACK vehicle i sent.
+    pub fn acks(&self, i: usize) -> Vec<common::COMMAND_ACK_DATA> {
+        self.from_vehicle(i)
+            .filter_map(|r| match &r.frame.message {
+                MavMessage::COMMAND_ACK(a) => Some(a.clone()),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// The newest HEARTBEAT of vehicle i.
+    pub fn last_heartbeat(&self, i: usize) -> Option<common::HEARTBEAT_DATA> {
+        self.from_vehicle(i)
+            .filter_map(|r| match &r.frame.message {
+                MavMessage::HEARTBEAT(h) => Some(h.clone()),
+                _ => None,
+            })
+            .last()
+    }
+
+    /// STATUSTEXTs of vehicle i.
+    pub fn statustexts(&self, i: usize) -> Vec<String> {
+        self.from_vehicle(i)
+            .filter_map(|r| match &r.frame.message {
+                MavMessage::STATUSTEXT(s) => Some(s.text.to_str().unwrap_or("").to_string()),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// A SET_ATTITUDE_TARGET for vehicle i at its current attitude and thrust (it keeps
+    /// roughly hovering), body rates ignored.
+    pub fn hover_setpoint(&self, i: usize) -> MavMessage {
+        let v = self.sim.vehicle(i);
+        MavMessage::SET_ATTITUDE_TARGET(common::SET_ATTITUDE_TARGET_DATA {
+            time_boot_ms: 0,
+            q: q_ned_frd(&v.body.attitude.to_rotation_matrix()),
+            body_roll_rate: 0.0,
+            body_pitch_rate: 0.0,
+            body_yaw_rate: 0.0,
+            thrust: v.inputs.v4 as f32,
+            target_system: (i + 1) as u8,
+            target_component: 1,
+            type_mask: AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+                | AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+                | AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE,
+            thrust_body: [0.0; 3],
+        })
+    }
+
+    /// Streams hover setpoints to every vehicle at `rate_hz` for `duration_s`.
+    pub fn stream(&mut self, duration_s: f64, rate_hz: f64) {
+        let n = self.sim.vehicle_count();
+        self.run(duration_s, 1.0 / rate_hz, |gs| {
+            for i in 0..n {
+                let sp = gs.hover_setpoint(i);
+                gs.send(i, &sp);
+            }
+        });
+    }
+}
+
+/// DO_SET_MODE parameters for a PX4 mode.
+pub fn mode_params(mode: skyhook::link::px4::Px4Mode) -> [f32; 7] {
+    let [a, b, c] = mode.set_mode_params();
+    [a, b, c, 0.0, 0.0, 0.0, 0.0]
+}
