@@ -22,6 +22,8 @@
 //!
 //! The binary `firmware-sim` wraps [`runner::run_realtime`]; tests drive [`Sim`] directly.
 
+#![warn(missing_docs)]
+
 pub mod autopilot;
 pub mod config;
 pub mod mocap;

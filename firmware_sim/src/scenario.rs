@@ -142,12 +142,12 @@ mod tests {
         let model = PayloadModel::from_config(&lab.payload);
         let robots = Scenario::default_robots(&lab, 3);
         let b = initial_payload_pose(&model, &robots).unwrap();
-        let mut longest: f64 = 0.0;
-        for i in 0..3 {
+        let mut longest = f64::NEG_INFINITY;
+        for (i, q) in robots.iter().enumerate() {
             let p = b.point_world(&model.attachments_from_com_m[i]);
-            let len = (robots[i] - p).norm();
-            assert!(len <= model.cable_lengths_m[i] + 1e-12);
-            longest = longest.max(len - model.cable_lengths_m[i]);
+            let stretch = (q - p).norm() - model.cable_lengths_m[i];
+            assert!(stretch <= 1e-12);
+            longest = longest.max(stretch);
         }
         assert!(longest.abs() < 1e-12);
         // Symmetric default: C right below the robots' centroid, level at 1 m.
