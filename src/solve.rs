@@ -32,6 +32,8 @@ pub struct InverseRequest {
 pub struct DirectOutput {
     /// `solved`, `infeasible` or `numerical_trouble`.
     pub status: String,
+    /// `certified_newton` or `socp`: which method answered.
+    pub method: crate::mechanics::DirectMethod,
     /// Why the solver stopped, for `numerical_trouble`.
     pub detail: Option<String>,
     /// The payload pose (null unless solved with a non-degenerate triangle).
@@ -102,6 +104,7 @@ pub fn direct(solver: &mut DirectSolver, req: &DirectRequest) -> Result<DirectOu
     let eq = rep.equilibrium.as_ref();
     Ok(DirectOutput {
         status: rep.status.name().to_string(),
+        method: rep.method,
         detail,
         pose: eq.and_then(|e| e.pose).map(|p| p.to_euler_pose()),
         attachments: eq.map(|e| e.attachments_m.map(|p| arr(&p))),

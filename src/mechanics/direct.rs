@@ -14,8 +14,20 @@
 //! The dual of cable cone i, times m g0, is the cable's tension; the relaxation is tight (the
 //! triangle stays rigid) when the cone constraints of Proposition 1 hold. Outside them the optimum
 //! may be a shrunken triangle: [`Equilibrium::rigid`] is then false and the report says so.
+//!
+//! Polishing: an interior-point optimum is accurate to about the square root of its duality gap
+//! along directions where the potential energy is flat (a few micrometres here). When the SOCP's
+//! triangle is rigid and every cable taut, the answer is refined by Newton's method on the KKT
+//! system of the rigid problem (min U subject to |q_i - p_i| = l_i over the six pose
+//! coordinates, DESIGN Sect. 7's gradients and Hessians), as OSQP polishes its solutions. The
+//! polished point is kept only when it lowers the KKT residual and stays within 1 mm of the SOCP's.
+//!
+//! Warm start: [`DirectSolver::solve_warm`] runs the same Newton iteration from a guess (the
+//! previous control step's pose) and skips the interior-point solver when the answer carries a
+//! certificate of optimality for Problem 4 (see its docs).
 
 use super::cone::{ConeReport, cone_report};
+use super::stability::{constraint_jacobian, lagrangian_hessian, perturb};
 use super::statics::equilibrium_residual;
 use super::{EDGES, InputError, Payload, Pose, Vec3, check_points};
 use clarabel::algebra::CscMatrix;
@@ -23,7 +35,8 @@ use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus,
     SupportedConeT::SecondOrderConeT,
 };
-use serde::Serialize;
+use nalgebra::{SMatrix, SVector, Vector6};
+use serde::{Deserialize, Serialize};
 
 /// Rigidity tolerance (m): a solved triangle whose edges deviate less than this is rigid.
 pub const RIGIDITY_TOL_M: f64 = 1e-5;
@@ -66,6 +79,8 @@ pub struct Equilibrium {
     pub rigidity_error_m: f64,
     /// Cone coordinates of the robots with respect to the found attachment points.
     pub cone: ConeReport,
+    /// True when the SOCP's answer was refined by the Newton polish (see the module docs).
+    pub polished: bool,
 }
 
 impl Equilibrium {
@@ -80,11 +95,23 @@ impl Equilibrium {
     }
 }
 
+/// Which method produced a [`DirectReport`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DirectMethod {
+    /// Clarabel's interior-point solution of the SOCP (then polished when rigid).
+    Socp,
+    /// Newton's method on the rigid problem with a certificate of SOCP optimality.
+    CertifiedNewton,
+}
+
 /// A solve's outcome.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DirectReport {
     /// How the solver ended.
     pub status: DirectStatus,
+    /// Which method answered.
+    pub method: DirectMethod,
     /// The equilibrium, when `status` is `Solved`.
     pub equilibrium: Option<Equilibrium>,
     /// Interior-point iterations.
@@ -115,10 +142,10 @@ fn settings() -> DefaultSettings<f64> {
         // Keep the problem structure so that `b` can be updated in place.
         .presolve_enable(false)
         .input_sparse_dropzeros(false)
+        // Measured on this 9-variable problem: iterative refinement costs more than it gains
+        // (the polish restores full accuracy), so it is off; default tolerances otherwise.
+        .iterative_refinement_enable(false)
         .max_iter(100)
-        .tol_gap_abs(1e-10)
-        .tol_gap_rel(1e-10)
-        .tol_feas(1e-10)
         .build()
         .expect("static solver settings are valid")
 }
@@ -169,9 +196,27 @@ impl DirectSolver {
         }
     }
 
-    /// Solves Problem 4 for robots at `robots` (W, m).
+    /// Solves the direct problem for robots at `robots` (W, m): first Newton's method from the
+    /// payload hanging straight below the robots, accepted only with its certificate of
+    /// optimality (see [`DirectSolver::solve_warm`]), else the SOCP with Clarabel.
     pub fn solve(&mut self, robots: &[Vec3; 3]) -> Result<DirectReport, InputError> {
         check_points("robots", robots)?;
+        let hanging = robots.map(|q| q - Vec3::z() * self.payload.cable_lengths_m()[0]);
+        if let Some(guess) = self.payload.pose_from_attachments(&hanging)
+            && let Some(rep) = self.try_certified(robots, &guess)
+        {
+            return Ok(rep);
+        }
+        self.solve_socp_unchecked(robots)
+    }
+
+    /// Solves Problem 4 with Clarabel, always (the reference path; polished when rigid).
+    pub fn solve_socp(&mut self, robots: &[Vec3; 3]) -> Result<DirectReport, InputError> {
+        check_points("robots", robots)?;
+        self.solve_socp_unchecked(robots)
+    }
+
+    fn solve_socp_unchecked(&mut self, robots: &[Vec3; 3]) -> Result<DirectReport, InputError> {
         self.fill_b(robots);
         self.solver
             .update_b(&self.b)
@@ -188,28 +233,242 @@ impl DirectSolver {
         let equilibrium = (status == DirectStatus::Solved).then(|| {
             let x = &sol.x;
             let attachments_m = [0, 1, 2].map(|i| Vec3::new(x[3 * i], x[3 * i + 1], x[3 * i + 2]));
-            let weight = self.payload.weight_n();
             // Dual of the cable cone's scalar part: the tension over m g0.
+            let weight = self.payload.weight_n();
             let tensions_n = [0, 1, 2].map(|i| (sol.z[4 * i] * weight).max(0.0));
-            let w = self.payload.weights();
-            let com = w[0] * attachments_m[0] + w[1] * attachments_m[1] + w[2] * attachments_m[2];
-            let residual = equilibrium_residual(&attachments_m, robots, &com, weight, &tensions_n);
-            Equilibrium {
-                attachments_m,
-                pose: self.payload.pose_from_attachments(&attachments_m),
-                tensions_n,
-                residual,
-                rigidity_error_m: self.payload.rigidity_error_m(&attachments_m),
-                cone: cone_report(&attachments_m, robots),
+            let pose = self.payload.pose_from_attachments(&attachments_m);
+            let polished = match pose {
+                Some(p) if self.payload.rigidity_error_m(&attachments_m) <= POLISH_RIGIDITY_M => {
+                    let mu = mu_from_tensions(&self.payload, &tensions_n);
+                    newton_rigid(&self.payload, &p, robots, mu, POLISH_ITERATIONS)
+                        .filter(|n| n.improves_on(&self.payload, &p, robots, mu, POLISH_MAX_STEP))
+                }
+                _ => None,
+            };
+            match polished {
+                Some(n) => self.equilibrium_of_pose(&n.pose, robots, n.tensions_n, true),
+                None => {
+                    let w = self.payload.weights();
+                    let com =
+                        w[0] * attachments_m[0] + w[1] * attachments_m[1] + w[2] * attachments_m[2];
+                    Equilibrium {
+                        attachments_m,
+                        pose,
+                        tensions_n,
+                        residual: equilibrium_residual(
+                            &attachments_m,
+                            robots,
+                            &com,
+                            weight,
+                            &tensions_n,
+                        ),
+                        rigidity_error_m: self.payload.rigidity_error_m(&attachments_m),
+                        cone: cone_report(&attachments_m, robots),
+                        polished: false,
+                    }
+                }
             }
         });
         Ok(DirectReport {
             status,
+            method: DirectMethod::Socp,
             equilibrium,
             iterations: sol.iterations,
             solve_time_s: sol.solve_time,
         })
     }
+
+    /// Solves the direct problem starting from a guess of the pose (for example the previous
+    /// control step's), without the interior-point solver when it can prove it is not needed.
+    ///
+    /// Newton's method on the rigid problem runs from `guess`. Its answer is accepted only with a
+    /// certificate that it is the SOCP's optimum: the KKT residual vanishes, every cable pulls,
+    /// and every cone coordinate is positive. Then the internal forces of the triangle, which are
+    /// the cone coordinates times the cable multipliers (paper eq. 8), are positive too, so the
+    /// point satisfies the KKT conditions of the convex Problem 4 and is its unique optimum
+    /// (Proposition 1). Otherwise this falls back to the SOCP. `iterations` and `solve_time_s`
+    /// are those of the SOCP, 0 when the certificate held.
+    pub fn solve_warm(
+        &mut self,
+        robots: &[Vec3; 3],
+        guess: &Pose,
+    ) -> Result<DirectReport, InputError> {
+        check_points("robots", robots)?;
+        if let Some(rep) = self.try_certified(robots, guess) {
+            return Ok(rep);
+        }
+        self.solve_socp_unchecked(robots)
+    }
+
+    fn try_certified(&self, robots: &[Vec3; 3], guess: &Pose) -> Option<DirectReport> {
+        if !guess.position_m.iter().all(|x| x.is_finite()) {
+            return None;
+        }
+        let p = self.payload.attachments_world(guess);
+        let t = super::statics::equilibrium_tensions(
+            &p,
+            robots,
+            &guess.position_m,
+            self.payload.weight_n(),
+        );
+        // A guess whose cables would push is too far off to start from.
+        let mu = mu_from_tensions(&self.payload, &t.tensions_n.map(|x| x.max(1e-3)));
+        let n = newton_rigid(&self.payload, guess, robots, mu, WARM_ITERATIONS)?;
+        if n.kkt_residual >= WARM_KKT_TOL || n.tensions_n.iter().any(|&t| t <= POLISH_MIN_TENSION_N)
+        {
+            return None;
+        }
+        let eq = self.equilibrium_of_pose(&n.pose, robots, n.tensions_n, true);
+        (eq.cone.margin > WARM_MIN_MARGIN).then_some(DirectReport {
+            status: DirectStatus::Solved,
+            method: DirectMethod::CertifiedNewton,
+            equilibrium: Some(eq),
+            iterations: 0,
+            solve_time_s: 0.0,
+        })
+    }
+
+    fn equilibrium_of_pose(
+        &self,
+        pose: &Pose,
+        robots: &[Vec3; 3],
+        tensions_n: [f64; 3],
+        polished: bool,
+    ) -> Equilibrium {
+        let attachments_m = self.payload.attachments_world(pose);
+        Equilibrium {
+            attachments_m,
+            pose: Some(*pose),
+            tensions_n,
+            residual: equilibrium_residual(
+                &attachments_m,
+                robots,
+                &pose.position_m,
+                self.payload.weight_n(),
+                &tensions_n,
+            ),
+            rigidity_error_m: self.payload.rigidity_error_m(&attachments_m),
+            cone: cone_report(&attachments_m, robots),
+            polished,
+        }
+    }
+}
+
+/// The SOCP triangle must be this close to rigid (m) before it is polished.
+const POLISH_RIGIDITY_M: f64 = 1e-6;
+/// Every cable must pull at least this much (N) for the polish (all constraints active).
+const POLISH_MIN_TENSION_N: f64 = 1e-6;
+/// The polish may move the payload by at most this much (m, rad).
+const POLISH_MAX_STEP: f64 = 1e-3;
+/// Newton iterations of the polish (it starts within micrometres: 2 are usually enough).
+const POLISH_ITERATIONS: usize = 4;
+/// Newton iterations of the warm start.
+const WARM_ITERATIONS: usize = 12;
+/// KKT residual (N, N m, m^2) below which the warm start has converged.
+const WARM_KKT_TOL: f64 = 1e-11;
+/// Smallest cone coordinate the warm start's certificate accepts.
+const WARM_MIN_MARGIN: f64 = 1e-9;
+/// Largest Newton step of the warm start (m and rad): a trust region.
+const WARM_MAX_STEP: f64 = 0.2;
+
+fn mu_from_tensions(payload: &Payload, tensions_n: &[f64; 3]) -> Vec3 {
+    let l = payload.cable_lengths_m();
+    Vec3::new(
+        tensions_n[0] / l[0],
+        tensions_n[1] / l[1],
+        tensions_n[2] / l[2],
+    )
+}
+
+/// The result of Newton's method on the rigid problem.
+struct RigidNewton {
+    pose: Pose,
+    tensions_n: [f64; 3],
+    kkt_residual: f64,
+}
+
+impl RigidNewton {
+    /// True when this answer lowers the KKT residual of `start` and stays within `max_step`.
+    fn improves_on(
+        &self,
+        payload: &Payload,
+        start: &Pose,
+        robots: &[Vec3; 3],
+        mu: Vec3,
+        max_step: f64,
+    ) -> bool {
+        let moved = (self.pose.position_m - start.position_m).norm();
+        let turned = crate::frames::rotation_angle_between(
+            &self.pose.world_from_body,
+            &start.world_from_body,
+        );
+        self.kkt_residual < kkt_residual(payload, start, robots, &mu).norm()
+            && moved < max_step
+            && turned < max_step
+            && self.tensions_n.iter().all(|&t| t > 0.0)
+    }
+}
+
+/// KKT residual of the rigid problem min U s.t. |q_i - p_i| = l_i at (pose, mu):
+/// `[grad U + G^T mu; h]`.
+fn kkt_residual(payload: &Payload, pose: &Pose, robots: &[Vec3; 3], mu: &Vec3) -> SVector<f64, 9> {
+    let lengths = payload.cable_lengths_m();
+    let grad_u = Vector6::new(0.0, 0.0, payload.weight_n(), 0.0, 0.0, 0.0);
+    let g = constraint_jacobian(payload, pose, robots);
+    let stat = grad_u + g.transpose() * mu;
+    let p = payload.attachments_world(pose);
+    let mut r = SVector::<f64, 9>::zeros();
+    r.fixed_rows_mut::<6>(0).copy_from(&stat);
+    for i in 0..3 {
+        r[6 + i] = 0.5 * ((robots[i] - p[i]).norm_squared() - lengths[i] * lengths[i]);
+    }
+    r
+}
+
+/// Newton's method on the KKT system of the rigid problem:
+/// `[H_L G^T; G 0] [dx; dmu] = -[grad U + G^T mu; h]` with x = (dr, phi) and mu_i = T_i / l_i,
+/// steps limited to [`WARM_MAX_STEP`]. `None` when the KKT matrix is singular or the iteration
+/// diverges.
+fn newton_rigid(
+    payload: &Payload,
+    start: &Pose,
+    robots: &[Vec3; 3],
+    mu0: Vec3,
+    iterations: usize,
+) -> Option<RigidNewton> {
+    let lengths = payload.cable_lengths_m();
+    let mut pose = *start;
+    let mut mu = mu0;
+    let mut r = kkt_residual(payload, &pose, robots, &mu);
+    for _ in 0..iterations {
+        if r.norm() < 1e-14 {
+            break;
+        }
+        let g = constraint_jacobian(payload, &pose, robots);
+        let t = [0, 1, 2].map(|i| mu[i] * lengths[i]);
+        let hl = lagrangian_hessian(payload, &pose, robots, &t);
+        let mut k = SMatrix::<f64, 9, 9>::zeros();
+        k.fixed_view_mut::<6, 6>(0, 0).copy_from(&hl);
+        k.fixed_view_mut::<6, 3>(0, 6).copy_from(&g.transpose());
+        k.fixed_view_mut::<3, 6>(6, 0).copy_from(&g);
+        let mut step = k.lu().solve(&(-r))?;
+        let size = step.fixed_rows::<6>(0).amax();
+        if !size.is_finite() {
+            return None;
+        }
+        if size > WARM_MAX_STEP {
+            step *= WARM_MAX_STEP / size;
+        }
+        pose = perturb(&pose, &Vector6::from_iterator(step.iter().take(6).copied()));
+        mu += Vec3::new(step[6], step[7], step[8]);
+        r = kkt_residual(payload, &pose, robots, &mu);
+    }
+    let kkt = r.norm();
+    kkt.is_finite().then(|| RigidNewton {
+        pose,
+        tensions_n: [0, 1, 2].map(|i| mu[i] * lengths[i]),
+        kkt_residual: kkt,
+    })
 }
 
 /// The constant A of `s = b - A x`: four rows per cone, the scalar row all zero.
@@ -262,10 +521,46 @@ mod tests {
         let eq = rep.equilibrium.unwrap();
         for i in 0..3 {
             assert!((eq.attachments_m[i] - inv.attachments_m[i]).norm() < 1e-5);
-            assert!((eq.tensions_n[i] - inv.tensions_n[i]).abs() < 1e-4, "{eq:?}");
+            assert!(
+                (eq.tensions_n[i] - inv.tensions_n[i]).abs() < 1e-4,
+                "{eq:?}"
+            );
         }
         assert!(eq.rigid() && eq.unique());
         assert!(eq.residual < 1e-4);
+    }
+
+    #[test]
+    fn warm_start_agrees_with_the_cold_solve_and_falls_back_outside_the_cones() {
+        let payload = Payload::from_config(&PayloadConfig::default());
+        let mut solver = DirectSolver::new(&payload);
+        let pose = Pose::from_euler(Vec3::new(0.2, -0.3, 1.2), 0.2, -0.25, 1.0);
+        let inv = *solve_inverse(
+            &payload,
+            &pose,
+            &InverseParams::from_array([-0.3, -0.4, -0.35]),
+        )
+        .unwrap()
+        .solution()
+        .unwrap();
+        // A guess 5 cm and ~0.1 rad away.
+        let guess = Pose::from_euler(Vec3::new(0.25, -0.25, 1.15), 0.25, -0.2, 1.1);
+        let warm = solver.solve_warm(&inv.robots_m, &guess).unwrap();
+        assert_eq!(
+            warm.method,
+            DirectMethod::CertifiedNewton,
+            "the certificate should hold"
+        );
+        let eq = warm.equilibrium.unwrap();
+        for i in 0..3 {
+            assert!((eq.attachments_m[i] - inv.attachments_m[i]).norm() < 1e-10);
+            assert!((eq.tensions_n[i] - inv.tensions_n[i]).abs() < 1e-10);
+        }
+        // Outside the cones the certificate fails and the SOCP answers (non-rigid here).
+        let c = Vec3::new(0.5, 0.29, 2.0);
+        let rep = solver.solve_warm(&[c, c, c], &guess).unwrap();
+        assert_eq!(rep.method, DirectMethod::Socp);
+        assert!(!rep.equilibrium.unwrap().rigid());
     }
 
     #[test]

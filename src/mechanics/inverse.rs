@@ -54,6 +54,8 @@ pub struct InverseSolution {
 
 /// The answer to an inverse problem: a configuration, or the reason none exists.
 #[derive(Debug, Clone, Copy, PartialEq)]
+// Returned by value from the planner's hot loop: boxing the large variant would allocate per sample.
+#[allow(clippy::large_enum_variant)]
 pub enum InverseOutcome {
     /// The closed form gave a configuration (check its feasibility separately).
     Solved(InverseSolution),

@@ -16,11 +16,11 @@ pub mod direct;
 pub mod feasibility;
 pub mod inverse;
 pub mod payload;
-pub mod statics;
 pub mod stability;
+pub mod statics;
 
 pub use cone::ConeReport;
-pub use direct::{DirectReport, DirectSolver, DirectStatus, Equilibrium};
+pub use direct::{DirectMethod, DirectReport, DirectSolver, DirectStatus, Equilibrium};
 pub use feasibility::{Violation, ViolationKind};
 pub use inverse::{InverseOutcome, InverseParams, InverseSolution};
 pub use payload::{EulerPose, Payload, Pose};

@@ -1,0 +1,164 @@
+//! Configuration validation: every rejection names its field and says why.
+
+use skyhook::config::{Config, ConfigError};
+
+fn rejected(toml: &str) -> ConfigError {
+    Config::from_toml_str(toml).expect_err("config should be rejected")
+}
+
+fn assert_field(err: &ConfigError, field: &str, reason_part: &str) {
+    let s = err.to_string();
+    assert_eq!(err.field(), Some(field), "{s}");
+    assert!(
+        s.contains(reason_part),
+        "{s:?} should contain {reason_part:?}"
+    );
+    assert!(!s.contains('\n'), "one line: {s:?}");
+}
+
+#[test]
+fn the_shipped_default_file_is_valid_and_equals_the_built_in_defaults() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/config/default.toml");
+    let loaded = Config::load(path).unwrap();
+    let built_in = Config::default();
+    // The file writes lambda_max with 6 digits; everything else is identical.
+    assert!((loaded.limits.max_tension_n - built_in.limits.max_tension_n).abs() < 1e-5);
+    let mut a = loaded.clone();
+    a.limits.max_tension_n = built_in.limits.max_tension_n;
+    assert_eq!(a, built_in);
+    assert_eq!(Config::from_toml_str("").unwrap(), built_in);
+}
+
+#[test]
+fn collinear_attachment_points() {
+    let e = rejected("[payload]\ny3p_m = 0.0\n");
+    assert_field(&e, "payload.y3p_m", "collinear");
+}
+
+#[test]
+fn centre_of_mass_outside_the_triangle() {
+    let e = rejected("[payload]\ncentre_of_mass_m = [0.9, 0.8]\n");
+    assert_field(&e, "payload.centre_of_mass_m", "not strictly inside");
+    // On an edge is outside too (strictly inside required).
+    let e = rejected("[payload]\ncentre_of_mass_m = [0.5, 0.0]\n");
+    assert_field(&e, "payload.centre_of_mass_m", "not strictly inside");
+    // Inside is fine.
+    Config::from_toml_str("[payload]\ncentre_of_mass_m = [0.5, 0.2]\n").unwrap();
+}
+
+#[test]
+fn x2p_not_greater_than_x3p() {
+    let e = rejected("[payload]\nx2p_m = 0.5\nx3p_m = 0.5\n");
+    assert_field(&e, "payload.x3p_m", "x2p > x3p");
+}
+
+#[test]
+fn non_positive_mass() {
+    assert_field(
+        &rejected("[payload]\nmass_kg = 0.0\n"),
+        "payload.mass_kg",
+        "positive",
+    );
+    assert_field(
+        &rejected("[payload]\nmass_kg = -1.0\n"),
+        "payload.mass_kg",
+        "positive",
+    );
+    assert_field(
+        &rejected("[payload]\nmass_kg = nan\n"),
+        "payload.mass_kg",
+        "finite",
+    );
+}
+
+#[test]
+fn non_positive_cable_length() {
+    let e = rejected("[payload]\ncable_lengths_m = [1.0, 0.0, 1.0]\n");
+    assert_field(&e, "payload.cable_lengths_m[1]", "positive");
+}
+
+#[test]
+fn unknown_keys_are_rejected_with_their_name() {
+    for (toml, key) in [
+        ("[payload]\nmass = 0.25\n", "mass"),
+        ("[payloads]\n", "payloads"),
+        ("[control]\nrate = 20\n", "rate"),
+    ] {
+        let e = rejected(toml);
+        let s = e.to_string();
+        assert!(matches!(e, ConfigError::Parse { .. }), "{s}");
+        assert!(s.contains("unknown field") && s.contains(key), "{s}");
+        assert!(!s.contains('\n'), "{s:?}");
+    }
+}
+
+#[test]
+fn wrong_types_are_parse_errors_naming_the_key() {
+    let s = rejected("[payload]\nmass_kg = \"heavy\"\n").to_string();
+    assert!(s.contains("mass_kg"), "{s}");
+}
+
+#[test]
+fn other_fields_are_checked_too() {
+    let cases = [
+        ("[limits]\nmax_tension_n = 0.0\n", "limits.max_tension_n"),
+        ("[limits]\nmax_tilt_rad = 2.0\n", "limits.max_tilt_rad"),
+        (
+            "[workspace]\nmin_m = [0.0, 0.0, 3.0]\n",
+            "workspace.max_m[2]",
+        ),
+        ("[vehicle]\ncount = 4\n", "vehicle.count"),
+        ("[vehicle]\nf_max_n = 4.0\n", "vehicle.f_max_n"),
+        ("[vehicle]\nalpha_max_rad = 1.6\n", "vehicle.alpha_max_rad"),
+        (
+            "[network]\nheartbeat_timeout_s = 0.5\n",
+            "network.heartbeat_timeout_s",
+        ),
+        ("[network]\nvehicles = []\n", "network.vehicles"),
+        ("[control]\nrate_hz = 500.0\n", "control.rate_hz"),
+        (
+            "[control]\ngain_k = [1.0, -1.0, 1.0]\n",
+            "control.gain_k[1]",
+        ),
+        ("[planner]\nsamples = 0\n", "planner.samples"),
+        (
+            "[planner]\nparam_min = [2.0, -1.5, -1.5]\n",
+            "planner.param_max[0]",
+        ),
+        ("[api]\ntoken = \"short\"\n", "api.token"),
+        ("[mocap]\nsystem_id = 1\n", "mocap.system_id"),
+    ];
+    for (toml, field) in cases {
+        let e = rejected(toml);
+        assert_eq!(e.field(), Some(field), "{toml}: {e}");
+    }
+}
+
+#[test]
+fn duplicate_vehicle_ids_and_ports() {
+    let dup_id = r#"
+[[network.vehicles]]
+system_id = 1
+listen = "127.0.0.1:14540"
+remote = "127.0.0.1:14580"
+[[network.vehicles]]
+system_id = 1
+listen = "127.0.0.1:14541"
+remote = "127.0.0.1:14581"
+[[network.vehicles]]
+system_id = 3
+listen = "127.0.0.1:14542"
+remote = "127.0.0.1:14582"
+"#;
+    let e = rejected(dup_id);
+    assert_field(&e, "network.vehicles[1].system_id", "already used");
+    let bad_addr = dup_id.replace("127.0.0.1:14541", "not-an-address");
+    let s = rejected(&bad_addr).to_string();
+    assert!(s.contains("listen") || s.contains("address"), "{s}");
+}
+
+#[test]
+fn a_missing_file_names_the_path() {
+    let e = Config::load("/nonexistent/skyhook.toml").unwrap_err();
+    assert!(e.to_string().contains("/nonexistent/skyhook.toml"));
+}

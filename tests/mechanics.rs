@@ -1,0 +1,264 @@
+//! Mechanics against independent checks: golden data from a second implementation
+//! (tests/data/gen_golden.py: scipy on the raw equilibrium equations and on Problem 3), round
+//! trips inverse -> direct, statics residuals, the tension formula, and the non-rigid relaxation.
+
+use proptest::prelude::*;
+use serde_json::Value;
+use skyhook::config::{Config, GRAVITY_M_S2};
+use skyhook::mechanics::direct::{DirectMethod, DirectSolver, DirectStatus};
+use skyhook::mechanics::inverse::{InverseOutcome, InverseParams, solve_inverse};
+use skyhook::mechanics::statics::equilibrium_tensions;
+use skyhook::mechanics::{EulerPose, Payload, Pose, Vec3};
+use std::cell::RefCell;
+
+fn golden() -> Value {
+    let text = include_str!("data/mechanics_golden.json");
+    serde_json::from_str(text).expect("golden data parses")
+}
+
+fn payload() -> Payload {
+    Payload::from_config(&Config::default().payload)
+}
+
+fn points(v: &Value) -> [Vec3; 3] {
+    let a = v.as_array().expect("three points");
+    assert_eq!(a.len(), 3);
+    [0, 1, 2].map(|i| {
+        let p = a[i].as_array().expect("a point");
+        Vec3::new(
+            p[0].as_f64().unwrap(),
+            p[1].as_f64().unwrap(),
+            p[2].as_f64().unwrap(),
+        )
+    })
+}
+
+fn triple(v: &Value) -> [f64; 3] {
+    let a = v.as_array().expect("three numbers");
+    [0, 1, 2].map(|i| a[i].as_f64().unwrap())
+}
+
+fn pose(v: &Value) -> Pose {
+    let p: EulerPose = serde_json::from_value(v.clone()).expect("a pose");
+    p.to_pose()
+}
+
+#[test]
+fn golden_inverse_cases_match_the_independent_solver() {
+    let g = golden();
+    let payload = payload();
+    let cases = g["inverse"].as_array().unwrap();
+    assert!(cases.len() >= 5);
+    for (n, case) in cases.iter().enumerate() {
+        let pose = pose(&case["pose"]);
+        let params = InverseParams::from_array(triple(&case["params"]));
+        let sol = match solve_inverse(&payload, &pose, &params).unwrap() {
+            InverseOutcome::Solved(s) => s,
+            other => panic!("case {n}: {other:?}"),
+        };
+        let exp = &case["expected"];
+        let robots = points(&exp["robots"]);
+        let attach = points(&exp["attachments"]);
+        let tensions = triple(&exp["tensions"]);
+        for i in 0..3 {
+            assert!(
+                (sol.robots_m[i] - robots[i]).norm() < 1e-9,
+                "case {n} robot {i}: {} vs {}",
+                sol.robots_m[i],
+                robots[i]
+            );
+            assert!((sol.attachments_m[i] - attach[i]).norm() < 1e-12);
+            assert!((sol.tensions_n[i] - tensions[i]).abs() < 1e-9, "case {n}");
+        }
+        assert!(sol.residual(&payload, &pose) < 1e-12);
+    }
+}
+
+#[test]
+fn golden_direct_cases_match_the_second_solver() {
+    let g = golden();
+    let payload = payload();
+    let mut solver = DirectSolver::new(&payload);
+    let cases = g["direct"].as_array().unwrap().iter().enumerate();
+    // Both the default path (certified Newton when it can) and the pure SOCP.
+    for ((n, case), socp) in cases.flat_map(|c| [(c, false), (c, true)]) {
+        let robots = points(&case["robots"]);
+        let rep = if socp {
+            solver.solve_socp(&robots).unwrap()
+        } else {
+            solver.solve(&robots).unwrap()
+        };
+        assert_eq!(rep.status, DirectStatus::Solved, "case {n}");
+        assert_eq!(rep.method == DirectMethod::Socp, socp, "case {n}");
+        let eq = rep.equilibrium.unwrap();
+        let exp = &case["expected"];
+        let attach = points(&exp["attachments"]);
+        let tensions = triple(&exp["tensions"]);
+        for i in 0..3 {
+            let d = (eq.attachments_m[i] - attach[i]).norm();
+            assert!(d < 1e-6, "case {n} attachment {i}: off by {d} m");
+            let dt = (eq.tensions_n[i] - tensions[i]).abs();
+            assert!(dt < 1e-5, "case {n} tension {i}: off by {dt} N");
+        }
+        let p = eq.pose.unwrap();
+        let want = pose(&exp["pose"]);
+        assert!((p.position_m - want.position_m).norm() < 1e-6);
+        assert!(p.world_from_body.angle_to(&want.world_from_body) < 1e-6);
+        assert!(eq.rigid() && eq.unique(), "case {n}: {eq:?}");
+        assert!(eq.residual < 1e-6, "case {n}: residual {}", eq.residual);
+    }
+}
+
+#[test]
+fn outside_the_cones_a_rigid_equilibrium_exists_but_the_relaxation_reports_it_is_not_unique() {
+    let g = golden();
+    let payload = payload();
+    let mut solver = DirectSolver::new(&payload);
+    let cases = g["outside_cone"].as_array().unwrap();
+    assert!(!cases.is_empty());
+    for (n, case) in cases.iter().enumerate() {
+        let robots = points(&case["robots"]);
+        let exp = &case["expected"];
+        assert!(exp["cone_margin"].as_f64().unwrap() < 0.0);
+        let rep = solver.solve(&robots).unwrap();
+        assert_eq!(rep.status, DirectStatus::Solved);
+        assert_eq!(
+            rep.method,
+            DirectMethod::Socp,
+            "no certificate outside the cones"
+        );
+        let eq = rep.equilibrium.unwrap();
+        // The relaxation found a point at most as high as the rigid equilibrium of the second
+        // solver (it is a relaxation), and it does not claim uniqueness.
+        let rigid_z = pose(&exp["pose"]).position_m.z;
+        let w = payload.weights();
+        let z = (0..3).map(|i| w[i] * eq.attachments_m[i].z).sum::<f64>();
+        assert!(z <= rigid_z + 1e-6, "case {n}: {z} above {rigid_z}");
+        assert!(!eq.unique(), "case {n}: {eq:?}");
+        assert!(!eq.cone.unique() || !eq.rigid());
+    }
+}
+
+#[test]
+fn outside_the_cones_the_relaxation_is_not_rigid_and_says_so() {
+    let g = golden();
+    let payload = payload();
+    let mut solver = DirectSolver::new(&payload);
+    for case in g["non_rigid"].as_array().unwrap() {
+        let robots = points(&case["robots"]);
+        let rep = solver.solve(&robots).unwrap();
+        assert_eq!(rep.status, DirectStatus::Solved);
+        let eq = rep.equilibrium.unwrap();
+        let min_err = case["expected"]["min_rigidity_error"].as_f64().unwrap();
+        assert!(
+            eq.rigidity_error_m > min_err,
+            "rigidity error {} should exceed {min_err}",
+            eq.rigidity_error_m
+        );
+        assert!(!eq.rigid());
+        assert!(!eq.unique());
+        assert!(!eq.cone.unique(), "{:?}", eq.cone);
+    }
+}
+
+#[test]
+fn solver_is_reusable_across_status_changes() {
+    // Infeasible, then solved, then infeasible again: the kept solver must not carry state over.
+    let payload = payload();
+    let mut solver = DirectSolver::new(&payload);
+    let far = [
+        Vec3::new(0.0, 0.0, 2.0),
+        Vec3::new(9.0, 0.0, 2.0),
+        Vec3::new(4.0, 7.0, 2.0),
+    ];
+    let pose = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.1, 0.1, 0.5);
+    let sol = *solve_inverse(
+        &payload,
+        &pose,
+        &InverseParams::from_array([-0.4, -0.3, -0.3]),
+    )
+    .unwrap()
+    .solution()
+    .unwrap();
+    for _ in 0..3 {
+        assert_eq!(solver.solve(&far).unwrap().status, DirectStatus::Infeasible);
+        let rep = solver.solve_socp(&sol.robots_m).unwrap();
+        assert_eq!(rep.status, DirectStatus::Solved);
+        let eq = rep.equilibrium.unwrap();
+        assert!((eq.attachments_m[0] - sol.attachments_m[0]).norm() < 1e-5);
+    }
+}
+
+thread_local! {
+    static SOLVER: RefCell<DirectSolver> = RefCell::new(DirectSolver::new(&payload()));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 400, .. ProptestConfig::default() })]
+
+    /// inverse -> direct recovers the attachment points whenever the cone margin is positive;
+    /// tensions agree with the SOCP duals; residual ~ 0.
+    #[test]
+    fn inverse_then_direct_recovers_the_pose(
+        x in -1.0f64..1.0, y in -1.0f64..1.0, z in 0.5f64..1.5,
+        roll in -0.4f64..0.4, pitch in -0.4f64..0.4, yaw in -std::f64::consts::PI..std::f64::consts::PI,
+        x1 in -1.5f64..0.5, y1 in -1.5f64..0.5, y2 in -1.5f64..0.5,
+    ) {
+        let payload = payload();
+        let pose = Pose::from_euler(Vec3::new(x, y, z), roll, pitch, yaw);
+        let params = InverseParams::from_array([x1, y1, y2]);
+        let sol = match solve_inverse(&payload, &pose, &params).unwrap() {
+            InverseOutcome::Solved(s) => s,
+            InverseOutcome::UpsideDown { .. } => return Err(TestCaseError::fail("upright poses only")),
+        };
+        // The statics hold for every inverse solution, cone or not.
+        prop_assert!(sol.residual(&payload, &pose) < 1e-9);
+        prop_assume!(sol.cone.margin > 1e-3);
+        for socp in [false, true] {
+            let rep = SOLVER
+                .with(|s| {
+                    let mut s = s.borrow_mut();
+                    if socp { s.solve_socp(&sol.robots_m) } else { s.solve(&sol.robots_m) }
+                })
+                .unwrap();
+            prop_assert_eq!(&rep.status, &DirectStatus::Solved);
+            let eq = rep.equilibrium.unwrap();
+            for i in 0..3 {
+                let d = (eq.attachments_m[i] - sol.attachments_m[i]).norm();
+                prop_assert!(d < 1e-4, "{:?}: attachment {} off by {} m (margin {})", rep.method, i, d, sol.cone.margin);
+                prop_assert!((eq.tensions_n[i] - sol.tensions_n[i]).abs() < 1e-3 * (1.0 + sol.tensions_n[i]));
+            }
+            prop_assert!(eq.rigid());
+            prop_assert!(eq.unique());
+        }
+    }
+
+    /// Statics residual < 1e-9 and T_i = m g c w_i |q_i^| on every inverse solution, and the
+    /// pseudo-inverse finds the same tensions.
+    #[test]
+    fn inverse_solutions_are_equilibria(
+        roll in -0.6f64..0.6, pitch in -0.6f64..0.6, yaw in -3.2f64..3.2,
+        x1 in -2.0f64..2.0, y1 in -2.0f64..2.0, y2 in -2.0f64..2.0,
+    ) {
+        let payload = payload();
+        let pose = Pose::from_euler(Vec3::new(0.3, -0.2, 1.0), roll, pitch, yaw);
+        let sol = *solve_inverse(&payload, &pose, &InverseParams::from_array([x1, y1, y2]))
+            .unwrap()
+            .solution()
+            .unwrap();
+        prop_assert!(sol.residual(&payload, &pose) < 1e-9);
+        let c = pose.up_in_body().z;
+        let mg = 0.25 * GRAVITY_M_S2;
+        for i in 0..3 {
+            let expected = mg * c * payload.weights()[i] * sol.directions_body[i].norm();
+            prop_assert!((sol.tensions_n[i] - expected).abs() < 1e-12);
+            let len = (sol.robots_m[i] - sol.attachments_m[i]).norm();
+            prop_assert!((len - payload.cable_lengths_m()[i]).abs() < 1e-12);
+        }
+        let t = equilibrium_tensions(&sol.attachments_m, &sol.robots_m, &pose.position_m, payload.weight_n());
+        for i in 0..3 {
+            prop_assert!((t.tensions_n[i] - sol.tensions_n[i]).abs() < 1e-9);
+        }
+        prop_assert!(t.residual < 1e-9);
+    }
+}
