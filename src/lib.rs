@@ -15,9 +15,13 @@
 //! | [`mechanics`] | payload model, statics, inverse and direct problems, cone constraints, stability |
 //! | [`solve`] | the mechanics as stateless calls with JSON reports (CLI and API share them) |
 //! | [`cli`] | parsing of command-line point lists |
+//! | [`link`] | MAVLink transports (UDP, in-memory) and PX4 mode encoding |
+//! | [`gateway`] | vehicle registry, commands with acknowledgement, clocks |
 
 pub mod cli;
 pub mod config;
 pub mod frames;
+pub mod gateway;
+pub mod link;
 pub mod mechanics;
 pub mod solve;

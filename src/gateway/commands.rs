@@ -1,0 +1,356 @@
+//! COMMAND_LONG with acknowledgement, as MAVSDK does it: every command is retried on a timeout
+//! and matched to its COMMAND_ACK on (command, system id, component id); the caller learns
+//! whether it was accepted, denied (with the vehicle's result code) or timed out after its
+//! retries. Pure state machine: the gateway feeds it ACKs and the time, and sends what it returns.
+
+use mavlink::dialects::common::{COMMAND_ACK_DATA, COMMAND_LONG_DATA, MavCmd, MavResult};
+use serde::Serialize;
+
+/// A command's identity in the tracker.
+pub type CommandId = u64;
+
+/// What a command asks of which vehicle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandRequest {
+    /// MAV_CMD.
+    pub command: MavCmd,
+    /// param1..param7.
+    pub params: [f32; 7],
+    /// Target system id (the vehicle).
+    pub target_system: u8,
+    /// Target component id (1 = autopilot).
+    pub target_component: u8,
+}
+
+impl CommandRequest {
+    /// The COMMAND_LONG for attempt `attempt` (0 first; MAVLink's `confirmation` counts resends).
+    pub fn to_message(&self, attempt: u32) -> COMMAND_LONG_DATA {
+        let p = self.params;
+        COMMAND_LONG_DATA {
+            param1: p[0],
+            param2: p[1],
+            param3: p[2],
+            param4: p[3],
+            param5: p[4],
+            param6: p[5],
+            param7: p[6],
+            command: self.command,
+            target_system: self.target_system,
+            target_component: self.target_component,
+            confirmation: attempt.min(255) as u8,
+        }
+    }
+}
+
+/// How a command ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "outcome")]
+pub enum CommandOutcome {
+    /// MAV_RESULT_ACCEPTED.
+    Accepted,
+    /// Any other final result (DENIED, UNSUPPORTED, FAILED, TEMPORARILY_REJECTED, ...).
+    Denied {
+        /// The MAV_RESULT value.
+        result: u8,
+        /// Its name, e.g. `MAV_RESULT_DENIED`.
+        name: &'static str,
+    },
+    /// No final ACK after every attempt.
+    TimedOut {
+        /// How many times the command was sent.
+        attempts: u32,
+    },
+}
+
+/// Why a command could not be submitted.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SubmitError {
+    /// The same command to the same component is still waiting for its ACK (MAVSDK refuses
+    /// these too: two in flight could not be told apart by their ACKs).
+    #[error("{command:?} to system {target_system} is still waiting for its acknowledgement")]
+    Busy {
+        /// The command.
+        command: MavCmd,
+        /// The target.
+        target_system: u8,
+    },
+}
+
+/// A command that finished.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Finished {
+    /// Its id from [`CommandTracker::submit`].
+    pub id: CommandId,
+    /// What was asked.
+    pub request: CommandRequest,
+    /// How it ended.
+    pub outcome: CommandOutcome,
+    /// When it ended (s, the gateway's clock).
+    pub at_s: f64,
+}
+
+#[derive(Debug, Clone)]
+struct Pending {
+    id: CommandId,
+    request: CommandRequest,
+    attempts: u32,
+    last_sent_s: f64,
+}
+
+/// Retries and ACK matching for every vehicle's commands.
+#[derive(Debug, Clone)]
+pub struct CommandTracker {
+    timeout_s: f64,
+    retries: u32,
+    next_id: CommandId,
+    pending: Vec<Pending>,
+}
+
+fn result_name(r: MavResult) -> &'static str {
+    match r {
+        MavResult::MAV_RESULT_ACCEPTED => "MAV_RESULT_ACCEPTED",
+        MavResult::MAV_RESULT_TEMPORARILY_REJECTED => "MAV_RESULT_TEMPORARILY_REJECTED",
+        MavResult::MAV_RESULT_DENIED => "MAV_RESULT_DENIED",
+        MavResult::MAV_RESULT_UNSUPPORTED => "MAV_RESULT_UNSUPPORTED",
+        MavResult::MAV_RESULT_FAILED => "MAV_RESULT_FAILED",
+        MavResult::MAV_RESULT_IN_PROGRESS => "MAV_RESULT_IN_PROGRESS",
+        MavResult::MAV_RESULT_CANCELLED => "MAV_RESULT_CANCELLED",
+        _ => "MAV_RESULT_OTHER",
+    }
+}
+
+impl CommandTracker {
+    /// `timeout_s` per attempt, `retries` resends after the first attempt.
+    pub fn new(timeout_s: f64, retries: u32) -> CommandTracker {
+        CommandTracker {
+            timeout_s,
+            retries,
+            next_id: 1,
+            pending: Vec::new(),
+        }
+    }
+
+    /// Registers a command and returns its id and the first COMMAND_LONG to send to
+    /// `request.target_system`.
+    pub fn submit(
+        &mut self,
+        request: CommandRequest,
+        now_s: f64,
+    ) -> Result<(CommandId, COMMAND_LONG_DATA), SubmitError> {
+        if self.pending.iter().any(|p| same_key(&p.request, &request)) {
+            return Err(SubmitError::Busy {
+                command: request.command,
+                target_system: request.target_system,
+            });
+        }
+        let id = self.next_id;
+        self.next_id += 1;
+        self.pending.push(Pending {
+            id,
+            request,
+            attempts: 1,
+            last_sent_s: now_s,
+        });
+        Ok((id, request.to_message(0)))
+    }
+
+    /// Handles a COMMAND_ACK that came from (`from_system`, `from_component`). Returns the
+    /// command it finishes, if any. IN_PROGRESS acknowledgements restart the timeout instead.
+    pub fn on_ack(
+        &mut self,
+        from_system: u8,
+        from_component: u8,
+        ack: &COMMAND_ACK_DATA,
+        now_s: f64,
+    ) -> Option<Finished> {
+        let idx = self.pending.iter().position(|p| {
+            p.request.command == ack.command
+                && p.request.target_system == from_system
+                && p.request.target_component == from_component
+        })?;
+        if ack.result == MavResult::MAV_RESULT_IN_PROGRESS {
+            self.pending[idx].last_sent_s = now_s;
+            return None;
+        }
+        let p = self.pending.remove(idx);
+        let outcome = if ack.result == MavResult::MAV_RESULT_ACCEPTED {
+            CommandOutcome::Accepted
+        } else {
+            CommandOutcome::Denied {
+                result: ack.result as u8,
+                name: result_name(ack.result),
+            }
+        };
+        Some(Finished {
+            id: p.id,
+            request: p.request,
+            outcome,
+            at_s: now_s,
+        })
+    }
+
+    /// Advances time: appends resends due to `resend` and returns the commands that timed out.
+    pub fn poll(&mut self, now_s: f64, resend: &mut Vec<(u8, COMMAND_LONG_DATA)>) -> Vec<Finished> {
+        let mut done = Vec::new();
+        let (timeout, retries) = (self.timeout_s, self.retries);
+        self.pending.retain_mut(|p| {
+            if now_s - p.last_sent_s < timeout {
+                return true;
+            }
+            if p.attempts <= retries {
+                resend.push((p.request.target_system, p.request.to_message(p.attempts)));
+                p.attempts += 1;
+                p.last_sent_s = now_s;
+                true
+            } else {
+                done.push(Finished {
+                    id: p.id,
+                    request: p.request,
+                    outcome: CommandOutcome::TimedOut {
+                        attempts: p.attempts,
+                    },
+                    at_s: now_s,
+                });
+                false
+            }
+        });
+        done
+    }
+
+    /// Commands still waiting.
+    pub fn pending(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// Forgets every pending command to `target_system` (its link is gone), reporting each as
+    /// timed out.
+    pub fn abandon(&mut self, target_system: u8, now_s: f64) -> Vec<Finished> {
+        let mut done = Vec::new();
+        self.pending.retain(|p| {
+            if p.request.target_system != target_system {
+                return true;
+            }
+            done.push(Finished {
+                id: p.id,
+                request: p.request,
+                outcome: CommandOutcome::TimedOut {
+                    attempts: p.attempts,
+                },
+                at_s: now_s,
+            });
+            false
+        });
+        done
+    }
+
+    /// The earliest time a pending command needs attention (s), if any.
+    pub fn next_deadline(&self) -> Option<f64> {
+        self.pending
+            .iter()
+            .map(|p| p.last_sent_s + self.timeout_s)
+            .min_by(f64::total_cmp)
+    }
+}
+
+fn same_key(a: &CommandRequest, b: &CommandRequest) -> bool {
+    a.command == b.command
+        && a.target_system == b.target_system
+        && a.target_component == b.target_component
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn arm(target: u8) -> CommandRequest {
+        CommandRequest {
+            command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            params: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            target_system: target,
+            target_component: 1,
+        }
+    }
+
+    fn ack(command: MavCmd, result: MavResult) -> COMMAND_ACK_DATA {
+        COMMAND_ACK_DATA {
+            command,
+            result,
+            ..COMMAND_ACK_DATA::DEFAULT
+        }
+    }
+
+    #[test]
+    fn ack_matches_only_the_right_command_and_sender() {
+        let mut t = CommandTracker::new(0.5, 2);
+        let (id, msg) = t.submit(arm(2), 0.0).unwrap();
+        assert_eq!(msg.confirmation, 0);
+        assert_eq!(msg.target_system, 2);
+        assert!(matches!(
+            t.submit(arm(2), 0.1),
+            Err(SubmitError::Busy { .. })
+        ));
+        // Same command from another vehicle, another command from this one: not ours.
+        let a = ack(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            MavResult::MAV_RESULT_ACCEPTED,
+        );
+        assert!(t.on_ack(3, 1, &a, 0.1).is_none());
+        assert!(
+            t.on_ack(
+                2,
+                1,
+                &ack(MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_ACCEPTED),
+                0.1
+            )
+            .is_none()
+        );
+        assert!(t.on_ack(2, 2, &a, 0.1).is_none());
+        let f = t.on_ack(2, 1, &a, 0.2).unwrap();
+        assert_eq!(f.id, id);
+        assert_eq!(f.outcome, CommandOutcome::Accepted);
+        assert_eq!(t.pending(), 0);
+    }
+
+    #[test]
+    fn retries_then_times_out() {
+        let mut t = CommandTracker::new(0.5, 2);
+        t.submit(arm(1), 0.0).unwrap();
+        let mut out = Vec::new();
+        assert!(t.poll(0.4, &mut out).is_empty() && out.is_empty());
+        assert!(t.poll(0.5, &mut out).is_empty());
+        assert_eq!(out.len(), 1);
+        assert_eq!(out[0].1.confirmation, 1);
+        assert!(t.poll(1.0, &mut out).is_empty());
+        assert_eq!(out[1].1.confirmation, 2);
+        let done = t.poll(1.5, &mut out);
+        assert_eq!(out.len(), 2);
+        assert_eq!(done[0].outcome, CommandOutcome::TimedOut { attempts: 3 });
+        assert_eq!(t.pending(), 0);
+    }
+
+    #[test]
+    fn denied_and_in_progress() {
+        let mut t = CommandTracker::new(0.5, 0);
+        t.submit(arm(1), 0.0).unwrap();
+        let ip = ack(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            MavResult::MAV_RESULT_IN_PROGRESS,
+        );
+        assert!(t.on_ack(1, 1, &ip, 0.4).is_none());
+        let mut out = Vec::new();
+        // The timeout restarted at 0.4.
+        assert!(t.poll(0.8, &mut out).is_empty());
+        let d = ack(
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            MavResult::MAV_RESULT_DENIED,
+        );
+        let f = t.on_ack(1, 1, &d, 0.85).unwrap();
+        assert_eq!(
+            f.outcome,
+            CommandOutcome::Denied {
+                result: 2,
+                name: "MAV_RESULT_DENIED"
+            }
+        );
+    }
+}

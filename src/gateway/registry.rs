@@ -1,0 +1,233 @@
+//! The vehicle registry: what the ground station knows about each vehicle, from its MAVLink
+//! traffic alone (link state, armed, mode, battery, attitude, local position, packet loss).
+//! Values are converted to the world frame (z up) here, at the link boundary.
+
+use crate::frames::{world_flu_from_q_ned_frd, world_from_ned};
+use crate::link::px4::Px4Mode;
+use crate::mechanics::Vec3;
+use mavlink::MavHeader;
+use mavlink::dialects::common::{MavMessage, MavModeFlag};
+use serde::Serialize;
+
+/// The state of a vehicle's link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LinkState {
+    /// No heartbeat yet.
+    Waiting,
+    /// Heartbeats arriving.
+    Connected,
+    /// No heartbeat for longer than the timeout.
+    Lost,
+}
+
+/// Packet loss counted from MAVLink sequence numbers of one sender.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct LossCounter {
+    /// Frames received.
+    pub received: u64,
+    /// Frames missing from the sequence.
+    pub lost: u64,
+    #[serde(skip)]
+    last_seq: Option<u8>,
+}
+
+impl LossCounter {
+    /// Counts a frame with sequence number `seq`.
+    pub fn observe(&mut self, seq: u8) {
+        if let Some(last) = self.last_seq {
+            let gap = seq.wrapping_sub(last).wrapping_sub(1);
+            // A gap of more than half the window is a duplicate or reordering, not 200 losses.
+            if gap < 128 {
+                self.lost += gap as u64;
+            }
+        }
+        self.last_seq = Some(seq);
+        self.received += 1;
+    }
+
+    /// Lost / (lost + received), in percent.
+    pub fn loss_percent(&self) -> f64 {
+        let total = self.lost + self.received;
+        if total == 0 {
+            0.0
+        } else {
+            100.0 * self.lost as f64 / total as f64
+        }
+    }
+}
+
+/// Everything the ground station knows about one vehicle.
+#[derive(Debug, Clone, Serialize)]
+pub struct VehicleState {
+    /// Index in the team (0-based).
+    pub index: usize,
+    /// MAVLink system id.
+    pub system_id: u8,
+    /// Link state.
+    pub link: LinkState,
+    /// Time of the last heartbeat (s, gateway clock).
+    pub last_heartbeat_s: Option<f64>,
+    /// Armed flag from the heartbeat.
+    pub armed: bool,
+    /// Flight mode from the heartbeat.
+    pub mode: Option<Px4Mode>,
+    /// Mode name as PX4 ground stations show it.
+    pub mode_name: String,
+    /// Battery voltage (V), from SYS_STATUS.
+    pub battery_v: Option<f64>,
+    /// Battery remaining (%), from SYS_STATUS.
+    pub battery_percent: Option<f64>,
+    /// Attitude (roll, pitch, yaw) in the world frame (rad), from ATTITUDE_QUATERNION.
+    pub attitude_rad: Option<[f64; 3]>,
+    /// Position in the world frame (m), from LOCAL_POSITION_NED.
+    pub position_m: Option<[f64; 3]>,
+    /// Velocity in the world frame (m/s), from LOCAL_POSITION_NED.
+    pub velocity_m_s: Option<[f64; 3]>,
+    /// Last STATUSTEXT.
+    pub status_text: Option<String>,
+    /// Frames received and lost (sequence gaps) from this vehicle's autopilot.
+    pub loss: LossCounter,
+    /// Packet loss (%).
+    pub loss_percent: f64,
+}
+
+impl VehicleState {
+    /// A vehicle not heard from yet.
+    pub fn new(index: usize, system_id: u8) -> VehicleState {
+        VehicleState {
+            index,
+            system_id,
+            link: LinkState::Waiting,
+            last_heartbeat_s: None,
+            armed: false,
+            mode: None,
+            mode_name: "UNKNOWN".into(),
+            battery_v: None,
+            battery_percent: None,
+            attitude_rad: None,
+            position_m: None,
+            velocity_m_s: None,
+            status_text: None,
+            loss: LossCounter::default(),
+            loss_percent: 0.0,
+        }
+    }
+
+    /// Takes in one message from this vehicle (frames from other system ids are the caller's
+    /// business and should not reach here).
+    pub fn on_message(&mut self, header: &MavHeader, msg: &MavMessage, now_s: f64) {
+        self.loss.observe(header.sequence);
+        self.loss_percent = self.loss.loss_percent();
+        match msg {
+            MavMessage::HEARTBEAT(hb) => {
+                self.last_heartbeat_s = Some(now_s);
+                self.link = LinkState::Connected;
+                self.armed = hb
+                    .base_mode
+                    .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+                if hb
+                    .base_mode
+                    .contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+                {
+                    let mode = Px4Mode::from_custom_mode(hb.custom_mode);
+                    self.mode = Some(mode);
+                    self.mode_name = mode.name();
+                }
+            }
+            MavMessage::SYS_STATUS(s) => {
+                if s.voltage_battery != u16::MAX {
+                    self.battery_v = Some(s.voltage_battery as f64 / 1000.0);
+                }
+                if s.battery_remaining >= 0 {
+                    self.battery_percent = Some(s.battery_remaining as f64);
+                }
+            }
+            MavMessage::ATTITUDE_QUATERNION(a) => {
+                if let Some(r) = world_flu_from_q_ned_frd([a.q1, a.q2, a.q3, a.q4]) {
+                    let (roll, pitch, yaw) = r.euler_angles();
+                    self.attitude_rad = Some([roll, pitch, yaw]);
+                }
+            }
+            MavMessage::LOCAL_POSITION_NED(p) => {
+                let pos = world_from_ned(&Vec3::new(p.x as f64, p.y as f64, p.z as f64));
+                let vel = world_from_ned(&Vec3::new(p.vx as f64, p.vy as f64, p.vz as f64));
+                if pos.iter().chain(vel.iter()).all(|x| x.is_finite()) {
+                    self.position_m = Some([pos.x, pos.y, pos.z]);
+                    self.velocity_m_s = Some([vel.x, vel.y, vel.z]);
+                }
+            }
+            MavMessage::STATUSTEXT(t) => {
+                let text = String::from_utf8_lossy(&t.text[..]);
+                self.status_text = Some(text.trim_end_matches('\0').to_string());
+            }
+            _ => {}
+        }
+    }
+
+    /// Updates the link state for `now_s`; returns true when the vehicle has just been lost.
+    pub fn check_link(&mut self, now_s: f64, timeout_s: f64) -> bool {
+        match (self.link, self.last_heartbeat_s) {
+            (LinkState::Connected, Some(t)) if now_s - t > timeout_s => {
+                self.link = LinkState::Lost;
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// True when connected and in `mode`.
+    pub fn is_in(&self, mode: Px4Mode) -> bool {
+        self.link == LinkState::Connected && self.mode == Some(mode)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mavlink::dialects::common::{HEARTBEAT_DATA, MavAutopilot, MavState, MavType};
+
+    fn header(seq: u8) -> MavHeader {
+        MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: seq,
+        }
+    }
+
+    #[test]
+    fn loss_from_sequence_gaps_with_wraparound() {
+        let mut c = LossCounter::default();
+        for s in [250u8, 251, 253, 254, 255, 0, 1, 5] {
+            c.observe(s);
+        }
+        assert_eq!(c.received, 8);
+        assert_eq!(c.lost, 1 + 3);
+        // A duplicate is not counted as 255 losses.
+        c.observe(5);
+        assert_eq!(c.lost, 4);
+        assert!((c.loss_percent() - 100.0 * 4.0 / 13.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn heartbeat_sets_mode_armed_and_link() {
+        let mut v = VehicleState::new(0, 1);
+        let hb = HEARTBEAT_DATA {
+            custom_mode: Px4Mode::Offboard.custom_mode(),
+            mavtype: MavType::MAV_TYPE_QUADROTOR,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
+            base_mode: MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                | MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        };
+        v.on_message(&header(0), &MavMessage::HEARTBEAT(hb), 1.0);
+        assert_eq!(v.link, LinkState::Connected);
+        assert!(v.armed);
+        assert!(v.is_in(Px4Mode::Offboard));
+        assert!(!v.check_link(3.5, 3.0));
+        assert!(v.check_link(4.1, 3.0));
+        assert_eq!(v.link, LinkState::Lost);
+        assert!(!v.check_link(5.0, 3.0), "reported once");
+    }
+}
