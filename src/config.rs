@@ -141,6 +141,16 @@ pub struct LimitsConfig {
     pub min_separation_m: f64,
     /// Largest payload roll or pitch a trajectory may ask for (rad).
     pub max_tilt_rad: f64,
+    /// Least height of every robot above the payload's highest attachment point (m): the
+    /// vehicle's frame and rotors hang below its centre and must clear the plate and the cables'
+    /// upper ends when the payload swings.
+    pub min_payload_clearance_m: f64,
+    /// Largest share of `vehicle.f_max_n` a robot may need just to hover while holding its cable
+    /// (dimensionless, 0..1]; the rest is the control authority kept for disturbances.
+    pub max_hover_thrust_fraction: f64,
+    /// Largest tilt a robot may need just to hover while its cable pulls sideways (rad); at most
+    /// the attitude command range min(`vehicle.alpha_max_rad`, `vehicle.beta_max_rad`).
+    pub max_hover_tilt_rad: f64,
 }
 
 impl Default for LimitsConfig {
@@ -150,6 +160,9 @@ impl Default for LimitsConfig {
             cone_delta: 0.05,
             min_separation_m: 0.6,
             max_tilt_rad: 0.6,
+            min_payload_clearance_m: 0.3,
+            max_hover_thrust_fraction: 0.75,
+            max_hover_tilt_rad: 0.35,
         }
     }
 }
@@ -463,6 +476,17 @@ impl Config {
         self.limits.validate()?;
         self.workspace.validate()?;
         self.vehicle.validate()?;
+        let tilt_range = self.vehicle.alpha_max_rad.min(self.vehicle.beta_max_rad);
+        if self.limits.max_hover_tilt_rad > tilt_range {
+            return Err(ConfigError::invalid(
+                "limits.max_hover_tilt_rad",
+                format!(
+                    "{} rad exceeds the attitude command range min(vehicle.alpha_max_rad, \
+                     vehicle.beta_max_rad) = {tilt_range} rad",
+                    self.limits.max_hover_tilt_rad
+                ),
+            ));
+        }
         self.network.validate(self.vehicle.count)?;
         self.mocap.validate(&self.network)?;
         self.control.validate()?;
@@ -487,7 +511,10 @@ fn finite(field: &str, v: f64) -> Result<f64, ConfigError> {
     if v.is_finite() {
         Ok(v)
     } else {
-        Err(ConfigError::invalid(field, format!("must be a finite number, got {v}")))
+        Err(ConfigError::invalid(
+            field,
+            format!("must be a finite number, got {v}"),
+        ))
     }
 }
 
@@ -496,7 +523,10 @@ fn positive(field: &str, v: f64) -> Result<f64, ConfigError> {
     if v > 0.0 {
         Ok(v)
     } else {
-        Err(ConfigError::invalid(field, format!("must be positive, got {v}")))
+        Err(ConfigError::invalid(
+            field,
+            format!("must be positive, got {v}"),
+        ))
     }
 }
 
@@ -505,7 +535,10 @@ fn non_negative(field: &str, v: f64) -> Result<f64, ConfigError> {
     if v >= 0.0 {
         Ok(v)
     } else {
-        Err(ConfigError::invalid(field, format!("must not be negative, got {v}")))
+        Err(ConfigError::invalid(
+            field,
+            format!("must not be negative, got {v}"),
+        ))
     }
 }
 
@@ -537,7 +570,10 @@ impl PayloadConfig {
         if self.y3p_m < 0.0 {
             return Err(ConfigError::invalid(
                 "payload.y3p_m",
-                format!("must be positive (frame B has P3 at y > 0), got {}", self.y3p_m),
+                format!(
+                    "must be positive (frame B has P3 at y > 0), got {}",
+                    self.y3p_m
+                ),
             ));
         }
         if self.x2p_m <= self.x3p_m {
@@ -601,9 +637,30 @@ impl LimitsConfig {
         if self.max_tilt_rad >= std::f64::consts::FRAC_PI_2 {
             return Err(ConfigError::invalid(
                 "limits.max_tilt_rad",
-                format!("must be below pi/2 (payload on its side), got {}", self.max_tilt_rad),
+                format!(
+                    "must be below pi/2 (payload on its side), got {}",
+                    self.max_tilt_rad
+                ),
             ));
         }
+        finite(
+            "limits.min_payload_clearance_m",
+            self.min_payload_clearance_m,
+        )?;
+        positive(
+            "limits.max_hover_thrust_fraction",
+            self.max_hover_thrust_fraction,
+        )?;
+        if self.max_hover_thrust_fraction > 1.0 {
+            return Err(ConfigError::invalid(
+                "limits.max_hover_thrust_fraction",
+                format!(
+                    "a share of f_max, at most 1, got {}",
+                    self.max_hover_thrust_fraction
+                ),
+            ));
+        }
+        positive("limits.max_hover_tilt_rad", self.max_hover_tilt_rad)?;
         Ok(())
     }
 }
@@ -632,12 +689,18 @@ impl VehicleConfig {
         if self.count != 3 {
             return Err(ConfigError::invalid(
                 "vehicle.count",
-                format!("the mechanics are those of three robots, got {}", self.count),
+                format!(
+                    "the mechanics are those of three robots, got {}",
+                    self.count
+                ),
             ));
         }
         positive("vehicle.mass_kg", self.mass_kg)?;
         for k in 0..3 {
-            positive(&format!("vehicle.inertia_kg_m2[{k}]"), self.inertia_kg_m2[k])?;
+            positive(
+                &format!("vehicle.inertia_kg_m2[{k}]"),
+                self.inertia_kg_m2[k],
+            )?;
             positive(&format!("vehicle.attitude_kp[{k}]"), self.attitude_kp[k])?;
             positive(&format!("vehicle.attitude_kv[{k}]"), self.attitude_kv[k])?;
         }
@@ -647,7 +710,10 @@ impl VehicleConfig {
         ] {
             positive(name, v)?;
             if v >= std::f64::consts::FRAC_PI_2 {
-                return Err(ConfigError::invalid(name, format!("must be below pi/2, got {v}")));
+                return Err(ConfigError::invalid(
+                    name,
+                    format!("must be below pi/2, got {v}"),
+                ));
             }
         }
         positive("vehicle.gamma_inc_rad_s", self.gamma_inc_rad_s)?;
@@ -729,9 +795,16 @@ impl MocapConfig {
         positive("mocap.rate_hz", self.rate_hz)?;
         positive("mocap.timeout_s", self.timeout_s)?;
         if self.system_id == 0 {
-            return Err(ConfigError::invalid("mocap.system_id", "0 is the broadcast id"));
+            return Err(ConfigError::invalid(
+                "mocap.system_id",
+                "0 is the broadcast id",
+            ));
         }
-        if network.vehicles.iter().any(|v| v.system_id == self.system_id) {
+        if network
+            .vehicles
+            .iter()
+            .any(|v| v.system_id == self.system_id)
+        {
             return Err(ConfigError::invalid(
                 "mocap.system_id",
                 "equals a vehicle's system id",
@@ -782,7 +855,10 @@ impl ControlConfig {
 impl PlannerConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         if self.samples == 0 {
-            return Err(ConfigError::invalid("planner.samples", "must be at least 1"));
+            return Err(ConfigError::invalid(
+                "planner.samples",
+                "must be at least 1",
+            ));
         }
         for k in 0..3 {
             finite(&format!("planner.param_min[{k}]"), self.param_min[k])?;

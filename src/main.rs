@@ -1,16 +1,21 @@
 //! The `skyhook` command line: parse arguments, load the config, call the library, print JSON.
 
 use anyhow::{Context, Result};
-use clap::{Parser, Subcommand};
+use clap::{ArgGroup, Parser, Subcommand, ValueEnum};
 use skyhook::cli::{parse_numbers, parse_points};
 use skyhook::config::Config;
 use skyhook::mechanics::{DirectSolver, EulerPose, Payload};
+use skyhook::planning::{self, Metric, PlanOptions, Trajectory};
 use skyhook::solve::{self, DirectRequest, InverseRequest};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "skyhook", version, about = "Ground station for cable-suspended payloads carried by quadrotor teams")]
+#[command(
+    name = "skyhook",
+    version,
+    about = "Ground station for cable-suspended payloads carried by quadrotor teams"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -23,6 +28,44 @@ enum Command {
         #[command(subcommand)]
         problem: Problem,
     },
+    /// Plan robot configurations for a payload trajectory and print the plan as JSON.
+    #[command(group(ArgGroup::new("input").required(true).args(["trajectory", "example"])))]
+    Plan {
+        /// Configuration file (TOML).
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+        /// Trajectory file (JSON: {"waypoints": [{"pose": {...}}, ...]}).
+        #[arg(long)]
+        trajectory: Option<PathBuf>,
+        /// A built-in trajectory: circle, line or rotate120.
+        #[arg(long)]
+        example: Option<String>,
+        /// Quality measure: distance (short robot paths) or frequency (stiff equilibria).
+        #[arg(long, value_enum)]
+        metric: MetricArg,
+        /// Samples per waypoint (default: planner.samples of the config).
+        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=planning::MAX_SAMPLES as u64))]
+        samples: Option<u64>,
+        /// Sampler seed (default: planner.seed of the config).
+        #[arg(long)]
+        seed: Option<u64>,
+    },
+}
+
+/// `--metric` values.
+#[derive(Clone, Copy, ValueEnum)]
+enum MetricArg {
+    Distance,
+    Frequency,
+}
+
+impl From<MetricArg> for Metric {
+    fn from(m: MetricArg) -> Metric {
+        match m {
+            MetricArg::Distance => Metric::Distance,
+            MetricArg::Frequency => Metric::Frequency,
+        }
+    }
 }
 
 #[derive(Subcommand)]
@@ -91,11 +134,51 @@ fn run(cli: Cli) -> Result<()> {
                 print_json(&solve::inverse(&config, &req)?)
             }
         },
+        Command::Plan {
+            config,
+            trajectory,
+            example,
+            metric,
+            samples,
+            seed,
+        } => {
+            let config = load_config(&config)?;
+            let trajectory = match (trajectory, example) {
+                (Some(path), _) => {
+                    let arg = || format!("argument `--trajectory` ({})", path.display());
+                    let text = std::fs::read_to_string(&path).with_context(arg)?;
+                    Trajectory::from_json_str(&text).with_context(arg)?
+                }
+                (None, Some(name)) => Trajectory::example(&name).context("argument `--example`")?,
+                (None, None) => unreachable!("clap requires --trajectory or --example"),
+            };
+            let mut options = PlanOptions::from_config(&config.planner, metric.into());
+            if let Some(n) = samples {
+                // Range-checked by clap against MAX_SAMPLES, so it fits.
+                options.samples = usize::try_from(n).context("argument `--samples`")?;
+            }
+            options.seed = seed.unwrap_or(options.seed);
+            print_json(&planning::plan(&config, &trajectory, &options)?)
+        }
     }
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => e.exit(), // --help, --version
+        Err(e) => {
+            // One line naming the argument: clap's message up to its usage hint, joined.
+            let text = e.render().to_string();
+            let msg: Vec<&str> = text
+                .lines()
+                .map(str::trim)
+                .take_while(|l| !l.is_empty())
+                .collect();
+            eprintln!("{}", msg.join(" "));
+            return ExitCode::from(2);
+        }
+    };
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -4,7 +4,7 @@
 
 use crate::config::Config;
 use crate::mechanics::direct::DirectSolver;
-use crate::mechanics::feasibility::{Limits, check_inverse};
+use crate::mechanics::feasibility::{Limits, VehicleLimits, check_inverse, check_vehicle};
 use crate::mechanics::inverse::{InverseOutcome, InverseParams, solve_inverse};
 use crate::mechanics::{EulerPose, InputError, Payload, Vec3, ViolationKind};
 use serde::{Deserialize, Serialize};
@@ -75,7 +75,7 @@ pub struct InverseOutput {
     pub cone_margin: Option<f64>,
     /// eta_ij per robot.
     pub eta: Option<[[f64; 3]; 3]>,
-    /// True when no constraint of Q_M is violated.
+    /// True when no constraint of Q_M (with the vehicle constraints) is violated.
     pub feasible: bool,
     /// One sentence per violated constraint, starting with its kind.
     pub violations: Vec<String>,
@@ -127,11 +127,21 @@ pub fn inverse(config: &Config, req: &InverseRequest) -> Result<InverseOutput, I
         limits: &config.limits,
         workspace: &config.workspace,
     };
-    let violations = check_inverse(&outcome, limits);
+    let mut violations = check_inverse(&outcome, limits);
     let sol = match &outcome {
         InverseOutcome::Solved(s) => Some(s),
         InverseOutcome::UpsideDown { .. } => None,
     };
+    if let Some(s) = sol {
+        let vehicle = VehicleLimits::from_config(&config.limits, &config.vehicle);
+        check_vehicle(
+            &s.robots_m,
+            &s.attachments_m,
+            &s.tensions_n,
+            &vehicle,
+            &mut violations,
+        );
+    }
     Ok(InverseOutput {
         pose: req.pose,
         robots: sol.map(|s| s.robots_m.map(|p| arr(&p))),

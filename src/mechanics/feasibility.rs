@@ -1,10 +1,13 @@
 //! The constraints of the manipulation workspace Q_M (paper Sect. 5, DESIGN Sect. 8), each as a
 //! named [`Violation`]: tension limits, the cone constraints with their margin, an upright
-//! payload, robot separation and the workspace box.
+//! payload, robot separation and the workspace box ([`check_configuration`]); what a real
+//! vehicle needs on top of them: clearance above the payload and the thrust and tilt to hover
+//! while holding the cable ([`check_vehicle`]); and stability of the equilibrium
+//! ([`check_stability`]).
 
 use super::cone::ConeReport;
 use super::{InverseOutcome, Vec3};
-use crate::config::{LimitsConfig, WorkspaceConfig};
+use crate::config::{GRAVITY_M_S2, LimitsConfig, VehicleConfig, WorkspaceConfig};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -26,11 +29,22 @@ pub enum ViolationKind {
     Separation,
     /// A robot outside the workspace box.
     Workspace,
+    /// A robot too low above the payload's highest attachment point.
+    PayloadClearance,
+    /// A robot would need more thrust than allowed to hover while holding its cable.
+    HoverThrust,
+    /// A robot would need to tilt more than allowed to hover against its cable's pull.
+    HoverTilt,
+    /// The equilibrium is not a strict minimum of the potential energy (eig_min <= 0).
+    Unstable,
 }
 
 impl ViolationKind {
+    /// Number of kinds.
+    pub const COUNT: usize = 11;
+
     /// Every kind, in check order.
-    pub const ALL: [ViolationKind; 7] = [
+    pub const ALL: [ViolationKind; ViolationKind::COUNT] = [
         ViolationKind::UpsideDown,
         ViolationKind::TensionNegative,
         ViolationKind::TensionLimit,
@@ -38,7 +52,16 @@ impl ViolationKind {
         ViolationKind::ConeMargin,
         ViolationKind::Separation,
         ViolationKind::Workspace,
+        ViolationKind::PayloadClearance,
+        ViolationKind::HoverThrust,
+        ViolationKind::HoverTilt,
+        ViolationKind::Unstable,
     ];
+
+    /// Position in [`ViolationKind::ALL`], for counting in arrays.
+    pub fn index(self) -> usize {
+        self as usize
+    }
 
     /// The snake_case name used in JSON.
     pub fn name(self) -> &'static str {
@@ -50,6 +73,10 @@ impl ViolationKind {
             ViolationKind::ConeMargin => "cone_margin",
             ViolationKind::Separation => "separation",
             ViolationKind::Workspace => "workspace",
+            ViolationKind::PayloadClearance => "payload_clearance",
+            ViolationKind::HoverThrust => "hover_thrust",
+            ViolationKind::HoverTilt => "hover_tilt",
+            ViolationKind::Unstable => "unstable",
         }
     }
 }
@@ -110,6 +137,38 @@ pub enum Violation {
         /// Its position (m).
         position_m: [f64; 3],
     },
+    /// A robot too low above the payload.
+    PayloadClearance {
+        /// Robot index (0-based).
+        robot: usize,
+        /// Its height above the highest attachment point (m); negative when below it.
+        clearance_m: f64,
+        /// The minimum (m).
+        min_m: f64,
+    },
+    /// Hovering while holding the cable needs too much thrust.
+    HoverThrust {
+        /// Robot index (0-based).
+        robot: usize,
+        /// The thrust needed, |m_r g0 e3 + T_i u_i| (N).
+        thrust_n: f64,
+        /// The allowed share of f_max (N).
+        limit_n: f64,
+    },
+    /// Hovering against the cable's sideways pull needs too much tilt.
+    HoverTilt {
+        /// Robot index (0-based).
+        robot: usize,
+        /// The tilt of the needed thrust vector from vertical (rad).
+        tilt_rad: f64,
+        /// The allowed tilt (rad).
+        limit_rad: f64,
+    },
+    /// Not a strict minimum of the potential energy.
+    Unstable {
+        /// Smallest eigenvalue of the reduced Hessian (J per unit of the (m, rad) coordinates).
+        eig_min: f64,
+    },
 }
 
 impl Violation {
@@ -123,6 +182,10 @@ impl Violation {
             Violation::ConeMargin { .. } => ViolationKind::ConeMargin,
             Violation::Separation { .. } => ViolationKind::Separation,
             Violation::Workspace { .. } => ViolationKind::Workspace,
+            Violation::PayloadClearance { .. } => ViolationKind::PayloadClearance,
+            Violation::HoverThrust { .. } => ViolationKind::HoverThrust,
+            Violation::HoverTilt { .. } => ViolationKind::HoverTilt,
+            Violation::Unstable { .. } => ViolationKind::Unstable,
         }
     }
 }
@@ -135,7 +198,11 @@ impl fmt::Display for Violation {
                 "upside_down: the payload's up vector has z = {up_z:.4} <= 0 in its own frame"
             ),
             Violation::TensionNegative { robot, tension_n } => {
-                write!(f, "tension_negative: cable {} tension {tension_n:.4} N < 0", robot + 1)
+                write!(
+                    f,
+                    "tension_negative: cable {} tension {tension_n:.4} N < 0",
+                    robot + 1
+                )
             }
             Violation::TensionLimit {
                 robot,
@@ -173,6 +240,40 @@ impl fmt::Display for Violation {
                 position_m[0],
                 position_m[1],
                 position_m[2]
+            ),
+            Violation::PayloadClearance {
+                robot,
+                clearance_m,
+                min_m,
+            } => write!(
+                f,
+                "payload_clearance: robot {} is {clearance_m:.3} m above the payload's highest \
+                 attachment point, below min_payload_clearance_m {min_m:.3} m",
+                robot + 1
+            ),
+            Violation::HoverThrust {
+                robot,
+                thrust_n,
+                limit_n,
+            } => write!(
+                f,
+                "hover_thrust: robot {} needs {thrust_n:.3} N to hover holding its cable, above \
+                 max_hover_thrust_fraction * f_max = {limit_n:.3} N",
+                robot + 1
+            ),
+            Violation::HoverTilt {
+                robot,
+                tilt_rad,
+                limit_rad,
+            } => write!(
+                f,
+                "hover_tilt: robot {} must tilt {tilt_rad:.3} rad to hover against its cable, \
+                 above max_hover_tilt_rad {limit_rad:.3} rad",
+                robot + 1
+            ),
+            Violation::Unstable { eig_min } => write!(
+                f,
+                "unstable: the reduced Hessian's smallest eigenvalue {eig_min:.4e} is not positive"
             ),
         }
     }
@@ -249,6 +350,96 @@ pub fn check_configuration(
     }
 }
 
+/// The vehicle limits a configuration is checked against (DESIGN Sect. 8, "what real vehicles
+/// need"), in SI units.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleLimits {
+    /// Least height of a robot above the payload's highest attachment point (m).
+    pub min_payload_clearance_m: f64,
+    /// The robot's own weight m_r g0 (N).
+    pub robot_weight_n: f64,
+    /// Largest thrust allowed for hovering with the cable attached (N).
+    pub max_hover_thrust_n: f64,
+    /// Largest tilt of the thrust vector from vertical allowed for hovering (rad).
+    pub max_hover_tilt_rad: f64,
+}
+
+impl VehicleLimits {
+    /// From the configuration's limits and vehicle model.
+    pub fn from_config(limits: &LimitsConfig, vehicle: &VehicleConfig) -> VehicleLimits {
+        VehicleLimits {
+            min_payload_clearance_m: limits.min_payload_clearance_m,
+            robot_weight_n: vehicle.mass_kg * GRAVITY_M_S2,
+            max_hover_thrust_n: limits.max_hover_thrust_fraction * vehicle.f_max_n,
+            max_hover_tilt_rad: limits.max_hover_tilt_rad,
+        }
+    }
+}
+
+/// The thrust vector robot `q` needs to hover while its cable, attached at `p` and pulling with
+/// tension `tension_n`, hangs from it: `F = m_r g0 e3 + T u` with `u = (q - p) / |q - p|` (N).
+pub fn hover_thrust(robot_weight_n: f64, attachment: &Vec3, robot: &Vec3, tension_n: f64) -> Vec3 {
+    let d = robot - attachment;
+    let n = d.norm();
+    let u = if n > 0.0 { d / n } else { Vec3::z() };
+    Vec3::z() * robot_weight_n + u * tension_n
+}
+
+/// Appends (does not clear) every violated vehicle constraint: robots clear above the payload,
+/// hover thrust and hover tilt with the cable's pull.
+pub fn check_vehicle(
+    robots_m: &[Vec3; 3],
+    attachments_m: &[Vec3; 3],
+    tensions_n: &[f64; 3],
+    limits: &VehicleLimits,
+    out: &mut Vec<Violation>,
+) {
+    let top = attachments_m
+        .iter()
+        .map(|p| p.z)
+        .fold(f64::NEG_INFINITY, f64::max);
+    for robot in 0..3 {
+        let clearance_m = robots_m[robot].z - top;
+        if clearance_m.is_nan() || clearance_m < limits.min_payload_clearance_m {
+            out.push(Violation::PayloadClearance {
+                robot,
+                clearance_m,
+                min_m: limits.min_payload_clearance_m,
+            });
+        }
+        let f = hover_thrust(
+            limits.robot_weight_n,
+            &attachments_m[robot],
+            &robots_m[robot],
+            tensions_n[robot],
+        );
+        let thrust_n = f.norm();
+        if thrust_n.is_nan() || thrust_n > limits.max_hover_thrust_n {
+            out.push(Violation::HoverThrust {
+                robot,
+                thrust_n,
+                limit_n: limits.max_hover_thrust_n,
+            });
+        }
+        let tilt_rad = f.xy().norm().atan2(f.z);
+        if tilt_rad.is_nan() || tilt_rad > limits.max_hover_tilt_rad {
+            out.push(Violation::HoverTilt {
+                robot,
+                tilt_rad,
+                limit_rad: limits.max_hover_tilt_rad,
+            });
+        }
+    }
+}
+
+/// Appends a [`Violation::Unstable`] unless `eig_min` (the reduced Hessian's smallest
+/// eigenvalue) is positive.
+pub fn check_stability(eig_min: f64, out: &mut Vec<Violation>) {
+    if eig_min.is_nan() || eig_min <= 0.0 {
+        out.push(Violation::Unstable { eig_min });
+    }
+}
+
 /// Every violated constraint of an inverse-problem answer.
 pub fn check_inverse(outcome: &InverseOutcome, limits: Limits<'_>) -> Vec<Violation> {
     let mut out = Vec::new();
@@ -282,16 +473,109 @@ mod tests {
         let v = check_inverse(&outcome, limits);
         assert!(v.iter().any(|v| v.kind() == ViolationKind::Cone), "{v:?}");
         // A good configuration passes.
-        let ok = solve_inverse(&payload, &pose, &InverseParams::from_array([-0.4, -0.3, -0.3]))
-            .unwrap();
+        let ok = solve_inverse(
+            &payload,
+            &pose,
+            &InverseParams::from_array([-0.4, -0.3, -0.3]),
+        )
+        .unwrap();
         assert!(check_inverse(&ok, limits).is_empty());
         // Very flat cables pull too hard.
-        let hard = solve_inverse(&payload, &pose, &InverseParams::from_array([-3.0, -3.0, -3.0]))
-            .unwrap();
+        let hard = solve_inverse(
+            &payload,
+            &pose,
+            &InverseParams::from_array([-3.0, -3.0, -3.0]),
+        )
+        .unwrap();
         let v = check_inverse(&hard, limits);
-        assert!(v.iter().any(|v| v.kind() == ViolationKind::TensionLimit), "{v:?}");
+        assert!(
+            v.iter().any(|v| v.kind() == ViolationKind::TensionLimit),
+            "{v:?}"
+        );
         for x in &v {
             assert!(x.to_string().starts_with(x.kind().name()));
+        }
+    }
+
+    #[test]
+    fn names_each_vehicle_violation() {
+        let cfg = Config::default();
+        let payload = Payload::from_config(&cfg.payload);
+        let pose = Pose::from_euler(Vec3::new(0.45, 0.0, 1.0), 0.0, 0.0, 0.0);
+        let ok = *solve_inverse(
+            &payload,
+            &pose,
+            &InverseParams::from_array([-0.4, -0.3, -0.3]),
+        )
+        .unwrap()
+        .solution()
+        .unwrap();
+        let vl = VehicleLimits::from_config(&cfg.limits, &cfg.vehicle);
+        let mut out = Vec::new();
+        check_vehicle(
+            &ok.robots_m,
+            &ok.attachments_m,
+            &ok.tensions_n,
+            &vl,
+            &mut out,
+        );
+        assert!(out.is_empty(), "{out:?}");
+        // Hover thrust balances the robot's weight and the cable's pull: F - T u - m g e3 = 0.
+        let f = hover_thrust(
+            vl.robot_weight_n,
+            &ok.attachments_m[0],
+            &ok.robots_m[0],
+            1.0,
+        );
+        let u = (ok.robots_m[0] - ok.attachments_m[0]).normalize();
+        assert!((f - u - Vec3::z() * vl.robot_weight_n).norm() < 1e-12);
+        // Tighter limits: each one trips on its own.
+        let tight = [
+            (
+                VehicleLimits {
+                    min_payload_clearance_m: 2.0,
+                    ..vl
+                },
+                ViolationKind::PayloadClearance,
+            ),
+            (
+                VehicleLimits {
+                    max_hover_thrust_n: vl.robot_weight_n,
+                    ..vl
+                },
+                ViolationKind::HoverThrust,
+            ),
+            (
+                VehicleLimits {
+                    max_hover_tilt_rad: 1e-3,
+                    ..vl
+                },
+                ViolationKind::HoverTilt,
+            ),
+        ];
+        for (lim, kind) in tight {
+            out.clear();
+            check_vehicle(
+                &ok.robots_m,
+                &ok.attachments_m,
+                &ok.tensions_n,
+                &lim,
+                &mut out,
+            );
+            assert!(
+                !out.is_empty() && out.iter().all(|v| v.kind() == kind),
+                "{out:?}"
+            );
+            assert!(out.iter().all(|v| v.to_string().starts_with(kind.name())));
+        }
+        out.clear();
+        check_stability(0.0, &mut out);
+        check_stability(f64::NAN, &mut out);
+        check_stability(1e-9, &mut out);
+        assert_eq!(out.len(), 2);
+        assert!(out[0].to_string().starts_with("unstable"));
+        for (i, k) in ViolationKind::ALL.iter().enumerate() {
+            assert_eq!(k.index(), i);
         }
     }
 }

@@ -53,6 +53,9 @@ pub struct InverseSolution {
 }
 
 /// The answer to an inverse problem: a configuration, or the reason none exists.
+// Returned by value in the planner's per-sample loop: boxing the large variant would allocate
+// per sample to save a few hundred bytes of stack.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum InverseOutcome {
     /// The closed form gave a configuration (check its feasibility separately).

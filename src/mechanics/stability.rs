@@ -77,7 +77,8 @@ pub fn lagrangian_hessian(
         let sd = skew(&d);
         // Jp^T Jp with Jp = [I, -S]: [[I, -S], [S, -S^2]] since S^T = -S.
         let mut h = Matrix6::zeros();
-        h.fixed_view_mut::<3, 3>(0, 0).copy_from(&Matrix3::identity());
+        h.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&Matrix3::identity());
         h.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-sd));
         h.fixed_view_mut::<3, 3>(3, 0).copy_from(&sd);
         let rot = -sd * sd - ((v * d.transpose() + d * v.transpose()) * 0.5)
@@ -98,34 +99,58 @@ pub fn tangent_basis(g: &SMatrix<f64, 3, 6>) -> Matrix6x3<f64> {
     qt.fixed_view::<3, 6>(3, 0).transpose()
 }
 
+/// The reduced Hessian H = Z^T H_L Z (symmetrized) and the tangent basis Z, for the payload at
+/// `pose` hanging from robots at `robots_m` (m) with cable tensions `tensions_n` (N).
+///
+/// The tensions must be the equilibrium tensions of this configuration (e.g. the inverse
+/// problem's, or `statics::equilibrium_tensions` with a ~0 residual): they are the Lagrange
+/// multipliers mu_i = T_i / l_i, and with any other tensions the result is not a Hessian of the
+/// energy on the manifold.
+pub fn reduced_hessian(
+    payload: &Payload,
+    pose: &Pose,
+    robots_m: &[Vec3; 3],
+    tensions_n: &[f64; 3],
+) -> (Matrix3<f64>, Matrix6x3<f64>) {
+    let g = constraint_jacobian(payload, pose, robots_m);
+    let z = tangent_basis(&g);
+    let hl = lagrangian_hessian(payload, pose, robots_m, tensions_n);
+    let h = z.transpose() * hl * z;
+    ((h + h.transpose()) * 0.5, z)
+}
+
+/// eig_min(H) alone (J per unit of the (m, rad) coordinates), cheaper than [`stability`] for
+/// screening many configurations. Same preconditions as [`reduced_hessian`].
+pub fn eig_min(payload: &Payload, pose: &Pose, robots_m: &[Vec3; 3], tensions_n: &[f64; 3]) -> f64 {
+    let (h, _) = reduced_hessian(payload, pose, robots_m, tensions_n);
+    h.symmetric_eigenvalues().min()
+}
+
 /// Stability of the equilibrium with the payload at `pose`, robots at `robots_m` and cable
-/// tensions `tensions_n` (N) (e.g. from the inverse problem).
+/// tensions `tensions_n` (N) (the equilibrium tensions, e.g. from the inverse problem: see
+/// [`reduced_hessian`]).
 pub fn stability(
     payload: &Payload,
     pose: &Pose,
     robots_m: &[Vec3; 3],
     tensions_n: &[f64; 3],
 ) -> Stability {
-    let g = constraint_jacobian(payload, pose, robots_m);
-    let z = tangent_basis(&g);
-    let hl = lagrangian_hessian(payload, pose, robots_m, tensions_n);
-    let h = z.transpose() * hl * z;
-    let h = (h + h.transpose()) * 0.5;
+    let (h, z) = reduced_hessian(payload, pose, robots_m, tensions_n);
     let eigenvalues = sorted(SymmetricEigen::new(h).eigenvalues.into());
 
-    // Generalized eigenproblem H y = w^2 Mz y with Mz = Z^T M Z, M = diag(m I, J_world).
+    // Generalized eigenproblem H y = w^2 Mz y with Mz = Z^T M Z = L L^T, M = diag(m I, J_world):
+    // the eigenvalues w^2 are those of L^-1 H L^-T.
     let mut mass = Matrix6::zeros();
     mass.fixed_view_mut::<3, 3>(0, 0)
         .copy_from(&(Matrix3::identity() * payload.mass_kg()));
     mass.fixed_view_mut::<3, 3>(3, 3)
         .copy_from(&payload.inertia_world(pose));
     let mz = z.transpose() * mass * z;
-    let natural_frequencies_hz = match mz.cholesky() {
-        Some(ch) => {
-            let l_inv = ch.l().try_inverse().unwrap_or_else(Matrix3::identity);
+    let natural_frequencies_hz = match mz.cholesky().and_then(|ch| ch.l().try_inverse()) {
+        Some(l_inv) => {
             let a = l_inv * h * l_inv.transpose();
             let a = (a + a.transpose()) * 0.5;
-            sorted(SymmetricEigen::new(a).eigenvalues.into()).map(|w2| {
+            sorted(a.symmetric_eigenvalues().into()).map(|w2| {
                 if w2 >= 0.0 {
                     w2.sqrt() / (2.0 * std::f64::consts::PI)
                 } else {
@@ -133,6 +158,7 @@ pub fn stability(
                 }
             })
         }
+        // Z^T M Z is positive definite for a positive mass and inertia; NaN rather than a guess.
         None => [f64::NAN; 3],
     };
     Stability {
@@ -168,10 +194,14 @@ mod tests {
     fn tangent_basis_is_orthonormal_and_tangent() {
         let payload = Payload::from_config(&PayloadConfig::default());
         let pose = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.2, 0.1, 0.0);
-        let sol = *solve_inverse(&payload, &pose, &InverseParams::from_array([-0.4, -0.3, -0.3]))
-            .unwrap()
-            .solution()
-            .unwrap();
+        let sol = *solve_inverse(
+            &payload,
+            &pose,
+            &InverseParams::from_array([-0.4, -0.3, -0.3]),
+        )
+        .unwrap()
+        .solution()
+        .unwrap();
         let g = constraint_jacobian(&payload, &pose, &sol.robots_m);
         let z = tangent_basis(&g);
         assert!((g * z).norm() < 1e-12);
@@ -182,6 +212,12 @@ mod tests {
         assert!((grad_u + g.transpose() * mu).norm() < 1e-12);
         let s = stability(&payload, &pose, &sol.robots_m, &sol.tensions_n);
         assert!(s.stable(), "{s:?}");
-        assert!(s.natural_frequencies_hz.iter().all(|f| f.is_finite() && *f > 0.0));
+        let fast = eig_min(&payload, &pose, &sol.robots_m, &sol.tensions_n);
+        assert!((fast - s.eig_min()).abs() < 1e-12 * s.eig_min().abs().max(1.0));
+        assert!(
+            s.natural_frequencies_hz
+                .iter()
+                .all(|f| f.is_finite() && *f > 0.0)
+        );
     }
 }

@@ -1,0 +1,268 @@
+//! Payload trajectories: the waypoints A^0..A^n of paper Sect. 5.1, as JSON, validated against
+//! the configuration, and the named examples of Sect. 6.2.
+//!
+//! The JSON form is the one `POST /api/v1/trajectories` takes:
+//!
+//! ```json
+//! { "waypoints": [
+//!     { "pose": { "position": [0.45, 0.5, 1.0], "roll": 0.3, "pitch": 0.0, "yaw": 0.0 } },
+//!     { "pose": { "position": [0.95, 0.0, 1.0], "roll": 0.0, "pitch": 0.3, "yaw": 0.0 },
+//!       "time_s": 4.0 }
+//! ] }
+//! ```
+//!
+//! Every error carries a machine-readable field path (`waypoints[3].pose.roll`) and a reason.
+
+use crate::config::Config;
+use crate::mechanics::{EulerPose, InputError, Payload};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// Most waypoints a trajectory may have (bounds the planner's work and memory on external input).
+pub const MAX_WAYPOINTS: usize = 10_000;
+
+/// A payload trajectory: the payload poses to pass through, in order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Trajectory {
+    /// The waypoints, at least two.
+    pub waypoints: Vec<Waypoint>,
+}
+
+/// One payload waypoint.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Waypoint {
+    /// The payload pose: centre of mass in W (m) and Z-Y-X Euler angles (rad).
+    pub pose: EulerPose,
+    /// When to reach this waypoint, from the trajectory's start (s). Optional; where given, the
+    /// times must be non-negative and strictly increasing.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_s: Option<f64>,
+    /// Payload speed on the way to this waypoint (m/s), instead of a time. Optional, positive.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_m_s: Option<f64>,
+}
+
+/// Why a trajectory was rejected: the field, as a path into the JSON, and the reason.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("trajectory field `{field}`: {reason}")]
+pub struct TrajectoryError {
+    field: String,
+    reason: String,
+}
+
+impl TrajectoryError {
+    /// An error about `field` (a path such as `waypoints[3].pose.roll`).
+    pub fn new(field: impl Into<String>, reason: impl Into<String>) -> TrajectoryError {
+        TrajectoryError {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// The offending field's path into the JSON, e.g. `waypoints[3].pose.roll`; `.` for the
+    /// document as a whole.
+    pub fn field(&self) -> &str {
+        &self.field
+    }
+
+    /// What is wrong with it.
+    pub fn reason(&self) -> &str {
+        &self.reason
+    }
+}
+
+/// The built-in example trajectories, by name.
+pub const EXAMPLES: [&str; 3] = ["circle", "line", "rotate120"];
+
+impl Trajectory {
+    /// Parses the JSON form (does not validate against a configuration: see
+    /// [`Trajectory::validate`]). Errors name the JSON path of the offending value.
+    pub fn from_json_str(text: &str) -> Result<Trajectory, TrajectoryError> {
+        let mut de = serde_json::Deserializer::from_str(text);
+        let t: Trajectory = serde_path_to_error::deserialize(&mut de).map_err(|e| {
+            let field = e.path().to_string();
+            TrajectoryError::new(field, e.into_inner().to_string())
+        })?;
+        de.end()
+            .map_err(|e| TrajectoryError::new(".", e.to_string()))?;
+        Ok(t)
+    }
+
+    /// A built-in example by name (one of [`EXAMPLES`]):
+    /// - `circle`: paper Sect. 6.2.1, x = 0.5 sin(theta) + 0.45, y = 0.5 cos(theta), z = 1 m,
+    ///   roll = 0.3 cos(theta), pitch = 0.3 sin(theta), yaw = 0, theta = n pi / 16, n = 0..=32;
+    /// - `line`: a level 2 m translation along x at 1 m height in 0.2 m steps, the transport
+    ///   during which Sect. 6.2.2 applies its disturbance;
+    /// - `rotate120`: Sect. 6.2.3, two level waypoints at the same place, yaw 0 then 120 deg.
+    pub fn example(name: &str) -> Result<Trajectory, TrajectoryError> {
+        let pose = |position: [f64; 3], roll: f64, pitch: f64, yaw: f64| Waypoint {
+            pose: EulerPose {
+                position,
+                roll,
+                pitch,
+                yaw,
+            },
+            time_s: None,
+            speed_m_s: None,
+        };
+        let waypoints = match name {
+            "circle" => (0..=32)
+                .map(|n| {
+                    let th = n as f64 * PI / 16.0;
+                    pose(
+                        [0.5 * th.sin() + 0.45, 0.5 * th.cos(), 1.0],
+                        0.3 * th.cos(),
+                        0.3 * th.sin(),
+                        0.0,
+                    )
+                })
+                .collect(),
+            "line" => (0..=10)
+                .map(|n| pose([-0.55 + 0.2 * n as f64, 0.0, 1.0], 0.0, 0.0, 0.0))
+                .collect(),
+            "rotate120" => vec![
+                pose([0.45, 0.0, 1.0], 0.0, 0.0, 0.0),
+                pose([0.45, 0.0, 1.0], 0.0, 0.0, 2.0 * PI / 3.0),
+            ],
+            other => {
+                return Err(TrajectoryError::new(
+                    "example",
+                    format!("unknown example `{other}`; known: {}", EXAMPLES.join(", ")),
+                ));
+            }
+        };
+        Ok(Trajectory { waypoints })
+    }
+
+    /// Checks the trajectory against the configuration: 2..=[`MAX_WAYPOINTS`] waypoints, finite
+    /// numbers, |roll| and |pitch| within `limits.max_tilt_rad`, the centre of mass and every
+    /// attachment point inside the workspace, times non-negative and strictly increasing, speeds
+    /// positive, not both a time and a speed on one waypoint. The first problem is returned.
+    pub fn validate(&self, config: &Config) -> Result<(), TrajectoryError> {
+        let n = self.waypoints.len();
+        if n < 2 {
+            return Err(TrajectoryError::new(
+                "waypoints",
+                format!("a trajectory needs at least 2 waypoints, got {n}"),
+            ));
+        }
+        if n > MAX_WAYPOINTS {
+            return Err(TrajectoryError::new(
+                "waypoints",
+                format!("at most {MAX_WAYPOINTS} waypoints, got {n}"),
+            ));
+        }
+        let payload = Payload::from_config(&config.payload);
+        let max_tilt = config.limits.max_tilt_rad;
+        let ws = &config.workspace;
+        let mut last_time: Option<(usize, f64)> = None;
+        for (k, wp) in self.waypoints.iter().enumerate() {
+            let at = |field: &str| format!("waypoints[{k}].{field}");
+            wp.pose.check(&at("pose")).map_err(|e| match e {
+                InputError::NonFinite { field, value } => {
+                    TrajectoryError::new(field, format!("must be a finite number, got {value}"))
+                }
+            })?;
+            for (name, angle) in [("roll", wp.pose.roll), ("pitch", wp.pose.pitch)] {
+                if angle.abs() > max_tilt {
+                    return Err(TrajectoryError::new(
+                        at(&format!("pose.{name}")),
+                        format!(
+                            "|{name}| = {:.4} rad exceeds limits.max_tilt_rad = {max_tilt} rad",
+                            angle.abs()
+                        ),
+                    ));
+                }
+            }
+            if !ws.contains(wp.pose.position) {
+                return Err(TrajectoryError::new(
+                    at("pose.position"),
+                    format!(
+                        "centre of mass {:?} m is outside the workspace {:?}..{:?} m",
+                        wp.pose.position, ws.min_m, ws.max_m
+                    ),
+                ));
+            }
+            for (i, p) in payload
+                .attachments_world(&wp.pose.to_pose())
+                .iter()
+                .enumerate()
+            {
+                if !ws.contains([p.x, p.y, p.z]) {
+                    return Err(TrajectoryError::new(
+                        at("pose"),
+                        format!(
+                            "attachment point P{} at ({:.3}, {:.3}, {:.3}) m is outside the \
+                             workspace {:?}..{:?} m",
+                            i + 1,
+                            p.x,
+                            p.y,
+                            p.z,
+                            ws.min_m,
+                            ws.max_m
+                        ),
+                    ));
+                }
+            }
+            if wp.time_s.is_some() && wp.speed_m_s.is_some() {
+                return Err(TrajectoryError::new(
+                    at("speed_m_s"),
+                    "give either time_s or speed_m_s for a waypoint, not both",
+                ));
+            }
+            if let Some(t) = wp.time_s {
+                if !t.is_finite() || t < 0.0 {
+                    return Err(TrajectoryError::new(
+                        at("time_s"),
+                        format!("must be a finite number >= 0, got {t}"),
+                    ));
+                }
+                if let Some((j, tj)) = last_time
+                    && t <= tj
+                {
+                    return Err(TrajectoryError::new(
+                        at("time_s"),
+                        format!("{t} s is not after waypoints[{j}].time_s = {tj} s"),
+                    ));
+                }
+                last_time = Some((k, t));
+            }
+            if let Some(v) = wp.speed_m_s
+                && (!v.is_finite() || v <= 0.0)
+            {
+                return Err(TrajectoryError::new(
+                    at("speed_m_s"),
+                    format!("must be a finite number > 0, got {v}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn examples_are_valid_and_unknown_names_are_listed() {
+        let cfg = Config::default();
+        for name in EXAMPLES {
+            let t = Trajectory::example(name).unwrap();
+            t.validate(&cfg).unwrap();
+        }
+        assert_eq!(Trajectory::example("circle").unwrap().waypoints.len(), 33);
+        let e = Trajectory::example("square").unwrap_err();
+        assert_eq!(e.field(), "example");
+        assert!(e.reason().contains("circle, line, rotate120"), "{e}");
+    }
+
+    #[test]
+    fn json_round_trip() {
+        let t = Trajectory::example("rotate120").unwrap();
+        let text = serde_json::to_string(&t).unwrap();
+        assert_eq!(Trajectory::from_json_str(&text).unwrap(), t);
+    }
+}
