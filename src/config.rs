@@ -374,6 +374,9 @@ pub struct PlannerConfig {
     /// Seed of the sampler's random generator.
     pub seed: u64,
     /// Lower bounds of (x1^, y1^, y2^), the normalized cable directions (dimensionless).
+    /// The default box holds every feasible sample of the paper's lab up to
+    /// `limits.max_tilt_rad` (found on a 0.1 grid over [-3, 3]^3: x1^ in [-2.5, 0.6],
+    /// y1^, y2^ in [-1.8, 0.6]).
     pub param_min: [f64; 3],
     /// Upper bounds of (x1^, y1^, y2^) (dimensionless).
     pub param_max: [f64; 3],
@@ -384,8 +387,8 @@ impl Default for PlannerConfig {
         PlannerConfig {
             samples: 2000,
             seed: 1,
-            param_min: [-1.5; 3],
-            param_max: [1.5; 3],
+            param_min: [-2.5, -2.0, -2.0],
+            param_max: [0.75; 3],
         }
     }
 }

@@ -44,10 +44,10 @@ enum Command {
         #[arg(long, value_enum)]
         metric: MetricArg,
         /// Samples per waypoint (default: planner.samples of the config).
-        #[arg(long, value_parser = clap::value_parser!(u64).range(1..=planning::MAX_SAMPLES as u64))]
+        #[arg(long, allow_hyphen_values = true, value_parser = clap::value_parser!(u64).range(1..=planning::MAX_SAMPLES as u64))]
         samples: Option<u64>,
         /// Sampler seed (default: planner.seed of the config).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         seed: Option<u64>,
     },
 }
