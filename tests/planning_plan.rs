@@ -117,15 +117,14 @@ fn recheck(cfg: &Config, trajectory: &Trajectory, plan: &Plan) {
         assert_eq!(rep.status, DirectStatus::Solved, "{ctx}");
         let eq = rep.equilibrium.unwrap();
         assert!(eq.rigid() && eq.unique(), "{ctx}: {eq:?}");
-        for i in 0..3 {
-            assert!(
-                (eq.attachments_m[i] - p[i]).norm() < 1e-5,
-                "{ctx}: direct {eq:?}"
-            );
-            assert!(
-                (eq.tensions_n[i] - t.tensions_n[i]).abs() < 1e-4,
-                "{ctx}: direct {eq:?}"
-            );
+        for ((found, planned_p), (tf, t0)) in eq
+            .attachments_m
+            .iter()
+            .zip(&p)
+            .zip(eq.tensions_n.iter().zip(&t.tensions_n))
+        {
+            assert!((found - planned_p).norm() < 1e-5, "{ctx}: direct {eq:?}");
+            assert!((tf - t0).abs() < 1e-4, "{ctx}: direct {eq:?}");
         }
         // The metric value is D of the chosen configuration.
         let prev = k.checked_sub(1).map(|j| plan.waypoints[j].robots.map(v));
