@@ -53,26 +53,51 @@ pub fn cone_matrix(attachments: &[Vec3; 3], i: usize) -> Matrix3<f64> {
 
 /// `eta_i = A_i^{-1} (q_i - p_i)`, or `None` when A_i is singular.
 pub fn robot_eta(attachments: &[Vec3; 3], robot: &Vec3, i: usize) -> Option<Vec3> {
-    let a = cone_matrix(attachments, i);
-    let inv = a.try_inverse()?;
+    let inv = cone_matrix(attachments, i).try_inverse()?;
     let eta = inv * (robot - attachments[i]);
     eta.iter().all(|x| x.is_finite()).then_some(eta)
 }
 
-/// Cone coordinates of every robot and the margin.
-pub fn cone_report(attachments: &[Vec3; 3], robots: &[Vec3; 3]) -> ConeReport {
-    let mut eta = [[f64::NAN; 3]; 3];
-    let mut margin = f64::INFINITY;
-    for i in 0..3 {
-        match robot_eta(attachments, &robots[i], i) {
-            Some(e) => {
-                eta[i] = [e.x, e.y, e.z];
-                margin = margin.min(e.min());
-            }
-            None => margin = f64::NAN,
+/// The cone matrices' inverses A_i^{-1} for one placement of the attachment points, computed
+/// once and reused for many robot positions (the planner checks thousands per payload pose).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ConeFrame {
+    attachments: [Vec3; 3],
+    inverses: [Option<Matrix3<f64>>; 3],
+}
+
+impl ConeFrame {
+    /// The frame of attachment points `attachments` (W, m).
+    pub fn new(attachments: &[Vec3; 3]) -> ConeFrame {
+        ConeFrame {
+            attachments: *attachments,
+            inverses: [0, 1, 2].map(|i| cone_matrix(attachments, i).try_inverse()),
         }
     }
-    ConeReport { eta, margin }
+
+    /// Cone coordinates of every robot and the margin.
+    pub fn report(&self, robots: &[Vec3; 3]) -> ConeReport {
+        let mut eta = [[f64::NAN; 3]; 3];
+        let mut margin = f64::INFINITY;
+        for i in 0..3 {
+            let e = self.inverses[i]
+                .map(|inv| inv * (robots[i] - self.attachments[i]))
+                .filter(|e| e.iter().all(|x| x.is_finite()));
+            match e {
+                Some(e) => {
+                    eta[i] = [e.x, e.y, e.z];
+                    margin = margin.min(e.min());
+                }
+                None => margin = f64::NAN,
+            }
+        }
+        ConeReport { eta, margin }
+    }
+}
+
+/// Cone coordinates of every robot and the margin.
+pub fn cone_report(attachments: &[Vec3; 3], robots: &[Vec3; 3]) -> ConeReport {
+    ConeFrame::new(attachments).report(robots)
 }
 
 #[cfg(test)]

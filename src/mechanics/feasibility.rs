@@ -398,6 +398,7 @@ pub fn check_vehicle(
         .iter()
         .map(|p| p.z)
         .fold(f64::NEG_INFINITY, f64::max);
+    let tan_max_tilt = limits.max_hover_tilt_rad.tan();
     for robot in 0..3 {
         let clearance_m = robots_m[robot].z - top;
         if clearance_m.is_nan() || clearance_m < limits.min_payload_clearance_m {
@@ -421,11 +422,13 @@ pub fn check_vehicle(
                 limit_n: limits.max_hover_thrust_n,
             });
         }
-        let tilt_rad = f.xy().norm().atan2(f.z);
-        if tilt_rad.is_nan() || tilt_rad > limits.max_hover_tilt_rad {
+        // tilt <= max  <=>  F_z > 0 and |F_xy| <= tan(max) F_z; the angle only for the report.
+        let horizontal = f.xy().norm();
+        let within = f.z > 0.0 && horizontal <= tan_max_tilt * f.z;
+        if !within {
             out.push(Violation::HoverTilt {
                 robot,
-                tilt_rad,
+                tilt_rad: horizontal.atan2(f.z),
                 limit_rad: limits.max_hover_tilt_rad,
             });
         }

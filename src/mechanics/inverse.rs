@@ -4,7 +4,7 @@
 //! directions q_i^ = (x_i^, y_i^, 1) in B, the equilibrium fixes the other three, the robot
 //! positions follow from the cable lengths, and the tensions are T_i = m g0 c w_i |q_i^|.
 
-use super::cone::{ConeReport, cone_report};
+use super::cone::{ConeFrame, ConeReport};
 use super::statics::equilibrium_residual;
 use super::{InputError, Payload, Pose, Vec3, check_scalar};
 use serde::{Deserialize, Serialize};
@@ -95,50 +95,82 @@ pub fn solve_inverse(
     Ok(inverse_unchecked(payload, pose, params))
 }
 
-/// [`solve_inverse`] without the input checks, for hot loops over already validated input.
+/// [`solve_inverse`] without the input checks, for already validated input. For many
+/// parameters at one pose, [`InverseAtPose`] does the pose-dependent work once.
 pub fn inverse_unchecked(payload: &Payload, pose: &Pose, params: &InverseParams) -> InverseOutcome {
-    let e = pose.up_in_body();
-    let (a, b, c) = (e.x, e.y, e.z);
-    if c.is_nan() || c <= MIN_UP_Z {
-        return InverseOutcome::UpsideDown { up_z: c };
-    }
-    let [w1, w2, w3] = *payload.weights();
-    let pb = payload.attachments_body();
-    let (x2p, x3p, y3p) = (pb[1].x, pb[2].x, pb[2].y);
-    let com = payload.com_body();
-    let (xc, yc) = (com.x, com.y);
-    let InverseParams { x1, y1, y2 } = *params;
+    InverseAtPose::new(payload, pose).solve(params)
+}
 
-    let y3 = (b / c - w1 * y1 - w2 * y2) / w3;
-    let x3 = (c * w2 * x2p * y2 + c * w3 * x3p * y3 - (xc * b - yc * a)) / (c * w3 * y3p);
-    let x2 = (a / c - w1 * x1 - w3 * x3) / w2;
+/// The inverse problem at one payload pose, with everything that does not depend on the free
+/// parameters (the up vector in B, the attachment points, the cone frame) computed once.
+#[derive(Debug, Clone)]
+pub struct InverseAtPose<'a> {
+    payload: &'a Payload,
+    pose: Pose,
+    up_body: Vec3,
+    attachments_m: [Vec3; 3],
+    cone: ConeFrame,
+}
 
-    let directions_body = [
-        Vec3::new(x1, y1, 1.0),
-        Vec3::new(x2, y2, 1.0),
-        Vec3::new(x3, y3, 1.0),
-    ];
-    let lengths = payload.cable_lengths_m();
-    let weight = payload.weight_n();
-    let w = payload.weights();
-    let mut robots_m = [Vec3::zeros(); 3];
-    let mut tensions_n = [0.0; 3];
-    for i in 0..3 {
-        let dir = directions_body[i];
-        let n = dir.norm();
-        let q_body = pb[i] + dir * (lengths[i] / n);
-        robots_m[i] = payload.world_from_body_point(pose, &q_body);
-        tensions_n[i] = weight * c * w[i] * n;
+impl<'a> InverseAtPose<'a> {
+    /// Prepares the inverse problem of `payload` at `pose` (finite, validated input).
+    pub fn new(payload: &'a Payload, pose: &Pose) -> InverseAtPose<'a> {
+        let attachments_m = payload.attachments_world(pose);
+        InverseAtPose {
+            payload,
+            pose: *pose,
+            up_body: pose.up_in_body(),
+            attachments_m,
+            cone: ConeFrame::new(&attachments_m),
+        }
     }
-    let attachments_m = payload.attachments_world(pose);
-    let cone = cone_report(&attachments_m, &robots_m);
-    InverseOutcome::Solved(InverseSolution {
-        robots_m,
-        attachments_m,
-        directions_body,
-        tensions_n,
-        cone,
-    })
+
+    /// The configuration for free parameters `params` (DESIGN Sect. 3).
+    pub fn solve(&self, params: &InverseParams) -> InverseOutcome {
+        let payload = self.payload;
+        let e = self.up_body;
+        let (a, b, c) = (e.x, e.y, e.z);
+        if c.is_nan() || c <= MIN_UP_Z {
+            return InverseOutcome::UpsideDown { up_z: c };
+        }
+        let [w1, w2, w3] = *payload.weights();
+        let pb = payload.attachments_body();
+        let (x2p, x3p, y3p) = (pb[1].x, pb[2].x, pb[2].y);
+        let com = payload.com_body();
+        let (xc, yc) = (com.x, com.y);
+        let InverseParams { x1, y1, y2 } = *params;
+
+        let y3 = (b / c - w1 * y1 - w2 * y2) / w3;
+        let x3 = (c * w2 * x2p * y2 + c * w3 * x3p * y3 - (xc * b - yc * a)) / (c * w3 * y3p);
+        let x2 = (a / c - w1 * x1 - w3 * x3) / w2;
+
+        let directions_body = [
+            Vec3::new(x1, y1, 1.0),
+            Vec3::new(x2, y2, 1.0),
+            Vec3::new(x3, y3, 1.0),
+        ];
+        let lengths = payload.cable_lengths_m();
+        let weight = payload.weight_n();
+        let w = payload.weights();
+        let mut robots_m = [Vec3::zeros(); 3];
+        let mut tensions_n = [0.0; 3];
+        for i in 0..3 {
+            let dir = directions_body[i];
+            let n = dir.norm();
+            // q_i = p_i + R (l_i q_i^ / |q_i^|): the cable leaves P_i along the direction.
+            robots_m[i] =
+                self.attachments_m[i] + self.pose.world_from_body * (dir * (lengths[i] / n));
+            tensions_n[i] = weight * c * w[i] * n;
+        }
+        let cone = self.cone.report(&robots_m);
+        InverseOutcome::Solved(InverseSolution {
+            robots_m,
+            attachments_m: self.attachments_m,
+            directions_body,
+            tensions_n,
+            cone,
+        })
+    }
 }
 
 impl InverseSolution {

@@ -23,7 +23,7 @@ use crate::config::{Config, PlannerConfig};
 use crate::mechanics::feasibility::{
     Limits, VehicleLimits, check_configuration, check_stability, check_vehicle,
 };
-use crate::mechanics::inverse::inverse_unchecked;
+use crate::mechanics::inverse::InverseAtPose;
 use crate::mechanics::stability::{eig_min, stability};
 use crate::mechanics::{
     InverseOutcome, InverseParams, Payload, Pose, Vec3, Violation, ViolationKind,
@@ -202,9 +202,10 @@ impl Planner {
     /// Maps every sample through the inverse problem and keeps those in Q_M (and stable, when
     /// `need_eig`), counting the rejections.
     fn screen(&self, pose: &Pose, params: &[[f64; 3]], need_eig: bool) -> Screened {
+        let inverse = InverseAtPose::new(&self.payload, pose);
         let parts: Vec<Screened> = params
             .par_chunks(CHUNK)
-            .map(|chunk| self.screen_chunk(pose, chunk, need_eig))
+            .map(|chunk| self.screen_chunk(&inverse, pose, chunk, need_eig))
             .collect();
         let mut out = Screened {
             candidates: Vec::with_capacity(parts.iter().map(|p| p.candidates.len()).sum()),
@@ -217,7 +218,13 @@ impl Planner {
         out
     }
 
-    fn screen_chunk(&self, pose: &Pose, params: &[[f64; 3]], need_eig: bool) -> Screened {
+    fn screen_chunk(
+        &self,
+        inverse: &InverseAtPose<'_>,
+        pose: &Pose,
+        params: &[[f64; 3]],
+        need_eig: bool,
+    ) -> Screened {
         let limits = Limits {
             limits: &self.config.limits,
             workspace: &self.config.workspace,
@@ -225,7 +232,7 @@ impl Planner {
         let mut out = Screened::default();
         let mut violations: Vec<Violation> = Vec::with_capacity(8);
         for &p in params {
-            let sol = match inverse_unchecked(&self.payload, pose, &InverseParams::from_array(p)) {
+            let sol = match inverse.solve(&InverseParams::from_array(p)) {
                 InverseOutcome::Solved(s) => s,
                 InverseOutcome::UpsideDown { .. } => {
                     out.rejected.add_sample([ViolationKind::UpsideDown]);
@@ -339,7 +346,8 @@ impl Planner {
         samples_accepted: usize,
         rejected: Rejections,
     ) -> PlannedWaypoint {
-        let sol = *inverse_unchecked(&self.payload, pose, &InverseParams::from_array(cand.params))
+        let sol = *InverseAtPose::new(&self.payload, pose)
+            .solve(&InverseParams::from_array(cand.params))
             .solution()
             .expect("the candidate was solved from the same input");
         let st = stability(&self.payload, pose, &sol.robots_m, &sol.tensions_n);
