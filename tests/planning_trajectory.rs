@@ -5,25 +5,12 @@ use skyhook::config::Config;
 use skyhook::mechanics::EulerPose;
 use skyhook::planning::{MAX_WAYPOINTS, Trajectory, TrajectoryError, Waypoint};
 
-fn wp(position: [f64; 3], roll: f64, pitch: f64, yaw: f64) -> Waypoint {
-    Waypoint {
-        pose: EulerPose {
-            position,
-            roll,
-            pitch,
-            yaw,
-        },
-        time_s: None,
-        speed_m_s: None,
-    }
-}
-
 fn three() -> Trajectory {
     Trajectory {
         waypoints: vec![
-            wp([0.0, 0.0, 1.0], 0.0, 0.0, 0.0),
-            wp([0.2, 0.0, 1.0], 0.1, 0.0, 0.0),
-            wp([0.4, 0.0, 1.0], 0.0, 0.1, 0.0),
+            Waypoint::at([0.0, 0.0, 1.0], 0.0, 0.0, 0.0),
+            Waypoint::at([0.2, 0.0, 1.0], 0.1, 0.0, 0.0),
+            Waypoint::at([0.4, 0.0, 1.0], 0.0, 0.1, 0.0),
         ],
     }
 }

@@ -459,6 +459,7 @@ pub fn check_inverse(outcome: &InverseOutcome, limits: Limits<'_>) -> Vec<Violat
 mod tests {
     use super::*;
     use crate::config::Config;
+    use crate::mechanics::test_fixtures::solved;
     use crate::mechanics::{InverseParams, Payload, Pose, inverse::solve_inverse};
 
     #[test]
@@ -505,14 +506,7 @@ mod tests {
         let cfg = Config::default();
         let payload = Payload::from_config(&cfg.payload);
         let pose = Pose::from_euler(Vec3::new(0.45, 0.0, 1.0), 0.0, 0.0, 0.0);
-        let ok = *solve_inverse(
-            &payload,
-            &pose,
-            &InverseParams::from_array([-0.4, -0.3, -0.3]),
-        )
-        .unwrap()
-        .solution()
-        .unwrap();
+        let ok = solved(&payload, &pose, [-0.4, -0.3, -0.3]);
         let vl = VehicleLimits::from_config(&cfg.limits, &cfg.vehicle);
         let mut out = Vec::new();
         check_vehicle(

@@ -74,3 +74,17 @@ pub fn check_scalar(field: &str, value: f64) -> Result<(), InputError> {
 
 /// The pairs (i, j) of attachment points in edge order: r_12, r_23, r_31.
 pub const EDGES: [(usize, usize); 3] = [(0, 1), (1, 2), (2, 0)];
+
+/// Shared fixtures of the mechanics' unit tests.
+#[cfg(test)]
+pub(crate) mod test_fixtures {
+    use super::{InverseParams, InverseSolution, Payload, Pose, inverse::solve_inverse};
+
+    /// The inverse problem's configuration for `params` at `pose` (panics if upside down).
+    pub(crate) fn solved(payload: &Payload, pose: &Pose, params: [f64; 3]) -> InverseSolution {
+        *solve_inverse(payload, pose, &InverseParams::from_array(params))
+            .unwrap()
+            .solution()
+            .unwrap()
+    }
+}

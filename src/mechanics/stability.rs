@@ -188,20 +188,13 @@ pub fn perturb(pose: &Pose, x: &Vector6<f64>) -> Pose {
 mod tests {
     use super::*;
     use crate::config::PayloadConfig;
-    use crate::mechanics::inverse::{InverseParams, solve_inverse};
+    use crate::mechanics::test_fixtures::solved;
 
     #[test]
     fn tangent_basis_is_orthonormal_and_tangent() {
         let payload = Payload::from_config(&PayloadConfig::default());
         let pose = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.2, 0.1, 0.0);
-        let sol = *solve_inverse(
-            &payload,
-            &pose,
-            &InverseParams::from_array([-0.4, -0.3, -0.3]),
-        )
-        .unwrap()
-        .solution()
-        .unwrap();
+        let sol = solved(&payload, &pose, [-0.4, -0.3, -0.3]);
         let g = constraint_jacobian(&payload, &pose, &sol.robots_m);
         let z = tangent_basis(&g);
         assert!((g * z).norm() < 1e-12);

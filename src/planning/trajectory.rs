@@ -44,6 +44,23 @@ pub struct Waypoint {
     pub speed_m_s: Option<f64>,
 }
 
+impl Waypoint {
+    /// A waypoint at centre-of-mass `position` (W, m) with Z-Y-X Euler angles (rad), without
+    /// time or speed.
+    pub fn at(position: [f64; 3], roll: f64, pitch: f64, yaw: f64) -> Waypoint {
+        Waypoint {
+            pose: EulerPose {
+                position,
+                roll,
+                pitch,
+                yaw,
+            },
+            time_s: None,
+            speed_m_s: None,
+        }
+    }
+}
+
 /// Why a trajectory was rejected: the field, as a path into the JSON, and the reason.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("trajectory field `{field}`: {reason}")]
@@ -97,16 +114,7 @@ impl Trajectory {
     ///   during which Sect. 6.2.2 applies its disturbance;
     /// - `rotate120`: Sect. 6.2.3, two level waypoints at the same place, yaw 0 then 120 deg.
     pub fn example(name: &str) -> Result<Trajectory, TrajectoryError> {
-        let pose = |position: [f64; 3], roll: f64, pitch: f64, yaw: f64| Waypoint {
-            pose: EulerPose {
-                position,
-                roll,
-                pitch,
-                yaw,
-            },
-            time_s: None,
-            speed_m_s: None,
-        };
+        let pose = Waypoint::at;
         let waypoints = match name {
             "circle" => (0..=32)
                 .map(|n| {
