@@ -364,6 +364,20 @@ fn bad_options_and_trajectories_are_input_errors() {
     };
     let e = plan(&cfg, &long, &options(Metric::Distance, 100_000, 1)).unwrap_err();
     assert!(e.to_string().contains("in all"), "{e}");
+    // A config built in code with an empty sampling box is an error, not a panic.
+    let mut empty_box = cfg.clone();
+    empty_box.planner.param_max[1] = empty_box.planner.param_min[1];
+    let e = plan(&empty_box, &t, &options(Metric::Distance, 10, 1)).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            PlanError::Options {
+                field: "planner.param_max",
+                ..
+            }
+        ),
+        "{e}"
+    );
     let short = Trajectory {
         waypoints: vec![Waypoint { ..t.waypoints[0] }],
     };

@@ -20,7 +20,7 @@ pub const fn others(i: usize) -> (usize, usize) {
 /// Cone coordinates of all three robots.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ConeReport {
-    /// eta[i] = (eta_i1, eta_i2, eta_i3): coefficients of q_i - p_i on p_i - p_j, p_i - p_k
+    /// `eta[i]` = (eta_i1, eta_i2, eta_i3): coefficients of q_i - p_i on p_i - p_j, p_i - p_k
     /// (dimensionless) and e3 (m). NaN when A_i is singular (payload plane vertical).
     pub eta: [[f64; 3]; 3],
     /// min_ij eta_ij; NaN when some A_i is singular.

@@ -3,7 +3,7 @@
 //!
 //! The pose is perturbed by x = (dr, phi) with `R = exp([phi]x) R0`. With d_i = R0 (P_i - C) and
 //! v_i = q_i - p_i, the cable constraints h_i = (|q_i - p_i|^2 - l_i^2) / 2 have gradients
-//! `[-v_i ; -(d_i x v_i)]` and Hessians `Jp_i^T Jp_i` (Jp_i = [I, -[d_i]x]) minus, in the rotation
+//! `[-v_i ; -(d_i x v_i)]` and Hessians `Jp_i^T Jp_i` (`Jp_i = [I, -[d_i]x]`) minus, in the rotation
 //! block, `(v_i d_i^T + d_i v_i^T) / 2 - (v_i . d_i) I`. The potential U = m g0 e3 . r is linear,
 //! so the Hessian of the Lagrangian is H_L = sum_i mu_i H_i with mu_i = T_i / l_i, and the
 //! reduced Hessian is H = Z^T H_L Z, Z an orthonormal basis of the tangent space (the null space
@@ -174,7 +174,7 @@ fn sorted(mut v: [f64; 3]) -> [f64; 3] {
     v
 }
 
-/// The pose displaced by x = (dr, phi): position + dr, rotation exp([phi]x) R0.
+/// The pose displaced by x = (dr, phi): position + dr, rotation `exp([phi]x) R0`.
 pub fn perturb(pose: &Pose, x: &Vector6<f64>) -> Pose {
     let dr = Vec3::new(x[0], x[1], x[2]);
     let phi = Vec3::new(x[3], x[4], x[5]);

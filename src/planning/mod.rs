@@ -5,7 +5,7 @@
 //!
 //! - [`trajectory`]: payload trajectories (JSON), their validation and the named examples.
 //! - [`planner`]: the sampler, the feasibility screen and the choice by distance or frequency.
-//! - [`plan`]: the serializable plan report.
+//! - [`plan`](mod@plan): the serializable plan report.
 //!
 //! ```
 //! use skyhook::config::Config;

@@ -154,6 +154,7 @@ impl Planner {
     pub fn plan(&self, trajectory: &Trajectory, options: &PlanOptions) -> Result<Plan, PlanError> {
         trajectory.validate(&self.config)?;
         check_options(options, trajectory.waypoints.len())?;
+        check_sampling_box(&self.config.planner)?;
         let mut waypoints: Vec<PlannedWaypoint> = Vec::with_capacity(trajectory.waypoints.len());
         let mut rejected_all = Rejections::default();
         for (k, wp) in trajectory.waypoints.iter().enumerate() {
@@ -404,6 +405,24 @@ fn check_options(options: &PlanOptions, waypoints: usize) -> Result<(), PlanErro
                 options.samples
             ),
         });
+    }
+    Ok(())
+}
+
+/// The sampling box must be non-empty and finite (a validated config guarantees it; a config
+/// built in code might not, and sampling an empty range would panic).
+fn check_sampling_box(cfg: &PlannerConfig) -> Result<(), PlanError> {
+    for k in 0..3 {
+        let (lo, hi) = (cfg.param_min[k], cfg.param_max[k]);
+        if !(lo < hi && (hi - lo).is_finite()) {
+            return Err(PlanError::Options {
+                field: "planner.param_max",
+                reason: format!(
+                    "the sampling box of parameter {k} is [{lo}, {hi}]: it must be finite with \
+                     param_min < param_max"
+                ),
+            });
+        }
     }
     Ok(())
 }
