@@ -932,4 +932,25 @@ mod tests {
         assert!(!s.contains('\n'), "{s}");
         assert!(s.contains("mass_kg"), "{s}");
     }
+
+    #[test]
+    fn vehicle_limits_are_checked() {
+        for (toml, field) in [
+            (
+                "[limits]\nmax_hover_thrust_fraction = 1.5\n",
+                "limits.max_hover_thrust_fraction",
+            ),
+            (
+                "[limits]\nmax_hover_tilt_rad = 0.6\n",
+                "limits.max_hover_tilt_rad",
+            ),
+            (
+                "[limits]\nmin_payload_clearance_m = nan\n",
+                "limits.min_payload_clearance_m",
+            ),
+        ] {
+            let err = Config::from_toml_str(toml).unwrap_err();
+            assert_eq!(err.field(), Some(field), "{err}");
+        }
+    }
 }

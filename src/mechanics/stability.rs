@@ -8,6 +8,13 @@
 //! so the Hessian of the Lagrangian is H_L = sum_i mu_i H_i with mu_i = T_i / l_i, and the
 //! reduced Hessian is H = Z^T H_L Z, Z an orthonormal basis of the tangent space (the null space
 //! of the 3x6 constraint Jacobian). The equilibrium is stable iff eig_min(H) > 0.
+//!
+//! `tests/planning_hessian.rs` checks H independently: 0.5 eps^2 z^T H z against the potential
+//! energy rise after moving eps along Z z and projecting back onto the manifold (finite-difference
+//! Jacobian, geometry only), and the natural frequencies against det(H - w^2 Z^T M Z) = 0.
+//!
+//! H is in mixed coordinates (m for dr, rad for phi), so eig_min(H), the paper's D_frequency,
+//! depends on that choice of units; the natural frequencies do not.
 
 use super::{Payload, Pose, Vec3};
 use nalgebra::{Matrix3, Matrix6, Matrix6x3, SMatrix, SymmetricEigen, Vector6};
