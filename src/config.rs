@@ -141,6 +141,16 @@ pub struct LimitsConfig {
     pub min_separation_m: f64,
     /// Largest payload roll or pitch a trajectory may ask for (rad).
     pub max_tilt_rad: f64,
+    /// Least height of every robot above the payload's highest attachment point (m): the
+    /// vehicle's frame and rotors hang below its centre and must clear the plate and the cables'
+    /// upper ends when the payload swings.
+    pub min_payload_clearance_m: f64,
+    /// Largest share of `vehicle.f_max_n` a robot may need just to hover while holding its cable
+    /// (dimensionless, 0..1]; the rest is the control authority kept for disturbances.
+    pub max_hover_thrust_fraction: f64,
+    /// Largest tilt a robot may need just to hover while its cable pulls sideways (rad); at most
+    /// the attitude command range min(`vehicle.alpha_max_rad`, `vehicle.beta_max_rad`).
+    pub max_hover_tilt_rad: f64,
 }
 
 impl Default for LimitsConfig {
@@ -150,6 +160,9 @@ impl Default for LimitsConfig {
             cone_delta: 0.05,
             min_separation_m: 0.6,
             max_tilt_rad: 0.6,
+            min_payload_clearance_m: 0.3,
+            max_hover_thrust_fraction: 0.75,
+            max_hover_tilt_rad: 0.35,
         }
     }
 }
@@ -361,6 +374,9 @@ pub struct PlannerConfig {
     /// Seed of the sampler's random generator.
     pub seed: u64,
     /// Lower bounds of (x1^, y1^, y2^), the normalized cable directions (dimensionless).
+    /// The default box holds every feasible sample of the paper's lab up to
+    /// `limits.max_tilt_rad` (found on a 0.1 grid over [-3, 3]^3: x1^ in [-2.5, 0.6],
+    /// y1^, y2^ in [-1.8, 0.6]).
     pub param_min: [f64; 3],
     /// Upper bounds of (x1^, y1^, y2^) (dimensionless).
     pub param_max: [f64; 3],
@@ -371,8 +387,8 @@ impl Default for PlannerConfig {
         PlannerConfig {
             samples: 2000,
             seed: 1,
-            param_min: [-1.5; 3],
-            param_max: [1.5; 3],
+            param_min: [-2.5, -2.0, -2.0],
+            param_max: [0.75; 3],
         }
     }
 }
@@ -463,6 +479,17 @@ impl Config {
         self.limits.validate()?;
         self.workspace.validate()?;
         self.vehicle.validate()?;
+        let tilt_range = self.vehicle.alpha_max_rad.min(self.vehicle.beta_max_rad);
+        if self.limits.max_hover_tilt_rad > tilt_range {
+            return Err(ConfigError::invalid(
+                "limits.max_hover_tilt_rad",
+                format!(
+                    "{} rad exceeds the attitude command range min(vehicle.alpha_max_rad, \
+                     vehicle.beta_max_rad) = {tilt_range} rad",
+                    self.limits.max_hover_tilt_rad
+                ),
+            ));
+        }
         self.network.validate(self.vehicle.count)?;
         self.mocap.validate(&self.network)?;
         self.control.validate()?;
@@ -625,6 +652,24 @@ impl LimitsConfig {
                 ),
             ));
         }
+        finite(
+            "limits.min_payload_clearance_m",
+            self.min_payload_clearance_m,
+        )?;
+        positive(
+            "limits.max_hover_thrust_fraction",
+            self.max_hover_thrust_fraction,
+        )?;
+        if self.max_hover_thrust_fraction > 1.0 {
+            return Err(ConfigError::invalid(
+                "limits.max_hover_thrust_fraction",
+                format!(
+                    "a share of f_max, at most 1, got {}",
+                    self.max_hover_thrust_fraction
+                ),
+            ));
+        }
+        positive("limits.max_hover_tilt_rad", self.max_hover_tilt_rad)?;
         Ok(())
     }
 }
@@ -892,5 +937,26 @@ mod tests {
         let s = err.to_string();
         assert!(!s.contains('\n'), "{s}");
         assert!(s.contains("mass_kg"), "{s}");
+    }
+
+    #[test]
+    fn vehicle_limits_are_checked() {
+        for (toml, field) in [
+            (
+                "[limits]\nmax_hover_thrust_fraction = 1.5\n",
+                "limits.max_hover_thrust_fraction",
+            ),
+            (
+                "[limits]\nmax_hover_tilt_rad = 0.6\n",
+                "limits.max_hover_tilt_rad",
+            ),
+            (
+                "[limits]\nmin_payload_clearance_m = nan\n",
+                "limits.min_payload_clearance_m",
+            ),
+        ] {
+            let err = Config::from_toml_str(toml).unwrap_err();
+            assert_eq!(err.field(), Some(field), "{err}");
+        }
     }
 }
