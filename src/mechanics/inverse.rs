@@ -57,8 +57,6 @@ pub struct InverseSolution {
 // per sample to save a few hundred bytes of stack.
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
-// Returned by value from the planner's hot loop: boxing the large variant would allocate per sample.
-#[allow(clippy::large_enum_variant)]
 pub enum InverseOutcome {
     /// The closed form gave a configuration (check its feasibility separately).
     Solved(InverseSolution),
