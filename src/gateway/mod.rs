@@ -1,5 +1,7 @@
-//! The ground station proper: vehicle registry, commands with acknowledgement, clocks.
+//! The ground station proper: vehicle registry, commands with acknowledgement, clocks, and the
+//! mission interface the operator API drives.
 
 pub mod clock;
 pub mod commands;
 pub mod registry;
+pub mod mission;

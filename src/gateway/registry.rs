@@ -7,10 +7,10 @@ use crate::link::px4::Px4Mode;
 use crate::mechanics::Vec3;
 use mavlink::MavHeader;
 use mavlink::dialects::common::{MavMessage, MavModeFlag};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The state of a vehicle's link.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum LinkState {
     /// No heartbeat yet.
@@ -22,7 +22,7 @@ pub enum LinkState {
 }
 
 /// Packet loss counted from MAVLink sequence numbers of one sender.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct LossCounter {
     /// Frames received.
     pub received: u64,
@@ -58,7 +58,7 @@ impl LossCounter {
 }
 
 /// Everything the ground station knows about one vehicle.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VehicleState {
     /// Index in the team (0-based).
     pub index: usize,

@@ -1,0 +1,157 @@
+//! What a mission looks like from outside the gateway: its phase, progress, metrics and why it
+//! stopped; the telemetry snapshot the gateway publishes; and the [`MissionControl`] interface
+//! the operator API drives. The executor that flies missions implements it.
+
+use crate::gateway::registry::VehicleState;
+use crate::mechanics::EulerPose;
+use crate::planning::Plan;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// The phases of a mission, in order; the last four are final.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MissionPhase {
+    /// Accepted, not started yet.
+    Pending,
+    /// Checking links, arming state and the start configuration.
+    Preflight,
+    /// Streaming setpoints before asking for OFFBOARD (PX4 needs > 2 Hz for ~1 s).
+    Streaming,
+    /// Waiting for every vehicle to acknowledge OFFBOARD.
+    EnteringOffboard,
+    /// Following the plan.
+    Following,
+    /// Reached the end of the plan; holding the final configuration.
+    Completed,
+    /// A team failsafe fired: every vehicle holds where it is.
+    Failsafe,
+    /// The operator aborted: every vehicle holds where it is.
+    Aborted,
+    /// The process stopped while the mission was flying (set by the store on restart).
+    Interrupted,
+}
+
+impl MissionPhase {
+    /// True for phases after which nothing more happens.
+    pub fn is_final(self) -> bool {
+        matches!(
+            self,
+            MissionPhase::Completed
+                | MissionPhase::Failsafe
+                | MissionPhase::Aborted
+                | MissionPhase::Interrupted
+        )
+    }
+}
+
+/// The paper's Table 1 columns and the other figures recorded while flying.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MissionMetrics {
+    /// RMS distance of the robots from their planned positions (m).
+    pub robot_rms_m: f64,
+    /// RMS distance of the payload's centre of mass from its planned position (m).
+    pub payload_com_rms_m: f64,
+    /// RMS angle between the payload's attitude and the planned one (deg).
+    pub payload_orientation_rms_deg: f64,
+    /// Smallest cone margin measured while following.
+    pub min_cone_margin: Option<f64>,
+    /// Largest cable tension estimated while following (N).
+    pub max_tension_n: f64,
+    /// Setpoint rate achieved per vehicle while following (Hz).
+    pub setpoint_hz: Vec<f64>,
+    /// Time spent following (s).
+    pub duration_s: f64,
+    /// Control steps the metrics were averaged over.
+    pub samples: u64,
+}
+
+/// One line of a mission's log.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MissionEvent {
+    /// When (s on the gateway clock).
+    pub t_s: f64,
+    /// What happened.
+    pub text: String,
+}
+
+/// A mission's state as the API and the dashboard see it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MissionStatus {
+    /// Mission id (given by whoever started it).
+    pub id: String,
+    /// Current phase.
+    pub phase: MissionPhase,
+    /// Progress s along the plan, in [0, waypoints - 1].
+    pub progress_s: f64,
+    /// Number of waypoints in the plan.
+    pub waypoints: usize,
+    /// Metrics so far.
+    pub metrics: MissionMetrics,
+    /// Why the team is holding, for `failsafe` and `aborted`.
+    pub failsafe_reason: Option<String>,
+    /// Path of the mission's tlog.
+    pub tlog: Option<String>,
+    /// Phase transitions and other notable events, oldest first.
+    pub events: Vec<MissionEvent>,
+}
+
+/// Payload telemetry: measured and desired pose and what the mechanics say about them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PayloadTelemetry {
+    /// Pose from motion capture.
+    pub measured: Option<EulerPose>,
+    /// Pose the plan asks for at the current progress.
+    pub desired: Option<EulerPose>,
+    /// Cable tensions the statics predict at the measured configuration (N).
+    pub tensions_n: Option<[f64; 3]>,
+    /// Cone margin at the measured configuration.
+    pub cone_margin: Option<f64>,
+}
+
+/// What the gateway publishes at the telemetry rate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Telemetry {
+    /// Gateway clock (s).
+    pub time_s: f64,
+    /// Every vehicle's state.
+    pub vehicles: Vec<VehicleState>,
+    /// Robot positions from motion capture (m, world), per vehicle.
+    pub robots_m: Vec<Option<[f64; 3]>>,
+    /// Robot goals the control law is driving to (m, world), per vehicle.
+    pub robot_goals_m: Vec<Option<[f64; 3]>>,
+    /// The payload.
+    pub payload: PayloadTelemetry,
+    /// The current (or last) mission.
+    pub mission: Option<MissionStatus>,
+}
+
+/// Why a mission could not be started or aborted.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MissionError {
+    /// Another mission is flying.
+    #[error("mission `{0}` is already flying")]
+    Busy(String),
+    /// No mission with this id is flying.
+    #[error("mission `{0}` is not flying")]
+    NotActive(String),
+    /// The plan cannot be flown with this team (wrong number of robots, empty plan...).
+    #[error("plan cannot be flown: {0}")]
+    BadPlan(String),
+    /// The gateway is not running.
+    #[error("the gateway is not running")]
+    Unavailable,
+}
+
+/// The interface the operator API uses to fly missions. Implemented by the gateway's executor
+/// handle; every method returns at once (the flying happens on the gateway's own thread).
+pub trait MissionControl: Send + Sync {
+    /// Starts flying `plan` as mission `id`. Only one mission flies at a time.
+    fn start(&self, id: String, plan: Arc<Plan>) -> Result<(), MissionError>;
+    /// Aborts mission `id`: the team holds where it is.
+    fn abort(&self, id: &str) -> Result<(), MissionError>;
+    /// The latest telemetry snapshot.
+    fn telemetry(&self) -> Arc<Telemetry>;
+    /// A receiver that sees every new snapshot (slow readers skip to the newest).
+    fn subscribe(&self) -> tokio::sync::watch::Receiver<Arc<Telemetry>>;
+}
