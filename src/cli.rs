@@ -23,7 +23,10 @@ pub fn parse_numbers(arg: &str, text: &str, n: usize) -> Result<Vec<f64>, ArgErr
     if parts.len() != n {
         return Err(arg_err(
             arg,
-            format!("expected {n} comma-separated numbers, got {} in {text:?}", parts.len()),
+            format!(
+                "expected {n} comma-separated numbers, got {} in {text:?}",
+                parts.len()
+            ),
         ));
     }
     parts
@@ -36,7 +39,10 @@ pub fn parse_numbers(arg: &str, text: &str, n: usize) -> Result<Vec<f64>, ArgErr
             if v.is_finite() {
                 Ok(v)
             } else {
-                Err(arg_err(arg, format!("value {} ({p:?}) is not finite", k + 1)))
+                Err(arg_err(
+                    arg,
+                    format!("value {} ({p:?}) is not finite", k + 1),
+                ))
             }
         })
         .collect()
@@ -70,7 +76,10 @@ mod tests {
 
     #[test]
     fn parses_and_rejects() {
-        assert_eq!(parse_numbers("--p", "1, 2,3", 3).unwrap(), vec![1.0, 2.0, 3.0]);
+        assert_eq!(
+            parse_numbers("--p", "1, 2,3", 3).unwrap(),
+            vec![1.0, 2.0, 3.0]
+        );
         let e = parse_numbers("--p", "1,2", 3).unwrap_err();
         assert!(e.to_string().contains("--p") && e.to_string().contains("expected 3"));
         let e = parse_numbers("--p", "1,NaN,3", 3).unwrap_err();

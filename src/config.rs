@@ -487,7 +487,10 @@ fn finite(field: &str, v: f64) -> Result<f64, ConfigError> {
     if v.is_finite() {
         Ok(v)
     } else {
-        Err(ConfigError::invalid(field, format!("must be a finite number, got {v}")))
+        Err(ConfigError::invalid(
+            field,
+            format!("must be a finite number, got {v}"),
+        ))
     }
 }
 
@@ -496,7 +499,10 @@ fn positive(field: &str, v: f64) -> Result<f64, ConfigError> {
     if v > 0.0 {
         Ok(v)
     } else {
-        Err(ConfigError::invalid(field, format!("must be positive, got {v}")))
+        Err(ConfigError::invalid(
+            field,
+            format!("must be positive, got {v}"),
+        ))
     }
 }
 
@@ -505,7 +511,10 @@ fn non_negative(field: &str, v: f64) -> Result<f64, ConfigError> {
     if v >= 0.0 {
         Ok(v)
     } else {
-        Err(ConfigError::invalid(field, format!("must not be negative, got {v}")))
+        Err(ConfigError::invalid(
+            field,
+            format!("must not be negative, got {v}"),
+        ))
     }
 }
 
@@ -537,7 +546,10 @@ impl PayloadConfig {
         if self.y3p_m < 0.0 {
             return Err(ConfigError::invalid(
                 "payload.y3p_m",
-                format!("must be positive (frame B has P3 at y > 0), got {}", self.y3p_m),
+                format!(
+                    "must be positive (frame B has P3 at y > 0), got {}",
+                    self.y3p_m
+                ),
             ));
         }
         if self.x2p_m <= self.x3p_m {
@@ -601,7 +613,10 @@ impl LimitsConfig {
         if self.max_tilt_rad >= std::f64::consts::FRAC_PI_2 {
             return Err(ConfigError::invalid(
                 "limits.max_tilt_rad",
-                format!("must be below pi/2 (payload on its side), got {}", self.max_tilt_rad),
+                format!(
+                    "must be below pi/2 (payload on its side), got {}",
+                    self.max_tilt_rad
+                ),
             ));
         }
         Ok(())
@@ -632,12 +647,18 @@ impl VehicleConfig {
         if self.count != 3 {
             return Err(ConfigError::invalid(
                 "vehicle.count",
-                format!("the mechanics are those of three robots, got {}", self.count),
+                format!(
+                    "the mechanics are those of three robots, got {}",
+                    self.count
+                ),
             ));
         }
         positive("vehicle.mass_kg", self.mass_kg)?;
         for k in 0..3 {
-            positive(&format!("vehicle.inertia_kg_m2[{k}]"), self.inertia_kg_m2[k])?;
+            positive(
+                &format!("vehicle.inertia_kg_m2[{k}]"),
+                self.inertia_kg_m2[k],
+            )?;
             positive(&format!("vehicle.attitude_kp[{k}]"), self.attitude_kp[k])?;
             positive(&format!("vehicle.attitude_kv[{k}]"), self.attitude_kv[k])?;
         }
@@ -647,7 +668,10 @@ impl VehicleConfig {
         ] {
             positive(name, v)?;
             if v >= std::f64::consts::FRAC_PI_2 {
-                return Err(ConfigError::invalid(name, format!("must be below pi/2, got {v}")));
+                return Err(ConfigError::invalid(
+                    name,
+                    format!("must be below pi/2, got {v}"),
+                ));
             }
         }
         positive("vehicle.gamma_inc_rad_s", self.gamma_inc_rad_s)?;
@@ -729,9 +753,16 @@ impl MocapConfig {
         positive("mocap.rate_hz", self.rate_hz)?;
         positive("mocap.timeout_s", self.timeout_s)?;
         if self.system_id == 0 {
-            return Err(ConfigError::invalid("mocap.system_id", "0 is the broadcast id"));
+            return Err(ConfigError::invalid(
+                "mocap.system_id",
+                "0 is the broadcast id",
+            ));
         }
-        if network.vehicles.iter().any(|v| v.system_id == self.system_id) {
+        if network
+            .vehicles
+            .iter()
+            .any(|v| v.system_id == self.system_id)
+        {
             return Err(ConfigError::invalid(
                 "mocap.system_id",
                 "equals a vehicle's system id",
@@ -782,7 +813,10 @@ impl ControlConfig {
 impl PlannerConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         if self.samples == 0 {
-            return Err(ConfigError::invalid("planner.samples", "must be at least 1"));
+            return Err(ConfigError::invalid(
+                "planner.samples",
+                "must be at least 1",
+            ));
         }
         for k in 0..3 {
             finite(&format!("planner.param_min[{k}]"), self.param_min[k])?;

@@ -10,7 +10,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "skyhook", version, about = "Ground station for cable-suspended payloads carried by quadrotor teams")]
+#[command(
+    name = "skyhook",
+    version,
+    about = "Ground station for cable-suspended payloads carried by quadrotor teams"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -107,7 +107,11 @@ mod tests {
 
     #[test]
     fn vertical_payload_is_singular() {
-        let p = [Vec3::zeros(), Vec3::new(0.0, 0.0, 1.0), Vec3::new(1.0, 0.0, 0.5)];
+        let p = [
+            Vec3::zeros(),
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(1.0, 0.0, 0.5),
+        ];
         let q = p.map(|x| x + Vec3::new(0.0, 1.0, 0.0));
         let r = cone_report(&p, &q);
         assert!(r.margin.is_nan());

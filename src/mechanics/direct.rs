@@ -262,7 +262,10 @@ mod tests {
         let eq = rep.equilibrium.unwrap();
         for i in 0..3 {
             assert!((eq.attachments_m[i] - inv.attachments_m[i]).norm() < 1e-5);
-            assert!((eq.tensions_n[i] - inv.tensions_n[i]).abs() < 1e-4, "{eq:?}");
+            assert!(
+                (eq.tensions_n[i] - inv.tensions_n[i]).abs() < 1e-4,
+                "{eq:?}"
+            );
         }
         assert!(eq.rigid() && eq.unique());
         assert!(eq.residual < 1e-4);

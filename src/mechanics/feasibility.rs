@@ -135,7 +135,11 @@ impl fmt::Display for Violation {
                 "upside_down: the payload's up vector has z = {up_z:.4} <= 0 in its own frame"
             ),
             Violation::TensionNegative { robot, tension_n } => {
-                write!(f, "tension_negative: cable {} tension {tension_n:.4} N < 0", robot + 1)
+                write!(
+                    f,
+                    "tension_negative: cable {} tension {tension_n:.4} N < 0",
+                    robot + 1
+                )
             }
             Violation::TensionLimit {
                 robot,
@@ -282,14 +286,25 @@ mod tests {
         let v = check_inverse(&outcome, limits);
         assert!(v.iter().any(|v| v.kind() == ViolationKind::Cone), "{v:?}");
         // A good configuration passes.
-        let ok = solve_inverse(&payload, &pose, &InverseParams::from_array([-0.4, -0.3, -0.3]))
-            .unwrap();
+        let ok = solve_inverse(
+            &payload,
+            &pose,
+            &InverseParams::from_array([-0.4, -0.3, -0.3]),
+        )
+        .unwrap();
         assert!(check_inverse(&ok, limits).is_empty());
         // Very flat cables pull too hard.
-        let hard = solve_inverse(&payload, &pose, &InverseParams::from_array([-3.0, -3.0, -3.0]))
-            .unwrap();
+        let hard = solve_inverse(
+            &payload,
+            &pose,
+            &InverseParams::from_array([-3.0, -3.0, -3.0]),
+        )
+        .unwrap();
         let v = check_inverse(&hard, limits);
-        assert!(v.iter().any(|v| v.kind() == ViolationKind::TensionLimit), "{v:?}");
+        assert!(
+            v.iter().any(|v| v.kind() == ViolationKind::TensionLimit),
+            "{v:?}"
+        );
         for x in &v {
             assert!(x.to_string().starts_with(x.kind().name()));
         }

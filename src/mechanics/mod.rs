@@ -16,8 +16,8 @@ pub mod direct;
 pub mod feasibility;
 pub mod inverse;
 pub mod payload;
-pub mod statics;
 pub mod stability;
+pub mod statics;
 
 pub use cone::ConeReport;
 pub use direct::{DirectReport, DirectSolver, DirectStatus, Equilibrium};

@@ -77,7 +77,8 @@ pub fn lagrangian_hessian(
         let sd = skew(&d);
         // Jp^T Jp with Jp = [I, -S]: [[I, -S], [S, -S^2]] since S^T = -S.
         let mut h = Matrix6::zeros();
-        h.fixed_view_mut::<3, 3>(0, 0).copy_from(&Matrix3::identity());
+        h.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&Matrix3::identity());
         h.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-sd));
         h.fixed_view_mut::<3, 3>(3, 0).copy_from(&sd);
         let rot = -sd * sd - ((v * d.transpose() + d * v.transpose()) * 0.5)
@@ -168,10 +169,14 @@ mod tests {
     fn tangent_basis_is_orthonormal_and_tangent() {
         let payload = Payload::from_config(&PayloadConfig::default());
         let pose = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.2, 0.1, 0.0);
-        let sol = *solve_inverse(&payload, &pose, &InverseParams::from_array([-0.4, -0.3, -0.3]))
-            .unwrap()
-            .solution()
-            .unwrap();
+        let sol = *solve_inverse(
+            &payload,
+            &pose,
+            &InverseParams::from_array([-0.4, -0.3, -0.3]),
+        )
+        .unwrap()
+        .solution()
+        .unwrap();
         let g = constraint_jacobian(&payload, &pose, &sol.robots_m);
         let z = tangent_basis(&g);
         assert!((g * z).norm() < 1e-12);
@@ -182,6 +187,10 @@ mod tests {
         assert!((grad_u + g.transpose() * mu).norm() < 1e-12);
         let s = stability(&payload, &pose, &sol.robots_m, &sol.tensions_n);
         assert!(s.stable(), "{s:?}");
-        assert!(s.natural_frequencies_hz.iter().all(|f| f.is_finite() && *f > 0.0));
+        assert!(
+            s.natural_frequencies_hz
+                .iter()
+                .all(|f| f.is_finite() && *f > 0.0)
+        );
     }
 }
