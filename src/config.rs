@@ -335,6 +335,16 @@ pub struct ControlConfig {
     pub pid_kd: f64,
     /// Bound on the integral term's force (N).
     pub pid_integral_limit_n: f64,
+    /// Guard every cone coordinate with the one-step look-ahead bound
+    /// d(eta)/dt >= min(0, (delta - eta) / dt), so that a control step cannot jump through the
+    /// band eta < delta; `false`: the paper's guard, d(eta)/dt >= 0 only once eta < delta.
+    pub cone_lookahead: bool,
+    /// Time constant of the low-pass filter on the payload's finite-difference velocity (s);
+    /// 0 = raw differences.
+    pub velocity_filter_s: f64,
+    /// Largest distance between a vehicle's integrated reference position and its measured
+    /// position (m): the PID's position error is bounded by it.
+    pub reference_leash_m: f64,
 }
 
 impl Default for ControlConfig {
@@ -348,6 +358,9 @@ impl Default for ControlConfig {
             pid_ki: 1.0,
             pid_kd: 4.0,
             pid_integral_limit_n: 1.5,
+            cone_lookahead: true,
+            velocity_filter_s: 0.05,
+            reference_leash_m: 0.25,
         }
     }
 }
@@ -806,6 +819,8 @@ impl ControlConfig {
         non_negative("control.pid_ki", self.pid_ki)?;
         non_negative("control.pid_kd", self.pid_kd)?;
         non_negative("control.pid_integral_limit_n", self.pid_integral_limit_n)?;
+        non_negative("control.velocity_filter_s", self.velocity_filter_s)?;
+        positive("control.reference_leash_m", self.reference_leash_m)?;
         Ok(())
     }
 }

@@ -4,7 +4,7 @@
 //! Fink, Michael, Kim and Kumar, "Planning and Control for Cooperative Manipulation and
 //! Transportation with Aerial Robots" (ISRR 2009), as a MAVLink gateway.
 //!
-//! Layers point one way: [`mechanics`] <- control, planning <- gateway <- api. The math modules
+//! Layers point one way: [`mechanics`] <- [`control`], planning <- gateway <- api. The math modules
 //! are pure (no I/O, no clock, no async). Conventions (frames, units, the corrected control
 //! constraint) follow `DESIGN.md`; [`frames`] is the only place that knows MAVLink's NED/FRD.
 //!
@@ -13,11 +13,13 @@
 //! | [`config`] | the lab's configuration, loaded from TOML and validated field by field |
 //! | [`frames`] | world (z up) / NED and FLU / FRD conversions, Euler angles, quaternions |
 //! | [`mechanics`] | payload model, statics, inverse and direct problems, cone constraints, stability |
+//! | [`control`] | per-robot QP law (eq. 15), payload velocity, path following, PID, force -> setpoints |
 //! | [`solve`] | the mechanics as stateless calls with JSON reports (CLI and API share them) |
 //! | [`cli`] | parsing of command-line point lists |
 
 pub mod cli;
 pub mod config;
+pub mod control;
 pub mod frames;
 pub mod mechanics;
 pub mod solve;

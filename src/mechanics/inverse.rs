@@ -53,6 +53,9 @@ pub struct InverseSolution {
 }
 
 /// The answer to an inverse problem: a configuration, or the reason none exists.
+// The planner solves this by the thousand per waypoint: boxing the large variant (as clippy's
+// large_enum_variant suggests) would put a heap allocation in that loop.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum InverseOutcome {
     /// The closed form gave a configuration (check its feasibility separately).
