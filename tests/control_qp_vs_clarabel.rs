@@ -17,206 +17,21 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
-use nalgebra::Vector3;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use skyhook::control::{ActiveSet, Qp3, QpOutcome};
 
-type V = Vector3<f64>;
+#[path = "common/qp_instances.rs"]
+mod qp_instances;
+use qp_instances::{
+    Instance, Kind, V, active_set_instance, degenerate_instance, infeasible_instance,
+    only_zero_instance, random_instance,
+};
 
 /// Clarabel's gap tolerance: with the shifted formulation below, |u - u*| errors stay ~1e-9.
 const GAP_TOL: f64 = 1e-12;
 /// Clarabel's feasibility tolerance (tighter stalls it on exactly duplicated rows).
 const FEAS_TOL: f64 = 1e-10;
-
-#[derive(Debug, Clone)]
-struct Instance {
-    target: V,
-    rows: Vec<(V, f64)>,
-    kind: Kind,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Kind {
-    Random,
-    ActiveSet(usize),
-    Infeasible,
-    OnlyZero,
-    Degenerate,
-}
-
-fn unit(rng: &mut ChaCha8Rng) -> V {
-    loop {
-        let v = V::new(
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-            rng.random_range(-1.0..1.0),
-        );
-        let n = v.norm();
-        if n > 0.2 && n <= 1.0 {
-            return v / n;
-        }
-    }
-}
-
-fn vec_in(rng: &mut ChaCha8Rng, r: f64) -> V {
-    V::new(
-        rng.random_range(-r..r),
-        rng.random_range(-r..r),
-        rng.random_range(-r..r),
-    )
-}
-
-/// A row scale between 0.1 and 10 (the solver must not care).
-fn scale(rng: &mut ChaCha8Rng) -> f64 {
-    10f64.powf(rng.random_range(-1.0..1.0))
-}
-
-/// Unit normals that are well independent (|det| > 0.2 for three, angle > ~12 deg for two).
-fn independent(rng: &mut ChaCha8Rng, n: usize) -> Vec<V> {
-    loop {
-        let v: Vec<V> = (0..n).map(|_| unit(rng)).collect();
-        let ok = match n {
-            0 | 1 => true,
-            2 => v[0].cross(&v[1]).norm() > 0.2,
-            _ => v[0].dot(&v[1].cross(&v[2])).abs() > 0.2,
-        };
-        if ok {
-            return v;
-        }
-    }
-}
-
-fn shuffle(rng: &mut ChaCha8Rng, rows: &mut [(V, f64)]) {
-    for i in (1..rows.len()).rev() {
-        let j = rng.random_range(0..=i);
-        rows.swap(i, j);
-    }
-}
-
-fn random_instance(rng: &mut ChaCha8Rng) -> Instance {
-    let m = rng.random_range(0..=4);
-    let rows = (0..m)
-        .map(|_| {
-            let s = scale(rng);
-            (unit(rng) * s, rng.random_range(-1.0..1.0) * s)
-        })
-        .collect();
-    Instance {
-        target: vec_in(rng, 2.0),
-        rows,
-        kind: Kind::Random,
-    }
-}
-
-/// Feasible, with a known optimum `u_opt` whose active set has `size` rows with positive
-/// multipliers; the other rows are slack by at least 0.05.
-fn active_set_instance(rng: &mut ChaCha8Rng, size: usize) -> Instance {
-    let m = rng.random_range(size.max(1)..=4);
-    let normals = independent(rng, size);
-    let u_opt = vec_in(rng, 1.0);
-    let mut target = u_opt;
-    let mut rows = Vec::new();
-    for n in &normals {
-        let lambda = rng.random_range(0.05..1.0);
-        target -= lambda * n;
-        let s = scale(rng);
-        rows.push((n * s, n.dot(&u_opt) * s));
-    }
-    for _ in size..m {
-        let n = unit(rng);
-        let s = scale(rng);
-        rows.push((n * s, (n.dot(&u_opt) - rng.random_range(0.05..1.0)) * s));
-    }
-    shuffle(rng, &mut rows);
-    Instance {
-        target,
-        rows,
-        kind: Kind::ActiveSet(size),
-    }
-}
-
-fn infeasible_instance(rng: &mut ChaCha8Rng) -> Instance {
-    let mut rows = Vec::new();
-    if rng.random_bool(0.5) {
-        // n u >= a and n u <= a - gap.
-        let n = unit(rng);
-        let a = rng.random_range(-1.0..1.0);
-        let gap = rng.random_range(0.01..1.0);
-        let (s1, s2) = (scale(rng), scale(rng));
-        rows.push((n * s1, a * s1));
-        rows.push((-n * s2, -(a - gap) * s2));
-    } else {
-        // Three coplanar normals with a positive combination equal to zero and positive bounds
-        // (sum_k c_k n_k = 0 with c_k > 0, so sum_k c_k h_k > 0 cannot hold).
-        let e = independent(rng, 2);
-        let (a, b) = (e[0], e[1]);
-        let n3 = -(rng.random_range(0.2..2.0) * a + rng.random_range(0.2..2.0) * b);
-        for n in [a, b, n3] {
-            let s = scale(rng);
-            rows.push((n * s, rng.random_range(0.01..1.0) * s));
-        }
-    }
-    while rows.len() < 4 && rng.random_bool(0.5) {
-        let s = scale(rng);
-        rows.push((unit(rng) * s, rng.random_range(-1.0..1.0) * s));
-    }
-    shuffle(rng, &mut rows);
-    Instance {
-        target: vec_in(rng, 2.0),
-        rows,
-        kind: Kind::Infeasible,
-    }
-}
-
-/// Four rows through the origin whose normals positively span R^3: the feasible set is {0}.
-fn only_zero_instance(rng: &mut ChaCha8Rng) -> Instance {
-    let e = independent(rng, 3);
-    let n4 = -(rng.random_range(0.2..2.0) * e[0]
-        + rng.random_range(0.2..2.0) * e[1]
-        + rng.random_range(0.2..2.0) * e[2]);
-    let mut rows: Vec<(V, f64)> = e
-        .iter()
-        .chain(std::iter::once(&n4))
-        .map(|n| (n * scale(rng), 0.0))
-        .collect();
-    shuffle(rng, &mut rows);
-    Instance {
-        target: vec_in(rng, 2.0),
-        rows,
-        kind: Kind::OnlyZero,
-    }
-}
-
-fn degenerate_instance(rng: &mut ChaCha8Rng) -> Instance {
-    let n = unit(rng);
-    let a = rng.random_range(-1.0..1.0);
-    let mut rows = vec![(n, a)];
-    match rng.random_range(0..3) {
-        // The same row, scaled.
-        0 => {
-            let s = scale(rng);
-            rows.push((n * s, a * s));
-        }
-        // A parallel row with another bound (either is the tighter one).
-        1 => {
-            let s = scale(rng);
-            rows.push((n * s, (a + rng.random_range(-0.5..0.5)) * s));
-        }
-        // A zero normal that is always satisfied.
-        _ => rows.push((V::zeros(), -rng.random_range(0.0..1.0))),
-    }
-    while rows.len() < 4 && rng.random_bool(0.6) {
-        let s = scale(rng);
-        rows.push((unit(rng) * s, rng.random_range(-1.0..1.0) * s));
-    }
-    shuffle(rng, &mut rows);
-    Instance {
-        target: vec_in(rng, 2.0),
-        rows,
-        kind: Kind::Degenerate,
-    }
-}
 
 enum Reference {
     Solved(V),
@@ -308,10 +123,7 @@ fn agrees_with_clarabel_on_random_instances() {
             },
             _ => degenerate_instance(&mut rng),
         };
-        let mut qp = Qp3::new(inst.target).unwrap();
-        for (g, h) in &inst.rows {
-            qp.push(*g, *h).unwrap();
-        }
+        let qp = inst.to_qp();
         let ours = qp.solve();
         // A warm-start hint never changes the answer (at most which certificate is found).
         let hinted = qp.solve_with_hint(ActiveSet::from_bits(rng.random_range(0..16)));

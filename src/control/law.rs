@@ -435,7 +435,7 @@ fn empty_qp() -> Qp3 {
 mod tests {
     use super::*;
     use crate::config::Config;
-    use crate::mechanics::inverse::{InverseParams, solve_inverse};
+    use crate::control::test_support::held_at;
 
     fn settings() -> LawSettings {
         let c = Config::default();
@@ -493,14 +493,7 @@ mod tests {
         let cfg = Config::default();
         let payload = Payload::from_config(&cfg.payload);
         let pose = Pose::from_euler(Vec3::new(0.0, 0.0, 1.0), 0.0, 0.0, 0.0);
-        let sol = *solve_inverse(
-            &payload,
-            &pose,
-            &InverseParams::from_array([-0.4, -0.3, -0.3]),
-        )
-        .unwrap()
-        .solution()
-        .unwrap();
+        let sol = held_at(&payload, &pose);
         let state = PayloadState::new(&payload, &pose, PayloadTwist::default());
         let mut law = RobotLaw::new(0, settings()).unwrap();
         let q = sol.robots_m[0];

@@ -100,3 +100,23 @@ pub(crate) fn check_positive(field: &'static str, value: f64) -> Result<(), Cont
         })
     }
 }
+
+/// Shared fixtures of the control unit tests.
+#[cfg(test)]
+pub(crate) mod test_support {
+    use crate::mechanics::inverse::{InverseParams, InverseSolution, solve_inverse};
+    use crate::mechanics::{Payload, Pose};
+
+    /// The robots that hold `payload` at `pose` with the free parameters (-0.4, -0.3, -0.3),
+    /// well inside their cones.
+    pub fn held_at(payload: &Payload, pose: &Pose) -> InverseSolution {
+        *solve_inverse(
+            payload,
+            pose,
+            &InverseParams::from_array([-0.4, -0.3, -0.3]),
+        )
+        .unwrap()
+        .solution()
+        .unwrap()
+    }
+}

@@ -286,7 +286,7 @@ impl VehicleController {
 mod tests {
     use super::*;
     use crate::config::Config;
-    use crate::mechanics::inverse::{InverseParams, solve_inverse};
+    use crate::control::test_support::held_at;
     use crate::mechanics::{Payload, Pose};
 
     #[test]
@@ -321,14 +321,7 @@ mod tests {
         let cfg = Config::default();
         let payload = Payload::from_config(&cfg.payload);
         let pose = Pose::from_euler(Vec3::new(0.0, 0.0, 1.0), 0.1, -0.05, 0.4);
-        let sol = *solve_inverse(
-            &payload,
-            &pose,
-            &InverseParams::from_array([-0.4, -0.3, -0.3]),
-        )
-        .unwrap()
-        .solution()
-        .unwrap();
+        let sol = held_at(&payload, &pose);
         let cables = cable_forces_on_robots_n(
             &sol.attachments_m,
             &sol.robots_m,

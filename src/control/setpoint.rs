@@ -340,6 +340,12 @@ mod tests {
         InputMapping::from_config(&VehicleConfig::default())
     }
 
+    /// The NED-from-FRD rotation of a MAVLink quaternion [w, x, y, z].
+    fn ned_from_frd(q: [f32; 4]) -> nalgebra::UnitQuaternion<f64> {
+        let [w, x, y, z] = q.map(f64::from);
+        nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z))
+    }
+
     #[test]
     fn hover_is_level_and_ned_yaw_90() {
         let m = mapping();
@@ -364,38 +370,20 @@ mod tests {
         let att = force_to_attitude(&Vec3::new(0.0, -1.0, 5.0), 0.0, &m);
         assert!(att.roll_rad > 0.0 && att.pitch_rad.abs() < 1e-15);
         let sp = MavAttitudeSetpoint::from_attitude(&att, m.f_max_n);
-        let q = sp.q_ned_frd;
-        let ned = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-            q[0] as f64,
-            q[1] as f64,
-            q[2] as f64,
-            q[3] as f64,
-        ));
+        let ned = ned_from_frd(sp.q_ned_frd);
         let (r, p, _) = ned.euler_angles();
         assert!((r - att.roll_rad).abs() < 1e-6 && p.abs() < 1e-6, "{r} {p}");
         // Force toward world +x: positive world pitch (nose down about +y left), negative NED.
         let att = force_to_attitude(&Vec3::new(1.0, 0.0, 5.0), 0.0, &m);
         assert!(att.pitch_rad > 0.0 && att.roll_rad.abs() < 1e-15);
-        let q = MavAttitudeSetpoint::from_attitude(&att, m.f_max_n).q_ned_frd;
-        let ned = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-            q[0] as f64,
-            q[1] as f64,
-            q[2] as f64,
-            q[3] as f64,
-        ));
+        let ned = ned_from_frd(MavAttitudeSetpoint::from_attitude(&att, m.f_max_n).q_ned_frd);
         let (_, p, _) = ned.euler_angles();
         assert!((p + att.pitch_rad).abs() < 1e-6, "{p}");
         // The NED thrust axis (-z FRD) is the world force direction.
         let f = Vec3::new(0.7, -0.4, 4.0);
         let att = force_to_attitude(&f, 0.9, &m);
         let sp = MavAttitudeSetpoint::from_attitude(&att, m.f_max_n);
-        let q = sp.q_ned_frd;
-        let ned = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-            q[0] as f64,
-            q[1] as f64,
-            q[2] as f64,
-            q[3] as f64,
-        ));
+        let ned = ned_from_frd(sp.q_ned_frd);
         let axis = ned * Vec3::new(0.0, 0.0, -1.0);
         assert!((axis - ned_from_world(&f.normalize())).norm() < 1e-6);
     }
