@@ -23,7 +23,7 @@ use serde::Serialize;
 pub struct PayloadTwist {
     /// dr/dt of the centre of mass C (m/s, world).
     pub velocity_m_s: Vec3,
-    /// omega with dR/dt = [omega]x R (rad/s, world).
+    /// omega with `dR/dt = [omega]x R` (rad/s, world).
     pub angular_velocity_rad_s: Vec3,
 }
 

@@ -22,8 +22,11 @@
 //!   keeps a step of the discrete loop from jumping through the guard band.
 //!
 //! If the rows admit no velocity (possible only when the payload moves: with a payload at rest
-//! `u = 0` is always admissible), (12) is dropped and the cone rows alone are kept (uniqueness of
-//! the pose outranks monotone convergence); the status says so.
+//! `u = 0` is always admissible), the cone rows are evaluated for the payload at rest (`c = 0`,
+//! the quasi-static law) and (12) is kept, so `u = 0` is admissible again; the status says
+//! [`LawStatus::PayloadMotionIgnored`]. Dropping (12) instead lets the robots chase a payload
+//! motion they cause themselves: in the 180 deg turn of `tests/control_law.rs` that doubled the
+//! error over 37 s and ended outside the cones.
 //!
 //! With the payload at rest, `u = 0` is feasible and the optimum is the projection of `u*` onto
 //! the feasible cone, so `u*^T u >= |u|^2`: (12) then holds with margin and never binds, and the
