@@ -103,7 +103,10 @@ fn golden_direct_cases_match_the_second_solver() {
         let p = eq.pose.unwrap();
         let want = pose(&exp["pose"]);
         assert!((p.position_m - want.position_m).norm() < 1e-6);
-        assert!(p.world_from_body.angle_to(&want.world_from_body) < 1e-6);
+        assert!(
+            skyhook::frames::rotation_angle_between(&p.world_from_body, &want.world_from_body)
+                < 1e-6
+        );
         assert!(eq.rigid() && eq.unique(), "case {n}: {eq:?}");
         assert!(eq.residual < 1e-6, "case {n}: residual {}", eq.residual);
     }

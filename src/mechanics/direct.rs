@@ -77,7 +77,10 @@ pub struct Equilibrium {
     pub residual: f64,
     /// max_ij | |p_i - p_j| - r_ij | (m).
     pub rigidity_error_m: f64,
-    /// Cone coordinates of the robots with respect to the found attachment points.
+    /// Cone coordinates of the robots with respect to the found attachment points. When the
+    /// triangle is not rigid they describe the shrunken triangle, where the relaxed optimum puts
+    /// the robots on their cone boundaries (margin ~ 0, not the negative margin the rigid
+    /// payload would show): judge uniqueness by [`Equilibrium::unique`], which also needs rigidity.
     pub cone: ConeReport,
     /// True when the SOCP's answer was refined by the Newton polish (see the module docs).
     pub polished: bool,

@@ -240,7 +240,10 @@ mod tests {
         let p = pl.attachments_world(&pose);
         let back = pl.pose_from_attachments(&p).unwrap();
         assert!((back.position_m - pose.position_m).norm() < 1e-12);
-        assert!(back.world_from_body.angle_to(&pose.world_from_body) < 1e-12);
+        assert!(
+            crate::frames::rotation_angle_between(&back.world_from_body, &pose.world_from_body)
+                < 1e-12
+        );
         assert!(pl.rigidity_error_m(&p) < 1e-12);
         let c = pl.weights()[0] * p[0] + pl.weights()[1] * p[1] + pl.weights()[2] * p[2];
         assert!((c - pose.position_m).norm() < 1e-12);
