@@ -85,6 +85,8 @@ pub struct Config {
     pub planner: PlannerConfig,
     /// Team failsafe thresholds.
     pub failsafe: FailsafeConfig,
+    /// How missions start, finish and are logged.
+    pub mission: MissionConfig,
     /// The operator HTTP API.
     pub api: ApiConfig,
 }
@@ -406,6 +408,58 @@ impl Default for PlannerConfig {
     }
 }
 
+/// How the mission executor starts, finishes and logs a mission.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct MissionConfig {
+    /// Preflight: every robot must be within this distance of the plan's first configuration (m).
+    pub start_tolerance_m: f64,
+    /// Setpoints stream this long before OFFBOARD is requested (s); PX4 wants > 2 Hz for ~1 s.
+    pub stream_before_offboard_s: f64,
+    /// Every vehicle must be in OFFBOARD this long after the request, else the team holds (s).
+    pub offboard_timeout_s: f64,
+    /// At the end of the plan the mission completes once every robot is this close to its final
+    /// position (m) ...
+    pub finish_tolerance_m: f64,
+    /// ... or this long after the progress reached the end (s).
+    pub finish_timeout_s: f64,
+    /// Directory for the per-mission telemetry logs (tlog).
+    pub tlog_dir: String,
+}
+
+impl Default for MissionConfig {
+    fn default() -> Self {
+        MissionConfig {
+            start_tolerance_m: 0.3,
+            stream_before_offboard_s: 1.2,
+            offboard_timeout_s: 3.0,
+            finish_tolerance_m: 0.05,
+            finish_timeout_s: 15.0,
+            tlog_dir: "logs".to_string(),
+        }
+    }
+}
+
+impl MissionConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        positive("mission.start_tolerance_m", self.start_tolerance_m)?;
+        positive(
+            "mission.stream_before_offboard_s",
+            self.stream_before_offboard_s,
+        )?;
+        positive("mission.offboard_timeout_s", self.offboard_timeout_s)?;
+        positive("mission.finish_tolerance_m", self.finish_tolerance_m)?;
+        non_negative("mission.finish_timeout_s", self.finish_timeout_s)?;
+        if self.tlog_dir.trim().is_empty() {
+            return Err(ConfigError::invalid(
+                "mission.tlog_dir",
+                "must not be empty",
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Team failsafe thresholds: crossing any of them makes every vehicle hold.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -508,6 +562,7 @@ impl Config {
         self.control.validate()?;
         self.planner.validate()?;
         self.failsafe.validate()?;
+        self.mission.validate()?;
         self.api.validate()?;
         Ok(())
     }

@@ -8,7 +8,7 @@ use crate::planning::Plan;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
-/// The phases of a mission, in order; the last four are final.
+/// The phases of a mission, in order; the last five are final.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum MissionPhase {
@@ -30,6 +30,9 @@ pub enum MissionPhase {
     Aborted,
     /// The process stopped while the mission was flying (set by the store on restart).
     Interrupted,
+    /// Preflight failed (a vehicle not connected or not armable, the team too far from the
+    /// plan's start): nothing was flown.
+    Failed,
 }
 
 impl MissionPhase {
@@ -41,6 +44,7 @@ impl MissionPhase {
                 | MissionPhase::Failsafe
                 | MissionPhase::Aborted
                 | MissionPhase::Interrupted
+                | MissionPhase::Failed
         )
     }
 }
@@ -88,7 +92,7 @@ pub struct MissionStatus {
     pub waypoints: usize,
     /// Metrics so far.
     pub metrics: MissionMetrics,
-    /// Why the team is holding, for `failsafe` and `aborted`.
+    /// Why the team is holding, for `failsafe` and `aborted`, or why preflight failed.
     pub failsafe_reason: Option<String>,
     /// Path of the mission's tlog.
     pub tlog: Option<String>,

@@ -3,5 +3,7 @@
 
 pub mod clock;
 pub mod commands;
+pub mod executor;
 pub mod mission;
+pub mod mocap;
 pub mod registry;
