@@ -85,6 +85,8 @@ pub struct Config {
     pub planner: PlannerConfig,
     /// Team failsafe thresholds.
     pub failsafe: FailsafeConfig,
+    /// How missions start, finish and are logged.
+    pub mission: MissionConfig,
     /// The operator HTTP API.
     pub api: ApiConfig,
 }
@@ -141,6 +143,16 @@ pub struct LimitsConfig {
     pub min_separation_m: f64,
     /// Largest payload roll or pitch a trajectory may ask for (rad).
     pub max_tilt_rad: f64,
+    /// Least height of every robot above the payload's highest attachment point (m): the
+    /// vehicle's frame and rotors hang below its centre and must clear the plate and the cables'
+    /// upper ends when the payload swings.
+    pub min_payload_clearance_m: f64,
+    /// Largest share of `vehicle.f_max_n` a robot may need just to hover while holding its cable
+    /// (dimensionless, 0..1]; the rest is the control authority kept for disturbances.
+    pub max_hover_thrust_fraction: f64,
+    /// Largest tilt a robot may need just to hover while its cable pulls sideways (rad); at most
+    /// the attitude command range min(`vehicle.alpha_max_rad`, `vehicle.beta_max_rad`).
+    pub max_hover_tilt_rad: f64,
 }
 
 impl Default for LimitsConfig {
@@ -150,6 +162,9 @@ impl Default for LimitsConfig {
             cone_delta: 0.05,
             min_separation_m: 0.6,
             max_tilt_rad: 0.6,
+            min_payload_clearance_m: 0.3,
+            max_hover_thrust_fraction: 0.75,
+            max_hover_tilt_rad: 0.35,
         }
     }
 }
@@ -335,6 +350,16 @@ pub struct ControlConfig {
     pub pid_kd: f64,
     /// Bound on the integral term's force (N).
     pub pid_integral_limit_n: f64,
+    /// Guard every cone coordinate with the one-step look-ahead bound
+    /// d(eta)/dt >= min(0, (delta - eta) / dt), so that a control step cannot jump through the
+    /// band eta < delta; `false`: the paper's guard, d(eta)/dt >= 0 only once eta < delta.
+    pub cone_lookahead: bool,
+    /// Time constant of the low-pass filter on the payload's finite-difference velocity (s);
+    /// 0 = raw differences.
+    pub velocity_filter_s: f64,
+    /// Largest distance between a vehicle's integrated reference position and its measured
+    /// position (m): the PID's position error is bounded by it.
+    pub reference_leash_m: f64,
 }
 
 impl Default for ControlConfig {
@@ -348,6 +373,9 @@ impl Default for ControlConfig {
             pid_ki: 1.0,
             pid_kd: 4.0,
             pid_integral_limit_n: 1.5,
+            cone_lookahead: true,
+            velocity_filter_s: 0.05,
+            reference_leash_m: 0.25,
         }
     }
 }
@@ -361,6 +389,9 @@ pub struct PlannerConfig {
     /// Seed of the sampler's random generator.
     pub seed: u64,
     /// Lower bounds of (x1^, y1^, y2^), the normalized cable directions (dimensionless).
+    /// The default box holds every feasible sample of the paper's lab up to
+    /// `limits.max_tilt_rad` (found on a 0.1 grid over [-3, 3]^3: x1^ in [-2.5, 0.6],
+    /// y1^, y2^ in [-1.8, 0.6]).
     pub param_min: [f64; 3],
     /// Upper bounds of (x1^, y1^, y2^) (dimensionless).
     pub param_max: [f64; 3],
@@ -371,9 +402,61 @@ impl Default for PlannerConfig {
         PlannerConfig {
             samples: 2000,
             seed: 1,
-            param_min: [-1.5; 3],
-            param_max: [1.5; 3],
+            param_min: [-2.5, -2.0, -2.0],
+            param_max: [0.75; 3],
         }
+    }
+}
+
+/// How the mission executor starts, finishes and logs a mission.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct MissionConfig {
+    /// Preflight: every robot must be within this distance of the plan's first configuration (m).
+    pub start_tolerance_m: f64,
+    /// Setpoints stream this long before OFFBOARD is requested (s); PX4 wants > 2 Hz for ~1 s.
+    pub stream_before_offboard_s: f64,
+    /// Every vehicle must be in OFFBOARD this long after the request, else the team holds (s).
+    pub offboard_timeout_s: f64,
+    /// At the end of the plan the mission completes once every robot is this close to its final
+    /// position (m) ...
+    pub finish_tolerance_m: f64,
+    /// ... or this long after the progress reached the end (s).
+    pub finish_timeout_s: f64,
+    /// Directory for the per-mission telemetry logs (tlog).
+    pub tlog_dir: String,
+}
+
+impl Default for MissionConfig {
+    fn default() -> Self {
+        MissionConfig {
+            start_tolerance_m: 0.3,
+            stream_before_offboard_s: 1.2,
+            offboard_timeout_s: 3.0,
+            finish_tolerance_m: 0.05,
+            finish_timeout_s: 15.0,
+            tlog_dir: "logs".to_string(),
+        }
+    }
+}
+
+impl MissionConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        positive("mission.start_tolerance_m", self.start_tolerance_m)?;
+        positive(
+            "mission.stream_before_offboard_s",
+            self.stream_before_offboard_s,
+        )?;
+        positive("mission.offboard_timeout_s", self.offboard_timeout_s)?;
+        positive("mission.finish_tolerance_m", self.finish_tolerance_m)?;
+        non_negative("mission.finish_timeout_s", self.finish_timeout_s)?;
+        if self.tlog_dir.trim().is_empty() {
+            return Err(ConfigError::invalid(
+                "mission.tlog_dir",
+                "must not be empty",
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -451,7 +534,7 @@ impl Config {
     fn parse(text: &str, origin: &str) -> Result<Config, ConfigError> {
         let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
             origin: origin.to_string(),
-            message: one_line(&e.to_string()),
+            message: parse_message(text, &e),
         })?;
         config.validate()?;
         Ok(config)
@@ -463,24 +546,42 @@ impl Config {
         self.limits.validate()?;
         self.workspace.validate()?;
         self.vehicle.validate()?;
+        let tilt_range = self.vehicle.alpha_max_rad.min(self.vehicle.beta_max_rad);
+        if self.limits.max_hover_tilt_rad > tilt_range {
+            return Err(ConfigError::invalid(
+                "limits.max_hover_tilt_rad",
+                format!(
+                    "{} rad exceeds the attitude command range min(vehicle.alpha_max_rad, \
+                     vehicle.beta_max_rad) = {tilt_range} rad",
+                    self.limits.max_hover_tilt_rad
+                ),
+            ));
+        }
         self.network.validate(self.vehicle.count)?;
         self.mocap.validate(&self.network)?;
         self.control.validate()?;
         self.planner.validate()?;
         self.failsafe.validate()?;
+        self.mission.validate()?;
         self.api.validate()?;
         Ok(())
     }
 }
 
-/// Collapses a multi-line parser message (toml prints a source excerpt) into one line.
-fn one_line(message: &str) -> String {
-    message
-        .lines()
-        .map(str::trim)
-        .filter(|l| !l.is_empty() && !l.chars().all(|c| c == '|' || c == '^' || c == ' '))
-        .collect::<Vec<_>>()
-        .join(" ")
+/// One line for a TOML error: where it is, the offending line's text, and what is wrong
+/// (toml's own Display spans several lines with a source excerpt).
+fn parse_message(text: &str, e: &toml::de::Error) -> String {
+    let message = e.message().trim().replace('\n', " ");
+    match e.span() {
+        Some(span) => {
+            let start = span.start.min(text.len());
+            let line_no = text[..start].matches('\n').count() + 1;
+            let line_start = text[..start].rfind('\n').map_or(0, |i| i + 1);
+            let line = text[line_start..].lines().next().unwrap_or("").trim();
+            format!("line {line_no} (`{line}`): {message}")
+        }
+        None => message,
+    }
 }
 
 fn finite(field: &str, v: f64) -> Result<f64, ConfigError> {
@@ -619,6 +720,24 @@ impl LimitsConfig {
                 ),
             ));
         }
+        finite(
+            "limits.min_payload_clearance_m",
+            self.min_payload_clearance_m,
+        )?;
+        positive(
+            "limits.max_hover_thrust_fraction",
+            self.max_hover_thrust_fraction,
+        )?;
+        if self.max_hover_thrust_fraction > 1.0 {
+            return Err(ConfigError::invalid(
+                "limits.max_hover_thrust_fraction",
+                format!(
+                    "a share of f_max, at most 1, got {}",
+                    self.max_hover_thrust_fraction
+                ),
+            ));
+        }
+        positive("limits.max_hover_tilt_rad", self.max_hover_tilt_rad)?;
         Ok(())
     }
 }
@@ -806,6 +925,8 @@ impl ControlConfig {
         non_negative("control.pid_ki", self.pid_ki)?;
         non_negative("control.pid_kd", self.pid_kd)?;
         non_negative("control.pid_integral_limit_n", self.pid_integral_limit_n)?;
+        non_negative("control.velocity_filter_s", self.velocity_filter_s)?;
+        positive("control.reference_leash_m", self.reference_leash_m)?;
         Ok(())
     }
 }
@@ -886,5 +1007,26 @@ mod tests {
         let s = err.to_string();
         assert!(!s.contains('\n'), "{s}");
         assert!(s.contains("mass_kg"), "{s}");
+    }
+
+    #[test]
+    fn vehicle_limits_are_checked() {
+        for (toml, field) in [
+            (
+                "[limits]\nmax_hover_thrust_fraction = 1.5\n",
+                "limits.max_hover_thrust_fraction",
+            ),
+            (
+                "[limits]\nmax_hover_tilt_rad = 0.6\n",
+                "limits.max_hover_tilt_rad",
+            ),
+            (
+                "[limits]\nmin_payload_clearance_m = nan\n",
+                "limits.min_payload_clearance_m",
+            ),
+        ] {
+            let err = Config::from_toml_str(toml).unwrap_err();
+            assert_eq!(err.field(), Some(field), "{err}");
+        }
     }
 }

@@ -4,7 +4,7 @@
 
 use crate::config::Config;
 use crate::mechanics::direct::DirectSolver;
-use crate::mechanics::feasibility::{Limits, check_inverse};
+use crate::mechanics::feasibility::{Limits, VehicleLimits, check_inverse, check_vehicle};
 use crate::mechanics::inverse::{InverseOutcome, InverseParams, solve_inverse};
 use crate::mechanics::{EulerPose, InputError, Payload, Vec3, ViolationKind};
 use serde::{Deserialize, Serialize};
@@ -32,6 +32,8 @@ pub struct InverseRequest {
 pub struct DirectOutput {
     /// `solved`, `infeasible` or `numerical_trouble`.
     pub status: String,
+    /// `certified_newton` or `socp`: which method answered.
+    pub method: crate::mechanics::DirectMethod,
     /// Why the solver stopped, for `numerical_trouble`.
     pub detail: Option<String>,
     /// The payload pose (null unless solved with a non-degenerate triangle).
@@ -75,7 +77,7 @@ pub struct InverseOutput {
     pub cone_margin: Option<f64>,
     /// eta_ij per robot.
     pub eta: Option<[[f64; 3]; 3]>,
-    /// True when no constraint of Q_M is violated.
+    /// True when no constraint of Q_M (with the vehicle constraints) is violated.
     pub feasible: bool,
     /// One sentence per violated constraint, starting with its kind.
     pub violations: Vec<String>,
@@ -102,6 +104,7 @@ pub fn direct(solver: &mut DirectSolver, req: &DirectRequest) -> Result<DirectOu
     let eq = rep.equilibrium.as_ref();
     Ok(DirectOutput {
         status: rep.status.name().to_string(),
+        method: rep.method,
         detail,
         pose: eq.and_then(|e| e.pose).map(|p| p.to_euler_pose()),
         attachments: eq.map(|e| e.attachments_m.map(|p| arr(&p))),
@@ -127,11 +130,21 @@ pub fn inverse(config: &Config, req: &InverseRequest) -> Result<InverseOutput, I
         limits: &config.limits,
         workspace: &config.workspace,
     };
-    let violations = check_inverse(&outcome, limits);
+    let mut violations = check_inverse(&outcome, limits);
     let sol = match &outcome {
         InverseOutcome::Solved(s) => Some(s),
         InverseOutcome::UpsideDown { .. } => None,
     };
+    if let Some(s) = sol {
+        let vehicle = VehicleLimits::from_config(&config.limits, &config.vehicle);
+        check_vehicle(
+            &s.robots_m,
+            &s.attachments_m,
+            &s.tensions_n,
+            &vehicle,
+            &mut violations,
+        );
+    }
     Ok(InverseOutput {
         pose: req.pose,
         robots: sol.map(|s| s.robots_m.map(|p| arr(&p))),

@@ -251,7 +251,7 @@ impl Sim {
         let autopilots: Vec<Autopilot> = (0..n)
             .map(|i| {
                 let est = estimate(&world, i);
-                let mut ap = Autopilot::new(i, lab, cfg, &est, true, Px4Mode::HOLD);
+                let mut ap = Autopilot::new(i, lab, cfg, &est, true, Px4Mode::Hold);
                 ap.preset_integrator(presets[i]);
                 ap
             })

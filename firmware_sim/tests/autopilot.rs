@@ -21,6 +21,16 @@ use skyhook::link::{Encoder, MavMessage};
 
 const NO_PARAMS: [f32; 7] = [0.0; 7];
 
+/// Every message of variant `$v` vehicle `$i` sent, cloned, in order.
+macro_rules! sent {
+    ($gs:expr, $i:expr, $v:ident) => {
+        $gs.sent($i, |m| match m {
+            MavMessage::$v(d) => Some(d.clone()),
+            _ => None,
+        })
+    };
+}
+
 fn mode_of(gs: &Gs, i: usize) -> Px4Mode {
     gs.sim.autopilot(i).status().mode
 }
@@ -31,7 +41,7 @@ fn starts_armed_in_hold_and_says_so_like_px4() {
     gs.idle(1.5);
     for i in 0..3 {
         let hb = gs.last_heartbeat(i).expect("a heartbeat");
-        assert_eq!(hb.custom_mode, Px4Mode::HOLD.custom_mode());
+        assert_eq!(hb.custom_mode, Px4Mode::Hold.custom_mode());
         assert_eq!(hb.mavtype, mav::MavType::MAV_TYPE_QUADROTOR);
         assert_eq!(hb.autopilot, mav::MavAutopilot::MAV_AUTOPILOT_PX4);
         assert!(
@@ -43,7 +53,7 @@ fn starts_armed_in_hold_and_says_so_like_px4() {
                 .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED)
         );
         assert_eq!(hb.system_status, MavState::MAV_STATE_ACTIVE);
-        let first = gs.from_vehicle(i).next().unwrap();
+        let first = gs.rx(i).next().unwrap();
         assert_eq!(first.frame.header.system_id, (i + 1) as u32);
         assert_eq!(first.frame.header.component_id, 1);
     }
@@ -55,7 +65,7 @@ fn telemetry_streams_at_the_configured_rates_and_set_message_interval_changes_th
     let mut gs = hover();
     gs.idle(2.0);
     let count = |gs: &Gs, id: u32, from: f64| {
-        gs.from_vehicle(0)
+        gs.rx(0)
             .filter(|r| r.t > from && r.frame.message.message_id() == id)
             .count()
     };
@@ -118,7 +128,7 @@ fn telemetry_reports_the_true_state_in_ned_frd() {
     gs.idle(0.5);
     let v = gs.sim.vehicle(1).body;
     let (mut pos, mut att) = (None, None);
-    for r in gs.from_vehicle(1) {
+    for r in gs.rx(1) {
         match &r.frame.message {
             MavMessage::LOCAL_POSITION_NED(p) => pos = Some(p.clone()),
             MavMessage::ATTITUDE_QUATERNION(q) => att = Some(q.clone()),
@@ -140,18 +150,18 @@ fn offboard_is_refused_without_a_setpoint_stream() {
     let r = gs.command_ack(
         0,
         MavCmd::MAV_CMD_DO_SET_MODE,
-        mode_params(Px4Mode::OFFBOARD),
+        mode_params(Px4Mode::Offboard),
     );
     // PX4's answer to a refused mode change.
     assert_eq!(r, Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED));
-    assert_eq!(mode_of(&gs, 0), Px4Mode::HOLD);
+    assert_eq!(mode_of(&gs, 0), Px4Mode::Hold);
     assert!(gs.statustexts(0).iter().any(|t| t.contains("Offboard")));
     // A stream that is too slow (1 Hz, below PX4's 2 Hz) does not count either.
     gs.stream(3.0, 1.0);
     let r = gs.command_ack(
         0,
         MavCmd::MAV_CMD_DO_SET_MODE,
-        mode_params(Px4Mode::OFFBOARD),
+        mode_params(Px4Mode::Offboard),
     );
     assert_eq!(r, Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED));
     // Nor does a fast stream that has not lasted about 1 s.
@@ -159,14 +169,14 @@ fn offboard_is_refused_without_a_setpoint_stream() {
     let r = gs.command_ack(
         0,
         MavCmd::MAV_CMD_DO_SET_MODE,
-        mode_params(Px4Mode::OFFBOARD),
+        mode_params(Px4Mode::Offboard),
     );
     assert_eq!(r, Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED));
     gs.idle(0.5);
-    assert_eq!(mode_of(&gs, 0), Px4Mode::HOLD);
+    assert_eq!(mode_of(&gs, 0), Px4Mode::Hold);
     assert_eq!(
         gs.last_heartbeat(0).unwrap().custom_mode,
-        Px4Mode::HOLD.custom_mode()
+        Px4Mode::Hold.custom_mode()
     );
 }
 
@@ -177,21 +187,21 @@ fn offboard_is_accepted_with_a_stream_and_reported_in_the_heartbeat() {
     gs.command(
         0,
         MavCmd::MAV_CMD_DO_SET_MODE,
-        mode_params(Px4Mode::OFFBOARD),
+        mode_params(Px4Mode::Offboard),
     );
     gs.stream(0.2, 20.0);
     assert_eq!(
         gs.acks(0).last().map(|a| a.result),
         Some(MavResult::MAV_RESULT_ACCEPTED)
     );
-    assert_eq!(mode_of(&gs, 0), Px4Mode::OFFBOARD);
+    assert_eq!(mode_of(&gs, 0), Px4Mode::Offboard);
     // The mode change is announced by a heartbeat at once, not only at the next 1 Hz one.
     assert_eq!(
         gs.last_heartbeat(0).unwrap().custom_mode,
-        Px4Mode::OFFBOARD.custom_mode()
+        Px4Mode::Offboard.custom_mode()
     );
     // The other vehicles were not asked.
-    assert_eq!(mode_of(&gs, 1), Px4Mode::HOLD);
+    assert_eq!(mode_of(&gs, 1), Px4Mode::Hold);
 }
 
 /// OFFBOARD on vehicle 0 with a 20 Hz stream, then silence: returns the time of the last
@@ -201,17 +211,17 @@ fn offboard_then_silence(gs: &mut Gs) -> (f64, f64) {
     gs.command(
         0,
         MavCmd::MAV_CMD_DO_SET_MODE,
-        mode_params(Px4Mode::OFFBOARD),
+        mode_params(Px4Mode::Offboard),
     );
     gs.stream(1.0, 20.0);
-    assert_eq!(mode_of(gs, 0), Px4Mode::OFFBOARD);
+    assert_eq!(mode_of(gs, 0), Px4Mode::Offboard);
     let last = gs.sim.time_s() - 0.05;
     gs.clear();
     let mut left = None;
     for _ in 0..3000 {
         gs.sim.step(1e-3);
         gs.pump();
-        if left.is_none() && mode_of(gs, 0) != Px4Mode::OFFBOARD {
+        if left.is_none() && mode_of(gs, 0) != Px4Mode::Offboard {
             left = Some(gs.sim.time_s());
         }
     }
@@ -229,14 +239,14 @@ fn offboard_loss_switches_to_hold_within_com_of_loss_t_plus_one_control_period()
         dt >= loss_t && dt <= loss_t + control_period,
         "left after {dt} s"
     );
-    assert_eq!(mode_of(&gs, 0), Px4Mode::HOLD);
+    assert_eq!(mode_of(&gs, 0), Px4Mode::Hold);
     // Reported: heartbeat with HOLD and CRITICAL status, and a STATUSTEXT.
     let hb = gs.last_heartbeat(0).unwrap();
-    assert_eq!(hb.custom_mode, Px4Mode::HOLD.custom_mode());
+    assert_eq!(hb.custom_mode, Px4Mode::Hold.custom_mode());
     assert_eq!(hb.system_status, MavState::MAV_STATE_CRITICAL);
     let first_hold_hb = gs
-        .from_vehicle(0)
-        .find(|r| matches!(&r.frame.message, MavMessage::HEARTBEAT(h) if h.custom_mode == Px4Mode::HOLD.custom_mode()))
+        .rx(0)
+        .find(|r| matches!(&r.frame.message, MavMessage::HEARTBEAT(h) if h.custom_mode == Px4Mode::Hold.custom_mode()))
         .unwrap()
         .t;
     assert!(first_hold_hb - last <= loss_t + control_period);
@@ -251,7 +261,7 @@ fn offboard_loss_switches_to_hold_within_com_of_loss_t_plus_one_control_period()
     assert!(gs.sim.tensions_n()[0] > 0.3);
     // The status clears with the next commanded mode.
     assert_eq!(
-        gs.command_ack(0, MavCmd::MAV_CMD_DO_SET_MODE, mode_params(Px4Mode::HOLD)),
+        gs.command_ack(0, MavCmd::MAV_CMD_DO_SET_MODE, mode_params(Px4Mode::Hold)),
         Some(MavResult::MAV_RESULT_ACCEPTED)
     );
     gs.idle(1.1);
@@ -288,13 +298,7 @@ fn offboard_loss_action_and_timeout_follow_their_parameters() {
         f32::from_bits(4),
         MavParamType::MAV_PARAM_TYPE_INT32,
     );
-    let values: Vec<_> = gs
-        .from_vehicle(0)
-        .filter_map(|r| match &r.frame.message {
-            MavMessage::PARAM_VALUE(p) => Some(p.clone()),
-            _ => None,
-        })
-        .collect();
+    let values: Vec<_> = sent!(gs, 0, PARAM_VALUE);
     assert_eq!(
         values.len(),
         2,
@@ -304,7 +308,7 @@ fn offboard_loss_action_and_timeout_follow_their_parameters() {
     assert_eq!(values[1].param_value.to_bits(), 4);
     let (last, left) = offboard_then_silence(&mut gs);
     assert!(left - last >= 0.5 && left - last <= 0.55, "{}", left - last);
-    assert_eq!(mode_of(&gs, 0), Px4Mode::LAND);
+    assert_eq!(mode_of(&gs, 0), Px4Mode::Land);
 }
 
 #[test]
@@ -313,7 +317,7 @@ fn offboard_loss_action_land_from_the_config() {
     cfg.autopilot.offboard_loss_action = OffboardLossAction::Land;
     let mut gs = hover_with(cfg);
     offboard_then_silence(&mut gs);
-    assert_eq!(mode_of(&gs, 0), Px4Mode::LAND);
+    assert_eq!(mode_of(&gs, 0), Px4Mode::Land);
     assert!(gs.statustexts(0).iter().any(|t| t.contains("LAND")));
 }
 
@@ -330,7 +334,7 @@ fn every_command_long_and_command_int_addressed_to_the_vehicle_is_acknowledged()
         ),
         (
             MavCmd::MAV_CMD_DO_SET_MODE,
-            mode_params(Px4Mode::HOLD),
+            mode_params(Px4Mode::Hold),
             MAV_RESULT_ACCEPTED,
         ),
         (
@@ -408,7 +412,7 @@ fn every_command_long_and_command_int_addressed_to_the_vehicle_is_acknowledged()
     gs.idle(0.05);
     assert_eq!(gs.acks(0).len(), 1);
     assert!(
-        gs.from_vehicle(0)
+        gs.rx(0)
             .any(|r| matches!(r.frame.message, MavMessage::AUTOPILOT_VERSION(_)))
     );
 
@@ -547,13 +551,9 @@ fn malformed_and_unknown_input_is_ignored_without_a_panic() {
     let stats = gs.sim.decode_stats(0);
     assert!(stats.bad_crc >= 1 && stats.truncated >= 1 && stats.unknown_message >= 1);
     // Still alive and telling: SYS_STATUS counts the link's errors.
-    let errors = gs
-        .from_vehicle(0)
-        .filter_map(|r| match &r.frame.message {
-            MavMessage::SYS_STATUS(s) => Some(s.errors_comm),
-            _ => None,
-        })
-        .last()
+    let errors = sent!(gs, 0, SYS_STATUS)
+        .pop()
+        .map(|v| v.errors_comm)
         .unwrap();
     assert!(errors >= 3, "errors_comm {errors}");
     assert!(
@@ -575,13 +575,7 @@ fn parameters_list_read_and_set_with_validation() {
         }),
     );
     gs.idle(0.05);
-    let values: Vec<_> = gs
-        .from_vehicle(1)
-        .filter_map(|r| match &r.frame.message {
-            MavMessage::PARAM_VALUE(p) => Some(p.clone()),
-            _ => None,
-        })
-        .collect();
+    let values = sent!(gs, 1, PARAM_VALUE);
     let n = values[0].param_count as usize;
     assert_eq!(values.len(), n);
     assert!(n >= 20);
@@ -621,10 +615,7 @@ fn parameters_list_read_and_set_with_validation() {
             }),
         );
         gs.idle(0.02);
-        gs.from_vehicle(1).find_map(|r| match &r.frame.message {
-            MavMessage::PARAM_VALUE(p) => Some(p.clone()),
-            _ => None,
-        })
+        sent!(gs, 1, PARAM_VALUE).into_iter().next()
     };
     let by_name = read(&mut gs, "SIM_F_MAX", -1).unwrap();
     assert_eq!(by_name.param_value, 10.0);
@@ -645,11 +636,10 @@ fn parameters_list_read_and_set_with_validation() {
             }),
         );
         gs.idle(0.05);
-        gs.from_vehicle(1)
-            .find_map(|r| match &r.frame.message {
-                MavMessage::PARAM_VALUE(p) => Some(p.param_value),
-                _ => None,
-            })
+        sent!(gs, 1, PARAM_VALUE)
+            .into_iter()
+            .map(|v| v.param_value)
+            .next()
             .unwrap()
     };
     // Rejected values come back unchanged, with a STATUSTEXT saying why.
@@ -691,13 +681,7 @@ fn stock_ground_station_requests_are_answered() {
         ),
         Some(MavResult::MAV_RESULT_ACCEPTED)
     );
-    let version = gs
-        .from_vehicle(2)
-        .find_map(|r| match &r.frame.message {
-            MavMessage::AUTOPILOT_VERSION(v) => Some(v.clone()),
-            _ => None,
-        })
-        .unwrap();
+    let version = sent!(gs, 2, AUTOPILOT_VERSION).into_iter().next().unwrap();
     type C = MavProtocolCapability;
     for c in [
         C::MAV_PROTOCOL_CAPABILITY_MAVLINK2,
@@ -722,13 +706,7 @@ fn stock_ground_station_requests_are_answered() {
         ),
         Some(MavResult::MAV_RESULT_ACCEPTED)
     );
-    let home = gs
-        .from_vehicle(2)
-        .find_map(|r| match &r.frame.message {
-            MavMessage::HOME_POSITION(h) => Some(h.clone()),
-            _ => None,
-        })
-        .unwrap();
+    let home = sent!(gs, 2, HOME_POSITION).into_iter().next().unwrap();
     let start = gs.sim.vehicle(2).body.position_m;
     assert!((home.x as f64 - start.y).abs() < 0.01 && (home.y as f64 - start.x).abs() < 0.01);
     assert_eq!(home.z, 0.0);
@@ -745,13 +723,7 @@ fn stock_ground_station_requests_are_answered() {
     gs.send(2, &ping);
     gs.idle(0.02);
     #[allow(deprecated)]
-    let reply = gs
-        .from_vehicle(2)
-        .find_map(|r| match &r.frame.message {
-            MavMessage::PING(p) => Some(p.clone()),
-            _ => None,
-        })
-        .unwrap();
+    let reply = sent!(gs, 2, PING).into_iter().next().unwrap();
     #[allow(deprecated)]
     {
         assert_eq!((reply.time_usec, reply.seq), (123_456, 7));
@@ -773,11 +745,9 @@ fn stock_ground_station_requests_are_answered() {
             }),
         );
         gs.idle(0.02);
-        gs.from_vehicle(2)
-            .find_map(|r| match &r.frame.message {
-                MavMessage::FILE_TRANSFER_PROTOCOL(f) => Some(f.clone()),
-                _ => None,
-            })
+        sent!(gs, 2, FILE_TRANSFER_PROTOCOL)
+            .into_iter()
+            .next()
             .unwrap()
     };
     let nak = ftp(&mut gs, 4); // OpenFileRO
@@ -799,13 +769,7 @@ fn stock_ground_station_requests_are_answered() {
         }),
     );
     gs.idle(0.02);
-    let count = gs
-        .from_vehicle(2)
-        .find_map(|r| match &r.frame.message {
-            MavMessage::MISSION_COUNT(c) => Some(c.clone()),
-            _ => None,
-        })
-        .unwrap();
+    let count = sent!(gs, 2, MISSION_COUNT).into_iter().next().unwrap();
     assert_eq!(count.count, 0);
     assert_eq!(
         count.mission_type,
@@ -813,14 +777,7 @@ fn stock_ground_station_requests_are_answered() {
     );
     // SYS_STATUS: every present sensor healthy, as a healthy PX4.
     gs.idle(1.1);
-    let s = gs
-        .from_vehicle(2)
-        .filter_map(|r| match &r.frame.message {
-            MavMessage::SYS_STATUS(s) => Some(s.clone()),
-            _ => None,
-        })
-        .last()
-        .unwrap();
+    let s = sent!(gs, 2, SYS_STATUS).pop().unwrap();
     type S = MavSysStatusSensor;
     for b in [
         S::MAV_SYS_STATUS_SENSOR_3D_GYRO,
@@ -849,10 +806,10 @@ fn attitude_setpoints_fly_through_the_identified_model() {
     gs.command(
         1,
         MavCmd::MAV_CMD_DO_SET_MODE,
-        mode_params(Px4Mode::OFFBOARD),
+        mode_params(Px4Mode::Offboard),
     );
     gs.stream(0.1, 20.0);
-    assert_eq!(mode_of(&gs, 1), Px4Mode::OFFBOARD);
+    assert_eq!(mode_of(&gs, 1), Px4Mode::Offboard);
     // Roll 0.1 rad, pitch -0.05 rad (world frame), through the NED/FRD quaternion.
     let thrust = gs.sim.vehicle(1).inputs.v4 as f32;
     let setpoint = |roll: f64, pitch: f64, yaw: f64| {
@@ -938,7 +895,7 @@ fn arming_rules_and_forced_disarm() {
     );
     // Arming in LAND is refused.
     assert_eq!(
-        gs.command_ack(0, MavCmd::MAV_CMD_DO_SET_MODE, mode_params(Px4Mode::LAND)),
+        gs.command_ack(0, MavCmd::MAV_CMD_DO_SET_MODE, mode_params(Px4Mode::Land)),
         Some(MavResult::MAV_RESULT_ACCEPTED)
     );
     assert_eq!(
@@ -961,13 +918,9 @@ fn land_brings_the_team_down_and_disarms_on_the_floor() {
         );
     }
     gs.idle(1.0);
-    let landing = gs
-        .from_vehicle(0)
-        .filter_map(|r| match &r.frame.message {
-            MavMessage::EXTENDED_SYS_STATE(e) => Some(e.landed_state),
-            _ => None,
-        })
-        .last()
+    let landing = sent!(gs, 0, EXTENDED_SYS_STATE)
+        .pop()
+        .map(|v| v.landed_state)
         .unwrap();
     assert_eq!(landing, MavLandedState::MAV_LANDED_STATE_LANDING);
     // 2 m at 0.3 m/s, touch-down detection and COM_DISARM_LAND = 2 s.
@@ -987,18 +940,14 @@ fn land_brings_the_team_down_and_disarms_on_the_floor() {
     let p = gs.sim.payload().unwrap();
     assert!(p.body.position_m.z.abs() < 0.01);
     assert_eq!(gs.sim.tensions_n(), &[0.0, 0.0, 0.0]);
-    let landed = gs
-        .from_vehicle(0)
-        .filter_map(|r| match &r.frame.message {
-            MavMessage::EXTENDED_SYS_STATE(e) => Some(e.landed_state),
-            _ => None,
-        })
-        .last()
+    let landed = sent!(gs, 0, EXTENDED_SYS_STATE)
+        .pop()
+        .map(|v| v.landed_state)
         .unwrap();
     assert_eq!(landed, MavLandedState::MAV_LANDED_STATE_ON_GROUND);
     // On the ground a plain disarm/arm is fine.
     assert_eq!(
-        gs.command_ack(0, MavCmd::MAV_CMD_DO_SET_MODE, mode_params(Px4Mode::HOLD)),
+        gs.command_ack(0, MavCmd::MAV_CMD_DO_SET_MODE, mode_params(Px4Mode::Hold)),
         Some(MavResult::MAV_RESULT_ACCEPTED)
     );
     assert_eq!(
@@ -1029,30 +978,30 @@ fn a_cut_link_goes_silent_and_deaf_and_offboard_loss_follows() {
         gs.command(
             i,
             MavCmd::MAV_CMD_DO_SET_MODE,
-            mode_params(Px4Mode::OFFBOARD),
+            mode_params(Px4Mode::Offboard),
         );
     }
     gs.stream(1.0, 20.0);
-    assert!((0..3).all(|i| mode_of(&gs, i) == Px4Mode::OFFBOARD));
+    assert!((0..3).all(|i| mode_of(&gs, i) == Px4Mode::Offboard));
     gs.clear();
     gs.stream(2.0, 20.0); // t = 2.2 .. 4.2: the cut starts at 3.0
-    let after_cut = |gs: &Gs, i: usize| gs.from_vehicle(i).filter(|r| r.t > 3.01).count();
+    let after_cut = |gs: &Gs, i: usize| gs.rx(i).filter(|r| r.t > 3.01).count();
     assert_eq!(after_cut(&gs, 2), 0, "vehicle 2 is silent");
     assert!(after_cut(&gs, 1) > 30, "the others are not");
     assert_eq!(
         mode_of(&gs, 2),
-        Px4Mode::HOLD,
+        Px4Mode::Hold,
         "its setpoints stopped arriving at 3.0"
     );
-    assert_eq!(mode_of(&gs, 1), Px4Mode::OFFBOARD);
+    assert_eq!(mode_of(&gs, 1), Px4Mode::Offboard);
     gs.stream(2.0, 20.0); // past 6.0: restored
-    assert!(gs.from_vehicle(2).any(|r| r.t > 6.0));
+    assert!(gs.rx(2).any(|r| r.t > 6.0));
     // Scripted cut through the API.
     gs.sim.set_link_cut(0, true);
     gs.clear();
     gs.stream(1.5, 20.0);
-    assert_eq!(gs.from_vehicle(0).count(), 0);
-    assert_eq!(mode_of(&gs, 0), Px4Mode::HOLD);
+    assert_eq!(gs.rx(0).count(), 0);
+    assert_eq!(mode_of(&gs, 0), Px4Mode::Hold);
 }
 
 #[test]
@@ -1061,8 +1010,8 @@ fn packet_loss_drops_about_the_configured_share() {
     cfg.faults.packet_loss = vec![0.0, 0.3];
     let mut gs = hover_with(cfg);
     gs.idle(10.0);
-    let n0 = gs.from_vehicle(0).count() as f64;
-    let n1 = gs.from_vehicle(1).count() as f64;
+    let n0 = gs.rx(0).count() as f64;
+    let n1 = gs.rx(1).count() as f64;
     let kept = n1 / n0;
     assert!((kept - 0.7).abs() < 0.05, "kept {kept}");
 }
@@ -1077,10 +1026,10 @@ fn command_link_rate_and_latency_delay_setpoints() {
     gs.command(
         0,
         MavCmd::MAV_CMD_DO_SET_MODE,
-        mode_params(Px4Mode::OFFBOARD),
+        mode_params(Px4Mode::Offboard),
     );
     gs.stream(0.3, 50.0);
-    assert_eq!(mode_of(&gs, 0), Px4Mode::OFFBOARD);
+    assert_eq!(mode_of(&gs, 0), Px4Mode::Offboard);
     // A thrust step: applied no earlier than the latency, at the next 20 Hz link sample.
     let base = gs.sim.vehicle(0).inputs.v4;
     let mut sp = gs.hover_setpoint(0);
@@ -1098,7 +1047,7 @@ fn command_link_rate_and_latency_delay_setpoints() {
     }
     let delay = t_applied.unwrap() - t_send;
     assert!(
-        delay >= 0.1 && delay <= 0.1 + 0.05 + 0.005,
+        (0.1..=0.1 + 0.05 + 0.005).contains(&delay),
         "applied after {delay} s"
     );
 }

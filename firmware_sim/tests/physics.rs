@@ -196,8 +196,6 @@ fn moving_vehicles_closer_slackens_cables_without_instability() {
         "{:?}",
         sim.tensions_n()
     );
-    let pose0 = sim.payload().unwrap().body;
-
     // A: vehicle 0 (carried, pinned) drops 0.3 m toward its attachment point in 0.1 s, faster
     // than the plate can follow: its cable goes slack (exactly zero tension), then snaps taut.
     let start = sim.vehicle(0).body.position_m;
@@ -241,7 +239,7 @@ fn lowering_the_team_sets_the_payload_down_with_every_cable_slack() {
     for v in &mut sim.world_mut().vehicles {
         v.pinned = true;
     }
-    let mut carry = |sim: &mut Sim, from: f64, to: f64, ms: usize| {
+    let carry = |sim: &mut Sim, from: f64, to: f64, ms: usize| {
         for k in 0..=ms {
             let d = from + (to - from) * (k as f64 / ms as f64);
             for (i, s) in starts.iter().enumerate() {

@@ -1,19 +1,23 @@
-//! The MAVLink link layer shared by the ground station and the simulator (DESIGN Sect. 10).
+//! MAVLink links, shared by the ground station and the simulator (DESIGN Sect. 10).
 //!
 //! - [`codec`]: MAVLink 2 frames to and from bytes, transport-free: an [`Encoder`] per sending
 //!   identity (system id, component id, sequence counter, optional signing) and a [`Decoder`]
 //!   that turns one datagram (several frames, or garbage) into messages and counted errors.
-//! - [`px4`]: PX4's flight-mode encoding in HEARTBEAT `custom_mode` and DO_SET_MODE parameters.
+//! - [`transport`]: datagram transports (UDP with explicit addressing, in-memory for lockstep
+//!   tests).
+//! - [`px4`]: PX4's mode encoding in HEARTBEAT `custom_mode` and MAV_CMD_DO_SET_MODE.
 //!
-//! The `mavlink` crate is re-exported so every crate of the workspace uses the same version and
-//! dialect: `skyhook::link::mavlink::dialects::common`, aliased as [`common`].
+//! Everything here is transport-level; what the messages mean to the mission is the gateway's
+//! business. The `mavlink` crate is re-exported so every crate of the workspace uses the same
+//! version and dialect: `skyhook::link::mavlink::dialects::common`, aliased as [`common`].
 
 pub mod codec;
 pub mod px4;
+pub mod transport;
 
 pub use codec::{
-    DecodeError, DecodeStats, Decoded, Decoder, Encoder, Frame, SigningKeyError, SigningOptions,
-    parse_signing_key_hex,
+    DecodeError, DecodeStats, Decoded, Decoder, EncodeError, Encoder, Frame, SigningKeyError,
+    SigningOptions, parse_signing_key_hex,
 };
 pub use mavlink;
 /// The `common` MAVLink dialect (the only one the project speaks).

@@ -1,136 +1,140 @@
-//! PX4 flight modes as MAVLink carries them.
-//!
-//! PX4 packs its mode into HEARTBEAT `custom_mode` as `main_mode << 16 | sub_mode << 24` (the low
-//! 16 bits are unused) and sets MAV_MODE_FLAG_CUSTOM_MODE_ENABLED in `base_mode`. A mode change
-//! is MAV_CMD_DO_SET_MODE with param1 = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED (1), param2 = main mode,
-//! param3 = sub mode (PX4 `px4_custom_mode.h`, `Commander::handle_command`).
+//! PX4's flight modes as they travel in HEARTBEAT.custom_mode and MAV_CMD_DO_SET_MODE:
+//! main mode in bits 16-23, sub mode (for AUTO) in bits 24-31.
 
-/// PX4 main mode MANUAL.
-pub const MAIN_MANUAL: u8 = 1;
-/// PX4 main mode ALTCTL (altitude control).
-pub const MAIN_ALTCTL: u8 = 2;
-/// PX4 main mode POSCTL (position control).
-pub const MAIN_POSCTL: u8 = 3;
-/// PX4 main mode AUTO (sub mode selects LOITER, LAND, ...).
-pub const MAIN_AUTO: u8 = 4;
-/// PX4 main mode ACRO.
-pub const MAIN_ACRO: u8 = 5;
-/// PX4 main mode OFFBOARD.
-pub const MAIN_OFFBOARD: u8 = 6;
-/// PX4 main mode STABILIZED.
-pub const MAIN_STABILIZED: u8 = 7;
+use serde::{Deserialize, Serialize};
 
-/// PX4 AUTO sub mode READY.
-pub const AUTO_READY: u8 = 1;
-/// PX4 AUTO sub mode TAKEOFF.
-pub const AUTO_TAKEOFF: u8 = 2;
-/// PX4 AUTO sub mode LOITER (QGroundControl's "Hold").
-pub const AUTO_LOITER: u8 = 3;
-/// PX4 AUTO sub mode MISSION.
-pub const AUTO_MISSION: u8 = 4;
-/// PX4 AUTO sub mode RTL (return to launch).
-pub const AUTO_RTL: u8 = 5;
-/// PX4 AUTO sub mode LAND.
-pub const AUTO_LAND: u8 = 6;
+/// PX4 main mode numbers (px4_custom_mode.h).
+pub mod main_mode {
+    /// Manual.
+    pub const MANUAL: u8 = 1;
+    /// Altitude control.
+    pub const ALTCTL: u8 = 2;
+    /// Position control.
+    pub const POSCTL: u8 = 3;
+    /// Auto (sub modes below).
+    pub const AUTO: u8 = 4;
+    /// Acro.
+    pub const ACRO: u8 = 5;
+    /// Offboard.
+    pub const OFFBOARD: u8 = 6;
+    /// Stabilized.
+    pub const STABILIZED: u8 = 7;
+}
 
-/// MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: DO_SET_MODE param1 for PX4 custom modes.
-pub const CUSTOM_MODE_ENABLED: u8 = 1;
+/// PX4 AUTO sub mode numbers.
+pub mod auto_sub_mode {
+    /// Ready.
+    pub const READY: u8 = 1;
+    /// Take-off.
+    pub const TAKEOFF: u8 = 2;
+    /// Loiter, shown as "Hold".
+    pub const LOITER: u8 = 3;
+    /// Mission.
+    pub const MISSION: u8 = 4;
+    /// Return to launch.
+    pub const RTL: u8 = 5;
+    /// Land.
+    pub const LAND: u8 = 6;
+}
 
-/// A PX4 flight mode: main mode and (for AUTO) sub mode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub struct Px4Mode {
-    /// Main mode (`MAIN_*`).
-    pub main: u8,
-    /// Sub mode (`AUTO_*` under AUTO, otherwise 0).
-    pub sub: u8,
+/// The modes this system uses, plus whatever else a vehicle reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "mode")]
+pub enum Px4Mode {
+    /// AUTO.LOITER: hold position.
+    Hold,
+    /// OFFBOARD: follow the ground station's setpoints.
+    Offboard,
+    /// AUTO.LAND.
+    Land,
+    /// AUTO.TAKEOFF.
+    Takeoff,
+    /// POSCTL.
+    Position,
+    /// MANUAL.
+    Manual,
+    /// Any other combination.
+    Other {
+        /// Main mode.
+        main: u8,
+        /// Sub mode.
+        sub: u8,
+    },
 }
 
 impl Px4Mode {
-    /// AUTO.LOITER, shown as "Hold": hold the current position.
-    pub const HOLD: Px4Mode = Px4Mode {
-        main: MAIN_AUTO,
-        sub: AUTO_LOITER,
-    };
-    /// OFFBOARD: follow setpoints streamed by an external computer.
-    pub const OFFBOARD: Px4Mode = Px4Mode {
-        main: MAIN_OFFBOARD,
-        sub: 0,
-    };
-    /// AUTO.LAND: descend and disarm on touch-down.
-    pub const LAND: Px4Mode = Px4Mode {
-        main: MAIN_AUTO,
-        sub: AUTO_LAND,
-    };
-
-    /// HEARTBEAT `custom_mode`: `main << 16 | sub << 24`.
-    pub fn custom_mode(self) -> u32 {
-        (u32::from(self.main) << 16) | (u32::from(self.sub) << 24)
+    /// Decodes HEARTBEAT.custom_mode.
+    pub fn from_custom_mode(custom_mode: u32) -> Px4Mode {
+        let main = ((custom_mode >> 16) & 0xff) as u8;
+        let sub = ((custom_mode >> 24) & 0xff) as u8;
+        Px4Mode::from_main_sub(main, sub)
     }
 
-    /// The mode in a HEARTBEAT `custom_mode`.
-    pub fn from_custom_mode(custom_mode: u32) -> Px4Mode {
-        Px4Mode {
-            main: ((custom_mode >> 16) & 0xFF) as u8,
-            sub: ((custom_mode >> 24) & 0xFF) as u8,
+    /// From main and sub mode numbers.
+    pub fn from_main_sub(main: u8, sub: u8) -> Px4Mode {
+        match (main, sub) {
+            (main_mode::OFFBOARD, _) => Px4Mode::Offboard,
+            (main_mode::AUTO, auto_sub_mode::LOITER) => Px4Mode::Hold,
+            (main_mode::AUTO, auto_sub_mode::LAND) => Px4Mode::Land,
+            (main_mode::AUTO, auto_sub_mode::TAKEOFF) => Px4Mode::Takeoff,
+            (main_mode::POSCTL, _) => Px4Mode::Position,
+            (main_mode::MANUAL, _) => Px4Mode::Manual,
+            (main, sub) => Px4Mode::Other { main, sub },
         }
     }
 
-    /// DO_SET_MODE parameters (param1, param2, param3) that request this mode.
-    pub fn set_mode_params(self) -> [f32; 3] {
-        [
-            f32::from(CUSTOM_MODE_ENABLED),
-            f32::from(self.main),
-            f32::from(self.sub),
-        ]
+    /// (main, sub) mode numbers.
+    pub fn main_sub(self) -> (u8, u8) {
+        match self {
+            Px4Mode::Hold => (main_mode::AUTO, auto_sub_mode::LOITER),
+            Px4Mode::Offboard => (main_mode::OFFBOARD, 0),
+            Px4Mode::Land => (main_mode::AUTO, auto_sub_mode::LAND),
+            Px4Mode::Takeoff => (main_mode::AUTO, auto_sub_mode::TAKEOFF),
+            Px4Mode::Position => (main_mode::POSCTL, 0),
+            Px4Mode::Manual => (main_mode::MANUAL, 0),
+            Px4Mode::Other { main, sub } => (main, sub),
+        }
     }
 
-    /// The mode a DO_SET_MODE requests, or `None` when param1 lacks
-    /// MAV_MODE_FLAG_CUSTOM_MODE_ENABLED or a value is not a byte. A non-AUTO request keeps its
-    /// sub mode only where PX4 defines one; AUTO without a sub mode is MISSION, as in PX4.
+    /// HEARTBEAT.custom_mode of this mode.
+    pub fn custom_mode(self) -> u32 {
+        let (main, sub) = self.main_sub();
+        ((main as u32) << 16) | ((sub as u32) << 24)
+    }
+
+    /// param1..3 of MAV_CMD_DO_SET_MODE selecting this mode: (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    /// main, sub).
+    pub fn set_mode_params(self) -> [f32; 3] {
+        let (main, sub) = self.main_sub();
+        [1.0, main as f32, sub as f32]
+    }
+
+    /// The mode a MAV_CMD_DO_SET_MODE asks for (the vehicle side of
+    /// [`Px4Mode::set_mode_params`]): param1 must carry MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    /// param2 is the main mode, param3 the sub mode. `None` when the flag is missing or a value
+    /// is not a byte.
     pub fn from_set_mode_params(param1: f32, param2: f32, param3: f32) -> Option<Px4Mode> {
         let byte = |v: f32| {
             let r = v.round();
             (r.is_finite() && (0.0..=255.0).contains(&r)).then_some(r as u8)
         };
-        let base = byte(param1)?;
-        if base & CUSTOM_MODE_ENABLED == 0 {
+        if byte(param1)? & 1 == 0 {
             return None;
         }
-        let main = byte(param2)?;
-        let sub = byte(param3)?;
-        Some(match main {
-            MAIN_AUTO if sub == 0 => Px4Mode {
-                main,
-                sub: AUTO_MISSION,
-            },
-            MAIN_AUTO | MAIN_POSCTL => Px4Mode { main, sub },
-            _ => Px4Mode { main, sub: 0 },
-        })
+        Some(Px4Mode::from_main_sub(byte(param2)?, byte(param3)?))
     }
 
-    /// The name QGroundControl shows, e.g. `"HOLD"`, `"OFFBOARD"`, `"LAND"`; `"UNKNOWN"` else.
-    pub fn name(self) -> &'static str {
-        match (self.main, self.sub) {
-            (MAIN_MANUAL, _) => "MANUAL",
-            (MAIN_ALTCTL, _) => "ALTCTL",
-            (MAIN_POSCTL, _) => "POSCTL",
-            (MAIN_ACRO, _) => "ACRO",
-            (MAIN_OFFBOARD, _) => "OFFBOARD",
-            (MAIN_STABILIZED, _) => "STABILIZED",
-            (MAIN_AUTO, AUTO_READY) => "READY",
-            (MAIN_AUTO, AUTO_TAKEOFF) => "TAKEOFF",
-            (MAIN_AUTO, AUTO_LOITER) => "HOLD",
-            (MAIN_AUTO, AUTO_MISSION) => "MISSION",
-            (MAIN_AUTO, AUTO_RTL) => "RTL",
-            (MAIN_AUTO, AUTO_LAND) => "LAND",
-            _ => "UNKNOWN",
+    /// The name PX4's ground stations show.
+    pub fn name(self) -> String {
+        match self {
+            Px4Mode::Hold => "HOLD".into(),
+            Px4Mode::Offboard => "OFFBOARD".into(),
+            Px4Mode::Land => "LAND".into(),
+            Px4Mode::Takeoff => "TAKEOFF".into(),
+            Px4Mode::Position => "POSCTL".into(),
+            Px4Mode::Manual => "MANUAL".into(),
+            Px4Mode::Other { main, sub } => format!("MODE({main}.{sub})"),
         }
-    }
-}
-
-impl std::fmt::Display for Px4Mode {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
     }
 }
 
@@ -139,22 +143,28 @@ mod tests {
     use super::*;
 
     #[test]
-    fn encodings_match_px4() {
-        assert_eq!(Px4Mode::OFFBOARD.custom_mode(), 6 << 16);
-        assert_eq!(Px4Mode::HOLD.custom_mode(), (4 << 16) | (3 << 24));
-        assert_eq!(Px4Mode::LAND.custom_mode(), (4 << 16) | (6 << 24));
-        for m in [Px4Mode::HOLD, Px4Mode::OFFBOARD, Px4Mode::LAND] {
+    fn custom_mode_round_trips() {
+        for m in [
+            Px4Mode::Hold,
+            Px4Mode::Offboard,
+            Px4Mode::Land,
+            Px4Mode::Takeoff,
+            Px4Mode::Position,
+            Px4Mode::Manual,
+            Px4Mode::Other { main: 4, sub: 4 },
+        ] {
             assert_eq!(Px4Mode::from_custom_mode(m.custom_mode()), m);
-            let [p1, p2, p3] = m.set_mode_params();
-            assert_eq!(Px4Mode::from_set_mode_params(p1, p2, p3), Some(m));
+        }
+        // PX4 OFFBOARD is main mode 6 in bits 16-23.
+        assert_eq!(Px4Mode::Offboard.custom_mode(), 6 << 16);
+        assert_eq!(Px4Mode::Hold.custom_mode(), (4 << 16) | (3 << 24));
+        assert_eq!(Px4Mode::Offboard.set_mode_params(), [1.0, 6.0, 0.0]);
+        for m in [Px4Mode::Hold, Px4Mode::Offboard, Px4Mode::Land] {
+            let [a, b, c] = m.set_mode_params();
+            assert_eq!(Px4Mode::from_set_mode_params(a, b, c), Some(m));
         }
         assert_eq!(Px4Mode::from_set_mode_params(0.0, 6.0, 0.0), None);
         assert_eq!(Px4Mode::from_set_mode_params(1.0, f32::NAN, 0.0), None);
         assert_eq!(Px4Mode::from_set_mode_params(1.0, 300.0, 0.0), None);
-        assert_eq!(
-            Px4Mode::from_set_mode_params(1.0, 4.0, 0.0).unwrap().name(),
-            "MISSION"
-        );
-        assert_eq!(Px4Mode::HOLD.to_string(), "HOLD");
     }
 }

@@ -3,11 +3,18 @@
 //!
 //! The pose is perturbed by x = (dr, phi) with `R = exp([phi]x) R0`. With d_i = R0 (P_i - C) and
 //! v_i = q_i - p_i, the cable constraints h_i = (|q_i - p_i|^2 - l_i^2) / 2 have gradients
-//! `[-v_i ; -(d_i x v_i)]` and Hessians `Jp_i^T Jp_i` (Jp_i = [I, -[d_i]x]) minus, in the rotation
+//! `[-v_i ; -(d_i x v_i)]` and Hessians `Jp_i^T Jp_i` (`Jp_i = [I, -[d_i]x]`) minus, in the rotation
 //! block, `(v_i d_i^T + d_i v_i^T) / 2 - (v_i . d_i) I`. The potential U = m g0 e3 . r is linear,
 //! so the Hessian of the Lagrangian is H_L = sum_i mu_i H_i with mu_i = T_i / l_i, and the
 //! reduced Hessian is H = Z^T H_L Z, Z an orthonormal basis of the tangent space (the null space
 //! of the 3x6 constraint Jacobian). The equilibrium is stable iff eig_min(H) > 0.
+//!
+//! `tests/planning_hessian.rs` checks H independently: 0.5 eps^2 z^T H z against the potential
+//! energy rise after moving eps along Z z and projecting back onto the manifold (finite-difference
+//! Jacobian, geometry only), and the natural frequencies against det(H - w^2 Z^T M Z) = 0.
+//!
+//! H is in mixed coordinates (m for dr, rad for phi), so eig_min(H), the paper's D_frequency,
+//! depends on that choice of units; the natural frequencies do not.
 
 use super::{Payload, Pose, Vec3};
 use nalgebra::{Matrix3, Matrix6, Matrix6x3, SMatrix, SymmetricEigen, Vector6};
@@ -99,34 +106,58 @@ pub fn tangent_basis(g: &SMatrix<f64, 3, 6>) -> Matrix6x3<f64> {
     qt.fixed_view::<3, 6>(3, 0).transpose()
 }
 
+/// The reduced Hessian H = Z^T H_L Z (symmetrized) and the tangent basis Z, for the payload at
+/// `pose` hanging from robots at `robots_m` (m) with cable tensions `tensions_n` (N).
+///
+/// The tensions must be the equilibrium tensions of this configuration (e.g. the inverse
+/// problem's, or `statics::equilibrium_tensions` with a ~0 residual): they are the Lagrange
+/// multipliers mu_i = T_i / l_i, and with any other tensions the result is not a Hessian of the
+/// energy on the manifold.
+pub fn reduced_hessian(
+    payload: &Payload,
+    pose: &Pose,
+    robots_m: &[Vec3; 3],
+    tensions_n: &[f64; 3],
+) -> (Matrix3<f64>, Matrix6x3<f64>) {
+    let g = constraint_jacobian(payload, pose, robots_m);
+    let z = tangent_basis(&g);
+    let hl = lagrangian_hessian(payload, pose, robots_m, tensions_n);
+    let h = z.transpose() * hl * z;
+    ((h + h.transpose()) * 0.5, z)
+}
+
+/// eig_min(H) alone (J per unit of the (m, rad) coordinates), cheaper than [`stability`] for
+/// screening many configurations. Same preconditions as [`reduced_hessian`].
+pub fn eig_min(payload: &Payload, pose: &Pose, robots_m: &[Vec3; 3], tensions_n: &[f64; 3]) -> f64 {
+    let (h, _) = reduced_hessian(payload, pose, robots_m, tensions_n);
+    h.symmetric_eigenvalues().min()
+}
+
 /// Stability of the equilibrium with the payload at `pose`, robots at `robots_m` and cable
-/// tensions `tensions_n` (N) (e.g. from the inverse problem).
+/// tensions `tensions_n` (N) (the equilibrium tensions, e.g. from the inverse problem: see
+/// [`reduced_hessian`]).
 pub fn stability(
     payload: &Payload,
     pose: &Pose,
     robots_m: &[Vec3; 3],
     tensions_n: &[f64; 3],
 ) -> Stability {
-    let g = constraint_jacobian(payload, pose, robots_m);
-    let z = tangent_basis(&g);
-    let hl = lagrangian_hessian(payload, pose, robots_m, tensions_n);
-    let h = z.transpose() * hl * z;
-    let h = (h + h.transpose()) * 0.5;
+    let (h, z) = reduced_hessian(payload, pose, robots_m, tensions_n);
     let eigenvalues = sorted(SymmetricEigen::new(h).eigenvalues.into());
 
-    // Generalized eigenproblem H y = w^2 Mz y with Mz = Z^T M Z, M = diag(m I, J_world).
+    // Generalized eigenproblem H y = w^2 Mz y with Mz = Z^T M Z = L L^T, M = diag(m I, J_world):
+    // the eigenvalues w^2 are those of L^-1 H L^-T.
     let mut mass = Matrix6::zeros();
     mass.fixed_view_mut::<3, 3>(0, 0)
         .copy_from(&(Matrix3::identity() * payload.mass_kg()));
     mass.fixed_view_mut::<3, 3>(3, 3)
         .copy_from(&payload.inertia_world(pose));
     let mz = z.transpose() * mass * z;
-    let natural_frequencies_hz = match mz.cholesky() {
-        Some(ch) => {
-            let l_inv = ch.l().try_inverse().unwrap_or_else(Matrix3::identity);
+    let natural_frequencies_hz = match mz.cholesky().and_then(|ch| ch.l().try_inverse()) {
+        Some(l_inv) => {
             let a = l_inv * h * l_inv.transpose();
             let a = (a + a.transpose()) * 0.5;
-            sorted(SymmetricEigen::new(a).eigenvalues.into()).map(|w2| {
+            sorted(a.symmetric_eigenvalues().into()).map(|w2| {
                 if w2 >= 0.0 {
                     w2.sqrt() / (2.0 * std::f64::consts::PI)
                 } else {
@@ -134,6 +165,7 @@ pub fn stability(
                 }
             })
         }
+        // Z^T M Z is positive definite for a positive mass and inertia; NaN rather than a guess.
         None => [f64::NAN; 3],
     };
     Stability {
@@ -149,7 +181,7 @@ fn sorted(mut v: [f64; 3]) -> [f64; 3] {
     v
 }
 
-/// The pose displaced by x = (dr, phi): position + dr, rotation exp([phi]x) R0.
+/// The pose displaced by x = (dr, phi): position + dr, rotation `exp([phi]x) R0`.
 pub fn perturb(pose: &Pose, x: &Vector6<f64>) -> Pose {
     let dr = Vec3::new(x[0], x[1], x[2]);
     let phi = Vec3::new(x[3], x[4], x[5]);
@@ -163,20 +195,13 @@ pub fn perturb(pose: &Pose, x: &Vector6<f64>) -> Pose {
 mod tests {
     use super::*;
     use crate::config::PayloadConfig;
-    use crate::mechanics::inverse::{InverseParams, solve_inverse};
+    use crate::mechanics::test_fixtures::solved;
 
     #[test]
     fn tangent_basis_is_orthonormal_and_tangent() {
         let payload = Payload::from_config(&PayloadConfig::default());
         let pose = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.2, 0.1, 0.0);
-        let sol = *solve_inverse(
-            &payload,
-            &pose,
-            &InverseParams::from_array([-0.4, -0.3, -0.3]),
-        )
-        .unwrap()
-        .solution()
-        .unwrap();
+        let sol = solved(&payload, &pose, [-0.4, -0.3, -0.3]);
         let g = constraint_jacobian(&payload, &pose, &sol.robots_m);
         let z = tangent_basis(&g);
         assert!((g * z).norm() < 1e-12);
@@ -187,6 +212,8 @@ mod tests {
         assert!((grad_u + g.transpose() * mu).norm() < 1e-12);
         let s = stability(&payload, &pose, &sol.robots_m, &sol.tensions_n);
         assert!(s.stable(), "{s:?}");
+        let fast = eig_min(&payload, &pose, &sol.robots_m, &sol.tensions_n);
+        assert!((fast - s.eig_min()).abs() < 1e-12 * s.eig_min().abs().max(1.0));
         assert!(
             s.natural_frequencies_hz
                 .iter()

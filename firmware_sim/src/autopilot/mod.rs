@@ -194,7 +194,7 @@ impl Autopilot {
             errors_comm: 0,
             ignored_setpoints: 0,
         };
-        if mode == Px4Mode::LAND {
+        if mode == Px4Mode::Land {
             ap.target.vertical = Vertical::Velocity(-ap.params.get(Param::MpcLandSpeed));
         }
         ap
@@ -333,13 +333,13 @@ impl Autopilot {
 
     /// Switches mode (no checks), preparing the controller for HOLD and LAND.
     fn enter_mode(&mut self, mode: Px4Mode, est: &VehicleEstimate) {
-        let was_position_mode = matches!(self.mode, m if m == Px4Mode::HOLD || m == Px4Mode::LAND);
+        let was_position_mode = matches!(self.mode, Px4Mode::Hold | Px4Mode::Land);
         match mode {
-            m if m == Px4Mode::HOLD || m == Px4Mode::LAND => {
-                if m == Px4Mode::HOLD || !was_position_mode {
+            Px4Mode::Hold | Px4Mode::Land => {
+                if mode == Px4Mode::Hold || !was_position_mode {
                     self.target = hold_target(est);
                 }
-                if m == Px4Mode::LAND {
+                if mode == Px4Mode::Land {
                     self.target.vertical =
                         Vertical::Velocity(-self.params.get(Param::MpcLandSpeed));
                 }
@@ -401,15 +401,15 @@ impl Autopilot {
     pub fn update(&mut self, now_s: f64, dt_s: f64, est: &VehicleEstimate) -> Inputs {
         self.update_land_detector(now_s, est);
 
-        if self.mode == Px4Mode::OFFBOARD {
+        if self.mode == Px4Mode::Offboard {
             let lost = self
                 .last_setpoint_s
                 .is_none_or(|t| now_s - t > self.params.get(Param::ComOfLossT));
             if lost {
                 let action = self.params.offboard_loss_action();
                 let (mode, name) = match action {
-                    OffboardLossAction::Hold => (Px4Mode::HOLD, "HOLD"),
-                    OffboardLossAction::Land => (Px4Mode::LAND, "LAND"),
+                    OffboardLossAction::Hold => (Px4Mode::Hold, "HOLD"),
+                    OffboardLossAction::Land => (Px4Mode::Land, "LAND"),
                 };
                 self.enter_mode(mode, est);
                 self.failsafe = true;
@@ -443,7 +443,7 @@ impl Autopilot {
 
         let (_, _, yaw) = est.euler();
         let gains = self.gains();
-        let inputs = if self.mode == Px4Mode::OFFBOARD {
+        let inputs = if self.mode == Px4Mode::Offboard {
             match self.applied {
                 Some(sp) => {
                     let yaw_rate = match sp.yaw {
@@ -461,9 +461,9 @@ impl Autopilot {
                 // Not reachable while armed in OFFBOARD (the failsafe leaves first); stay safe.
                 None => self.last_inputs,
             }
-        } else if self.landed && self.mode != Px4Mode::OFFBOARD {
+        } else if self.landed && self.mode != Px4Mode::Offboard {
             // On the floor in HOLD or LAND: motors at idle, level.
-            if self.mode == Px4Mode::LAND {
+            if self.mode == Px4Mode::Land {
                 let delay = self.params.get(Param::ComDisarmLand);
                 let since = self.landed_since_s.unwrap_or(now_s);
                 if delay >= 0.0 && now_s - since >= delay {

@@ -118,16 +118,9 @@ pub(super) fn handle_frame(ap: &mut Autopilot, now_s: f64, frame: &Frame, est: &
         }
         MavMessage::SET_MODE(m) => {
             // Legacy mode change: handled as DO_SET_MODE (and acknowledged as such, as PX4).
-            let mode = Px4Mode::from_custom_mode(m.custom_mode);
+            let (main, sub) = Px4Mode::from_custom_mode(m.custom_mode).main_sub();
             let p1 = f32::from(m.base_mode.bits());
-            let result = set_mode(
-                ap,
-                now_s,
-                p1,
-                f32::from(mode.main),
-                f32::from(mode.sub),
-                est,
-            );
+            let result = set_mode(ap, now_s, p1, f32::from(main), f32::from(sub), est);
             ap.ack(MavCmd::MAV_CMD_DO_SET_MODE, result, from);
         }
         MavMessage::SET_ATTITUDE_TARGET(s) => {
@@ -244,7 +237,7 @@ fn command(
         MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => arm_disarm(ap, now_s, p[0], p[1], est),
         MavCmd::MAV_CMD_DO_SET_MODE => set_mode(ap, now_s, p[0], p[1], p[2], est),
         MavCmd::MAV_CMD_NAV_LAND => {
-            let [a, b, c] = Px4Mode::LAND.set_mode_params();
+            let [a, b, c] = Px4Mode::Land.set_mode_params();
             set_mode(ap, now_s, a, b, c, est)
         }
         MavCmd::MAV_CMD_REQUEST_MESSAGE => {
@@ -320,9 +313,9 @@ fn arm_disarm(
         if ap.armed {
             return MAV_RESULT_ACCEPTED;
         }
-        let allowed = if ap.mode == Px4Mode::HOLD {
+        let allowed = if ap.mode == Px4Mode::Hold {
             true
-        } else if ap.mode == Px4Mode::OFFBOARD {
+        } else if ap.mode == Px4Mode::Offboard {
             ap.offboard_stream_established(now_s)
         } else {
             false
@@ -374,7 +367,7 @@ fn set_mode(
     let Some(mode) = Px4Mode::from_set_mode_params(p1, p2, p3) else {
         return MAV_RESULT_DENIED;
     };
-    if mode == Px4Mode::OFFBOARD {
+    if mode == Px4Mode::Offboard {
         if !ap.offboard_stream_established(now_s) {
             ap.statustext(
                 MavSeverity::MAV_SEVERITY_CRITICAL,
@@ -382,7 +375,7 @@ fn set_mode(
             );
             return MAV_RESULT_TEMPORARILY_REJECTED;
         }
-    } else if mode != Px4Mode::HOLD && mode != Px4Mode::LAND {
+    } else if mode != Px4Mode::Hold && mode != Px4Mode::Land {
         ap.statustext(
             MavSeverity::MAV_SEVERITY_WARNING,
             &format!("Mode {} is not flown by the simulator", mode.name()),

@@ -171,9 +171,9 @@ impl Autopilot {
         if self.armed {
             base |= MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
         }
-        if self.mode == Px4Mode::HOLD
-            || self.mode == Px4Mode::LAND
-            || self.mode == Px4Mode::OFFBOARD
+        if self.mode == Px4Mode::Hold
+            || self.mode == Px4Mode::Land
+            || self.mode == Px4Mode::Offboard
         {
             base |= MavModeFlag::MAV_MODE_FLAG_AUTO_ENABLED
                 | MavModeFlag::MAV_MODE_FLAG_GUIDED_ENABLED
@@ -218,7 +218,7 @@ impl Autopilot {
         let mut enabled = sensors;
         if self.armed {
             enabled |= attitude_ctl | S::MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
-            if self.mode != Px4Mode::OFFBOARD {
+            if self.mode != Px4Mode::Offboard {
                 enabled |= position_ctl;
             }
         }
@@ -245,7 +245,7 @@ impl Autopilot {
     fn extended_sys_state(&self) -> MavMessage {
         let landed_state = if self.landed {
             MavLandedState::MAV_LANDED_STATE_ON_GROUND
-        } else if self.armed && self.mode == Px4Mode::LAND {
+        } else if self.armed && self.mode == Px4Mode::Land {
             MavLandedState::MAV_LANDED_STATE_LANDING
         } else {
             MavLandedState::MAV_LANDED_STATE_IN_AIR

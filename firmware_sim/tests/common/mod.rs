@@ -144,40 +144,40 @@ impl Gs {
     }
 
     /// Frames from vehicle i's link.
-    pub fn from_vehicle(&self, i: usize) -> impl Iterator<Item = &Rx> {
+    pub fn rx(&self, i: usize) -> impl Iterator<Item = &Rx> {
         self.log
             .iter()
             .filter(move |r| r.from == Destination::Vehicle(i))
     }
 
+    /// What `pick` takes from every message vehicle i sent, in order.
+    pub fn sent<T>(&self, i: usize, pick: impl Fn(&MavMessage) -> Option<T>) -> Vec<T> {
+        self.rx(i).filter_map(|r| pick(&r.frame.message)).collect()
+    }
+
     /// Every COMMAND_ACK vehicle i sent.
     pub fn acks(&self, i: usize) -> Vec<common::COMMAND_ACK_DATA> {
-        self.from_vehicle(i)
-            .filter_map(|r| match &r.frame.message {
-                MavMessage::COMMAND_ACK(a) => Some(a.clone()),
-                _ => None,
-            })
-            .collect()
+        self.sent(i, |m| match m {
+            MavMessage::COMMAND_ACK(a) => Some(a.clone()),
+            _ => None,
+        })
     }
 
     /// The newest HEARTBEAT of vehicle i.
     pub fn last_heartbeat(&self, i: usize) -> Option<common::HEARTBEAT_DATA> {
-        self.from_vehicle(i)
-            .filter_map(|r| match &r.frame.message {
-                MavMessage::HEARTBEAT(h) => Some(h.clone()),
-                _ => None,
-            })
-            .last()
+        self.sent(i, |m| match m {
+            MavMessage::HEARTBEAT(h) => Some(h.clone()),
+            _ => None,
+        })
+        .pop()
     }
 
     /// STATUSTEXTs of vehicle i.
     pub fn statustexts(&self, i: usize) -> Vec<String> {
-        self.from_vehicle(i)
-            .filter_map(|r| match &r.frame.message {
-                MavMessage::STATUSTEXT(s) => Some(s.text.to_str().unwrap_or("").to_string()),
-                _ => None,
-            })
-            .collect()
+        self.sent(i, |m| match m {
+            MavMessage::STATUSTEXT(s) => Some(s.text.to_str().unwrap_or("").to_string()),
+            _ => None,
+        })
     }
 
     /// A SET_ATTITUDE_TARGET for vehicle i at its current attitude and thrust (it keeps
