@@ -569,8 +569,9 @@ impl Config {
 }
 
 /// One line for a TOML error: where it is, the offending line's text, and what is wrong
-/// (toml's own Display spans several lines with a source excerpt).
-fn parse_message(text: &str, e: &toml::de::Error) -> String {
+/// (toml's own Display spans several lines with a source excerpt). Shared with the simulator's
+/// configuration.
+pub fn parse_message(text: &str, e: &toml::de::Error) -> String {
     let message = e.message().trim().replace('\n', " ");
     match e.span() {
         Some(span) => {
@@ -584,7 +585,8 @@ fn parse_message(text: &str, e: &toml::de::Error) -> String {
     }
 }
 
-fn finite(field: &str, v: f64) -> Result<f64, ConfigError> {
+/// `v` if finite, else [`ConfigError::Invalid`] naming `field`.
+pub fn finite(field: &str, v: f64) -> Result<f64, ConfigError> {
     if v.is_finite() {
         Ok(v)
     } else {
@@ -595,7 +597,8 @@ fn finite(field: &str, v: f64) -> Result<f64, ConfigError> {
     }
 }
 
-fn positive(field: &str, v: f64) -> Result<f64, ConfigError> {
+/// `v` if finite and positive, else [`ConfigError::Invalid`] naming `field`.
+pub fn positive(field: &str, v: f64) -> Result<f64, ConfigError> {
     finite(field, v)?;
     if v > 0.0 {
         Ok(v)
@@ -607,7 +610,8 @@ fn positive(field: &str, v: f64) -> Result<f64, ConfigError> {
     }
 }
 
-fn non_negative(field: &str, v: f64) -> Result<f64, ConfigError> {
+/// `v` if finite and not negative, else [`ConfigError::Invalid`] naming `field`.
+pub fn non_negative(field: &str, v: f64) -> Result<f64, ConfigError> {
     finite(field, v)?;
     if v >= 0.0 {
         Ok(v)

@@ -13,7 +13,7 @@ use nalgebra::Vector3;
 use skyhook::config::Config;
 use skyhook::frames::rotation_angle_between;
 use skyhook::mechanics::inverse::solve_inverse;
-use skyhook::mechanics::{DirectSolver, InverseParams, Payload, Pose};
+use skyhook::mechanics::{DirectSolver, InverseParams, InverseSolution, Payload, Pose};
 
 const POSITION_TOL_M: f64 = 0.005;
 const ANGLE_TOL_RAD: f64 = 0.5 * std::f64::consts::PI / 180.0;
@@ -48,6 +48,26 @@ fn best_params(lab: &Config, payload: &Payload, pose: &Pose) -> InverseParams {
         }
     }
     best.expect("a feasible configuration on the grid").1
+}
+
+/// The inverse solution for a case, with its parameters.
+fn inverse_for(case: &Case) -> (Payload, InverseParams, InverseSolution) {
+    let payload = Payload::from_config(&case.lab.payload);
+    let params = best_params(&case.lab, &payload, &case.pose);
+    let sol = *solve_inverse(&payload, &case.pose, &params)
+        .unwrap()
+        .solution()
+        .unwrap();
+    (payload, params, sol)
+}
+
+/// Position (m) and angle (rad) between the simulated payload and a pose.
+fn pose_error(sim: &Sim, pose: &Pose) -> (f64, f64) {
+    let body = sim.payload().unwrap().body;
+    (
+        (body.position_m - pose.position_m).norm(),
+        rotation_angle_between(&body.attitude.to_rotation_matrix(), &pose.world_from_body),
+    )
 }
 
 struct Case {
@@ -98,22 +118,12 @@ fn cases() -> Vec<Case> {
 fn settled_payload_matches_the_inverse_problem_and_the_statics() {
     let cfg = SimConfig::default();
     for case in cases() {
-        let payload = Payload::from_config(&case.lab.payload);
-        let params = best_params(&case.lab, &payload, &case.pose);
-        let sol = *solve_inverse(&payload, &case.pose, &params)
-            .unwrap()
-            .solution()
-            .unwrap();
+        let (payload, params, sol) = inverse_for(&case);
         assert!(sol.residual(&payload, &case.pose) < 1e-9);
         let robots: Vec<Vector3<f64>> = sol.robots_m.to_vec();
         let sim = Sim::new(&case.lab, &cfg, &Scenario::hover(robots.clone()))
             .unwrap_or_else(|e| panic!("{}: {e}", case.name));
-        let body = sim.payload().unwrap().body;
-        let dp = (body.position_m - case.pose.position_m).norm();
-        let da = rotation_angle_between(
-            &body.attitude.to_rotation_matrix(),
-            &case.pose.world_from_body,
-        );
+        let (dp, da) = pose_error(&sim, &case.pose);
         let dt: Vec<f64> = (0..3)
             .map(|i| (sim.tensions_n()[i] - sol.tensions_n[i]).abs() / sol.tensions_n[i])
             .collect();
@@ -143,11 +153,10 @@ fn settled_payload_matches_the_inverse_problem_and_the_statics() {
         let mut solver = DirectSolver::new(&payload);
         let report = solver.solve(&sol.robots_m).unwrap();
         let eq = report.equilibrium.expect("the SOCP solves");
-        let pose = eq.pose.expect("a rigid pose");
-        assert!((pose.position_m - body.position_m).norm() < POSITION_TOL_M);
+        let (dp, da) = pose_error(&sim, &eq.pose.expect("a rigid pose"));
         assert!(
-            rotation_angle_between(&pose.world_from_body, &body.attitude.to_rotation_matrix())
-                < ANGLE_TOL_RAD
+            dp < POSITION_TOL_M && da < ANGLE_TOL_RAD,
+            "SOCP: {dp} m, {da} rad"
         );
     }
 }
@@ -158,20 +167,10 @@ fn hovering_team_keeps_the_payload_at_the_inverse_pose() {
     // hold keeps the payload where the mechanics put it.
     let cfg = SimConfig::default();
     let case = &cases()[1];
-    let payload = Payload::from_config(&case.lab.payload);
-    let params = best_params(&case.lab, &payload, &case.pose);
-    let sol = *solve_inverse(&payload, &case.pose, &params)
-        .unwrap()
-        .solution()
-        .unwrap();
+    let (_, _, sol) = inverse_for(case);
     let mut sim = Sim::new(&case.lab, &cfg, &Scenario::hover(sol.robots_m.to_vec())).unwrap();
     sim.step(20.0);
-    let body = sim.payload().unwrap().body;
-    let dp = (body.position_m - case.pose.position_m).norm();
-    let da = rotation_angle_between(
-        &body.attitude.to_rotation_matrix(),
-        &case.pose.world_from_body,
-    );
+    let (dp, da) = pose_error(&sim, &case.pose);
     println!(
         "after 20 s of HOLD: {:.3} mm, {:.4} deg",
         dp * 1e3,

@@ -14,7 +14,9 @@
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
-use skyhook::config::{Config, ConfigError, GRAVITY_M_S2};
+use skyhook::config::{
+    Config, ConfigError, GRAVITY_M_S2, finite, non_negative, parse_message, positive,
+};
 use std::net::SocketAddr;
 use std::path::Path;
 
@@ -349,41 +351,6 @@ pub struct DisturbanceConfig {
     pub point_m: Option<[f64; 2]>,
 }
 
-fn finite(field: &str, v: f64) -> Result<f64, ConfigError> {
-    if v.is_finite() {
-        Ok(v)
-    } else {
-        Err(ConfigError::invalid(
-            field,
-            format!("must be a finite number, got {v}"),
-        ))
-    }
-}
-
-fn positive(field: &str, v: f64) -> Result<f64, ConfigError> {
-    finite(field, v)?;
-    if v > 0.0 {
-        Ok(v)
-    } else {
-        Err(ConfigError::invalid(
-            field,
-            format!("must be positive, got {v}"),
-        ))
-    }
-}
-
-fn non_negative(field: &str, v: f64) -> Result<f64, ConfigError> {
-    finite(field, v)?;
-    if v >= 0.0 {
-        Ok(v)
-    } else {
-        Err(ConfigError::invalid(
-            field,
-            format!("must not be negative, got {v}"),
-        ))
-    }
-}
-
 fn probability(field: &str, v: f64) -> Result<f64, ConfigError> {
     non_negative(field, v)?;
     if v <= 1.0 {
@@ -471,13 +438,24 @@ impl SimConfig {
             origin: origin.to_string(),
             message,
         };
-        let mut value: toml::Table = toml::from_str(text).map_err(|e| parse_err(one_line(&e)))?;
-        for o in overrides {
-            apply_override(&mut value, o)?;
-        }
-        let config: SimConfig = toml::Value::Table(value)
-            .try_into()
-            .map_err(|e: toml::de::Error| parse_err(one_line(&e)))?;
+        let config: SimConfig = if overrides.is_empty() {
+            toml::from_str(text).map_err(|e| parse_err(parse_message(text, &e)))?
+        } else {
+            let mut value: toml::Table =
+                toml::from_str(text).map_err(|e| parse_err(parse_message(text, &e)))?;
+            for o in overrides {
+                apply_override(&mut value, o)?;
+            }
+            // Spans no longer point into `text` once overrides are applied: the message alone.
+            toml::Value::Table(value)
+                .try_into()
+                .map_err(|e: toml::de::Error| {
+                    parse_err(format!(
+                        "{} (after --set overrides)",
+                        e.message().trim().replace('\n', " ")
+                    ))
+                })?
+        };
         config.validate()?;
         Ok(config)
     }
@@ -725,15 +703,6 @@ impl SimConfig {
     }
 }
 
-fn one_line(e: &toml::de::Error) -> String {
-    e.to_string()
-        .lines()
-        .map(str::trim)
-        .filter(|l| !l.is_empty() && !l.chars().all(|c| c == '|' || c == '^' || c == ' '))
-        .collect::<Vec<_>>()
-        .join(" ")
-}
-
 /// Applies one `dotted.key=value` override to a TOML table.
 fn apply_override(root: &mut toml::Table, text: &str) -> Result<(), ConfigError> {
     let bad = |reason: String| ConfigError::invalid(format!("--set {text}"), reason);
@@ -784,6 +753,11 @@ mod tests {
         let e = SimConfig::from_toml_str("[physics]\nrate_hz = -1\n").unwrap_err();
         assert_eq!(e.field(), Some("physics.rate_hz"), "{e}");
         let e = SimConfig::from_toml_str("[physics]\nbogus = 1\n").unwrap_err();
+        assert!(
+            e.to_string().contains("bogus") && e.to_string().contains("line 2"),
+            "{e}"
+        );
+        let e = SimConfig::from_toml_with_overrides("", &["physics.bogus=1".into()]).unwrap_err();
         assert!(e.to_string().contains("bogus"), "{e}");
         let e = SimConfig::from_toml_str("[link]\ncommand_loss = 1.5\n").unwrap_err();
         assert_eq!(e.field(), Some("link.command_loss"));

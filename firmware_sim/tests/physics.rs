@@ -395,3 +395,44 @@ fn undamped_swing_keeps_its_energy() {
         "drift {first} -> {last} J"
     );
 }
+
+#[test]
+fn wind_and_thrust_noise_act_and_runs_repeat_with_their_seed() {
+    let lab = Config::default();
+    let robots = Scenario::default_robots(&lab, 3);
+    let run = |wind: f64, seed: u64| {
+        let mut cfg = SimConfig {
+            seed,
+            ..SimConfig::default()
+        };
+        cfg.wind.mean_m_s = [wind, 0.0, 0.0];
+        cfg.wind.gust_sigma_m_s = 0.3;
+        cfg.thrust_noise.sigma_n = 0.1;
+        let mut sim = Sim::new(&lab, &cfg, &Scenario::hover(robots.clone())).unwrap();
+        let z0 = sim.vehicle(0).body.position_m.z;
+        let (mut x_sum, mut z_dev) = (0.0, 0.0f64);
+        let n = 15_000;
+        for k in 0..n {
+            sim.step(1e-3);
+            if k >= 5000 {
+                x_sum += sim.payload().unwrap().body.position_m.x;
+                z_dev = z_dev.max((sim.vehicle(0).body.position_m.z - z0).abs());
+            }
+        }
+        (
+            x_sum / (n - 5000) as f64,
+            z_dev,
+            sim.payload().unwrap().body,
+        )
+    };
+    let (x_calm, z_dev, a) = run(0.0, 5);
+    let (_, _, b) = run(0.0, 5);
+    let (_, _, c) = run(0.0, 6);
+    assert_eq!(a, b, "the same seed gives the same run");
+    assert_ne!(a, c, "another seed gives another run");
+    // Thrust noise makes the vehicles bob a little, the HOLD loop keeps it small.
+    assert!(z_dev > 1e-4 && z_dev < 0.05, "altitude deviation {z_dev} m");
+    // A 1.5 m/s breeze along +x pushes the hanging payload downwind.
+    let (x_windy, _, _) = run(1.5, 5);
+    assert!(x_windy - x_calm > 0.005, "{x_calm} -> {x_windy}");
+}

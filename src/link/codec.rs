@@ -534,70 +534,51 @@ impl Decoder {
 
     /// Examines the candidate frame at the start of `data` (which begins with a marker).
     fn candidate(&self, data: &[u8]) -> Candidate {
-        if data[0] == STX_V2 {
-            self.candidate_v2(data)
+        let layout = if data[0] == STX_V2 {
+            layout_v2(data)
         } else {
-            self.candidate_v1(data)
+            layout_v1(data)
+        };
+        match layout {
+            Ok(l) => self.check_and_parse(data, &l),
+            Err(error) => Candidate::Rejected(error, 1),
         }
     }
 
-    fn candidate_v2(&self, data: &[u8]) -> Candidate {
-        let truncated = |needed: usize| {
-            Candidate::Rejected(
-                DecodeError::Truncated {
-                    needed,
-                    available: data.len(),
+    /// Message id, checksum, signature and payload of a candidate whose layout fits.
+    fn check_and_parse(&self, data: &[u8], l: &Layout) -> Candidate {
+        let reject = |error| Candidate::Rejected(error, l.frame_len);
+        if !is_known_message(l.message_id) {
+            return reject(DecodeError::UnknownMessage {
+                system_id: l.header.system_id,
+                component_id: l.header.component_id,
+                message_id: l.message_id,
+            });
+        }
+        let body_end = 1 + l.header_len + l.payload_len;
+        let expected = u16::from_le_bytes([data[body_end], data[body_end + 1]]);
+        if calculate_crc(&data[1..body_end], MavMessage::extra_crc(l.message_id)) != expected {
+            // Resynchronize on the next byte: a real frame may hide behind a false marker.
+            return Candidate::Rejected(
+                DecodeError::BadCrc {
+                    message_id: l.message_id,
                 },
                 1,
-            )
-        };
-        if data.len() < 1 + V2_HEADER_LEN {
-            return truncated(1 + V2_HEADER_LEN);
-        }
-        let flags = data[2];
-        if flags & !(IFLAG_SIGNED | IFLAG_SYSID32) != 0 {
-            return Candidate::Rejected(DecodeError::UnsupportedFlags { flags }, 1);
-        }
-        let sysid32 = flags & IFLAG_SYSID32 != 0;
-        let signed = flags & IFLAG_SIGNED != 0;
-        let header_len = V2_HEADER_LEN + if sysid32 { V2_SYSID32_EXTRA } else { 0 };
-        let payload_len = usize::from(data[1]);
-        let frame_len =
-            1 + header_len + payload_len + CRC_LEN + if signed { SIGNATURE_LEN } else { 0 };
-        if data.len() < frame_len {
-            return truncated(frame_len);
-        }
-        let sequence = data[4];
-        let (system_id, component_id, id_at) = if sysid32 {
-            (
-                u32::from_le_bytes([data[5], data[6], data[7], data[8]]),
-                data[9],
-                10,
-            )
-        } else {
-            (u32::from(data[5]), data[6], 7)
-        };
-        let message_id = u32::from_le_bytes([data[id_at], data[id_at + 1], data[id_at + 2], 0]);
-        if !is_known_message(message_id) {
-            return Candidate::Rejected(
-                DecodeError::UnknownMessage {
-                    system_id,
-                    component_id,
-                    message_id,
-                },
-                frame_len,
             );
         }
-        let body_end = 1 + header_len + payload_len;
-        let expected = u16::from_le_bytes([data[body_end], data[body_end + 1]]);
-        if calculate_crc(&data[1..body_end], MavMessage::extra_crc(message_id)) != expected {
-            return Candidate::Rejected(DecodeError::BadCrc { message_id }, 1);
-        }
         if let Some(signing) = &self.signing {
-            let mut raw = MAVLinkV2MessageRaw::new();
-            raw.as_mut_slice()[..frame_len].copy_from_slice(&data[..frame_len]);
-            if !signing.verify_signature(&raw) {
-                let error = if signed {
+            let verified = match l.version {
+                MavlinkVersion::V2 => {
+                    let mut raw = MAVLinkV2MessageRaw::new();
+                    raw.as_mut_slice()[..l.frame_len].copy_from_slice(&data[..l.frame_len]);
+                    signing.verify_signature(&raw)
+                }
+                // MAVLink 1 cannot be signed: accepted only where unsigned frames are.
+                MavlinkVersion::V1 => self.allow_unsigned,
+            };
+            if !verified {
+                let (system_id, message_id) = (l.header.system_id, l.message_id);
+                return reject(if l.signed {
                     DecodeError::BadSignature {
                         system_id,
                         message_id,
@@ -607,113 +588,114 @@ impl Decoder {
                         system_id,
                         message_id,
                     }
-                };
-                return Candidate::Rejected(error, frame_len);
+                });
             }
         }
-        let header = MavHeader {
-            system_id,
-            component_id,
-            sequence,
-        };
-        let payload = &data[1 + header_len..body_end];
-        match MavMessage::parse(MavlinkVersion::V2, message_id, payload) {
+        let payload = &data[1 + l.header_len..body_end];
+        match MavMessage::parse(l.version, l.message_id, payload) {
             Ok(message) => Candidate::Frame(
                 Frame {
-                    header,
+                    header: l.header,
                     message,
-                    version: MavlinkVersion::V2,
-                    signed,
+                    version: l.version,
+                    signed: l.signed,
                 },
-                frame_len,
+                l.frame_len,
             ),
-            Err(e) => Candidate::Rejected(
-                DecodeError::BadPayload {
-                    header,
-                    message_id,
-                    payload: payload.to_vec(),
-                    reason: e.to_string(),
-                },
-                frame_len,
-            ),
+            Err(e) => reject(DecodeError::BadPayload {
+                header: l.header,
+                message_id: l.message_id,
+                payload: payload.to_vec(),
+                reason: e.to_string(),
+            }),
         }
     }
+}
 
-    fn candidate_v1(&self, data: &[u8]) -> Candidate {
-        if data.len() < 1 + V1_HEADER_LEN {
-            return Candidate::Rejected(
-                DecodeError::Truncated {
-                    needed: 1 + V1_HEADER_LEN,
-                    available: data.len(),
-                },
-                1,
-            );
-        }
-        let payload_len = usize::from(data[1]);
-        let frame_len = 1 + V1_HEADER_LEN + payload_len + CRC_LEN;
-        if data.len() < frame_len {
-            return Candidate::Rejected(
-                DecodeError::Truncated {
-                    needed: frame_len,
-                    available: data.len(),
-                },
-                1,
-            );
-        }
-        let (sequence, system_id, component_id) = (data[2], u32::from(data[3]), data[4]);
-        let message_id = u32::from(data[5]);
-        if !is_known_message(message_id) {
-            return Candidate::Rejected(
-                DecodeError::UnknownMessage {
-                    system_id,
-                    component_id,
-                    message_id,
-                },
-                frame_len,
-            );
-        }
-        let body_end = 1 + V1_HEADER_LEN + payload_len;
-        let expected = u16::from_le_bytes([data[body_end], data[body_end + 1]]);
-        if calculate_crc(&data[1..body_end], MavMessage::extra_crc(message_id)) != expected {
-            return Candidate::Rejected(DecodeError::BadCrc { message_id }, 1);
-        }
-        if self.signing.is_some() && !self.allow_unsigned {
-            // MAVLink 1 cannot be signed: accepted only where unsigned frames are.
-            return Candidate::Rejected(
-                DecodeError::Unsigned {
-                    system_id,
-                    message_id,
-                },
-                frame_len,
-            );
-        }
-        let header = MavHeader {
+/// Where the parts of a candidate frame are, read from its header.
+struct Layout {
+    version: MavlinkVersion,
+    /// Header length after the marker (bytes).
+    header_len: usize,
+    payload_len: usize,
+    /// The whole frame, signature included (bytes).
+    frame_len: usize,
+    header: MavHeader,
+    message_id: u32,
+    signed: bool,
+}
+
+fn truncated(needed: usize, data: &[u8]) -> DecodeError {
+    DecodeError::Truncated {
+        needed,
+        available: data.len(),
+    }
+}
+
+/// The layout of a MAVLink 2 candidate, or why it cannot be one.
+fn layout_v2(data: &[u8]) -> Result<Layout, DecodeError> {
+    if data.len() < 1 + V2_HEADER_LEN {
+        return Err(truncated(1 + V2_HEADER_LEN, data));
+    }
+    let flags = data[2];
+    if flags & !(IFLAG_SIGNED | IFLAG_SYSID32) != 0 {
+        return Err(DecodeError::UnsupportedFlags { flags });
+    }
+    let sysid32 = flags & IFLAG_SYSID32 != 0;
+    let signed = flags & IFLAG_SIGNED != 0;
+    let header_len = V2_HEADER_LEN + if sysid32 { V2_SYSID32_EXTRA } else { 0 };
+    let payload_len = usize::from(data[1]);
+    let frame_len = 1 + header_len + payload_len + CRC_LEN + if signed { SIGNATURE_LEN } else { 0 };
+    if data.len() < frame_len {
+        return Err(truncated(frame_len, data));
+    }
+    let (system_id, component_id, id_at) = if sysid32 {
+        (
+            u32::from_le_bytes([data[5], data[6], data[7], data[8]]),
+            data[9],
+            10,
+        )
+    } else {
+        (u32::from(data[5]), data[6], 7)
+    };
+    Ok(Layout {
+        version: MavlinkVersion::V2,
+        header_len,
+        payload_len,
+        frame_len,
+        header: MavHeader {
             system_id,
             component_id,
-            sequence,
-        };
-        let payload = &data[1 + V1_HEADER_LEN..body_end];
-        match MavMessage::parse(MavlinkVersion::V1, message_id, payload) {
-            Ok(message) => Candidate::Frame(
-                Frame {
-                    header,
-                    message,
-                    version: MavlinkVersion::V1,
-                    signed: false,
-                },
-                frame_len,
-            ),
-            Err(e) => Candidate::Rejected(
-                DecodeError::BadPayload {
-                    header,
-                    message_id,
-                    payload: payload.to_vec(),
-                    reason: e.to_string(),
-                },
-                frame_len,
-            ),
-        }
+            sequence: data[4],
+        },
+        message_id: u32::from_le_bytes([data[id_at], data[id_at + 1], data[id_at + 2], 0]),
+        signed,
+    })
+}
+
+/// The layout of a MAVLink 1 candidate, or why it cannot be one.
+fn layout_v1(data: &[u8]) -> Result<Layout, DecodeError> {
+    if data.len() < 1 + V1_HEADER_LEN {
+        return Err(truncated(1 + V1_HEADER_LEN, data));
     }
+    let payload_len = usize::from(data[1]);
+    let frame_len = 1 + V1_HEADER_LEN + payload_len + CRC_LEN;
+    if data.len() < frame_len {
+        return Err(truncated(frame_len, data));
+    }
+    Ok(Layout {
+        version: MavlinkVersion::V1,
+        header_len: V1_HEADER_LEN,
+        payload_len,
+        frame_len,
+        header: MavHeader {
+            system_id: u32::from(data[3]),
+            component_id: data[4],
+            sequence: data[2],
+        },
+        message_id: u32::from(data[5]),
+        signed: false,
+    })
 }
 
 #[cfg(test)]

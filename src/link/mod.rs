@@ -11,6 +11,8 @@
 //! business. The `mavlink` crate is re-exported so every crate of the workspace uses the same
 //! version and dialect: `skyhook::link::mavlink::dialects::common`, aliased as [`common`].
 
+#![warn(missing_docs)]
+
 pub mod codec;
 pub mod px4;
 pub mod transport;

@@ -86,26 +86,18 @@ mod tests {
         let n = 300;
         let mut j = Matrix3::zeros();
         let mut count = 0usize;
+        let mut add = |u: f64, w: f64| {
+            let p = v[0] + (v[1] - v[0]) * (u / n as f64) + (v[2] - v[0]) * (w / n as f64);
+            let d = p - about;
+            j += Matrix3::identity() * d.norm_squared() - d * d.transpose();
+            count += 1;
+        };
         for a in 0..n {
             for b in 0..(n - a) {
-                // Two sub-triangles per cell; use the centroid of the "upright" one.
-                let (u, w) = (
-                    (a as f64 + 1.0 / 3.0) / n as f64,
-                    (b as f64 + 1.0 / 3.0) / n as f64,
-                );
-                let p = v[0] + (v[1] - v[0]) * u + (v[2] - v[0]) * w;
-                let d = p - about;
-                j += Matrix3::identity() * d.norm_squared() - d * d.transpose();
-                count += 1;
+                // Centroids of the two sub-triangles of each grid cell inside the triangle.
+                add(a as f64 + 1.0 / 3.0, b as f64 + 1.0 / 3.0);
                 if a + b + 1 < n {
-                    let (u, w) = (
-                        (a as f64 + 2.0 / 3.0) / n as f64,
-                        (b as f64 + 2.0 / 3.0) / n as f64,
-                    );
-                    let p = v[0] + (v[1] - v[0]) * u + (v[2] - v[0]) * w;
-                    let d = p - about;
-                    j += Matrix3::identity() * d.norm_squared() - d * d.transpose();
-                    count += 1;
+                    add(a as f64 + 2.0 / 3.0, b as f64 + 2.0 / 3.0);
                 }
             }
         }
