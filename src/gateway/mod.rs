@@ -7,3 +7,5 @@ pub mod executor;
 pub mod mission;
 pub mod mocap;
 pub mod registry;
+pub mod runtime;
+pub mod station;

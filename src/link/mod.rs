@@ -1,8 +1,27 @@
-//! MAVLink links: datagram transports (UDP with explicit addressing, in-memory for lockstep
-//! tests) and PX4's mode encoding. Everything here is transport-level; what the messages mean
-//! to the mission is the gateway's business.
+//! The MAVLink link layer shared by the ground station and the simulator (DESIGN Sect. 10).
+//!
+//! - [`codec`]: MAVLink 2 frames to and from bytes, transport-free: an [`Encoder`] per sending
+//!   identity (system id, component id, sequence counter, optional signing) and a [`Decoder`]
+//!   that turns one datagram (several frames, or garbage) into messages and counted errors.
+//! - [`transport`]: non-blocking datagram transports: UDP with explicit addressing, and an
+//!   in-memory pair for lockstep tests.
+//! - [`tlog`]: per-mission telemetry logs in QGroundControl's format, and a checking reader.
+//! - [`px4`]: PX4's flight-mode encoding in HEARTBEAT `custom_mode` and DO_SET_MODE parameters.
+//!
+//! The `mavlink` crate is re-exported so every crate of the workspace uses the same version and
+//! dialect: `skyhook::link::mavlink::dialects::common`, aliased as [`common`].
 
+pub mod codec;
 pub mod px4;
+pub mod tlog;
 pub mod transport;
 
+pub use codec::{
+    DecodeError, DecodeStats, Decoded, Decoder, Encoder, Frame, SigningKeyError, SigningOptions,
+    parse_signing_key_hex,
+};
 pub use mavlink;
+/// The `common` MAVLink dialect (the only one the project speaks).
+pub use mavlink::dialects::common;
+/// A message of the `common` dialect.
+pub use mavlink::dialects::common::MavMessage;

@@ -137,6 +137,66 @@ impl Transport for UdpTransport {
     }
 }
 
+/// A receive-only UDP socket that accepts datagrams from any sender: for sources whose address
+/// is not known in advance (motion capture), where the frames' own system id identifies them.
+/// Sending on it is an error.
+#[derive(Debug)]
+pub struct UdpListener {
+    socket: UdpSocket,
+}
+
+impl UdpListener {
+    /// Binds `local`.
+    pub fn bind(local: SocketAddr) -> Result<UdpListener, TransportError> {
+        let socket = UdpSocket::bind(local).map_err(|source| TransportError::Io {
+            context: format!("bind {local}"),
+            source,
+        })?;
+        socket
+            .set_nonblocking(true)
+            .map_err(|source| TransportError::Io {
+                context: format!("set {local} non-blocking"),
+                source,
+            })?;
+        Ok(UdpListener { socket })
+    }
+
+    /// The bound local address.
+    pub fn local_addr(&self) -> Option<SocketAddr> {
+        self.socket.local_addr().ok()
+    }
+}
+
+impl Transport for UdpListener {
+    fn send(&mut self, _datagram: &[u8]) -> Result<(), TransportError> {
+        Err(TransportError::Io {
+            context: "send on a receive-only socket".into(),
+            source: io::Error::from(io::ErrorKind::Unsupported),
+        })
+    }
+
+    fn try_recv(&mut self, buf: &mut Vec<u8>) -> Result<bool, TransportError> {
+        buf.resize(MAX_DATAGRAM, 0);
+        match self.socket.recv_from(buf) {
+            Ok((n, _)) => {
+                buf.truncate(n);
+                Ok(true)
+            }
+            Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
+                buf.clear();
+                Ok(false)
+            }
+            Err(source) => {
+                buf.clear();
+                Err(TransportError::Io {
+                    context: "receive".to_string(),
+                    source,
+                })
+            }
+        }
+    }
+}
+
 type Queue = Arc<Mutex<VecDeque<Vec<u8>>>>;
 
 /// One end of an in-memory datagram link (see [`memory_pair`]).

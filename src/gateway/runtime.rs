@@ -1,0 +1,158 @@
+//! The real-time runner: the ground station on its own thread over UDP, on the wall clock,
+//! driven by the operator API through [`GatewayHandle`] (a [`MissionControl`]).
+//!
+//! The thread polls the links every millisecond, runs the control step on its schedule and
+//! publishes a telemetry snapshot at `api.telemetry_hz` into a watch channel: readers always see
+//! the newest snapshot and can never slow the control loop down.
+
+use crate::config::Config;
+use crate::gateway::clock::{Clock, WallClock};
+use crate::gateway::mission::{MissionControl, MissionError, Telemetry};
+use crate::gateway::station::{GroundStation, StationError};
+use crate::link::transport::{Transport, UdpTransport};
+use crate::planning::Plan;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::thread::JoinHandle;
+use std::time::Duration;
+use tokio::sync::watch;
+
+/// Longest the gateway thread sleeps between polls (s).
+pub const POLL_PERIOD_S: f64 = 0.001;
+
+enum Request {
+    Start {
+        id: String,
+        plan: Arc<Plan>,
+        reply: mpsc::Sender<Result<(), MissionError>>,
+    },
+    Abort {
+        id: String,
+        reply: mpsc::Sender<Result<(), MissionError>>,
+    },
+}
+
+/// The handle the API holds: requests go to the gateway thread, telemetry comes back.
+#[derive(Clone)]
+pub struct GatewayHandle {
+    requests: mpsc::Sender<Request>,
+    telemetry: watch::Receiver<Arc<Telemetry>>,
+    stop: Arc<AtomicBool>,
+}
+
+impl std::fmt::Debug for GatewayHandle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GatewayHandle").finish_non_exhaustive()
+    }
+}
+
+impl GatewayHandle {
+    fn call(
+        &self,
+        make: impl FnOnce(mpsc::Sender<Result<(), MissionError>>) -> Request,
+    ) -> Result<(), MissionError> {
+        let (tx, rx) = mpsc::channel();
+        self.requests
+            .send(make(tx))
+            .map_err(|_| MissionError::Unavailable)?;
+        rx.recv_timeout(Duration::from_secs(2))
+            .map_err(|_| MissionError::Unavailable)?
+    }
+
+    /// Asks the gateway thread to stop (it finishes its current poll).
+    pub fn stop(&self) {
+        self.stop.store(true, Ordering::SeqCst);
+    }
+}
+
+impl MissionControl for GatewayHandle {
+    fn start(&self, id: String, plan: Arc<Plan>) -> Result<(), MissionError> {
+        self.call(|reply| Request::Start { id, plan, reply })
+    }
+
+    fn abort(&self, id: &str) -> Result<(), MissionError> {
+        let id = id.to_string();
+        self.call(|reply| Request::Abort { id, reply })
+    }
+
+    fn telemetry(&self) -> Arc<Telemetry> {
+        self.telemetry.borrow().clone()
+    }
+
+    fn subscribe(&self) -> watch::Receiver<Arc<Telemetry>> {
+        self.telemetry.clone()
+    }
+}
+
+/// Binds one UDP socket per vehicle (`network.vehicles[i].listen`, sending to `.remote`) and
+/// the motion-capture socket, and starts the gateway thread on the wall clock.
+pub fn start_udp(config: Arc<Config>) -> Result<(GatewayHandle, JoinHandle<()>), StationError> {
+    let mut vehicles: Vec<Box<dyn Transport>> = Vec::new();
+    for v in &config.network.vehicles {
+        vehicles.push(Box::new(UdpTransport::bind(v.listen, v.remote)?));
+    }
+    // Motion capture comes from one source whose address we do not pick: accept any sender on
+    // the mocap port, but only frames from the motion-capture system id (checked per frame).
+    let mocap = Box::new(crate::link::transport::UdpListener::bind(
+        config.mocap.listen,
+    )?);
+    let station = GroundStation::new(config.clone(), vehicles, mocap)?;
+    Ok(spawn(station, config, Arc::new(WallClock::new())))
+}
+
+/// Runs `station` on its own thread with `clock`.
+pub fn spawn(
+    mut station: GroundStation,
+    config: Arc<Config>,
+    clock: Arc<dyn Clock>,
+) -> (GatewayHandle, JoinHandle<()>) {
+    let (req_tx, req_rx) = mpsc::channel::<Request>();
+    let (tel_tx, tel_rx) = watch::channel(Arc::new(station.telemetry()));
+    let stop = Arc::new(AtomicBool::new(false));
+    let stop_thread = stop.clone();
+    let telemetry_period = 1.0 / config.api.telemetry_hz;
+    let thread = std::thread::Builder::new()
+        .name("skyhook-gateway".into())
+        .spawn(move || {
+            let mut next_telemetry = 0.0;
+            while !stop_thread.load(Ordering::SeqCst) {
+                let now = clock.now_s();
+                station.poll(now, clock.unix_us());
+                while let Ok(req) = req_rx.try_recv() {
+                    match req {
+                        Request::Start { id, plan, reply } => {
+                            let _ = reply.send(station.start_mission(id, plan));
+                        }
+                        Request::Abort { id, reply } => {
+                            let _ = reply.send(station.abort_mission(&id));
+                        }
+                    }
+                }
+                if now >= next_telemetry {
+                    next_telemetry = now + telemetry_period;
+                    tel_tx.send_replace(Arc::new(station.telemetry()));
+                }
+                for line in station.take_log() {
+                    tracing::info!(target: "skyhook::gateway", "{line}");
+                }
+                let wake = station
+                    .next_deadline()
+                    .min(next_telemetry)
+                    .min(now + POLL_PERIOD_S);
+                let sleep = (wake - clock.now_s()).clamp(0.0, POLL_PERIOD_S);
+                if sleep > 0.0 {
+                    std::thread::sleep(Duration::from_secs_f64(sleep));
+                }
+            }
+        })
+        .expect("spawning a thread");
+    (
+        GatewayHandle {
+            requests: req_tx,
+            telemetry: tel_rx,
+            stop,
+        },
+        thread,
+    )
+}
