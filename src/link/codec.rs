@@ -261,6 +261,8 @@ pub struct Frame {
     pub version: MavlinkVersion,
     /// The frame carried a MAVLink 2 signature (verified when the decoder has signing options).
     pub signed: bool,
+    /// Where the frame's bytes are in the datagram it came in (for logging the raw frame).
+    pub span: std::ops::Range<usize>,
 }
 
 /// A rejected candidate frame. Decoding goes on after every error.
@@ -493,7 +495,8 @@ impl Decoder {
             }
             self.flush_garbage(&mut garbage, errors);
             match self.candidate(&datagram[pos..]) {
-                Candidate::Frame(frame, len) => {
+                Candidate::Frame(mut frame, len) => {
+                    frame.span = pos..pos + len;
                     self.stats.frames += 1;
                     frames.push(frame);
                     pos += len;
@@ -599,6 +602,7 @@ impl Decoder {
                     message,
                     version: l.version,
                     signed: l.signed,
+                    span: 0..l.frame_len,
                 },
                 l.frame_len,
             ),
@@ -746,6 +750,12 @@ mod tests {
         assert_eq!(out.frames[1].header.sequence, 1);
         assert_eq!(out.frames[0].version, MavlinkVersion::V2);
         assert_eq!(dec.stats().frames, 2);
+        // Spans locate each frame's bytes in the datagram.
+        assert_eq!(out.frames[0].span.start, 0);
+        assert_eq!(out.frames[0].span.end, out.frames[1].span.start);
+        assert_eq!(out.frames[1].span.end, datagram.len());
+        let again = Decoder::new().decode(&datagram[out.frames[1].span.clone()]);
+        assert_eq!(again.frames[0].message, b);
     }
 
     #[test]

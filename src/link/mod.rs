@@ -1,20 +1,21 @@
-//! MAVLink links, shared by the ground station and the simulator (DESIGN Sect. 10).
+//! The MAVLink link layer shared by the ground station and the simulator (DESIGN Sect. 10).
 //!
 //! - [`codec`]: MAVLink 2 frames to and from bytes, transport-free: an [`Encoder`] per sending
 //!   identity (system id, component id, sequence counter, optional signing) and a [`Decoder`]
 //!   that turns one datagram (several frames, or garbage) into messages and counted errors.
-//! - [`transport`]: datagram transports (UDP with explicit addressing, in-memory for lockstep
-//!   tests).
-//! - [`px4`]: PX4's mode encoding in HEARTBEAT `custom_mode` and MAV_CMD_DO_SET_MODE.
+//! - [`transport`]: non-blocking datagram transports: UDP with explicit addressing, and an
+//!   in-memory pair for lockstep tests.
+//! - [`tlog`]: per-mission telemetry logs in QGroundControl's format, and a checking reader.
+//! - [`px4`]: PX4's flight-mode encoding in HEARTBEAT `custom_mode` and DO_SET_MODE parameters.
 //!
-//! Everything here is transport-level; what the messages mean to the mission is the gateway's
-//! business. The `mavlink` crate is re-exported so every crate of the workspace uses the same
-//! version and dialect: `skyhook::link::mavlink::dialects::common`, aliased as [`common`].
+//! The `mavlink` crate is re-exported so every crate of the workspace uses the same version and
+//! dialect: `skyhook::link::mavlink::dialects::common`, aliased as [`common`].
 
 #![warn(missing_docs)]
 
 pub mod codec;
 pub mod px4;
+pub mod tlog;
 pub mod transport;
 
 pub use codec::{
