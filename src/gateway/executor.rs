@@ -626,7 +626,7 @@ impl MissionExecutor {
 
         // Each robot's own law, then its own setpoint controller.
         let payload_state = PayloadState::new(&self.payload, &pose, self.estimator.twist_or_rest());
-        let cable_forces = cable_forces_on_robots_n(&attachments, &q, &pose.position_m, weight);
+        let cable_forces = self.cable_feed_forward(&q, &pose);
         for i in 0..3 {
             let input = RobotState {
                 position_m: q[i],
@@ -781,9 +781,7 @@ impl MissionExecutor {
         if !self.hold_requested.iter().any(|&h| h) {
             return;
         }
-        let attachments = self.payload.attachments_world(&pose);
-        let cable_forces =
-            cable_forces_on_robots_n(&attachments, &q, &pose.position_m, self.payload.weight_n());
+        let cable_forces = self.cable_feed_forward(&q, &pose);
         for i in 0..3 {
             let reachable = vehicles
                 .get(i)
@@ -805,6 +803,24 @@ impl MissionExecutor {
                 });
             }
         }
+    }
+
+    /// The cable loads the statics predict for the robots where they are: the equilibrium of
+    /// the direct problem at the measured robot configuration q (warm-started from the measured
+    /// pose). It depends on q only, not on how the payload happens to swing, so it does not feed
+    /// the swing back into the vehicles. Falls back to the statics at the measured payload pose
+    /// when the direct problem has no unique answer.
+    fn cable_feed_forward(&mut self, q: &[Vec3; 3], measured: &Pose) -> [Vec3; 3] {
+        let weight = self.payload.weight_n();
+        if let Ok(rep) = self.direct.solve_warm(q, measured)
+            && let Some(eq) = rep.equilibrium
+            && eq.unique()
+            && let Some(p) = eq.pose
+        {
+            return cable_forces_on_robots_n(&eq.attachments_m, q, &p.position_m, weight);
+        }
+        let attachments = self.payload.attachments_world(measured);
+        cable_forces_on_robots_n(&attachments, q, &measured.position_m, weight)
     }
 
     fn check_limits(&mut self, now_s: f64, margin: f64, tensions_n: &[f64; 3]) {

@@ -117,6 +117,7 @@ pub struct GroundStation {
     frames: Vec<Frame>,
     errors: Vec<crate::link::codec::DecodeError>,
     log: Vec<String>,
+    outcomes: Vec<Finished>,
 }
 
 impl std::fmt::Debug for GroundStation {
@@ -193,6 +194,7 @@ impl GroundStation {
             frames: Vec::new(),
             errors: Vec::new(),
             log: Vec::new(),
+            outcomes: Vec::new(),
         })
     }
 
@@ -224,6 +226,11 @@ impl GroundStation {
     /// Lines logged since the last call (phase changes, lost links, command outcomes).
     pub fn take_log(&mut self) -> Vec<String> {
         std::mem::take(&mut self.log)
+    }
+
+    /// Commands that ended since the last call, with their outcomes.
+    pub fn take_command_outcomes(&mut self) -> Vec<Finished> {
+        std::mem::take(&mut self.outcomes)
     }
 
     /// The flying mission, or the last one.
@@ -481,6 +488,11 @@ impl GroundStation {
         if let Some(e) = &mut self.executor {
             e.on_command(i, &done.request, &done.outcome, self.now_s);
         }
+        // Kept for the caller; bounded so an unread log cannot grow forever.
+        if self.outcomes.len() >= 1024 {
+            self.outcomes.remove(0);
+        }
+        self.outcomes.push(done);
     }
 
     /// Sends a command to vehicle `i` through the tracker (retries, ACK matching). The outcome
