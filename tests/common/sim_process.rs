@@ -1,0 +1,102 @@
+//! The simulator as a separate process over UDP on loopback, for tests that want what a lab
+//! would see.
+
+#![allow(dead_code)]
+
+use skyhook::config::Config;
+use skyhook::mechanics::Vec3;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+
+/// The `firmware-sim` binary built next to this test (same profile), built first if missing.
+pub fn firmware_sim_binary() -> PathBuf {
+    let exe = std::env::current_exe().expect("the test knows its path");
+    // target/<profile>/deps/<test> -> target/<profile>/firmware-sim
+    let dir = exe
+        .parent()
+        .and_then(|d| d.parent())
+        .expect("a target directory");
+    let bin = dir.join("firmware-sim");
+    if !bin.exists() {
+        let release = dir.ends_with("release");
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let mut cmd = Command::new(cargo);
+        cmd.args(["build", "-p", "firmware_sim", "--bin", "firmware-sim"]);
+        if release {
+            cmd.arg("--release");
+        }
+        let status = cmd
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .status()
+            .expect("cargo runs");
+        assert!(status.success(), "building firmware-sim failed");
+    }
+    assert!(bin.exists(), "no firmware-sim at {}", bin.display());
+    bin
+}
+
+/// The default lab on its own loopback ports (`base` + 0..2 for the ground station's vehicle
+/// links, `base` + 40..42 for the vehicles, `base` + 60 for motion capture), so that tests and
+/// a running demo do not collide.
+pub fn lab_on_ports(base: u16) -> Config {
+    let mut c = Config::default();
+    for (i, v) in c.network.vehicles.iter_mut().enumerate() {
+        v.listen = ([127, 0, 0, 1], base + i as u16).into();
+        v.remote = ([127, 0, 0, 1], base + 40 + i as u16).into();
+    }
+    c.mocap.listen = ([127, 0, 0, 1], base + 60).into();
+    c
+}
+
+/// Writes `config` as TOML to a temporary file.
+pub fn write_config(config: &Config, name: &str) -> PathBuf {
+    let path = std::env::temp_dir().join(format!("skyhook-{name}-{}.toml", std::process::id()));
+    std::fs::write(
+        &path,
+        toml::to_string(config).expect("the config serializes"),
+    )
+    .expect("writable temp dir");
+    path
+}
+
+/// A running simulator process, killed on drop.
+pub struct SimProcess {
+    child: Child,
+}
+
+impl SimProcess {
+    /// Starts `firmware-sim` hovering at `robots` with the lab config at `config_path` and the
+    /// realism of `config/sim-lab.toml`.
+    pub fn start(config_path: &std::path::Path, robots: &[Vec3]) -> SimProcess {
+        let robots = robots
+            .iter()
+            .map(|p| format!("{},{},{}", p.x, p.y, p.z))
+            .collect::<Vec<_>>()
+            .join(";");
+        let child = Command::new(firmware_sim_binary())
+            .arg("--config")
+            .arg(config_path)
+            .arg("--sim")
+            .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/config/sim-lab.toml"))
+            .arg("--robots")
+            .arg(robots)
+            .arg("--quiet")
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("firmware-sim starts");
+        SimProcess { child }
+    }
+
+    /// True while the process runs.
+    pub fn running(&mut self) -> bool {
+        matches!(self.child.try_wait(), Ok(None))
+    }
+}
+
+impl Drop for SimProcess {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
