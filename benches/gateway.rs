@@ -63,7 +63,7 @@ fn bench(c: &mut Criterion) {
     let level = q_ned_frd(&rotation_from_euler(0.0, 0.0, 0.0));
     let q_payload = q_ned_frd(&pose.world_from_body);
     let mut t_us = 0u64;
-    let mut feed = |mocap: &mut MocapState, now_s: f64, t_us: &mut u64| {
+    let feed = |mocap: &mut MocapState, now_s: f64, t_us: &mut u64| {
         *t_us += 10_000;
         for (i, r) in robots.iter().enumerate() {
             mocap
@@ -125,7 +125,7 @@ fn bench(c: &mut Criterion) {
     );
 
     let setpoint = MavMessage::SET_ATTITUDE_TARGET(SET_ATTITUDE_TARGET_DATA {
-        q: [0.7071, 0.0, 0.0, 0.7071],
+        q: [0.70, 0.0, 0.0, 0.714_142_8],
         thrust: 0.55,
         target_system: 1,
         target_component: 1,
@@ -134,10 +134,10 @@ fn bench(c: &mut Criterion) {
     });
     let attitude = MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
         time_boot_ms: 123_456,
-        q1: 0.7071,
+        q1: 0.70,
         q2: 0.01,
         q3: -0.02,
-        q4: 0.7071,
+        q4: 0.713_8,
         rollspeed: 0.1,
         pitchspeed: -0.05,
         yawspeed: 0.0,
