@@ -424,15 +424,25 @@ pub struct ApiConfig {
     pub bind: SocketAddr,
     /// Directory of the persistent store.
     pub data_dir: String,
-    /// Bearer token for mutating endpoints. `None`: read from the environment variable named by
-    /// `token_env`.
+    /// Bearer token of the API: mutating endpoints, the telemetry websocket and (unless
+    /// `open_reads_on_loopback` lets a loopback client in) the reads. At least 16 printable ASCII
+    /// characters. `None`: read from the environment variable named by `token_env`; with neither,
+    /// the API refuses every request that needs the token.
     pub token: Option<String>,
     /// Environment variable holding the bearer token when `token` is not set.
     pub token_env: String,
-    /// Telemetry websocket rate (Hz).
+    /// Telemetry websocket rate (Hz): the most frames per second one client is sent; a client
+    /// may ask for less. At most 100.
     pub telemetry_hz: f64,
+    /// A telemetry client that has not taken a frame within this time is disconnected (s), so a
+    /// stalled client never holds memory or the gateway up.
+    pub telemetry_send_timeout_s: f64,
     /// Largest accepted request body (bytes).
     pub max_body_bytes: usize,
+    /// Serve the read-only GET endpoints without a token to clients on loopback addresses
+    /// (peer and `Host` both loopback). Mutating endpoints and the telemetry websocket always
+    /// need the token. `skyhook demo` turns this on.
+    pub open_reads_on_loopback: bool,
 }
 
 impl Default for ApiConfig {
@@ -443,7 +453,9 @@ impl Default for ApiConfig {
             token: None,
             token_env: "SKYHOOK_TOKEN".to_string(),
             telemetry_hz: 20.0,
+            telemetry_send_timeout_s: 2.0,
             max_body_bytes: 1 << 20,
+            open_reads_on_loopback: false,
         }
     }
 }
@@ -897,15 +909,31 @@ impl ApiConfig {
         if self.data_dir.trim().is_empty() {
             return Err(ConfigError::invalid("api.data_dir", "must not be empty"));
         }
-        if let Some(t) = &self.token
-            && t.len() < 16
-        {
-            return Err(ConfigError::invalid(
-                "api.token",
-                "must be at least 16 characters",
-            ));
+        if let Some(t) = &self.token {
+            if t.len() < 16 {
+                return Err(ConfigError::invalid(
+                    "api.token",
+                    "must be at least 16 characters",
+                ));
+            }
+            if !t.bytes().all(|b| b.is_ascii_graphic()) {
+                return Err(ConfigError::invalid(
+                    "api.token",
+                    "must be printable ASCII without spaces (it travels in an HTTP header)",
+                ));
+            }
         }
         positive("api.telemetry_hz", self.telemetry_hz)?;
+        if self.telemetry_hz > 100.0 {
+            return Err(ConfigError::invalid(
+                "api.telemetry_hz",
+                format!("at most 100 Hz, got {}", self.telemetry_hz),
+            ));
+        }
+        positive(
+            "api.telemetry_send_timeout_s",
+            self.telemetry_send_timeout_s,
+        )?;
         if self.max_body_bytes < 1024 {
             return Err(ConfigError::invalid(
                 "api.max_body_bytes",

@@ -17,8 +17,11 @@
 //! | [`solve`] | the mechanics as stateless calls with JSON reports (CLI and API share them) |
 //! | [`cli`] | parsing of command-line point lists |
 //! | [`link`] | MAVLink transports (UDP, in-memory) and PX4 mode encoding |
-//! | [`gateway`] | vehicle registry, commands with acknowledgement, clocks |
+//! | [`gateway`] | vehicle registry, commands with acknowledgement, clocks, the mission interface |
+//! | [`store`] | SQLite persistence of trajectories, plans and missions (WAL, synchronous FULL) |
+//! | [`api`] | the operator HTTP + websocket API (axum), OpenAPI document, dashboard |
 
+pub mod api;
 pub mod cli;
 pub mod config;
 pub mod frames;
@@ -27,3 +30,4 @@ pub mod link;
 pub mod mechanics;
 pub mod planning;
 pub mod solve;
+pub mod store;

@@ -126,6 +126,15 @@ fn other_fields_are_checked_too() {
             "planner.param_max[0]",
         ),
         ("[api]\ntoken = \"short\"\n", "api.token"),
+        (
+            "[api]\ntoken = \"sixteen chars with spaces\"\n",
+            "api.token",
+        ),
+        ("[api]\ntelemetry_hz = 1000.0\n", "api.telemetry_hz"),
+        (
+            "[api]\ntelemetry_send_timeout_s = 0.0\n",
+            "api.telemetry_send_timeout_s",
+        ),
         ("[mocap]\nsystem_id = 1\n", "mocap.system_id"),
     ];
     for (toml, field) in cases {

@@ -3,5 +3,5 @@
 
 pub mod clock;
 pub mod commands;
-pub mod registry;
 pub mod mission;
+pub mod registry;

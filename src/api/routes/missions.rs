@@ -1,0 +1,156 @@
+//! `POST/GET /api/v1/missions`, `POST /api/v1/missions/{id}/abort`: flying stored plans through
+//! the gateway's [`MissionControl`](crate::gateway::mission::MissionControl).
+
+use super::{Created, Items, PageQuery};
+use crate::api::AppState;
+use crate::api::error::ApiError;
+use crate::api::extract::{ApiJson, ApiQuery, PathParam};
+use crate::gateway::mission::{MissionError, MissionStatus};
+use crate::store::{MissionRecord, phase_name};
+use axum::Json;
+use axum::extract::State;
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// The body of `POST /api/v1/missions`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MissionRequest {
+    /// The stored plan to fly.
+    pub plan_id: String,
+}
+
+/// A mission as the API shows it.
+#[derive(Debug, Clone, Serialize)]
+pub struct MissionView {
+    /// Its id.
+    pub id: String,
+    /// The plan it flies.
+    pub plan_id: String,
+    /// When it was created (RFC 3339, UTC).
+    pub created_at: String,
+    /// When its state was last recorded in the store (RFC 3339, UTC).
+    pub updated_at: String,
+    /// True when `status` comes from the gateway's live telemetry (the current mission), false
+    /// when it is the recorded state.
+    pub live: bool,
+    /// Phase, progress, metrics, failsafe reason, tlog path, events.
+    pub status: MissionStatus,
+}
+
+impl MissionView {
+    /// The record, with the live status when the gateway's current mission is this one.
+    fn new(record: MissionRecord, live: Option<&MissionStatus>) -> MissionView {
+        let (live, status) = match live {
+            Some(s) if s.id == record.id => (true, s.clone()),
+            _ => (false, record.status),
+        };
+        MissionView {
+            id: record.id,
+            plan_id: record.plan_id,
+            created_at: record.created_at,
+            updated_at: record.updated_at,
+            live,
+            status,
+        }
+    }
+}
+
+fn current(state: &AppState) -> Option<MissionStatus> {
+    state.control().telemetry().mission.clone()
+}
+
+/// `POST /api/v1/missions`: records the mission, then asks the gateway to fly it; if the
+/// gateway refuses (busy 409, bad plan 422, not running 503), the record is removed again.
+pub async fn create(
+    State(state): State<AppState>,
+    ApiJson(req): ApiJson<MissionRequest>,
+) -> Result<Created<MissionView>, ApiError> {
+    let plan = state
+        .store()
+        .plan(&req.plan_id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("plan_id", format!("no plan `{}`", req.plan_id)))?;
+    // The previous mission's final state may not have reached the recorder yet (it skips
+    // snapshots): record it before a new mission replaces it in the telemetry.
+    if let Some(previous) = current(&state).filter(|m| m.phase.is_final()) {
+        state
+            .store()
+            .update_mission(previous, state.now_unix_ms())
+            .await?;
+    }
+    let record = state
+        .store()
+        .insert_mission(
+            plan.id.clone(),
+            plan.plan.waypoints.len(),
+            state.now_unix_ms(),
+        )
+        .await?;
+    if let Err(e) = state
+        .control()
+        .start(record.id.clone(), Arc::new(plan.plan))
+    {
+        state.store().delete_mission(&record.id).await?;
+        return Err(e.into());
+    }
+    let view = MissionView::new(record, current(&state).as_ref());
+    Ok(Created::new("/api/v1/missions", &view.id.clone(), view))
+}
+
+/// `GET /api/v1/missions`.
+pub async fn list(
+    State(state): State<AppState>,
+    ApiQuery(q): ApiQuery<PageQuery>,
+) -> Result<Json<Items<MissionView>>, ApiError> {
+    let live = current(&state);
+    let items = state
+        .store()
+        .missions(q.page()?)
+        .await?
+        .into_iter()
+        .map(|r| MissionView::new(r, live.as_ref()))
+        .collect();
+    Ok(Json(Items { items }))
+}
+
+async fn find(state: &AppState, id: &str) -> Result<MissionRecord, ApiError> {
+    state
+        .store()
+        .mission(id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("id", format!("no mission `{id}`")))
+}
+
+/// `GET /api/v1/missions/{id}`.
+pub async fn get_one(
+    State(state): State<AppState>,
+    PathParam(id): PathParam,
+) -> Result<Json<MissionView>, ApiError> {
+    let record = find(&state, &id).await?;
+    Ok(Json(MissionView::new(record, current(&state).as_ref())))
+}
+
+/// `POST /api/v1/missions/{id}/abort`: 202 when the gateway took the abort, 409 when the mission
+/// is not flying.
+pub async fn abort(
+    State(state): State<AppState>,
+    PathParam(id): PathParam,
+) -> Result<Response, ApiError> {
+    let record = find(&state, &id).await?;
+    match state.control().abort(&id) {
+        Ok(()) => {}
+        Err(MissionError::NotActive(_)) => {
+            let view = MissionView::new(record, current(&state).as_ref());
+            return Err(ApiError::conflict(format!(
+                "mission `{id}` is not flying (phase `{}`)",
+                phase_name(view.status.phase)
+            )));
+        }
+        Err(e) => return Err(e.into()),
+    }
+    let view = MissionView::new(record, current(&state).as_ref());
+    Ok((StatusCode::ACCEPTED, Json(view)).into_response())
+}

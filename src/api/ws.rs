@@ -1,0 +1,247 @@
+//! The telemetry websocket, `GET /api/v1/telemetry`.
+//!
+//! Each client gets its own task subscribed to [`MissionControl::subscribe`], a tokio watch
+//! channel: the gateway only ever replaces the newest snapshot and never waits for anyone. The
+//! task sends the newest snapshot at most `hz` times a second (skipping the ones in between),
+//! and a client that does not take a frame within `api.telemetry_send_timeout_s` is
+//! disconnected, so a stalled client holds neither memory nor anybody else up. Frames are
+//! serialized once per snapshot and shared between clients.
+//!
+//! A frame is the gateway's [`Telemetry`] JSON plus `payload_attachments_m`: the payload's
+//! attachment points in the world frame for the measured and desired poses, computed here so
+//! the dashboard draws the triangle without redoing the kinematics.
+//!
+//! [`MissionControl::subscribe`]: crate::gateway::mission::MissionControl::subscribe
+
+use super::AppState;
+use super::auth::WS_PROTOCOL;
+use super::error::{ApiError, code};
+use super::extract::ApiQuery;
+use crate::gateway::mission::Telemetry;
+use crate::mechanics::{EulerPose, Payload};
+use axum::extract::State;
+use axum::extract::ws::{Message, Utf8Bytes, WebSocket, WebSocketUpgrade, rejection};
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use futures_util::{SinkExt, StreamExt};
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use tokio::sync::{oneshot, watch};
+
+/// Most telemetry clients connected at once; more are refused with 503.
+pub const MAX_TELEMETRY_CLIENTS: usize = 64;
+
+/// Largest message a client may send (they are read and ignored) (bytes).
+const MAX_CLIENT_MESSAGE_BYTES: usize = 4096;
+
+/// The payload's attachment points in the world frame (m), per pose.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FrameAttachments {
+    /// At the measured pose.
+    pub measured: Option<[[f64; 3]; 3]>,
+    /// At the desired pose.
+    pub desired: Option<[[f64; 3]; 3]>,
+}
+
+/// One websocket message: the telemetry snapshot and the attachment points.
+#[derive(Debug, Clone, Serialize)]
+pub struct TelemetryFrame<'a> {
+    /// The gateway's snapshot, flattened into the frame.
+    #[serde(flatten)]
+    pub telemetry: &'a Telemetry,
+    /// The payload triangle's corners (m, world).
+    pub payload_attachments_m: FrameAttachments,
+}
+
+fn attachments(payload: &Payload, pose: Option<&EulerPose>) -> Option<[[f64; 3]; 3]> {
+    let pose = pose?;
+    pose.check("pose").ok()?;
+    Some(
+        payload
+            .attachments_world(&pose.to_pose())
+            .map(|p| [p.x, p.y, p.z]),
+    )
+}
+
+/// The frame of `telemetry` as JSON text.
+pub fn frame_json(payload: &Payload, telemetry: &Telemetry) -> Result<String, serde_json::Error> {
+    let frame = TelemetryFrame {
+        telemetry,
+        payload_attachments_m: FrameAttachments {
+            measured: attachments(payload, telemetry.payload.measured.as_ref()),
+            desired: attachments(payload, telemetry.payload.desired.as_ref()),
+        },
+    };
+    serde_json::to_string(&frame)
+}
+
+/// The clients' shared state: how many there are, the last serialized frame, and the stop
+/// signal for server shutdown.
+#[derive(Debug)]
+pub(crate) struct Hub {
+    clients: AtomicUsize,
+    cache: Mutex<Option<(Arc<Telemetry>, Utf8Bytes)>>,
+    stop: watch::Sender<bool>,
+}
+
+impl Hub {
+    pub(crate) fn new() -> Hub {
+        Hub {
+            clients: AtomicUsize::new(0),
+            cache: Mutex::new(None),
+            stop: watch::Sender::new(false),
+        }
+    }
+
+    pub(crate) fn clients(&self) -> usize {
+        self.clients.load(Ordering::Relaxed)
+    }
+
+    /// A receiver that turns true when the server stops.
+    pub(crate) fn stop_signal(&self) -> watch::Receiver<bool> {
+        self.stop.subscribe()
+    }
+
+    /// Tells every stream (and the recorder) to end.
+    pub(crate) fn stop(&self) {
+        self.stop.send_replace(true);
+    }
+
+    /// The frame of `snapshot`, serialized once however many clients send it.
+    fn frame(&self, payload: &Payload, snapshot: &Arc<Telemetry>) -> Result<Utf8Bytes, ApiError> {
+        let mut cache = self.cache.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some((t, text)) = cache.as_ref()
+            && Arc::ptr_eq(t, snapshot)
+        {
+            return Ok(text.clone());
+        }
+        let text = Utf8Bytes::from(frame_json(payload, snapshot).map_err(ApiError::internal)?);
+        *cache = Some((snapshot.clone(), text.clone()));
+        Ok(text)
+    }
+}
+
+/// Counts a client for as long as it lives.
+struct ClientSlot(AppState);
+
+impl ClientSlot {
+    /// A slot, or `None` when [`MAX_TELEMETRY_CLIENTS`] are connected.
+    fn take(state: &AppState) -> Option<ClientSlot> {
+        let n = state.hub().clients.fetch_add(1, Ordering::AcqRel);
+        // Dropping the refused slot gives the count back.
+        let slot = ClientSlot(state.clone());
+        (n < MAX_TELEMETRY_CLIENTS).then_some(slot)
+    }
+}
+
+impl Drop for ClientSlot {
+    fn drop(&mut self) {
+        self.0.hub().clients.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
+/// `?hz=` of the telemetry endpoint.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TelemetryQuery {
+    /// Frames per second, in (0, `api.telemetry_hz`].
+    pub hz: Option<f64>,
+}
+
+/// `GET /api/v1/telemetry`: upgrades to a websocket streaming [`TelemetryFrame`]s.
+pub async fn telemetry(
+    State(state): State<AppState>,
+    ApiQuery(q): ApiQuery<TelemetryQuery>,
+    upgrade: Result<WebSocketUpgrade, rejection::WebSocketUpgradeRejection>,
+) -> Result<Response, ApiError> {
+    let max_hz = state.config().api.telemetry_hz;
+    let hz = q.hz.unwrap_or(max_hz);
+    if !(hz.is_finite() && hz > 0.0 && hz <= max_hz) {
+        return Err(ApiError::invalid(
+            "hz",
+            format!("must be in (0, {max_hz}] (api.telemetry_hz), got {hz}"),
+        ));
+    }
+    let upgrade = match upgrade {
+        Ok(u) => u,
+        Err(e) => {
+            let mut r = ApiError::new(
+                StatusCode::UPGRADE_REQUIRED,
+                code::UPGRADE_REQUIRED,
+                format!("this endpoint is a websocket: {}", e.body_text()),
+            )
+            .into_response();
+            r.headers_mut()
+                .insert(header::UPGRADE, HeaderValue::from_static("websocket"));
+            return Ok(r);
+        }
+    };
+    let Some(slot) = ClientSlot::take(&state) else {
+        return Err(ApiError::unavailable(format!(
+            "too many telemetry clients (at most {MAX_TELEMETRY_CLIENTS})"
+        )));
+    };
+    let period = Duration::from_secs_f64(1.0 / hz);
+    let send_timeout = Duration::from_secs_f64(state.config().api.telemetry_send_timeout_s);
+    Ok(upgrade
+        .protocols([WS_PROTOCOL])
+        .max_message_size(MAX_CLIENT_MESSAGE_BYTES)
+        .on_upgrade(move |socket| stream(socket, state, period, send_timeout, slot)))
+}
+
+/// Sends frames to one client until it leaves, stalls, or the server stops.
+async fn stream(
+    socket: WebSocket,
+    state: AppState,
+    period: Duration,
+    send_timeout: Duration,
+    _slot: ClientSlot,
+) {
+    let (mut sink, mut source) = socket.split();
+    // The reader: takes (and ignores) what the client sends, answers pings, sees it leave.
+    let (left_tx, mut left) = oneshot::channel::<()>();
+    let reader = tokio::spawn(async move {
+        while let Some(Ok(msg)) = source.next().await {
+            if matches!(msg, Message::Close(_)) {
+                break;
+            }
+        }
+        let _ = left_tx.send(());
+    });
+    let mut snapshots = state.control().subscribe();
+    snapshots.mark_changed();
+    let mut stop = state.hub().stop_signal();
+    let mut ticker = tokio::time::interval(period);
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let reason = loop {
+        // At most one frame per period...
+        tokio::select! {
+            _ = ticker.tick() => {}
+            _ = &mut left => break "client left",
+            _ = stop.wait_for(|s| *s) => break "server stopping",
+        }
+        // ...and only a new one.
+        tokio::select! {
+            changed = snapshots.changed() => if changed.is_err() { break "gateway stopped" },
+            _ = &mut left => break "client left",
+            _ = stop.wait_for(|s| *s) => break "server stopping",
+        }
+        let snapshot = snapshots.borrow_and_update().clone();
+        let text = match state.hub().frame(state.payload(), &snapshot) {
+            Ok(t) => t,
+            Err(_) => break "frame not serializable",
+        };
+        match tokio::time::timeout(send_timeout, sink.send(Message::Text(text))).await {
+            Ok(Ok(())) => {}
+            Ok(Err(_)) => break "send failed",
+            Err(_) => break "client too slow",
+        }
+    };
+    tracing::debug!(reason, "telemetry client disconnected");
+    if reason == "server stopping" {
+        let _ = tokio::time::timeout(send_timeout, sink.send(Message::Close(None))).await;
+    }
+    reader.abort();
+}

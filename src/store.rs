@@ -1,0 +1,905 @@
+//! The persistent store: trajectories, plans and missions in an embedded SQLite database
+//! (`skyhook.db` in the data directory), surviving restarts.
+//!
+//! - Durability: WAL journal with `synchronous = FULL`, so a write that returned `Ok` (and hence
+//!   an API answer with a 2xx status) is on disk.
+//! - Every blocking SQLite call runs on tokio's blocking pool ([`tokio::task::spawn_blocking`]),
+//!   never on the async runtime's threads; the connection is shared behind a mutex (SQLite has
+//!   one writer anyway, and each call is short).
+//! - Rows keep the documents as JSON text (`body` / `status` columns) next to the few columns
+//!   queries need; ids are ULIDs with a kind prefix (`trj_`, `pln_`, `msn_`): unique, unguessable
+//!   enough to not collide, and sorted by creation time.
+//! - [`Store::open`] marks every mission that was not in a final phase as
+//!   [`MissionPhase::Interrupted`]: the process died while it flew.
+//! - [`Store::record_missions`] follows the gateway's telemetry and persists each mission's phase
+//!   changes, progress (at most once a second of gateway time) and final state.
+
+use crate::gateway::mission::{MissionEvent, MissionPhase, MissionStatus, Telemetry};
+use crate::planning::{Metric, Plan, Trajectory};
+use rusqlite::{Connection, OptionalExtension, params};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, UNIX_EPOCH};
+use tokio::sync::watch;
+
+/// File name of the database inside the data directory.
+pub const DATABASE_FILE: &str = "skyhook.db";
+
+/// Schema version written to `PRAGMA user_version`.
+const SCHEMA_VERSION: i64 = 1;
+
+/// Gateway time between two progress writes of the same mission and phase (s).
+const PROGRESS_WRITE_PERIOD_S: f64 = 1.0;
+
+const SCHEMA: &str = "
+CREATE TABLE IF NOT EXISTS trajectories (
+    id          TEXT PRIMARY KEY,
+    name        TEXT,
+    created_ms  INTEGER NOT NULL,
+    waypoints   INTEGER NOT NULL,
+    body        TEXT NOT NULL
+);
+CREATE TABLE IF NOT EXISTS plans (
+    id              TEXT PRIMARY KEY,
+    trajectory_id   TEXT NOT NULL REFERENCES trajectories(id),
+    created_ms      INTEGER NOT NULL,
+    body            TEXT NOT NULL
+);
+CREATE TABLE IF NOT EXISTS missions (
+    id          TEXT PRIMARY KEY,
+    plan_id     TEXT NOT NULL REFERENCES plans(id),
+    created_ms  INTEGER NOT NULL,
+    updated_ms  INTEGER NOT NULL,
+    phase       TEXT NOT NULL,
+    status      TEXT NOT NULL
+);
+";
+
+/// Why a store operation failed. All of these are server-side faults, never bad input.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// The data directory could not be created.
+    #[error("cannot create the data directory {path}: {source}")]
+    CreateDir {
+        /// The directory.
+        path: String,
+        /// The operating system's error.
+        source: std::io::Error,
+    },
+    /// SQLite failed.
+    #[error("database: {0}")]
+    Sqlite(#[from] rusqlite::Error),
+    /// The database was written by a newer version of skyhook.
+    #[error("database schema version {found} is newer than this build's {known}")]
+    Schema {
+        /// `user_version` found in the file.
+        found: i64,
+        /// The version this build writes.
+        known: i64,
+    },
+    /// A stored document no longer parses.
+    #[error("stored {kind} `{id}` is corrupt: {source}")]
+    Corrupt {
+        /// `trajectory`, `plan` or `mission`.
+        kind: &'static str,
+        /// Its id.
+        id: String,
+        /// The parser's error.
+        source: serde_json::Error,
+    },
+    /// A document could not be serialized (a bug, not bad input).
+    #[error("cannot serialize a {kind}: {source}")]
+    Serialize {
+        /// `trajectory`, `plan` or `mission`.
+        kind: &'static str,
+        /// The serializer's error.
+        source: serde_json::Error,
+    },
+    /// The operating system's random generator failed (ids need it).
+    #[error("no randomness for a new id: {0}")]
+    Random(String),
+    /// The blocking task running the query panicked or was cancelled.
+    #[error("database task failed: {0}")]
+    Task(String),
+}
+
+/// The kind of a stored object, which prefixes its id.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IdKind {
+    /// `trj_`.
+    Trajectory,
+    /// `pln_`.
+    Plan,
+    /// `msn_`.
+    Mission,
+}
+
+impl IdKind {
+    /// The id prefix, with its underscore.
+    pub fn prefix(self) -> &'static str {
+        match self {
+            IdKind::Trajectory => "trj_",
+            IdKind::Plan => "pln_",
+            IdKind::Mission => "msn_",
+        }
+    }
+}
+
+/// A new id of `kind` created at `unix_ms`: the prefix and a ULID (48-bit time, 80 random bits
+/// from the operating system), e.g. `trj_01JF3W6Q9K6Z9T0ZP6X5Y1V2QH`.
+pub fn new_id(kind: IdKind, unix_ms: u64) -> Result<String, StoreError> {
+    let mut random = [0u8; 16];
+    getrandom::fill(&mut random).map_err(|e| StoreError::Random(e.to_string()))?;
+    let ulid = ulid::Ulid::from_parts(unix_ms, u128::from_le_bytes(random));
+    Ok(format!("{}{ulid}", kind.prefix()))
+}
+
+/// `unix_ms` as RFC 3339 UTC with milliseconds, e.g. `2026-01-02T03:04:05.678Z`.
+pub fn rfc3339(unix_ms: u64) -> String {
+    humantime::format_rfc3339_millis(UNIX_EPOCH + Duration::from_millis(unix_ms)).to_string()
+}
+
+/// Which page of a list to return, newest first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Page {
+    /// Most items to return.
+    pub limit: u32,
+    /// Items to skip.
+    pub offset: u32,
+}
+
+/// A stored trajectory.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrajectoryRecord {
+    /// Its id (`trj_...`).
+    pub id: String,
+    /// The operator's name for it, if given.
+    pub name: Option<String>,
+    /// When it was stored (RFC 3339, UTC).
+    pub created_at: String,
+    /// The trajectory.
+    pub trajectory: Trajectory,
+}
+
+/// A trajectory in a list: everything but the waypoints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrajectorySummary {
+    /// Its id.
+    pub id: String,
+    /// The operator's name for it, if given.
+    pub name: Option<String>,
+    /// When it was stored (RFC 3339, UTC).
+    pub created_at: String,
+    /// Number of waypoints.
+    pub waypoints: usize,
+}
+
+/// A stored plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanRecord {
+    /// Its id (`pln_...`).
+    pub id: String,
+    /// The trajectory it plans.
+    pub trajectory_id: String,
+    /// When it was stored (RFC 3339, UTC).
+    pub created_at: String,
+    /// The plan.
+    pub plan: Plan,
+}
+
+/// A plan in a list: its request and totals, not its waypoints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanSummary {
+    /// Its id.
+    pub id: String,
+    /// The trajectory it plans.
+    pub trajectory_id: String,
+    /// When it was stored (RFC 3339, UTC).
+    pub created_at: String,
+    /// The quality measure used.
+    pub metric: Metric,
+    /// Samples drawn per waypoint.
+    pub samples_per_waypoint: usize,
+    /// The sampler's seed.
+    pub seed: u64,
+    /// Number of waypoints.
+    pub waypoints: usize,
+    /// Sum of the robots' path lengths (m).
+    pub total_path_length: f64,
+    /// Smallest cone margin over the waypoints.
+    pub min_cone_margin: f64,
+}
+
+/// A stored mission with its last recorded state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MissionRecord {
+    /// Its id (`msn_...`).
+    pub id: String,
+    /// The plan it flies.
+    pub plan_id: String,
+    /// When it was created (RFC 3339, UTC).
+    pub created_at: String,
+    /// When its state was last recorded (RFC 3339, UTC).
+    pub updated_at: String,
+    /// Its last recorded state (phase, progress, metrics, failsafe reason, tlog, events).
+    pub status: MissionStatus,
+}
+
+/// The store's handle; cheap to clone (all clones share one connection).
+#[derive(Clone)]
+pub struct Store {
+    inner: Arc<Inner>,
+}
+
+struct Inner {
+    conn: Mutex<Connection>,
+    path: PathBuf,
+    interrupted: Vec<String>,
+}
+
+impl std::fmt::Debug for Store {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Store")
+            .field("path", &self.inner.path)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The name of a [`MissionPhase`] as JSON writes it (`following`), also the `phase` column.
+pub fn phase_name(phase: MissionPhase) -> String {
+    match serde_json::to_value(phase) {
+        Ok(serde_json::Value::String(s)) => s,
+        _ => format!("{phase:?}"),
+    }
+}
+
+const FINAL_PHASES: [MissionPhase; 4] = [
+    MissionPhase::Completed,
+    MissionPhase::Failsafe,
+    MissionPhase::Aborted,
+    MissionPhase::Interrupted,
+];
+
+/// `phase NOT IN ('completed', ...)`.
+fn not_final_sql() -> String {
+    let names: Vec<String> = FINAL_PHASES
+        .iter()
+        .map(|&p| format!("'{}'", phase_name(p)))
+        .collect();
+    format!("phase NOT IN ({})", names.join(", "))
+}
+
+fn to_json<T: Serialize>(kind: &'static str, value: &T) -> Result<String, StoreError> {
+    serde_json::to_string(value).map_err(|source| StoreError::Serialize { kind, source })
+}
+
+fn from_json<T: serde::de::DeserializeOwned>(
+    kind: &'static str,
+    id: &str,
+    text: &str,
+) -> Result<T, StoreError> {
+    serde_json::from_str(text).map_err(|source| StoreError::Corrupt {
+        kind,
+        id: id.to_string(),
+        source,
+    })
+}
+
+fn ms(v: i64) -> u64 {
+    u64::try_from(v).unwrap_or(0)
+}
+
+fn sql_ms(unix_ms: u64) -> i64 {
+    i64::try_from(unix_ms).unwrap_or(i64::MAX)
+}
+
+impl Store {
+    /// Opens (creating if needed) the database in `data_dir`, applies the schema, and marks the
+    /// missions that were still flying as interrupted at `now_unix_ms`. Blocking: call it before
+    /// serving, or from a blocking task.
+    pub fn open(data_dir: impl AsRef<Path>, now_unix_ms: u64) -> Result<Store, StoreError> {
+        let dir = data_dir.as_ref();
+        std::fs::create_dir_all(dir).map_err(|source| StoreError::CreateDir {
+            path: dir.display().to_string(),
+            source,
+        })?;
+        let path = dir.join(DATABASE_FILE);
+        let mut conn = Connection::open(&path)?;
+        conn.busy_timeout(Duration::from_secs(5))?;
+        let mode: String = conn.query_row("PRAGMA journal_mode = WAL", [], |r| r.get(0))?;
+        if !mode.eq_ignore_ascii_case("wal") {
+            tracing::warn!(%mode, "SQLite refused WAL mode; writes stay durable with FULL sync");
+        }
+        conn.pragma_update(None, "synchronous", "FULL")?;
+        conn.pragma_update(None, "foreign_keys", true)?;
+        let version: i64 = conn.query_row("PRAGMA user_version", [], |r| r.get(0))?;
+        if version > SCHEMA_VERSION {
+            return Err(StoreError::Schema {
+                found: version,
+                known: SCHEMA_VERSION,
+            });
+        }
+        conn.execute_batch(SCHEMA)?;
+        conn.pragma_update(None, "user_version", SCHEMA_VERSION)?;
+        let interrupted = mark_interrupted(&mut conn, now_unix_ms)?;
+        if !interrupted.is_empty() {
+            tracing::warn!(missions = ?interrupted, "marked missions interrupted by the last stop");
+        }
+        Ok(Store {
+            inner: Arc::new(Inner {
+                conn: Mutex::new(conn),
+                path,
+                interrupted,
+            }),
+        })
+    }
+
+    /// Path of the database file.
+    pub fn path(&self) -> &Path {
+        &self.inner.path
+    }
+
+    /// The missions [`Store::open`] found flying and marked interrupted.
+    pub fn interrupted_at_open(&self) -> &[String] {
+        &self.inner.interrupted
+    }
+
+    /// Runs `f` with the connection on the blocking pool.
+    async fn call<T, F>(&self, f: F) -> Result<T, StoreError>
+    where
+        T: Send + 'static,
+        F: FnOnce(&mut Connection) -> Result<T, StoreError> + Send + 'static,
+    {
+        let inner = self.inner.clone();
+        tokio::task::spawn_blocking(move || {
+            // A panic while holding the lock leaves the connection usable: SQLite rolls back
+            // an unfinished transaction when it is dropped.
+            let mut conn = inner.conn.lock().unwrap_or_else(|p| p.into_inner());
+            f(&mut conn)
+        })
+        .await
+        .map_err(|e| StoreError::Task(e.to_string()))?
+    }
+
+    /// Stores a (validated) trajectory under a new id.
+    pub async fn insert_trajectory(
+        &self,
+        name: Option<String>,
+        trajectory: Trajectory,
+        unix_ms: u64,
+    ) -> Result<TrajectoryRecord, StoreError> {
+        self.call(move |c| {
+            let id = new_id(IdKind::Trajectory, unix_ms)?;
+            let body = to_json("trajectory", &trajectory)?;
+            c.execute(
+                "INSERT INTO trajectories (id, name, created_ms, waypoints, body) \
+                 VALUES (?1, ?2, ?3, ?4, ?5)",
+                params![
+                    id,
+                    name,
+                    sql_ms(unix_ms),
+                    trajectory.waypoints.len() as i64,
+                    body
+                ],
+            )?;
+            Ok(TrajectoryRecord {
+                id,
+                name,
+                created_at: rfc3339(unix_ms),
+                trajectory,
+            })
+        })
+        .await
+    }
+
+    /// The trajectory `id`, if stored.
+    pub async fn trajectory(&self, id: &str) -> Result<Option<TrajectoryRecord>, StoreError> {
+        let id = id.to_string();
+        self.call(move |c| {
+            let row = c
+                .query_row(
+                    "SELECT name, created_ms, body FROM trajectories WHERE id = ?1",
+                    [&id],
+                    |r| {
+                        Ok((
+                            r.get::<_, Option<String>>(0)?,
+                            r.get::<_, i64>(1)?,
+                            r.get::<_, String>(2)?,
+                        ))
+                    },
+                )
+                .optional()?;
+            row.map(|(name, created, body)| {
+                Ok(TrajectoryRecord {
+                    trajectory: from_json("trajectory", &id, &body)?,
+                    id,
+                    name,
+                    created_at: rfc3339(ms(created)),
+                })
+            })
+            .transpose()
+        })
+        .await
+    }
+
+    /// The stored trajectories, newest first.
+    pub async fn trajectories(&self, page: Page) -> Result<Vec<TrajectorySummary>, StoreError> {
+        self.call(move |c| {
+            let mut stmt = c.prepare(
+                "SELECT id, name, created_ms, waypoints FROM trajectories \
+                 ORDER BY created_ms DESC, id DESC LIMIT ?1 OFFSET ?2",
+            )?;
+            let rows = stmt.query_map(params![page.limit, page.offset], |r| {
+                Ok(TrajectorySummary {
+                    id: r.get(0)?,
+                    name: r.get(1)?,
+                    created_at: rfc3339(ms(r.get(2)?)),
+                    waypoints: usize::try_from(r.get::<_, i64>(3)?).unwrap_or(0),
+                })
+            })?;
+            Ok(rows.collect::<Result<Vec<_>, _>>()?)
+        })
+        .await
+    }
+
+    /// Stores a plan of trajectory `trajectory_id` under a new id.
+    pub async fn insert_plan(
+        &self,
+        trajectory_id: String,
+        plan: Plan,
+        unix_ms: u64,
+    ) -> Result<PlanRecord, StoreError> {
+        self.call(move |c| {
+            let id = new_id(IdKind::Plan, unix_ms)?;
+            let body = to_json("plan", &plan)?;
+            c.execute(
+                "INSERT INTO plans (id, trajectory_id, created_ms, body) VALUES (?1, ?2, ?3, ?4)",
+                params![id, trajectory_id, sql_ms(unix_ms), body],
+            )?;
+            Ok(PlanRecord {
+                id,
+                trajectory_id,
+                created_at: rfc3339(unix_ms),
+                plan,
+            })
+        })
+        .await
+    }
+
+    /// The plan `id`, if stored.
+    pub async fn plan(&self, id: &str) -> Result<Option<PlanRecord>, StoreError> {
+        let id = id.to_string();
+        self.call(move |c| {
+            let row = c
+                .query_row(
+                    "SELECT trajectory_id, created_ms, body FROM plans WHERE id = ?1",
+                    [&id],
+                    |r| {
+                        Ok((
+                            r.get::<_, String>(0)?,
+                            r.get::<_, i64>(1)?,
+                            r.get::<_, String>(2)?,
+                        ))
+                    },
+                )
+                .optional()?;
+            row.map(|(trajectory_id, created, body)| {
+                Ok(PlanRecord {
+                    plan: from_json("plan", &id, &body)?,
+                    id,
+                    trajectory_id,
+                    created_at: rfc3339(ms(created)),
+                })
+            })
+            .transpose()
+        })
+        .await
+    }
+
+    /// The stored plans, newest first (their totals, without waypoints).
+    pub async fn plans(&self, page: Page) -> Result<Vec<PlanSummary>, StoreError> {
+        self.call(move |c| {
+            let mut stmt = c.prepare(
+                "SELECT id, trajectory_id, created_ms, body FROM plans \
+                 ORDER BY created_ms DESC, id DESC LIMIT ?1 OFFSET ?2",
+            )?;
+            let rows = stmt.query_map(params![page.limit, page.offset], |r| {
+                Ok((
+                    r.get::<_, String>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get::<_, i64>(2)?,
+                    r.get::<_, String>(3)?,
+                ))
+            })?;
+            let mut out = Vec::new();
+            for row in rows {
+                let (id, trajectory_id, created, body) = row?;
+                let plan: Plan = from_json("plan", &id, &body)?;
+                out.push(PlanSummary {
+                    id,
+                    trajectory_id,
+                    created_at: rfc3339(ms(created)),
+                    metric: plan.metric,
+                    samples_per_waypoint: plan.samples_per_waypoint,
+                    seed: plan.seed,
+                    waypoints: plan.waypoints.len(),
+                    total_path_length: plan.totals.total_path_length,
+                    min_cone_margin: plan.totals.min_cone_margin,
+                });
+            }
+            Ok(out)
+        })
+        .await
+    }
+
+    /// Creates a mission of plan `plan_id` under a new id, in phase `pending` with `waypoints`
+    /// waypoints.
+    pub async fn insert_mission(
+        &self,
+        plan_id: String,
+        waypoints: usize,
+        unix_ms: u64,
+    ) -> Result<MissionRecord, StoreError> {
+        self.call(move |c| {
+            let id = new_id(IdKind::Mission, unix_ms)?;
+            let status = MissionStatus {
+                id: id.clone(),
+                phase: MissionPhase::Pending,
+                progress_s: 0.0,
+                waypoints,
+                metrics: Default::default(),
+                failsafe_reason: None,
+                tlog: None,
+                events: Vec::new(),
+            };
+            c.execute(
+                "INSERT INTO missions (id, plan_id, created_ms, updated_ms, phase, status) \
+                 VALUES (?1, ?2, ?3, ?3, ?4, ?5)",
+                params![
+                    id,
+                    plan_id,
+                    sql_ms(unix_ms),
+                    phase_name(status.phase),
+                    to_json("mission", &status)?
+                ],
+            )?;
+            Ok(MissionRecord {
+                id,
+                plan_id,
+                created_at: rfc3339(unix_ms),
+                updated_at: rfc3339(unix_ms),
+                status,
+            })
+        })
+        .await
+    }
+
+    /// Deletes mission `id` (one the gateway refused to start). Returns whether it existed.
+    pub async fn delete_mission(&self, id: &str) -> Result<bool, StoreError> {
+        let id = id.to_string();
+        self.call(move |c| Ok(c.execute("DELETE FROM missions WHERE id = ?1", [&id])? > 0))
+            .await
+    }
+
+    /// Records the state of mission `status.id`. A mission already in a final phase only takes
+    /// updates in that same phase (a late snapshot cannot undo `completed`). Returns whether a
+    /// row was changed (false for unknown ids).
+    pub async fn update_mission(
+        &self,
+        status: MissionStatus,
+        unix_ms: u64,
+    ) -> Result<bool, StoreError> {
+        self.call(move |c| update_mission(c, &status, unix_ms))
+            .await
+    }
+
+    /// The mission `id`, if stored.
+    pub async fn mission(&self, id: &str) -> Result<Option<MissionRecord>, StoreError> {
+        let id = id.to_string();
+        self.call(move |c| {
+            let mut stmt = c.prepare(
+                "SELECT id, plan_id, created_ms, updated_ms, status FROM missions WHERE id = ?1",
+            )?;
+            let mut rows = stmt.query_map([&id], mission_row)?;
+            rows.next().transpose()?.map(parse_mission).transpose()
+        })
+        .await
+    }
+
+    /// The stored missions, newest first.
+    pub async fn missions(&self, page: Page) -> Result<Vec<MissionRecord>, StoreError> {
+        self.call(move |c| {
+            let mut stmt = c.prepare(
+                "SELECT id, plan_id, created_ms, updated_ms, status FROM missions \
+                 ORDER BY created_ms DESC, id DESC LIMIT ?1 OFFSET ?2",
+            )?;
+            let rows = stmt.query_map(params![page.limit, page.offset], mission_row)?;
+            let mut out = Vec::new();
+            for row in rows {
+                out.push(parse_mission(row?)?);
+            }
+            Ok(out)
+        })
+        .await
+    }
+
+    /// Follows the gateway's telemetry until the sender is dropped or `stop` turns true, and
+    /// records every mission it shows: on each phase change, at most once per second of gateway
+    /// time while the phase stays, and its final state. The control loop never waits for it:
+    /// `telemetry` is a watch channel, so a slow disk only makes it skip snapshots.
+    pub async fn record_missions(
+        self,
+        mut telemetry: watch::Receiver<Arc<Telemetry>>,
+        mut stop: watch::Receiver<bool>,
+        unix_ms: impl Fn() -> u64 + Send + 'static,
+    ) {
+        let mut recorder = Recorder::default();
+        telemetry.mark_changed();
+        loop {
+            tokio::select! {
+                changed = telemetry.changed() => if changed.is_err() { break },
+                _ = stop.wait_for(|s| *s) => break,
+            }
+            let snapshot = telemetry.borrow_and_update().clone();
+            if let Some(status) = recorder.due(&snapshot) {
+                let id = status.id.clone();
+                match self.update_mission(status, unix_ms()).await {
+                    Ok(_) => {}
+                    Err(e) => tracing::error!(mission = %id, error = %e, "cannot record mission"),
+                }
+            }
+        }
+    }
+}
+
+/// Decides which telemetry snapshots are worth a write.
+#[derive(Debug, Default)]
+struct Recorder {
+    /// (mission id, phase, gateway time) of the last write.
+    last: Option<(String, MissionPhase, f64)>,
+}
+
+impl Recorder {
+    fn due(&mut self, t: &Telemetry) -> Option<MissionStatus> {
+        let m = t.mission.as_ref()?;
+        let due = match &self.last {
+            Some((id, phase, at)) if *id == m.id && *phase == m.phase => {
+                !m.phase.is_final() && t.time_s - at >= PROGRESS_WRITE_PERIOD_S
+            }
+            _ => true,
+        };
+        if due {
+            self.last = Some((m.id.clone(), m.phase, t.time_s));
+            Some(m.clone())
+        } else {
+            None
+        }
+    }
+}
+
+type MissionRow = (String, String, i64, i64, String);
+
+fn mission_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<MissionRow> {
+    Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?))
+}
+
+fn parse_mission(
+    (id, plan_id, created, updated, status): MissionRow,
+) -> Result<MissionRecord, StoreError> {
+    Ok(MissionRecord {
+        status: from_json("mission", &id, &status)?,
+        id,
+        plan_id,
+        created_at: rfc3339(ms(created)),
+        updated_at: rfc3339(ms(updated)),
+    })
+}
+
+fn update_mission(
+    c: &Connection,
+    status: &MissionStatus,
+    unix_ms: u64,
+) -> Result<bool, StoreError> {
+    let phase = phase_name(status.phase);
+    let changed = c.execute(
+        &format!(
+            "UPDATE missions SET phase = ?2, status = ?3, updated_ms = ?4 \
+             WHERE id = ?1 AND ({} OR phase = ?2)",
+            not_final_sql()
+        ),
+        params![
+            status.id,
+            phase,
+            to_json("mission", status)?,
+            sql_ms(unix_ms)
+        ],
+    )?;
+    Ok(changed > 0)
+}
+
+/// Marks every mission not in a final phase as interrupted; returns their ids.
+fn mark_interrupted(c: &mut Connection, unix_ms: u64) -> Result<Vec<String>, StoreError> {
+    let tx = c.transaction()?;
+    let rows: Vec<(String, String)> = {
+        let mut stmt = tx.prepare(&format!(
+            "SELECT id, status FROM missions WHERE {}",
+            not_final_sql()
+        ))?;
+        stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
+            .collect::<Result<_, _>>()?
+    };
+    let mut ids = Vec::with_capacity(rows.len());
+    for (id, text) in rows {
+        let mut status: MissionStatus = from_json("mission", &id, &text)?;
+        let was = phase_name(status.phase);
+        let reason = format!("the ground station stopped while the mission was {was}");
+        let t_s = status.events.last().map_or(0.0, |e| e.t_s);
+        status.events.push(MissionEvent {
+            t_s,
+            text: format!("interrupted: {reason}"),
+        });
+        status.phase = MissionPhase::Interrupted;
+        status.failsafe_reason.get_or_insert(reason);
+        update_mission(&tx, &status, unix_ms)?;
+        ids.push(id);
+    }
+    tx.commit()?;
+    Ok(ids)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ALL_PHASES: [MissionPhase; 9] = [
+        MissionPhase::Pending,
+        MissionPhase::Preflight,
+        MissionPhase::Streaming,
+        MissionPhase::EnteringOffboard,
+        MissionPhase::Following,
+        MissionPhase::Completed,
+        MissionPhase::Failsafe,
+        MissionPhase::Aborted,
+        MissionPhase::Interrupted,
+    ];
+
+    #[test]
+    fn final_phases_agree_with_the_gateway() {
+        for p in ALL_PHASES {
+            assert_eq!(FINAL_PHASES.contains(&p), p.is_final(), "{p:?}");
+        }
+        assert_eq!(
+            phase_name(MissionPhase::EnteringOffboard),
+            "entering_offboard"
+        );
+    }
+
+    #[test]
+    fn ids_are_prefixed_sorted_and_distinct() {
+        let a = new_id(IdKind::Plan, 1_000).unwrap();
+        let b = new_id(IdKind::Plan, 2_000).unwrap();
+        assert!(a.starts_with("pln_") && a.len() == 4 + 26, "{a}");
+        assert!(a < b);
+        assert_ne!(new_id(IdKind::Plan, 1_000).unwrap(), a);
+        assert_eq!(rfc3339(1_700_000_000_123), "2023-11-14T22:13:20.123Z");
+    }
+
+    fn status(id: &str, phase: MissionPhase, progress_s: f64) -> MissionStatus {
+        MissionStatus {
+            id: id.to_string(),
+            phase,
+            progress_s,
+            waypoints: 2,
+            metrics: Default::default(),
+            failsafe_reason: None,
+            tlog: None,
+            events: Vec::new(),
+        }
+    }
+
+    #[tokio::test]
+    async fn round_trip_final_guard_and_interruption() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path(), 1_000).unwrap();
+        let t = Trajectory::example("rotate120").unwrap();
+        let tr = store
+            .insert_trajectory(Some("turn".into()), t.clone(), 1_000)
+            .await
+            .unwrap();
+        assert_eq!(store.trajectory(&tr.id).await.unwrap().unwrap(), tr);
+        assert!(store.trajectory("trj_nope").await.unwrap().is_none());
+        let page = Page {
+            limit: 10,
+            offset: 0,
+        };
+        assert_eq!(store.trajectories(page).await.unwrap()[0].waypoints, 2);
+
+        let flying = store
+            .insert_mission("pln_x".into(), 2, 2_000)
+            .await
+            .unwrap_err();
+        // Foreign keys are on: a mission needs a stored plan.
+        assert!(matches!(flying, StoreError::Sqlite(_)), "{flying}");
+
+        let planner = crate::planning::Planner::new(&crate::config::Config::default());
+        let opts = crate::planning::PlanOptions {
+            metric: Metric::Distance,
+            samples: 300,
+            seed: 1,
+        };
+        let plan = planner.plan(&t, &opts).unwrap();
+        let pr = store
+            .insert_plan(tr.id.clone(), plan.clone(), 2_000)
+            .await
+            .unwrap();
+        assert_eq!(store.plan(&pr.id).await.unwrap().unwrap().plan, plan);
+        assert_eq!(store.plans(page).await.unwrap()[0].waypoints, 2);
+
+        let done = store.insert_mission(pr.id.clone(), 2, 3_000).await.unwrap();
+        let live = store.insert_mission(pr.id.clone(), 2, 4_000).await.unwrap();
+        assert!(
+            store
+                .update_mission(status(&done.id, MissionPhase::Completed, 1.0), 5_000)
+                .await
+                .unwrap()
+        );
+        // A late snapshot cannot undo a final phase.
+        assert!(
+            !store
+                .update_mission(status(&done.id, MissionPhase::Following, 0.5), 6_000)
+                .await
+                .unwrap()
+        );
+        store
+            .update_mission(status(&live.id, MissionPhase::Following, 0.4), 6_000)
+            .await
+            .unwrap();
+        assert!(
+            !store
+                .update_mission(status("msn_unknown", MissionPhase::Following, 0.0), 6_000)
+                .await
+                .unwrap()
+        );
+        let listed = store.missions(page).await.unwrap();
+        assert_eq!(listed[0].id, live.id, "newest first");
+        drop(store);
+
+        let reopened = Store::open(dir.path(), 9_000).unwrap();
+        assert_eq!(
+            reopened.interrupted_at_open(),
+            std::slice::from_ref(&live.id)
+        );
+        let m = reopened.mission(&live.id).await.unwrap().unwrap();
+        assert_eq!(m.status.phase, MissionPhase::Interrupted);
+        assert_eq!(m.status.progress_s, 0.4);
+        assert!(m.status.failsafe_reason.unwrap().contains("following"));
+        assert_eq!(m.updated_at, rfc3339(9_000));
+        let d = reopened.mission(&done.id).await.unwrap().unwrap();
+        assert_eq!(d.status.phase, MissionPhase::Completed);
+    }
+
+    #[test]
+    fn recorder_writes_phase_changes_and_throttles_progress() {
+        let mut r = Recorder::default();
+        let snap = |id: &str, phase, t: f64| Telemetry {
+            time_s: t,
+            vehicles: Vec::new(),
+            robots_m: Vec::new(),
+            robot_goals_m: Vec::new(),
+            payload: crate::gateway::mission::PayloadTelemetry {
+                measured: None,
+                desired: None,
+                tensions_n: None,
+                cone_margin: None,
+            },
+            mission: Some(status(id, phase, t)),
+        };
+        assert!(r.due(&snap("a", MissionPhase::Following, 0.0)).is_some());
+        assert!(r.due(&snap("a", MissionPhase::Following, 0.5)).is_none());
+        assert!(r.due(&snap("a", MissionPhase::Following, 1.0)).is_some());
+        assert!(r.due(&snap("a", MissionPhase::Completed, 1.1)).is_some());
+        assert!(r.due(&snap("a", MissionPhase::Completed, 9.0)).is_none());
+        assert!(r.due(&snap("b", MissionPhase::Pending, 9.1)).is_some());
+    }
+}

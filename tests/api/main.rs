@@ -1,0 +1,12 @@
+//! The operator API, tested against a test double of the gateway's `MissionControl`
+//! (tests/support): router tests with `oneshot` for every endpoint and error class, the
+//! OpenAPI document against the real routes, restart persistence over TCP, and the telemetry
+//! websocket.
+
+#[path = "../support/mod.rs"]
+mod support;
+
+mod openapi;
+mod restart;
+mod router;
+mod telemetry_ws_double;

@@ -1,0 +1,196 @@
+//! The OpenAPI document against the real router: every documented operation is mounted, every
+//! documented path refuses the methods it does not document, undocumented paths are 404, every
+//! schema compiles and every `$ref` resolves, and request schemas agree with what the server
+//! accepts. (Every answer of every router test is also validated against the document.)
+
+use crate::support::*;
+use axum::body::Body;
+use axum::http::{Method, Request, header};
+use serde_json::{Value, json};
+
+fn operations() -> Vec<(String, Method, Value)> {
+    let mut out = Vec::new();
+    for (path, item) in document()["paths"].as_object().unwrap() {
+        for (method, op) in item.as_object().unwrap() {
+            let m = Method::from_bytes(method.to_ascii_uppercase().as_bytes()).unwrap();
+            out.push((path.clone(), m, op.clone()));
+        }
+    }
+    out
+}
+
+fn concrete(path: &str) -> String {
+    path.replace("{id}", "x_unknown")
+        .replace("{name}", "circle")
+        .replace("{path}", "js/app.js")
+}
+
+#[tokio::test]
+async fn every_documented_operation_is_routed() {
+    let app = app();
+    let ops = operations();
+    assert!(ops.len() >= 21, "{}", ops.len());
+    for (path, method, op) in ops {
+        let uri = concrete(&path);
+        let mut b = request(method.clone(), &uri);
+        let body = if op.get("requestBody").is_some() {
+            b = b.header(header::CONTENT_TYPE, "application/json");
+            Body::from("{}")
+        } else {
+            Body::empty()
+        };
+        let a = send(&app.router, b.body(body).unwrap()).await;
+        let fallback = a.status.as_u16() == 405
+            || (a.status.as_u16() == 404
+                && a.json["error"]["message"]
+                    .as_str()
+                    .is_some_and(|m| m.starts_with("no route")));
+        assert!(
+            !fallback,
+            "{method} {path} is documented but not routed: {}",
+            a.text
+        );
+        // The access class in the document is the one enforced.
+        let access = op["x-skyhook-access"].as_str().unwrap();
+        let anon = Request::builder()
+            .method(method.clone())
+            .uri(&uri)
+            .body(Body::empty())
+            .unwrap();
+        let a = send(&app.router, anon).await;
+        assert_eq!(
+            a.status.as_u16() == 401,
+            access != "public",
+            "{method} {path} ({access}): {}",
+            a.status
+        );
+        assert_eq!(
+            op["security"].as_array().unwrap().is_empty(),
+            access == "public"
+        );
+    }
+}
+
+#[tokio::test]
+async fn undocumented_methods_and_paths_are_not_routed() {
+    let app = app();
+    let all = [
+        Method::GET,
+        Method::POST,
+        Method::PUT,
+        Method::PATCH,
+        Method::DELETE,
+    ];
+    for (path, item) in document()["paths"].as_object().unwrap() {
+        for m in &all {
+            if item.get(m.as_str().to_ascii_lowercase()).is_some() {
+                continue;
+            }
+            let req = request(m.clone(), &concrete(path))
+                .body(Body::empty())
+                .unwrap();
+            send(&app.router, req)
+                .await
+                .expect_error(405, "method_not_allowed", None);
+        }
+    }
+    for uri in [
+        "/api",
+        "/api/v1",
+        "/api/v1/",
+        "/api/v2/health",
+        "/api/v1/plans/x/y",
+        "/api/v1/missions/x/resume",
+        "/index.html",
+        "/static",
+    ] {
+        get(&app.router, uri)
+            .await
+            .expect_error(404, "not_found", None);
+    }
+}
+
+fn refs(v: &Value, out: &mut Vec<String>) {
+    match v {
+        Value::Object(m) => {
+            if let Some(Value::String(r)) = m.get("$ref") {
+                out.push(r.clone());
+            }
+            m.values().for_each(|x| refs(x, out));
+        }
+        Value::Array(a) => a.iter().for_each(|x| refs(x, out)),
+        _ => {}
+    }
+}
+
+#[test]
+fn schemas_compile_and_refs_resolve() {
+    let doc = document();
+    let schemas = doc["components"]["schemas"].as_object().unwrap();
+    for (name, schema) in schemas {
+        validate(schema, &Value::Null)
+            .map(|_| ())
+            .or_else(|e| {
+                if e.starts_with("bad schema") {
+                    Err(e)
+                } else {
+                    Ok(())
+                }
+            })
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+    }
+    let mut all = Vec::new();
+    refs(doc, &mut all);
+    assert!(!all.is_empty());
+    for r in all {
+        let name = r.strip_prefix("#/components/schemas/").unwrap();
+        assert!(schemas.contains_key(name), "{r}");
+    }
+    // Every operation documents a success and a 500, and token-guarded ones a 401.
+    for (path, method, op) in operations() {
+        let responses = op["responses"].as_object().unwrap();
+        assert!(
+            responses.keys().any(|s| s.starts_with('2') || s == "101"),
+            "{method} {path}"
+        );
+        assert!(responses.contains_key("500"), "{method} {path}");
+        if op["x-skyhook-access"] != "public" {
+            assert!(responses.contains_key("401"), "{method} {path}");
+        }
+    }
+}
+
+#[tokio::test]
+async fn request_schemas_agree_with_the_server() {
+    let app = app();
+    let schema = |name: &str| json!({ "$ref": format!("#/components/schemas/{name}") });
+    let upload = example_upload("rotate120");
+    validate(&schema("TrajectoryUpload"), &upload).unwrap();
+    let a = post(&app.router, "/api/v1/trajectories", &upload)
+        .await
+        .expect(201);
+    let plan =
+        json!({"trajectory_id": a.json["id"], "metric": "frequency", "samples": 200, "seed": 3});
+    validate(&schema("PlanRequest"), &plan).unwrap();
+    post(&app.router, "/api/v1/plans", &plan).await.expect(201);
+    // What the server refuses for its shape, the schema refuses too.
+    for (name, bad) in [
+        ("TrajectoryUpload", json!({"waypoints": [], "colour": 1})),
+        (
+            "PlanRequest",
+            json!({"trajectory_id": "t", "metric": "speed"}),
+        ),
+        (
+            "PlanRequest",
+            json!({"trajectory_id": "t", "metric": "distance", "samples": 0}),
+        ),
+        ("MissionRequest", json!({})),
+        ("DirectRequest", json!({"robots": [[0.0, 0.0, 1.0]]})),
+        (
+            "InverseRequest",
+            json!({"pose": {"position": [0, 0, 1], "roll": 0, "pitch": 0, "yaw": 0}}),
+        ),
+    ] {
+        assert!(validate(&schema(name), &bad).is_err(), "{name}: {bad}");
+    }
+}

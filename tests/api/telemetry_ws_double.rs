@@ -1,0 +1,237 @@
+//! The telemetry websocket against the MissionControl TEST DOUBLE (not the gateway): frames at
+//! most at the configured rate with skip-ahead to the newest snapshot, the token by header or
+//! subprotocol, and a client that never reads is dropped without blocking the publisher or the
+//! other clients. (The end-to-end test against the simulator belongs to the gateway.)
+
+use crate::support::*;
+use futures_util::StreamExt;
+use serde_json::Value;
+use skyhook::api::auth::{WS_PROTOCOL, ws_bearer_protocol};
+use skyhook::api::{self, AppState, Auth};
+use skyhook::config::Config;
+use skyhook::store::Store;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+use tokio_tungstenite::tungstenite::{self, Message};
+
+struct Served {
+    addr: SocketAddr,
+    state: AppState,
+    control: Arc<DoubleControl>,
+    stop: Option<tokio::sync::oneshot::Sender<()>>,
+    _dir: tempfile::TempDir,
+}
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        if let Some(s) = self.stop.take() {
+            let _ = s.send(());
+        }
+    }
+}
+
+async fn serve_double(config: Config) -> Served {
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::open(dir.path(), 0).unwrap();
+    let control = DoubleControl::new();
+    let auth = Auth::from_config_and_env(&config.api, |_| None).unwrap();
+    let state = AppState::new(Arc::new(config), store, control.clone(), auth).unwrap();
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    tokio::spawn(api::serve(listener, state.clone(), async move {
+        let _ = rx.await;
+    }));
+    Served {
+        addr,
+        state,
+        control,
+        stop: Some(tx),
+        _dir: dir,
+    }
+}
+
+fn ws_request(addr: SocketAddr, query: &str) -> tungstenite::handshake::client::Request {
+    let mut req = format!("ws://{addr}/api/v1/telemetry{query}")
+        .into_client_request()
+        .unwrap();
+    req.headers_mut()
+        .insert("authorization", format!("Bearer {TOKEN}").parse().unwrap());
+    req
+}
+
+async fn next_frame<S>(ws: &mut S) -> Value
+where
+    S: futures_util::Stream<Item = Result<Message, tungstenite::Error>> + Unpin,
+{
+    loop {
+        let msg = tokio::time::timeout(Duration::from_secs(10), ws.next())
+            .await
+            .expect("a frame within 10 s")
+            .expect("the stream is open")
+            .unwrap();
+        if let Message::Text(t) = msg {
+            return serde_json::from_str(&t).unwrap();
+        }
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn frames_respect_the_rate_and_skip_to_the_newest_snapshot() {
+    let mut config = test_config();
+    config.api.telemetry_hz = 20.0;
+    let s = serve_double(config).await;
+    // The publisher runs at 400 Hz, twenty times the websocket's rate.
+    let publisher = s.control.spawn_counter(400.0, 0);
+    let (mut ws, response) = tokio_tungstenite::connect_async(ws_request(s.addr, ""))
+        .await
+        .unwrap();
+    assert_eq!(response.status(), 101);
+    let first = next_frame(&mut ws).await;
+    // The frame is the telemetry snapshot plus the attachment points.
+    validate(
+        &serde_json::json!({"$ref": "#/components/schemas/TelemetryFrame"}),
+        &first,
+    )
+    .unwrap();
+    assert_eq!(first["vehicles"].as_array().unwrap().len(), 3);
+    assert_eq!(first["vehicles"][0]["mode_name"], "OFFBOARD");
+    let corners = first["payload_attachments_m"]["measured"]
+        .as_array()
+        .unwrap();
+    assert_eq!(corners.len(), 3);
+    let start = Instant::now();
+    let mut times = vec![first["time_s"].as_f64().unwrap()];
+    while start.elapsed() < Duration::from_millis(1500) {
+        times.push(next_frame(&mut ws).await["time_s"].as_f64().unwrap());
+    }
+    let elapsed = start.elapsed().as_secs_f64();
+    let published = s.control.published() as f64;
+    drop(publisher);
+    let frames = times.len() as f64;
+    // Never faster than api.telemetry_hz (one extra for the first frame, one for a tick
+    // boundary), and alive.
+    assert!(
+        frames <= 20.0 * elapsed + 2.0,
+        "{frames} frames in {elapsed} s"
+    );
+    assert!(frames >= 5.0, "{frames} frames in {elapsed} s");
+    // Every frame is newer than the last, and most snapshots were skipped, not queued.
+    assert!(times.windows(2).all(|w| w[1] > w[0]), "{times:?}");
+    let skipped: f64 = times.windows(2).map(|w| w[1] - w[0] - 1.0).sum();
+    assert!(
+        skipped > frames,
+        "skipped {skipped} of {published}: {times:?}"
+    );
+    // The last frame is a recent snapshot, not an old one from a queue.
+    assert!(
+        published - times.last().unwrap() < 400.0 * 0.5,
+        "last frame {} of {published} published",
+        times.last().unwrap()
+    );
+    assert!(s.state.telemetry_clients() == 1);
+}
+
+#[tokio::test]
+async fn the_token_by_subprotocol_and_the_refusals() {
+    let s = serve_double(test_config()).await;
+    // Browsers: the token as a subprotocol, the server selects the telemetry protocol.
+    let mut req = format!("ws://{}/api/v1/telemetry?hz=5", s.addr)
+        .into_client_request()
+        .unwrap();
+    req.headers_mut().insert(
+        "sec-websocket-protocol",
+        format!("{WS_PROTOCOL}, {}", ws_bearer_protocol(TOKEN))
+            .parse()
+            .unwrap(),
+    );
+    let (mut ws, response) = tokio_tungstenite::connect_async(req).await.unwrap();
+    assert_eq!(response.headers()["sec-websocket-protocol"], WS_PROTOCOL);
+    assert_eq!(next_frame(&mut ws).await["time_s"], 0.0);
+    drop(ws);
+
+    let refused = |status: u16, req| async move {
+        match tokio_tungstenite::connect_async(req).await {
+            Err(tungstenite::Error::Http(r)) => {
+                assert_eq!(r.status().as_u16(), status);
+                let body: Value = serde_json::from_slice(r.body().as_deref().unwrap()).unwrap();
+                body["error"]["code"].as_str().unwrap().to_string()
+            }
+            other => panic!("expected HTTP {status}, got {other:?}"),
+        }
+    };
+    let anon = format!("ws://{}/api/v1/telemetry", s.addr)
+        .into_client_request()
+        .unwrap();
+    assert_eq!(refused(401, anon).await, "unauthorized");
+    let mut wrong = format!("ws://{}/api/v1/telemetry", s.addr)
+        .into_client_request()
+        .unwrap();
+    wrong.headers_mut().insert(
+        "sec-websocket-protocol",
+        format!(
+            "{WS_PROTOCOL}, {}",
+            ws_bearer_protocol("not-the-token-at-all")
+        )
+        .parse()
+        .unwrap(),
+    );
+    assert_eq!(refused(401, wrong).await, "unauthorized");
+    assert_eq!(
+        refused(422, ws_request(s.addr, "?hz=1000")).await,
+        "invalid"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_never_reads_is_dropped_and_blocks_nobody() {
+    let mut config = test_config();
+    config.api.telemetry_hz = 50.0;
+    config.api.telemetry_send_timeout_s = 0.3;
+    let s = serve_double(config).await;
+    // 50 Hz of ~100 kB frames: 5 MB/s toward a client that takes nothing.
+    let publisher = s.control.spawn_counter(100.0, 100_000);
+
+    // The stalled client: a small receive buffer, the handshake, then never a read.
+    let socket = tokio::net::TcpSocket::new_v4().unwrap();
+    socket.set_recv_buffer_size(4096).unwrap();
+    let stream = socket.connect(s.addr).await.unwrap();
+    let (stalled, _) = tokio_tungstenite::client_async(ws_request(s.addr, ""), stream)
+        .await
+        .unwrap();
+    // A healthy client next to it.
+    let (mut healthy, _) = tokio_tungstenite::connect_async(ws_request(s.addr, "?hz=10"))
+        .await
+        .unwrap();
+    assert_eq!(s.state.telemetry_clients(), 2);
+
+    let start = Instant::now();
+    let published_at_start = s.control.published();
+    let mut healthy_frames = 0u64;
+    while s.state.telemetry_clients() > 1 {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the stalled client was not dropped"
+        );
+        next_frame(&mut healthy).await;
+        healthy_frames += 1;
+    }
+    let stall = start.elapsed();
+    // The healthy client kept getting frames while the other one stalled, and still does.
+    assert!(healthy_frames >= 1);
+    let before = next_frame(&mut healthy).await["time_s"].as_f64().unwrap();
+    let after = next_frame(&mut healthy).await["time_s"].as_f64().unwrap();
+    assert!(after > before);
+    // The publisher never waited for a client: it kept publishing through the stall, and no
+    // publication took anywhere near as long as the stall.
+    assert!(s.control.published() > published_at_start + 10);
+    assert!(
+        publisher.longest_publication() < stall / 4,
+        "a publication took {:?} (stall {stall:?})",
+        publisher.longest_publication()
+    );
+    drop(publisher);
+    drop(stalled);
+}
