@@ -4,7 +4,6 @@
 
 use crate::support::*;
 use axum::http::Method;
-use serde_json::json;
 use skyhook::gateway::mission::MissionPhase;
 use std::sync::Arc;
 
@@ -18,35 +17,9 @@ async fn everything_survives_a_restart() {
         .unwrap();
     let addr = server.local_addr();
     assert_ne!(addr.port(), 0);
-    let t = http(
-        addr,
-        Method::POST,
-        "/api/v1/trajectories",
-        Some(&example_upload("rotate120")),
-        true,
-    )
-    .await
-    .expect(201);
+    let (t, p, m) = fly_example(addr, "rotate120").await;
     let tid = t.json["id"].as_str().unwrap().to_string();
-    let p = http(
-        addr,
-        Method::POST,
-        "/api/v1/plans",
-        Some(&json!({"trajectory_id": tid, "metric": "distance", "samples": 200})),
-        true,
-    )
-    .await
-    .expect(201);
     let pid = p.json["id"].as_str().unwrap().to_string();
-    let m = http(
-        addr,
-        Method::POST,
-        "/api/v1/missions",
-        Some(&json!({"plan_id": pid})),
-        true,
-    )
-    .await
-    .expect(201);
     let mid = m.json["id"].as_str().unwrap().to_string();
     control.advance(MissionPhase::Following, 0.25);
     // The recorder writes the phase change; wait until the store has it.

@@ -542,33 +542,22 @@ async fn solve_direct_and_inverse() {
     )
     .await
     .expect_error(422, "invalid", Some("robots"));
-    let i = post(
-        &app.router,
-        "/api/v1/solve/inverse",
-        &json!({"pose": {"position": [0.45, 0.5, 1.0], "roll": 0.1, "pitch": 0.0, "yaw": 0.0},
-                "params": [-0.4, -0.3, -0.3]}),
-    )
-    .await
-    .expect(200);
+    let inverse = |roll: Value| {
+        json!({"pose": {"position": [0.45, 0.5, 1.0], "roll": roll, "pitch": 0.0, "yaw": 0.0},
+               "params": [-0.4, -0.3, -0.3]})
+    };
+    let i = post(&app.router, "/api/v1/solve/inverse", &inverse(json!(0.1)))
+        .await
+        .expect(200);
     assert!(i.json["robots"].is_array());
     assert!(i.json["feasible"].is_boolean());
-    post(
-        &app.router,
-        "/api/v1/solve/inverse",
-        &json!({"pose": {"position": [0.45, 0.5, 1.0], "roll": "x", "pitch": 0.0, "yaw": 0.0},
-                "params": [-0.4, -0.3, -0.3]}),
-    )
-    .await
-    .expect_error(422, "invalid", Some("pose.roll"));
+    post(&app.router, "/api/v1/solve/inverse", &inverse(json!("x")))
+        .await
+        .expect_error(422, "invalid", Some("pose.roll"));
     // Upside down is an answer, not an error.
-    let u = post(
-        &app.router,
-        "/api/v1/solve/inverse",
-        &json!({"pose": {"position": [0.45, 0.5, 1.0], "roll": 3.1, "pitch": 0.0, "yaw": 0.0},
-                "params": [-0.4, -0.3, -0.3]}),
-    )
-    .await
-    .expect(200);
+    let u = post(&app.router, "/api/v1/solve/inverse", &inverse(json!(3.1)))
+        .await
+        .expect(200);
     assert_eq!(u.json["feasible"], false);
 }
 

@@ -405,6 +405,24 @@ pub struct Answer {
 }
 
 impl Answer {
+    /// The answer to `method path`, checked against the OpenAPI document.
+    fn checked(
+        method: &Method,
+        path: &str,
+        status: StatusCode,
+        headers: HeaderMap,
+        bytes: &[u8],
+    ) -> Answer {
+        let answer = Answer {
+            status,
+            headers,
+            json: serde_json::from_slice(bytes).unwrap_or(Value::Null),
+            text: String::from_utf8_lossy(bytes).to_string(),
+        };
+        check_documented(method, path, &answer);
+        answer
+    }
+
     /// `error.field` of an error answer.
     pub fn field(&self) -> Option<&str> {
         self.json["error"]["field"].as_str()
@@ -461,16 +479,7 @@ pub async fn send(router: &Router, req: Request<Body>) -> Answer {
     let bytes = axum::body::to_bytes(response.into_body(), 64 << 20)
         .await
         .unwrap();
-    let text = String::from_utf8_lossy(&bytes).to_string();
-    let json = serde_json::from_slice(&bytes).unwrap_or(Value::Null);
-    let answer = Answer {
-        status,
-        headers,
-        json,
-        text,
-    };
-    check_documented(&method, &path, &answer);
-    answer
+    Answer::checked(&method, &path, status, headers, &bytes)
 }
 
 /// `GET uri` with the token.
@@ -622,16 +631,41 @@ pub async fn http(
     let status = response.status();
     let headers = response.headers().clone();
     let bytes = response.into_body().collect().await.unwrap().to_bytes();
-    let text = String::from_utf8_lossy(&bytes).to_string();
-    let json = serde_json::from_slice(&bytes).unwrap_or(Value::Null);
-    let answer = Answer {
-        status,
-        headers,
-        json,
-        text,
-    };
-    check_documented(&method, path.split('?').next().unwrap_or(path), &answer);
-    answer
+    let path = path.split('?').next().unwrap_or(path);
+    Answer::checked(&method, path, status, headers, &bytes)
+}
+
+/// Uploads the example `name`, plans it and starts a mission of it over TCP; returns the
+/// (trajectory, plan, mission) answers.
+pub async fn fly_example(addr: std::net::SocketAddr, name: &str) -> (Answer, Answer, Answer) {
+    let t = http(
+        addr,
+        Method::POST,
+        "/api/v1/trajectories",
+        Some(&example_upload(name)),
+        true,
+    )
+    .await
+    .expect(201);
+    let p = http(
+        addr,
+        Method::POST,
+        "/api/v1/plans",
+        Some(&serde_json::json!({"trajectory_id": t.json["id"], "metric": "distance"})),
+        true,
+    )
+    .await
+    .expect(201);
+    let m = http(
+        addr,
+        Method::POST,
+        "/api/v1/missions",
+        Some(&serde_json::json!({"plan_id": p.json["id"]})),
+        true,
+    )
+    .await
+    .expect(201);
+    (t, p, m)
 }
 
 /// A configuration serving on an ephemeral loopback port with its store in `dir`.

@@ -1,0 +1,125 @@
+//! The dashboard in a real browser: the server (with the MissionControl TEST DOUBLE flying a
+//! mission) is served on 127.0.0.1, Debian's headless Chromium loads `/`, and the DOM it
+//! renders must show the vehicles and the mission phase from the telemetry websocket, i.e. the
+//! JavaScript ran, took the token from the URL fragment and the websocket worked.
+//!
+//! Chromium is required, not optional: without it the test fails and says how to install it.
+
+mod support;
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use support::*;
+
+const CHROMIUM: &str = "/usr/bin/chromium";
+
+/// Runs headless Chromium on `url` and returns the DOM it dumps.
+fn dump_dom(url: &str, budget_ms: u64) -> String {
+    assert!(
+        Path::new(CHROMIUM).exists(),
+        "this test needs Debian's headless Chromium at {CHROMIUM}: install it with \
+         `apt-get install -y chromium` (.ci/run does)"
+    );
+    let profile = tempfile::tempdir().unwrap();
+    let mut child = Command::new(CHROMIUM)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--disable-dev-shm-usage",
+        ])
+        .arg(format!("--user-data-dir={}", profile.path().display()))
+        .arg(format!("--virtual-time-budget={budget_ms}"))
+        .arg("--dump-dom")
+        .arg(url)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start chromium");
+    // Chromium must not hang the test suite.
+    let deadline = Instant::now() + Duration::from_secs(90);
+    loop {
+        match child.try_wait().unwrap() {
+            Some(_) => break,
+            None if Instant::now() > deadline => {
+                let _ = child.kill();
+                panic!("chromium did not finish within 90 s");
+            }
+            None => std::thread::sleep(Duration::from_millis(50)),
+        }
+    }
+    let out = child.wait_with_output().unwrap();
+    let dom = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        dom.contains("</html>"),
+        "chromium printed no DOM (status {}): {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    dom
+}
+
+/// The text of the element with `id` in `dom` (the first text after its opening tag).
+fn text_of<'a>(dom: &'a str, id: &str) -> &'a str {
+    let at = dom
+        .find(&format!("id=\"{id}\""))
+        .unwrap_or_else(|| panic!("no #{id} in the DOM"));
+    let rest = &dom[at..];
+    let start = rest.find('>').unwrap() + 1;
+    let end = rest[start..].find('<').unwrap();
+    &rest[start..start + end]
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_dashboard_shows_vehicles_and_mission_phase_from_live_telemetry() {
+    let dir = tempfile::tempdir().unwrap();
+    let control = DoubleControl::new();
+    let server = skyhook::api::start(Arc::new(served_config(dir.path())), control.clone())
+        .await
+        .unwrap();
+    let addr = server.local_addr();
+    // Upload, plan and fly the line example through the API; the double then "flies" it.
+    let (_, p, m) = fly_example(addr, "line").await;
+    let plan_id = p.json["id"].as_str().unwrap().to_string();
+    let mission_id = m.json["id"].as_str().unwrap().to_string();
+    // 10 waypoints at 0.005 per snapshot and 20 Hz: following for 100 s, longer than the test.
+    let flight = control.spawn_flight(20.0, 0.005);
+
+    let url = format!("http://{addr}/#token={TOKEN}");
+    let dom = tokio::task::spawn_blocking(move || dump_dom(&url, 8000))
+        .await
+        .unwrap();
+    flight.abort();
+    server.stop().await.unwrap();
+
+    // The websocket opened and frames arrived.
+    assert!(
+        dom.contains("id=\"ws-state\" class=\"pill\" data-state=\"open\""),
+        "{dom}"
+    );
+    let frames: u64 = text_of(&dom, "frame-count").parse().unwrap();
+    assert!(frames >= 1, "{frames} frames");
+    // The vehicle table rows come from the telemetry's registry.
+    for sys in 1..=3 {
+        assert!(dom.contains(&format!("data-system-id=\"{sys}\"")), "{dom}");
+    }
+    assert_eq!(dom.matches("<td>OFFBOARD</td>").count(), 3, "{dom}");
+    assert!(dom.contains("11.1 V (87 %)"), "{dom}");
+    assert!(dom.contains("data-link=\"connected\""), "{dom}");
+    // The mission panel shows the live phase and metrics of the mission flown.
+    assert_eq!(text_of(&dom, "mission-phase"), "following", "{dom}");
+    assert_eq!(text_of(&dom, "mission-id"), mission_id);
+    assert_eq!(text_of(&dom, "m-robot"), "0.095");
+    assert!(text_of(&dom, "cone-margin").parse::<f64>().is_ok(), "{dom}");
+    // The dashboard fetched the mission's plan to draw the planned robot paths.
+    assert_eq!(text_of(&dom, "plan-id"), plan_id, "{dom}");
+    // The examples came from the API.
+    assert!(dom.contains("circle (33 waypoints)"), "{dom}");
+}
