@@ -85,6 +85,8 @@ pub struct Config {
     pub planner: PlannerConfig,
     /// Team failsafe thresholds.
     pub failsafe: FailsafeConfig,
+    /// How missions start, finish and are logged.
+    pub mission: MissionConfig,
     /// The operator HTTP API.
     pub api: ApiConfig,
 }
@@ -348,6 +350,16 @@ pub struct ControlConfig {
     pub pid_kd: f64,
     /// Bound on the integral term's force (N).
     pub pid_integral_limit_n: f64,
+    /// Guard every cone coordinate with the one-step look-ahead bound
+    /// d(eta)/dt >= min(0, (delta - eta) / dt), so that a control step cannot jump through the
+    /// band eta < delta; `false`: the paper's guard, d(eta)/dt >= 0 only once eta < delta.
+    pub cone_lookahead: bool,
+    /// Time constant of the low-pass filter on the payload's finite-difference velocity (s);
+    /// 0 = raw differences.
+    pub velocity_filter_s: f64,
+    /// Largest distance between a vehicle's integrated reference position and its measured
+    /// position (m): the PID's position error is bounded by it.
+    pub reference_leash_m: f64,
 }
 
 impl Default for ControlConfig {
@@ -361,6 +373,9 @@ impl Default for ControlConfig {
             pid_ki: 1.0,
             pid_kd: 4.0,
             pid_integral_limit_n: 1.5,
+            cone_lookahead: true,
+            velocity_filter_s: 0.05,
+            reference_leash_m: 0.25,
         }
     }
 }
@@ -390,6 +405,58 @@ impl Default for PlannerConfig {
             param_min: [-2.5, -2.0, -2.0],
             param_max: [0.75; 3],
         }
+    }
+}
+
+/// How the mission executor starts, finishes and logs a mission.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct MissionConfig {
+    /// Preflight: every robot must be within this distance of the plan's first configuration (m).
+    pub start_tolerance_m: f64,
+    /// Setpoints stream this long before OFFBOARD is requested (s); PX4 wants > 2 Hz for ~1 s.
+    pub stream_before_offboard_s: f64,
+    /// Every vehicle must be in OFFBOARD this long after the request, else the team holds (s).
+    pub offboard_timeout_s: f64,
+    /// At the end of the plan the mission completes once every robot is this close to its final
+    /// position (m) ...
+    pub finish_tolerance_m: f64,
+    /// ... or this long after the progress reached the end (s).
+    pub finish_timeout_s: f64,
+    /// Directory for the per-mission telemetry logs (tlog).
+    pub tlog_dir: String,
+}
+
+impl Default for MissionConfig {
+    fn default() -> Self {
+        MissionConfig {
+            start_tolerance_m: 0.3,
+            stream_before_offboard_s: 1.2,
+            offboard_timeout_s: 3.0,
+            finish_tolerance_m: 0.05,
+            finish_timeout_s: 15.0,
+            tlog_dir: "logs".to_string(),
+        }
+    }
+}
+
+impl MissionConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        positive("mission.start_tolerance_m", self.start_tolerance_m)?;
+        positive(
+            "mission.stream_before_offboard_s",
+            self.stream_before_offboard_s,
+        )?;
+        positive("mission.offboard_timeout_s", self.offboard_timeout_s)?;
+        positive("mission.finish_tolerance_m", self.finish_tolerance_m)?;
+        non_negative("mission.finish_timeout_s", self.finish_timeout_s)?;
+        if self.tlog_dir.trim().is_empty() {
+            return Err(ConfigError::invalid(
+                "mission.tlog_dir",
+                "must not be empty",
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -507,6 +574,7 @@ impl Config {
         self.control.validate()?;
         self.planner.validate()?;
         self.failsafe.validate()?;
+        self.mission.validate()?;
         self.api.validate()?;
         Ok(())
     }
@@ -869,6 +937,8 @@ impl ControlConfig {
         non_negative("control.pid_ki", self.pid_ki)?;
         non_negative("control.pid_kd", self.pid_kd)?;
         non_negative("control.pid_integral_limit_n", self.pid_integral_limit_n)?;
+        non_negative("control.velocity_filter_s", self.velocity_filter_s)?;
+        positive("control.reference_leash_m", self.reference_leash_m)?;
         Ok(())
     }
 }
