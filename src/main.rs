@@ -4,11 +4,14 @@ use anyhow::{Context, Result};
 use clap::{ArgGroup, Parser, Subcommand, ValueEnum};
 use skyhook::cli::{parse_numbers, parse_points};
 use skyhook::config::Config;
+use skyhook::gateway::mission::MissionControl;
 use skyhook::mechanics::{DirectSolver, EulerPose, Payload};
 use skyhook::planning::{self, Metric, PlanOptions, Trajectory};
 use skyhook::solve::{self, DirectRequest, InverseRequest};
+use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
 
 #[derive(Parser)]
 #[command(
@@ -49,6 +52,19 @@ enum Command {
         /// Sampler seed (default: planner.seed of the config).
         #[arg(long, allow_hyphen_values = true)]
         seed: Option<u64>,
+    },
+    /// Serve the operator API and dashboard, flying missions over MAVLink/UDP until Ctrl-C or
+    /// SIGTERM. Prints the URL it serves on.
+    Serve {
+        /// Configuration file (TOML).
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+        /// Address to serve on (default: api.bind of the config, 127.0.0.1:8080).
+        #[arg(long)]
+        bind: Option<SocketAddr>,
+        /// Directory of the persistent store (default: api.data_dir of the config).
+        #[arg(long)]
+        data_dir: Option<PathBuf>,
     },
 }
 
@@ -100,6 +116,44 @@ fn load_config(path: &PathBuf) -> Result<Config> {
 fn print_json<T: serde::Serialize>(value: &T) -> Result<()> {
     println!("{}", serde_json::to_string_pretty(value)?);
     Ok(())
+}
+
+/// Logs to stderr; `RUST_LOG` selects (default: info).
+fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+/// `skyhook serve`: the gateway on its own thread, the API on tokio, until a signal.
+fn serve(config: PathBuf, bind: Option<SocketAddr>, data_dir: Option<PathBuf>) -> Result<()> {
+    let mut config = load_config(&config)?;
+    if let Some(bind) = bind {
+        config.api.bind = bind;
+    }
+    if let Some(dir) = data_dir {
+        config.api.data_dir = dir.display().to_string();
+    }
+    config
+        .validate()
+        .context("arguments `--bind` / `--data-dir`")?;
+    init_tracing();
+    let config = Arc::new(config);
+    let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;
+    let (gateway, thread) = skyhook::gateway::runtime::start_udp(config.clone())
+        .context("starting the gateway (network.vehicles[].listen, mocap.listen)")?;
+    let control: Arc<dyn MissionControl> = Arc::new(gateway.clone());
+    let served = runtime.block_on(async {
+        let server = skyhook::api::start(config, control).await?;
+        println!("serving on http://{}/", server.local_addr());
+        server.run_until(skyhook::api::shutdown_signal()).await
+    });
+    gateway.stop();
+    let _ = thread.join();
+    Ok(served?)
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -160,6 +214,11 @@ fn run(cli: Cli) -> Result<()> {
             options.seed = seed.unwrap_or(options.seed);
             print_json(&planning::plan(&config, &trajectory, &options)?)
         }
+        Command::Serve {
+            config,
+            bind,
+            data_dir,
+        } => serve(config, bind, data_dir),
     }
 }
 

@@ -9,6 +9,52 @@ use crate::mechanics::inverse::{InverseOutcome, InverseParams, solve_inverse};
 use crate::mechanics::{EulerPose, InputError, Payload, Vec3, ViolationKind};
 use serde::{Deserialize, Serialize};
 
+/// Largest magnitude of any number in a request (m for positions, rad for angles,
+/// dimensionless for the free parameters): far beyond any lab, and small enough that the
+/// arithmetic on it stays finite.
+pub const MAX_ABS_INPUT: f64 = 1e6;
+
+/// Bad input to a stateless call (as opposed to "no solution", which is a status).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SolveError {
+    /// Rejected by the mechanics (a non-finite value).
+    #[error(transparent)]
+    Input(#[from] InputError),
+    /// A finite value beyond [`MAX_ABS_INPUT`].
+    #[error("`{field}` must be within +-{max_abs:e}, got {value}")]
+    OutOfRange {
+        /// JSON path of the value, e.g. `params[0]`.
+        field: String,
+        /// The value.
+        value: f64,
+        /// The bound.
+        max_abs: f64,
+    },
+}
+
+impl SolveError {
+    /// The offending field.
+    pub fn field(&self) -> &str {
+        match self {
+            SolveError::Input(InputError::NonFinite { field, .. }) => field,
+            SolveError::OutOfRange { field, .. } => field,
+        }
+    }
+}
+
+fn in_range<'a>(values: impl IntoIterator<Item = (String, &'a f64)>) -> Result<(), SolveError> {
+    for (field, &value) in values {
+        if value.abs() > MAX_ABS_INPUT {
+            return Err(SolveError::OutOfRange {
+                field,
+                value,
+                max_abs: MAX_ABS_INPUT,
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Input of the direct problem.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -50,7 +96,7 @@ pub struct DirectOutput {
     pub rigid: bool,
     /// min_ij eta_ij (null when not solved or A_i singular).
     pub cone_margin: Option<f64>,
-    /// eta_ij per robot.
+    /// eta_ij per robot (null when not solved or A_i singular).
     pub eta: Option<[[f64; 3]; 3]>,
     /// True when Proposition 1 guarantees this is the only equilibrium.
     pub unique: bool,
@@ -93,8 +139,18 @@ fn finite_or_none(x: f64) -> Option<f64> {
     x.is_finite().then_some(x)
 }
 
+/// The cone coordinates when all are finite (a singular A_i gives NaN, which JSON cannot hold).
+fn finite_eta(eta: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
+    eta.iter().flatten().all(|x| x.is_finite()).then_some(eta)
+}
+
 /// Solves the direct problem with a (reusable) solver.
-pub fn direct(solver: &mut DirectSolver, req: &DirectRequest) -> Result<DirectOutput, InputError> {
+pub fn direct(solver: &mut DirectSolver, req: &DirectRequest) -> Result<DirectOutput, SolveError> {
+    in_range(req.robots.iter().enumerate().flat_map(|(i, q)| {
+        q.iter()
+            .enumerate()
+            .map(move |(k, v)| (format!("robots[{i}][{k}]"), v))
+    }))?;
     let robots = req.robots.map(Vec3::from);
     let rep = solver.solve(&robots)?;
     let detail = match &rep.status {
@@ -113,7 +169,7 @@ pub fn direct(solver: &mut DirectSolver, req: &DirectRequest) -> Result<DirectOu
         rigidity_error: eq.map(|e| e.rigidity_error_m),
         rigid: eq.is_some_and(|e| e.rigid()),
         cone_margin: eq.and_then(|e| finite_or_none(e.cone.margin)),
-        eta: eq.map(|e| e.cone.eta),
+        eta: eq.and_then(|e| finite_eta(e.cone.eta)),
         unique: eq.is_some_and(|e| e.unique()),
         iterations: rep.iterations,
         solve_time_us: rep.solve_time_s * 1e6,
@@ -121,8 +177,26 @@ pub fn direct(solver: &mut DirectSolver, req: &DirectRequest) -> Result<DirectOu
 }
 
 /// Solves the inverse problem and checks the configuration against the config's limits.
-pub fn inverse(config: &Config, req: &InverseRequest) -> Result<InverseOutput, InputError> {
+pub fn inverse(config: &Config, req: &InverseRequest) -> Result<InverseOutput, SolveError> {
     req.pose.check("pose")?;
+    let p = &req.pose;
+    in_range(
+        p.position
+            .iter()
+            .enumerate()
+            .map(|(k, v)| (format!("pose.position[{k}]"), v))
+            .chain([
+                ("pose.roll".to_string(), &p.roll),
+                ("pose.pitch".to_string(), &p.pitch),
+                ("pose.yaw".to_string(), &p.yaw),
+            ])
+            .chain(
+                req.params
+                    .iter()
+                    .enumerate()
+                    .map(|(k, v)| (format!("params[{k}]"), v)),
+            ),
+    )?;
     let payload = Payload::from_config(&config.payload);
     let pose = req.pose.to_pose();
     let outcome = solve_inverse(&payload, &pose, &InverseParams::from_array(req.params))?;
@@ -152,7 +226,7 @@ pub fn inverse(config: &Config, req: &InverseRequest) -> Result<InverseOutput, I
         tensions: sol.map(|s| s.tensions_n),
         residual: sol.map(|s| s.residual(&payload, &pose)),
         cone_margin: sol.and_then(|s| finite_or_none(s.cone.margin)),
-        eta: sol.map(|s| s.cone.eta),
+        eta: sol.and_then(|s| finite_eta(s.cone.eta)),
         feasible: violations.is_empty(),
         violations: violations.iter().map(|v| v.to_string()).collect(),
         violation_kinds: violations.iter().map(|v| v.kind()).collect(),

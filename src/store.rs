@@ -7,7 +7,7 @@
 //!   never on the async runtime's threads; the connection is shared behind a mutex (SQLite has
 //!   one writer anyway, and each call is short).
 //! - Rows keep the documents as JSON text (`body` / `status` columns) next to the few columns
-//!   queries need; ids are ULIDs with a kind prefix (`trj_`, `pln_`, `msn_`): unique, unguessable
+//!   queries need (a mission's `final` flag is [`MissionPhase::is_final`] at write time); ids are ULIDs with a kind prefix (`trj_`, `pln_`, `msn_`): unique, unguessable
 //!   enough to not collide, and sorted by creation time.
 //! - [`Store::open`] marks every mission that was not in a final phase as
 //!   [`MissionPhase::Interrupted`]: the process died while it flew.
@@ -52,6 +52,7 @@ CREATE TABLE IF NOT EXISTS missions (
     created_ms  INTEGER NOT NULL,
     updated_ms  INTEGER NOT NULL,
     phase       TEXT NOT NULL,
+    final       INTEGER NOT NULL,
     status      TEXT NOT NULL
 );
 ";
@@ -252,22 +253,6 @@ pub fn phase_name(phase: MissionPhase) -> String {
         Ok(serde_json::Value::String(s)) => s,
         _ => format!("{phase:?}"),
     }
-}
-
-const FINAL_PHASES: [MissionPhase; 4] = [
-    MissionPhase::Completed,
-    MissionPhase::Failsafe,
-    MissionPhase::Aborted,
-    MissionPhase::Interrupted,
-];
-
-/// `phase NOT IN ('completed', ...)`.
-fn not_final_sql() -> String {
-    let names: Vec<String> = FINAL_PHASES
-        .iter()
-        .map(|&p| format!("'{}'", phase_name(p)))
-        .collect();
-    format!("phase NOT IN ({})", names.join(", "))
 }
 
 fn to_json<T: Serialize>(kind: &'static str, value: &T) -> Result<String, StoreError> {
@@ -554,13 +539,14 @@ impl Store {
                 events: Vec::new(),
             };
             c.execute(
-                "INSERT INTO missions (id, plan_id, created_ms, updated_ms, phase, status) \
-                 VALUES (?1, ?2, ?3, ?3, ?4, ?5)",
+                "INSERT INTO missions (id, plan_id, created_ms, updated_ms, phase, final, status) \
+                 VALUES (?1, ?2, ?3, ?3, ?4, ?5, ?6)",
                 params![
                     id,
                     plan_id,
                     sql_ms(unix_ms),
                     phase_name(status.phase),
+                    status.phase.is_final(),
                     to_json("mission", &status)?
                 ],
             )?;
@@ -701,16 +687,13 @@ fn update_mission(
     status: &MissionStatus,
     unix_ms: u64,
 ) -> Result<bool, StoreError> {
-    let phase = phase_name(status.phase);
     let changed = c.execute(
-        &format!(
-            "UPDATE missions SET phase = ?2, status = ?3, updated_ms = ?4 \
-             WHERE id = ?1 AND ({} OR phase = ?2)",
-            not_final_sql()
-        ),
+        "UPDATE missions SET phase = ?2, final = ?3, status = ?4, updated_ms = ?5 \
+         WHERE id = ?1 AND (final = 0 OR phase = ?2)",
         params![
             status.id,
-            phase,
+            phase_name(status.phase),
+            status.phase.is_final(),
             to_json("mission", status)?,
             sql_ms(unix_ms)
         ],
@@ -722,10 +705,7 @@ fn update_mission(
 fn mark_interrupted(c: &mut Connection, unix_ms: u64) -> Result<Vec<String>, StoreError> {
     let tx = c.transaction()?;
     let rows: Vec<(String, String)> = {
-        let mut stmt = tx.prepare(&format!(
-            "SELECT id, status FROM missions WHERE {}",
-            not_final_sql()
-        ))?;
+        let mut stmt = tx.prepare("SELECT id, status FROM missions WHERE final = 0")?;
         stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
             .collect::<Result<_, _>>()?
     };
@@ -752,23 +732,8 @@ fn mark_interrupted(c: &mut Connection, unix_ms: u64) -> Result<Vec<String>, Sto
 mod tests {
     use super::*;
 
-    const ALL_PHASES: [MissionPhase; 9] = [
-        MissionPhase::Pending,
-        MissionPhase::Preflight,
-        MissionPhase::Streaming,
-        MissionPhase::EnteringOffboard,
-        MissionPhase::Following,
-        MissionPhase::Completed,
-        MissionPhase::Failsafe,
-        MissionPhase::Aborted,
-        MissionPhase::Interrupted,
-    ];
-
     #[test]
-    fn final_phases_agree_with_the_gateway() {
-        for p in ALL_PHASES {
-            assert_eq!(FINAL_PHASES.contains(&p), p.is_final(), "{p:?}");
-        }
+    fn phase_names_are_the_json_names() {
         assert_eq!(
             phase_name(MissionPhase::EnteringOffboard),
             "entering_offboard"

@@ -53,7 +53,7 @@ function onFrame(frame) {
   if (state.coneHistory.length > CONE_HISTORY) state.coneHistory.shift();
   ui.renderPayload(frame.payload, state.limits, state.coneHistory);
   const m = frame.mission;
-  $("abort").disabled = !m || isFinal(m.phase);
+  $("abort").disabled = !m || frame.mission_final === true;
   if (m && m.id !== state.planOfMission) {
     state.planOfMission = m.id;
     showPlanOfMission(m.id);
@@ -65,10 +65,6 @@ function onSocketState(s, detail) {
   const pill = $("ws-state");
   pill.dataset.state = s;
   pill.textContent = `telemetry: ${detail}`;
-}
-
-function isFinal(phase) {
-  return ["completed", "failsafe", "aborted", "interrupted"].includes(phase);
 }
 
 async function showPlanOfMission(missionId) {

@@ -3,8 +3,8 @@
 //! with an incident number that the answer repeats).
 
 use crate::gateway::mission::MissionError;
-use crate::mechanics::InputError;
 use crate::planning::{PlanError, TrajectoryError};
+use crate::solve::SolveError;
 use crate::store::StoreError;
 use axum::Json;
 use axum::http::{HeaderValue, StatusCode, header};
@@ -210,11 +210,9 @@ impl From<TrajectoryError> for ApiError {
     }
 }
 
-impl From<InputError> for ApiError {
-    fn from(e: InputError) -> ApiError {
-        match &e {
-            InputError::NonFinite { field, .. } => ApiError::invalid(field.clone(), e.to_string()),
-        }
+impl From<SolveError> for ApiError {
+    fn from(e: SolveError) -> ApiError {
+        ApiError::invalid(e.field(), e.to_string())
     }
 }
 

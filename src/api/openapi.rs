@@ -6,8 +6,13 @@
 use super::auth::{Access, WS_BEARER_PREFIX, WS_PROTOCOL};
 use super::error::code;
 use super::routes::{Content, MAX_PAGE, ParamIn, Route, table};
-use crate::mechanics::ViolationKind;
-use crate::planning::MAX_SAMPLES;
+use crate::config::Config;
+use crate::gateway::mission::MissionPhase;
+use crate::gateway::registry::LinkState;
+use crate::link::px4::Px4Mode;
+use crate::mechanics::{DirectMethod, ViolationKind};
+use crate::planning::{MAX_SAMPLES, Metric, Selection};
+use serde::de::DeserializeOwned;
 use serde_json::{Map, Value, json};
 
 /// The OpenAPI version written.
@@ -78,17 +83,31 @@ fn items_of(name: &str) -> Value {
     object(&[("items", array(r(name)))], &[])
 }
 
-const PHASES: [&str; 9] = [
-    "pending",
-    "preflight",
-    "streaming",
-    "entering_offboard",
-    "following",
-    "completed",
-    "failsafe",
-    "aborted",
-    "interrupted",
-];
+/// The JSON names of the variants of a serde enum, read from serde's own answer to an unknown
+/// variant (`document` is the JSON to parse, with `\u0000` where the variant name goes), so
+/// the document lists exactly the names the code reads and writes.
+pub fn variant_names<T: DeserializeOwned>(document: &str) -> Vec<String> {
+    let Err(e) = serde_json::from_str::<T>(document) else {
+        return Vec::new();
+    };
+    let message = e.to_string();
+    let Some((_, expected)) = message.split_once("expected ") else {
+        return Vec::new();
+    };
+    let expected = expected.split(" at line ").next().unwrap_or("");
+    expected
+        .trim_start_matches("one of ")
+        .replace(" or ", ", ")
+        .split(", ")
+        .filter_map(|v| v.strip_prefix('`')?.strip_suffix('`'))
+        .map(str::to_string)
+        .collect()
+}
+
+/// A string enum of the unit variants of `T`.
+fn variants_of<T: DeserializeOwned>() -> Value {
+    json!({ "type": "string", "enum": variant_names::<T>("\"\\u0000\"") })
+}
 
 const ERROR_CODES: [&str; 12] = [
     code::BAD_REQUEST,
@@ -104,11 +123,6 @@ const ERROR_CODES: [&str; 12] = [
     code::INTERNAL,
     code::UNAVAILABLE,
 ];
-
-fn violation_kinds() -> Value {
-    let names: Vec<&str> = ViolationKind::ALL.iter().map(|k| k.name()).collect();
-    enumeration(&names)
-}
 
 fn schemas() -> Map<String, Value> {
     let mut s = Map::new();
@@ -154,31 +168,23 @@ fn schemas() -> Map<String, Value> {
         "OpenApiDocument",
         json!({ "type": "object", "required": ["openapi", "info", "paths"] }),
     );
-    let sections = [
-        "payload",
-        "limits",
-        "workspace",
-        "vehicle",
-        "network",
-        "mocap",
-        "control",
-        "planner",
-        "failsafe",
-    ];
-    let mut config_fields: Vec<(&str, Value)> = sections
+    // The sections of the configuration, as the code serializes them.
+    let sections: Vec<String> = match serde_json::to_value(Config::default()) {
+        Ok(Value::Object(m)) => m.keys().cloned().collect(),
+        _ => Vec::new(),
+    };
+    let config_fields: Vec<(&str, Value)> = sections
         .iter()
-        .map(|&k| {
-            (
-                k,
-                json!({ "type": "object", "description": "see config/default.toml" }),
-            )
+        .map(|k| {
+            let schema = if k == "api" {
+                json!({ "type": "object", "properties": { "token": { "type": ["string", "null"],
+                    "description": "\"<redacted>\" when set" } } })
+            } else {
+                json!({ "type": "object", "description": "see config/default.toml" })
+            };
+            (k.as_str(), schema)
         })
         .collect();
-    config_fields.push((
-        "api",
-        json!({ "type": "object", "properties": { "token": { "type": ["string", "null"],
-            "description": "\"<redacted>\" when set" } } }),
-    ));
     add("Config", object(&config_fields, &[]));
     add(
         "EulerPose",
@@ -246,8 +252,8 @@ fn schemas() -> Map<String, Value> {
         object(&[("name", string()), ("waypoints", count())], &[]),
     );
     add("ExampleList", items_of("ExampleSummary"));
-    add("Metric", enumeration(&["distance", "frequency"]));
-    add("ViolationKind", violation_kinds());
+    add("Metric", variants_of::<Metric>());
+    add("ViolationKind", variants_of::<ViolationKind>());
     add(
         "Rejections",
         json!({ "type": "object", "propertyNames": r("ViolationKind"),
@@ -271,10 +277,7 @@ fn schemas() -> Map<String, Value> {
                 ("hessian_eigenvalues", vec3("")),
                 ("natural_frequencies_hz", vec3("")),
                 ("metric_value", number_or_null()),
-                (
-                    "selection",
-                    enumeration(&["max_cone_margin", "min_distance", "max_eig_min"]),
-                ),
+                ("selection", variants_of::<Selection>()),
                 (
                     "step_m",
                     vec3("each robot's move from the previous waypoint (m)"),
@@ -364,7 +367,7 @@ fn schemas() -> Map<String, Value> {
         ),
     );
     add("PlanList", items_of("PlanSummary"));
-    add("MissionPhase", enumeration(&PHASES));
+    add("MissionPhase", variants_of::<MissionPhase>());
     add(
         "MissionMetrics",
         object(
@@ -411,6 +414,7 @@ fn schemas() -> Map<String, Value> {
                 ("created_at", timestamp()),
                 ("updated_at", timestamp()),
                 ("live", json!({ "type": "boolean" })),
+                ("final", json!({ "type": "boolean" })),
                 ("status", r("MissionStatus")),
             ],
             &[],
@@ -422,9 +426,8 @@ fn schemas() -> Map<String, Value> {
         object(
             &[(
                 "mode",
-                enumeration(&[
-                    "hold", "offboard", "land", "takeoff", "position", "manual", "other",
-                ]),
+                json!({ "type": "string",
+                        "enum": variant_names::<Px4Mode>(r#"{"mode": "\u0000"}"#) }),
             )],
             &[("main", count()), ("sub", count())],
         ),
@@ -435,7 +438,7 @@ fn schemas() -> Map<String, Value> {
             &[
                 ("index", count()),
                 ("system_id", count()),
-                ("link", enumeration(&["waiting", "connected", "lost"])),
+                ("link", variants_of::<LinkState>()),
                 ("last_heartbeat_s", number_or_null()),
                 ("armed", json!({ "type": "boolean" })),
                 ("mode", or_null(r("Px4Mode"))),
@@ -494,6 +497,7 @@ fn schemas() -> Map<String, Value> {
                         &[],
                     ),
                 ),
+                ("mission_final", json!({ "type": ["boolean", "null"] })),
             ],
             &[],
         ),
@@ -510,7 +514,7 @@ fn schemas() -> Map<String, Value> {
                     "status",
                     enumeration(&["solved", "infeasible", "numerical_trouble"]),
                 ),
-                ("method", enumeration(&["socp", "certified_newton"])),
+                ("method", variants_of::<DirectMethod>()),
                 ("detail", string_or_null()),
                 ("pose", or_null(r("EulerPose"))),
                 ("attachments", or_null(mat3("W (m)"))),
@@ -694,4 +698,29 @@ pub fn document() -> Value {
             }
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn enums_are_read_from_the_code() {
+        assert_eq!(
+            variant_names::<Metric>("\"\\u0000\""),
+            ["distance", "frequency"]
+        );
+        let phases = variant_names::<MissionPhase>("\"\\u0000\"");
+        assert_eq!(phases.first().map(String::as_str), Some("pending"));
+        assert!(phases.iter().any(|p| p == "entering_offboard"));
+        assert!(phases.iter().any(|p| p == "interrupted"));
+        let kinds: Vec<&str> = ViolationKind::ALL.iter().map(|k| k.name()).collect();
+        assert_eq!(variant_names::<ViolationKind>("\"\\u0000\""), kinds);
+        let modes = variant_names::<Px4Mode>(r#"{"mode": "\u0000"}"#);
+        assert!(modes.iter().any(|m| m == "offboard") && modes.iter().any(|m| m == "other"));
+        // Every name parses back.
+        for p in phases {
+            serde_json::from_value::<MissionPhase>(Value::String(p)).unwrap();
+        }
+    }
 }

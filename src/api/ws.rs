@@ -9,7 +9,7 @@
 //!
 //! A frame is the gateway's [`Telemetry`] JSON plus `payload_attachments_m`: the payload's
 //! attachment points in the world frame for the measured and desired poses, computed here so
-//! the dashboard draws the triangle without redoing the kinematics.
+//! the dashboard draws the triangle without redoing the kinematics, and `mission_final`.
 //!
 //! [`MissionControl::subscribe`]: crate::gateway::mission::MissionControl::subscribe
 
@@ -53,6 +53,8 @@ pub struct TelemetryFrame<'a> {
     pub telemetry: &'a Telemetry,
     /// The payload triangle's corners (m, world).
     pub payload_attachments_m: FrameAttachments,
+    /// Whether the mission's phase is final (null without a mission).
+    pub mission_final: Option<bool>,
 }
 
 fn attachments(payload: &Payload, pose: Option<&EulerPose>) -> Option<[[f64; 3]; 3]> {
@@ -73,6 +75,7 @@ pub fn frame_json(payload: &Payload, telemetry: &Telemetry) -> Result<String, se
             measured: attachments(payload, telemetry.payload.measured.as_ref()),
             desired: attachments(payload, telemetry.payload.desired.as_ref()),
         },
+        mission_final: telemetry.mission.as_ref().map(|m| m.phase.is_final()),
     };
     serde_json::to_string(&frame)
 }

@@ -554,6 +554,19 @@ async fn solve_direct_and_inverse() {
     post(&app.router, "/api/v1/solve/inverse", &inverse(json!("x")))
         .await
         .expect_error(422, "invalid", Some("pose.roll"));
+    // Finite but absurd: 422 before any arithmetic can overflow.
+    let mut far = inverse(json!(0.1));
+    far["params"][0] = json!(2.5e303);
+    post(&app.router, "/api/v1/solve/inverse", &far)
+        .await
+        .expect_error(422, "invalid", Some("params[0]"));
+    post(
+        &app.router,
+        "/api/v1/solve/direct",
+        &json!({"robots": [[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [0.5, 1e300, 1.0]]}),
+    )
+    .await
+    .expect_error(422, "invalid", Some("robots[2][1]"));
     // Upside down is an answer, not an error.
     let u = post(&app.router, "/api/v1/solve/inverse", &inverse(json!(3.1)))
         .await
@@ -653,14 +666,14 @@ async fn without_a_token_the_guarded_endpoints_say_how_to_set_one() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
 
     /// Arbitrary bytes and arbitrary JSON documents never make any body endpoint answer 500.
     #[test]
     fn no_body_makes_the_server_fail(
         bytes in proptest::collection::vec(any::<u8>(), 0..512),
         endpoint in 0usize..5,
-        numbers in proptest::collection::vec(-1e6f64..1e6, 0..12),
+        numbers in proptest::collection::vec(prop_oneof![-1e6f64..1e6, proptest::num::f64::NORMAL | proptest::num::f64::ZERO | proptest::num::f64::SUBNORMAL], 0..12),
         mutate in 0usize..6,
     ) {
         let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();

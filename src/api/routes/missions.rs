@@ -5,7 +5,7 @@ use super::{Created, Items, PageQuery};
 use crate::api::AppState;
 use crate::api::error::ApiError;
 use crate::api::extract::{ApiJson, ApiQuery, PathParam};
-use crate::gateway::mission::{MissionError, MissionStatus};
+use crate::gateway::mission::{MissionControl, MissionError, MissionStatus};
 use crate::store::{MissionRecord, phase_name};
 use axum::Json;
 use axum::extract::State;
@@ -36,6 +36,9 @@ pub struct MissionView {
     /// True when `status` comes from the gateway's live telemetry (the current mission), false
     /// when it is the recorded state.
     pub live: bool,
+    /// True when the phase is final: nothing more will happen to this mission.
+    #[serde(rename = "final")]
+    pub is_final: bool,
     /// Phase, progress, metrics, failsafe reason, tlog path, events.
     pub status: MissionStatus,
 }
@@ -53,9 +56,22 @@ impl MissionView {
             created_at: record.created_at,
             updated_at: record.updated_at,
             live,
+            is_final: status.phase.is_final(),
             status,
         }
     }
+}
+
+/// Calls the gateway on the blocking pool: the trait's methods return promptly, but an
+/// implementation may wait for its own thread (the UDP gateway waits up to 2 s for a reply).
+async fn control_call<T: Send + 'static>(
+    state: &AppState,
+    f: impl FnOnce(&dyn MissionControl) -> T + Send + 'static,
+) -> Result<T, ApiError> {
+    let control = state.control().clone();
+    tokio::task::spawn_blocking(move || f(control.as_ref()))
+        .await
+        .map_err(ApiError::internal)
 }
 
 fn current(state: &AppState) -> Option<MissionStatus> {
@@ -89,10 +105,13 @@ pub async fn create(
             state.now_unix_ms(),
         )
         .await?;
-    if let Err(e) = state
-        .control()
-        .start(record.id.clone(), Arc::new(plan.plan))
-    {
+    let started = control_call(&state, {
+        let id = record.id.clone();
+        let plan = Arc::new(plan.plan);
+        move |c| c.start(id, plan)
+    })
+    .await?;
+    if let Err(e) = started {
         state.store().delete_mission(&record.id).await?;
         return Err(e.into());
     }
@@ -140,7 +159,12 @@ pub async fn abort(
     PathParam(id): PathParam,
 ) -> Result<Response, ApiError> {
     let record = find(&state, &id).await?;
-    match state.control().abort(&id) {
+    let aborted = control_call(&state, {
+        let id = id.clone();
+        move |c| c.abort(&id)
+    })
+    .await?;
+    match aborted {
         Ok(()) => {}
         Err(MissionError::NotActive(_)) => {
             let view = MissionView::new(record, current(&state).as_ref());
