@@ -382,19 +382,11 @@ impl Store {
     pub async fn trajectory(&self, id: &str) -> Result<Option<TrajectoryRecord>, StoreError> {
         let id = id.to_string();
         self.call(move |c| {
-            let row = c
-                .query_row(
-                    "SELECT name, created_ms, body FROM trajectories WHERE id = ?1",
-                    [&id],
-                    |r| {
-                        Ok((
-                            r.get::<_, Option<String>>(0)?,
-                            r.get::<_, i64>(1)?,
-                            r.get::<_, String>(2)?,
-                        ))
-                    },
-                )
-                .optional()?;
+            let row = row_by_id::<Option<String>>(
+                c,
+                "SELECT name, created_ms, body FROM trajectories WHERE id = ?1",
+                &id,
+            )?;
             row.map(|(name, created, body)| {
                 Ok(TrajectoryRecord {
                     trajectory: from_json("trajectory", &id, &body)?,
@@ -456,19 +448,11 @@ impl Store {
     pub async fn plan(&self, id: &str) -> Result<Option<PlanRecord>, StoreError> {
         let id = id.to_string();
         self.call(move |c| {
-            let row = c
-                .query_row(
-                    "SELECT trajectory_id, created_ms, body FROM plans WHERE id = ?1",
-                    [&id],
-                    |r| {
-                        Ok((
-                            r.get::<_, String>(0)?,
-                            r.get::<_, i64>(1)?,
-                            r.get::<_, String>(2)?,
-                        ))
-                    },
-                )
-                .optional()?;
+            let row = row_by_id::<String>(
+                c,
+                "SELECT trajectory_id, created_ms, body FROM plans WHERE id = ?1",
+                &id,
+            )?;
             row.map(|(trajectory_id, created, body)| {
                 Ok(PlanRecord {
                     plan: from_json("plan", &id, &body)?,
@@ -662,6 +646,18 @@ impl Recorder {
             None
         }
     }
+}
+
+/// The row of `sql` (selecting one column of type `A`, `created_ms` and `body`) for `id`.
+fn row_by_id<A: rusqlite::types::FromSql>(
+    c: &Connection,
+    sql: &str,
+    id: &str,
+) -> Result<Option<(A, i64, String)>, StoreError> {
+    Ok(
+        c.query_row(sql, [id], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?)))
+            .optional()?,
+    )
 }
 
 type MissionRow = (String, String, i64, i64, String);

@@ -42,26 +42,13 @@ async fn everything_survives_a_restart() {
         server.state().store().interrupted_at_open(),
         std::slice::from_ref(&mid)
     );
-    let t2 = http(
-        addr,
-        Method::GET,
-        &format!("/api/v1/trajectories/{tid}"),
-        None,
-        true,
-    )
-    .await
-    .expect(200);
-    assert_eq!(t2.json, t.json);
-    let p2 = http(
-        addr,
-        Method::GET,
-        &format!("/api/v1/plans/{pid}"),
-        None,
-        true,
-    )
-    .await
-    .expect(200);
-    assert_eq!(p2.json, p.json);
+    for (uri, before) in [
+        (format!("/api/v1/trajectories/{tid}"), &t),
+        (format!("/api/v1/plans/{pid}"), &p),
+    ] {
+        let after = http(addr, Method::GET, &uri, None, true).await.expect(200);
+        assert_eq!(after.json, before.json, "{uri}");
+    }
     let m2 = http(
         addr,
         Method::GET,

@@ -1,5 +1,5 @@
 //! `POST/GET /api/v1/missions`, `POST /api/v1/missions/{id}/abort`: flying stored plans through
-//! the gateway's [`MissionControl`](crate::gateway::mission::MissionControl).
+//! the gateway's [`MissionControl`].
 
 use super::{Created, Items, PageQuery};
 use crate::api::AppState;
