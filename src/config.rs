@@ -369,9 +369,9 @@ impl Default for ControlConfig {
             gain_k: [1.0; 3],
             max_speed_m_s: 0.5,
             path_speed_wp_s: 0.25,
-            pid_kp: 6.0,
-            pid_ki: 1.0,
-            pid_kd: 4.0,
+            pid_kp: 1.2,
+            pid_ki: 0.3,
+            pid_kd: 1.2,
             pid_integral_limit_n: 1.5,
             cone_lookahead: true,
             velocity_filter_s: 0.05,
@@ -581,8 +581,9 @@ impl Config {
 }
 
 /// One line for a TOML error: where it is, the offending line's text, and what is wrong
-/// (toml's own Display spans several lines with a source excerpt).
-fn parse_message(text: &str, e: &toml::de::Error) -> String {
+/// (toml's own Display spans several lines with a source excerpt). Shared with the simulator's
+/// configuration.
+pub fn parse_message(text: &str, e: &toml::de::Error) -> String {
     let message = e.message().trim().replace('\n', " ");
     match e.span() {
         Some(span) => {
@@ -596,7 +597,8 @@ fn parse_message(text: &str, e: &toml::de::Error) -> String {
     }
 }
 
-fn finite(field: &str, v: f64) -> Result<f64, ConfigError> {
+/// `v` if finite, else [`ConfigError::Invalid`] naming `field`.
+pub fn finite(field: &str, v: f64) -> Result<f64, ConfigError> {
     if v.is_finite() {
         Ok(v)
     } else {
@@ -607,7 +609,8 @@ fn finite(field: &str, v: f64) -> Result<f64, ConfigError> {
     }
 }
 
-fn positive(field: &str, v: f64) -> Result<f64, ConfigError> {
+/// `v` if finite and positive, else [`ConfigError::Invalid`] naming `field`.
+pub fn positive(field: &str, v: f64) -> Result<f64, ConfigError> {
     finite(field, v)?;
     if v > 0.0 {
         Ok(v)
@@ -619,7 +622,8 @@ fn positive(field: &str, v: f64) -> Result<f64, ConfigError> {
     }
 }
 
-fn non_negative(field: &str, v: f64) -> Result<f64, ConfigError> {
+/// `v` if finite and not negative, else [`ConfigError::Invalid`] naming `field`.
+pub fn non_negative(field: &str, v: f64) -> Result<f64, ConfigError> {
     finite(field, v)?;
     if v >= 0.0 {
         Ok(v)

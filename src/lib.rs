@@ -17,7 +17,7 @@
 //! | [`control`] | per-robot QP law (eq. 15), payload velocity, path following, PID, force -> setpoints |
 //! | [`solve`] | the mechanics as stateless calls with JSON reports (CLI and API share them) |
 //! | [`cli`] | parsing of command-line point lists |
-//! | [`link`] | MAVLink transports (UDP, in-memory) and PX4 mode encoding |
+//! | [`link`] | MAVLink 2 codec (bytes in, bytes out, signing), transports (UDP, in-memory) and PX4 mode encoding, shared with the simulator |
 //! | [`gateway`] | vehicle registry, commands with acknowledgement, clocks, the mission interface |
 //! | [`store`] | SQLite persistence of trajectories, plans and missions (WAL, synchronous FULL) |
 //! | [`api`] | the operator HTTP + websocket API (axum), OpenAPI document, dashboard |

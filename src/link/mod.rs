@@ -11,14 +11,16 @@
 //! The `mavlink` crate is re-exported so every crate of the workspace uses the same version and
 //! dialect: `skyhook::link::mavlink::dialects::common`, aliased as [`common`].
 
+#![warn(missing_docs)]
+
 pub mod codec;
 pub mod px4;
 pub mod tlog;
 pub mod transport;
 
 pub use codec::{
-    DecodeError, DecodeStats, Decoded, Decoder, Encoder, Frame, SigningKeyError, SigningOptions,
-    parse_signing_key_hex,
+    DecodeError, DecodeStats, Decoded, Decoder, EncodeError, Encoder, Frame, SigningKeyError,
+    SigningOptions, parse_signing_key_hex,
 };
 pub use mavlink;
 /// The `common` MAVLink dialect (the only one the project speaks).

@@ -109,6 +109,21 @@ impl Px4Mode {
         [1.0, main as f32, sub as f32]
     }
 
+    /// The mode a MAV_CMD_DO_SET_MODE asks for (the vehicle side of
+    /// [`Px4Mode::set_mode_params`]): param1 must carry MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    /// param2 is the main mode, param3 the sub mode. `None` when the flag is missing or a value
+    /// is not a byte.
+    pub fn from_set_mode_params(param1: f32, param2: f32, param3: f32) -> Option<Px4Mode> {
+        let byte = |v: f32| {
+            let r = v.round();
+            (r.is_finite() && (0.0..=255.0).contains(&r)).then_some(r as u8)
+        };
+        if byte(param1)? & 1 == 0 {
+            return None;
+        }
+        Some(Px4Mode::from_main_sub(byte(param2)?, byte(param3)?))
+    }
+
     /// The name PX4's ground stations show.
     pub fn name(self) -> String {
         match self {
@@ -144,5 +159,12 @@ mod tests {
         assert_eq!(Px4Mode::Offboard.custom_mode(), 6 << 16);
         assert_eq!(Px4Mode::Hold.custom_mode(), (4 << 16) | (3 << 24));
         assert_eq!(Px4Mode::Offboard.set_mode_params(), [1.0, 6.0, 0.0]);
+        for m in [Px4Mode::Hold, Px4Mode::Offboard, Px4Mode::Land] {
+            let [a, b, c] = m.set_mode_params();
+            assert_eq!(Px4Mode::from_set_mode_params(a, b, c), Some(m));
+        }
+        assert_eq!(Px4Mode::from_set_mode_params(0.0, 6.0, 0.0), None);
+        assert_eq!(Px4Mode::from_set_mode_params(1.0, f32::NAN, 0.0), None);
+        assert_eq!(Px4Mode::from_set_mode_params(1.0, 300.0, 0.0), None);
     }
 }
