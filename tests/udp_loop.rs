@@ -19,7 +19,8 @@ use std::time::{Duration, Instant};
 
 #[test]
 fn flies_a_quarter_circle_over_udp_against_the_simulator_process() {
-    let base = 30_000 + (std::process::id() % 1000) as u16 * 64;
+    // 500 slots of 64 ports: 30000 + 499 * 64 + 63 stays below 65536.
+    let base = 30_000 + (std::process::id() % 500) as u16 * 64;
     let mut lab = lab_on_ports(base);
     let dir = std::env::temp_dir().join(format!("skyhook-udp-{}", std::process::id()));
     lab.mission.tlog_dir = dir.display().to_string();
