@@ -18,8 +18,11 @@
 //! | [`solve`] | the mechanics as stateless calls with JSON reports (CLI and API share them) |
 //! | [`cli`] | parsing of command-line point lists |
 //! | [`link`] | MAVLink 2 codec (bytes in, bytes out, signing), transports (UDP, in-memory) and PX4 mode encoding, shared with the simulator |
-//! | [`gateway`] | vehicle registry, commands with acknowledgement, clocks |
+//! | [`gateway`] | vehicle registry, commands with acknowledgement, clocks, the mission interface |
+//! | [`store`] | SQLite persistence of trajectories, plans and missions (WAL, synchronous FULL) |
+//! | [`api`] | the operator HTTP + websocket API (axum), OpenAPI document, dashboard |
 
+pub mod api;
 pub mod cli;
 pub mod config;
 pub mod control;
@@ -29,3 +32,4 @@ pub mod link;
 pub mod mechanics;
 pub mod planning;
 pub mod solve;
+pub mod store;
