@@ -367,7 +367,7 @@ impl Default for ControlConfig {
         ControlConfig {
             rate_hz: 20.0,
             gain_k: [1.0; 3],
-            max_speed_m_s: 0.5,
+            max_speed_m_s: 0.3,
             path_speed_wp_s: 0.25,
             pid_kp: 1.2,
             pid_ki: 0.3,

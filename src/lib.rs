@@ -18,14 +18,16 @@
 //! | [`solve`] | the mechanics as stateless calls with JSON reports (CLI and API share them) |
 //! | [`cli`] | parsing of command-line point lists |
 //! | [`link`] | MAVLink 2 codec (bytes in, bytes out, signing), transports (UDP, in-memory) and PX4 mode encoding, shared with the simulator |
-//! | [`gateway`] | vehicle registry, commands with acknowledgement, clocks, the mission interface |
+//! | [`gateway`] | vehicle registry, commands with acknowledgement, motion capture, the mission executor, the ground station core and its UDP runner |
 //! | [`store`] | SQLite persistence of trajectories, plans and missions (WAL, synchronous FULL) |
 //! | [`api`] | the operator HTTP + websocket API (axum), OpenAPI document, dashboard |
+//! | [`demo`] | `skyhook demo`: simulator process + gateway + API, flies an example, prints Table 1 |
 
 pub mod api;
 pub mod cli;
 pub mod config;
 pub mod control;
+pub mod demo;
 pub mod frames;
 pub mod gateway;
 pub mod link;

@@ -53,6 +53,36 @@ enum Command {
         #[arg(long, allow_hyphen_values = true)]
         seed: Option<u64>,
     },
+    /// The whole system on this machine: the simulator (three vehicles, cables, payload) as a
+    /// separate process over MAVLink/UDP, the gateway, the API and dashboard; plans and flies
+    /// the paper's circle and prints its Table 1. Keeps serving the dashboard until Ctrl-C
+    /// unless --exit-after.
+    Demo {
+        /// Configuration file (TOML).
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+        /// Simulator settings (TOML): the lab's realism by default.
+        #[arg(long, default_value = "config/sim-lab.toml")]
+        sim: PathBuf,
+        /// The trajectory to fly.
+        #[arg(long, value_enum, default_value = "circle")]
+        example: ExampleArg,
+        /// Planning quality measure.
+        #[arg(long, value_enum, default_value = "distance")]
+        metric: MetricArg,
+        /// Exit when the mission ends instead of serving the dashboard.
+        #[arg(long)]
+        exit_after: bool,
+        /// Print the summary as one JSON object on stdout (progress goes to stderr).
+        #[arg(long)]
+        json: bool,
+        /// Address to serve the API and dashboard on (default: api.bind of the config).
+        #[arg(long)]
+        bind: Option<SocketAddr>,
+        /// Directory of the persistent store (default: api.data_dir of the config).
+        #[arg(long)]
+        data_dir: Option<PathBuf>,
+    },
     /// Serve the operator API and dashboard, flying missions over MAVLink/UDP until Ctrl-C or
     /// SIGTERM. Prints the URL it serves on.
     Serve {
@@ -80,6 +110,24 @@ impl From<MetricArg> for Metric {
         match m {
             MetricArg::Distance => Metric::Distance,
             MetricArg::Frequency => Metric::Frequency,
+        }
+    }
+}
+
+/// `--example` values of the demo.
+#[derive(Clone, Copy, ValueEnum)]
+enum ExampleArg {
+    Circle,
+    Line,
+    Rotate120,
+}
+
+impl ExampleArg {
+    fn name(self) -> &'static str {
+        match self {
+            ExampleArg::Circle => "circle",
+            ExampleArg::Line => "line",
+            ExampleArg::Rotate120 => "rotate120",
         }
     }
 }
@@ -118,10 +166,10 @@ fn print_json<T: serde::Serialize>(value: &T) -> Result<()> {
     Ok(())
 }
 
-/// Logs to stderr; `RUST_LOG` selects (default: info).
-fn init_tracing() {
+/// Logs to stderr; `RUST_LOG` selects (default: `default_level`).
+fn init_tracing(default_level: &str) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_level));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
@@ -140,7 +188,7 @@ fn serve(config: PathBuf, bind: Option<SocketAddr>, data_dir: Option<PathBuf>) -
     config
         .validate()
         .context("arguments `--bind` / `--data-dir`")?;
-    init_tracing();
+    init_tracing("info");
     let config = Arc::new(config);
     let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;
     let (gateway, thread) = skyhook::gateway::runtime::start_udp(config.clone())
@@ -154,6 +202,72 @@ fn serve(config: PathBuf, bind: Option<SocketAddr>, data_dir: Option<PathBuf>) -
     gateway.stop();
     let _ = thread.join();
     Ok(served?)
+}
+
+/// Options of `skyhook demo` as given on the command line.
+struct DemoArgs {
+    config: PathBuf,
+    sim: PathBuf,
+    example: ExampleArg,
+    metric: MetricArg,
+    exit_after: bool,
+    json: bool,
+    bind: Option<SocketAddr>,
+    data_dir: Option<PathBuf>,
+}
+
+/// `skyhook demo`: see [`skyhook::demo`].
+fn demo(args: DemoArgs) -> Result<()> {
+    let mut config = load_config(&args.config)?;
+    if let Some(bind) = args.bind {
+        config.api.bind = bind;
+    }
+    if let Some(dir) = &args.data_dir {
+        config.api.data_dir = dir.display().to_string();
+    }
+    config
+        .validate()
+        .context("arguments `--bind` / `--data-dir`")?;
+    if !args.sim.exists() {
+        anyhow::bail!("argument `--sim` ({}): no such file", args.sim.display());
+    }
+    // The demo narrates itself; the gateway's and the API's own logs only when asked for.
+    init_tracing("warn");
+    let options = skyhook::demo::DemoOptions {
+        example: args.example.name().to_string(),
+        metric: Metric::from(args.metric).name().to_string(),
+        sim_config: Some(args.sim.clone()),
+        sim_binary: None,
+        connect_timeout_s: 30.0,
+    };
+    let json = args.json;
+    let say = move |line: &str| {
+        if json {
+            eprintln!("{line}");
+        } else {
+            println!("{line}");
+        }
+    };
+    let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;
+    runtime.block_on(async {
+        let demo = skyhook::demo::run(config, &args.config, options, say).await?;
+        if json {
+            println!("{}", serde_json::to_string_pretty(&demo.summary)?);
+        } else {
+            println!("\n{}", demo.summary.table());
+        }
+        if !args.exit_after {
+            say(&format!(
+                "serving the dashboard at {} until Ctrl-C (the vehicles hold)",
+                demo.summary.dashboard
+            ));
+            skyhook::api::shutdown_signal().await;
+        }
+        let completed = demo.summary.phase == skyhook::gateway::mission::MissionPhase::Completed;
+        demo.shutdown().await?;
+        anyhow::ensure!(completed, "the mission did not complete");
+        Ok(())
+    })
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -219,6 +333,25 @@ fn run(cli: Cli) -> Result<()> {
             bind,
             data_dir,
         } => serve(config, bind, data_dir),
+        Command::Demo {
+            config,
+            sim,
+            example,
+            metric,
+            exit_after,
+            json,
+            bind,
+            data_dir,
+        } => demo(DemoArgs {
+            config,
+            sim,
+            example,
+            metric,
+            exit_after,
+            json,
+            bind,
+            data_dir,
+        }),
     }
 }
 

@@ -31,10 +31,13 @@ export function renderVehicles(vehicles) {
     link.appendChild(pill);
     cell(tr, v.armed ? "armed" : "disarmed");
     cell(tr, v.mode_name || "–");
+    // Percent when the vehicle reports it (the voltage otherwise): keeps the table narrow.
     const battery =
-      v.battery_v == null
-        ? "–"
-        : `${fmt(v.battery_v, 1)} V` + (v.battery_percent == null ? "" : ` (${fmt(v.battery_percent, 0)} %)`);
+      v.battery_percent != null
+        ? `${fmt(v.battery_percent, 0)} %`
+        : v.battery_v == null
+          ? "–"
+          : `${fmt(v.battery_v, 1)} V`;
     cell(tr, battery, "num");
     cell(tr, `${fmt(v.loss_percent, 1)} %`, "num");
     return tr;

@@ -108,9 +108,10 @@ struct MetricSums {
 }
 
 impl MetricSums {
-    fn metrics(&self) -> MissionMetrics {
+    /// The metrics so far; `now_s` ends the following time while it lasts.
+    fn metrics(&self, now_s: Option<f64>) -> MissionMetrics {
         let n = self.samples.max(1) as f64;
-        let duration_s = match (self.following_since_s, self.following_until_s) {
+        let duration_s = match (self.following_since_s, self.following_until_s.or(now_s)) {
             (Some(a), Some(b)) => (b - a).max(0.0),
             _ => 0.0,
         };
@@ -283,7 +284,7 @@ impl MissionExecutor {
             phase: self.phase,
             progress_s: self.follower.progress(),
             waypoints: self.plan.waypoints.len(),
-            metrics: self.sums.metrics(),
+            metrics: self.sums.metrics(self.last_tick_s),
             failsafe_reason: self.reason.clone(),
             tlog: self.tlog.clone(),
             events: self.events.clone(),
