@@ -189,22 +189,11 @@ fn denied_and_unanswered_commands_are_reported_after_their_retries() {
     let mut ls = Lockstep::new(lab, lab_sim(), start_of(&plan), &dir);
     ls.connect(5.0);
     // OFFBOARD without a setpoint stream: PX4 refuses it.
-    let [p1, p2, p3] = Px4Mode::Offboard.set_mode_params();
-    let offboard = CommandRequest {
-        command: MavCmd::MAV_CMD_DO_SET_MODE,
-        params: [p1, p2, p3, 0.0, 0.0, 0.0, 0.0],
-        target_system: 1,
-        target_component: 1,
-    };
+    let offboard = CommandRequest::set_mode(Px4Mode::Offboard, 1, 1);
     ls.station.command(0, offboard).unwrap();
     // Arming a vehicle whose link is cut: never answered.
     ls.sim.set_link_cut(2, true);
-    let arm = CommandRequest {
-        command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-        params: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        target_system: 3,
-        target_component: 1,
-    };
+    let arm = CommandRequest::arm(3, 1);
     ls.station.command(2, arm).unwrap();
     let mut outcomes = Vec::new();
     ls.run(5.0, |l| {

@@ -364,10 +364,7 @@ impl MissionExecutor {
         if *outcome == CommandOutcome::Accepted {
             return;
         }
-        let hold_cmd = request.command == MavCmd::MAV_CMD_DO_SET_MODE
-            && request.params[1] == Px4Mode::Hold.set_mode_params()[1]
-            && request.params[2] == Px4Mode::Hold.set_mode_params()[2];
-        if hold_cmd {
+        if request.selects_mode(Px4Mode::Hold) {
             // The vehicle will not (or cannot) hold on command; it keeps getting hold setpoints
             // and its own offboard-loss failsafe covers a dead link.
             self.hold_requested[vehicle] = false;
@@ -501,12 +498,10 @@ impl MissionExecutor {
                     self.event(now_s, format!("vehicle {}: arming", i + 1));
                     out.push(Action::Command {
                         vehicle: i,
-                        request: CommandRequest {
-                            command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-                            params: [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                            target_system: v.system_id,
-                            target_component: self.config.network.vehicles[i].component_id,
-                        },
+                        request: CommandRequest::arm(
+                            v.system_id,
+                            self.config.network.vehicles[i].component_id,
+                        ),
                     });
                 }
             }
@@ -728,7 +723,7 @@ impl MissionExecutor {
         for (i, v) in vehicles.iter().enumerate().take(3) {
             out.push(Action::Command {
                 vehicle: i,
-                request: set_mode(
+                request: CommandRequest::set_mode(
                     Px4Mode::Offboard,
                     v.system_id,
                     self.config.network.vehicles[i].component_id,
@@ -757,7 +752,7 @@ impl MissionExecutor {
                 self.hold_sent[i] = true;
                 out.push(Action::Command {
                     vehicle: i,
-                    request: set_mode(
+                    request: CommandRequest::set_mode(
                         Px4Mode::Hold,
                         v.system_id,
                         self.config.network.vehicles[i].component_id,
@@ -904,16 +899,6 @@ pub fn planned_pose_at(plan: &Plan, s: f64) -> Pose {
     Pose {
         position_m: a.position_m + (b.position_m - a.position_m) * t,
         world_from_body: q.to_rotation_matrix(),
-    }
-}
-
-fn set_mode(mode: Px4Mode, system_id: u8, component_id: u8) -> CommandRequest {
-    let [p1, p2, p3] = mode.set_mode_params();
-    CommandRequest {
-        command: MavCmd::MAV_CMD_DO_SET_MODE,
-        params: [p1, p2, p3, 0.0, 0.0, 0.0, 0.0],
-        target_system: system_id,
-        target_component: component_id,
     }
 }
 

@@ -147,8 +147,11 @@ pub enum MissionError {
     Unavailable,
 }
 
-/// The interface the operator API uses to fly missions. Implemented by the gateway's executor
-/// handle; every method returns at once (the flying happens on the gateway's own thread).
+/// The interface the operator API uses to fly missions. Implemented by the gateway's handle
+/// ([`crate::gateway::runtime::GatewayHandle`]); the flying happens on the gateway's own thread.
+/// `telemetry` and `subscribe` return at once; `start` and `abort` wait for the gateway thread's
+/// answer (a millisecond normally, at most 2 s), so async callers should run them on a blocking
+/// pool.
 pub trait MissionControl: Send + Sync {
     /// Starts flying `plan` as mission `id`. Only one mission flies at a time.
     fn start(&self, id: String, plan: Arc<Plan>) -> Result<(), MissionError>;
