@@ -1,7 +1,7 @@
 //! The `skyhook` command line: parse arguments, load the config, call the library, print JSON.
 
 use anyhow::{Context, Result};
-use clap::{ArgGroup, Parser, Subcommand, ValueEnum};
+use clap::{ArgGroup, Args, Parser, Subcommand, ValueEnum};
 use skyhook::cli::{parse_numbers, parse_points};
 use skyhook::config::Config;
 use skyhook::gateway::mission::MissionControl;
@@ -57,32 +57,7 @@ enum Command {
     /// separate process over MAVLink/UDP, the gateway, the API and dashboard; plans and flies
     /// the paper's circle and prints its Table 1. Keeps serving the dashboard until Ctrl-C
     /// unless --exit-after.
-    Demo {
-        /// Configuration file (TOML).
-        #[arg(long, default_value = "config/default.toml")]
-        config: PathBuf,
-        /// Simulator settings (TOML): the lab's realism by default.
-        #[arg(long, default_value = "config/sim-lab.toml")]
-        sim: PathBuf,
-        /// The trajectory to fly.
-        #[arg(long, value_enum, default_value = "circle")]
-        example: ExampleArg,
-        /// Planning quality measure.
-        #[arg(long, value_enum, default_value = "distance")]
-        metric: MetricArg,
-        /// Exit when the mission ends instead of serving the dashboard.
-        #[arg(long)]
-        exit_after: bool,
-        /// Print the summary as one JSON object on stdout (progress goes to stderr).
-        #[arg(long)]
-        json: bool,
-        /// Address to serve the API and dashboard on (default: api.bind of the config).
-        #[arg(long)]
-        bind: Option<SocketAddr>,
-        /// Directory of the persistent store (default: api.data_dir of the config).
-        #[arg(long)]
-        data_dir: Option<PathBuf>,
-    },
+    Demo(DemoArgs),
     /// Serve the operator API and dashboard, flying missions over MAVLink/UDP until Ctrl-C or
     /// SIGTERM. Prints the URL it serves on.
     Serve {
@@ -204,15 +179,32 @@ fn serve(config: PathBuf, bind: Option<SocketAddr>, data_dir: Option<PathBuf>) -
     Ok(served?)
 }
 
-/// Options of `skyhook demo` as given on the command line.
+/// Options of `skyhook demo`.
+#[derive(Args)]
 struct DemoArgs {
+    /// Configuration file (TOML).
+    #[arg(long, default_value = "config/default.toml")]
     config: PathBuf,
+    /// Simulator settings (TOML): the lab's realism by default.
+    #[arg(long, default_value = "config/sim-lab.toml")]
     sim: PathBuf,
+    /// The trajectory to fly.
+    #[arg(long, value_enum, default_value = "circle")]
     example: ExampleArg,
+    /// Planning quality measure.
+    #[arg(long, value_enum, default_value = "distance")]
     metric: MetricArg,
+    /// Exit when the mission ends instead of serving the dashboard.
+    #[arg(long)]
     exit_after: bool,
+    /// Print the summary as one JSON object on stdout (progress goes to stderr).
+    #[arg(long)]
     json: bool,
+    /// Address to serve the API and dashboard on (default: api.bind of the config).
+    #[arg(long)]
     bind: Option<SocketAddr>,
+    /// Directory of the persistent store (default: api.data_dir of the config).
+    #[arg(long)]
     data_dir: Option<PathBuf>,
 }
 
@@ -333,25 +325,7 @@ fn run(cli: Cli) -> Result<()> {
             bind,
             data_dir,
         } => serve(config, bind, data_dir),
-        Command::Demo {
-            config,
-            sim,
-            example,
-            metric,
-            exit_after,
-            json,
-            bind,
-            data_dir,
-        } => demo(DemoArgs {
-            config,
-            sim,
-            example,
-            metric,
-            exit_after,
-            json,
-            bind,
-            data_dir,
-        }),
+        Command::Demo(args) => demo(args),
     }
 }
 

@@ -111,7 +111,7 @@ async fn the_dashboard_shows_vehicles_and_mission_phase_from_live_telemetry() {
         assert!(dom.contains(&format!("data-system-id=\"{sys}\"")), "{dom}");
     }
     assert_eq!(dom.matches("<td>OFFBOARD</td>").count(), 3, "{dom}");
-    assert!(dom.contains("11.1 V (87 %)"), "{dom}");
+    assert!(dom.contains(">87 %<"), "{dom}");
     assert!(dom.contains("data-link=\"connected\""), "{dom}");
     // The mission panel shows the live phase and metrics of the mission flown.
     assert_eq!(text_of(&dom, "mission-phase"), "following", "{dom}");

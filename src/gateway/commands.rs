@@ -156,6 +156,19 @@ struct Pending {
     last_sent_s: f64,
 }
 
+impl Pending {
+    fn timed_out(&self, now_s: f64) -> Finished {
+        Finished {
+            id: self.id,
+            request: self.request,
+            outcome: CommandOutcome::TimedOut {
+                attempts: self.attempts,
+            },
+            at_s: now_s,
+        }
+    }
+}
+
 /// Retries and ACK matching for every vehicle's commands.
 #[derive(Debug, Clone)]
 pub struct CommandTracker {
@@ -262,14 +275,7 @@ impl CommandTracker {
                 p.last_sent_s = now_s;
                 true
             } else {
-                done.push(Finished {
-                    id: p.id,
-                    request: p.request,
-                    outcome: CommandOutcome::TimedOut {
-                        attempts: p.attempts,
-                    },
-                    at_s: now_s,
-                });
+                done.push(p.timed_out(now_s));
                 false
             }
         });
@@ -289,14 +295,7 @@ impl CommandTracker {
             if p.request.target_system != target_system {
                 return true;
             }
-            done.push(Finished {
-                id: p.id,
-                request: p.request,
-                outcome: CommandOutcome::TimedOut {
-                    attempts: p.attempts,
-                },
-                at_s: now_s,
-            });
+            done.push(p.timed_out(now_s));
             false
         });
         done

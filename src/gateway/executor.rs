@@ -623,49 +623,41 @@ impl MissionExecutor {
         // Each robot's own law, then its own setpoint controller.
         let payload_state = PayloadState::new(&self.payload, &pose, self.estimator.twist_or_rest());
         let cable_forces = self.cable_feed_forward(&q, &pose);
+        let mut setpoints = Vec::with_capacity(3);
         for i in 0..3 {
             let input = RobotState {
                 position_m: q[i],
                 desired_m: goals[i],
                 payload: payload_state,
             };
-            let u = match self.laws[i].update(&input, dt_s) {
-                Ok(cmd) => cmd.velocity_m_s,
-                Err(e) => {
-                    self.hold_team(
-                        HoldKind::Failsafe,
-                        format!("robot {} law: {e}", i + 1),
-                        now_s,
-                    );
-                    return self.stream_hold(dt_s, mocap, vehicles, out);
-                }
-            };
-            let state = ControllerInput {
-                position_m: q[i],
-                velocity_m_s: v[i],
-                commanded_velocity_m_s: u,
-                cable_force_n: cable_forces[i],
-                yaw_rad: 0.0,
-            };
-            match self.controllers[i].update(&state, dt_s) {
-                Ok(sp) => {
-                    if following {
-                        self.sums.setpoints[i] += 1;
-                    }
-                    out.push(Action::Setpoint {
-                        vehicle: i,
-                        setpoint: sp.mav,
-                    });
-                }
-                Err(e) => {
-                    self.hold_team(
-                        HoldKind::Failsafe,
-                        format!("vehicle {} setpoint: {e}", i + 1),
-                        now_s,
-                    );
+            let step = self.laws[i]
+                .update(&input, dt_s)
+                .map_err(|e| format!("robot {} law: {e}", i + 1))
+                .and_then(|cmd| {
+                    let state = ControllerInput {
+                        position_m: q[i],
+                        velocity_m_s: v[i],
+                        commanded_velocity_m_s: cmd.velocity_m_s,
+                        cable_force_n: cable_forces[i],
+                        yaw_rad: 0.0,
+                    };
+                    self.controllers[i]
+                        .update(&state, dt_s)
+                        .map_err(|e| format!("vehicle {} setpoint: {e}", i + 1))
+                });
+            match step {
+                Ok(sp) => setpoints.push(sp.mav),
+                Err(why) => {
+                    self.hold_team(HoldKind::Failsafe, why, now_s);
                     return self.stream_hold(dt_s, mocap, vehicles, out);
                 }
             }
+        }
+        for (vehicle, setpoint) in setpoints.into_iter().enumerate() {
+            if following {
+                self.sums.setpoints[vehicle] += 1;
+            }
+            out.push(Action::Setpoint { vehicle, setpoint });
         }
 
         match self.phase {

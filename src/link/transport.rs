@@ -42,6 +42,21 @@ pub trait Transport: Send {
     }
 }
 
+/// A non-blocking UDP socket bound to `local`.
+fn bind_nonblocking(local: SocketAddr) -> Result<UdpSocket, TransportError> {
+    let socket = UdpSocket::bind(local).map_err(|source| TransportError::Io {
+        context: format!("bind {local}"),
+        source,
+    })?;
+    socket
+        .set_nonblocking(true)
+        .map_err(|source| TransportError::Io {
+            context: format!("set {local} non-blocking"),
+            source,
+        })?;
+    Ok(socket)
+}
+
 /// UDP bound to a local address, talking to one fixed remote address. Datagrams from any other
 /// source are dropped and counted: this link never answers "whoever sent last".
 #[derive(Debug)]
@@ -54,18 +69,8 @@ pub struct UdpTransport {
 impl UdpTransport {
     /// Binds `local` and addresses every datagram to `remote`.
     pub fn bind(local: SocketAddr, remote: SocketAddr) -> Result<UdpTransport, TransportError> {
-        let socket = UdpSocket::bind(local).map_err(|source| TransportError::Io {
-            context: format!("bind {local}"),
-            source,
-        })?;
-        socket
-            .set_nonblocking(true)
-            .map_err(|source| TransportError::Io {
-                context: format!("set {local} non-blocking"),
-                source,
-            })?;
         Ok(UdpTransport {
-            socket,
+            socket: bind_nonblocking(local)?,
             remote,
             foreign: 0,
         })
@@ -148,17 +153,9 @@ pub struct UdpListener {
 impl UdpListener {
     /// Binds `local`.
     pub fn bind(local: SocketAddr) -> Result<UdpListener, TransportError> {
-        let socket = UdpSocket::bind(local).map_err(|source| TransportError::Io {
-            context: format!("bind {local}"),
-            source,
-        })?;
-        socket
-            .set_nonblocking(true)
-            .map_err(|source| TransportError::Io {
-                context: format!("set {local} non-blocking"),
-                source,
-            })?;
-        Ok(UdpListener { socket })
+        Ok(UdpListener {
+            socket: bind_nonblocking(local)?,
+        })
     }
 
     /// The bound local address.
