@@ -268,13 +268,10 @@ impl MissionExecutor {
         &self.view
     }
 
-    /// True while the executor still needs its vehicles (not yet settled in a final state).
+    /// True while the executor still needs its vehicles: not in a final phase yet, or some
+    /// vehicle not yet confirmed in HOLD after one.
     pub fn active(&self) -> bool {
-        !self.phase.is_final() || self.hold_requested.iter().any(|&h| h) && !self.holding_done()
-    }
-
-    fn holding_done(&self) -> bool {
-        self.hold_kind.is_some() && self.hold_requested.iter().all(|&h| !h)
+        !self.phase.is_final() || self.hold_requested.iter().any(|&h| h)
     }
 
     /// The mission as the API shows it.

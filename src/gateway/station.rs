@@ -9,7 +9,7 @@
 //! from any other system id are counted and ignored.
 
 use crate::config::{Config, VehicleLinkConfig};
-use crate::gateway::commands::{CommandRequest, CommandTracker, Finished};
+use crate::gateway::commands::{CommandId, CommandRequest, CommandTracker, Finished, SubmitError};
 use crate::gateway::executor::{Action, MissionExecutor};
 use crate::gateway::mission::{
     MissionError, MissionPhase, MissionStatus, PayloadTelemetry, Telemetry,
@@ -496,16 +496,17 @@ impl GroundStation {
     }
 
     /// Sends a command to vehicle `i` through the tracker (retries, ACK matching). The outcome
-    /// arrives in the log and, during a mission, in the executor.
-    pub fn command(&mut self, i: usize, request: CommandRequest) -> Result<(), MissionError> {
+    /// arrives in [`GroundStation::take_command_outcomes`], the log and, during a mission, the
+    /// executor.
+    pub fn command(&mut self, i: usize, request: CommandRequest) -> Result<CommandId, SubmitError> {
         match self.commands.submit(request, self.now_s) {
-            Ok((_, msg)) => {
+            Ok((id, msg)) => {
                 self.send(i, &MavMessage::COMMAND_LONG(msg));
-                Ok(())
+                Ok(id)
             }
             Err(e) => {
                 self.log.push(format!("vehicle {}: {e}", i + 1));
-                Err(MissionError::BadPlan(e.to_string()))
+                Err(e)
             }
         }
     }
