@@ -11,7 +11,7 @@ use skyhook::config::Config;
 use skyhook::gateway::station::GroundStation;
 use skyhook::link::Encoder;
 use skyhook::link::MavMessage;
-use skyhook::link::transport::{MemoryTransport, Transport, memory_pair};
+use skyhook::link::transport::{MemoryTransport, Transport};
 use skyhook::planning::Metric;
 use std::sync::{Arc, OnceLock};
 
@@ -27,15 +27,7 @@ fn station() -> (GroundStation, Vec<MemoryTransport>, MemoryTransport) {
         .join(format!("skyhook-fuzz-{}", std::process::id()))
         .display()
         .to_string();
-    let mut ends: Vec<Box<dyn Transport>> = Vec::new();
-    let mut wires = Vec::new();
-    for _ in 0..3 {
-        let (a, b) = memory_pair();
-        ends.push(Box::new(a));
-        wires.push(b);
-    }
-    let (m, mocap) = memory_pair();
-    let mut gs = GroundStation::new(Arc::new(config), ends, Box::new(m)).unwrap();
+    let (mut gs, wires, mocap) = GroundStation::in_memory(Arc::new(config)).unwrap();
     // A mission in preflight, so that the executor sees whatever arrives.
     gs.start_mission("fuzz".into(), plan()).unwrap();
     (gs, wires, mocap)

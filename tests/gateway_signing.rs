@@ -8,7 +8,7 @@ use skyhook::gateway::station::GroundStation;
 use skyhook::link::common::{
     HEARTBEAT_DATA, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType,
 };
-use skyhook::link::transport::{MemoryTransport, Transport, memory_pair};
+use skyhook::link::transport::{MemoryTransport, Transport};
 use skyhook::link::{Decoder, Encoder, SigningOptions};
 use std::sync::Arc;
 
@@ -47,15 +47,7 @@ fn station() -> (GroundStation, Vec<MemoryTransport>, tempfile::TempDir) {
     let mut config = Config::default();
     config.network.signing_key_file = Some(key_file.display().to_string());
     config.validate().unwrap();
-    let mut ends: Vec<Box<dyn Transport>> = Vec::new();
-    let mut wires = Vec::new();
-    for _ in 0..3 {
-        let (a, b) = memory_pair();
-        ends.push(Box::new(a));
-        wires.push(b);
-    }
-    let (mocap, _mocap_wire) = memory_pair();
-    let gs = GroundStation::new(Arc::new(config), ends, Box::new(mocap)).unwrap();
+    let (gs, wires, _mocap) = GroundStation::in_memory(Arc::new(config)).unwrap();
     (gs, wires, dir)
 }
 

@@ -22,7 +22,7 @@ use crate::link::common::{
     MavType, SET_ATTITUDE_TARGET_DATA,
 };
 use crate::link::tlog::TlogWriter;
-use crate::link::transport::{Transport, TransportError};
+use crate::link::transport::{MemoryTransport, Transport, TransportError, memory_pair};
 use crate::planning::Plan;
 use std::sync::Arc;
 
@@ -196,6 +196,23 @@ impl GroundStation {
             log: Vec::new(),
             outcomes: Vec::new(),
         })
+    }
+
+    /// A ground station over in-memory transports (lockstep tests, replay): returns it with
+    /// the far ends of its vehicle links, in vehicle order, and of its motion-capture link.
+    pub fn in_memory(
+        config: Arc<Config>,
+    ) -> Result<(GroundStation, Vec<MemoryTransport>, MemoryTransport), StationError> {
+        let mut ends: Vec<Box<dyn Transport>> = Vec::new();
+        let mut wires = Vec::new();
+        for _ in 0..config.network.vehicles.len() {
+            let (a, b) = memory_pair();
+            ends.push(Box::new(a));
+            wires.push(b);
+        }
+        let (mocap_end, mocap_wire) = memory_pair();
+        let station = GroundStation::new(config, ends, Box::new(mocap_end))?;
+        Ok((station, wires, mocap_wire))
     }
 
     /// The configuration.

@@ -7,7 +7,7 @@ use firmware_sim::{Destination, Outbound, Scenario, Sim, SimConfig};
 use skyhook::config::Config;
 use skyhook::gateway::clock::{Clock, ManualClock};
 use skyhook::gateway::station::GroundStation;
-use skyhook::link::transport::{MemoryTransport, Transport, memory_pair};
+use skyhook::link::transport::{MemoryTransport, Transport};
 use skyhook::mechanics::Vec3;
 use skyhook::planning::{Metric, Plan, PlanOptions, Planner, Trajectory};
 use std::sync::Arc;
@@ -61,16 +61,8 @@ impl Lockstep {
     pub fn new(mut lab: Config, sim_cfg: SimConfig, robots: Vec<Vec3>, tlog_dir: &str) -> Lockstep {
         lab.mission.tlog_dir = tlog_dir.to_string();
         let sim = Sim::new(&lab, &sim_cfg, &Scenario::hover(robots)).expect("the simulator starts");
-        let mut station_ends: Vec<Box<dyn Transport>> = Vec::new();
-        let mut vehicle_wires = Vec::new();
-        for _ in 0..lab.network.vehicles.len() {
-            let (a, b) = memory_pair();
-            station_ends.push(Box::new(a));
-            vehicle_wires.push(b);
-        }
-        let (mocap_station, mocap_wire) = memory_pair();
-        let station = GroundStation::new(Arc::new(lab), station_ends, Box::new(mocap_station))
-            .expect("the ground station starts");
+        let (station, vehicle_wires, mocap_wire) =
+            GroundStation::in_memory(Arc::new(lab)).expect("the ground station starts");
         Lockstep {
             sim,
             station,

@@ -110,20 +110,13 @@ impl Gs {
 
     /// A COMMAND_LONG to vehicle i (system i+1, component 1).
     pub fn command(&mut self, i: usize, command: MavCmd, p: [f32; 7]) {
-        let msg = MavMessage::COMMAND_LONG(common::COMMAND_LONG_DATA {
-            param1: p[0],
-            param2: p[1],
-            param3: p[2],
-            param4: p[3],
-            param5: p[4],
-            param6: p[5],
-            param7: p[6],
+        let request = skyhook::gateway::commands::CommandRequest {
             command,
+            params: p,
             target_system: (i + 1) as u8,
             target_component: 1,
-            confirmation: 0,
-        });
-        self.send(i, &msg);
+        };
+        self.send(i, &MavMessage::COMMAND_LONG(request.to_message(0)));
     }
 
     /// Sends a command and returns the result of its ACK (within 50 ms of simulated time).
