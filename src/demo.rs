@@ -190,13 +190,60 @@ impl DemoSummary {
     }
 }
 
-/// The simulator process, killed when dropped.
+/// A `firmware-sim` process, killed when dropped.
 #[derive(Debug)]
 pub struct SimulatorProcess {
     child: Child,
 }
 
 impl SimulatorProcess {
+    /// Starts `binary` with the lab config at `config_path`, the vehicles hovering at `robots`
+    /// (world frame, m) and, if given, the simulator settings at `sim_config`. Its stdout is
+    /// discarded; its stderr is this process's.
+    pub fn start(
+        binary: &Path,
+        config_path: &Path,
+        robots: &[[f64; 3]],
+        sim_config: Option<&Path>,
+    ) -> Result<SimulatorProcess, DemoError> {
+        let fail = |reason: String| DemoError::Simulator {
+            path: binary.display().to_string(),
+            reason,
+        };
+        if !binary.exists() {
+            return Err(fail(
+                "not found: build it with `cargo build --release --workspace`".into(),
+            ));
+        }
+        let robots = robots
+            .iter()
+            .map(|p| format!("{},{},{}", p[0], p[1], p[2]))
+            .collect::<Vec<_>>()
+            .join(";");
+        let mut cmd = Command::new(binary);
+        cmd.arg("--config")
+            .arg(config_path)
+            .arg("--robots")
+            .arg(robots)
+            .arg("--quiet")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit());
+        if let Some(s) = sim_config {
+            cmd.arg("--sim").arg(s);
+        }
+        let child = cmd.spawn().map_err(|e| fail(e.to_string()))?;
+        Ok(SimulatorProcess { child })
+    }
+
+    /// The `firmware-sim` next to the running executable (where `cargo build` puts it).
+    pub fn default_binary() -> PathBuf {
+        std::env::current_exe()
+            .ok()
+            .and_then(|e| e.parent().map(|d| d.join("firmware-sim")))
+            .unwrap_or_else(|| PathBuf::from("firmware-sim"))
+    }
+
     /// True while it runs.
     pub fn running(&mut self) -> bool {
         matches!(self.child.try_wait(), Ok(None))
@@ -234,16 +281,6 @@ impl Demo {
         self.simulator = None;
         Ok(stopped?)
     }
-}
-
-fn sim_binary(opts: &DemoOptions) -> PathBuf {
-    if let Some(p) = &opts.sim_binary {
-        return p.clone();
-    }
-    std::env::current_exe()
-        .ok()
-        .and_then(|e| e.parent().map(|d| d.join("firmware-sim")))
-        .unwrap_or_else(|| PathBuf::from("firmware-sim"))
 }
 
 /// An API call through the router (the same handlers, middleware and auth as over HTTP).
@@ -300,42 +337,6 @@ async fn call(
         status: status.as_u16(),
         body: format!("not JSON ({e}): {text}"),
     })
-}
-
-fn start_simulator(
-    config_path: &Path,
-    robots: &[[f64; 3]],
-    opts: &DemoOptions,
-) -> Result<SimulatorProcess, DemoError> {
-    let bin = sim_binary(opts);
-    let fail = |reason: String| DemoError::Simulator {
-        path: bin.display().to_string(),
-        reason,
-    };
-    if !bin.exists() {
-        return Err(fail(
-            "not found: build it with `cargo build --release --workspace`".into(),
-        ));
-    }
-    let robots = robots
-        .iter()
-        .map(|p| format!("{},{},{}", p[0], p[1], p[2]))
-        .collect::<Vec<_>>()
-        .join(";");
-    let mut cmd = Command::new(&bin);
-    cmd.arg("--config")
-        .arg(config_path)
-        .arg("--robots")
-        .arg(robots)
-        .arg("--quiet")
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::inherit());
-    if let Some(s) = &opts.sim_config {
-        cmd.arg("--sim").arg(s);
-    }
-    let child = cmd.spawn().map_err(|e| fail(e.to_string()))?;
-    Ok(SimulatorProcess { child })
 }
 
 /// Runs the demo up to the end of the mission; `progress` gets one line per notable event.
@@ -403,7 +404,16 @@ pub async fn run(
         plan.totals.min_cone_margin
     ));
 
-    let mut simulator = start_simulator(config_path, &plan.waypoints[0].robots, &opts)?;
+    let binary = opts
+        .sim_binary
+        .clone()
+        .unwrap_or_else(SimulatorProcess::default_binary);
+    let mut simulator = SimulatorProcess::start(
+        &binary,
+        config_path,
+        &plan.waypoints[0].robots,
+        opts.sim_config.as_deref(),
+    )?;
     progress("simulator started: three vehicles hovering at the plan's first configuration");
     let deadline = Instant::now() + Duration::from_secs_f64(opts.connect_timeout_s);
     loop {
@@ -414,7 +424,7 @@ pub async fn run(
         }
         if !simulator.running() {
             return Err(DemoError::Simulator {
-                path: sim_binary(&opts).display().to_string(),
+                path: binary.display().to_string(),
                 reason: "exited before the vehicles connected".into(),
             });
         }
@@ -467,7 +477,7 @@ pub async fn run(
         }
         if !simulator.running() {
             return Err(DemoError::Simulator {
-                path: sim_binary(&opts).display().to_string(),
+                path: binary.display().to_string(),
                 reason: "exited during the mission".into(),
             });
         }

@@ -4,7 +4,7 @@
 
 use crate::config::Config;
 use crate::mechanics::direct::DirectSolver;
-use crate::mechanics::feasibility::{Limits, VehicleLimits, check_inverse, check_vehicle};
+use crate::mechanics::feasibility::{Limits, VehicleLimits, check_inverse};
 use crate::mechanics::inverse::{InverseOutcome, InverseParams, solve_inverse};
 use crate::mechanics::{EulerPose, InputError, Payload, Vec3, ViolationKind};
 use serde::{Deserialize, Serialize};
@@ -204,21 +204,12 @@ pub fn inverse(config: &Config, req: &InverseRequest) -> Result<InverseOutput, S
         limits: &config.limits,
         workspace: &config.workspace,
     };
-    let mut violations = check_inverse(&outcome, limits);
+    let vehicle = VehicleLimits::from_config(&config.limits, &config.vehicle);
+    let violations = check_inverse(&outcome, limits, &vehicle);
     let sol = match &outcome {
         InverseOutcome::Solved(s) => Some(s),
         InverseOutcome::UpsideDown { .. } => None,
     };
-    if let Some(s) = sol {
-        let vehicle = VehicleLimits::from_config(&config.limits, &config.vehicle);
-        check_vehicle(
-            &s.robots_m,
-            &s.attachments_m,
-            &s.tensions_n,
-            &vehicle,
-            &mut violations,
-        );
-    }
     Ok(InverseOutput {
         pose: req.pose,
         robots: sol.map(|s| s.robots_m.map(|p| arr(&p))),

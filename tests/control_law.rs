@@ -16,9 +16,10 @@ use skyhook::control::{
     RobotState, VelocityEstimator,
 };
 use skyhook::mechanics::cone::cone_report;
-use skyhook::mechanics::feasibility::{Limits, check_configuration, check_inverse};
+use skyhook::mechanics::feasibility::{Limits, VehicleLimits, check_inverse, check_q_m};
 use skyhook::mechanics::inverse::{InverseParams, solve_inverse};
 use skyhook::mechanics::{DirectSolver, Payload, Pose, Vec3};
+use skyhook::planning::{self, Metric, PlanOptions, Trajectory};
 
 const DT: f64 = 0.05;
 
@@ -32,7 +33,11 @@ fn configuration(cfg: &Config, pose: &Pose, params: [f64; 3]) -> Config9 {
         limits: &cfg.limits,
         workspace: &cfg.workspace,
     };
-    let v = check_inverse(&out, limits);
+    let v = check_inverse(
+        &out,
+        limits,
+        &VehicleLimits::from_config(&cfg.limits, &cfg.vehicle),
+    );
     assert!(v.is_empty(), "{pose:?} {params:?}: {v:?}");
     out.solution().unwrap().robots_m
 }
@@ -316,7 +321,9 @@ fn check_inverse_of(cfg: &Config, q: &Config9, pose: &Pose) -> usize {
         limits: &cfg.limits,
         workspace: &cfg.workspace,
     };
-    check_configuration(q, &tensions.tensions_n, &cone_report(&p, q), limits, &mut v);
+    let vehicle = VehicleLimits::from_config(&cfg.limits, &cfg.vehicle);
+    let cone = cone_report(&p, q);
+    check_q_m(q, &p, &tensions.tensions_n, &cone, limits, &vehicle, &mut v);
     v.len()
 }
 
@@ -371,61 +378,20 @@ fn rotation_by_180_deg_stops_in_the_invariant_set() {
     );
 }
 
-/// A small stand-in for the planner (Sect. 5.1, D_distance): for each payload pose the feasible
-/// grid point of (x1^, y1^, y2^) closest to the previous configuration.
-fn plan(cfg: &Config, poses: &[Pose]) -> Vec<Config9> {
-    let payload = Payload::from_config(&cfg.payload);
-    let limits = Limits {
-        limits: &cfg.limits,
-        workspace: &cfg.workspace,
-    };
-    let grid: Vec<f64> = (0..=12).map(|k| -0.8 + 0.1 * k as f64).collect();
-    let mut out: Vec<Config9> = Vec::new();
-    for pose in poses {
-        let mut best: Option<(f64, Config9)> = None;
-        for &x1 in &grid {
-            for &y1 in &grid {
-                for &y2 in &grid {
-                    let o = solve_inverse(&payload, pose, &InverseParams::from_array([x1, y1, y2]))
-                        .unwrap();
-                    let Some(sol) = o.solution() else { continue };
-                    if !check_inverse(&o, limits).is_empty() || sol.cone.margin < 0.1 {
-                        continue;
-                    }
-                    let d = match out.last() {
-                        Some(prev) => (0..3)
-                            .map(|i| (sol.robots_m[i] - prev[i]).norm_squared())
-                            .sum(),
-                        None => -sol.cone.margin,
-                    };
-                    if best.as_ref().is_none_or(|(bd, _)| d < *bd) {
-                        best = Some((d, sol.robots_m));
-                    }
-                }
-            }
-        }
-        out.push(best.expect("a feasible configuration").1);
-    }
-    out
-}
-
 #[test]
 fn follows_the_papers_circle_in_r9() {
-    // Sect. 6.2.1: x = 0.5 sin(t) + 0.45, y = 0.5 cos(t), z = 1, roll 0.3 cos(t), pitch 0.3 sin(t),
-    // t = n pi / 16, n = 0..32 (one loop; the path returns to its start).
+    // Sect. 6.2.1, planned by the real planner with the distance metric (one loop; the path
+    // returns to its start).
     let cfg = Config::default();
-    let poses: Vec<Pose> = (0..=32)
-        .map(|n| {
-            let t = n as f64 * std::f64::consts::PI / 16.0;
-            Pose::from_euler(
-                Vec3::new(0.5 * t.sin() + 0.45, 0.5 * t.cos(), 1.0),
-                0.3 * t.cos(),
-                0.3 * t.sin(),
-                0.0,
-            )
-        })
+    let trajectory = Trajectory::example("circle").unwrap();
+    let options = PlanOptions::from_config(&cfg.planner, Metric::Distance);
+    let plan = planning::plan(&cfg, &trajectory, &options).unwrap();
+    let poses: Vec<Pose> = plan.waypoints.iter().map(|w| w.pose.to_pose()).collect();
+    let waypoints: Vec<Config9> = plan
+        .waypoints
+        .iter()
+        .map(|w| w.robots.map(Vec3::from))
         .collect();
-    let waypoints = plan(&cfg, &poses);
     let mut follower = PathFollower::from_config(waypoints.clone(), &cfg.control).unwrap();
     let settings = LawSettings::from_config(&cfg.control, &cfg.limits);
     let mut team = Team::new(&cfg, settings, waypoints[0]);
@@ -451,17 +417,26 @@ fn follows_the_papers_circle_in_r9() {
 }
 
 /// Q_M as the follower's sweep sees it: where the payload would hang for `q` (direct solver), it
-/// is rigid, inside the cones by delta, and within the tension, separation and workspace limits.
+/// is rigid and in Q_M (tensions, cones by delta, separation, workspace, vehicle limits).
 fn in_q_m(cfg: &Config) -> impl FnMut(&Config9) -> bool + '_ {
     let mut solver = DirectSolver::new(&Payload::from_config(&cfg.payload));
     let mut violations = Vec::new();
+    let vehicle = VehicleLimits::from_config(&cfg.limits, &cfg.vehicle);
     move |q: &Config9| match solver.solve(q).ok().and_then(|r| r.equilibrium) {
         Some(eq) if eq.rigid() => {
             let limits = Limits {
                 limits: &cfg.limits,
                 workspace: &cfg.workspace,
             };
-            check_configuration(q, &eq.tensions_n, &eq.cone, limits, &mut violations);
+            check_q_m(
+                q,
+                &eq.attachments_m,
+                &eq.tensions_n,
+                &eq.cone,
+                limits,
+                &vehicle,
+                &mut violations,
+            );
             violations.is_empty()
         }
         _ => false,

@@ -6,7 +6,10 @@
 mod lockstep;
 #[path = "common/sim_process.rs"]
 mod sim_process;
+#[path = "support/mod.rs"]
+mod support;
 
+use axum::http::Method;
 use firmware_sim::runner::{Endpoints, RunOptions, run_realtime};
 use firmware_sim::{Scenario, Sim};
 use futures_util::StreamExt;
@@ -19,44 +22,26 @@ use std::collections::BTreeSet;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
+use support::TOKEN;
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 
-const TOKEN: &str = "websocket-test-token-0123456789";
-
-async fn http(addr: std::net::SocketAddr, method: &str, path: &str, body: Option<Value>) -> Value {
-    use http_body_util::{BodyExt, Full};
-    use hyper::Request;
-    let stream = tokio::net::TcpStream::connect(addr).await.unwrap();
-    let (mut sender, conn) =
-        hyper::client::conn::http1::handshake(hyper_util::rt::TokioIo::new(stream))
-            .await
-            .unwrap();
-    tokio::spawn(conn);
-    let mut req = Request::builder()
-        .method(method)
-        .uri(format!("http://{addr}{path}"))
-        .header("host", addr.to_string())
-        .header("authorization", format!("Bearer {TOKEN}"));
-    let bytes = match body {
-        Some(v) => {
-            req = req.header("content-type", "application/json");
-            v.to_string()
-        }
-        None => String::new(),
-    };
-    let resp = sender
-        .send_request(req.body(Full::new(axum::body::Bytes::from(bytes))).unwrap())
-        .await
-        .unwrap();
-    let status = resp.status();
-    let body = resp.into_body().collect().await.unwrap().to_bytes();
+/// POST/GET `path` with the test token; the answer must be a success and match the OpenAPI
+/// document (checked by the shared support code).
+async fn http(
+    addr: std::net::SocketAddr,
+    method: Method,
+    path: &str,
+    body: Option<Value>,
+) -> Value {
+    let answer = support::http(addr, method, path, body.as_ref(), true).await;
     assert!(
-        status.is_success(),
-        "{method} {path}: {status} {}",
-        String::from_utf8_lossy(&body)
+        answer.status.is_success(),
+        "{path}: {} {}",
+        answer.status,
+        answer.text
     );
-    serde_json::from_slice(&body).unwrap()
+    answer.json
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -77,11 +62,11 @@ async fn telemetry_streams_while_the_team_flies() {
     let addr = server.local_addr();
 
     // Plan the 120 deg turn (two waypoints, short) through the API.
-    let example = http(addr, "GET", "/api/v1/examples/rotate120", None).await;
-    let trajectory = http(addr, "POST", "/api/v1/trajectories", Some(example)).await;
+    let example = http(addr, Method::GET, "/api/v1/examples/rotate120", None).await;
+    let trajectory = http(addr, Method::POST, "/api/v1/trajectories", Some(example)).await;
     let planned = http(
         addr,
-        "POST",
+        Method::POST,
         "/api/v1/plans",
         Some(json!({"trajectory_id": trajectory["id"], "metric": "distance"})),
     )
@@ -143,7 +128,7 @@ async fn telemetry_streams_while_the_team_flies() {
     }
     let mission = http(
         addr,
-        "POST",
+        Method::POST,
         "/api/v1/missions",
         Some(json!({"plan_id": planned["id"]})),
     )
@@ -191,7 +176,7 @@ async fn telemetry_streams_while_the_team_flies() {
     assert_eq!(last["vehicles"].as_array().unwrap().len(), 3);
     assert!(last["payload"]["measured"]["position"].is_array());
     // The store recorded it too.
-    let stored = http(addr, "GET", &format!("/api/v1/missions/{id}"), None).await;
+    let stored = http(addr, Method::GET, &format!("/api/v1/missions/{id}"), None).await;
     assert_eq!(stored["status"]["phase"], "completed", "{stored}");
     assert_eq!(stored["final"], true);
 

@@ -8,7 +8,7 @@ mod lockstep;
 mod sim_process;
 
 use lockstep::{plan_example, start_of};
-use sim_process::{SimProcess, lab_on_ports, write_config};
+use sim_process::{lab_on_ports, start_sim_process, write_config};
 use skyhook::gateway::mission::{MissionControl, MissionPhase};
 use skyhook::gateway::registry::LinkState;
 use skyhook::gateway::runtime::start_udp;
@@ -30,7 +30,7 @@ fn flies_a_quarter_circle_over_udp_against_the_simulator_process() {
     quarter.waypoints.truncate(9);
     let plan = Arc::new(quarter);
 
-    let mut sim = SimProcess::start(&config_path, &start_of(&plan));
+    let mut sim = start_sim_process(&config_path, &start_of(&plan));
     let (gateway, thread) = start_udp(Arc::new(lab)).expect("the gateway binds its sockets");
     let deadline = Instant::now() + Duration::from_secs(20);
     while gateway

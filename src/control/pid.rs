@@ -21,7 +21,6 @@ use super::setpoint::{
 };
 use super::{ControlError, check_dt, check_positive};
 use crate::config::{ControlConfig, GRAVITY_M_S2, VehicleConfig};
-use crate::mechanics::statics::equilibrium_tensions;
 use crate::mechanics::{Vec3, check_points};
 use serde::Serialize;
 
@@ -125,21 +124,19 @@ impl PositionPid {
     }
 }
 
-/// The force each cable exerts on its robot (N, W): `-T_i (q_i - p_i) / |q_i - p_i|` with the
-/// tensions of the statics (`lambda = -W^+ g`, DESIGN Sect. 2) at this configuration; a
-/// negative tension (a cable that would have to push) counts as a slack cable, zero force.
+/// The force each cable exerts on its robot (N, W): `-T_i (q_i - p_i) / |q_i - p_i|` for
+/// tensions `tensions_n` (e.g. the statics' `lambda = -W^+ g` at this configuration, DESIGN
+/// Sect. 2); a negative tension (a cable that would have to push) counts as slack, zero force.
 pub fn cable_forces_on_robots_n(
     attachments_m: &[Vec3; 3],
     robots_m: &[Vec3; 3],
-    com_m: &Vec3,
-    payload_weight_n: f64,
+    tensions_n: &[f64; 3],
 ) -> [Vec3; 3] {
-    let t = equilibrium_tensions(attachments_m, robots_m, com_m, payload_weight_n);
     [0, 1, 2].map(|i| {
         let d = robots_m[i] - attachments_m[i];
         let n = d.norm();
-        if n > 0.0 && t.tensions_n[i] > 0.0 {
-            -t.tensions_n[i] * d / n
+        if n > 0.0 && tensions_n[i] > 0.0 {
+            -tensions_n[i] * d / n
         } else {
             Vec3::zeros()
         }
@@ -287,6 +284,7 @@ mod tests {
     use super::*;
     use crate::config::Config;
     use crate::control::test_support::held_at;
+    use crate::mechanics::statics::equilibrium_tensions;
     use crate::mechanics::{Payload, Pose};
 
     #[test]
@@ -322,12 +320,14 @@ mod tests {
         let payload = Payload::from_config(&cfg.payload);
         let pose = Pose::from_euler(Vec3::new(0.0, 0.0, 1.0), 0.1, -0.05, 0.4);
         let sol = held_at(&payload, &pose);
-        let cables = cable_forces_on_robots_n(
+        let statics = equilibrium_tensions(
             &sol.attachments_m,
             &sol.robots_m,
             &pose.position_m,
             payload.weight_n(),
         );
+        let cables =
+            cable_forces_on_robots_n(&sol.attachments_m, &sol.robots_m, &statics.tensions_n);
         // The cables together hold the payload: their pulls on the robots sum to its weight, down.
         let total: Vec3 = cables.iter().sum();
         assert!(

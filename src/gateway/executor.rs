@@ -31,8 +31,9 @@ use crate::gateway::mocap::MocapState;
 use crate::gateway::registry::{LinkState, VehicleState};
 use crate::link::px4::Px4Mode;
 use crate::mechanics::cone::cone_report;
+use crate::mechanics::feasibility::{Limits, VehicleLimits, check_q_m};
 use crate::mechanics::statics::equilibrium_tensions;
-use crate::mechanics::{DirectSolver, EulerPose, Payload, Pose, Vec3};
+use crate::mechanics::{DirectSolver, EulerPose, Payload, Pose, Vec3, Violation};
 use crate::planning::Plan;
 use mavlink::dialects::common::MavCmd;
 use nalgebra::UnitQuaternion;
@@ -68,13 +69,6 @@ pub struct StepView {
     pub tensions_n: Option<[f64; 3]>,
     /// Measured cone margin.
     pub cone_margin: Option<f64>,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum HoldKind {
-    Completed,
-    Failsafe,
-    Aborted,
 }
 
 /// A threshold that must stay crossed for a while before it counts.
@@ -147,7 +141,6 @@ pub struct MissionExecutor {
     payload: Payload,
     phase: MissionPhase,
     phase_since_s: f64,
-    started: bool,
     reason: Option<String>,
     events: Vec<MissionEvent>,
     tlog: Option<String>,
@@ -157,11 +150,12 @@ pub struct MissionExecutor {
     estimator: VelocityEstimator,
     direct: DirectSolver,
     goal_pose_guess: Option<Pose>,
+    vehicle_limits: VehicleLimits,
+    violations: Vec<Violation>,
     arm_requested: [bool; 3],
     offboard_requested: bool,
     hold_requested: [bool; 3],
     hold_sent: [bool; 3],
-    hold_kind: Option<HoldKind>,
     end_reached_s: Option<f64>,
     last_tick_s: Option<f64>,
     cone_alarm: Persistence,
@@ -217,6 +211,7 @@ impl MissionExecutor {
         )
         .map_err(bad)?;
         let payload = Payload::from_config(&config.payload);
+        let vehicle_limits = VehicleLimits::from_config(&config.limits, &config.vehicle);
         Ok(MissionExecutor {
             id,
             direct: DirectSolver::new(&payload),
@@ -225,7 +220,6 @@ impl MissionExecutor {
             plan,
             phase: MissionPhase::Pending,
             phase_since_s: 0.0,
-            started: false,
             reason: None,
             events: Vec::new(),
             tlog: None,
@@ -234,11 +228,12 @@ impl MissionExecutor {
             controllers,
             estimator,
             goal_pose_guess: None,
+            vehicle_limits,
+            violations: Vec::new(),
             arm_requested: [false; 3],
             offboard_requested: false,
             hold_requested: [false; 3],
             hold_sent: [false; 3],
-            hold_kind: None,
             end_reached_s: None,
             last_tick_s: None,
             cone_alarm: Persistence::default(),
@@ -320,19 +315,18 @@ impl MissionExecutor {
         if self.phase.is_final() {
             return;
         }
-        self.hold_team(HoldKind::Aborted, "aborted by the operator".into(), now_s);
+        self.hold_team(
+            MissionPhase::Aborted,
+            "aborted by the operator".into(),
+            now_s,
+        );
     }
 
-    fn hold_team(&mut self, kind: HoldKind, reason: String, now_s: f64) {
-        let phase = match kind {
-            HoldKind::Completed => MissionPhase::Completed,
-            HoldKind::Failsafe => MissionPhase::Failsafe,
-            HoldKind::Aborted => MissionPhase::Aborted,
-        };
-        if kind != HoldKind::Completed {
+    /// Ends the mission in `phase` (completed, failsafe or aborted): every vehicle holds.
+    fn hold_team(&mut self, phase: MissionPhase, reason: String, now_s: f64) {
+        if phase != MissionPhase::Completed {
             self.reason = Some(reason.clone());
         }
-        self.hold_kind = Some(kind);
         // Streamed setpoints freeze at the current positions (u = 0) until HOLD is confirmed.
         for c in &mut self.controllers {
             c.reset();
@@ -377,7 +371,7 @@ impl MissionExecutor {
                 self.reason = Some(reason.clone());
                 self.enter(MissionPhase::Failed, now_s, &reason);
             }
-            p if !p.is_final() => self.hold_team(HoldKind::Failsafe, reason, now_s),
+            p if !p.is_final() => self.hold_team(MissionPhase::Failsafe, reason, now_s),
             _ => {}
         }
     }
@@ -396,8 +390,7 @@ impl MissionExecutor {
             None => nominal,
         };
         self.last_tick_s = Some(now_s);
-        if !self.started {
-            self.started = true;
+        if self.phase == MissionPhase::Pending {
             self.enter(MissionPhase::Preflight, now_s, "");
         }
         self.feed_estimator(mocap);
@@ -405,7 +398,7 @@ impl MissionExecutor {
             MissionPhase::Preflight => self.preflight(now_s, vehicles, mocap, out),
             MissionPhase::Streaming | MissionPhase::EnteringOffboard | MissionPhase::Following => {
                 if let Some(why) = self.team_fault(now_s, vehicles, mocap) {
-                    self.hold_team(HoldKind::Failsafe, why, now_s);
+                    self.hold_team(MissionPhase::Failsafe, why, now_s);
                     self.stream_hold(dt_s, mocap, vehicles, out);
                 } else {
                     self.fly(now_s, dt_s, vehicles, mocap, out);
@@ -413,7 +406,10 @@ impl MissionExecutor {
             }
             _ => self.stream_hold(dt_s, mocap, vehicles, out),
         }
-        if self.hold_kind.is_some() {
+        if matches!(
+            self.phase,
+            MissionPhase::Completed | MissionPhase::Failsafe | MissionPhase::Aborted
+        ) {
             self.request_holds(vehicles, out);
         }
     }
@@ -580,9 +576,16 @@ impl MissionExecutor {
         // the start configuration; progress begins once every vehicle follows.
         let following = self.phase == MissionPhase::Following;
         let target = if following {
-            let limits = self.config.limits.clone();
+            // q(s) is in Q_M when the payload hangs uniquely below it (direct problem) and the
+            // configuration passes the planner's own checks.
+            let limits = Limits {
+                limits: &self.config.limits,
+                workspace: &self.config.workspace,
+            };
+            let vehicle = &self.vehicle_limits;
             let direct = &mut self.direct;
             let guess = &mut self.goal_pose_guess;
+            let violations = &mut self.violations;
             let feasible = |g: &[Vec3; 3]| {
                 let rep = match guess {
                     Some(p) => direct.solve_warm(g, p),
@@ -591,8 +594,16 @@ impl MissionExecutor {
                 match rep.ok().and_then(|r| r.equilibrium) {
                     Some(eq) if eq.unique() => {
                         *guess = eq.pose;
-                        eq.tensions_n.iter().all(|&t| t <= limits.max_tension_n)
-                            && eq.cone.margin >= 0.0
+                        check_q_m(
+                            g,
+                            &eq.attachments_m,
+                            &eq.tensions_n,
+                            &eq.cone,
+                            limits,
+                            vehicle,
+                            violations,
+                        );
+                        violations.is_empty()
                     }
                     _ => false,
                 }
@@ -601,7 +612,7 @@ impl MissionExecutor {
                 Ok(t) => Some(t),
                 Err(e) => {
                     self.hold_team(
-                        HoldKind::Failsafe,
+                        MissionPhase::Failsafe,
                         format!("path following failed: {e}"),
                         now_s,
                     );
@@ -614,12 +625,12 @@ impl MissionExecutor {
         let goals = target.map_or(self.follower.at(0.0), |t| t.goal_m);
         self.view.goals_m = Some(goals);
         let s_now = target.map_or(0.0, |t| t.s_closest);
-        let desired_pose = self.planned_pose_at(s_now);
+        let desired_pose = planned_pose_at(&self.plan, s_now);
         self.view.desired_payload = Some(desired_pose.to_euler_pose());
 
         // Each robot's own law, then its own setpoint controller.
         let payload_state = PayloadState::new(&self.payload, &pose, self.estimator.twist_or_rest());
-        let cable_forces = self.cable_feed_forward(&q, &pose);
+        let cable_forces = self.cable_feed_forward(&q, &pose, &tensions.tensions_n);
         let mut setpoints = Vec::with_capacity(3);
         for i in 0..3 {
             let input = RobotState {
@@ -645,7 +656,7 @@ impl MissionExecutor {
             match step {
                 Ok(sp) => setpoints.push(sp.mav),
                 Err(why) => {
-                    self.hold_team(HoldKind::Failsafe, why, now_s);
+                    self.hold_team(MissionPhase::Failsafe, why, now_s);
                     return self.stream_hold(dt_s, mocap, vehicles, out);
                 }
             }
@@ -693,7 +704,7 @@ impl MissionExecutor {
                     {
                         self.sums.following_until_s = Some(now_s);
                         self.hold_team(
-                            HoldKind::Completed,
+                            MissionPhase::Completed,
                             format!("end of the plan reached (largest robot error {err:.3} m)"),
                             now_s,
                         );
@@ -766,7 +777,10 @@ impl MissionExecutor {
         if !self.hold_requested.iter().any(|&h| h) {
             return;
         }
-        let cable_forces = self.cable_feed_forward(&q, &pose);
+        let attachments = self.payload.attachments_world(&pose);
+        let statics =
+            equilibrium_tensions(&attachments, &q, &pose.position_m, self.payload.weight_n());
+        let cable_forces = self.cable_feed_forward(&q, &pose, &statics.tensions_n);
         for i in 0..3 {
             let reachable = vehicles
                 .get(i)
@@ -793,19 +807,22 @@ impl MissionExecutor {
     /// The cable loads the statics predict for the robots where they are: the equilibrium of
     /// the direct problem at the measured robot configuration q (warm-started from the measured
     /// pose). It depends on q only, not on how the payload happens to swing, so it does not feed
-    /// the swing back into the vehicles. Falls back to the statics at the measured payload pose
-    /// when the direct problem has no unique answer.
-    fn cable_feed_forward(&mut self, q: &[Vec3; 3], measured: &Pose) -> [Vec3; 3] {
-        let weight = self.payload.weight_n();
+    /// the swing back into the vehicles. Falls back to `measured_tensions_n` (the statics at the
+    /// measured payload pose) when the direct problem has no unique answer.
+    fn cable_feed_forward(
+        &mut self,
+        q: &[Vec3; 3],
+        measured: &Pose,
+        measured_tensions_n: &[f64; 3],
+    ) -> [Vec3; 3] {
         if let Ok(rep) = self.direct.solve_warm(q, measured)
             && let Some(eq) = rep.equilibrium
             && eq.unique()
-            && let Some(p) = eq.pose
         {
-            return cable_forces_on_robots_n(&eq.attachments_m, q, &p.position_m, weight);
+            return cable_forces_on_robots_n(&eq.attachments_m, q, &eq.tensions_n);
         }
         let attachments = self.payload.attachments_world(measured);
-        cable_forces_on_robots_n(&attachments, q, &measured.position_m, weight)
+        cable_forces_on_robots_n(&attachments, q, measured_tensions_n)
     }
 
     fn check_limits(&mut self, now_s: f64, margin: f64, tensions_n: &[f64; 3]) {
@@ -817,7 +834,7 @@ impl MissionExecutor {
         let (persist, min_margin) = (fs.persistence_s, fs.min_cone_margin);
         if self.cone_alarm.update(cone_bad, now_s, persist) {
             self.hold_team(
-                HoldKind::Failsafe,
+                MissionPhase::Failsafe,
                 format!(
                     "measured cone margin {margin:.3} below failsafe.min_cone_margin {min_margin}"
                 ),
@@ -825,7 +842,7 @@ impl MissionExecutor {
             );
         } else if self.tension_alarm.update(tension_bad, now_s, persist) {
             self.hold_team(
-                HoldKind::Failsafe,
+                MissionPhase::Failsafe,
                 format!("estimated tension {max_t:.2} N above {limit:.2} N"),
                 now_s,
             );
@@ -859,15 +876,10 @@ impl MissionExecutor {
             }
         }
     }
-
-    /// The plan's payload pose at progress `s`: positions interpolated linearly, attitudes by
-    /// slerp between neighbouring waypoints.
-    pub fn planned_pose_at(&self, s: f64) -> Pose {
-        planned_pose_at(&self.plan, s)
-    }
 }
 
-/// The plan's payload pose at progress `s` in [0, n-1].
+/// The plan's payload pose at progress `s` in [0, n-1]: positions interpolated linearly,
+/// attitudes by slerp between neighbouring waypoints.
 pub fn planned_pose_at(plan: &Plan, s: f64) -> Pose {
     let n = plan.waypoints.len();
     let s = if s.is_finite() {

@@ -566,7 +566,6 @@ impl GroundStation {
         }
         // A finished mission that no longer needs its vehicles is retired.
         if let Some(exec) = &self.executor
-            && exec.phase().is_final()
             && !exec.active()
         {
             let status = exec.status();
@@ -623,6 +622,9 @@ impl GroundStation {
 
     /// The phase of the current or last mission.
     pub fn mission_phase(&self) -> Option<MissionPhase> {
-        self.mission().map(|m| m.phase)
+        match &self.executor {
+            Some(e) => Some(e.phase()),
+            None => self.last_mission.as_ref().map(|m| m.phase),
+        }
     }
 }

@@ -537,12 +537,7 @@ impl Decoder {
 
     /// Examines the candidate frame at the start of `data` (which begins with a marker).
     fn candidate(&self, data: &[u8]) -> Candidate {
-        let layout = if data[0] == STX_V2 {
-            layout_v2(data)
-        } else {
-            layout_v1(data)
-        };
-        match layout {
+        match layout(data).expect("decode_into only calls this at a frame marker") {
             Ok(l) => self.check_and_parse(data, &l),
             Err(error) => Candidate::Rejected(error, 1),
         }
@@ -627,6 +622,30 @@ struct Layout {
     header: MavHeader,
     message_id: u32,
     signed: bool,
+}
+
+fn layout(data: &[u8]) -> Option<Result<Layout, DecodeError>> {
+    match *data.first()? {
+        STX_V2 => Some(layout_v2(data)),
+        STX_V1 => Some(layout_v1(data)),
+        _ => None,
+    }
+}
+
+/// Length (bytes, signature included) of the MAVLink frame starting at `data[0]`, read from its
+/// header; it may exceed `data.len()` when the frame is cut short (for a cut header: the header's
+/// length). `None` when `data` does not start with a frame marker or its flags are unsupported.
+pub fn frame_length(data: &[u8]) -> Option<usize> {
+    match layout(data)? {
+        Ok(l) => Some(l.frame_len),
+        Err(DecodeError::Truncated { needed, .. }) => Some(needed),
+        Err(_) => None,
+    }
+}
+
+/// Message id of the complete MAVLink frame starting at `data[0]`, read from its header.
+pub fn frame_message_id(data: &[u8]) -> Option<u32> {
+    layout(data)?.ok().map(|l| l.message_id)
 }
 
 fn truncated(needed: usize, data: &[u8]) -> DecodeError {

@@ -5,7 +5,7 @@
 //! most the frame being written. SETUP_SIGNING (it carries the link's secret key) is never
 //! logged. The reader walks a log record by record and checks every timestamp and checksum.
 
-use super::codec::Decoder;
+use super::codec::{Decoder, frame_length, frame_message_id};
 use super::common::MavMessage;
 use std::fs::{File, OpenOptions};
 use std::io::{self, Write};
@@ -44,15 +44,6 @@ pub struct TlogWriter {
     path: PathBuf,
     records: u64,
     buf: Vec<u8>,
-}
-
-/// The message id of a raw MAVLink 1 or 2 frame, if the bytes start like one.
-pub fn frame_message_id(frame: &[u8]) -> Option<u32> {
-    match frame.first()? {
-        0xFD if frame.len() >= 10 => Some(u32::from_le_bytes([frame[7], frame[8], frame[9], 0])),
-        0xFE if frame.len() >= 6 => Some(frame[5] as u32),
-        _ => None,
-    }
 }
 
 impl TlogWriter {
@@ -185,21 +176,6 @@ pub fn read_tlog_file(
         source,
     })?;
     read_tlog(&bytes, max_backwards_us)
-}
-
-/// Length in bytes of the MAVLink frame starting at `frame[0]`, from its header.
-fn frame_length(frame: &[u8]) -> Option<usize> {
-    match *frame.first()? {
-        0xFD => {
-            let len = *frame.get(1)? as usize;
-            let incompat = *frame.get(2)?;
-            let sysid32 = if incompat & 0x02 != 0 { 3 } else { 0 };
-            let signature = if incompat & 0x01 != 0 { 13 } else { 0 };
-            Some(1 + 9 + sysid32 + len + 2 + signature)
-        }
-        0xFE => Some(1 + 5 + *frame.get(1)? as usize + 2),
-        _ => None,
-    }
 }
 
 #[cfg(test)]

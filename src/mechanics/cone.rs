@@ -51,13 +51,6 @@ pub fn cone_matrix(attachments: &[Vec3; 3], i: usize) -> Matrix3<f64> {
     Matrix3::from_columns(&[p[i] - p[j], p[i] - p[k], Vec3::z()])
 }
 
-/// `eta_i = A_i^{-1} (q_i - p_i)`, or `None` when A_i is singular.
-pub fn robot_eta(attachments: &[Vec3; 3], robot: &Vec3, i: usize) -> Option<Vec3> {
-    let inv = cone_matrix(attachments, i).try_inverse()?;
-    let eta = inv * (robot - attachments[i]);
-    eta.iter().all(|x| x.is_finite()).then_some(eta)
-}
-
 /// The cone matrices' inverses A_i^{-1} for one placement of the attachment points, computed
 /// once and reused for many robot positions (the planner checks thousands per payload pose).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -204,7 +204,8 @@ impl DirectSolver {
     /// optimality (see [`DirectSolver::solve_warm`]), else the SOCP with Clarabel.
     pub fn solve(&mut self, robots: &[Vec3; 3]) -> Result<DirectReport, InputError> {
         check_points("robots", robots)?;
-        let hanging = robots.map(|q| q - Vec3::z() * self.payload.cable_lengths_m()[0]);
+        let l = self.payload.cable_lengths_m();
+        let hanging = [0, 1, 2].map(|i| robots[i] - Vec3::z() * l[i]);
         if let Some(guess) = self.payload.pose_from_attachments(&hanging)
             && let Some(rep) = self.try_certified(robots, &guess)
         {
@@ -250,26 +251,7 @@ impl DirectSolver {
             };
             match polished {
                 Some(n) => self.equilibrium_of_pose(&n.pose, robots, n.tensions_n, true),
-                None => {
-                    let w = self.payload.weights();
-                    let com =
-                        w[0] * attachments_m[0] + w[1] * attachments_m[1] + w[2] * attachments_m[2];
-                    Equilibrium {
-                        attachments_m,
-                        pose,
-                        tensions_n,
-                        residual: equilibrium_residual(
-                            &attachments_m,
-                            robots,
-                            &com,
-                            weight,
-                            &tensions_n,
-                        ),
-                        rigidity_error_m: self.payload.rigidity_error_m(&attachments_m),
-                        cone: cone_report(&attachments_m, robots),
-                        polished: false,
-                    }
-                }
+                None => self.equilibrium(attachments_m, pose, robots, tensions_n, false),
             }
         });
         Ok(DirectReport {
@@ -339,14 +321,29 @@ impl DirectSolver {
         polished: bool,
     ) -> Equilibrium {
         let attachments_m = self.payload.attachments_world(pose);
+        self.equilibrium(attachments_m, Some(*pose), robots, tensions_n, polished)
+    }
+
+    /// The report of attachment points and tensions; gravity acts at C = sum w_i p_i (the centre
+    /// of mass for a rigid triangle, the weighted centre for a shrunken one).
+    fn equilibrium(
+        &self,
+        attachments_m: [Vec3; 3],
+        pose: Option<Pose>,
+        robots: &[Vec3; 3],
+        tensions_n: [f64; 3],
+        polished: bool,
+    ) -> Equilibrium {
+        let w = self.payload.weights();
+        let com = w[0] * attachments_m[0] + w[1] * attachments_m[1] + w[2] * attachments_m[2];
         Equilibrium {
             attachments_m,
-            pose: Some(*pose),
+            pose,
             tensions_n,
             residual: equilibrium_residual(
                 &attachments_m,
                 robots,
-                &pose.position_m,
+                &com,
                 self.payload.weight_n(),
                 &tensions_n,
             ),

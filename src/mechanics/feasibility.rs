@@ -443,14 +443,42 @@ pub fn check_stability(eig_min: f64, out: &mut Vec<Violation>) {
     }
 }
 
-/// Every violated constraint of an inverse-problem answer.
-pub fn check_inverse(outcome: &InverseOutcome, limits: Limits<'_>) -> Vec<Violation> {
+/// Every constraint of Q_M on a configuration (DESIGN Sect. 8), into `out` (cleared first):
+/// [`check_configuration`] (tensions, cones and their margin, separation, workspace), then
+/// [`check_vehicle`] (clearance, hover thrust and tilt). The one definition of Q_M the planner,
+/// the solve calls and the path follower's sweep all use; stability is checked apart
+/// ([`check_stability`]) because it needs the reduced Hessian.
+pub fn check_q_m(
+    robots_m: &[Vec3; 3],
+    attachments_m: &[Vec3; 3],
+    tensions_n: &[f64; 3],
+    cone: &ConeReport,
+    limits: Limits<'_>,
+    vehicle: &VehicleLimits,
+    out: &mut Vec<Violation>,
+) {
+    check_configuration(robots_m, tensions_n, cone, limits, out);
+    check_vehicle(robots_m, attachments_m, tensions_n, vehicle, out);
+}
+
+/// Every violated constraint of Q_M of an inverse-problem answer.
+pub fn check_inverse(
+    outcome: &InverseOutcome,
+    limits: Limits<'_>,
+    vehicle: &VehicleLimits,
+) -> Vec<Violation> {
     let mut out = Vec::new();
     match outcome {
         InverseOutcome::UpsideDown { up_z } => out.push(Violation::UpsideDown { up_z: *up_z }),
-        InverseOutcome::Solved(s) => {
-            check_configuration(&s.robots_m, &s.tensions_n, &s.cone, limits, &mut out)
-        }
+        InverseOutcome::Solved(s) => check_q_m(
+            &s.robots_m,
+            &s.attachments_m,
+            &s.tensions_n,
+            &s.cone,
+            limits,
+            vehicle,
+            &mut out,
+        ),
     }
     out
 }
@@ -474,7 +502,8 @@ mod tests {
         // Robots straight above the attachment points: on the cone boundary.
         let outcome =
             solve_inverse(&payload, &pose, &InverseParams::from_array([0.0, 0.0, 0.0])).unwrap();
-        let v = check_inverse(&outcome, limits);
+        let vehicle = VehicleLimits::from_config(&cfg.limits, &cfg.vehicle);
+        let v = check_inverse(&outcome, limits, &vehicle);
         assert!(v.iter().any(|v| v.kind() == ViolationKind::Cone), "{v:?}");
         // A good configuration passes.
         let ok = solve_inverse(
@@ -483,7 +512,7 @@ mod tests {
             &InverseParams::from_array([-0.4, -0.3, -0.3]),
         )
         .unwrap();
-        assert!(check_inverse(&ok, limits).is_empty());
+        assert!(check_inverse(&ok, limits, &vehicle).is_empty());
         // Very flat cables pull too hard.
         let hard = solve_inverse(
             &payload,
@@ -491,7 +520,7 @@ mod tests {
             &InverseParams::from_array([-3.0, -3.0, -3.0]),
         )
         .unwrap();
-        let v = check_inverse(&hard, limits);
+        let v = check_inverse(&hard, limits, &vehicle);
         assert!(
             v.iter().any(|v| v.kind() == ViolationKind::TensionLimit),
             "{v:?}"

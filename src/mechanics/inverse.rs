@@ -89,6 +89,17 @@ pub fn solve_inverse(
     params: &InverseParams,
 ) -> Result<InverseOutcome, InputError> {
     super::check_points("pose.position", &[pose.position_m])?;
+    if let Some(v) = pose
+        .world_from_body
+        .matrix()
+        .iter()
+        .find(|v| !v.is_finite())
+    {
+        return Err(InputError::NonFinite {
+            field: "pose.rotation".into(),
+            value: *v,
+        });
+    }
     check_scalar("params.x1", params.x1)?;
     check_scalar("params.y1", params.y1)?;
     check_scalar("params.y2", params.y2)?;

@@ -173,11 +173,6 @@ impl Payload {
             .map(|pb| pose.position_m + pose.world_from_body * (pb - self.com_b))
     }
 
-    /// The point of the body `b` (given in B) in world (m).
-    pub fn world_from_body_point(&self, pose: &Pose, point_b: &Vec3) -> Vec3 {
-        pose.position_m + pose.world_from_body * (point_b - self.com_b)
-    }
-
     /// The pose whose frame B is spanned by three world points: x along p2 - p1, z along the
     /// normal (p2 - p1) x (p3 - p1), and C = sum w_i p_i (exact for a rigid triangle, the
     /// weighted centre for a shrunken one). `None` when the points are (nearly) collinear.

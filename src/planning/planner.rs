@@ -20,9 +20,7 @@
 use super::plan::{Metric, Plan, PlanTotals, PlannedWaypoint, Rejections, Selection};
 use super::trajectory::{Trajectory, TrajectoryError};
 use crate::config::{Config, PlannerConfig};
-use crate::mechanics::feasibility::{
-    Limits, VehicleLimits, check_configuration, check_stability, check_vehicle,
-};
+use crate::mechanics::feasibility::{Limits, VehicleLimits, check_q_m, check_stability};
 use crate::mechanics::inverse::InverseAtPose;
 use crate::mechanics::stability::{eig_min, stability};
 use crate::mechanics::{
@@ -240,17 +238,12 @@ impl Planner {
                     continue;
                 }
             };
-            check_configuration(
-                &sol.robots_m,
-                &sol.tensions_n,
-                &sol.cone,
-                limits,
-                &mut violations,
-            );
-            check_vehicle(
+            check_q_m(
                 &sol.robots_m,
                 &sol.attachments_m,
                 &sol.tensions_n,
+                &sol.cone,
+                limits,
                 &self.vehicle,
                 &mut violations,
             );

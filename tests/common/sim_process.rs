@@ -4,9 +4,10 @@
 #![allow(dead_code)]
 
 use skyhook::config::Config;
+use skyhook::demo::SimulatorProcess;
 use skyhook::mechanics::Vec3;
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 
 /// The `firmware-sim` binary built next to this test (same profile), built first if missing.
 pub fn firmware_sim_binary() -> PathBuf {
@@ -59,44 +60,11 @@ pub fn write_config(config: &Config, name: &str) -> PathBuf {
     path
 }
 
-/// A running simulator process, killed on drop.
-pub struct SimProcess {
-    child: Child,
-}
-
-impl SimProcess {
-    /// Starts `firmware-sim` hovering at `robots` with the lab config at `config_path` and the
-    /// realism of `config/sim-lab.toml`.
-    pub fn start(config_path: &std::path::Path, robots: &[Vec3]) -> SimProcess {
-        let robots = robots
-            .iter()
-            .map(|p| format!("{},{},{}", p.x, p.y, p.z))
-            .collect::<Vec<_>>()
-            .join(";");
-        let child = Command::new(firmware_sim_binary())
-            .arg("--config")
-            .arg(config_path)
-            .arg("--sim")
-            .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/config/sim-lab.toml"))
-            .arg("--robots")
-            .arg(robots)
-            .arg("--quiet")
-            .stdout(Stdio::null())
-            .stderr(Stdio::inherit())
-            .spawn()
-            .expect("firmware-sim starts");
-        SimProcess { child }
-    }
-
-    /// True while the process runs.
-    pub fn running(&mut self) -> bool {
-        matches!(self.child.try_wait(), Ok(None))
-    }
-}
-
-impl Drop for SimProcess {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
+/// Starts `firmware-sim` hovering at `robots` with the lab config at `config_path` and the
+/// realism of `config/sim-lab.toml` (the demo's own process wrapper: killed on drop).
+pub fn start_sim_process(config_path: &std::path::Path, robots: &[Vec3]) -> SimulatorProcess {
+    let robots: Vec<[f64; 3]> = robots.iter().map(|p| [p.x, p.y, p.z]).collect();
+    let sim_lab = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/sim-lab.toml"));
+    SimulatorProcess::start(&firmware_sim_binary(), config_path, &robots, Some(sim_lab))
+        .expect("firmware-sim starts")
 }
