@@ -4,8 +4,9 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use skyhook::config::Config;
-use skyhook::mechanics::inverse::{InverseParams, inverse_unchecked};
-use skyhook::mechanics::stability::stability;
+use skyhook::mechanics::feasibility::{Limits, VehicleLimits, check_q_m};
+use skyhook::mechanics::inverse::{InverseAtPose, InverseParams, inverse_unchecked};
+use skyhook::mechanics::stability::{eig_min, stability};
 use skyhook::mechanics::statics::equilibrium_tensions;
 use skyhook::mechanics::{DirectSolver, Payload, Pose, Vec3};
 use std::hint::black_box;
@@ -35,6 +36,35 @@ fn bench(c: &mut Criterion) {
     });
     c.bench_function("inverse_closed_form_with_cone", |b| {
         b.iter(|| inverse_unchecked(black_box(&payload), black_box(&pose), black_box(&params)))
+    });
+    // The planner's per-sample work: the inverse at a fixed pose, the Q_M checks, eig_min.
+    let at_pose = InverseAtPose::new(&payload, &pose);
+    c.bench_function("planner_sample_inverse_at_pose", |b| {
+        b.iter(|| at_pose.solve(black_box(&params)))
+    });
+    let cfg = Config::default();
+    let limits = Limits {
+        limits: &cfg.limits,
+        workspace: &cfg.workspace,
+    };
+    let vehicle = VehicleLimits::from_config(&cfg.limits, &cfg.vehicle);
+    let mut violations = Vec::new();
+    c.bench_function("planner_sample_check_q_m", |b| {
+        b.iter(|| {
+            check_q_m(
+                black_box(&sol.robots_m),
+                &sol.attachments_m,
+                &sol.tensions_n,
+                &sol.cone,
+                limits,
+                &vehicle,
+                &mut violations,
+            );
+            violations.len()
+        })
+    });
+    c.bench_function("planner_sample_eig_min", |b| {
+        b.iter(|| eig_min(&payload, black_box(&pose), &sol.robots_m, &sol.tensions_n))
     });
     c.bench_function("statics_pseudo_inverse", |b| {
         b.iter(|| {

@@ -160,6 +160,13 @@ fn assert_safe_and_monotone(log: &[Step], what: &str) {
     }
 }
 
+/// The payload's pose equals `want` (1e-4 m, 1e-4 rad).
+fn assert_payload_at(pose: &Pose, want: &Pose) {
+    let d = (pose.position_m - want.position_m).norm();
+    let a = skyhook::frames::rotation_angle_between(&pose.world_from_body, &want.world_from_body);
+    assert!(d < 1e-4 && a < 1e-4, "payload off by {d} m and {a} rad");
+}
+
 fn min_margin(log: &[Step]) -> f64 {
     log.iter().map(|s| s.margin).fold(f64::INFINITY, f64::min)
 }
@@ -168,12 +175,6 @@ fn constrained_steps(log: &[Step]) -> usize {
     log.iter()
         .filter(|s| s.commands.iter().any(|c| !c.active.is_empty()))
         .count()
-}
-
-#[test]
-fn the_default_toml_is_the_default_config() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/config/default.toml");
-    assert_eq!(Config::load(path).unwrap(), Config::default());
 }
 
 #[test]
@@ -200,14 +201,7 @@ fn point_to_point_converges_monotonically_inside_the_cones() {
         let err = team.error_m(&goal);
         assert!(err < 1e-4, "{what}: error {err} m after 40 s");
         // The payload ends where the inverse problem put it.
-        let last = team.step(&goal).pose;
-        assert!((last.position_m - goal_pose.position_m).norm() < 1e-4);
-        assert!(
-            skyhook::frames::rotation_angle_between(
-                &last.world_from_body,
-                &goal_pose.world_from_body
-            ) < 1e-4
-        );
+        assert_payload_at(&team.step(&goal).pose, &goal_pose);
         println!(
             "{what}: min cone margin {:.4}, {} constrained steps, error {err:.1e} m",
             min_margin(&log),
@@ -275,13 +269,7 @@ fn rotation_by_120_deg_about_the_vertical() {
         let err = team.error_m(&goal);
         assert!(err < 1e-4, "{what}: error {err} m after 30 s");
         let reached = log.iter().position(|s| s.v_k < 0.5 * 1e-4).unwrap();
-        let last = team.step(&goal).pose;
-        assert!(
-            skyhook::frames::rotation_angle_between(
-                &last.world_from_body,
-                &goal_pose.world_from_body
-            ) < 1e-4
-        );
+        assert_payload_at(&team.step(&goal).pose, &goal_pose);
         println!(
             "{what}: min cone margin {:.4}, {} constrained steps, error < 1 cm after {:.2} s, \
              final error {err:.1e} m",

@@ -251,7 +251,7 @@ proptest! {
             .unwrap();
         prop_assert!(sol.residual(&payload, &pose) < 1e-9);
         let c = pose.up_in_body().z;
-        let mg = 0.25 * GRAVITY_M_S2;
+        let mg = Config::default().payload.mass_kg * GRAVITY_M_S2;
         for i in 0..3 {
             let expected = mg * c * payload.weights()[i] * sol.directions_body[i].norm();
             prop_assert!((sol.tensions_n[i] - expected).abs() < 1e-12);
