@@ -228,3 +228,37 @@ fn denied_and_unanswered_commands_are_reported_after_their_retries() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Flies `traj` in lockstep and returns the completed mission's time following the plan (s).
+fn follow_time_s(traj: &skyhook::planning::Trajectory, name: &str) -> f64 {
+    let lab = Config::default();
+    let options = skyhook::planning::PlanOptions::from_config(&lab.planner, Metric::Distance);
+    let plan = std::sync::Arc::new(skyhook::planning::plan(&lab, traj, &options).unwrap());
+    let dir = tlog_dir(name);
+    let mut ls = Lockstep::new(lab, lab_sim(), start_of(&plan), &dir);
+    ls.connect(5.0);
+    ls.station.start_mission(name.into(), plan).unwrap();
+    ls.run(200.0, |l| l.station.mission_active());
+    let m = ls.station.mission().unwrap();
+    assert_eq!(m.phase, MissionPhase::Completed, "{:?}", m.failsafe_reason);
+    assert!(m.metrics.robot_rms_m < 0.05, "{}", m.metrics.robot_rms_m);
+    std::fs::remove_dir_all(&dir).ok();
+    m.metrics.duration_s
+}
+
+#[test]
+fn a_timed_trajectory_is_flown_at_its_timing() {
+    // `line` (11 waypoints, 0.2 m apart) untimed goes at control.path_speed_wp_s = 0.25 wp/s
+    // (40 s of path); with a time every 1.5 s it asks for 15 s. Both add the approach to the
+    // last waypoint (the law lags its goal). Measured: 44.0 s and 20.7 s.
+    let untimed = skyhook::planning::Trajectory::example("line").unwrap();
+    let mut timed = untimed.clone();
+    for (k, w) in timed.waypoints.iter_mut().enumerate() {
+        w.time_s = Some(1.5 * k as f64);
+    }
+    let slow = follow_time_s(&untimed, "untimed");
+    let fast = follow_time_s(&timed, "timed");
+    println!("untimed {slow:.1} s, timed {fast:.1} s");
+    assert!(fast >= 15.0, "faster ({fast} s) than the trajectory asks");
+    assert!(slow - fast > 20.0, "untimed {slow} s, timed {fast} s");
+}

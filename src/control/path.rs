@@ -67,6 +67,9 @@ pub struct PathTarget {
 pub struct PathFollower {
     waypoints: Vec<Configuration>,
     speed_wp_s: f64,
+    /// Per-segment path speeds (waypoints/s), segment k from waypoint k to k+1; empty: all
+    /// segments at `speed_wp_s`.
+    segment_speeds_wp_s: Vec<f64>,
     max_advance_wp: f64,
     max_lead_wp: f64,
     s: f64,
@@ -89,6 +92,7 @@ impl PathFollower {
         Ok(PathFollower {
             waypoints,
             speed_wp_s,
+            segment_speeds_wp_s: Vec::new(),
             max_advance_wp: DEFAULT_MAX_ADVANCE_WP,
             max_lead_wp: DEFAULT_MAX_LEAD_WP,
             s: 0.0,
@@ -102,6 +106,38 @@ impl PathFollower {
         control: &ControlConfig,
     ) -> Result<PathFollower, ControlError> {
         PathFollower::new(waypoints, control.path_speed_wp_s)
+    }
+
+    /// Gives every segment its own path speed (waypoints/s): `speeds[k]` from waypoint k to
+    /// k+1, one per segment, each positive and finite (e.g. from the trajectory's times).
+    pub fn with_segment_speeds(
+        mut self,
+        speeds_wp_s: Vec<f64>,
+    ) -> Result<PathFollower, ControlError> {
+        if speeds_wp_s.len() + 1 != self.waypoints.len() {
+            return Err(ControlError::Parameter {
+                field: "segment_speeds_wp_s",
+                reason: format!(
+                    "{} speeds for {} segments",
+                    speeds_wp_s.len(),
+                    self.waypoints.len() - 1
+                ),
+            });
+        }
+        for &v in &speeds_wp_s {
+            check_positive("segment_speeds_wp_s", v)?;
+        }
+        self.segment_speeds_wp_s = speeds_wp_s;
+        Ok(self)
+    }
+
+    /// The path speed (waypoints/s) at parameter `s`.
+    pub fn speed_at(&self, s: f64) -> f64 {
+        if self.segment_speeds_wp_s.is_empty() {
+            return self.speed_wp_s;
+        }
+        let k = (s.max(0.0).floor() as usize).min(self.segment_speeds_wp_s.len() - 1);
+        self.segment_speeds_wp_s[k]
     }
 
     /// Changes how far (waypoints) the closest point may advance per step.
@@ -207,7 +243,7 @@ impl PathFollower {
         let end = self.end_s();
         let (s_closest, d2) = self.closest(q, self.s, self.s + self.max_advance_wp);
         self.s = s_closest;
-        let ds = self.speed_wp_s * dt_s;
+        let ds = self.speed_at(self.s_goal) * dt_s;
         let s0 = (self.s_goal + ds)
             .min(s_closest + self.max_lead_wp.max(ds))
             .max(s_closest + ds)
@@ -304,6 +340,26 @@ mod tests {
         assert!(t.finished);
         assert_eq!(t.s_goal, 2.0);
         assert!((f.progress() - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn segment_speeds_set_the_look_ahead_per_segment() {
+        let f = PathFollower::new(vec![config(0.0), config(1.0), config(2.0)], 0.5).unwrap();
+        assert!(
+            f.clone().with_segment_speeds(vec![1.0]).is_err(),
+            "one speed per segment"
+        );
+        assert!(f.clone().with_segment_speeds(vec![1.0, 0.0]).is_err());
+        let mut f = f.with_segment_speeds(vec![2.0, 0.1]).unwrap();
+        assert_eq!(f.speed_at(0.3), 2.0);
+        assert_eq!(f.speed_at(1.5), 0.1);
+        assert_eq!(f.speed_at(9.0), 0.1);
+        // On the first segment the goal leads by 2.0 wp/s * 0.1 s; on the second by 0.1 * 0.1.
+        let t = f.update(&config(0.5), 0.1, |_| true).unwrap();
+        assert!((t.s_goal - 0.7).abs() < 1e-12, "{}", t.s_goal);
+        f.reset(1.5);
+        let t = f.update(&config(1.5), 0.1, |_| true).unwrap();
+        assert!((t.s_goal - 1.51).abs() < 1e-12, "{}", t.s_goal);
     }
 
     #[test]

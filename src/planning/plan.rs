@@ -158,6 +158,9 @@ pub struct PlannedWaypoint {
     /// The waypoint's time from the trajectory (s), when it had one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub time_s: Option<f64>,
+    /// The payload speed on the way to this waypoint from the trajectory (m/s), when it had one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_m_s: Option<f64>,
     /// The chosen free parameters (x1^, y1^, y2^) (dimensionless).
     pub params: [f64; 3],
     /// Robot positions q_i in W (m).
@@ -218,6 +221,42 @@ pub struct PlanTotals {
     pub rejected: Rejections,
 }
 
+impl Plan {
+    /// The path speed of each segment (waypoints/s; segment k from waypoint k to k+1) that the
+    /// trajectory's timing asks for: `1 / (t_{k+1} - t_k)` where both waypoints have a time,
+    /// `speed / |r_{k+1} - r_k|` where waypoint k+1 has a payload speed (and the payload moves),
+    /// `default_wp_s` otherwise. `None` when the trajectory gave no timing at all.
+    pub fn segment_speeds_wp_s(&self, default_wp_s: f64) -> Option<Vec<f64>> {
+        let w = &self.waypoints;
+        let timed = w
+            .iter()
+            .any(|p| p.time_s.is_some() || p.speed_m_s.is_some());
+        if !timed {
+            return None;
+        }
+        let speeds = w
+            .windows(2)
+            .map(|pair| {
+                let (a, b) = (&pair[0], &pair[1]);
+                let from_time = a.time_s.zip(b.time_s).map(|(t0, t1)| 1.0 / (t1 - t0));
+                let distance = (0..3)
+                    .map(|k| (b.pose.position[k] - a.pose.position[k]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                let from_speed = b
+                    .speed_m_s
+                    .filter(|_| distance > 1e-9)
+                    .map(|v| v / distance);
+                from_time
+                    .or(from_speed)
+                    .filter(|v| v.is_finite() && *v > 0.0)
+                    .unwrap_or(default_wp_s)
+            })
+            .collect();
+        Some(speeds)
+    }
+}
+
 /// A motion plan: robot configurations for every waypoint of a payload trajectory.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Plan {
@@ -236,6 +275,40 @@ pub struct Plan {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn segment_speeds_follow_the_trajectorys_timing() {
+        use crate::planning::{Metric, PlanOptions, Planner, Trajectory};
+        let config = crate::config::Config::default();
+        let mut traj = Trajectory::example("line").unwrap();
+        let options = PlanOptions {
+            samples: 300,
+            ..PlanOptions::from_config(&config.planner, Metric::Distance)
+        };
+        let untimed = Planner::new(&config).plan(&traj, &options).unwrap();
+        assert_eq!(untimed.segment_speeds_wp_s(0.25), None);
+        // Waypoints 0.2 m apart: times 0, 4, 6 s on the first three, a speed of 0.1 m/s into
+        // the fourth, nothing after.
+        traj.waypoints[0].time_s = Some(0.0);
+        traj.waypoints[1].time_s = Some(4.0);
+        traj.waypoints[2].time_s = Some(6.0);
+        traj.waypoints[3].speed_m_s = Some(0.1);
+        let timed = Planner::new(&config).plan(&traj, &options).unwrap();
+        let v = timed.segment_speeds_wp_s(0.25).unwrap();
+        assert_eq!(v.len(), traj.waypoints.len() - 1);
+        assert!(
+            (v[0] - 0.25).abs() < 1e-12 && (v[1] - 0.5).abs() < 1e-12,
+            "{v:?}"
+        );
+        let step = (0..3)
+            .map(|k| {
+                (traj.waypoints[3].pose.position[k] - traj.waypoints[2].pose.position[k]).powi(2)
+            })
+            .sum::<f64>()
+            .sqrt();
+        assert!((v[2] - 0.1 / step).abs() < 1e-9, "{v:?}");
+        assert!(v[3..].iter().all(|&x| x == 0.25), "{v:?}");
+    }
 
     #[test]
     fn rejections_count_once_per_kind_and_serialize_as_a_map() {

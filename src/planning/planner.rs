@@ -353,6 +353,7 @@ impl Planner {
             index,
             pose: wp.pose,
             time_s: wp.time_s,
+            speed_m_s: wp.speed_m_s,
             params: cand.params,
             robots: sol.robots_m.map(|q| [q.x, q.y, q.z]),
             attachments: sol.attachments_m.map(|p| [p.x, p.y, p.z]),

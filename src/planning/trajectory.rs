@@ -36,10 +36,13 @@ pub struct Waypoint {
     /// The payload pose: centre of mass in W (m) and Z-Y-X Euler angles (rad).
     pub pose: EulerPose,
     /// When to reach this waypoint, from the trajectory's start (s). Optional; where given, the
-    /// times must be non-negative and strictly increasing.
+    /// times must be non-negative and strictly increasing. Between two timed waypoints the
+    /// mission's path following advances at 1 / (t_{k+1} - t_k) waypoints per second.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub time_s: Option<f64>,
-    /// Payload speed on the way to this waypoint (m/s), instead of a time. Optional, positive.
+    /// Payload speed on the way to this waypoint (m/s), instead of a time. Optional, positive;
+    /// the mission's path following then advances along that segment at this speed. Segments
+    /// with neither use `control.path_speed_wp_s`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub speed_m_s: Option<f64>,
 }
