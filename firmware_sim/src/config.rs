@@ -327,7 +327,7 @@ pub struct FaultsConfig {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct LinkCutConfig {
-    /// 0-based vehicle index (vehicle i has system id i+1).
+    /// 0-based vehicle index (vehicle i's system id is `network.vehicles[i].system_id`).
     pub vehicle: usize,
     /// Start of the cut (s of simulated time).
     pub at_s: f64,
@@ -379,6 +379,9 @@ pub fn stability_figure(omega2: f64, k: f64, c: f64, dt_s: f64) -> f64 {
 /// `k * sum_i (1/m_vehicle + 1/m_payload + max_u (r_i x u)^T J^-1 (r_i x u))`, the trace of the
 /// mass-normalized stiffness matrix (which bounds its largest eigenvalue), for cables attached at
 /// `r_i` from the payload's centre of mass, payload inertia `j` about it (kg m^2).
+///
+/// # Panics
+/// If `j` is singular (never for the inertia of a validated payload).
 pub fn cable_omega2_bound(
     k: f64,
     vehicle_mass_kg: f64,
@@ -386,7 +389,9 @@ pub fn cable_omega2_bound(
     j: &Matrix3<f64>,
     attachments_from_com_m: &[Vector3<f64>],
 ) -> f64 {
-    let j_inv = j.try_inverse().unwrap_or_else(Matrix3::zeros);
+    // The payload inertia of a validated configuration is positive definite (a configured one
+    // is checked, the default thin plate of a non-collinear triangle is), so it inverts.
+    let j_inv = j.try_inverse().expect("validated positive definite");
     attachments_from_com_m
         .iter()
         .map(|r| {
@@ -396,6 +401,56 @@ pub fn cable_omega2_bound(
         })
         .sum::<f64>()
         * k
+}
+
+/// Checks that the identified vehicle model `model` can be flown at the physics step `dt_s`
+/// with the yaw gain `yaw_p` (1/s) while carrying its share of a `payload_mass_kg` payload (kg)
+/// hung on `cables` cables (0: no payload). The one rule for the configuration
+/// ([`SimConfig::validate_against`]) and for PARAM_SET of a model parameter:
+/// - each attitude axis: `stability_figure(K_p / I, K_p, K_v, dt) <= STABILITY_MARGIN_LIMIT`
+///   (the identified PD loop under the integrator);
+/// - `yaw_p < K_v,z / I_zz` (the yaw-angle loop around the identified yaw loop stays stable);
+/// - `f_max > (m + m_payload / cables) g` (hovering with its share of the payload).
+///
+/// On failure: the configuration field at fault and a reason short enough that a STATUSTEXT
+/// (50 characters) holds it after the name of the parameter that broke the rule, e.g.
+/// `SIM_F_MAX: f_max must be > 5.72 N to hover`.
+pub fn check_vehicle_model(
+    model: &crate::physics::QuadModel,
+    yaw_p: f64,
+    payload_mass_kg: f64,
+    cables: usize,
+    dt_s: f64,
+) -> Result<(), (String, String)> {
+    for (k, axis) in ["roll", "pitch", "yaw"].into_iter().enumerate() {
+        let (kp, kv, j) = (model.kp[k], model.kv[k], model.inertia[(k, k)]);
+        if stability_figure(kp / j, kp, kv, dt_s) > STABILITY_MARGIN_LIMIT {
+            return Err((
+                format!("vehicle.attitude_kp[{k}]"),
+                format!("{axis} loop unstable at this rate"),
+            ));
+        }
+    }
+    let yaw_bound = model.kv.z / model.inertia[(2, 2)];
+    if yaw_p >= yaw_bound {
+        return Err((
+            "autopilot.yaw_p".into(),
+            format!("yaw_p must be < Kv,z/Izz = {yaw_bound:.2}"),
+        ));
+    }
+    let share_kg = if cables > 0 {
+        payload_mass_kg / cables as f64
+    } else {
+        0.0
+    };
+    let hover_n = (model.mass_kg + share_kg) * GRAVITY_M_S2;
+    if model.f_max_n <= hover_n {
+        return Err((
+            "vehicle.f_max_n".into(),
+            format!("f_max must be > {hover_n:.2} N to hover"),
+        ));
+    }
+    Ok(())
 }
 
 impl SimConfig {
@@ -646,42 +701,14 @@ impl SimConfig {
                 ),
             ));
         }
-        for k in 0..3 {
-            let j = v.inertia_kg_m2[k];
-            let fig =
-                stability_figure(v.attitude_kp[k] / j, v.attitude_kp[k], v.attitude_kv[k], dt);
-            if fig > STABILITY_MARGIN_LIMIT {
-                return Err(ConfigError::invalid(
-                    format!("vehicle.attitude_kp[{k}]"),
-                    format!(
-                        "the attitude loop is too fast for physics.rate_hz = {}: \
-                         figure {fig:.2} > {STABILITY_MARGIN_LIMIT}",
-                        self.physics.rate_hz
-                    ),
-                ));
-            }
-        }
-        let yaw_bound = v.attitude_kv[2] / v.inertia_kg_m2[2];
-        if self.autopilot.yaw_p >= yaw_bound {
-            return Err(ConfigError::invalid(
-                "autopilot.yaw_p",
-                format!(
-                    "{} 1/s destabilizes the identified yaw loop: it must stay below \
-                     K_v,z / I_zz = {yaw_bound:.2} 1/s",
-                    self.autopilot.yaw_p
-                ),
-            ));
-        }
-        let hover_n = (v.mass_kg + lab.payload.mass_kg / 3.0) * GRAVITY_M_S2;
-        if hover_n >= v.f_max_n {
-            return Err(ConfigError::invalid(
-                "vehicle.f_max_n",
-                format!(
-                    "{} N cannot carry the vehicle and a third of the payload ({hover_n:.2} N)",
-                    v.f_max_n
-                ),
-            ));
-        }
+        check_vehicle_model(
+            &crate::physics::QuadModel::from_config(v),
+            self.autopilot.yaw_p,
+            lab.payload.mass_kg,
+            cables,
+            dt,
+        )
+        .map_err(|(field, reason)| ConfigError::invalid(field, reason))?;
         for (i, c) in self.faults.link_cuts.iter().enumerate() {
             if c.vehicle >= vehicles {
                 return Err(ConfigError::invalid(
@@ -791,6 +818,77 @@ mod tests {
             SimConfig::from_toml_str("[[faults.link_cuts]]\nvehicle = 3\nat_s = 1.0\n").unwrap();
         let e = c.validate_against(&Config::default(), 3).unwrap_err();
         assert_eq!(e.field(), Some("faults.link_cuts[0].vehicle"));
+    }
+
+    #[test]
+    fn the_vehicle_model_rule_names_the_field_and_counts_the_cables() {
+        let lab = Config::default();
+        let c = SimConfig::default();
+        let model = |v: &skyhook::config::VehicleConfig| crate::physics::QuadModel::from_config(v);
+        let check = |v: &skyhook::config::VehicleConfig, cables: usize| {
+            check_vehicle_model(&model(v), c.autopilot.yaw_p, 0.25, cables, c.dt_s())
+        };
+        // 5.9 N carries the vehicle (0.5 kg) and a third of the payload (0.25 kg): 5.72 N,
+        // not half of it (6.13 N), nor all of it (7.35 N).
+        let mut v = lab.vehicle.clone();
+        v.f_max_n = 5.9;
+        check(&v, 3).unwrap();
+        let (field, reason) = check(&v, 2).unwrap_err();
+        assert_eq!(field, "vehicle.f_max_n");
+        assert_eq!(reason, "f_max must be > 6.13 N to hover");
+        assert!(check(&v, 1).is_err());
+        check(&v, 0).unwrap();
+        // The configuration refuses through the same rule, with the same reason.
+        let mut weak = lab.clone();
+        weak.vehicle.f_max_n = 5.0;
+        let e = c.validate_against(&weak, 3).unwrap_err();
+        assert_eq!(e.field(), Some("vehicle.f_max_n"));
+        assert!(e.to_string().contains("f_max must be > 5.72 N"), "{e}");
+        let mut one = lab.clone();
+        one.vehicle.f_max_n = 5.9;
+        c.validate_against(&one, 3).unwrap();
+        assert_eq!(
+            c.validate_against(&one, 1).unwrap_err().field(),
+            Some("vehicle.f_max_n")
+        );
+        // Attitude loops and yaw gain.
+        let mut v = lab.vehicle.clone();
+        v.attitude_kv[1] = 100.0;
+        let (field, reason) = check(&v, 3).unwrap_err();
+        assert_eq!(field, "vehicle.attitude_kp[1]");
+        assert_eq!(reason, "pitch loop unstable at this rate");
+        let mut v = lab.vehicle.clone();
+        v.attitude_kv[2] = 0.003;
+        let (field, reason) = check(&v, 3).unwrap_err();
+        assert_eq!(field, "autopilot.yaw_p");
+        assert_eq!(reason, "yaw_p must be < Kv,z/Izz = 0.50");
+    }
+
+    #[test]
+    fn vehicle_model_reasons_fit_a_statustext_after_the_parameter_name() {
+        // Each rule broken by the parameter that can break it, at the extremes of its range:
+        // `NAME: reason` must fit the 50 characters of a STATUSTEXT.
+        let lab = Config::default();
+        let dt = SimConfig::default().dt_s();
+        let with = |f: &dyn Fn(&mut skyhook::config::VehicleConfig)| {
+            let mut v = lab.vehicle.clone();
+            f(&mut v);
+            crate::physics::QuadModel::from_config(&v)
+        };
+        let cases = [
+            ("SIM_ATT_KV_R", with(&|v| v.attitude_kv[0] = 100.0), 0.8),
+            ("SIM_ATT_KV_P", with(&|v| v.attitude_kv[1] = 100.0), 0.8),
+            ("SIM_ATT_KV_Y", with(&|v| v.attitude_kv[2] = 100.0), 0.8),
+            ("SIM_ATT_KV_Y", with(&|v| v.attitude_kv[2] = 1e-5), 0.8),
+            // The largest bound MC_YAW_P (at most 20) can break.
+            ("MC_YAW_P", with(&|v| v.attitude_kv[2] = 0.1199), 20.0),
+            ("SIM_F_MAX", with(&|v| v.f_max_n = 0.1), 0.8),
+        ];
+        for (name, model, yaw_p) in cases {
+            let (_, reason) = check_vehicle_model(&model, yaw_p, 20.0, 1, dt).unwrap_err();
+            let text = format!("{name}: {reason}");
+            assert!(text.len() <= 50, "{text} ({} characters)", text.len());
+        }
     }
 
     #[test]

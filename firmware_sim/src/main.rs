@@ -1,8 +1,9 @@
 //! `firmware-sim`: simulated quadrotors carrying a payload, speaking MAVLink like PX4 SITL.
 //!
 //! Parses the command line, loads the lab and simulator configurations, builds the scenario and
-//! runs it in real time until stopped (Ctrl-C) or for `--duration` seconds, printing one status
-//! line per second.
+//! runs it in real time for `--duration` seconds or until stopped by Ctrl-C (SIGINT), SIGTERM or
+//! SIGHUP, printing one status line per second and a closing report. A signal stops the run
+//! cleanly: the loop finishes its tick, the report is printed and the exit status is success.
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, ValueEnum};
@@ -14,7 +15,8 @@ use skyhook::config::Config;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum ScenarioArg {
@@ -60,7 +62,7 @@ struct Cli {
     /// Seed of the random processes.
     #[arg(long)]
     seed: Option<u64>,
-    /// Stop after this many seconds (default: run until stopped).
+    /// Stop after this many seconds (default: run until Ctrl-C, SIGTERM or SIGHUP).
     #[arg(long)]
     duration: Option<f64>,
     /// No status lines.
@@ -121,7 +123,7 @@ fn run(cli: Cli) -> Result<()> {
             println!(
                 "  vehicle {} (system id {}): bound {bind}, sending to {to}{}",
                 i,
-                i + 1,
+                sim.system_id(i),
                 endpoints
                     .gcs
                     .map(|g| format!(" and {g}"))
@@ -138,7 +140,10 @@ fn run(cli: Cli) -> Result<()> {
         status_period_s: if cli.quiet { 0.0 } else { 1.0 },
         ..RunOptions::default()
     };
-    let stop = AtomicBool::new(false);
+    let stop = Arc::new(AtomicBool::new(false));
+    let on_signal = Arc::clone(&stop);
+    ctrlc::set_handler(move || on_signal.store(true, Ordering::Relaxed))
+        .context("installing the Ctrl-C / SIGTERM handler")?;
     let report = run_realtime(&mut sim, &endpoints, &options, &stop, |line| {
         println!("{line}")
     })?;

@@ -1,7 +1,8 @@
 //! The motion-capture source (the paper's Vicon at 100 Hz) as a MAVLink sender.
 //!
 //! System id `mocap.system_id` (250); one component per tracked body: vehicle i is the
-//! component equal to its system id (i + 1), the payload is `mocap.payload_component_id` (100).
+//! component equal to its system id (`network.vehicles[i].system_id`, i + 1 by default), the
+//! payload is `mocap.payload_component_id` (100).
 //! Each capture is one ODOMETRY (#331) per body, one frame per datagram (GUIDE conventions):
 //! frame_id MAV_FRAME_LOCAL_NED, child_frame_id MAV_FRAME_BODY_FRD, position NED (m),
 //! q = [w, x, y, z] NED from FRD, velocity and rates in body FRD, time_usec the capture time on

@@ -142,7 +142,7 @@ pub fn run_realtime(
         .vehicles
         .iter()
         .enumerate()
-        .map(|(i, (b, _))| bind(format!("vehicle {} (system id {})", i, i + 1), *b))
+        .map(|(i, (b, _))| bind(format!("vehicle {i} (system id {})", sim.system_id(i)), *b))
         .collect::<Result<Vec<_>, _>>()?;
     let mocap = bind("the motion-capture source".into(), endpoints.mocap_bind)?;
     let mut report = RunReport::default();

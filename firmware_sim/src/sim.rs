@@ -12,13 +12,13 @@
 //! t (decoded and handed to the autopilot), the autopilot tick when due (inputs, telemetry),
 //! motion capture, noise processes, the physics step, collection of outgoing datagrams.
 
-use crate::autopilot::{Autopilot, VehicleEstimate, attitude_from_force};
+use crate::autopilot::{AttitudeCommand, Autopilot, VehicleEstimate, attitude_from_force};
 use crate::config::SimConfig;
 use crate::mocap::MocapSource;
 use crate::noise::GaussMarkov;
 use crate::physics::{
-    Cable, Inputs, PayloadBody, PayloadModel, Pulse, QuadModel, Quadrotor, RigidBody, SettleReport,
-    World, WorldParams,
+    Cable, PayloadBody, PayloadModel, Pulse, QuadModel, Quadrotor, RigidBody, SettleReport, World,
+    WorldParams,
 };
 use crate::scenario::{Scenario, Start, initial_payload_pose};
 use nalgebra::{UnitQuaternion, Vector3};
@@ -26,7 +26,9 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use skyhook::config::{Config, ConfigError};
 use skyhook::link::px4::Px4Mode;
-use skyhook::link::{DecodeError, DecodeStats, Decoder, Frame};
+use skyhook::link::{
+    DecodeError, DecodeStats, Decoder, Frame, SigningKeyFileError, link_codec, signing_options,
+};
 use std::collections::VecDeque;
 
 /// Why a simulator could not be built.
@@ -43,6 +45,9 @@ pub enum SimError {
         /// Why.
         reason: String,
     },
+    /// The signing key file (`network.signing_key_file`) is unreadable or malformed.
+    #[error(transparent)]
+    SigningKey(#[from] SigningKeyFileError),
     /// The payload did not come to rest within `physics.settle_timeout_s`.
     #[error(
         "the payload did not settle within {time_s} s (speed {speed_m_s:.2e} m/s, angular speed \
@@ -79,6 +84,7 @@ pub struct Outbound {
 
 #[derive(Debug)]
 struct Link {
+    system_id: u8,
     decoder: Decoder,
     uplink: VecDeque<(f64, Vec<u8>)>,
     cut: bool,
@@ -116,6 +122,12 @@ pub struct Sim {
 impl Sim {
     /// Builds the world of `scenario` for the lab `lab` and the knobs `cfg`, lets the payload
     /// settle (see [`crate::scenario`]) and starts the clock at 0.
+    ///
+    /// Vehicle i's MAVLink identity is `lab.network.vehicles[i]`'s system and component id
+    /// (system id i + 1, component 1 for vehicles beyond that list); its motion-capture
+    /// component is its system id. With `network.signing_key_file` set, every vehicle link
+    /// signs what it sends and ignores unsigned frames (signing link id = vehicle index), as the
+    /// ground station does.
     pub fn new(lab: &Config, cfg: &SimConfig, scenario: &Scenario) -> Result<Sim, SimError> {
         lab.validate()?;
         cfg.validate()?;
@@ -160,8 +172,10 @@ impl Sim {
             .map(|q| Quadrotor::new(model.clone(), RigidBody::at_rest(*q, yaw)))
             .collect();
         let payload_model = PayloadModel::from_config(&lab.payload);
+        // One cable per vehicle up to the payload's three attachment points (the count the
+        // configuration was validated for).
+        let cables_n = n.min(3);
         let (payload, cables) = if scenario.payload {
-            let cables_n = n.min(3);
             let body = initial_payload_pose(&payload_model, &scenario.robots_m[..cables_n])
                 .map_err(|i| SimError::Scenario {
                     field: format!("robots[{i}]"),
@@ -225,12 +239,15 @@ impl Sim {
             v.body.attitude = UnitQuaternion::from_euler_angles(roll, pitch, scenario.yaw_rad);
             v.yaw_setpoint_rad = scenario.yaw_rad;
             v.motors_on = true;
-            v.set_inputs(Inputs {
-                v1: roll / m.alpha_max_rad,
-                v2: pitch / m.beta_max_rad,
-                v3: 0.0,
-                v4: thrust / m.f_max_n,
-            });
+            v.set_inputs(
+                AttitudeCommand {
+                    roll_rad: roll,
+                    pitch_rad: pitch,
+                    thrust_n: thrust,
+                    yaw_rate_rad_s: 0.0,
+                }
+                .inputs(m),
+            );
             v.pinned = false;
             presets.push(preset);
         }
@@ -248,23 +265,26 @@ impl Sim {
             });
         }
 
-        let autopilots: Vec<Autopilot> = (0..n)
-            .map(|i| {
-                let est = estimate(&world, i);
-                let mut ap = Autopilot::new(i, lab, cfg, &est, true, Px4Mode::Hold);
-                ap.preset_integrator(presets[i]);
-                ap
-            })
-            .collect();
-        let links = (0..n)
-            .map(|i| Link {
-                decoder: Decoder::new(),
+        let signing = signing_options(lab)?;
+        let mut autopilots = Vec::with_capacity(n);
+        let mut links = Vec::with_capacity(n);
+        for (i, preset) in presets.into_iter().enumerate() {
+            let (system_id, component_id) = vehicle_identity(lab, i);
+            let (encoder, decoder) = link_codec(system_id, component_id, signing.as_ref(), i as u8);
+            let est = estimate(&world, i);
+            let mut ap = Autopilot::new(i, encoder, lab, cfg, cables_n, &est, true, Px4Mode::Hold);
+            ap.preset_integrator(preset);
+            autopilots.push(ap);
+            links.push(Link {
+                system_id,
+                decoder,
                 uplink: VecDeque::new(),
                 cut: false,
                 loss: cfg.faults.packet_loss.get(i).copied().unwrap_or(0.0),
-            })
-            .collect();
-        let mut components: Vec<u8> = (0..n).map(|i| (i + 1) as u8).collect();
+            });
+        }
+        // The ground station tracks robot i as the component equal to its system id.
+        let mut components: Vec<u8> = links.iter().map(|l| l.system_id).collect();
         if world.payload.is_some() {
             components.push(lab.mocap.payload_component_id);
         }
@@ -327,9 +347,9 @@ impl Sim {
         self.world.vehicles.len()
     }
 
-    /// The simulator's configuration.
-    pub fn config(&self) -> &SimConfig {
-        &self.cfg
+    /// Vehicle i's MAVLink system id (its `network.vehicles[i].system_id`).
+    pub fn system_id(&self, i: usize) -> u8 {
+        self.links[i].system_id
     }
 
     /// The settling phase of the start.
@@ -551,7 +571,8 @@ impl Sim {
         }
     }
 
-    /// One line of status: time, armed/mode per vehicle, payload height, minimum tension.
+    /// One line of status: time, armed/mode per vehicle (labelled by system id), payload height,
+    /// minimum tension.
     pub fn status_line(&self) -> String {
         use std::fmt::Write;
         let mut s = format!("t={:8.1} s", self.time_s());
@@ -560,7 +581,7 @@ impl Sim {
             let _ = write!(
                 s,
                 " | {} {} {}",
-                i + 1,
+                self.links[i].system_id,
                 if st.armed { "ARMED" } else { "DISARMED" },
                 st.mode.name()
             );
@@ -581,6 +602,15 @@ impl Sim {
             );
         }
         s
+    }
+}
+
+/// Vehicle i's MAVLink (system id, component id): `lab.network.vehicles[i]`'s, or (i + 1, 1)
+/// for vehicles beyond that list.
+fn vehicle_identity(lab: &Config, i: usize) -> (u8, u8) {
+    match lab.network.vehicles.get(i) {
+        Some(v) => (v.system_id, v.component_id),
+        None => ((i + 1).min(254) as u8, 1),
     }
 }
 

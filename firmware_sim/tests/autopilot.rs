@@ -11,11 +11,14 @@ use skyhook::frames::{
     q_ned_frd, rotation_angle_between, rotation_from_euler, world_flu_from_q_ned_frd,
     world_from_ned,
 };
+use skyhook::link::codec::frame_message_id;
 use skyhook::link::common::{
-    self as mav, AttitudeTargetTypemask, MavCmd, MavLandedState, MavModeFlag, MavParamType,
-    MavProtocolCapability, MavResult, MavState, MavSysStatusSensor,
+    self as mav, ATTITUDE_QUATERNION_DATA, AttitudeTargetTypemask, COMMAND_ACK_DATA,
+    COMMAND_LONG_DATA, EXTENDED_SYS_STATE_DATA, GPS_RAW_INT_DATA, HEARTBEAT_DATA,
+    LOCAL_POSITION_NED_DATA, MavCmd, MavLandedState, MavModeFlag, MavParamType,
+    MavProtocolCapability, MavResult, MavState, MavSysStatusSensor, SYS_STATUS_DATA,
 };
-use skyhook::link::mavlink::Message;
+use skyhook::link::mavlink::{Message, MessageData};
 use skyhook::link::px4::Px4Mode;
 use skyhook::link::{Encoder, MavMessage};
 
@@ -69,57 +72,61 @@ fn telemetry_streams_at_the_configured_rates_and_set_message_interval_changes_th
             .filter(|r| r.t > from && r.frame.message.message_id() == id)
             .count()
     };
-    use mavlink_id::*;
-    assert!((2..=3).contains(&count(&gs, HEARTBEAT, 0.0)));
-    let att = count(&gs, ATTITUDE_QUATERNION, 0.0);
+    assert!((2..=3).contains(&count(&gs, HEARTBEAT_DATA::ID, 0.0)));
+    let att = count(&gs, ATTITUDE_QUATERNION_DATA::ID, 0.0);
     assert!(
         (99..=101).contains(&att),
         "{att} ATTITUDE_QUATERNION in 2 s"
     );
-    let pos = count(&gs, LOCAL_POSITION_NED, 0.0);
+    let pos = count(&gs, LOCAL_POSITION_NED_DATA::ID, 0.0);
     assert!((59..=61).contains(&pos), "{pos} LOCAL_POSITION_NED in 2 s");
-    assert!((1..=3).contains(&count(&gs, SYS_STATUS, 0.0)));
-    assert!((1..=3).contains(&count(&gs, EXTENDED_SYS_STATE, 0.0)));
+    assert!((1..=3).contains(&count(&gs, SYS_STATUS_DATA::ID, 0.0)));
+    assert!((1..=3).contains(&count(&gs, EXTENDED_SYS_STATE_DATA::ID, 0.0)));
+    // SET_MESSAGE_INTERVAL answers with an ACK and a MESSAGE_INTERVAL holding the interval
+    // actually used.
+    let set_interval = |gs: &mut Gs, id: u32, interval_us: f32| {
+        gs.clear();
+        let p = [id as f32, interval_us, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let ack = gs.command_ack(0, MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, p);
+        let used = sent!(gs, 0, MESSAGE_INTERVAL)
+            .into_iter()
+            .find(|m| u32::from(m.message_id) == id)
+            .map(|m| m.interval_us);
+        (ack, used)
+    };
+    let att_id = ATTITUDE_QUATERNION_DATA::ID;
+    let pos_id = LOCAL_POSITION_NED_DATA::ID;
     // 10 Hz attitude, LOCAL_POSITION_NED off.
     assert_eq!(
-        gs.command_ack(
-            0,
-            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-            [31.0, 100_000.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-        ),
-        Some(MavResult::MAV_RESULT_ACCEPTED)
+        set_interval(&mut gs, att_id, 100_000.0),
+        (Some(MavResult::MAV_RESULT_ACCEPTED), Some(100_000))
     );
     assert_eq!(
-        gs.command_ack(
-            0,
-            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-            [32.0, -1.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-        ),
-        Some(MavResult::MAV_RESULT_ACCEPTED)
+        set_interval(&mut gs, pos_id, -1.0),
+        (Some(MavResult::MAV_RESULT_ACCEPTED), Some(-1))
     );
     assert_eq!(
-        gs.command_ack(
-            0,
-            MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL,
-            [24.0, 100_000.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-        ),
-        Some(MavResult::MAV_RESULT_FAILED),
+        set_interval(&mut gs, GPS_RAW_INT_DATA::ID, 100_000.0),
+        (Some(MavResult::MAV_RESULT_FAILED), None),
         "GPS_RAW_INT is not a stream of this vehicle"
     );
     let t0 = gs.sim.time_s();
     gs.idle(2.0);
-    let att = count(&gs, ATTITUDE_QUATERNION, t0);
+    let att = count(&gs, ATTITUDE_QUATERNION_DATA::ID, t0);
     assert!((19..=21).contains(&att), "{att}");
-    assert_eq!(count(&gs, LOCAL_POSITION_NED, t0), 0);
-}
-
-/// Message ids used by the tests.
-mod mavlink_id {
-    pub const HEARTBEAT: u32 = 0;
-    pub const SYS_STATUS: u32 = 1;
-    pub const ATTITUDE_QUATERNION: u32 = 31;
-    pub const LOCAL_POSITION_NED: u32 = 32;
-    pub const EXTENDED_SYS_STATE: u32 = 245;
+    assert_eq!(count(&gs, LOCAL_POSITION_NED_DATA::ID, t0), 0);
+    // Faster than the autopilot polls its streams (1 kHz asked, 250 Hz loop): capped at the
+    // autopilot rate, reported as such, and sent at that rate.
+    let rate_hz = SimConfig::default().autopilot.rate_hz;
+    let capped_us = (1e6 / rate_hz).round() as i32;
+    assert_eq!(
+        set_interval(&mut gs, att_id, 1_000.0),
+        (Some(MavResult::MAV_RESULT_ACCEPTED), Some(capped_us))
+    );
+    let t0 = gs.sim.time_s();
+    gs.idle(1.0);
+    let att = count(&gs, att_id, t0) as f64;
+    assert!((att - rate_hz).abs() <= 2.0, "{att} in 1 s");
 }
 
 #[test]
@@ -427,7 +434,7 @@ fn every_command_long_and_command_int_addressed_to_the_vehicle_is_acknowledged()
     payload[31] = 1;
     let mut raw = Vec::new();
     Encoder::new(255, 190)
-        .encode_raw_into(76, &payload, &mut raw)
+        .encode_raw_into(COMMAND_LONG_DATA::ID, &payload, &mut raw)
         .unwrap();
     gs.send_raw(0, &raw);
     gs.idle(0.05);
@@ -465,7 +472,7 @@ fn unknown_command_ids_get_an_unsupported_ack_on_the_wire() {
     payload[31] = 1;
     let mut raw = Vec::new();
     Encoder::new(255, 190)
-        .encode_raw_into(76, &payload, &mut raw)
+        .encode_raw_into(COMMAND_LONG_DATA::ID, &payload, &mut raw)
         .unwrap();
     gs.sim.handle_datagram(0, &raw);
     gs.sim.step(0.002);
@@ -474,7 +481,7 @@ fn unknown_command_ids_get_an_unsupported_ack_on_the_wire() {
     let ack = out
         .iter()
         .filter(|o| o.to == Destination::Vehicle(0))
-        .find(|o| o.bytes[7] == 77 && o.bytes[8] == 0)
+        .find(|o| frame_message_id(&o.bytes) == Some(COMMAND_ACK_DATA::ID))
         .expect("a COMMAND_ACK frame");
     let p = &ack.bytes[10..ack.bytes.len() - 2];
     let byte = |i: usize| p.get(i).copied().unwrap_or(0);
@@ -659,6 +666,37 @@ fn parameters_list_read_and_set_with_validation() {
         10.0,
         "cannot lift the vehicle"
     );
+    // The vehicle-model rules are the configuration's (`check_vehicle_model`): attitude loops
+    // stable at the physics rate, the yaw gain below K_v,z / I_zz, thrust for the vehicle and
+    // its share of the payload. Each refusal says why in one whole STATUSTEXT.
+    for (name, value, why) in [
+        ("MC_YAW_P", 9.0, "MC_YAW_P: yaw_p must be < Kv,z/Izz = 5.00"),
+        (
+            "SIM_ATT_KV_Y",
+            0.003,
+            "SIM_ATT_KV_Y: yaw_p must be < Kv,z/Izz = 0.50",
+        ),
+        (
+            "SIM_ATT_KV_R",
+            100.0,
+            "SIM_ATT_KV_R: roll loop unstable at this rate",
+        ),
+        (
+            "SIM_F_MAX",
+            2.0,
+            "SIM_F_MAX: f_max must be > 5.72 N to hover",
+        ),
+        // Lifts the vehicle alone (m g = 4.90 N), not with its third of the payload.
+        (
+            "SIM_F_MAX",
+            5.0,
+            "SIM_F_MAX: f_max must be > 5.72 N to hover",
+        ),
+    ] {
+        let before = read(&mut gs, name, -1).unwrap().param_value;
+        assert_eq!(set(&mut gs, name, value), before, "{name} = {value}");
+        assert_eq!(gs.statustexts(1), vec![why.to_string()], "{name} = {value}");
+    }
     assert_eq!(set(&mut gs, "MAV_SYS_ID", 9.0).to_bits(), 2, "read-only");
     // Accepted values change behaviour: a weaker motor model needs more thrust command.
     let v4 = gs.sim.vehicle(1).inputs.v4;

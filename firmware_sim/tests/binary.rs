@@ -1,10 +1,13 @@
 //! The real binary over real UDP on loopback: it binds one socket per vehicle, sends heartbeats
 //! and motion capture to the configured addresses, answers commands to the configured
-//! ground-station address (not to whoever sent them), and prints status lines.
+//! ground-station address (not to whoever sent them), prints status lines, and stops cleanly
+//! with its closing report on Ctrl-C or SIGTERM.
 
 use skyhook::link::common::{self, MavCmd, MavResult};
 use skyhook::link::{Decoder, Encoder, MavMessage};
+use std::io::{BufRead, BufReader};
 use std::net::{SocketAddr, UdpSocket};
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -22,25 +25,32 @@ fn listener() -> UdpSocket {
     s
 }
 
+/// A lab file in `dir`: vehicle i sends to `gs[i]` from `vehicle_ports[i]`, motion capture to
+/// `mocap`.
+fn lab_file(dir: &Path, gs: &[UdpSocket], vehicle_ports: &[u16], mocap: &UdpSocket) -> PathBuf {
+    let mut lab = String::new();
+    for (i, (g, port)) in gs.iter().zip(vehicle_ports).enumerate() {
+        lab += &format!(
+            "[[network.vehicles]]\nsystem_id = {}\nlisten = \"{}\"\nremote = \"127.0.0.1:{}\"\n\n",
+            i + 1,
+            g.local_addr().unwrap(),
+            port
+        );
+    }
+    lab += &format!("[mocap]\nlisten = \"{}\"\n", mocap.local_addr().unwrap());
+    std::fs::create_dir_all(dir).unwrap();
+    let lab_path = dir.join("lab.toml");
+    std::fs::write(&lab_path, lab).unwrap();
+    lab_path
+}
+
 #[test]
 fn the_binary_flies_three_vehicles_over_udp() {
     let gs: Vec<UdpSocket> = (0..3).map(|_| listener()).collect();
     let mocap = listener();
     let vehicle_ports: Vec<u16> = (0..3).map(|_| free_port()).collect();
-    let mut lab = String::new();
-    for i in 0..3 {
-        lab += &format!(
-            "[[network.vehicles]]\nsystem_id = {}\nlisten = \"{}\"\nremote = \"127.0.0.1:{}\"\n\n",
-            i + 1,
-            gs[i].local_addr().unwrap(),
-            vehicle_ports[i]
-        );
-    }
-    lab += &format!("[mocap]\nlisten = \"{}\"\n", mocap.local_addr().unwrap());
     let dir = std::env::temp_dir().join(format!("firmware-sim-test-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let lab_path = dir.join("lab.toml");
-    std::fs::write(&lab_path, lab).unwrap();
+    let lab_path = lab_file(&dir, &gs, &vehicle_ports, &mocap);
 
     let child = Command::new(env!("CARGO_BIN_EXE_firmware-sim"))
         .arg("--config")
@@ -124,6 +134,65 @@ fn the_binary_flies_three_vehicles_over_udp() {
         "{stdout}"
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[cfg(unix)]
+#[test]
+fn ctrl_c_and_sigterm_stop_the_run_cleanly_with_the_closing_report() {
+    for signal in ["INT", "TERM"] {
+        let gs: Vec<UdpSocket> = (0..3).map(|_| listener()).collect();
+        let mocap = listener();
+        let vehicle_ports: Vec<u16> = (0..3).map(|_| free_port()).collect();
+        let dir =
+            std::env::temp_dir().join(format!("firmware-sim-sig{signal}-{}", std::process::id()));
+        let lab_path = lab_file(&dir, &gs, &vehicle_ports, &mocap);
+        // No --duration: it runs until stopped.
+        let mut child = Command::new(env!("CARGO_BIN_EXE_firmware-sim"))
+            .arg("--config")
+            .arg(&lab_path)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let stdout = child.stdout.take().unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        let reader = std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        // The first status line: the real-time loop is running.
+        let mut lines = Vec::new();
+        while !lines.iter().any(|l: &String| l.starts_with("t=")) {
+            match rx.recv_timeout(Duration::from_secs(60)) {
+                Ok(line) => lines.push(line),
+                Err(e) => {
+                    let _ = child.kill();
+                    panic!("no status line ({e}): {lines:?}");
+                }
+            }
+        }
+        let sent = Command::new("kill")
+            .arg(format!("-{signal}"))
+            .arg(child.id().to_string())
+            .status()
+            .unwrap();
+        assert!(sent.success());
+        // Without a handler the signal would kill it: no success, no report.
+        let status = child.wait().unwrap();
+        reader.join().unwrap();
+        lines.extend(rx.try_iter());
+        assert!(status.success(), "SIG{signal}: {status:?}\n{lines:#?}");
+        assert!(
+            lines
+                .iter()
+                .any(|l| l.starts_with("firmware-sim: stopped at t=")),
+            "SIG{signal}: {lines:#?}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
 
 #[test]

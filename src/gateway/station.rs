@@ -16,7 +16,9 @@ use crate::gateway::mission::{
 };
 use crate::gateway::mocap::MocapState;
 use crate::gateway::registry::{LinkState, VehicleState};
-use crate::link::codec::{Decoder, Encoder, Frame, SigningOptions, parse_signing_key_hex};
+use crate::link::codec::{
+    Decoder, Encoder, Frame, SigningKeyFileError, link_codec, signing_options,
+};
 use crate::link::common::{
     AttitudeTargetTypemask, HEARTBEAT_DATA, MavAutopilot, MavMessage, MavModeFlag, MavState,
     MavType, SET_ATTITUDE_TARGET_DATA,
@@ -33,13 +35,8 @@ pub enum StationError {
     #[error(transparent)]
     Transport(#[from] TransportError),
     /// The signing key file is unreadable or malformed.
-    #[error("network.signing_key_file ({path}): {reason}")]
-    SigningKey {
-        /// The configured path.
-        path: String,
-        /// What is wrong.
-        reason: String,
-    },
+    #[error(transparent)]
+    SigningKey(#[from] SigningKeyFileError),
     /// The number of transports does not match the configured vehicles.
     #[error("{got} vehicle transports for {want} configured vehicles")]
     TransportCount {
@@ -79,25 +76,6 @@ struct MocapLink {
     decoder: Decoder,
     state: MocapState,
     counters: LinkCounters,
-}
-
-/// Loads the signing options named by the config, if any.
-pub fn signing_options(config: &Config) -> Result<Option<SigningOptions>, StationError> {
-    let Some(path) = &config.network.signing_key_file else {
-        return Ok(None);
-    };
-    let err = |reason: String| StationError::SigningKey {
-        path: path.clone(),
-        reason,
-    };
-    let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
-    let key = parse_signing_key_hex(&text).map_err(|e| err(e.to_string()))?;
-    Ok(Some(SigningOptions {
-        key,
-        link_id: 0,
-        sign_outgoing: true,
-        allow_unsigned: false,
-    }))
 }
 
 /// The ground station. See the module documentation.
@@ -154,14 +132,12 @@ impl GroundStation {
             .zip(net.vehicles.iter())
             .enumerate()
             .map(|(i, (transport, vc))| {
-                let mut encoder = Encoder::new(net.gcs_system_id, net.gcs_component_id);
-                let mut decoder = Decoder::new();
-                if let Some(s) = &signing {
-                    let mut s = s.clone();
-                    s.link_id = i as u8;
-                    encoder = encoder.with_signing(&s);
-                    decoder = Decoder::with_signing(&s);
-                }
+                let (encoder, decoder) = link_codec(
+                    net.gcs_system_id,
+                    net.gcs_component_id,
+                    signing.as_ref(),
+                    i as u8,
+                );
                 VehicleLink {
                     config: vc.clone(),
                     transport,

@@ -23,6 +23,7 @@
 //! without verifying them (it has no key) and marks them [`Frame::signed`].
 
 use super::common::MavMessage;
+use crate::config::Config;
 use mavlink::{
     MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message, SigningConfig, SigningData,
     calculate_crc,
@@ -111,6 +112,60 @@ pub fn parse_signing_key_hex(text: &str) -> Result<[u8; 32], SigningKeyError> {
         *byte = v;
     }
     Ok(key)
+}
+
+/// Why the signing key file named by `network.signing_key_file` could not be used.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("network.signing_key_file ({path}): {reason}")]
+pub struct SigningKeyFileError {
+    /// The configured path.
+    pub path: String,
+    /// What is wrong: the file cannot be read, or its key does not parse.
+    pub reason: String,
+}
+
+/// The signing options of a lab configuration: `None` when `network.signing_key_file` is not
+/// set, otherwise its key with signing of outgoing frames on and unsigned incoming frames
+/// rejected (link id 0: each link sets its own). Both ends of a vehicle link use it: the ground
+/// station and the simulator.
+pub fn signing_options(config: &Config) -> Result<Option<SigningOptions>, SigningKeyFileError> {
+    let Some(path) = &config.network.signing_key_file else {
+        return Ok(None);
+    };
+    let err = |reason: String| SigningKeyFileError {
+        path: path.clone(),
+        reason,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
+    let key = parse_signing_key_hex(&text).map_err(|e| err(e.to_string()))?;
+    Ok(Some(SigningOptions {
+        key,
+        link_id: 0,
+        sign_outgoing: true,
+        allow_unsigned: false,
+    }))
+}
+
+/// The encoder (sending as `system_id`, `component_id`) and the decoder of one link, both
+/// signing and verifying with `signing` on link `link_id` when it is given (unsigned
+/// otherwise). Both ends of a vehicle link build theirs here, with the vehicle index as link id.
+pub fn link_codec(
+    system_id: u8,
+    component_id: u8,
+    signing: Option<&SigningOptions>,
+    link_id: u8,
+) -> (Encoder, Decoder) {
+    let encoder = Encoder::new(system_id, component_id);
+    match signing {
+        Some(s) => {
+            let s = SigningOptions {
+                link_id,
+                ..s.clone()
+            };
+            (encoder.with_signing(&s), Decoder::with_signing(&s))
+        }
+        None => (encoder, Decoder::new()),
+    }
 }
 
 /// Why a raw payload could not be framed.
@@ -972,5 +1027,27 @@ mod tests {
         );
         let k = parse_signing_key_hex(&format!("  {}\n", "0f".repeat(32))).unwrap();
         assert_eq!(k, [0x0f; 32]);
+    }
+
+    #[test]
+    fn signing_options_come_from_the_key_file_or_name_it() {
+        let mut config = Config::default();
+        assert_eq!(signing_options(&config), Ok(None));
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("signing.key");
+        config.network.signing_key_file = Some(path.display().to_string());
+        let e = signing_options(&config).unwrap_err();
+        assert_eq!(e.path, path.display().to_string());
+        assert!(
+            e.to_string().starts_with("network.signing_key_file ("),
+            "{e}"
+        );
+        std::fs::write(&path, "0f0f\n").unwrap();
+        let e = signing_options(&config).unwrap_err();
+        assert_eq!(e.reason, SigningKeyError::Length(4).to_string());
+        std::fs::write(&path, "0f".repeat(32)).unwrap();
+        let s = signing_options(&config).unwrap().unwrap();
+        assert_eq!(s.key, [0x0f; 32]);
+        assert!(s.sign_outgoing && !s.allow_unsigned);
     }
 }

@@ -20,7 +20,7 @@ pub mod transport;
 
 pub use codec::{
     DecodeError, DecodeStats, Decoded, Decoder, EncodeError, Encoder, Frame, SigningKeyError,
-    SigningOptions, parse_signing_key_hex,
+    SigningKeyFileError, SigningOptions, link_codec, parse_signing_key_hex, signing_options,
 };
 pub use mavlink;
 /// The `common` MAVLink dialect (the only one the project speaks).

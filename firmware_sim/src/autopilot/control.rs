@@ -151,11 +151,6 @@ impl PositionController {
         }
     }
 
-    /// The integrator (m/s^2).
-    pub fn integrator_m_s2(&self) -> Vector3<f64> {
-        self.integrator_m_s2
-    }
-
     /// Presets the integrator (bumpless entry: the acceleration the vehicle was already
     /// producing beyond gravity, or a known steady load), clamped to `limit`.
     pub fn preset_integrator(&mut self, accel_m_s2: Vector3<f64>, limit: f64) {

@@ -22,9 +22,10 @@
 //!   number), which stops the motors wherever the vehicle is.
 //! - HOLD and LAND take over bumplessly: the velocity integrator is preset to the acceleration
 //!   the vehicle was producing, so the cable load is carried from the first tick.
-//! - Every COMMAND_LONG and COMMAND_INT addressed to this vehicle (target system = its id,
-//!   component = 1 or 0) is acknowledged, unknown ones (even ids outside the dialect) with
-//!   MAV_RESULT_UNSUPPORTED; commands for other systems are ignored, as on PX4.
+//! - Every COMMAND_LONG and COMMAND_INT addressed to this vehicle (target system = its system
+//!   id, component = its component id or 0) is acknowledged, unknown ones (even ids outside
+//!   the dialect) with MAV_RESULT_UNSUPPORTED; commands for other systems are ignored, as on
+//!   PX4.
 
 mod control;
 pub mod params;
@@ -95,10 +96,12 @@ pub struct Autopilot {
     component_id: u8,
     encoder: Encoder,
     params: Params,
-    base_model: QuadModel,
     model: QuadModel,
     model_dirty: bool,
     physics_dt_s: f64,
+    rate_hz: f64,
+    payload_mass_kg: f64,
+    cables: usize,
     gravity_m_s2: f64,
     floor_z_m: f64,
     integrator_limit_m_s2: f64,
@@ -110,9 +113,8 @@ pub struct Autopilot {
     mode: Px4Mode,
     armed: bool,
     failsafe: bool,
-    landed: bool,
-    on_floor_since_s: Option<f64>,
-    landed_since_s: Option<f64>,
+    resting_since_s: Option<f64>,
+    last_tick_s: f64,
     target: PositionSetpoint,
     controller: PositionController,
     last_inputs: Inputs,
@@ -140,31 +142,38 @@ impl std::fmt::Debug for Autopilot {
 }
 
 impl Autopilot {
-    /// The autopilot of vehicle `index` (system id `index + 1`, component 1), starting in
-    /// `mode`, armed or not, at the state `est`. Home is set below the start position.
+    /// The autopilot of vehicle `index`, sending through `encoder` (its MAVLink system and
+    /// component id, and the link's signing if any), one of `cables` vehicles sharing the
+    /// payload (0: no payload), starting at time 0 in `mode`, armed or not, at the state `est`.
+    /// Home is set below the start position; a vehicle resting on the floor at the start counts
+    /// as landed from time 0.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         index: usize,
+        encoder: Encoder,
         lab: &Config,
         cfg: &SimConfig,
+        cables: usize,
         est: &VehicleEstimate,
         armed: bool,
         mode: Px4Mode,
     ) -> Autopilot {
-        let system_id = (index + 1).min(254) as u8;
-        let component_id = 1;
-        let base_model = QuadModel::from_config(&lab.vehicle);
+        let system_id = encoder.system_id();
+        let component_id = encoder.component_id();
         let a = &cfg.autopilot;
         let floor_z_m = lab.workspace.min_m[2];
         let mut ap = Autopilot {
             index,
             system_id,
             component_id,
-            encoder: Encoder::new(system_id, component_id),
+            encoder,
             params: Params::new(system_id, a, &lab.vehicle),
-            model: base_model.clone(),
-            base_model,
+            model: QuadModel::from_config(&lab.vehicle),
             model_dirty: false,
             physics_dt_s: cfg.dt_s(),
+            rate_hz: a.rate_hz,
+            payload_mass_kg: lab.payload.mass_kg,
+            cables,
             gravity_m_s2: skyhook::config::GRAVITY_M_S2,
             floor_z_m,
             integrator_limit_m_s2: a.integrator_limit_m_s2,
@@ -176,9 +185,8 @@ impl Autopilot {
             mode,
             armed,
             failsafe: false,
-            landed: est.on_floor,
-            on_floor_since_s: None,
-            landed_since_s: None,
+            resting_since_s: resting(est).then_some(-LAND_DETECT_S),
+            last_tick_s: 0.0,
             target: hold_target(est),
             controller: PositionController::new(),
             last_inputs: Inputs::default(),
@@ -205,27 +213,12 @@ impl Autopilot {
         self.index
     }
 
-    /// MAVLink system id.
-    pub fn system_id(&self) -> u8 {
-        self.system_id
-    }
-
-    /// MAVLink component id (1, MAV_COMP_ID_AUTOPILOT1).
-    pub fn component_id(&self) -> u8 {
-        self.component_id
-    }
-
-    /// Current parameters.
-    pub fn params(&self) -> &Params {
-        &self.params
-    }
-
     /// What the autopilot is doing.
     pub fn status(&self) -> AutopilotStatus {
         AutopilotStatus {
             armed: self.armed,
             mode: self.mode,
-            landed: self.landed,
+            landed: self.landed(self.last_tick_s),
             failsafe: self.failsafe,
             last_setpoint_s: self.last_setpoint_s,
         }
@@ -236,11 +229,6 @@ impl Autopilot {
         self.armed
     }
 
-    /// The HOLD/LAND position controller (its integrator shows the load it carries).
-    pub fn controller(&self) -> &PositionController {
-        &self.controller
-    }
-
     /// Setpoints ignored because the identified model cannot follow them (rates only) or they
     /// were malformed.
     pub fn ignored_setpoints(&self) -> u64 {
@@ -248,7 +236,7 @@ impl Autopilot {
     }
 
     /// Counts a datagram-level decode error on this link (SYS_STATUS errors_comm).
-    pub fn count_decode_error(&mut self) {
+    fn count_decode_error(&mut self) {
         self.errors_comm += 1;
     }
 
@@ -381,24 +369,32 @@ impl Autopilot {
         }
     }
 
+    /// The land detector's sample at `now_s`: resting on the floor since when, if resting.
     fn update_land_detector(&mut self, now_s: f64, est: &VehicleEstimate) {
-        let resting = est.on_floor && est.velocity_m_s.norm() < LAND_DETECT_SPEED_M_S;
-        if resting {
-            let since = *self.on_floor_since_s.get_or_insert(now_s);
-            if !self.landed && now_s - since >= LAND_DETECT_S {
-                self.landed = true;
-                self.landed_since_s = Some(now_s);
-            }
+        if resting(est) {
+            self.resting_since_s.get_or_insert(now_s);
         } else {
-            self.on_floor_since_s = None;
-            self.landed = false;
-            self.landed_since_s = None;
+            self.resting_since_s = None;
         }
+    }
+
+    /// How long the land detector has said landed at `now_s` (s): it does after resting on the
+    /// floor for `LAND_DETECT_S`. `None`: not landed.
+    fn landed_for_s(&self, now_s: f64) -> Option<f64> {
+        self.resting_since_s
+            .map(|t| now_s - t - LAND_DETECT_S)
+            .filter(|d| *d >= 0.0)
+    }
+
+    /// The land detector says landed at `now_s`.
+    fn landed(&self, now_s: f64) -> bool {
+        self.landed_for_s(now_s).is_some()
     }
 
     /// One autopilot tick at `now_s` of `dt_s`: land detector, offboard-loss failsafe, mode
     /// logic, controller. Returns the inputs for the identified model (zero when disarmed).
     pub fn update(&mut self, now_s: f64, dt_s: f64, est: &VehicleEstimate) -> Inputs {
+        self.last_tick_s = now_s;
         self.update_land_detector(now_s, est);
 
         if self.mode == Px4Mode::Offboard {
@@ -461,12 +457,11 @@ impl Autopilot {
                 // Not reachable while armed in OFFBOARD (the failsafe leaves first); stay safe.
                 None => self.last_inputs,
             }
-        } else if self.landed && self.mode != Px4Mode::Offboard {
+        } else if let Some(landed_for) = self.landed_for_s(now_s) {
             // On the floor in HOLD or LAND: motors at idle, level.
             if self.mode == Px4Mode::Land {
                 let delay = self.params.get(Param::ComDisarmLand);
-                let since = self.landed_since_s.unwrap_or(now_s);
-                if delay >= 0.0 && now_s - since >= delay {
+                if delay >= 0.0 && landed_for >= delay {
                     self.set_armed(false, est);
                     self.statustext(MavSeverity::MAV_SEVERITY_INFO, "Landing detected, disarmed");
                     return self.last_inputs;
@@ -517,11 +512,100 @@ impl Autopilot {
     }
 }
 
+/// On the floor and (nearly) still: what the land detector looks for.
+fn resting(est: &VehicleEstimate) -> bool {
+    est.on_floor && est.velocity_m_s.norm() < LAND_DETECT_SPEED_M_S
+}
+
 /// The HOLD target at the current state: here, at this yaw.
 fn hold_target(est: &VehicleEstimate) -> PositionSetpoint {
     PositionSetpoint {
         xy_m: (est.position_m.x, est.position_m.y),
         vertical: Vertical::Position(est.position_m.z),
         yaw_rad: est.euler().2,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::UnitQuaternion;
+
+    fn at_rest(on_floor: bool) -> VehicleEstimate {
+        VehicleEstimate {
+            position_m: Vector3::new(0.0, 0.0, if on_floor { 0.0 } else { 1.0 }),
+            velocity_m_s: Vector3::zeros(),
+            attitude: UnitQuaternion::identity(),
+            rates_body_rad_s: Vector3::zeros(),
+            on_floor,
+        }
+    }
+
+    fn autopilot(est: &VehicleEstimate, mode: Px4Mode) -> (Autopilot, SimConfig) {
+        let cfg = SimConfig::default();
+        let ap = Autopilot::new(
+            0,
+            Encoder::new(1, 1),
+            &Config::default(),
+            &cfg,
+            3,
+            est,
+            true,
+            mode,
+        );
+        (ap, cfg)
+    }
+
+    #[test]
+    fn a_vehicle_starting_on_the_floor_in_land_is_landed_and_disarms_after_the_delay() {
+        let est = at_rest(true);
+        let (mut ap, cfg) = autopilot(&est, Px4Mode::Land);
+        assert!(ap.status().landed);
+        let dt = 1.0 / cfg.autopilot.rate_hz;
+        let delay = cfg.autopilot.disarm_land_delay_s;
+        let mut disarmed_at = None;
+        for k in 0..((delay + 1.0) / dt) as usize {
+            let t = k as f64 * dt;
+            assert_eq!(
+                ap.update(t, dt, &est),
+                Inputs::default(),
+                "idle on the floor"
+            );
+            assert!(ap.status().landed);
+            if !ap.armed() && disarmed_at.is_none() {
+                disarmed_at = Some(t);
+            }
+        }
+        let t = disarmed_at.expect("COM_DISARM_LAND disarms it");
+        assert!((t - delay).abs() <= dt + 1e-9, "disarmed at {t} s");
+    }
+
+    #[test]
+    fn the_land_detector_waits_for_rest_on_the_floor() {
+        let (mut ap, cfg) = autopilot(&at_rest(false), Px4Mode::Hold);
+        assert!(!ap.status().landed);
+        let dt = 1.0 / cfg.autopilot.rate_hz;
+        let mut t = 0.0;
+        let mut tick = |ap: &mut Autopilot, est: &VehicleEstimate| {
+            ap.update(t, dt, est);
+            t += dt;
+            ap.status().landed
+        };
+        assert!(!tick(&mut ap, &at_rest(false)));
+        // On the floor but still moving: not landed.
+        let mut sliding = at_rest(true);
+        sliding.velocity_m_s.x = 2.0 * LAND_DETECT_SPEED_M_S;
+        for _ in 0..200 {
+            assert!(!tick(&mut ap, &sliding));
+        }
+        // At rest: landed after LAND_DETECT_S (within a tick), not before.
+        let ticks = (LAND_DETECT_S / dt).round() as usize;
+        for _ in 0..ticks {
+            assert!(!tick(&mut ap, &at_rest(true)));
+        }
+        tick(&mut ap, &at_rest(true));
+        assert!(tick(&mut ap, &at_rest(true)));
+        // Lifted off: not landed at once.
+        assert!(!tick(&mut ap, &at_rest(false)));
     }
 }

@@ -6,25 +6,20 @@
 #![allow(deprecated)]
 
 use super::params::{Param, ParamKind, decode_wire_value};
-use super::telemetry::{AUTOPILOT_VERSION, HOME_POSITION, MESSAGE_INTERVAL, PROTOCOL_VERSION};
 use super::{AttitudeSetpoint, Autopilot, VehicleEstimate, YawSetpoint};
-use crate::config::{STABILITY_MARGIN_LIMIT, stability_figure};
+use crate::config::check_vehicle_model;
 use skyhook::frames::world_flu_from_q_ned_frd;
 use skyhook::link::common::{
-    self, AttitudeTargetTypemask, MavCmd, MavParamType, MavResult, MavSeverity,
+    self, AUTOPILOT_VERSION_DATA, AttitudeTargetTypemask, COMMAND_ACK_DATA, COMMAND_INT_DATA,
+    COMMAND_LONG_DATA, HOME_POSITION_DATA, MESSAGE_INTERVAL_DATA, MavCmd, MavParamType, MavResult,
+    MavSeverity, PROTOCOL_VERSION_DATA,
 };
-use skyhook::link::mavlink::Message;
+use skyhook::link::mavlink::{Message, MessageData};
 use skyhook::link::px4::Px4Mode;
 use skyhook::link::{DecodeError, Frame, MavMessage};
 
 /// PX4's magic param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces the action.
 const FORCE_MAGIC: f32 = 21196.0;
-/// COMMAND_INT message id.
-const COMMAND_INT_ID: u32 = 75;
-/// COMMAND_LONG message id.
-const COMMAND_LONG_ID: u32 = 76;
-/// COMMAND_ACK message id.
-const COMMAND_ACK_ID: u32 = 77;
 /// Offset of `command` (u16) in both COMMAND_LONG and COMMAND_INT payloads.
 const COMMAND_OFFSET: usize = 28;
 
@@ -153,11 +148,7 @@ pub(super) fn handle_frame(ap: &mut Autopilot, now_s: f64, frame: &Frame, est: &
                 MavParamType::MAV_PARAM_TYPE_REAL32 | MavParamType::MAV_PARAM_TYPE_REAL64
             );
             // Integers travel byte-wise; a float sent for an integer parameter is its value.
-            let value = if is_int {
-                decode_wire_value(s.param_value, true)
-            } else {
-                f64::from(s.param_value)
-            };
+            let value = decode_wire_value(s.param_value, is_int);
             if let Err(reason) = set_param(ap, p, value) {
                 ap.statustext(MavSeverity::MAV_SEVERITY_WARNING, &reason);
             }
@@ -190,7 +181,7 @@ pub(super) fn handle_undecodable(ap: &mut Autopilot, error: &DecodeError) {
     else {
         return;
     };
-    if *message_id != COMMAND_LONG_ID && *message_id != COMMAND_INT_ID {
+    if *message_id != COMMAND_LONG_DATA::ID && *message_id != COMMAND_INT_DATA::ID {
         return;
     }
     // MAVLink 2 truncates trailing zeros: read missing bytes as zero.
@@ -216,7 +207,7 @@ pub(super) fn handle_undecodable(ap: &mut Autopilot, error: &DecodeError) {
     let mut out = Vec::new();
     if ap
         .encoder
-        .encode_raw_into(COMMAND_ACK_ID, &ack, &mut out)
+        .encode_raw_into(COMMAND_ACK_DATA::ID, &ack, &mut out)
         .is_ok()
     {
         ap.outbox.push(out);
@@ -242,7 +233,7 @@ fn command(
         }
         MavCmd::MAV_CMD_REQUEST_MESSAGE => {
             let id = p[0].round();
-            if id == MESSAGE_INTERVAL as f32 {
+            if id == MESSAGE_INTERVAL_DATA::ID as f32 {
                 message_interval_reply(ap, p[1])
             } else if (0.0..16_777_216.0).contains(&id) {
                 request_message(ap, now_s, id as u32, est)
@@ -251,19 +242,22 @@ fn command(
             }
         }
         MavCmd::MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES => {
-            request_message(ap, now_s, AUTOPILOT_VERSION, est)
+            request_message(ap, now_s, AUTOPILOT_VERSION_DATA::ID, est)
         }
-        MavCmd::MAV_CMD_GET_HOME_POSITION => request_message(ap, now_s, HOME_POSITION, est),
+        MavCmd::MAV_CMD_GET_HOME_POSITION => {
+            request_message(ap, now_s, HOME_POSITION_DATA::ID, est)
+        }
         MavCmd::MAV_CMD_REQUEST_PROTOCOL_VERSION => {
-            request_message(ap, now_s, PROTOCOL_VERSION, est)
+            request_message(ap, now_s, PROTOCOL_VERSION_DATA::ID, est)
         }
         MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL => {
+            // Streams are polled once per autopilot tick: no faster than its rate. The interval
+            // actually used is reported in a MESSAGE_INTERVAL.
             let id = p[0].round();
-            let max_hz = 1.0 / ap.physics_dt_s;
             let ok = (0.0..16_777_216.0).contains(&id)
-                && ap.streams.set_interval(id as u32, p[1], max_hz, now_s);
+                && ap.streams.set_interval(id as u32, p[1], ap.rate_hz, now_s);
             if ok {
-                MAV_RESULT_ACCEPTED
+                message_interval_reply(ap, p[0])
             } else {
                 MAV_RESULT_FAILED
             }
@@ -335,7 +329,7 @@ fn arm_disarm(
         if !ap.armed {
             return MAV_RESULT_ACCEPTED;
         }
-        if ap.landed || forced {
+        if ap.landed(now_s) || forced {
             ap.set_armed(false, est);
             ap.statustext(
                 MavSeverity::MAV_SEVERITY_INFO,
@@ -447,7 +441,7 @@ fn send_param(ap: &mut Autopilot, p: Param) {
 }
 
 /// Checks and applies a parameter value; identified-model values rebuild the model and must
-/// keep the vehicle flyable and the integrator stable.
+/// keep the vehicle flyable and the integrator stable ([`check_vehicle_model`]).
 fn set_param(ap: &mut Autopilot, p: Param, value: f64) -> Result<(), String> {
     ap.params.check(p, value)?;
     let mut m = ap.model.clone();
@@ -464,31 +458,14 @@ fn set_param(ap: &mut Autopilot, p: Param, value: f64) -> Result<(), String> {
         Param::SimAttKvY => m.kv.z = value,
         _ => {}
     }
-    if p == Param::SimFMax && value <= ap.base_model.mass_kg * ap.gravity_m_s2 {
-        return Err(format!("SIM_F_MAX: {value} N cannot lift the vehicle"));
-    }
-    for k in 0..3 {
-        let j = m.inertia[(k, k)];
-        if stability_figure(m.kp[k] / j, m.kp[k], m.kv[k], ap.physics_dt_s) > STABILITY_MARGIN_LIMIT
-        {
-            return Err(format!(
-                "{}: attitude loop too fast for the physics rate",
-                p.desc().name
-            ));
-        }
-    }
     let yaw_p = if p == Param::McYawP {
         value
     } else {
         ap.params.get(Param::McYawP)
     };
-    if yaw_p >= m.kv.z / m.inertia[(2, 2)] {
-        return Err(format!(
-            "{}: MC_YAW_P must stay below K_v,z / I_zz = {:.2}",
-            p.desc().name,
-            m.kv.z / m.inertia[(2, 2)]
-        ));
-    }
+    // The configuration's rule, so PARAM_SET refuses exactly what the configuration refuses.
+    check_vehicle_model(&m, yaw_p, ap.payload_mass_kg, ap.cables, ap.physics_dt_s)
+        .map_err(|(_, reason)| format!("{}: {reason}", p.desc().name))?;
     ap.params.set_unchecked(p, value);
     if p.is_model() {
         ap.model = m;

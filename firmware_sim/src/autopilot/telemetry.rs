@@ -6,29 +6,13 @@ use nalgebra::Vector3;
 use skyhook::frames::{frd_from_flu, ned_from_world, q_ned_frd};
 use skyhook::link::MavMessage;
 use skyhook::link::common::{
-    self, MavAutopilot, MavLandedState, MavModeFlag, MavProtocolCapability, MavSeverity, MavState,
-    MavSysStatusSensor, MavSysStatusSensorExtended, MavType, MavVtolState,
+    self, ATTITUDE_QUATERNION_DATA, AUTOPILOT_VERSION_DATA, EXTENDED_SYS_STATE_DATA,
+    HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavLandedState,
+    MavModeFlag, MavProtocolCapability, MavSeverity, MavState, MavSysStatusSensor,
+    MavSysStatusSensorExtended, MavType, MavVtolState, SYS_STATUS_DATA,
 };
+use skyhook::link::mavlink::MessageData;
 use skyhook::link::px4::Px4Mode;
-
-/// HEARTBEAT id.
-pub(super) const HEARTBEAT: u32 = 0;
-/// SYS_STATUS id.
-pub(super) const SYS_STATUS: u32 = 1;
-/// ATTITUDE_QUATERNION id.
-pub(super) const ATTITUDE_QUATERNION: u32 = 31;
-/// LOCAL_POSITION_NED id.
-pub(super) const LOCAL_POSITION_NED: u32 = 32;
-/// AUTOPILOT_VERSION id.
-pub(super) const AUTOPILOT_VERSION: u32 = 148;
-/// HOME_POSITION id.
-pub(super) const HOME_POSITION: u32 = 242;
-/// MESSAGE_INTERVAL id.
-pub(super) const MESSAGE_INTERVAL: u32 = 244;
-/// EXTENDED_SYS_STATE id.
-pub(super) const EXTENDED_SYS_STATE: u32 = 245;
-/// PROTOCOL_VERSION id.
-pub(super) const PROTOCOL_VERSION: u32 = 300;
 
 /// Mean Earth radius for the flat-earth projection of the lab (m).
 const EARTH_RADIUS_M: f64 = 6_371_000.0;
@@ -61,12 +45,12 @@ impl Streams {
         };
         Streams {
             list: vec![
-                s(HEARTBEAT, t.heartbeat_hz),
-                s(SYS_STATUS, t.sys_status_hz),
-                s(ATTITUDE_QUATERNION, t.attitude_quaternion_hz),
-                s(LOCAL_POSITION_NED, t.local_position_ned_hz),
-                s(EXTENDED_SYS_STATE, t.extended_sys_state_hz),
-                s(HOME_POSITION, t.home_position_hz),
+                s(HEARTBEAT_DATA::ID, t.heartbeat_hz),
+                s(SYS_STATUS_DATA::ID, t.sys_status_hz),
+                s(ATTITUDE_QUATERNION_DATA::ID, t.attitude_quaternion_hz),
+                s(LOCAL_POSITION_NED_DATA::ID, t.local_position_ned_hz),
+                s(EXTENDED_SYS_STATE_DATA::ID, t.extended_sys_state_hz),
+                s(HOME_POSITION_DATA::ID, t.home_position_hz),
             ],
         }
     }
@@ -148,20 +132,22 @@ impl Autopilot {
         est: &VehicleEstimate,
     ) -> Option<MavMessage> {
         Some(match id {
-            HEARTBEAT => self.heartbeat(),
-            SYS_STATUS => self.sys_status(),
-            ATTITUDE_QUATERNION => attitude_quaternion(now_s, est),
-            LOCAL_POSITION_NED => local_position_ned(now_s, est),
-            EXTENDED_SYS_STATE => self.extended_sys_state(),
-            HOME_POSITION => self.home_position(now_s),
-            AUTOPILOT_VERSION => self.autopilot_version(),
-            PROTOCOL_VERSION => MavMessage::PROTOCOL_VERSION(common::PROTOCOL_VERSION_DATA {
-                version: 200,
-                min_version: 100,
-                max_version: 200,
-                spec_version_hash: [0; 8],
-                library_version_hash: [0; 8],
-            }),
+            HEARTBEAT_DATA::ID => self.heartbeat(),
+            SYS_STATUS_DATA::ID => self.sys_status(),
+            ATTITUDE_QUATERNION_DATA::ID => attitude_quaternion(now_s, est),
+            LOCAL_POSITION_NED_DATA::ID => local_position_ned(now_s, est),
+            EXTENDED_SYS_STATE_DATA::ID => self.extended_sys_state(now_s),
+            HOME_POSITION_DATA::ID => self.home_position(now_s),
+            AUTOPILOT_VERSION_DATA::ID => self.autopilot_version(),
+            common::PROTOCOL_VERSION_DATA::ID => {
+                MavMessage::PROTOCOL_VERSION(common::PROTOCOL_VERSION_DATA {
+                    version: 200,
+                    min_version: 100,
+                    max_version: 200,
+                    spec_version_hash: [0; 8],
+                    library_version_hash: [0; 8],
+                })
+            }
             _ => return None,
         })
     }
@@ -242,8 +228,8 @@ impl Autopilot {
         })
     }
 
-    fn extended_sys_state(&self) -> MavMessage {
-        let landed_state = if self.landed {
+    fn extended_sys_state(&self, now_s: f64) -> MavMessage {
+        let landed_state = if self.landed(now_s) {
             MavLandedState::MAV_LANDED_STATE_ON_GROUND
         } else if self.armed && self.mode == Px4Mode::Land {
             MavLandedState::MAV_LANDED_STATE_LANDING

@@ -196,11 +196,6 @@ impl World {
         self.steps as f64 * self.dt_s - self.time_offset_s
     }
 
-    /// Steps taken since creation.
-    pub fn steps(&self) -> u64 {
-        self.steps
-    }
-
     /// Restarts the clock at 0 (after the settling phase).
     pub fn reset_clock(&mut self) {
         self.time_offset_s = self.steps as f64 * self.dt_s;

@@ -40,7 +40,12 @@ impl PayloadModel {
             Some(j) => Matrix3::from_fn(|r, c| j[r][c]),
             None => triangle_plate_inertia(&corners, &com, cfg.mass_kg),
         };
-        let inertia_body_inv = inertia_body.try_inverse().unwrap_or_else(Matrix3::identity);
+        // A validated configuration's inertia is positive definite: a configured one is checked
+        // for it, and the thin plate of a non-collinear triangle (y3p != 0) with positive mass
+        // has principal moments S_yy, S_xx, S_xx + S_yy > 0. So it inverts.
+        let inertia_body_inv = inertia_body
+            .try_inverse()
+            .expect("validated positive definite");
         PayloadModel {
             mass_kg: cfg.mass_kg,
             inertia_body,

@@ -92,12 +92,6 @@ impl QuadModel {
         }
     }
 
-    /// Sets the inertia diagonal (kg m^2).
-    pub fn set_inertia(&mut self, diag: Vector3<f64>) {
-        self.inertia = Matrix3::from_diagonal(&diag);
-        self.inertia_inv = Matrix3::from_diagonal(&diag.map(|x| 1.0 / x));
-    }
-
     /// The onboard attitude loop: body torque (N m) for the current Euler angles (rad), body
     /// rates (rad/s), inputs and onboard yaw setpoint (rad).
     pub fn attitude_torque(

@@ -6,6 +6,7 @@
 use firmware_sim::{Destination, Scenario, Sim, SimConfig};
 use skyhook::config::Config;
 use skyhook::frames::q_ned_frd;
+use skyhook::gateway::commands::CommandRequest;
 use skyhook::link::common::{self, AttitudeTargetTypemask, MavCmd, MavResult};
 use skyhook::link::{Decoder, Encoder, Frame, MavMessage};
 
@@ -108,12 +109,12 @@ impl Gs {
         self.log.clear();
     }
 
-    /// A COMMAND_LONG to vehicle i (system i+1, component 1).
+    /// A COMMAND_LONG to vehicle i (its system id, component 1).
     pub fn command(&mut self, i: usize, command: MavCmd, p: [f32; 7]) {
-        let request = skyhook::gateway::commands::CommandRequest {
+        let request = CommandRequest {
             command,
             params: p,
-            target_system: (i + 1) as u8,
+            target_system: self.sim.system_id(i),
             target_component: 1,
         };
         self.send(i, &MavMessage::COMMAND_LONG(request.to_message(0)));
@@ -184,7 +185,7 @@ impl Gs {
             body_pitch_rate: 0.0,
             body_yaw_rate: 0.0,
             thrust: v.inputs.v4 as f32,
-            target_system: (i + 1) as u8,
+            target_system: self.sim.system_id(i),
             target_component: 1,
             type_mask: AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
                 | AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
@@ -205,8 +206,7 @@ impl Gs {
     }
 }
 
-/// DO_SET_MODE parameters for a PX4 mode.
+/// DO_SET_MODE parameters for a PX4 mode (the ground station's own request).
 pub fn mode_params(mode: skyhook::link::px4::Px4Mode) -> [f32; 7] {
-    let [a, b, c] = mode.set_mode_params();
-    [a, b, c, 0.0, 0.0, 0.0, 0.0]
+    CommandRequest::set_mode(mode, 0, 0).params
 }
