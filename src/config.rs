@@ -8,6 +8,7 @@
 //! Units are in the field names (`_m`, `_kg`, `_n`, `_s`, `_hz`, `_rad`) wherever they could be
 //! ambiguous. Angles are radians.
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::net::SocketAddr;
 use std::path::Path;
@@ -64,7 +65,7 @@ impl ConfigError {
 
 /// The whole configuration. Every section has defaults equal to the paper's lab, so an empty
 /// file is a valid configuration.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
     /// The rigid payload and its cables.
@@ -93,7 +94,7 @@ pub struct Config {
 
 /// The payload plate and its cables (DESIGN Sect. 1). Attachment points are given in the payload
 /// frame B: P1 = 0, P2 = (x2p, 0, 0), P3 = (x3p, y3p, 0).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct PayloadConfig {
     /// x of attachment point P2 in B (m). Must exceed `x3p_m`.
@@ -129,7 +130,7 @@ impl Default for PayloadConfig {
 }
 
 /// Feasibility limits: the set Q_M of the paper plus what real vehicles need (DESIGN Sect. 8).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct LimitsConfig {
     /// Maximum cable tension lambda_max (N). Default: the Hummingbird's 0.2 kg payload capacity
@@ -170,7 +171,7 @@ impl Default for LimitsConfig {
 }
 
 /// The flight volume, an axis-aligned box in the world frame (z up).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct WorkspaceConfig {
     /// Lower corner (x, y, z) in W (m).
@@ -198,7 +199,7 @@ impl WorkspaceConfig {
 
 /// The identified quadrotor model (paper Sect. 6.1, eq. 16) with Hummingbird-class defaults.
 /// The ground station uses it to turn forces into setpoints; the simulator flies it.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct VehicleConfig {
     /// Number of vehicles in the team. The mechanics are for three.
@@ -238,7 +239,7 @@ impl Default for VehicleConfig {
 }
 
 /// One vehicle's MAVLink endpoint pair, as the ground station sees it.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct VehicleLinkConfig {
     /// MAVLink system id of the vehicle (1..=254).
@@ -257,7 +258,7 @@ fn default_autopilot_component() -> u8 {
 }
 
 /// MAVLink endpoints and link timing (DESIGN Sect. 10).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct NetworkConfig {
     /// The ground station's MAVLink system id.
@@ -302,7 +303,7 @@ impl Default for NetworkConfig {
 }
 
 /// Motion capture input: a MAVLink source (the simulator plays the paper's Vicon).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct MocapConfig {
     /// Address the ground station binds to receive motion capture.
@@ -331,7 +332,7 @@ impl Default for MocapConfig {
 }
 
 /// The control loop: per-robot law (eq. 15), path following (Sect. 5.2), PID (Sect. 6.1).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControlConfig {
     /// Control loop rate (Hz); the paper's link ran at 20 Hz. At most 200.
@@ -381,7 +382,7 @@ impl Default for ControlConfig {
 }
 
 /// The sampling-based planner (paper Sect. 5.1).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlannerConfig {
     /// Samples of (x1^, y1^, y2^) drawn per waypoint.
@@ -409,7 +410,7 @@ impl Default for PlannerConfig {
 }
 
 /// How the mission executor starts, finishes and logs a mission.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct MissionConfig {
     /// Preflight: every robot must be within this distance of the plan's first configuration (m).
@@ -461,7 +462,7 @@ impl MissionConfig {
 }
 
 /// Team failsafe thresholds: crossing any of them makes every vehicle hold.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct FailsafeConfig {
     /// Hold the team when the measured cone margin falls below this (dimensionless, may be
@@ -484,7 +485,7 @@ impl Default for FailsafeConfig {
 }
 
 /// The operator HTTP + websocket API.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ApiConfig {
     /// Address to serve on.

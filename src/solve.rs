@@ -7,6 +7,7 @@ use crate::mechanics::direct::DirectSolver;
 use crate::mechanics::feasibility::{Limits, VehicleLimits, check_inverse};
 use crate::mechanics::inverse::{InverseOutcome, InverseParams, solve_inverse};
 use crate::mechanics::{EulerPose, InputError, Payload, Vec3, ViolationKind};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 /// Largest magnitude of any number in a request (m for positions, rad for angles,
@@ -56,28 +57,30 @@ fn in_range<'a>(values: impl IntoIterator<Item = (String, &'a f64)>) -> Result<(
 }
 
 /// Input of the direct problem.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct DirectRequest {
     /// Robot positions q_i in W (m).
+    #[schemars(inner(inner(range(min = -MAX_ABS_INPUT, max = MAX_ABS_INPUT))))]
     pub robots: [[f64; 3]; 3],
 }
 
 /// Input of the inverse problem.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct InverseRequest {
     /// The desired payload pose.
     pub pose: EulerPose,
     /// The free parameters (x1^, y1^, y2^).
+    #[schemars(inner(range(min = -MAX_ABS_INPUT, max = MAX_ABS_INPUT)))]
     pub params: [f64; 3],
 }
 
 /// The direct problem's answer.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct DirectOutput {
-    /// `solved`, `infeasible` or `numerical_trouble`.
-    pub status: String,
+    /// How the solve ended.
+    pub status: crate::mechanics::DirectStatusKind,
     /// `certified_newton` or `socp`: which method answered.
     pub method: crate::mechanics::DirectMethod,
     /// Why the solver stopped, for `numerical_trouble`.
@@ -107,7 +110,7 @@ pub struct DirectOutput {
 }
 
 /// The inverse problem's answer.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 pub struct InverseOutput {
     /// The requested pose.
     pub pose: EulerPose,
@@ -159,7 +162,7 @@ pub fn direct(solver: &mut DirectSolver, req: &DirectRequest) -> Result<DirectOu
     };
     let eq = rep.equilibrium.as_ref();
     Ok(DirectOutput {
-        status: rep.status.name().to_string(),
+        status: rep.status.kind(),
         method: rep.method,
         detail,
         pose: eq.and_then(|e| e.pose).map(|p| p.to_euler_pose()),

@@ -17,6 +17,7 @@
 use crate::gateway::mission::{MissionEvent, MissionPhase, MissionStatus, Telemetry};
 use crate::planning::{Metric, Plan, Trajectory};
 use rusqlite::{Connection, OptionalExtension, params};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
@@ -151,52 +152,56 @@ pub struct Page {
 }
 
 /// A stored trajectory.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct TrajectoryRecord {
     /// Its id (`trj_...`).
     pub id: String,
     /// The operator's name for it, if given.
     pub name: Option<String>,
     /// When it was stored (RFC 3339, UTC).
+    #[schemars(extend("format" = "date-time"))]
     pub created_at: String,
     /// The trajectory.
     pub trajectory: Trajectory,
 }
 
 /// A trajectory in a list: everything but the waypoints.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct TrajectorySummary {
     /// Its id.
     pub id: String,
     /// The operator's name for it, if given.
     pub name: Option<String>,
     /// When it was stored (RFC 3339, UTC).
+    #[schemars(extend("format" = "date-time"))]
     pub created_at: String,
     /// Number of waypoints.
     pub waypoints: usize,
 }
 
 /// A stored plan.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct PlanRecord {
     /// Its id (`pln_...`).
     pub id: String,
     /// The trajectory it plans.
     pub trajectory_id: String,
     /// When it was stored (RFC 3339, UTC).
+    #[schemars(extend("format" = "date-time"))]
     pub created_at: String,
     /// The plan.
     pub plan: Plan,
 }
 
 /// A plan in a list: its request and totals, not its waypoints.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct PlanSummary {
     /// Its id.
     pub id: String,
     /// The trajectory it plans.
     pub trajectory_id: String,
     /// When it was stored (RFC 3339, UTC).
+    #[schemars(extend("format" = "date-time"))]
     pub created_at: String,
     /// The quality measure used.
     pub metric: Metric,

@@ -2,16 +2,68 @@
 //! at `/` (the page) and `/static/{path}` (its scripts and style sheet), with ETags and a strict
 //! content security policy (same-origin scripts, styles and connections only).
 
+use super::auth::Access;
 use super::error::ApiError;
 use super::extract::PathParam;
-use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use super::routes::{Content, Param, Reply, Route, error};
+use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use axum::routing::get;
 use rust_embed::RustEmbed;
 use std::fmt::Write;
 
 #[derive(RustEmbed)]
 #[folder = "frontend/"]
 struct Frontend;
+
+/// The routes of the dashboard.
+pub const ROUTES: &[Route] = &[
+    Route {
+        method: Method::GET,
+        path: "/",
+        operation_id: "dashboard",
+        tag: "dashboard",
+        summary: "The operator dashboard (HTML)",
+        access: Access::Public,
+        path_params: &[],
+        query: None,
+        body: None,
+        replies: &[Reply {
+            status: 200,
+            description: "The dashboard page",
+            content: Content::File,
+        }],
+        handler: || get(index),
+    },
+    Route {
+        method: Method::GET,
+        path: "/static/{*path}",
+        operation_id: "dashboardAsset",
+        tag: "dashboard",
+        summary: "A file of the dashboard (JavaScript, CSS)",
+        access: Access::Public,
+        path_params: &[Param {
+            name: "path",
+            description: "file path below frontend/, may contain slashes",
+        }],
+        query: None,
+        body: None,
+        replies: &[
+            Reply {
+                status: 200,
+                description: "The file",
+                content: Content::File,
+            },
+            Reply {
+                status: 304,
+                description: "Not modified (If-None-Match matched the ETag)",
+                content: Content::Empty,
+            },
+            error(404, "No such file"),
+        ],
+        handler: || get(file),
+    },
+];
 
 /// The content security policy of the dashboard's page.
 pub const CONTENT_SECURITY_POLICY: &str = "default-src 'self'; script-src 'self'; \

@@ -35,8 +35,9 @@ pub const WS_BEARER_PREFIX: &str = "bearer.";
 /// Least token length (characters), as `api.token` is validated.
 pub const MIN_TOKEN_LEN: usize = 16;
 
-/// Who may call a route.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Who may call a route; the OpenAPI document writes it as `x-skyhook-access` in these names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Access {
     /// Anyone.
     Public,

@@ -3,73 +3,140 @@
 //! with an incident number that the answer repeats).
 
 use crate::gateway::mission::MissionError;
-use crate::planning::{PlanError, TrajectoryError};
+use crate::mechanics::ViolationKind;
+use crate::planning::{PlanError, Rejections, TrajectoryError};
 use crate::solve::SolveError;
 use crate::store::StoreError;
 use axum::Json;
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use schemars::JsonSchema;
 use serde::Serialize;
-use serde_json::Value;
 
-/// The machine-readable error codes, one per kind of failure.
-pub mod code {
+/// The machine-readable error codes the API answers, one per kind of failure, each with its one
+/// HTTP status ([`ErrorCode::status`]). The serde names are the `code` strings of the answers,
+/// and the OpenAPI document lists them from this enum.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorCode {
     /// 400: the body is not JSON, or the request is malformed in another way.
-    pub const BAD_REQUEST: &str = "bad_request";
+    BadRequest,
     /// 401: the token is missing or wrong, or none is configured.
-    pub const UNAUTHORIZED: &str = "unauthorized";
+    Unauthorized,
     /// 404: no such route, or no object with this id.
-    pub const NOT_FOUND: &str = "not_found";
+    NotFound,
     /// 405: the route exists but not with this method.
-    pub const METHOD_NOT_ALLOWED: &str = "method_not_allowed";
+    MethodNotAllowed,
     /// 409: the request conflicts with what is flying.
-    pub const CONFLICT: &str = "conflict";
+    Conflict,
     /// 413: the body is larger than `api.max_body_bytes`.
-    pub const PAYLOAD_TOO_LARGE: &str = "payload_too_large";
+    PayloadTooLarge,
     /// 415: the body is not declared as JSON.
-    pub const UNSUPPORTED_MEDIA_TYPE: &str = "unsupported_media_type";
+    UnsupportedMediaType,
     /// 422: a value has the wrong type, is unknown, missing or out of range.
-    pub const INVALID: &str = "invalid";
+    Invalid,
     /// 422: the planner found no feasible configuration at a waypoint.
-    pub const INFEASIBLE: &str = "infeasible";
+    Infeasible,
     /// 426: the telemetry endpoint was called without a websocket upgrade.
-    pub const UPGRADE_REQUIRED: &str = "upgrade_required";
+    UpgradeRequired,
     /// 500: a fault on the server (details in its log).
-    pub const INTERNAL: &str = "internal";
+    Internal,
     /// 503: the gateway is not running, or too many telemetry clients.
-    pub const UNAVAILABLE: &str = "unavailable";
+    Unavailable,
 }
 
-/// An API failure: HTTP status, code, message, and the offending field when there is one.
+impl ErrorCode {
+    /// Every code, in the order of their statuses.
+    pub const ALL: [ErrorCode; 12] = [
+        ErrorCode::BadRequest,
+        ErrorCode::Unauthorized,
+        ErrorCode::NotFound,
+        ErrorCode::MethodNotAllowed,
+        ErrorCode::Conflict,
+        ErrorCode::PayloadTooLarge,
+        ErrorCode::UnsupportedMediaType,
+        ErrorCode::Invalid,
+        ErrorCode::Infeasible,
+        ErrorCode::UpgradeRequired,
+        ErrorCode::Internal,
+        ErrorCode::Unavailable,
+    ];
+
+    /// The HTTP status an answer with this code has.
+    pub fn status(self) -> StatusCode {
+        match self {
+            ErrorCode::BadRequest => StatusCode::BAD_REQUEST,
+            ErrorCode::Unauthorized => StatusCode::UNAUTHORIZED,
+            ErrorCode::NotFound => StatusCode::NOT_FOUND,
+            ErrorCode::MethodNotAllowed => StatusCode::METHOD_NOT_ALLOWED,
+            ErrorCode::Conflict => StatusCode::CONFLICT,
+            ErrorCode::PayloadTooLarge => StatusCode::PAYLOAD_TOO_LARGE,
+            ErrorCode::UnsupportedMediaType => StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            ErrorCode::Invalid | ErrorCode::Infeasible => StatusCode::UNPROCESSABLE_ENTITY,
+            ErrorCode::UpgradeRequired => StatusCode::UPGRADE_REQUIRED,
+            ErrorCode::Internal => StatusCode::INTERNAL_SERVER_ERROR,
+            ErrorCode::Unavailable => StatusCode::SERVICE_UNAVAILABLE,
+        }
+    }
+}
+
+impl std::fmt::Display for ErrorCode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.serialize(f)
+    }
+}
+
+/// The details of an `infeasible` answer: where the planner gave up and why.
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct InfeasibleDetails {
+    /// The waypoint without a feasible configuration (0-based index).
+    pub waypoint: usize,
+    /// Samples drawn there.
+    pub samples: usize,
+    /// The constraint that rejected the most samples.
+    pub dominant: ViolationKind,
+    /// Samples rejected per violated constraint.
+    pub rejected: Rejections,
+}
+
+/// An API failure: HTTP status (from its code), code, message, and the offending field when
+/// there is one.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ApiError {
-    status: StatusCode,
-    code: &'static str,
+    code: ErrorCode,
     message: String,
     field: Option<String>,
-    details: Option<Value>,
+    details: Option<Box<InfeasibleDetails>>,
     www_authenticate: Option<&'static str>,
 }
 
-#[derive(Serialize)]
-struct Envelope<'a> {
-    error: Body<'a>,
+/// The body of every error answer: `{"error": {...}}`.
+#[derive(Debug, Serialize, JsonSchema)]
+#[schemars(rename = "Error")]
+pub struct ErrorEnvelope<'a> {
+    /// The error.
+    pub error: ErrorBody<'a>,
 }
 
-#[derive(Serialize)]
-struct Body<'a> {
-    code: &'a str,
-    message: &'a str,
-    field: Option<&'a str>,
+/// What went wrong.
+#[derive(Debug, Serialize, JsonSchema)]
+pub struct ErrorBody<'a> {
+    /// What kind of failure.
+    pub code: ErrorCode,
+    /// For people: what is wrong and, where it helps, how to fix it.
+    pub message: &'a str,
+    /// The offending value: a JSON path into the body (`waypoints[3].pose.roll`), or a path or
+    /// query parameter.
+    pub field: Option<&'a str>,
+    /// Machine-readable details (code `infeasible`).
     #[serde(skip_serializing_if = "Option::is_none")]
-    details: Option<&'a Value>,
+    pub details: Option<&'a InfeasibleDetails>,
 }
 
 impl ApiError {
-    /// An error with `status`, `code` and `message`, about no particular field.
-    pub fn new(status: StatusCode, code: &'static str, message: impl Into<String>) -> ApiError {
+    /// An error with `code` (which gives the status) and `message`, about no particular field.
+    pub fn new(code: ErrorCode, message: impl Into<String>) -> ApiError {
         ApiError {
-            status,
             code,
             message: message.into(),
             field: None,
@@ -85,42 +152,42 @@ impl ApiError {
         self
     }
 
-    /// The same error with machine-readable details (e.g. rejection counts).
-    pub fn with_details(mut self, details: Value) -> ApiError {
-        self.details = Some(details);
+    /// The same error with the details of an infeasible plan.
+    pub fn with_details(mut self, details: InfeasibleDetails) -> ApiError {
+        self.details = Some(Box::new(details));
         self
     }
 
     /// 400 `bad_request`.
     pub fn bad_request(message: impl Into<String>) -> ApiError {
-        ApiError::new(StatusCode::BAD_REQUEST, code::BAD_REQUEST, message)
+        ApiError::new(ErrorCode::BadRequest, message)
     }
 
     /// 401 `unauthorized`, with `WWW-Authenticate: Bearer`.
     pub fn unauthorized(message: impl Into<String>) -> ApiError {
-        let mut e = ApiError::new(StatusCode::UNAUTHORIZED, code::UNAUTHORIZED, message);
+        let mut e = ApiError::new(ErrorCode::Unauthorized, message);
         e.www_authenticate = Some("Bearer realm=\"skyhook\"");
         e
     }
 
     /// 404 `not_found` about `field` (the path parameter or body field holding the id).
     pub fn not_found(field: &str, message: impl Into<String>) -> ApiError {
-        ApiError::new(StatusCode::NOT_FOUND, code::NOT_FOUND, message).with_field(field)
+        ApiError::new(ErrorCode::NotFound, message).with_field(field)
     }
 
     /// 409 `conflict`.
     pub fn conflict(message: impl Into<String>) -> ApiError {
-        ApiError::new(StatusCode::CONFLICT, code::CONFLICT, message)
+        ApiError::new(ErrorCode::Conflict, message)
     }
 
     /// 422 `invalid` about `field`.
     pub fn invalid(field: impl Into<String>, message: impl Into<String>) -> ApiError {
-        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, code::INVALID, message).with_field(field)
+        ApiError::new(ErrorCode::Invalid, message).with_field(field)
     }
 
     /// 503 `unavailable`.
     pub fn unavailable(message: impl Into<String>) -> ApiError {
-        ApiError::new(StatusCode::SERVICE_UNAVAILABLE, code::UNAVAILABLE, message)
+        ApiError::new(ErrorCode::Unavailable, message)
     }
 
     /// 500 `internal`: logs `detail` with an incident number and answers only the number.
@@ -132,19 +199,18 @@ impl ApiError {
         };
         tracing::error!(incident = %incident, "internal error: {detail}");
         ApiError::new(
-            StatusCode::INTERNAL_SERVER_ERROR,
-            code::INTERNAL,
+            ErrorCode::Internal,
             format!("internal error (incident {incident}); the server log has the details"),
         )
     }
 
     /// The HTTP status.
     pub fn status(&self) -> StatusCode {
-        self.status
+        self.code.status()
     }
 
-    /// The error code (one of [`code`]).
-    pub fn code(&self) -> &'static str {
+    /// The error code.
+    pub fn code(&self) -> ErrorCode {
         self.code
     }
 
@@ -164,7 +230,7 @@ impl std::fmt::Display for ApiError {
         write!(
             f,
             "{} {}: {}",
-            self.status.as_u16(),
+            self.status().as_u16(),
             self.code,
             self.message
         )?;
@@ -179,15 +245,15 @@ impl std::error::Error for ApiError {}
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        let body = Envelope {
-            error: Body {
+        let body = ErrorEnvelope {
+            error: ErrorBody {
                 code: self.code,
                 message: &self.message,
                 field: self.field.as_deref(),
-                details: self.details.as_ref(),
+                details: self.details.as_deref(),
             },
         };
-        let mut response = (self.status, Json(body)).into_response();
+        let mut response = (self.status(), Json(body)).into_response();
         if let Some(challenge) = self.www_authenticate {
             response.headers_mut().insert(
                 header::WWW_AUTHENTICATE,
@@ -228,15 +294,14 @@ impl From<PlanError> for ApiError {
                 dominant,
             } => {
                 let message = e.to_string();
-                let details = serde_json::json!({
-                    "waypoint": waypoint,
-                    "samples": samples,
-                    "dominant": dominant,
-                    "rejected": rejected,
-                });
-                ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, code::INFEASIBLE, message)
+                ApiError::new(ErrorCode::Infeasible, message)
                     .with_field(format!("waypoints[{waypoint}]"))
-                    .with_details(details)
+                    .with_details(InfeasibleDetails {
+                        waypoint,
+                        samples,
+                        dominant,
+                        rejected,
+                    })
             }
         }
     }
@@ -268,6 +333,30 @@ mod tests {
         let text = String::from_utf8(body.to_vec()).unwrap();
         assert!(!text.contains("secret"), "{text}");
         assert!(text.contains("\"code\":\"internal\""), "{text}");
+    }
+
+    #[test]
+    fn codes_keep_their_names_and_statuses() {
+        let expected = [
+            ("bad_request", 400),
+            ("unauthorized", 401),
+            ("not_found", 404),
+            ("method_not_allowed", 405),
+            ("conflict", 409),
+            ("payload_too_large", 413),
+            ("unsupported_media_type", 415),
+            ("invalid", 422),
+            ("infeasible", 422),
+            ("upgrade_required", 426),
+            ("internal", 500),
+            ("unavailable", 503),
+        ];
+        assert_eq!(ErrorCode::ALL.len(), expected.len());
+        for (code, (name, status)) in ErrorCode::ALL.into_iter().zip(expected) {
+            assert_eq!(serde_json::to_value(code).unwrap(), name);
+            assert_eq!(code.to_string(), name);
+            assert_eq!(code.status().as_u16(), status, "{name}");
+        }
     }
 
     #[test]

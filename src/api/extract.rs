@@ -8,7 +8,7 @@
 //! They replace axum's `Json`, `Query` and `Path`, whose rejections carry the path only inside
 //! a message text.
 
-use super::error::{ApiError, code};
+use super::error::{ApiError, ErrorCode};
 use axum::body::Bytes;
 use axum::extract::{FromRequest, FromRequestParts, Path, Request};
 use axum::http::request::Parts;
@@ -49,16 +49,14 @@ where
     async fn from_request(req: Request, state: &S) -> Result<Self, ApiError> {
         if !is_json(req.headers()) {
             return Err(ApiError::new(
-                StatusCode::UNSUPPORTED_MEDIA_TYPE,
-                code::UNSUPPORTED_MEDIA_TYPE,
+                ErrorCode::UnsupportedMediaType,
                 "the body must be JSON, sent with `Content-Type: application/json`",
             ));
         }
         let bytes = Bytes::from_request(req, state).await.map_err(|e| {
             if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
                 ApiError::new(
-                    StatusCode::PAYLOAD_TOO_LARGE,
-                    code::PAYLOAD_TOO_LARGE,
+                    ErrorCode::PayloadTooLarge,
                     "the body is larger than the server accepts (api.max_body_bytes)",
                 )
             } else {

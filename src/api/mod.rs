@@ -29,7 +29,7 @@ pub mod routes;
 pub mod ws;
 
 pub use auth::{Access, Auth, AuthError, generate_token};
-pub use error::ApiError;
+pub use error::{ApiError, ErrorCode};
 
 use crate::config::Config;
 use crate::gateway::clock::{Clock, WallClock};
@@ -40,7 +40,7 @@ use crate::store::{Store, StoreError};
 use axum::Router;
 use axum::body::Bytes;
 use axum::extract::{DefaultBodyLimit, Request, State};
-use axum::http::{Method, StatusCode};
+use axum::http::Method;
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::MethodRouter;
@@ -48,7 +48,7 @@ use std::collections::BTreeMap;
 use std::future::Future;
 use std::io;
 use std::net::SocketAddr;
-use std::sync::{Arc, OnceLock};
+use std::sync::Arc;
 use tokio::net::TcpListener;
 use tokio::sync::{Semaphore, oneshot};
 use tokio::task::JoinHandle;
@@ -78,6 +78,9 @@ pub enum RunError {
     /// Serving failed.
     #[error("serving: {0}")]
     Serve(#[from] io::Error),
+    /// The OpenAPI document could not be built.
+    #[error("OpenAPI document: {0}")]
+    OpenApi(#[from] openapi::OpenApiError),
     /// A server task panicked.
     #[error("server task failed: {0}")]
     Task(String),
@@ -100,7 +103,7 @@ struct Shared {
     planning_pool: rayon::ThreadPool,
     planning_permit: Semaphore,
     hub: ws::Hub,
-    openapi: OnceLock<Bytes>,
+    openapi: Bytes,
 }
 
 impl std::fmt::Debug for AppState {
@@ -137,6 +140,7 @@ impl AppState {
             .thread_name(|i| format!("skyhook-plan-{i}"))
             .build()
             .map_err(|e| RunError::Threads(e.to_string()))?;
+        let openapi = Bytes::from(openapi::document(&config)?.to_string());
         Ok(AppState {
             inner: Arc::new(Shared {
                 planner: Planner::new(&config),
@@ -149,7 +153,7 @@ impl AppState {
                 planning_pool,
                 planning_permit: Semaphore::new(1),
                 hub: ws::Hub::new(),
-                openapi: OnceLock::new(),
+                openapi,
             }),
         })
     }
@@ -198,12 +202,9 @@ impl AppState {
         &self.inner.hub
     }
 
-    /// The OpenAPI document as JSON bytes (built once).
+    /// The OpenAPI document of this configuration as JSON bytes (built with the state).
     pub fn openapi_json(&self) -> Bytes {
-        self.inner
-            .openapi
-            .get_or_init(|| Bytes::from(openapi::document().to_string()))
-            .clone()
+        self.inner.openapi.clone()
     }
 
     /// Plans on the planning pool, one plan at a time, off the async threads.
@@ -252,16 +253,14 @@ async fn guard(state: AppState, access: Access, req: Request, next: Next) -> Res
 
 async fn no_route(method: Method, uri: axum::http::Uri) -> ApiError {
     ApiError::new(
-        StatusCode::NOT_FOUND,
-        error::code::NOT_FOUND,
+        ErrorCode::NotFound,
         format!("no route {method} {}", uri.path()),
     )
 }
 
 async fn method_not_allowed(method: Method, uri: axum::http::Uri) -> ApiError {
     ApiError::new(
-        StatusCode::METHOD_NOT_ALLOWED,
-        error::code::METHOD_NOT_ALLOWED,
+        ErrorCode::MethodNotAllowed,
         format!("{} does not take {method}", uri.path()),
     )
 }

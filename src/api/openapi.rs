@@ -1,635 +1,278 @@
-//! The OpenAPI 3.1 document of the server, generated from the route table
-//! ([`super::routes::table`]) that the router is built from, with hand-written JSON Schemas of
-//! the bodies. Objects are closed (`additionalProperties: false`), so the tests that validate
-//! every answer against this document notice any field the document does not describe.
+//! The OpenAPI 3.1 document of the server, built at startup from the loaded configuration:
+//! the operations from the route table ([`super::routes::table`]) that the router is built from,
+//! and the JSON Schemas of the bodies generated from the Rust types the handlers take and answer.
+//!
+//! # Why `schemars`
+//!
+//! The schemas are derived with `schemars` 1.x rather than `utoipa` 5.x:
+//! - it reads serde's own attributes (`rename_all`, `tag`, `flatten`, `default`,
+//!   `skip_serializing_if`, `deny_unknown_fields`, `into`/`from`), so the schema follows what
+//!   serde reads and writes instead of a second set of annotations that can drift from it;
+//! - it generates either the deserialize or the serialize contract of a type: request bodies are
+//!   described as serde reads them (a `default` field is optional), answers as serde writes them
+//!   (an `Option` is always present, maybe `null`);
+//! - it targets JSON Schema 2020-12, the dialect of OpenAPI 3.1, with the definitions placed at
+//!   `#/components/schemas`, and validation attributes (`range`, `length`, `extend`) for the
+//!   bounds the server enforces;
+//! - the route table stays ours (the router is built from it, and it carries the access
+//!   class): utoipa's strength, operations declared by a macro on each handler, would duplicate
+//!   it, and its serde support is partial. `schemars` is also the smaller dependency.
+//!
+//! # Closed objects
+//!
+//! Request types `deny_unknown_fields`, which `schemars` writes as `additionalProperties: false`.
+//! Answers are generated in the serialize contract, where serde writes exactly the declared
+//! fields, so [`CloseObjects`] closes every object schema there: the tests that validate every
+//! answer against this document notice any field the document does not describe.
+//!
+//! # Bounds
+//!
+//! Static bounds are validation attributes on the types (`#[schemars(range(min = 1, max =
+//! MAX_SAMPLES))]`). A bound that comes from the loaded configuration is marked on the field
+//! with [`MINIMUM_FROM_CONFIG`] / [`MAXIMUM_FROM_CONFIG`] naming the configuration field
+//! (`#[schemars(extend("x-maximum-from-config" = "api.telemetry_hz"))]`), and
+//! [`document`] resolves each mark into `minimum` / `maximum` from the `&Config` it is given.
 
-use super::auth::{Access, WS_BEARER_PREFIX, WS_PROTOCOL};
-use super::error::code;
-use super::routes::{Content, MAX_PAGE, ParamIn, Route, table};
+use super::auth::{WS_BEARER_PREFIX, WS_PROTOCOL};
+use super::routes::{Content, ERROR, MAX_PAGE, Route, SchemaFn, table};
 use crate::config::Config;
-use crate::gateway::mission::MissionPhase;
-use crate::gateway::registry::LinkState;
-use crate::link::px4::Px4Mode;
-use crate::mechanics::{DirectMethod, ViolationKind};
-use crate::planning::{MAX_SAMPLES, Metric, Selection};
-use serde::de::DeserializeOwned;
+use schemars::generate::{Contract, SchemaSettings};
+use schemars::transform::{RecursiveTransform, Transform};
+use schemars::{JsonSchema, Schema, SchemaGenerator, json_schema};
 use serde_json::{Map, Value, json};
+use std::borrow::Cow;
 
 /// The OpenAPI version written.
 pub const OPENAPI_VERSION: &str = "3.1.0";
 
-fn r(name: &str) -> Value {
-    json!({ "$ref": format!("#/components/schemas/{name}") })
+/// Where the component schemas are, as a JSON pointer (and so the prefix of every `$ref`).
+pub const COMPONENTS_PATH: &str = "/components/schemas/";
+
+/// Schema keyword naming the configuration field (dotted, e.g. `limits.max_tilt_rad`; a leading
+/// `-` negates it) whose loaded value [`document`] writes as the schema's `minimum`.
+pub const MINIMUM_FROM_CONFIG: &str = "x-minimum-from-config";
+
+/// Schema keyword naming the configuration field whose loaded value [`document`] writes as the
+/// schema's `maximum` (see [`MINIMUM_FROM_CONFIG`]).
+pub const MAXIMUM_FROM_CONFIG: &str = "x-maximum-from-config";
+
+/// Why the document could not be built: a mistake in the types or the route table, which the
+/// tests of this module and of `tests/api/` find before a server does.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OpenApiError {
+    /// Two different schemas under one component name (a type whose deserialize and serialize
+    /// contracts differ, used both in a request and in an answer, or two types of one name).
+    #[error("two different schemas are named `{name}` (rename one with #[schemars(rename)])")]
+    NameConflict {
+        /// The component name.
+        name: String,
+    },
+    /// A route's query type does not describe an object with properties.
+    #[error("the query of {route} is not an object with properties (build it with routes::inline)")]
+    QueryNotObject {
+        /// `METHOD path` of the route.
+        route: String,
+    },
+    /// The configuration does not serialize to JSON.
+    #[error("the configuration does not serialize: {0}")]
+    Config(String),
+    /// A bound names a configuration field that does not exist or is not a number.
+    #[error("`{keyword}: {field}`: the configuration has no number `{field}`")]
+    ConfigBound {
+        /// [`MINIMUM_FROM_CONFIG`] or [`MAXIMUM_FROM_CONFIG`].
+        keyword: &'static str,
+        /// The field as the mark names it.
+        field: String,
+    },
 }
 
-fn or_null(schema: Value) -> Value {
-    json!({ "anyOf": [{ "type": "null" }, schema] })
-}
+/// The answer of `GET /api/v1/openapi.json`: an OpenAPI 3.1 document. Its own schema is
+/// OpenAPI's meta-schema, which is not repeated here.
+#[derive(Debug, Clone, Copy)]
+pub struct OpenApiDocument;
 
-fn number() -> Value {
-    json!({ "type": "number" })
-}
-
-fn number_or_null() -> Value {
-    json!({ "type": ["number", "null"] })
-}
-
-fn count() -> Value {
-    json!({ "type": "integer", "minimum": 0 })
-}
-
-fn string() -> Value {
-    json!({ "type": "string" })
-}
-
-fn string_or_null() -> Value {
-    json!({ "type": ["string", "null"] })
-}
-
-fn timestamp() -> Value {
-    json!({ "type": "string", "format": "date-time", "description": "RFC 3339, UTC" })
-}
-
-fn array(items: Value) -> Value {
-    json!({ "type": "array", "items": items })
-}
-
-fn vec3(description: &str) -> Value {
-    json!({ "type": "array", "items": number(), "minItems": 3, "maxItems": 3,
-            "description": description })
-}
-
-fn mat3(description: &str) -> Value {
-    json!({ "type": "array", "items": vec3(""), "minItems": 3, "maxItems": 3,
-            "description": description })
-}
-
-fn enumeration(values: &[&str]) -> Value {
-    json!({ "type": "string", "enum": values })
-}
-
-/// A closed object: `required` fields and `optional` ones, nothing else.
-fn object(required: &[(&str, Value)], optional: &[(&str, Value)]) -> Value {
-    let mut props = Map::new();
-    for (k, v) in required.iter().chain(optional) {
-        props.insert((*k).to_string(), v.clone());
+impl JsonSchema for OpenApiDocument {
+    fn schema_name() -> Cow<'static, str> {
+        "OpenApiDocument".into()
     }
-    let names: Vec<&str> = required.iter().map(|(k, _)| *k).collect();
-    json!({ "type": "object", "properties": props, "required": names,
-            "additionalProperties": false })
-}
 
-fn items_of(name: &str) -> Value {
-    object(&[("items", array(r(name)))], &[])
-}
-
-/// The JSON names of the variants of a serde enum, read from serde's own answer to an unknown
-/// variant (`document` is the JSON to parse, with `\u0000` where the variant name goes), so
-/// the document lists exactly the names the code reads and writes.
-pub fn variant_names<T: DeserializeOwned>(document: &str) -> Vec<String> {
-    let Err(e) = serde_json::from_str::<T>(document) else {
-        return Vec::new();
-    };
-    let message = e.to_string();
-    let Some((_, expected)) = message.split_once("expected ") else {
-        return Vec::new();
-    };
-    let expected = expected.split(" at line ").next().unwrap_or("");
-    expected
-        .trim_start_matches("one of ")
-        .replace(" or ", ", ")
-        .split(", ")
-        .filter_map(|v| v.strip_prefix('`')?.strip_suffix('`'))
-        .map(str::to_string)
-        .collect()
-}
-
-/// A string enum of the unit variants of `T`.
-fn variants_of<T: DeserializeOwned>() -> Value {
-    json!({ "type": "string", "enum": variant_names::<T>("\"\\u0000\"") })
-}
-
-const ERROR_CODES: [&str; 12] = [
-    code::BAD_REQUEST,
-    code::UNAUTHORIZED,
-    code::NOT_FOUND,
-    code::METHOD_NOT_ALLOWED,
-    code::CONFLICT,
-    code::PAYLOAD_TOO_LARGE,
-    code::UNSUPPORTED_MEDIA_TYPE,
-    code::INVALID,
-    code::INFEASIBLE,
-    code::UPGRADE_REQUIRED,
-    code::INTERNAL,
-    code::UNAVAILABLE,
-];
-
-fn schemas() -> Map<String, Value> {
-    let mut s = Map::new();
-    let mut add = |name: &str, schema: Value| {
-        s.insert(name.to_string(), schema);
-    };
-    add(
-        "Error",
-        object(
-            &[(
-                "error",
-                object(
-                    &[
-                        ("code", enumeration(&ERROR_CODES)),
-                        ("message", string()),
-                        (
-                            "field",
-                            json!({ "type": ["string", "null"], "description":
-                                "the offending value: a JSON path into the body \
-                                 (waypoints[3].pose.roll), or a path or query parameter" }),
-                        ),
-                    ],
-                    &[("details", json!({ "type": "object" }))],
-                ),
-            )],
-            &[],
-        ),
-    );
-    add(
-        "Health",
-        object(
-            &[
-                ("status", enumeration(&["ok"])),
-                ("version", string()),
-                ("token_configured", json!({ "type": "boolean" })),
-                ("open_reads_on_loopback", json!({ "type": "boolean" })),
-                ("telemetry_clients", count()),
-            ],
-            &[],
-        ),
-    );
-    add(
-        "OpenApiDocument",
-        json!({ "type": "object", "required": ["openapi", "info", "paths"] }),
-    );
-    // The sections of the configuration, as the code serializes them.
-    let sections: Vec<String> = match serde_json::to_value(Config::default()) {
-        Ok(Value::Object(m)) => m.keys().cloned().collect(),
-        _ => Vec::new(),
-    };
-    let config_fields: Vec<(&str, Value)> = sections
-        .iter()
-        .map(|k| {
-            let schema = if k == "api" {
-                json!({ "type": "object", "properties": { "token": { "type": ["string", "null"],
-                    "description": "\"<redacted>\" when set" } } })
-            } else {
-                json!({ "type": "object", "description": "see config/default.toml" })
-            };
-            (k.as_str(), schema)
+    fn json_schema(_: &mut SchemaGenerator) -> Schema {
+        json_schema!({
+            "type": "object",
+            "description": "An OpenAPI 3.1 document (https://spec.openapis.org/oas/v3.1.0)",
+            "required": ["openapi", "info", "paths", "components"],
         })
-        .collect();
-    add("Config", object(&config_fields, &[]));
-    add(
-        "EulerPose",
-        object(
-            &[
-                ("position", vec3("centre of mass in W (m)")),
-                ("roll", number()),
-                ("pitch", number()),
-                ("yaw", number()),
-            ],
-            &[],
-        ),
-    );
-    add(
-        "Waypoint",
-        object(
-            &[("pose", r("EulerPose"))],
-            &[
-                ("time_s", number_or_null()),
-                ("speed_m_s", number_or_null()),
-            ],
-        ),
-    );
-    add(
-        "Trajectory",
-        object(&[("waypoints", array(r("Waypoint")))], &[]),
-    );
-    add(
-        "TrajectoryUpload",
-        object(
-            &[("waypoints", array(r("Waypoint")))],
-            &[(
-                "name",
-                json!({ "type": ["string", "null"], "maxLength": super::routes::trajectories::MAX_NAME_CHARS }),
-            )],
-        ),
-    );
-    add(
-        "TrajectoryRecord",
-        object(
-            &[
-                ("id", string()),
-                ("name", string_or_null()),
-                ("created_at", timestamp()),
-                ("trajectory", r("Trajectory")),
-            ],
-            &[],
-        ),
-    );
-    add(
-        "TrajectorySummary",
-        object(
-            &[
-                ("id", string()),
-                ("name", string_or_null()),
-                ("created_at", timestamp()),
-                ("waypoints", count()),
-            ],
-            &[],
-        ),
-    );
-    add("TrajectoryList", items_of("TrajectorySummary"));
-    add(
-        "ExampleSummary",
-        object(&[("name", string()), ("waypoints", count())], &[]),
-    );
-    add("ExampleList", items_of("ExampleSummary"));
-    add("Metric", variants_of::<Metric>());
-    add("ViolationKind", variants_of::<ViolationKind>());
-    add(
-        "Rejections",
-        json!({ "type": "object", "propertyNames": r("ViolationKind"),
-                "additionalProperties": count(),
-                "description": "samples rejected per violated constraint" }),
-    );
-    add(
-        "PlannedWaypoint",
-        object(
-            &[
-                ("index", count()),
-                ("pose", r("EulerPose")),
-                ("params", vec3("free parameters (x1^, y1^, y2^)")),
-                ("robots", mat3("robot positions q_i in W (m)")),
-                ("attachments", mat3("attachment points p_i in W (m)")),
-                ("tensions", vec3("cable tensions (N)")),
-                ("residual", number()),
-                ("cone_margin", number()),
-                ("eta", mat3("cone coordinates eta_ij")),
-                ("eig_min", number()),
-                ("hessian_eigenvalues", vec3("")),
-                ("natural_frequencies_hz", vec3("")),
-                ("metric_value", number_or_null()),
-                ("selection", variants_of::<Selection>()),
-                (
-                    "step_m",
-                    vec3("each robot's move from the previous waypoint (m)"),
-                ),
-                ("samples_tried", count()),
-                ("samples_accepted", count()),
-                ("rejected", r("Rejections")),
-            ],
-            &[("time_s", number())],
-        ),
-    );
-    add(
-        "PlanTotals",
-        object(
-            &[
-                ("path_length", vec3("each robot's path length (m)")),
-                ("total_path_length", number()),
-                ("min_cone_margin", number()),
-                ("min_eig_min", number()),
-                ("min_natural_frequency_hz", number()),
-                ("max_tension", number()),
-                ("samples_tried", count()),
-                ("samples_accepted", count()),
-                ("rejected", r("Rejections")),
-            ],
-            &[],
-        ),
-    );
-    add(
-        "Plan",
-        object(
-            &[
-                ("metric", r("Metric")),
-                ("seed", count()),
-                ("samples_per_waypoint", count()),
-                ("waypoints", array(r("PlannedWaypoint"))),
-                ("totals", r("PlanTotals")),
-            ],
-            &[],
-        ),
-    );
-    add(
-        "PlanRequest",
-        object(
-            &[("trajectory_id", string()), ("metric", r("Metric"))],
-            &[
-                (
-                    "samples",
-                    json!({ "type": ["integer", "null"], "minimum": 1, "maximum": MAX_SAMPLES,
-                            "description": "per waypoint; default planner.samples" }),
-                ),
-                (
-                    "seed",
-                    json!({ "type": ["integer", "null"], "minimum": 0,
-                            "description": "default planner.seed" }),
-                ),
-            ],
-        ),
-    );
-    add(
-        "PlanRecord",
-        object(
-            &[
-                ("id", string()),
-                ("trajectory_id", string()),
-                ("created_at", timestamp()),
-                ("plan", r("Plan")),
-            ],
-            &[],
-        ),
-    );
-    add(
-        "PlanSummary",
-        object(
-            &[
-                ("id", string()),
-                ("trajectory_id", string()),
-                ("created_at", timestamp()),
-                ("metric", r("Metric")),
-                ("samples_per_waypoint", count()),
-                ("seed", count()),
-                ("waypoints", count()),
-                ("total_path_length", number()),
-                ("min_cone_margin", number()),
-            ],
-            &[],
-        ),
-    );
-    add("PlanList", items_of("PlanSummary"));
-    add("MissionPhase", variants_of::<MissionPhase>());
-    add(
-        "MissionMetrics",
-        object(
-            &[
-                ("robot_rms_m", number()),
-                ("payload_com_rms_m", number()),
-                ("payload_orientation_rms_deg", number()),
-                ("min_cone_margin", number_or_null()),
-                ("max_tension_n", number()),
-                ("setpoint_hz", array(number())),
-                ("duration_s", number()),
-                ("samples", count()),
-            ],
-            &[],
-        ),
-    );
-    add(
-        "MissionEvent",
-        object(&[("t_s", number()), ("text", string())], &[]),
-    );
-    add(
-        "MissionStatus",
-        object(
-            &[
-                ("id", string()),
-                ("phase", r("MissionPhase")),
-                ("progress_s", number()),
-                ("waypoints", count()),
-                ("metrics", r("MissionMetrics")),
-                ("failsafe_reason", string_or_null()),
-                ("tlog", string_or_null()),
-                ("events", array(r("MissionEvent"))),
-            ],
-            &[],
-        ),
-    );
-    add("MissionRequest", object(&[("plan_id", string())], &[]));
-    add(
-        "Mission",
-        object(
-            &[
-                ("id", string()),
-                ("plan_id", string()),
-                ("created_at", timestamp()),
-                ("updated_at", timestamp()),
-                ("live", json!({ "type": "boolean" })),
-                ("final", json!({ "type": "boolean" })),
-                ("status", r("MissionStatus")),
-            ],
-            &[],
-        ),
-    );
-    add("MissionList", items_of("Mission"));
-    add(
-        "Px4Mode",
-        object(
-            &[(
-                "mode",
-                json!({ "type": "string",
-                        "enum": variant_names::<Px4Mode>(r#"{"mode": "\u0000"}"#) }),
-            )],
-            &[("main", count()), ("sub", count())],
-        ),
-    );
-    add(
-        "VehicleState",
-        object(
-            &[
-                ("index", count()),
-                ("system_id", count()),
-                ("link", variants_of::<LinkState>()),
-                ("last_heartbeat_s", number_or_null()),
-                ("armed", json!({ "type": "boolean" })),
-                ("mode", or_null(r("Px4Mode"))),
-                ("mode_name", string()),
-                ("battery_v", number_or_null()),
-                ("battery_percent", number_or_null()),
-                ("attitude_rad", or_null(vec3("roll, pitch, yaw in W"))),
-                ("position_m", or_null(vec3("W"))),
-                ("velocity_m_s", or_null(vec3("W"))),
-                ("status_text", string_or_null()),
-                (
-                    "loss",
-                    object(&[("received", count()), ("lost", count())], &[]),
-                ),
-                ("loss_percent", number()),
-            ],
-            &[],
-        ),
-    );
-    add(
-        "VehicleList",
-        object(
-            &[("time_s", number()), ("items", array(r("VehicleState")))],
-            &[],
-        ),
-    );
-    add(
-        "PayloadTelemetry",
-        object(
-            &[
-                ("measured", or_null(r("EulerPose"))),
-                ("desired", or_null(r("EulerPose"))),
-                ("tensions_n", or_null(vec3("N"))),
-                ("cone_margin", number_or_null()),
-            ],
-            &[],
-        ),
-    );
-    add(
-        "TelemetryFrame",
-        object(
-            &[
-                ("time_s", number()),
-                ("vehicles", array(r("VehicleState"))),
-                ("robots_m", array(or_null(vec3("W (m)")))),
-                ("robot_goals_m", array(or_null(vec3("W (m)")))),
-                ("payload", r("PayloadTelemetry")),
-                ("mission", or_null(r("MissionStatus"))),
-                (
-                    "payload_attachments_m",
-                    object(
-                        &[
-                            ("measured", or_null(mat3("W (m)"))),
-                            ("desired", or_null(mat3("W (m)"))),
-                        ],
-                        &[],
-                    ),
-                ),
-                ("mission_final", json!({ "type": ["boolean", "null"] })),
-            ],
-            &[],
-        ),
-    );
-    add(
-        "DirectRequest",
-        object(&[("robots", mat3("robot positions q_i in W (m)"))], &[]),
-    );
-    add(
-        "DirectOutput",
-        object(
-            &[
-                (
-                    "status",
-                    enumeration(&["solved", "infeasible", "numerical_trouble"]),
-                ),
-                ("method", variants_of::<DirectMethod>()),
-                ("detail", string_or_null()),
-                ("pose", or_null(r("EulerPose"))),
-                ("attachments", or_null(mat3("W (m)"))),
-                ("tensions", or_null(vec3("N"))),
-                ("residual", number_or_null()),
-                ("rigidity_error", number_or_null()),
-                ("rigid", json!({ "type": "boolean" })),
-                ("cone_margin", number_or_null()),
-                ("eta", or_null(mat3(""))),
-                ("unique", json!({ "type": "boolean" })),
-                ("iterations", count()),
-                ("solve_time_us", number()),
-            ],
-            &[],
-        ),
-    );
-    add(
-        "InverseRequest",
-        object(
-            &[
-                ("pose", r("EulerPose")),
-                ("params", vec3("free parameters (x1^, y1^, y2^)")),
-            ],
-            &[],
-        ),
-    );
-    add(
-        "InverseOutput",
-        object(
-            &[
-                ("pose", r("EulerPose")),
-                ("robots", or_null(mat3("W (m)"))),
-                ("attachments", or_null(mat3("W (m)"))),
-                ("tensions", or_null(vec3("N"))),
-                ("residual", number_or_null()),
-                ("cone_margin", number_or_null()),
-                ("eta", or_null(mat3(""))),
-                ("feasible", json!({ "type": "boolean" })),
-                ("violations", array(string())),
-                ("violation_kinds", array(r("ViolationKind"))),
-            ],
-            &[],
-        ),
-    );
-    s
+    }
 }
 
-fn error_reply(description: &str) -> Value {
-    json!({ "description": description,
-            "content": { "application/json": { "schema": r("Error") } } })
+/// Closes every object schema that lists its properties and says nothing about others
+/// (`additionalProperties: false`): for answers, generated in the serialize contract, where
+/// serde writes exactly the declared fields. Maps carry their own `additionalProperties`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CloseObjects;
+
+impl Transform for CloseObjects {
+    fn transform(&mut self, schema: &mut Schema) {
+        if schema.get("properties").is_some() && schema.get("additionalProperties").is_none() {
+            schema.insert("additionalProperties".into(), Value::Bool(false));
+        }
+    }
 }
 
-fn operation(route: &Route) -> Value {
-    let mut op = Map::new();
-    op.insert("operationId".into(), json!(route.operation_id));
-    op.insert("tags".into(), json!([route.tag]));
-    op.insert("summary".into(), json!(route.summary));
-    let access = match route.access {
-        Access::Public => "public",
-        Access::Read => "read",
-        Access::Operate => "operate",
-    };
-    op.insert("x-skyhook-access".into(), json!(access));
-    op.insert(
-        "security".into(),
-        if route.access.needs_token() {
-            json!([{ "bearer": [] }])
-        } else {
-            json!([])
-        },
-    );
-    let params: Vec<Value> = route
-        .params
+/// The generator settings of one contract: JSON Schema 2020-12 with the definitions at
+/// [`COMPONENTS_PATH`]; answers ([`Contract::Serialize`]) closed by [`CloseObjects`].
+fn settings(contract: Contract) -> SchemaSettings {
+    let closing = contract.is_serialize();
+    let settings = SchemaSettings::draft2020_12().with(|s| {
+        s.definitions_path = COMPONENTS_PATH.into();
+        s.meta_schema = None;
+        s.contract = contract;
+    });
+    if closing {
+        settings.with_transform(RecursiveTransform(CloseObjects))
+    } else {
+        settings
+    }
+}
+
+/// The two schema generators of a document: request bodies and queries as serde reads them,
+/// answers as serde writes them.
+struct Generators {
+    requests: SchemaGenerator,
+    answers: SchemaGenerator,
+}
+
+impl Generators {
+    fn new() -> Generators {
+        Generators {
+            requests: settings(Contract::Deserialize).into_generator(),
+            answers: settings(Contract::Serialize).into_generator(),
+        }
+    }
+
+    fn request(&mut self, f: SchemaFn) -> Value {
+        f(&mut self.requests).to_value()
+    }
+
+    fn answer(&mut self, f: SchemaFn) -> Value {
+        let mut schema = f(&mut self.answers);
+        for transform in self.answers.transforms_mut() {
+            transform.transform(&mut schema);
+        }
+        schema.to_value()
+    }
+
+    /// The component schemas of both contracts; a name may be shared only by equal schemas.
+    fn into_components(mut self) -> Result<Map<String, Value>, OpenApiError> {
+        merge_components(
+            self.answers.take_definitions(true),
+            self.requests.take_definitions(true),
+        )
+    }
+}
+
+/// `answers` with `requests` added; an equal schema under the same name is kept once.
+fn merge_components(
+    mut answers: Map<String, Value>,
+    requests: Map<String, Value>,
+) -> Result<Map<String, Value>, OpenApiError> {
+    for (name, schema) in requests {
+        match answers.get(&name) {
+            Some(existing) if *existing != schema => {
+                return Err(OpenApiError::NameConflict { name });
+            }
+            Some(_) => {}
+            None => {
+                answers.insert(name, schema);
+            }
+        }
+    }
+    Ok(answers)
+}
+
+fn json_content(schema: Value) -> Value {
+    json!({ "application/json": { "schema": schema } })
+}
+
+/// The parameters of `route`: its path segments, then one optional query parameter per property
+/// of its query type (described by the property's doc comment).
+fn parameters(route: &Route, generators: &mut Generators) -> Result<Vec<Value>, OpenApiError> {
+    let mut params: Vec<Value> = route
+        .path_params
         .iter()
         .map(|p| {
-            json!({
-                "name": p.name,
-                "in": if p.location == ParamIn::Path { "path" } else { "query" },
-                "required": p.location == ParamIn::Path,
-                "description": p.description,
-                "schema": { "type": p.kind },
-            })
+            json!({ "name": p.name, "in": "path", "required": true,
+                    "description": p.description, "schema": { "type": "string" } })
         })
         .collect();
-    if !params.is_empty() {
-        op.insert("parameters".into(), Value::Array(params));
+    let Some(query) = route.query else {
+        return Ok(params);
+    };
+    let schema = generators.request(query);
+    let not_object = || OpenApiError::QueryNotObject {
+        route: format!("{} {}", route.method, route.path),
+    };
+    let properties = schema
+        .get("properties")
+        .and_then(Value::as_object)
+        .ok_or_else(not_object)?;
+    let required = schema.get("required").and_then(Value::as_array);
+    for (name, property) in properties {
+        let mut property = property.clone();
+        let description = query_schema(&mut property);
+        params.push(json!({
+            "name": name,
+            "in": "query",
+            "required": required.is_some_and(|r| r.iter().any(|n| n == name)),
+            "description": description,
+            "schema": property,
+        }));
     }
-    if let Some(schema) = route.body {
-        op.insert(
-            "requestBody".into(),
-            json!({ "required": true,
-                    "content": { "application/json": { "schema": r(schema) } } }),
-        );
+    Ok(params)
+}
+
+/// Turns the schema of a query type's property into a parameter's schema and returns its
+/// description: a query string has no `null` (an absent parameter is the `Option`'s `None`).
+fn query_schema(property: &mut Value) -> Value {
+    let Some(p) = property.as_object_mut() else {
+        return Value::Null;
+    };
+    if p.get("default").is_some_and(Value::is_null) {
+        p.remove("default");
     }
+    if let Some(Value::Array(types)) = p.get_mut("type") {
+        types.retain(|t| t != "null");
+        if let [only] = types.as_slice() {
+            let only = only.clone();
+            p.insert("type".into(), only);
+        }
+    }
+    p.remove("description").unwrap_or(Value::Null)
+}
+
+/// The answers of `route`: its own, then the generic error answers its shape implies.
+fn responses(route: &Route, generators: &mut Generators) -> Map<String, Value> {
     let mut replies = Map::new();
     for reply in route.replies {
-        let content = match reply.content {
-            Content::Empty => None,
-            Content::Json(schema) => Some(json!({ "application/json": { "schema": r(schema) } })),
-            Content::File => Some(json!({
-                "text/html": { "schema": string() },
-                "text/javascript": { "schema": string() },
-                "text/css": { "schema": string() },
-            })),
-        };
         let mut v = json!({ "description": reply.description });
-        if let Some(c) = content {
-            v["content"] = c;
+        match reply.content {
+            Content::Empty => {}
+            Content::Json(f) => v["content"] = json_content(generators.answer(f)),
+            Content::File => {
+                v["content"] = json!({
+                    "text/html": { "schema": { "type": "string" } },
+                    "text/javascript": { "schema": { "type": "string" } },
+                    "text/css": { "schema": { "type": "string" } },
+                });
+            }
         }
         replies.insert(reply.status.to_string(), v);
     }
+    let error = generators.answer(ERROR);
     let mut generic = |status: u16, description: &str| {
-        replies
-            .entry(status.to_string())
-            .or_insert_with(|| error_reply(description));
+        replies.entry(status.to_string()).or_insert_with(
+            || json!({ "description": description, "content": json_content(error.clone()) }),
+        );
     };
     if route.body.is_some() {
         generic(400, "The body is not well-formed JSON");
@@ -640,7 +283,7 @@ fn operation(route: &Route) -> Value {
             "A value has the wrong type, is unknown, missing or out of range (field names it)",
         );
     }
-    if route.params.iter().any(|p| p.location == ParamIn::Query) {
+    if route.query.is_some() {
         generic(422, "A query parameter is unknown or out of range");
     }
     if route.access.needs_token() {
@@ -649,7 +292,7 @@ fn operation(route: &Route) -> Value {
             "Token missing or wrong, or none configured (WWW-Authenticate: Bearer)",
         );
     }
-    if route.params.iter().any(|p| p.location == ParamIn::Path) {
+    if !route.path_params.is_empty() {
         generic(400, "A path parameter is not valid percent-encoded UTF-8");
         generic(404, "No object with that id");
     }
@@ -657,36 +300,109 @@ fn operation(route: &Route) -> Value {
         500,
         "A fault on the server; the message has the incident number",
     );
-    op.insert("responses".into(), Value::Object(replies));
-    Value::Object(op)
+    replies
 }
 
-/// The OpenAPI document of every route in [`table`].
-pub fn document() -> Value {
+/// The OpenAPI operation of `route`.
+fn operation(route: &Route, generators: &mut Generators) -> Result<Value, OpenApiError> {
+    let mut op = Map::new();
+    op.insert("operationId".into(), json!(route.operation_id));
+    op.insert("tags".into(), json!([route.tag]));
+    op.insert("summary".into(), json!(route.summary));
+    op.insert("x-skyhook-access".into(), json!(route.access));
+    let security = if route.access.needs_token() {
+        json!([{ "bearer": [] }])
+    } else {
+        json!([])
+    };
+    op.insert("security".into(), security);
+    let params = parameters(route, generators)?;
+    if !params.is_empty() {
+        op.insert("parameters".into(), Value::Array(params));
+    }
+    if let Some(body) = route.body {
+        op.insert(
+            "requestBody".into(),
+            json!({ "required": true, "content": json_content(generators.request(body)) }),
+        );
+    }
+    op.insert(
+        "responses".into(),
+        Value::Object(responses(route, generators)),
+    );
+    Ok(Value::Object(op))
+}
+
+/// The number at the dotted `field` of the serialized configuration, negated for a leading `-`.
+fn config_number(config: &Value, field: &str) -> Option<f64> {
+    let (sign, path) = match field.strip_prefix('-') {
+        Some(rest) => (-1.0, rest),
+        None => (1.0, field),
+    };
+    let value = path.split('.').try_fold(config, |v, key| v.get(key))?;
+    Some(sign * value.as_f64()?)
+}
+
+/// Replaces every [`MINIMUM_FROM_CONFIG`] / [`MAXIMUM_FROM_CONFIG`] mark below `value` by the
+/// bound it names, read from `config` (the serialized configuration); the mark stays, to say
+/// where the bound comes from.
+pub fn resolve_config_bounds(value: &mut Value, config: &Value) -> Result<(), OpenApiError> {
+    match value {
+        Value::Object(map) => {
+            for (keyword, bound) in [
+                (MINIMUM_FROM_CONFIG, "minimum"),
+                (MAXIMUM_FROM_CONFIG, "maximum"),
+            ] {
+                let Some(mark) = map.get(keyword) else {
+                    continue;
+                };
+                let field = mark.as_str().unwrap_or_default().to_string();
+                let number = config_number(config, &field)
+                    .ok_or(OpenApiError::ConfigBound { keyword, field })?;
+                map.insert(bound.into(), json!(number));
+            }
+            map.values_mut()
+                .try_for_each(|v| resolve_config_bounds(v, config))
+        }
+        Value::Array(items) => items
+            .iter_mut()
+            .try_for_each(|v| resolve_config_bounds(v, config)),
+        _ => Ok(()),
+    }
+}
+
+/// The document's `info`.
+fn info() -> Value {
+    json!({
+        "title": "skyhook operator API",
+        "version": env!("CARGO_PKG_VERSION"),
+        "description": format!(
+            "Ground station for quadrotor teams carrying a payload on cables (Fink et al., \
+             ISRR 2009). JSON in SI units, radians, world frame with z up. Errors are \
+             {{\"error\": {{\"code\", \"message\", \"field\"}}}}. Lists take ?limit=1..{MAX_PAGE} \
+             and ?offset=. The telemetry websocket takes the token in the Authorization \
+             header or, from browsers, as the subprotocol `{WS_BEARER_PREFIX}<base64url \
+             token>` offered next to `{WS_PROTOCOL}`."
+        ),
+    })
+}
+
+/// The OpenAPI document of every route in [`table`], with the bounds that come from `config`.
+pub fn document(config: &Config) -> Result<Value, OpenApiError> {
+    let mut generators = Generators::new();
     let mut paths = Map::new();
     for route in table() {
         let entry = paths
             .entry(route.openapi_path())
             .or_insert_with(|| Value::Object(Map::new()));
-        entry[route.method.as_str().to_ascii_lowercase()] = operation(&route);
+        entry[route.method.as_str().to_ascii_lowercase()] = operation(route, &mut generators)?;
     }
-    json!({
+    let mut doc = json!({
         "openapi": OPENAPI_VERSION,
-        "info": {
-            "title": "skyhook operator API",
-            "version": env!("CARGO_PKG_VERSION"),
-            "description": format!(
-                "Ground station for quadrotor teams carrying a payload on cables (Fink et al., \
-                 ISRR 2009). JSON in SI units, radians, world frame with z up. Errors are \
-                 {{\"error\": {{\"code\", \"message\", \"field\"}}}}. Lists take ?limit=1..{MAX_PAGE} \
-                 and ?offset=. The telemetry websocket takes the token in the Authorization \
-                 header or, from browsers, as the subprotocol `{WS_BEARER_PREFIX}<base64url \
-                 token>` offered next to `{WS_PROTOCOL}`."
-            ),
-        },
+        "info": info(),
         "paths": paths,
         "components": {
-            "schemas": schemas(),
+            "schemas": generators.into_components()?,
             "securitySchemes": {
                 "bearer": {
                     "type": "http",
@@ -697,30 +413,215 @@ pub fn document() -> Value {
                 }
             }
         }
-    })
+    });
+    let config = serde_json::to_value(config).map_err(|e| OpenApiError::Config(e.to_string()))?;
+    resolve_config_bounds(&mut doc, &config)?;
+    Ok(doc)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::api::error::ErrorCode;
+    use crate::gateway::mission::MissionPhase;
+    use crate::gateway::registry::LinkState;
+    use crate::mechanics::ViolationKind;
+    use crate::planning::{MAX_SAMPLES, MIN_WAYPOINTS, Metric};
+    use serde::Serialize;
+
+    fn doc() -> Value {
+        document(&Config::default()).unwrap()
+    }
+
+    /// The values a string enum schema allows (`enum`, or `oneOf` of `const`s).
+    fn values(schema: &Value) -> Vec<String> {
+        if let Some(e) = schema["enum"].as_array() {
+            return e
+                .iter()
+                .filter_map(|v| v.as_str().map(String::from))
+                .collect();
+        }
+        schema["oneOf"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|v| v["const"].as_str().map(String::from))
+            .collect()
+    }
+
+    fn names<T: Serialize>(all: impl IntoIterator<Item = T>) -> Vec<String> {
+        all.into_iter()
+            .map(|v| {
+                serde_json::to_value(v)
+                    .unwrap()
+                    .as_str()
+                    .unwrap()
+                    .to_string()
+            })
+            .collect()
+    }
 
     #[test]
-    fn enums_are_read_from_the_code() {
+    fn enums_are_the_ones_serde_writes() {
+        let doc = doc();
+        let s = &doc["components"]["schemas"];
+        assert_eq!(values(&s["ErrorCode"]), names(ErrorCode::ALL));
+        assert_eq!(values(&s["Metric"]), names(Metric::ALL));
+        assert_eq!(values(&s["ViolationKind"]), names(ViolationKind::ALL));
         assert_eq!(
-            variant_names::<Metric>("\"\\u0000\""),
-            ["distance", "frequency"]
+            values(&s["LinkState"]),
+            names([LinkState::Waiting, LinkState::Connected, LinkState::Lost])
         );
-        let phases = variant_names::<MissionPhase>("\"\\u0000\"");
-        assert_eq!(phases.first().map(String::as_str), Some("pending"));
-        assert!(phases.iter().any(|p| p == "entering_offboard"));
-        assert!(phases.iter().any(|p| p == "interrupted"));
-        let kinds: Vec<&str> = ViolationKind::ALL.iter().map(|k| k.name()).collect();
-        assert_eq!(variant_names::<ViolationKind>("\"\\u0000\""), kinds);
-        let modes = variant_names::<Px4Mode>(r#"{"mode": "\u0000"}"#);
-        assert!(modes.iter().any(|m| m == "offboard") && modes.iter().any(|m| m == "other"));
-        // Every name parses back.
+        let phases = values(&s["MissionPhase"]);
+        assert_eq!(phases.len(), 10, "{phases:?}");
         for p in phases {
             serde_json::from_value::<MissionPhase>(Value::String(p)).unwrap();
         }
+    }
+
+    /// Every object schema below `v` that lists properties, with its JSON pointer.
+    fn objects<'a>(v: &'a Value, at: String, out: &mut Vec<(String, &'a Value)>) {
+        match v {
+            Value::Object(m) => {
+                if m.contains_key("properties") {
+                    out.push((at.clone(), v));
+                }
+                for (k, x) in m {
+                    objects(x, format!("{at}/{k}"), out);
+                }
+            }
+            Value::Array(a) => {
+                for (i, x) in a.iter().enumerate() {
+                    objects(x, format!("{at}/{i}"), out);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    #[test]
+    fn every_object_is_closed() {
+        let doc = doc();
+        let mut all = Vec::new();
+        objects(&doc["components"]["schemas"], String::new(), &mut all);
+        assert!(all.len() > 40, "{}", all.len());
+        for (at, schema) in all {
+            assert_eq!(schema["additionalProperties"], false, "{at}");
+        }
+        // Maps name their keys: a rejection count is under a violation kind.
+        let rejections = &doc["components"]["schemas"]["Rejections"];
+        assert_eq!(
+            rejections["propertyNames"]["$ref"],
+            "#/components/schemas/ViolationKind"
+        );
+    }
+
+    fn operation<'a>(doc: &'a Value, path: &str, method: &str) -> &'a Value {
+        &doc["paths"][path][method]
+    }
+
+    fn query_param<'a>(doc: &'a Value, path: &str, name: &str) -> &'a Value {
+        operation(doc, path, "get")["parameters"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["name"] == name)
+            .unwrap_or_else(|| panic!("{path}: no parameter {name}"))
+    }
+
+    #[test]
+    fn static_bounds_are_stated() {
+        let doc = doc();
+        let s = &doc["components"]["schemas"];
+        let samples = &s["PlanRequest"]["properties"]["samples"];
+        assert_eq!(samples["minimum"], 1);
+        assert_eq!(samples["maximum"], MAX_SAMPLES);
+        assert_eq!(
+            s["TrajectoryUpload"]["properties"]["waypoints"]["minItems"],
+            MIN_WAYPOINTS
+        );
+        assert_eq!(
+            s["Trajectory"]["properties"]["waypoints"]["minItems"],
+            MIN_WAYPOINTS
+        );
+        let limit = query_param(&doc, "/api/v1/plans", "limit");
+        assert_eq!(limit["required"], false);
+        assert_eq!(limit["schema"]["type"], "integer", "{limit}");
+        assert_eq!(limit["schema"]["minimum"], 1);
+        assert_eq!(limit["schema"]["maximum"], MAX_PAGE);
+        let robot = &s["DirectRequest"]["properties"]["robots"]["items"]["items"];
+        assert_eq!(robot["maximum"], crate::solve::MAX_ABS_INPUT, "{robot}");
+    }
+
+    #[test]
+    fn bounds_come_from_the_loaded_config() {
+        let mut config = Config::default();
+        config.api.telemetry_hz = 7.5;
+        let doc = document(&config).unwrap();
+        let hz = query_param(&doc, "/api/v1/telemetry", "hz");
+        assert_eq!(hz["schema"]["maximum"], 7.5, "{hz}");
+        assert_eq!(hz["schema"]["exclusiveMinimum"], 0.0);
+        assert_eq!(hz["schema"][MAXIMUM_FROM_CONFIG], "api.telemetry_hz");
+    }
+
+    #[test]
+    fn config_bounds_resolve_or_name_the_field() {
+        let config = serde_json::to_value(Config::default()).unwrap();
+        let mut schema = json!({ "properties": { "roll": {
+            "type": "number",
+            MINIMUM_FROM_CONFIG: "-limits.max_tilt_rad",
+            MAXIMUM_FROM_CONFIG: "limits.max_tilt_rad",
+        } } });
+        resolve_config_bounds(&mut schema, &config).unwrap();
+        let roll = &schema["properties"]["roll"];
+        assert_eq!(roll["minimum"], -0.6);
+        assert_eq!(roll["maximum"], 0.6);
+        for field in ["limits.max_tilt", "api.token_env", "limits"] {
+            let mut bad = json!([{ MAXIMUM_FROM_CONFIG: field }]);
+            assert_eq!(
+                resolve_config_bounds(&mut bad, &config),
+                Err(OpenApiError::ConfigBound {
+                    keyword: MAXIMUM_FROM_CONFIG,
+                    field: field.to_string(),
+                })
+            );
+        }
+    }
+
+    #[test]
+    fn one_name_holds_one_schema() {
+        let a = |required: &[&str]| {
+            let mut m = Map::new();
+            m.insert(
+                "A".into(),
+                json!({ "type": "object", "required": required }),
+            );
+            m
+        };
+        assert_eq!(merge_components(a(&["x"]), a(&["x"])), Ok(a(&["x"])));
+        assert_eq!(
+            merge_components(a(&["x"]), a(&[])),
+            Err(OpenApiError::NameConflict { name: "A".into() })
+        );
+        let mut b = a(&[]);
+        b.insert("B".into(), json!({ "type": "string" }));
+        assert_eq!(merge_components(a(&[]), b.clone()), Ok(b));
+    }
+
+    #[test]
+    fn operations_carry_access_and_generic_errors() {
+        let doc = doc();
+        let create = operation(&doc, "/api/v1/plans", "post");
+        assert_eq!(create["x-skyhook-access"], "operate");
+        assert_eq!(
+            create["requestBody"]["content"]["application/json"]["schema"]["$ref"],
+            "#/components/schemas/PlanRequest"
+        );
+        for status in ["201", "400", "401", "404", "413", "415", "422", "500"] {
+            assert!(create["responses"].get(status).is_some(), "{status}");
+        }
+        let health = operation(&doc, "/api/v1/health", "get");
+        assert_eq!(health["x-skyhook-access"], "public");
+        assert!(health["responses"].get("401").is_none());
     }
 }

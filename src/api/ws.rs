@@ -14,21 +14,48 @@
 //! [`MissionControl::subscribe`]: crate::gateway::mission::MissionControl::subscribe
 
 use super::AppState;
-use super::auth::WS_PROTOCOL;
-use super::error::{ApiError, code};
+use super::auth::{Access, WS_PROTOCOL};
+use super::error::{ApiError, ErrorCode};
 use super::extract::ApiQuery;
+use super::routes::{Content, Reply, Route, error, inline, schema};
 use crate::gateway::mission::Telemetry;
 use crate::mechanics::{EulerPose, Payload};
 use axum::extract::State;
 use axum::extract::ws::{Message, Utf8Bytes, WebSocket, WebSocketUpgrade, rejection};
-use axum::http::{HeaderValue, StatusCode, header};
+use axum::http::{HeaderValue, Method, header};
 use axum::response::{IntoResponse, Response};
+use axum::routing::get;
 use futures_util::{SinkExt, StreamExt};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::{oneshot, watch};
+
+/// The route of the telemetry websocket.
+pub const ROUTES: &[Route] = &[Route {
+    method: Method::GET,
+    path: "/api/v1/telemetry",
+    operation_id: "telemetry",
+    tag: "telemetry",
+    summary: "Websocket: telemetry frames (TelemetryFrame JSON text messages) at up to \
+              api.telemetry_hz; slow clients skip to the newest frame or are dropped",
+    access: Access::Operate,
+    path_params: &[],
+    query: Some(inline::<TelemetryQuery>),
+    body: None,
+    replies: &[
+        Reply {
+            status: 101,
+            description: "Switching to the websocket protocol; messages are TelemetryFrame JSON",
+            content: Content::Json(schema::<TelemetryFrame<'static>>),
+        },
+        error(426, "Not a websocket upgrade request"),
+        error(503, "Too many telemetry clients"),
+    ],
+    handler: || get(telemetry),
+}];
 
 /// Most telemetry clients connected at once; more are refused with 503.
 pub const MAX_TELEMETRY_CLIENTS: usize = 64;
@@ -37,7 +64,7 @@ pub const MAX_TELEMETRY_CLIENTS: usize = 64;
 const MAX_CLIENT_MESSAGE_BYTES: usize = 4096;
 
 /// The payload's attachment points in the world frame (m), per pose.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct FrameAttachments {
     /// At the measured pose.
     pub measured: Option<[[f64; 3]; 3]>,
@@ -46,7 +73,7 @@ pub struct FrameAttachments {
 }
 
 /// One websocket message: the telemetry snapshot and the attachment points.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, JsonSchema)]
 pub struct TelemetryFrame<'a> {
     /// The gateway's snapshot, flattened into the frame.
     #[serde(flatten)]
@@ -146,10 +173,11 @@ impl Drop for ClientSlot {
 }
 
 /// `?hz=` of the telemetry endpoint.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TelemetryQuery {
-    /// Frames per second, in (0, `api.telemetry_hz`].
+    /// Frames per second, in (0, `api.telemetry_hz`] (default `api.telemetry_hz`).
+    #[schemars(extend("exclusiveMinimum" = 0.0, "x-maximum-from-config" = "api.telemetry_hz"))]
     pub hz: Option<f64>,
 }
 
@@ -171,8 +199,7 @@ pub async fn telemetry(
         Ok(u) => u,
         Err(e) => {
             let mut r = ApiError::new(
-                StatusCode::UPGRADE_REQUIRED,
-                code::UPGRADE_REQUIRED,
+                ErrorCode::UpgradeRequired,
                 format!("this endpoint is a websocket: {}", e.body_text()),
             )
             .into_response();

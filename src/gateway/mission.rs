@@ -5,11 +5,12 @@
 use crate::gateway::registry::VehicleState;
 use crate::mechanics::EulerPose;
 use crate::planning::Plan;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
 /// The phases of a mission, in order; the last five are final.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum MissionPhase {
     /// Accepted, not started yet.
@@ -50,7 +51,7 @@ impl MissionPhase {
 }
 
 /// The paper's Table 1 columns and the other figures recorded while flying.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct MissionMetrics {
     /// RMS distance of the robots from their planned positions (m).
     pub robot_rms_m: f64,
@@ -71,7 +72,7 @@ pub struct MissionMetrics {
 }
 
 /// One line of a mission's log.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct MissionEvent {
     /// When (s on the gateway clock).
     pub t_s: f64,
@@ -80,7 +81,7 @@ pub struct MissionEvent {
 }
 
 /// A mission's state as the API and the dashboard see it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct MissionStatus {
     /// Mission id (given by whoever started it).
     pub id: String,
@@ -101,7 +102,7 @@ pub struct MissionStatus {
 }
 
 /// Payload telemetry: measured and desired pose and what the mechanics say about them.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct PayloadTelemetry {
     /// Pose from motion capture.
     pub measured: Option<EulerPose>,
@@ -114,7 +115,7 @@ pub struct PayloadTelemetry {
 }
 
 /// What the gateway publishes at the telemetry rate.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Telemetry {
     /// Gateway clock (s).
     pub time_s: f64,

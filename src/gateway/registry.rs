@@ -7,10 +7,11 @@ use crate::link::px4::Px4Mode;
 use crate::mechanics::Vec3;
 use mavlink::MavHeader;
 use mavlink::dialects::common::{MavMessage, MavModeFlag};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 /// The state of a vehicle's link.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum LinkState {
     /// No heartbeat yet.
@@ -22,7 +23,7 @@ pub enum LinkState {
 }
 
 /// Packet loss counted from MAVLink sequence numbers of one sender.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct LossCounter {
     /// Frames received.
     pub received: u64,
@@ -58,7 +59,7 @@ impl LossCounter {
 }
 
 /// Everything the ground station knows about one vehicle.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct VehicleState {
     /// Index in the team (0-based).
     pub index: usize,

@@ -1,6 +1,7 @@
 //! PX4's flight modes as they travel in HEARTBEAT.custom_mode and MAV_CMD_DO_SET_MODE:
 //! main mode in bits 16-23, sub mode (for AUTO) in bits 24-31.
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 /// PX4 main mode numbers (px4_custom_mode.h).
@@ -38,7 +39,7 @@ pub mod auto_sub_mode {
 }
 
 /// The modes this system uses, plus whatever else a vehicle reports.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case", tag = "mode")]
 pub enum Px4Mode {
     /// AUTO.LOITER: hold position.

@@ -36,6 +36,7 @@ use clarabel::solver::{
     SupportedConeT::SecondOrderConeT,
 };
 use nalgebra::{SMatrix, SVector, Vector6};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 /// Rigidity tolerance (m): a solved triangle whose edges deviate less than this is rigid.
@@ -53,13 +54,26 @@ pub enum DirectStatus {
     NumericalTrouble(String),
 }
 
+/// The kind of a [`DirectStatus`] without its detail, as reports write it: `solved`,
+/// `infeasible`, `numerical_trouble`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum DirectStatusKind {
+    /// [`DirectStatus::Solved`].
+    Solved,
+    /// [`DirectStatus::Infeasible`].
+    Infeasible,
+    /// [`DirectStatus::NumericalTrouble`].
+    NumericalTrouble,
+}
+
 impl DirectStatus {
-    /// Short machine-readable name: `solved`, `infeasible`, `numerical_trouble`.
-    pub fn name(&self) -> &'static str {
+    /// The status's kind.
+    pub fn kind(&self) -> DirectStatusKind {
         match self {
-            DirectStatus::Solved => "solved",
-            DirectStatus::Infeasible => "infeasible",
-            DirectStatus::NumericalTrouble(_) => "numerical_trouble",
+            DirectStatus::Solved => DirectStatusKind::Solved,
+            DirectStatus::Infeasible => DirectStatusKind::Infeasible,
+            DirectStatus::NumericalTrouble(_) => DirectStatusKind::NumericalTrouble,
         }
     }
 }
@@ -99,7 +113,7 @@ impl Equilibrium {
 }
 
 /// Which method produced a [`DirectReport`].
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum DirectMethod {
     /// Clarabel's interior-point solution of the SOCP (then polished when rigid).

@@ -8,11 +8,14 @@
 use super::cone::ConeReport;
 use super::{InverseOutcome, Vec3};
 use crate::config::{GRAVITY_M_S2, LimitsConfig, VehicleConfig, WorkspaceConfig};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
 /// The kind of a violated constraint, for counting rejections.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum ViolationKind {
     /// The payload would be upside down or on its side.

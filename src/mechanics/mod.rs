@@ -20,7 +20,9 @@ pub mod stability;
 pub mod statics;
 
 pub use cone::ConeReport;
-pub use direct::{DirectMethod, DirectReport, DirectSolver, DirectStatus, Equilibrium};
+pub use direct::{
+    DirectMethod, DirectReport, DirectSolver, DirectStatus, DirectStatusKind, Equilibrium,
+};
 pub use feasibility::{Violation, ViolationKind};
 pub use inverse::{InverseOutcome, InverseParams, InverseSolution};
 pub use payload::{EulerPose, Payload, Pose};

@@ -5,6 +5,7 @@ use super::{EDGES, InputError, Vec3, check_scalar};
 use crate::config::{GRAVITY_M_S2, PayloadConfig};
 use crate::frames::{euler_from_rotation, rotation_from_euler};
 use nalgebra::{Matrix3, Rotation3};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 /// A rigid triangular payload hanging from three cables.
@@ -32,7 +33,7 @@ pub struct Pose {
 }
 
 /// A pose as people and JSON write it: position of C in W (m) and Z-Y-X Euler angles (rad).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct EulerPose {
     /// Centre of mass (x, y, z) in W (m).

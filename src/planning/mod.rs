@@ -25,4 +25,6 @@ pub mod trajectory;
 
 pub use plan::{Metric, Plan, PlanTotals, PlannedWaypoint, Rejections, Selection};
 pub use planner::{MAX_SAMPLES, MAX_TOTAL_SAMPLES, PlanError, PlanOptions, Planner, plan};
-pub use trajectory::{EXAMPLES, MAX_WAYPOINTS, Trajectory, TrajectoryError, Waypoint};
+pub use trajectory::{
+    EXAMPLES, MAX_WAYPOINTS, MIN_WAYPOINTS, Trajectory, TrajectoryError, Waypoint,
+};

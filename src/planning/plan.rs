@@ -4,12 +4,14 @@
 //! (`pose`, `robots`, `attachments`, `tensions`, `residual`, `cone_margin`, `eta`).
 
 use crate::mechanics::{EulerPose, ViolationKind};
+use schemars::{JsonSchema, Schema, SchemaGenerator, json_schema};
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fmt;
 
 /// The quality measure D(q^{k+1}, q^k) of paper Sect. 5.1 the planner minimizes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Metric {
     /// D_distance = |q^{k+1} - q^k| (m, over the stacked 9-vector of robot positions): short
@@ -45,7 +47,7 @@ impl std::str::FromStr for Metric {
 }
 
 /// Which rule chose a waypoint's configuration.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Selection {
     /// The first waypoint of a distance plan (no previous configuration): the feasible sample
@@ -132,6 +134,26 @@ impl fmt::Display for Rejections {
     }
 }
 
+/// The JSON of [`Rejections`]: an object from violation kinds to counts, kinds without
+/// rejections left out (the map its serde `into` / `from` go through, with the keys named).
+impl JsonSchema for Rejections {
+    fn schema_name() -> Cow<'static, str> {
+        "Rejections".into()
+    }
+
+    fn json_schema(generator: &mut SchemaGenerator) -> Schema {
+        let kinds = generator.subschema_for::<ViolationKind>();
+        let counts = generator.subschema_for::<usize>();
+        json_schema!({
+            "type": "object",
+            "description": "Samples rejected per violated constraint (kinds without rejections \
+                            left out)",
+            "propertyNames": kinds,
+            "additionalProperties": counts,
+        })
+    }
+}
+
 impl From<Rejections> for BTreeMap<ViolationKind, usize> {
     fn from(r: Rejections) -> Self {
         r.iter().collect()
@@ -149,7 +171,7 @@ impl From<BTreeMap<ViolationKind, usize>> for Rejections {
 }
 
 /// One waypoint of a plan.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct PlannedWaypoint {
     /// Index of the waypoint in the trajectory (0-based).
     pub index: usize,
@@ -197,7 +219,7 @@ pub struct PlannedWaypoint {
 }
 
 /// Totals over a plan.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct PlanTotals {
     /// Each robot's path length through its waypoints, on straight lines (m).
     pub path_length: [f64; 3],
@@ -258,7 +280,7 @@ impl Plan {
 }
 
 /// A motion plan: robot configurations for every waypoint of a payload trajectory.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Plan {
     /// The quality measure used.
     pub metric: Metric,

@@ -15,22 +15,27 @@
 
 use crate::config::Config;
 use crate::mechanics::{EulerPose, InputError, Payload};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
 /// Most waypoints a trajectory may have (bounds the planner's work and memory on external input).
 pub const MAX_WAYPOINTS: usize = 10_000;
 
+/// Fewest waypoints a trajectory may have: a start and an end.
+pub const MIN_WAYPOINTS: usize = 2;
+
 /// A payload trajectory: the payload poses to pass through, in order.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Trajectory {
     /// The waypoints, at least two.
+    #[schemars(length(min = MIN_WAYPOINTS, max = MAX_WAYPOINTS))]
     pub waypoints: Vec<Waypoint>,
 }
 
 /// One payload waypoint.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Waypoint {
     /// The payload pose: centre of mass in W (m) and Z-Y-X Euler angles (rad).
@@ -39,11 +44,13 @@ pub struct Waypoint {
     /// times must be non-negative and strictly increasing. Between two timed waypoints the
     /// mission's path following advances at 1 / (t_{k+1} - t_k) waypoints per second.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(range(min = 0.0))]
     pub time_s: Option<f64>,
     /// Payload speed on the way to this waypoint (m/s), instead of a time. Optional, positive;
     /// the mission's path following then advances along that segment at this speed. Segments
     /// with neither use `control.path_speed_wp_s`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0.0))]
     pub speed_m_s: Option<f64>,
 }
 
@@ -153,10 +160,10 @@ impl Trajectory {
     /// positive, not both a time and a speed on one waypoint. The first problem is returned.
     pub fn validate(&self, config: &Config) -> Result<(), TrajectoryError> {
         let n = self.waypoints.len();
-        if n < 2 {
+        if n < MIN_WAYPOINTS {
             return Err(TrajectoryError::new(
                 "waypoints",
-                format!("a trajectory needs at least 2 waypoints, got {n}"),
+                format!("a trajectory needs at least {MIN_WAYPOINTS} waypoints, got {n}"),
             ));
         }
         if n > MAX_WAYPOINTS {

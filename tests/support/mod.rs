@@ -499,7 +499,7 @@ pub async fn post(router: &Router, uri: &str, body: &Value) -> Answer {
 /// The server's OpenAPI document (built once).
 pub fn document() -> &'static Value {
     static DOC: OnceLock<Value> = OnceLock::new();
-    DOC.get_or_init(skyhook::api::openapi::document)
+    DOC.get_or_init(|| skyhook::api::openapi::document(&test_config()).unwrap())
 }
 
 /// The documented path template matching `path` (`{x}` matches one segment; a last `{path}`

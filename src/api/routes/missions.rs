@@ -1,21 +1,96 @@
 //! `POST/GET /api/v1/missions`, `POST /api/v1/missions/{id}/abort`: flying stored plans through
 //! the gateway's [`MissionControl`].
 
-use super::{Created, Items, PageQuery};
+use super::{
+    Content, Created, ID, Items, PageQuery, Reply, Route, created, error, inline, ok, schema,
+};
 use crate::api::AppState;
+use crate::api::auth::Access;
 use crate::api::error::ApiError;
 use crate::api::extract::{ApiJson, ApiQuery, PathParam};
 use crate::gateway::mission::{MissionControl, MissionError, MissionStatus};
 use crate::store::{MissionRecord, phase_name};
 use axum::Json;
 use axum::extract::State;
-use axum::http::StatusCode;
+use axum::http::{Method, StatusCode};
 use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
+/// The routes of this module.
+pub const ROUTES: &[Route] = &[
+    Route {
+        method: Method::POST,
+        path: "/api/v1/missions",
+        operation_id: "createMission",
+        tag: "missions",
+        summary: "Fly a stored plan (one mission at a time)",
+        access: Access::Operate,
+        path_params: &[],
+        query: None,
+        body: Some(schema::<MissionRequest>),
+        replies: &[
+            created(schema::<MissionView>),
+            error(404, "No plan with that plan_id"),
+            error(409, "Another mission is flying"),
+            error(422, "The plan cannot be flown with this team"),
+            error(503, "The gateway is not running"),
+        ],
+        handler: || post(create),
+    },
+    Route {
+        method: Method::GET,
+        path: "/api/v1/missions",
+        operation_id: "listMissions",
+        tag: "missions",
+        summary: "The missions, newest first (the flying one live)",
+        access: Access::Read,
+        path_params: &[],
+        query: Some(inline::<PageQuery>),
+        body: None,
+        replies: &[ok(schema::<Items<MissionView>>)],
+        handler: || get(list),
+    },
+    Route {
+        method: Method::GET,
+        path: "/api/v1/missions/{id}",
+        operation_id: "getMission",
+        tag: "missions",
+        summary: "One mission: live while it flies, else its recorded final state",
+        access: Access::Read,
+        path_params: &[ID],
+        query: None,
+        body: None,
+        replies: &[ok(schema::<MissionView>)],
+        handler: || get(get_one),
+    },
+    Route {
+        method: Method::POST,
+        path: "/api/v1/missions/{id}/abort",
+        operation_id: "abortMission",
+        tag: "missions",
+        summary: "Abort a flying mission: the whole team holds where it is",
+        access: Access::Operate,
+        path_params: &[ID],
+        query: None,
+        body: None,
+        replies: &[
+            Reply {
+                status: 202,
+                description: "Abort sent to the gateway; the phase turns `aborted`",
+                content: Content::Json(schema::<MissionView>),
+            },
+            error(409, "The mission is not flying"),
+            error(503, "The gateway is not running"),
+        ],
+        handler: || post(abort),
+    },
+];
+
 /// The body of `POST /api/v1/missions`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MissionRequest {
     /// The stored plan to fly.
@@ -23,15 +98,18 @@ pub struct MissionRequest {
 }
 
 /// A mission as the API shows it.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+#[schemars(rename = "Mission")]
 pub struct MissionView {
     /// Its id.
     pub id: String,
     /// The plan it flies.
     pub plan_id: String,
     /// When it was created (RFC 3339, UTC).
+    #[schemars(extend("format" = "date-time"))]
     pub created_at: String,
     /// When its state was last recorded in the store (RFC 3339, UTC).
+    #[schemars(extend("format" = "date-time"))]
     pub updated_at: String,
     /// True when `status` comes from the gateway's live telemetry (the current mission), false
     /// when it is the recorded state.

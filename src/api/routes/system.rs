@@ -1,19 +1,89 @@
 //! `GET /api/v1/health`, `/config`, `/vehicles`, `/openapi.json`.
 
+use super::{Route, ok, schema};
 use crate::api::AppState;
+use crate::api::auth::Access;
 use crate::api::error::ApiError;
+use crate::api::openapi::OpenApiDocument;
+use crate::config::Config;
 use crate::gateway::registry::VehicleState;
 use axum::Json;
 use axum::extract::State;
-use axum::http::header;
+use axum::http::{Method, header};
 use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use schemars::JsonSchema;
 use serde::Serialize;
 
+/// The routes of this module.
+pub const ROUTES: &[Route] = &[
+    Route {
+        method: Method::GET,
+        path: "/api/v1/health",
+        operation_id: "health",
+        tag: "system",
+        summary: "Liveness, version and the authentication policy",
+        access: Access::Public,
+        path_params: &[],
+        query: None,
+        body: None,
+        replies: &[ok(schema::<Health>)],
+        handler: || get(health),
+    },
+    Route {
+        method: Method::GET,
+        path: "/api/v1/openapi.json",
+        operation_id: "openapi",
+        tag: "system",
+        summary: "This document",
+        access: Access::Public,
+        path_params: &[],
+        query: None,
+        body: None,
+        replies: &[ok(schema::<OpenApiDocument>)],
+        handler: || get(openapi),
+    },
+    Route {
+        method: Method::GET,
+        path: "/api/v1/config",
+        operation_id: "getConfig",
+        tag: "system",
+        summary: "The effective configuration, with the token redacted",
+        access: Access::Read,
+        path_params: &[],
+        query: None,
+        body: None,
+        replies: &[ok(schema::<Config>)],
+        handler: || get(config),
+    },
+    Route {
+        method: Method::GET,
+        path: "/api/v1/vehicles",
+        operation_id: "listVehicles",
+        tag: "vehicles",
+        summary: "The vehicle registry: link, armed, mode, battery, pose, packet loss",
+        access: Access::Read,
+        path_params: &[],
+        query: None,
+        body: None,
+        replies: &[ok(schema::<VehicleList>)],
+        handler: || get(vehicles),
+    },
+];
+
+/// The state `GET /api/v1/health` reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum HealthStatus {
+    /// The server answers.
+    Ok,
+}
+
 /// What `GET /api/v1/health` answers.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, JsonSchema)]
 pub struct Health {
     /// Always `ok` when the server answers.
-    pub status: &'static str,
+    pub status: HealthStatus,
     /// The server's version.
     pub version: &'static str,
     /// Whether a token is configured (without one, every guarded endpoint answers 401).
@@ -28,7 +98,7 @@ pub struct Health {
 pub async fn health(State(state): State<AppState>) -> Json<Health> {
     let auth = state.auth();
     Json(Health {
-        status: "ok",
+        status: HealthStatus::Ok,
         version: env!("CARGO_PKG_VERSION"),
         token_configured: auth.token_configured(),
         open_reads_on_loopback: auth.open_reads_on_loopback(),
@@ -51,7 +121,7 @@ pub async fn config(State(state): State<AppState>) -> Result<Json<serde_json::Va
 }
 
 /// What `GET /api/v1/vehicles` answers.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, JsonSchema)]
 pub struct VehicleList {
     /// Gateway clock of the snapshot (s).
     pub time_s: f64,

@@ -1,27 +1,108 @@
 //! `POST/GET /api/v1/trajectories`, `GET /api/v1/examples`.
 
-use super::{Created, Items, PageQuery};
+use super::{Created, ID, Items, PageQuery, Param, Route, created, error, inline, ok, schema};
 use crate::api::AppState;
+use crate::api::auth::Access;
 use crate::api::error::ApiError;
 use crate::api::extract::{ApiJson, ApiQuery, PathParam};
-use crate::planning::{EXAMPLES, Trajectory, Waypoint};
+use crate::planning::{EXAMPLES, MAX_WAYPOINTS, MIN_WAYPOINTS, Trajectory, Waypoint};
 use crate::store::{TrajectoryRecord, TrajectorySummary};
 use axum::Json;
 use axum::extract::State;
+use axum::http::Method;
+use axum::routing::{get, post};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
+
+/// The routes of this module.
+pub const ROUTES: &[Route] = &[
+    Route {
+        method: Method::GET,
+        path: "/api/v1/examples",
+        operation_id: "listExamples",
+        tag: "trajectories",
+        summary: "The built-in example trajectories (paper Sect. 6.2)",
+        access: Access::Read,
+        path_params: &[],
+        query: None,
+        body: None,
+        replies: &[ok(schema::<Items<ExampleSummary>>)],
+        handler: || get(examples),
+    },
+    Route {
+        method: Method::GET,
+        path: "/api/v1/examples/{name}",
+        operation_id: "getExample",
+        tag: "trajectories",
+        summary: "One example trajectory, ready to POST to /api/v1/trajectories",
+        access: Access::Read,
+        path_params: &[Param {
+            name: "name",
+            description: "circle, line or rotate120",
+        }],
+        query: None,
+        body: None,
+        replies: &[
+            ok(schema::<Trajectory>),
+            error(404, "No example of that name"),
+        ],
+        handler: || get(example),
+    },
+    Route {
+        method: Method::POST,
+        path: "/api/v1/trajectories",
+        operation_id: "createTrajectory",
+        tag: "trajectories",
+        summary: "Store a payload trajectory (validated against the configuration)",
+        access: Access::Operate,
+        path_params: &[],
+        query: None,
+        body: Some(schema::<TrajectoryUpload>),
+        replies: &[created(schema::<TrajectoryRecord>)],
+        handler: || post(create),
+    },
+    Route {
+        method: Method::GET,
+        path: "/api/v1/trajectories",
+        operation_id: "listTrajectories",
+        tag: "trajectories",
+        summary: "The stored trajectories, newest first",
+        access: Access::Read,
+        path_params: &[],
+        query: Some(inline::<PageQuery>),
+        body: None,
+        replies: &[ok(schema::<Items<TrajectorySummary>>)],
+        handler: || get(list),
+    },
+    Route {
+        method: Method::GET,
+        path: "/api/v1/trajectories/{id}",
+        operation_id: "getTrajectory",
+        tag: "trajectories",
+        summary: "One stored trajectory",
+        access: Access::Read,
+        path_params: &[ID],
+        query: None,
+        body: None,
+        replies: &[ok(schema::<TrajectoryRecord>)],
+        handler: || get(get_one),
+    },
+];
 
 /// Longest trajectory name (characters).
 pub const MAX_NAME_CHARS: usize = 200;
 
 /// The body of `POST /api/v1/trajectories`: a trajectory (paper Sect. 5.1 waypoints) with an
 /// optional name.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TrajectoryUpload {
-    /// The operator's name for it.
+    /// The operator's name for it: no control characters.
     #[serde(default)]
+    #[schemars(length(max = MAX_NAME_CHARS))]
     pub name: Option<String>,
     /// The waypoints (see [`Trajectory`]).
+    #[schemars(length(min = MIN_WAYPOINTS, max = MAX_WAYPOINTS))]
     pub waypoints: Vec<Waypoint>,
 }
 
@@ -88,7 +169,7 @@ pub async fn get_one(
 }
 
 /// An entry of `GET /api/v1/examples`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, JsonSchema)]
 pub struct ExampleSummary {
     /// Its name, for `GET /api/v1/examples/{name}`.
     pub name: &'static str,
