@@ -194,3 +194,90 @@ async fn request_schemas_agree_with_the_server() {
         assert!(validate(&schema(name), &bad).is_err(), "{name}: {bad}");
     }
 }
+
+/// The query parameter `name` of `GET path` in the document.
+fn query_param(path: &str, name: &str) -> Value {
+    document()["paths"][path]["get"]["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == name)
+        .cloned()
+        .unwrap_or_else(|| panic!("{path}: no parameter {name}"))
+}
+
+#[tokio::test]
+async fn the_documents_bounds_are_the_servers() {
+    let app = app();
+    let schema = |name: &str| json!({ "$ref": format!("#/components/schemas/{name}") });
+    // Query parameters: the values the document refuses, the server refuses, and the
+    // boundary values both accept.
+    let limit = query_param("/api/v1/trajectories", "limit");
+    let max_page = limit["schema"]["maximum"].as_u64().unwrap();
+    for (value, ok) in [
+        (0, false),
+        (1, true),
+        (max_page, true),
+        (max_page + 1, false),
+    ] {
+        assert_eq!(
+            validate(&limit["schema"], &json!(value)).is_ok(),
+            ok,
+            "{value}"
+        );
+        let a = get(&app.router, &format!("/api/v1/trajectories?limit={value}")).await;
+        assert_eq!(a.status.is_success(), ok, "limit={value}: {}", a.text);
+    }
+    // The telemetry rate's bound comes from the loaded configuration.
+    let hz = query_param("/api/v1/telemetry", "hz");
+    let max_hz = app.state.config().api.telemetry_hz;
+    assert_eq!(hz["schema"]["maximum"], max_hz);
+    for value in [0.0, -1.0, max_hz * 1.5] {
+        assert!(validate(&hz["schema"], &json!(value)).is_err(), "{value}");
+        get(&app.router, &format!("/api/v1/telemetry?hz={value}"))
+            .await
+            .expect_error(422, "invalid", Some("hz"));
+    }
+    assert!(validate(&hz["schema"], &json!(max_hz)).is_ok());
+    // Bodies: out-of-range values the schema refuses are 422 naming the field.
+    let mut one_waypoint = example_upload("line");
+    one_waypoint["waypoints"] = json!([one_waypoint["waypoints"][0].clone()]);
+    let mut long_name = example_upload("line");
+    long_name["name"] = json!("n".repeat(201));
+    let mut negative_time = example_upload("line");
+    negative_time["waypoints"][0]["time_s"] = json!(-1.0);
+    for (body, field) in [
+        (one_waypoint, "waypoints"),
+        (long_name, "name"),
+        (negative_time, "waypoints[0].time_s"),
+    ] {
+        assert!(
+            validate(&schema("TrajectoryUpload"), &body).is_err(),
+            "{body}"
+        );
+        post(&app.router, "/api/v1/trajectories", &body)
+            .await
+            .expect_error(422, "invalid", Some(field));
+    }
+    let id = post(&app.router, "/api/v1/trajectories", &example_upload("line"))
+        .await
+        .expect(201)
+        .json["id"]
+        .clone();
+    let max_samples =
+        document()["components"]["schemas"]["PlanRequest"]["properties"]["samples"]["maximum"]
+            .as_u64()
+            .unwrap();
+    for samples in [0, max_samples + 1] {
+        let body = json!({"trajectory_id": id, "metric": "distance", "samples": samples});
+        assert!(validate(&schema("PlanRequest"), &body).is_err(), "{body}");
+        post(&app.router, "/api/v1/plans", &body)
+            .await
+            .expect_error(422, "invalid", Some("samples"));
+    }
+    let far = json!({"robots": [[2e6, 0.0, 1.0], [1.0, 0.0, 1.0], [0.5, 0.8, 1.0]]});
+    assert!(validate(&schema("DirectRequest"), &far).is_err());
+    post(&app.router, "/api/v1/solve/direct", &far)
+        .await
+        .expect_error(422, "invalid", Some("robots[0][0]"));
+}
