@@ -609,6 +609,34 @@ mod tests {
     }
 
     #[test]
+    fn a_query_must_be_an_inline_object() {
+        use crate::api::auth::Access;
+        use crate::api::routes::{PageQuery, inline, schema};
+        let route = |query: SchemaFn| Route {
+            method: axum::http::Method::GET,
+            path: "/x",
+            operation_id: "x",
+            tag: "x",
+            summary: "x",
+            access: Access::Public,
+            path_params: &[],
+            query: Some(query),
+            body: None,
+            replies: &[],
+            handler: || axum::routing::get(|| async {}),
+        };
+        let mut generators = Generators::new();
+        let params = parameters(&route(inline::<PageQuery>), &mut generators).unwrap();
+        assert_eq!(params.len(), 2);
+        assert_eq!(
+            parameters(&route(schema::<PageQuery>), &mut generators),
+            Err(OpenApiError::QueryNotObject {
+                route: "GET /x".into()
+            })
+        );
+    }
+
+    #[test]
     fn operations_carry_access_and_generic_errors() {
         let doc = doc();
         let create = operation(&doc, "/api/v1/plans", "post");
