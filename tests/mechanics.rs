@@ -196,45 +196,194 @@ thread_local! {
     static SOLVER: RefCell<DirectSolver> = RefCell::new(DirectSolver::new(&payload()));
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig { cases: 400, .. ProptestConfig::default() })]
+/// Robots holding `pose` with the triangle's edges compressed by `compression_n` (N; edge
+/// (0, 1), (0, 2), (1, 2)): paper eq. (8) read backwards. At attachment point i the cable pulls
+/// `T_i u_i = w_i m g e3 + sum_j f_ij (p_i - p_j) / r_ij` (node i carries its share of the weight
+/// and pushes on the two edges at it), so the cone coordinates are
+/// `eta_i = (l_i / T_i) (f_ij / r_ij, f_ik / r_ik, w_i m g)`: positive by construction whenever
+/// every f_ij > 0, and the node forces balance gravity by construction. Returns the robots, the
+/// tensions (N) and eta.
+fn held_by_compressed_edges(
+    payload: &Payload,
+    pose: &Pose,
+    compression_n: [f64; 3],
+) -> ([Vec3; 3], [f64; 3], [[f64; 3]; 3]) {
+    let p = payload.attachments_world(pose);
+    let force = |i: usize, j: usize| {
+        let k = match (i.min(j), i.max(j)) {
+            (0, 1) => 0,
+            (0, 2) => 1,
+            _ => 2,
+        };
+        compression_n[k] / (p[i] - p[j]).norm()
+    };
+    let mut robots = [Vec3::zeros(); 3];
+    let mut tensions = [0.0; 3];
+    let mut eta = [[0.0; 3]; 3];
+    for i in 0..3 {
+        let (j, k) = match i {
+            0 => (1, 2),
+            1 => (0, 2),
+            _ => (0, 1),
+        };
+        let share = payload.weights()[i] * payload.weight_n();
+        let pull = share * Vec3::z() + force(i, j) * (p[i] - p[j]) + force(i, k) * (p[i] - p[k]);
+        tensions[i] = pull.norm();
+        let l = payload.cable_lengths_m()[i];
+        robots[i] = p[i] + pull * (l / tensions[i]);
+        let scale = l / tensions[i];
+        eta[i] = [force(i, j) * scale, force(i, k) * scale, share * scale];
+    }
+    (robots, tensions, eta)
+}
 
-    /// inverse -> direct recovers the attachment points whenever the cone margin is positive;
-    /// tensions agree with the SOCP duals; residual ~ 0.
+/// The inverse problem's free parameters (x1^, y1^, y2^) of robots holding `pose`: the cable
+/// directions in B normalized to a unit z component.
+fn free_parameters(pose: &Pose, attachments: &[Vec3; 3], robots: &[Vec3; 3]) -> [f64; 3] {
+    let body = |i: usize| pose.world_from_body.inverse() * (robots[i] - attachments[i]);
+    let (d1, d2) = (body(0), body(1));
+    [d1.x / d1.z, d1.y / d1.z, d2.y / d2.z]
+}
+
+/// The round trip's checks for one configuration inside the cones: the closed-form inverse
+/// finds the same robots, and both direct paths (certified Newton, SOCP + polish) put the
+/// payload back at `pose` with the constructed tensions and cone coordinates.
+fn check_round_trip(
+    payload: &Payload,
+    pose: &Pose,
+    compression_n: [f64; 3],
+) -> Result<(), TestCaseError> {
+    let (robots, tensions, eta) = held_by_compressed_edges(payload, pose, compression_n);
+    let p = payload.attachments_world(pose);
+    let margin = eta.iter().flatten().copied().fold(f64::INFINITY, f64::min);
+    // The cone module's coordinates are the construction's (not its own definition).
+    let cone = skyhook::mechanics::cone::cone_report(&p, &robots);
+    for i in 0..3 {
+        for j in 0..3 {
+            prop_assert!((cone.eta[i][j] - eta[i][j]).abs() < 1e-9, "eta {:?} vs {:?}", cone.eta, eta);
+        }
+    }
+    let params = InverseParams::from_array(free_parameters(pose, &p, &robots));
+    let sol = match solve_inverse(payload, pose, &params).unwrap() {
+        InverseOutcome::Solved(s) => s,
+        InverseOutcome::UpsideDown { .. } => return Err(TestCaseError::fail("upright poses only")),
+    };
+    prop_assert!(sol.residual(payload, pose) < 1e-9);
+    for i in 0..3 {
+        prop_assert!((sol.robots_m[i] - robots[i]).norm() < 1e-9, "robot {}", i);
+        prop_assert!((sol.tensions_n[i] - tensions[i]).abs() < 1e-9, "tension {}", i);
+    }
+    for socp in [false, true] {
+        let rep = SOLVER
+            .with(|s| {
+                let mut s = s.borrow_mut();
+                if socp { s.solve_socp(&robots) } else { s.solve(&robots) }
+            })
+            .unwrap();
+        prop_assert_eq!(&rep.status, &DirectStatus::Solved);
+        prop_assert_eq!(rep.method == DirectMethod::Socp, socp);
+        let eq = rep.equilibrium.unwrap();
+        // Exact to the polish's precision, not the interior point's (~1e-5 m).
+        prop_assert!(eq.polished, "{:?}: not polished, rigidity error {} (margin {})", rep.method, eq.rigidity_error_m, margin);
+        for i in 0..3 {
+            let d = (eq.attachments_m[i] - p[i]).norm();
+            prop_assert!(d < 1e-8, "{:?}: attachment {} off by {} m (margin {})", rep.method, i, d, margin);
+            prop_assert!((eq.tensions_n[i] - tensions[i]).abs() < 1e-8 * (1.0 + tensions[i]));
+        }
+        prop_assert!(eq.rigidity_error_m < 1e-8, "rigidity error {}", eq.rigidity_error_m);
+        prop_assert!((eq.cone.margin - margin).abs() < 1e-6, "margin {} vs {}", eq.cone.margin, margin);
+        prop_assert!(eq.unique());
+    }
+    Ok(())
+}
+
+#[test]
+fn socp_at_the_issues_cone_boundary_case_is_polished_to_the_exact_pose() {
+    // The counterexample the round-trip property found (cone margin 0.00101): Clarabel's triangle
+    // was 1.155e-5 m from rigid, above RIGIDITY_TOL_M, and was not polished. Near the boundary an
+    // edge's internal force nearly vanishes, so the interior point leaves it slack; the polish
+    // with the certificate of optimality (KKT ~ 0, tensions > 0, eta > 0) now makes it exact.
+    let payload = payload();
+    let pose = Pose::from_euler(
+        Vec3::new(0.0, 0.0, 0.5),
+        -0.20215130430887734,
+        -0.17100481781800922,
+        0.0,
+    );
+    let params = InverseParams::from_array([
+        -1.0503645021258459,
+        -0.2062349090048195,
+        -0.806158057679567,
+    ]);
+    let sol = *solve_inverse(&payload, &pose, &params)
+        .unwrap()
+        .solution()
+        .unwrap();
+    assert!((sol.cone.margin - 0.00101).abs() < 1e-5, "{}", sol.cone.margin);
+    let mut solver = DirectSolver::new(&payload);
+    let rep = solver.solve_socp(&sol.robots_m).unwrap();
+    assert_eq!(rep.status, DirectStatus::Solved);
+    let eq = rep.equilibrium.unwrap();
+    assert!(eq.polished, "{eq:?}");
+    assert!(eq.rigidity_error_m < 1e-12, "{}", eq.rigidity_error_m);
+    for i in 0..3 {
+        assert!((eq.attachments_m[i] - sol.attachments_m[i]).norm() < 1e-9);
+        assert!((eq.tensions_n[i] - sol.tensions_n[i]).abs() < 1e-9);
+    }
+    assert!((eq.cone.margin - sol.cone.margin).abs() < 1e-9);
+    // The same case through the round trip's own construction and checks.
+    check_round_trip(&payload, &pose, compressions_of(&payload, &pose, &sol.robots_m)).unwrap();
+}
+
+/// The edge compressions (N) of robots holding `pose` (inverse of
+/// [`held_by_compressed_edges`]): from eta_i = (l_i / T_i)(f_ij / r_ij, f_ik / r_ik, .) of robot
+/// 0 (edges (0,1), (0,2)) and robot 1 (edge (1,2)).
+fn compressions_of(payload: &Payload, pose: &Pose, robots: &[Vec3; 3]) -> [f64; 3] {
+    let p = payload.attachments_world(pose);
+    let cone = skyhook::mechanics::cone::cone_report(&p, robots);
+    let t = equilibrium_tensions(&p, robots, &pose.position_m, payload.weight_n()).tensions_n;
+    let l = payload.cable_lengths_m();
+    let r = |i: usize, j: usize| (p[i] - p[j]).norm();
+    [
+        cone.eta[0][0] * t[0] / l[0] * r(0, 1),
+        cone.eta[0][1] * t[0] / l[0] * r(0, 2),
+        cone.eta[1][1] * t[1] / l[1] * r(1, 2),
+    ]
+}
+
+/// The round trip's sampler: fixed seed (runs repeat, CI cannot fail at random), no failure
+/// files (the regression cases are named tests above).
+fn round_trip_config() -> ProptestConfig {
+    ProptestConfig {
+        cases: 400,
+        rng_algorithm: proptest::test_runner::RngAlgorithm::ChaCha,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(15),
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    }
+}
+
+proptest! {
+    #![proptest_config(round_trip_config())]
+
+    /// inverse -> direct recovers the pose exactly, sampled inside the cones by construction
+    /// (edge compressions log-uniform from 3e-4 to 2 payload weights: cone margins from ~1e-4 to
+    /// ~1, no rejections).
     #[test]
     fn inverse_then_direct_recovers_the_pose(
         x in -1.0f64..1.0, y in -1.0f64..1.0, z in 0.5f64..1.5,
         roll in -0.4f64..0.4, pitch in -0.4f64..0.4, yaw in -std::f64::consts::PI..std::f64::consts::PI,
-        x1 in -1.5f64..0.5, y1 in -1.5f64..0.5, y2 in -1.5f64..0.5,
+        log_f in prop::array::uniform3(-3.5f64..0.3),
     ) {
         let payload = payload();
         let pose = Pose::from_euler(Vec3::new(x, y, z), roll, pitch, yaw);
-        let params = InverseParams::from_array([x1, y1, y2]);
-        let sol = match solve_inverse(&payload, &pose, &params).unwrap() {
-            InverseOutcome::Solved(s) => s,
-            InverseOutcome::UpsideDown { .. } => return Err(TestCaseError::fail("upright poses only")),
-        };
-        // The statics hold for every inverse solution, cone or not.
-        prop_assert!(sol.residual(&payload, &pose) < 1e-9);
-        prop_assume!(sol.cone.margin > 1e-3);
-        for socp in [false, true] {
-            let rep = SOLVER
-                .with(|s| {
-                    let mut s = s.borrow_mut();
-                    if socp { s.solve_socp(&sol.robots_m) } else { s.solve(&sol.robots_m) }
-                })
-                .unwrap();
-            prop_assert_eq!(&rep.status, &DirectStatus::Solved);
-            let eq = rep.equilibrium.unwrap();
-            for i in 0..3 {
-                let d = (eq.attachments_m[i] - sol.attachments_m[i]).norm();
-                prop_assert!(d < 1e-4, "{:?}: attachment {} off by {} m (margin {})", rep.method, i, d, sol.cone.margin);
-                prop_assert!((eq.tensions_n[i] - sol.tensions_n[i]).abs() < 1e-3 * (1.0 + sol.tensions_n[i]));
-            }
-            prop_assert!(eq.rigid());
-            prop_assert!(eq.unique());
-        }
+        let compression = log_f.map(|e| 10f64.powf(e) * payload.weight_n());
+        check_round_trip(&payload, &pose, compression)?;
     }
+}
+
+proptest! {
+    #![proptest_config(round_trip_config())]
 
     /// Statics residual < 1e-9 and T_i = m g c w_i |q_i^| on every inverse solution, and the
     /// pseudo-inverse finds the same tensions.
@@ -265,3 +414,4 @@ proptest! {
         prop_assert!(t.residual < 1e-9);
     }
 }
+

@@ -22,6 +22,15 @@
 //! coordinates, DESIGN Sect. 7's gradients and Hessians), as OSQP polishes its solutions. The
 //! polished point is kept only when it lowers the KKT residual and stays within 1 mm of the SOCP's.
 //!
+//! Near a cone boundary (margin ~1e-3) the interior-point triangle can be non-rigid by more than
+//! [`RIGIDITY_TOL_M`] although the relaxation is tight: the edge whose internal force vanishes
+//! with the margin is left slack by the solver's tolerance. An SOCP answer up to 1 mm from rigid
+//! is therefore polished too, and the polished point is kept only with the certificate of
+//! optimality for Problem 4 that [`DirectSolver::solve_warm`] uses (KKT residual ~ 0, every cable
+//! pulling, every cone coordinate positive). Without the certificate (outside the cones, where
+//! the relaxed optimum really is a shrunken triangle) the SOCP's own answer is reported: not
+//! rigid, [`Equilibrium::rigid`] false.
+//!
 //! Warm start: [`DirectSolver::solve_warm`] runs the same Newton iteration from a guess (the
 //! previous control step's pose) and skips the interior-point solver when the answer carries a
 //! certificate of optimality for Problem 4 (see its docs).
@@ -241,18 +250,26 @@ impl DirectSolver {
             let weight = self.payload.weight_n();
             let tensions_n = [0, 1, 2].map(|i| (sol.z[4 * i] * weight).max(0.0));
             let pose = self.payload.pose_from_attachments(&attachments_m);
+            let rigidity_m = self.payload.rigidity_error_m(&attachments_m);
             let polished = match pose {
-                Some(p) if self.payload.rigidity_error_m(&attachments_m) <= POLISH_RIGIDITY_M => {
+                Some(p) if rigidity_m <= POLISH_REACH_M => {
                     let mu = mu_from_tensions(&self.payload, &tensions_n);
                     newton_rigid(&self.payload, &p, robots, mu, POLISH_ITERATIONS)
                         .filter(|n| n.improves_on(&self.payload, &p, robots, mu, POLISH_MAX_STEP))
+                        .map(|n| {
+                            let eq = self.equilibrium_of_pose(&n.pose, robots, n.tensions_n, true);
+                            (n, eq)
+                        })
+                        .filter(|(n, eq)| {
+                            rigidity_m <= POLISH_RIGIDITY_M || certified(n.kkt_residual, eq)
+                        })
+                        .map(|(_, eq)| eq)
                 }
                 _ => None,
             };
-            match polished {
-                Some(n) => self.equilibrium_of_pose(&n.pose, robots, n.tensions_n, true),
-                None => self.equilibrium(attachments_m, pose, robots, tensions_n, false),
-            }
+            polished.unwrap_or_else(|| {
+                self.equilibrium(attachments_m, pose, robots, tensions_n, false)
+            })
         });
         Ok(DirectReport {
             status,
@@ -299,12 +316,8 @@ impl DirectSolver {
         // A guess whose cables would push is too far off to start from.
         let mu = mu_from_tensions(&self.payload, &t.tensions_n.map(|x| x.max(1e-3)));
         let n = newton_rigid(&self.payload, guess, robots, mu, WARM_ITERATIONS)?;
-        if n.kkt_residual >= WARM_KKT_TOL || n.tensions_n.iter().any(|&t| t <= POLISH_MIN_TENSION_N)
-        {
-            return None;
-        }
         let eq = self.equilibrium_of_pose(&n.pose, robots, n.tensions_n, true);
-        (eq.cone.margin > WARM_MIN_MARGIN).then_some(DirectReport {
+        certified(n.kkt_residual, &eq).then_some(DirectReport {
             status: DirectStatus::Solved,
             method: DirectMethod::CertifiedNewton,
             equilibrium: Some(eq),
@@ -354,8 +367,15 @@ impl DirectSolver {
     }
 }
 
-/// The SOCP triangle must be this close to rigid (m) before it is polished.
+/// An SOCP triangle this close to rigid (m) is polished unconditionally (the polish only
+/// removes the interior-point solver's last digits).
 const POLISH_RIGIDITY_M: f64 = 1e-6;
+/// An SOCP triangle up to this far from rigid (m) is polished when the polished point carries
+/// the certificate of [`certified`]: near a cone boundary an edge's internal force (eta times
+/// the cable multiplier, paper eq. 8) is nearly zero, so the interior-point solver leaves that
+/// edge slack by about the square root of its duality gap (1.2e-5 m measured at margin 0.001,
+/// above [`RIGIDITY_TOL_M`]); the certified polished point is the SOCP's exact optimum.
+const POLISH_REACH_M: f64 = 1e-3;
 /// Every cable must pull at least this much (N) for the polish (all constraints active).
 const POLISH_MIN_TENSION_N: f64 = 1e-6;
 /// The polish may move the payload by at most this much (m, rad).
@@ -370,6 +390,17 @@ const WARM_KKT_TOL: f64 = 1e-11;
 const WARM_MIN_MARGIN: f64 = 1e-9;
 /// Largest Newton step of the warm start (m and rad): a trust region.
 const WARM_MAX_STEP: f64 = 0.2;
+
+/// The certificate that a rigid Newton point is the optimum of Problem 4: the KKT residual of
+/// the rigid problem vanishes, every cable pulls and every cone coordinate is positive. Then the
+/// triangle's internal forces (the cone coordinates times the cable multipliers, paper eq. 8)
+/// are positive too, so the point satisfies the KKT conditions of the convex Problem 4 and is its
+/// unique optimum (Proposition 1).
+fn certified(kkt_residual: f64, eq: &Equilibrium) -> bool {
+    kkt_residual < WARM_KKT_TOL
+        && eq.tensions_n.iter().all(|&t| t > POLISH_MIN_TENSION_N)
+        && eq.cone.margin > WARM_MIN_MARGIN
+}
 
 fn mu_from_tensions(payload: &Payload, tensions_n: &[f64; 3]) -> Vec3 {
     let l = payload.cable_lengths_m();

@@ -25,6 +25,8 @@ pub struct Lockstep {
     pub clock: ManualClock,
     vehicle_wires: Vec<MemoryTransport>,
     mocap_wire: MemoryTransport,
+    /// While true the motion-capture network is unplugged: its datagrams are dropped.
+    pub mocap_cut: bool,
     out: Vec<Outbound>,
     buf: Vec<u8>,
 }
@@ -69,6 +71,7 @@ impl Lockstep {
             clock: ManualClock::new(1_765_000_000_000_000),
             vehicle_wires,
             mocap_wire,
+            mocap_cut: false,
             out: Vec::new(),
             buf: Vec::new(),
         }
@@ -83,6 +86,7 @@ impl Lockstep {
         for o in self.out.drain(..) {
             let wire = match o.to {
                 Destination::Vehicle(i) => &mut self.vehicle_wires[i],
+                Destination::Mocap if self.mocap_cut => continue,
                 Destination::Mocap => &mut self.mocap_wire,
             };
             wire.send(&o.bytes).expect("the station end is alive");

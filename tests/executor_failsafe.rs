@@ -1,0 +1,258 @@
+//! Every team failsafe of the mission executor, reached in lockstep (the real ground station and
+//! the real simulator on the virtual clock, over in-memory MAVLink) and induced from outside the
+//! executor: a failsafe threshold in the config, a short radio dropout, the motion-capture
+//! network unplugged, a vehicle whose heartbeat is too slow. Each test checks the reason, when
+//! the failsafe fired against its persistence or timeout, and that the whole team holds.
+
+#[path = "common/lockstep.rs"]
+mod lockstep;
+
+use firmware_sim::SimConfig;
+use lockstep::{Lockstep, plan_example, start_of};
+use skyhook::config::Config;
+use skyhook::gateway::mission::{MissionPhase, MissionStatus};
+use skyhook::link::px4::Px4Mode;
+use skyhook::planning::Metric;
+
+/// Longest wait from a fault to its failsafe beyond the fault's own time: one control step of
+/// the 20 Hz executor plus one step of rounding (s).
+fn control_slack_s(lab: &Config) -> f64 {
+    2.0 / lab.control.rate_hz + 1e-6
+}
+
+/// The one place that reads a failsafe reason (issue 10 types the reasons; then this matches
+/// the variant instead of the text).
+fn assert_reason(m: &MissionStatus, want: &str) {
+    assert_eq!(m.phase, MissionPhase::Failsafe, "{m:#?}");
+    let reason = m.failsafe_reason.as_deref().unwrap_or_default();
+    assert!(reason.contains(want), "reason {reason:?}, want {want:?}");
+}
+
+/// When the mission entered `phase` (s on the gateway clock).
+fn entered(m: &MissionStatus, phase: MissionPhase) -> f64 {
+    let marker = format!("-> {phase:?}");
+    m.events
+        .iter()
+        .find(|e| e.text.contains(&marker))
+        .unwrap_or_else(|| panic!("never entered {phase:?}: {:#?}", m.events))
+        .t_s
+}
+
+/// A mission flying the `line` example from its start, on the ideal simulator modified by
+/// `sim`, with the ground station's config modified by `lab`.
+fn flight(name: &str, lab: impl FnOnce(&mut Config), sim: impl FnOnce(&mut SimConfig)) -> Lockstep {
+    let mut config = Config::default();
+    lab(&mut config);
+    let mut sim_cfg = SimConfig::default();
+    sim(&mut sim_cfg);
+    let plan = plan_example(&config, "line", Metric::Distance);
+    let dir = std::env::temp_dir().join(format!("skyhook-fs-{name}-{}", std::process::id()));
+    let mut ls = Lockstep::new(config, sim_cfg, start_of(&plan), &dir.display().to_string());
+    ls.connect(5.0);
+    ls.station.start_mission(name.into(), plan).unwrap();
+    ls
+}
+
+/// Runs until the mission leaves `phase` (at most `seconds`).
+fn run_while(ls: &mut Lockstep, phase: MissionPhase, seconds: f64) {
+    ls.run(seconds, |l| l.station.mission_phase() == Some(phase));
+}
+
+/// After a failsafe: within `within_s` every vehicle is in HOLD, and the team then stays put
+/// (each vehicle within 0.15 m over 3 s) with the payload up.
+fn assert_team_holds(ls: &mut Lockstep, within_s: f64) {
+    ls.run(within_s, |l| {
+        (0..3).any(|i| l.sim.autopilot(i).status().mode != Px4Mode::Hold)
+    });
+    for i in 0..3 {
+        let mode = ls.sim.autopilot(i).status().mode;
+        assert_eq!(mode, Px4Mode::Hold, "vehicle {} in {mode:?}", i + 1);
+    }
+    let at: Vec<_> = (0..3).map(|i| ls.sim.vehicle(i).body.position_m).collect();
+    let mut lowest = f64::INFINITY;
+    ls.run(3.0, |l| {
+        lowest = lowest.min(l.sim.payload().unwrap().body.position_m.z);
+        true
+    });
+    assert!(lowest > 0.5, "payload dropped to {lowest} m");
+    for (i, p) in at.iter().enumerate() {
+        let moved = (ls.sim.vehicle(i).body.position_m - p).norm();
+        assert!(moved < 0.15, "vehicle {} drifted {moved} m", i + 1);
+    }
+    assert_eq!(ls.station.mission_phase(), Some(MissionPhase::Failsafe));
+}
+
+#[test]
+fn a_cone_margin_below_the_failsafe_threshold_holds_the_team_after_its_persistence() {
+    // The threshold is set above any cone margin the flight keeps (the measured margins stay
+    // below 1 here), so the alarm is on from the first control step of following. This holds
+    // whether the executor judges the margin at the measured payload pose or at the equilibrium
+    // of the measured robot positions (issue 12): both stay well below 1.
+    let threshold = 1.0;
+    let persistence = 0.6;
+    let mut ls = flight(
+        "cone",
+        |c| {
+            c.failsafe.min_cone_margin = threshold;
+            c.failsafe.persistence_s = persistence;
+        },
+        |_| {},
+    );
+    run_while(&mut ls, MissionPhase::Preflight, 5.0);
+    run_while(&mut ls, MissionPhase::Streaming, 5.0);
+    run_while(&mut ls, MissionPhase::EnteringOffboard, 5.0);
+    let mut shown = Vec::new();
+    ls.run(5.0, |l| {
+        shown.extend(l.station.telemetry().payload.cone_margin);
+        l.station.mission_phase() == Some(MissionPhase::Following)
+    });
+    let m = ls.station.mission().unwrap();
+    assert_reason(&m, "cone margin");
+    let (following, failsafe) = (
+        entered(&m, MissionPhase::Following),
+        entered(&m, MissionPhase::Failsafe),
+    );
+    let waited = failsafe - following;
+    let slack = control_slack_s(ls.station.config());
+    assert!(
+        waited >= persistence && waited <= persistence + slack,
+        "failsafe {waited} s after following began (persistence {persistence} s)"
+    );
+    let largest = shown.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    assert!(largest < threshold && largest > 0.0, "shown {largest}");
+    assert_team_holds(&mut ls, 1.0);
+}
+
+#[test]
+fn an_estimated_tension_above_the_failsafe_limit_holds_the_team_after_its_persistence() {
+    // failsafe.tension_factor 0.3 puts the limit (0.59 N) below what every cable carries in
+    // hover (a third of the payload's 2.45 N weight at least on the most loaded one).
+    let persistence = 0.4;
+    let mut ls = flight(
+        "tension",
+        |c| {
+            c.failsafe.tension_factor = 0.3;
+            c.failsafe.persistence_s = persistence;
+        },
+        |_| {},
+    );
+    for phase in [
+        MissionPhase::Preflight,
+        MissionPhase::Streaming,
+        MissionPhase::EnteringOffboard,
+        MissionPhase::Following,
+    ] {
+        run_while(&mut ls, phase, 5.0);
+    }
+    let m = ls.station.mission().unwrap();
+    assert_reason(&m, "estimated tension");
+    let waited = entered(&m, MissionPhase::Failsafe) - entered(&m, MissionPhase::Following);
+    let slack = control_slack_s(ls.station.config());
+    assert!(
+        waited >= persistence && waited <= persistence + slack,
+        "failsafe {waited} s after following began (persistence {persistence} s)"
+    );
+    assert_team_holds(&mut ls, 1.0);
+}
+
+/// Flies `seconds` of following (the mission must still be following then).
+fn follow_for(ls: &mut Lockstep, seconds: f64) {
+    for phase in [
+        MissionPhase::Preflight,
+        MissionPhase::Streaming,
+        MissionPhase::EnteringOffboard,
+    ] {
+        run_while(ls, phase, 5.0);
+    }
+    ls.run(seconds, |_| true);
+    assert_eq!(ls.station.mission_phase(), Some(MissionPhase::Following));
+}
+
+#[test]
+fn motion_capture_going_stale_holds_the_team_after_its_timeout() {
+    let mut ls = flight("mocap", |_| {}, |_| {});
+    follow_for(&mut ls, 3.0);
+    // The motion-capture network is unplugged.
+    let cut = ls.sim.time_s();
+    ls.mocap_cut = true;
+    run_while(&mut ls, MissionPhase::Following, 3.0);
+    let m = ls.station.mission().unwrap();
+    assert_reason(&m, "motion capture lost");
+    let lab = ls.station.config().clone();
+    // The last sample before the cut is at most one capture period old.
+    let waited = entered(&m, MissionPhase::Failsafe) - cut;
+    let (timeout, period) = (lab.mocap.timeout_s, 1.0 / lab.mocap.rate_hz);
+    assert!(
+        waited >= timeout - period && waited <= timeout + control_slack_s(&lab),
+        "failsafe {waited} s after the cut (mocap.timeout_s {timeout})"
+    );
+    // The vehicles still hear the ground station: they hold on its command.
+    assert_team_holds(&mut ls, 0.5);
+}
+
+#[test]
+fn a_vehicle_leaving_offboard_holds_the_team_at_its_next_heartbeat() {
+    let mut ls = flight("left", |_| {}, |_| {});
+    follow_for(&mut ls, 3.0);
+    // Vehicle 2's radio drops out for 1.6 s: longer than COM_OF_LOSS_T (1 s), so PX4 leaves
+    // OFFBOARD for HOLD, shorter than network.heartbeat_timeout_s (3 s), so the link never
+    // counts as lost. The ground station must notice the mode, not the link.
+    let cut = ls.sim.time_s();
+    ls.sim.set_link_cut(1, true);
+    let mut left_at = None;
+    ls.run(1.6, |l| {
+        if left_at.is_none() && l.sim.autopilot(1).status().mode != Px4Mode::Offboard {
+            left_at = Some(l.sim.time_s());
+        }
+        true
+    });
+    ls.sim.set_link_cut(1, false);
+    let left_at = left_at.expect("vehicle 2 left OFFBOARD during the dropout");
+    assert_eq!(ls.sim.autopilot(1).status().mode, Px4Mode::Hold);
+    assert!(left_at - cut >= 1.0, "left OFFBOARD {} s after the cut", left_at - cut);
+    assert_eq!(ls.station.mission_phase(), Some(MissionPhase::Following));
+    let back = ls.sim.time_s();
+    run_while(&mut ls, MissionPhase::Following, 3.0);
+    let m = ls.station.mission().unwrap();
+    assert_reason(&m, "vehicle 2 left OFFBOARD");
+    // No persistence: the first heartbeat after the link is back (1 Hz) carries the mode.
+    let lab = ls.station.config().clone();
+    let waited = entered(&m, MissionPhase::Failsafe) - back;
+    assert!(
+        waited <= 1.0 + control_slack_s(&lab),
+        "failsafe {waited} s after the link came back"
+    );
+    assert!(ls.station.all_connected(), "the link was never lost");
+    assert_team_holds(&mut ls, 0.5);
+}
+
+#[test]
+fn vehicles_not_reported_in_offboard_in_time_hold_the_team_at_the_timeout() {
+    // The vehicles switch to OFFBOARD (and acknowledge it), but their heartbeat, the only
+    // message that carries the mode, comes every 10 s: the ground station cannot see the switch
+    // within mission.offboard_timeout_s. Their other telemetry keeps the links up.
+    let timeout = 2.0;
+    let mut ls = flight(
+        "timeout",
+        |c| c.mission.offboard_timeout_s = timeout,
+        |s| s.telemetry.heartbeat_hz = 0.1,
+    );
+    run_while(&mut ls, MissionPhase::Preflight, 5.0);
+    run_while(&mut ls, MissionPhase::Streaming, 5.0);
+    run_while(&mut ls, MissionPhase::EnteringOffboard, 5.0);
+    let m = ls.station.mission().unwrap();
+    assert_reason(&m, "vehicles [1, 2, 3] did not enter OFFBOARD in time");
+    let waited = entered(&m, MissionPhase::Failsafe) - entered(&m, MissionPhase::EnteringOffboard);
+    let lab = ls.station.config().clone();
+    assert!(
+        waited > timeout && waited <= timeout + control_slack_s(&lab),
+        "failsafe {waited} s after OFFBOARD was requested (timeout {timeout} s)"
+    );
+    for i in 0..3 {
+        assert_eq!(ls.sim.autopilot(i).status().mode, Px4Mode::Offboard, "vehicle {}", i + 1);
+    }
+    assert!(ls.station.all_connected());
+    // The station still believes the vehicles in HOLD (their last heartbeat said so) and stops
+    // streaming; each vehicle's own offboard-loss failsafe (COM_OF_LOSS_T, 1 s) holds it.
+    assert_team_holds(&mut ls, 1.5);
+}
