@@ -521,3 +521,69 @@ fn follows_a_path_across_an_infeasible_stretch() {
     assert!(run.swept > 0);
     assert!(run.finished, "progress {}", follower.progress());
 }
+
+#[test]
+fn a_goal_below_the_attachment_point_stops_the_robot_on_its_eta_3_guard() {
+    // Robot 0's goal is pushed 2 cable lengths straight down, below its attachment point: the
+    // way there crosses the payload plane (eta_03 < 0). Only the eta_03 row of (13) stands in
+    // the way (going straight down leaves eta_01 and eta_02 unchanged). The payload is held
+    // still, so the law alone decides where the robot stops.
+    let cfg = Config::default();
+    let payload = Payload::from_config(&cfg.payload);
+    let pose = Pose::from_euler(Vec3::new(0.0, 0.0, 1.0), 0.05, -0.05, 0.3);
+    let start = configuration(&cfg, &pose, [-0.4, -0.3, -0.3]);
+    let p = payload.attachments_world(&pose);
+    let state = PayloadState::new(&payload, &pose, PayloadTwist::default());
+    let delta = cfg.limits.cone_delta;
+    for lookahead in [true, false] {
+        let mut settings = LawSettings::from_config(&cfg.control, &cfg.limits);
+        settings.cone_lookahead = lookahead;
+        let mut law = RobotLaw::new(0, settings).unwrap();
+        let goal = start[0] - Vec3::z() * 2.0 * payload.cable_lengths_m()[0];
+        assert!(goal.z < p[0].z);
+        // The paper's guard acts once eta_03 < delta: it may overshoot delta by one step.
+        let a_inv = skyhook::mechanics::cone::cone_matrix(&p, 0).try_inverse().unwrap();
+        let overshoot = if lookahead {
+            1e-9
+        } else {
+            a_inv.row(2).norm() * settings.max_speed_m_s * DT
+        };
+        let mut q = start[0];
+        let mut last = None;
+        for k in 0..400 {
+            let cmd = law
+                .update(
+                    &RobotState {
+                        position_m: q,
+                        desired_m: goal,
+                        payload: state,
+                    },
+                    DT,
+                )
+                .unwrap();
+            q += cmd.velocity_m_s * DT;
+            let robots = [q, start[1], start[2]];
+            let eta_3 = cone_report(&p, &robots).eta[0][2];
+            assert!(
+                eta_3 >= delta - overshoot,
+                "look-ahead {lookahead}, step {k}: eta_03 {eta_3} below delta {delta}"
+            );
+            last = Some((cmd, eta_3));
+        }
+        let (cmd, eta_3) = last.unwrap();
+        // On the eta_03 face: that row active and the robot at eta_03 = delta, sliding along
+        // the (tilted) payload plane at most, never through it.
+        assert!(cmd.active.cone[2], "look-ahead {lookahead}: {cmd:?}");
+        assert!(
+            matches!(cmd.status, LawStatus::Constrained | LawStatus::Stalled),
+            "look-ahead {lookahead}: {cmd:?}"
+        );
+        assert!(cmd.eta_rate[2] >= -1e-12, "look-ahead {lookahead}: {cmd:?}");
+        assert!(
+            (eta_3 - delta).abs() <= overshoot.max(1e-9),
+            "look-ahead {lookahead}: stopped at eta_03 {eta_3}"
+        );
+        assert!(q.z > p[0].z, "look-ahead {lookahead}: crossed the payload plane");
+        println!("look-ahead {lookahead}: stopped at eta_03 = {eta_3:.6} (delta {delta})");
+    }
+}

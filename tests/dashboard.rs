@@ -91,6 +91,9 @@ async fn the_dashboard_shows_vehicles_and_mission_phase_from_live_telemetry() {
     let mission_id = m.json["id"].as_str().unwrap().to_string();
     // 10 waypoints at 0.005 per snapshot and 20 Hz: following for 100 s, longer than the test.
     let flight = control.spawn_flight(20.0, 0.005);
+    // A cone margin of its own: inside the guard band (below limits.cone_delta = 0.05) but
+    // above failsafe.min_cone_margin, so the dashboard must show it as a warning only.
+    control.publish_with(|t| t.payload.cone_margin = Some(0.0437));
 
     let url = format!("http://{addr}/#token={TOKEN}");
     let dom = tokio::task::spawn_blocking(move || dump_dom(&url, 8000))
@@ -117,7 +120,11 @@ async fn the_dashboard_shows_vehicles_and_mission_phase_from_live_telemetry() {
     assert_eq!(text_of(&dom, "mission-phase"), "following", "{dom}");
     assert_eq!(text_of(&dom, "mission-id"), mission_id);
     assert_eq!(text_of(&dom, "m-robot"), "0.095");
-    assert!(text_of(&dom, "cone-margin").parse::<f64>().is_ok(), "{dom}");
+    assert_eq!(text_of(&dom, "cone-margin"), "0.044", "{dom}");
+    assert!(
+        dom.contains("id=\"cone-margin\" class=\"value warn\""),
+        "the shown margin is not marked as inside the guard band: {dom}"
+    );
     // The dashboard fetched the mission's plan to draw the planned robot paths.
     assert_eq!(text_of(&dom, "plan-id"), plan_id, "{dom}");
     // The examples came from the API.

@@ -227,32 +227,36 @@ fn a_vehicle_leaving_offboard_holds_the_team_at_its_next_heartbeat() {
 }
 
 #[test]
-fn vehicles_not_reported_in_offboard_in_time_hold_the_team_at_the_timeout() {
-    // The vehicles switch to OFFBOARD (and acknowledge it), but their heartbeat, the only
-    // message that carries the mode, comes every 10 s: the ground station cannot see the switch
-    // within mission.offboard_timeout_s. Their other telemetry keeps the links up.
-    let timeout = 2.0;
-    let mut ls = flight(
-        "timeout",
-        |c| c.mission.offboard_timeout_s = timeout,
-        |s| s.telemetry.heartbeat_hz = 0.1,
-    );
+fn a_vehicle_not_in_offboard_in_time_holds_the_team_at_the_timeout() {
+    // Vehicle 3's radio drops out just before OFFBOARD is requested, for 2.5 s: longer than
+    // the command's retries (network.command_timeout_s 0.5 s x 4 attempts), shorter than
+    // network.heartbeat_timeout_s (3 s). It never hears the request; the other two switch.
+    // With mission.offboard_timeout_s = 1 s the timeout is the first thing to notice.
+    let timeout = 1.0;
+    let mut ls = flight("timeout", |c| c.mission.offboard_timeout_s = timeout, |_| {});
     run_while(&mut ls, MissionPhase::Preflight, 5.0);
-    run_while(&mut ls, MissionPhase::Streaming, 5.0);
-    run_while(&mut ls, MissionPhase::EnteringOffboard, 5.0);
-    let m = ls.station.mission().unwrap();
-    assert_reason(&m, "vehicles [1, 2, 3] did not enter OFFBOARD in time");
-    let waited = entered(&m, MissionPhase::Failsafe) - entered(&m, MissionPhase::EnteringOffboard);
     let lab = ls.station.config().clone();
+    let streaming = entered(&ls.station.mission().unwrap(), MissionPhase::Streaming);
+    let request_due = streaming + lab.mission.stream_before_offboard_s;
+    ls.run(5.0, |l| l.sim.time_s() < request_due - 0.1);
+    let cut = ls.sim.time_s();
+    ls.sim.set_link_cut(2, true);
+    run_while(&mut ls, MissionPhase::Streaming, 1.0);
+    run_while(&mut ls, MissionPhase::EnteringOffboard, 2.0);
+    let m = ls.station.mission().unwrap();
+    assert_reason(&m, "vehicles [3] did not enter OFFBOARD in time");
+    let waited = entered(&m, MissionPhase::Failsafe) - entered(&m, MissionPhase::EnteringOffboard);
     assert!(
         waited > timeout && waited <= timeout + control_slack_s(&lab),
         "failsafe {waited} s after OFFBOARD was requested (timeout {timeout} s)"
     );
-    for i in 0..3 {
+    assert_eq!(ls.sim.autopilot(2).status().mode, Px4Mode::Hold);
+    for i in 0..2 {
         assert_eq!(ls.sim.autopilot(i).status().mode, Px4Mode::Offboard, "vehicle {}", i + 1);
     }
-    assert!(ls.station.all_connected());
-    // The station still believes the vehicles in HOLD (their last heartbeat said so) and stops
-    // streaming; each vehicle's own offboard-loss failsafe (COM_OF_LOSS_T, 1 s) holds it.
-    assert_team_holds(&mut ls, 1.5);
+    // The link comes back before it counts as lost; the two in OFFBOARD hold on command.
+    ls.run(cut + 2.5 - ls.sim.time_s(), |_| true);
+    ls.sim.set_link_cut(2, false);
+    assert!(ls.station.all_connected(), "the link was never lost");
+    assert_team_holds(&mut ls, 1.0);
 }

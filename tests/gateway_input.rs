@@ -8,6 +8,7 @@ mod lockstep;
 use lockstep::plan_example;
 use proptest::prelude::*;
 use skyhook::config::Config;
+use skyhook::gateway::mission::MissionPhase;
 use skyhook::gateway::station::GroundStation;
 use skyhook::link::Encoder;
 use skyhook::link::MavMessage;
@@ -33,20 +34,70 @@ fn station() -> (GroundStation, Vec<MemoryTransport>, MemoryTransport) {
     (gs, wires, mocap)
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, .. ProptestConfig::default() })]
+/// What an independent decoder makes of the same datagrams on one link: (frames, errors).
+fn reference_decode(datagrams: &[(usize, Vec<u8>)], link: usize) -> (u64, u64) {
+    let mut decoder = skyhook::link::Decoder::new();
+    let (mut frames, mut errors) = (Vec::new(), Vec::new());
+    for (_, bytes) in datagrams.iter().filter(|(l, _)| *l == link) {
+        decoder.decode_into(bytes, &mut frames, &mut errors);
+    }
+    (frames.len() as u64, errors.len() as u64)
+}
 
+fn fuzz_config(cases: u32) -> ProptestConfig {
+    ProptestConfig {
+        cases,
+        rng_algorithm: proptest::test_runner::RngAlgorithm::ChaCha,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(15),
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    }
+}
+
+proptest! {
+    #![proptest_config(fuzz_config(64))]
+
+    /// Random bytes are counted as rejected candidates (exactly what a second decoder finds in
+    /// them) and change nothing: no link comes up, no motion capture, the mission stays in
+    /// preflight without sending a command.
     #[test]
     fn random_datagrams_are_ignored(datagrams in prop::collection::vec((0usize..4, prop::collection::vec(any::<u8>(), 0..600)), 1..40)) {
         let (mut gs, mut wires, mut mocap) = station();
+        gs.poll(0.0, 1_765_000_000_000_000);
+        let before = gs.vehicles();
+        let sent_before: Vec<u64> = (0..3).map(|i| gs.link_counters(i).unwrap().sent).collect();
         for (k, (link, bytes)) in datagrams.iter().enumerate() {
             match link {
                 3 => mocap.send(bytes).unwrap(),
                 i => wires[*i].send(bytes).unwrap(),
             }
-            gs.poll(0.01 * k as f64, 1_765_000_000_000_000);
+            // Within one heartbeat period: the station sends nothing on its own schedule.
+            gs.poll(0.001 * (k + 1) as f64, 1_765_000_000_000_000);
         }
-        let _ = gs.telemetry();
+        let mut valid = 0;
+        for link in 0..4 {
+            let (frames, errors) = reference_decode(&datagrams, link);
+            let c = if link == 3 { gs.mocap_counters() } else { gs.link_counters(link).unwrap() };
+            prop_assert_eq!(c.rejected, errors, "link {}: rejected", link);
+            prop_assert_eq!(c.received + c.foreign, frames, "link {}: frames", link);
+            valid += frames;
+        }
+        // Every non-empty datagram that holds no valid frame is at least one rejection.
+        let rejected: u64 = (0..3).map(|i| gs.link_counters(i).unwrap().rejected).sum::<u64>()
+            + gs.mocap_counters().rejected;
+        let non_empty = datagrams.iter().filter(|(_, b)| !b.is_empty()).count() as u64;
+        prop_assert!(rejected + valid >= non_empty, "{} rejected for {} datagrams", rejected, non_empty);
+        if valid == 0 {
+            // Nothing decoded, so nothing may have changed.
+            prop_assert_eq!(gs.vehicles(), before);
+            prop_assert!(!gs.all_connected());
+            prop_assert!(gs.mocap().payload().is_none());
+            prop_assert!((0..3).all(|i| gs.mocap().robot(i).is_none()));
+            prop_assert_eq!(gs.mission_phase(), Some(MissionPhase::Preflight));
+            for i in 0..3 {
+                prop_assert_eq!(gs.link_counters(i).unwrap().sent, sent_before[i], "vehicle {}", i + 1);
+            }
+        }
     }
 
     #[test]

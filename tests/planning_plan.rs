@@ -386,3 +386,91 @@ fn bad_options_and_trajectories_are_input_errors() {
         other => panic!("{other:?}"),
     }
 }
+
+/// The choice a brute-force pass makes over the planner's own seeded samples
+/// ([`skyhook::planning::sample_params`]): every sample through the closed-form inverse, the
+/// shared Q_M check and the stability filter, then, among all that pass, the start
+/// configuration by the largest cone margin and every later waypoint by the smallest
+/// D_distance ([`skyhook::planning::configuration_distance`]), or every waypoint by the
+/// largest stability measure ([`skyhook::planning::stability_measure`]) for the frequency
+/// metric. Ties go to the earlier sample. Returns the chosen free parameters per waypoint.
+fn brute_force_choice(cfg: &Config, trajectory: &Trajectory, opts: &PlanOptions) -> Vec<[f64; 3]> {
+    use skyhook::mechanics::feasibility::{Limits, VehicleLimits, check_q_m};
+    use skyhook::mechanics::inverse::{InverseOutcome, InverseParams, solve_inverse};
+    use skyhook::planning::{configuration_distance, sample_params, stability_measure};
+    let payload = Payload::from_config(&cfg.payload);
+    let limits = Limits {
+        limits: &cfg.limits,
+        workspace: &cfg.workspace,
+    };
+    let vehicle = VehicleLimits::from_config(&cfg.limits, &cfg.vehicle);
+    let mut violations = Vec::new();
+    let mut previous: Option<[Vec3; 3]> = None;
+    let mut chosen = Vec::new();
+    for (k, wp) in trajectory.waypoints.iter().enumerate() {
+        let pose = wp.pose.to_pose();
+        // (key: smaller is better, params, robots)
+        let mut best: Option<(f64, [f64; 3], [Vec3; 3])> = None;
+        for params in sample_params(&cfg.planner, opts.seed, k, opts.samples) {
+            let InverseOutcome::Solved(sol) =
+                solve_inverse(&payload, &pose, &InverseParams::from_array(params)).unwrap()
+            else {
+                continue;
+            };
+            check_q_m(
+                &sol.robots_m,
+                &sol.attachments_m,
+                &sol.tensions_n,
+                &sol.cone,
+                limits,
+                &vehicle,
+                &mut violations,
+            );
+            let stability = stability_measure(&payload, &pose, &sol.robots_m, &sol.tensions_n);
+            if !violations.is_empty() || !(stability > 0.0) {
+                continue;
+            }
+            let key = match (opts.metric, &previous) {
+                (Metric::Frequency, _) => -stability,
+                (Metric::Distance, None) => -sol.cone.margin,
+                (Metric::Distance, Some(prev)) => configuration_distance(&sol.robots_m, prev),
+            };
+            if best.as_ref().is_none_or(|b| key < b.0) {
+                best = Some((key, params, sol.robots_m));
+            }
+        }
+        let (_, params, robots) = best.unwrap_or_else(|| panic!("waypoint {k}: no sample passes"));
+        chosen.push(params);
+        previous = Some(robots);
+    }
+    chosen
+}
+
+#[test]
+fn the_planners_choice_is_the_brute_force_optimum_over_its_samples() {
+    let cfg = Config::default();
+    for (name, metric, samples, seed) in [
+        ("circle", Metric::Distance, 600, 7),
+        ("rotate120", Metric::Distance, 2000, 1),
+        ("line", Metric::Frequency, 600, 3),
+    ] {
+        let trajectory = Trajectory::example(name).unwrap();
+        let opts = options(metric, samples, seed);
+        let planned = plan(&cfg, &trajectory, &opts).unwrap();
+        let brute = brute_force_choice(&cfg, &trajectory, &opts);
+        for (k, (w, want)) in planned.waypoints.iter().zip(&brute).enumerate() {
+            assert_eq!(
+                w.params, *want,
+                "{name}, {} metric, waypoint {k}: the planner chose {:?}, the brute force {want:?}",
+                metric.name(),
+                w.params
+            );
+        }
+        let first = &planned.waypoints[0];
+        let expected = match metric {
+            Metric::Distance => Selection::MaxConeMargin,
+            Metric::Frequency => Selection::MaxEigMin,
+        };
+        assert_eq!(first.selection, expected, "{name}");
+    }
+}

@@ -24,5 +24,8 @@ pub mod planner;
 pub mod trajectory;
 
 pub use plan::{Metric, Plan, PlanTotals, PlannedWaypoint, Rejections, Selection};
-pub use planner::{MAX_SAMPLES, MAX_TOTAL_SAMPLES, PlanError, PlanOptions, Planner, plan};
+pub use planner::{
+    MAX_SAMPLES, MAX_TOTAL_SAMPLES, PlanError, PlanOptions, Planner, configuration_distance, plan,
+    sample_params, stability_measure,
+};
 pub use trajectory::{EXAMPLES, MAX_WAYPOINTS, Trajectory, TrajectoryError, Waypoint};

@@ -249,7 +249,7 @@ impl Planner {
             );
             let mut eig = f64::NAN;
             if violations.is_empty() && need_eig {
-                eig = eig_min(&self.payload, pose, &sol.robots_m, &sol.tensions_n);
+                eig = stability_measure(&self.payload, pose, &sol.robots_m, &sol.tensions_n);
                 check_stability(eig, &mut violations);
             }
             if violations.is_empty() {
@@ -302,7 +302,7 @@ impl Planner {
         for &(d, i) in &keyed {
             let mut c = screened.candidates[i];
             if c.eig_min.is_nan() {
-                c.eig_min = eig_min(&self.payload, pose, &c.robots_m, &c.tensions_n);
+                c.eig_min = stability_measure(&self.payload, pose, &c.robots_m, &c.tensions_n);
             }
             if c.eig_min > 0.0 {
                 let metric_value = match selection {
@@ -422,8 +422,9 @@ fn check_sampling_box(cfg: &PlannerConfig) -> Result<(), PlanError> {
 }
 
 /// The `n` samples of waypoint `k`: uniform in `param_min..param_max`, from ChaCha8 seeded with
-/// `seed` on stream `k`.
-fn sample_params(cfg: &PlannerConfig, seed: u64, k: usize, n: usize) -> Vec<[f64; 3]> {
+/// `seed` on stream `k` (the free parameters (x1^, y1^, y2^), m/m). The planner's own stream,
+/// public so that a check can replay it.
+pub fn sample_params(cfg: &PlannerConfig, seed: u64, k: usize, n: usize) -> Vec<[f64; 3]> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(k as u64);
     (0..n)
@@ -431,8 +432,20 @@ fn sample_params(cfg: &PlannerConfig, seed: u64, k: usize, n: usize) -> Vec<[f64
         .collect()
 }
 
+/// The planner's stability measure of robots `robots_m` holding `pose` with `tensions_n`:
+/// eig_min of the reduced Hessian (N/m, DESIGN Sect. 7). A configuration is stable when it is
+/// positive; [`Metric::Frequency`] minimizes D_frequency = -this.
+pub fn stability_measure(
+    payload: &Payload,
+    pose: &Pose,
+    robots_m: &[Vec3; 3],
+    tensions_n: &[f64; 3],
+) -> f64 {
+    eig_min(payload, pose, robots_m, tensions_n)
+}
+
 /// D_distance: the Euclidean norm of the stacked 9-vector q - q_prev (m).
-fn configuration_distance(q: &[Vec3; 3], prev: &[Vec3; 3]) -> f64 {
+pub fn configuration_distance(q: &[Vec3; 3], prev: &[Vec3; 3]) -> f64 {
     (0..3)
         .map(|i| (q[i] - prev[i]).norm_squared())
         .sum::<f64>()
