@@ -23,6 +23,12 @@ use skyhook::planning::{self, Metric, PlanOptions, Trajectory};
 
 const DT: f64 = 0.05;
 
+/// The smallest cone margin the guarded law may reach: delta (0.05) less 0.01. The look-ahead
+/// guard keeps the law's own prediction at delta; the solved payload then moves a little
+/// (measured minima 0.0459 to 0.0485 with the look-ahead, 0.0429 with the paper's guard, 0.0442
+/// in the 180 deg stall, 0.0629 on the circle).
+const GUARD_FLOOR: f64 = 0.04;
+
 type Config9 = [Vec3; 3];
 
 /// The robots holding `pose` with free parameters `params`; panics unless it is in Q_M.
@@ -144,10 +150,14 @@ impl Team {
     }
 }
 
-/// Every step: cone margin > 0 and a rigid pose; V_K never increases.
+/// Every step: cone margin >= [`GUARD_FLOOR`] and a rigid pose; V_K never increases.
 fn assert_safe_and_monotone(log: &[Step], what: &str) {
     for (k, s) in log.iter().enumerate() {
-        assert!(s.margin > 0.0, "{what}: step {k} cone margin {}", s.margin);
+        assert!(
+            s.margin >= GUARD_FLOOR,
+            "{what}: step {k} cone margin {}",
+            s.margin
+        );
         assert!(s.rigid, "{what}: step {k} the relaxed pose is not rigid");
         if k > 0 {
             let prev = log[k - 1].v_k;
@@ -327,7 +337,7 @@ fn rotation_by_180_deg_stops_in_the_invariant_set() {
     let mut team = Team::new(&cfg, settings, start);
     let log = team.run(&goal, 2400);
     for (k, s) in log.iter().enumerate() {
-        assert!(s.margin > 0.0 && s.rigid, "step {k}: {}", s.margin);
+        assert!(s.margin >= GUARD_FLOOR && s.rigid, "step {k}: {}", s.margin);
         // (12) holds: V_K rises at most by the Euler step's second-order term
         // dt^2/2 sum |u|^2, plus the QP's KKT tolerance (1e-9 relative) times dt |K q_e|.
         if k > 0 {
@@ -468,7 +478,7 @@ fn follow(
         run.swept += target.swept as usize;
         let s = team.step(&target.goal_m);
         assert!(
-            s.margin > 0.0 && s.rigid,
+            s.margin >= GUARD_FLOOR && s.rigid,
             "step {}: margin {}",
             run.steps,
             s.margin

@@ -4,8 +4,9 @@
 //!
 //! For a payload pose and free parameters, the inverse problem gives robot positions; the
 //! simulator holds its vehicles there and lets the payload settle on its own. The settled pose
-//! must match the requested one within 5 mm and 0.5 deg, and the cable tensions the statics
-//! within 2 %.
+//! must match the requested one within 1 mm and 0.05 deg, and the cable tensions the statics
+//! within 0.2 % (measured: at most 0.37 mm, 0.004 deg, 0.022 %; the remainder is the cables'
+//! stretch, 0.25 mm per newton).
 
 use firmware_sim::physics::PayloadModel;
 use firmware_sim::{Scenario, Sim, SimConfig};
@@ -15,9 +16,9 @@ use skyhook::frames::rotation_angle_between;
 use skyhook::mechanics::inverse::solve_inverse;
 use skyhook::mechanics::{DirectSolver, InverseParams, InverseSolution, Payload, Pose};
 
-const POSITION_TOL_M: f64 = 0.005;
-const ANGLE_TOL_RAD: f64 = 0.5 * std::f64::consts::PI / 180.0;
-const TENSION_TOL: f64 = 0.02;
+const POSITION_TOL_M: f64 = 0.001;
+const ANGLE_TOL_RAD: f64 = 0.05 * std::f64::consts::PI / 180.0;
+const TENSION_TOL: f64 = 0.002;
 
 /// The free parameters on a grid whose configuration has the largest cone margin with every
 /// robot inside the workspace: a configuration with a unique equilibrium, chosen
