@@ -4,6 +4,9 @@
 //! Fink, Michael, Kim and Kumar, "Planning and Control for Cooperative Manipulation and
 //! Transportation with Aerial Robots" (ISRR 2009), as a MAVLink gateway.
 //!
+//! [`config`], [`frames`], [`cli`] and [`link`] are re-exported from the `skyhook-core` crate, which
+//! the simulator shares; nothing else of this crate reaches it.
+//!
 //! Layers point one way: [`mechanics`] <- [`control`], [`planning`] <- gateway <- api. The math modules
 //! are pure (no I/O, no clock, no async). Conventions (frames, units, the corrected control
 //! constraint) follow `DESIGN.md`; [`frames`] is the only place that knows MAVLink's NED/FRD.
@@ -17,20 +20,18 @@
 //! | [`control`] | per-robot QP law (eq. 15), payload velocity, path following, PID, force -> setpoints |
 //! | [`solve`] | the mechanics as stateless calls with JSON reports (CLI and API share them) |
 //! | [`cli`] | parsing of command-line point lists |
-//! | [`link`] | MAVLink 2 codec (bytes in, bytes out, signing), transports (UDP, in-memory) and PX4 mode encoding, shared with the simulator |
+//! | [`link`] | MAVLink 2 codec (bytes in, bytes out, signing), command frames, transports (UDP, in-memory), PX4 mode encoding and tlogs |
 //! | [`gateway`] | vehicle registry, commands with acknowledgement, motion capture, the mission executor, the ground station core and its UDP runner |
 //! | [`store`] | SQLite persistence of trajectories, plans and missions (WAL, synchronous FULL) |
 //! | [`api`] | the operator HTTP + websocket API (axum), OpenAPI document, dashboard |
 //! | [`demo`] | `skyhook demo`: simulator process + gateway + API, flies an example, prints Table 1 |
 
+pub use skyhook_core::{cli, config, frames, link};
+
 pub mod api;
-pub mod cli;
-pub mod config;
 pub mod control;
 pub mod demo;
-pub mod frames;
 pub mod gateway;
-pub mod link;
 pub mod mechanics;
 pub mod planning;
 pub mod solve;

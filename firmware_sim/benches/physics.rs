@@ -10,7 +10,7 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use firmware_sim::{Scenario, Sim, SimConfig};
-use skyhook::config::Config;
+use skyhook_core::config::Config;
 use std::hint::black_box;
 
 fn hover_sim() -> Sim {

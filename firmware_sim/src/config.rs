@@ -3,7 +3,7 @@
 //! disturbance schedules.
 //!
 //! The lab itself (payload, cables, vehicles, addresses, motion capture identity) is the shared
-//! [`skyhook::config::Config`]; this file holds only what a real lab would not write down.
+//! [`skyhook_core::config::Config`]; this file holds only what a real lab would not write down.
 //! Loaded from TOML (`config/sim.toml` documents every default) with unknown keys rejected, then
 //! [`SimConfig::validate`] checks each field and [`SimConfig::validate_against`] the combination
 //! with the lab (integrator stability for the configured cable stiffness, yaw-gain stability).
@@ -14,7 +14,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
-use skyhook::config::{
+use skyhook_core::config::{
     Config, ConfigError, GRAVITY_M_S2, finite, non_negative, parse_message, positive,
 };
 use std::net::SocketAddr;
@@ -824,8 +824,9 @@ mod tests {
     fn the_vehicle_model_rule_names_the_field_and_counts_the_cables() {
         let lab = Config::default();
         let c = SimConfig::default();
-        let model = |v: &skyhook::config::VehicleConfig| crate::physics::QuadModel::from_config(v);
-        let check = |v: &skyhook::config::VehicleConfig, cables: usize| {
+        let model =
+            |v: &skyhook_core::config::VehicleConfig| crate::physics::QuadModel::from_config(v);
+        let check = |v: &skyhook_core::config::VehicleConfig, cables: usize| {
             check_vehicle_model(&model(v), c.autopilot.yaw_p, 0.25, cables, c.dt_s())
         };
         // 5.9 N carries the vehicle (0.5 kg) and a third of the payload (0.25 kg): 5.72 N,
@@ -870,7 +871,7 @@ mod tests {
         // `NAME: reason` must fit the 50 characters of a STATUSTEXT.
         let lab = Config::default();
         let dt = SimConfig::default().dt_s();
-        let with = |f: &dyn Fn(&mut skyhook::config::VehicleConfig)| {
+        let with = |f: &dyn Fn(&mut skyhook_core::config::VehicleConfig)| {
             let mut v = lab.vehicle.clone();
             f(&mut v);
             crate::physics::QuadModel::from_config(&v)

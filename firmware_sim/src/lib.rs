@@ -4,8 +4,8 @@
 //! vehicles the skyhook ground station flies in tests and in the demo.
 //!
 //! It is a physically independent model of the paper's system (Fink, Michael, Kim, Kumar, ISRR
-//! 2009): from the root crate it uses only the shared lab configuration ([`skyhook::config`]),
-//! the frame conversions ([`skyhook::frames`]) and the MAVLink codec ([`skyhook::link`]), never
+//! 2009): from the root crate it uses only the shared lab configuration ([`skyhook_core::config`]),
+//! the frame conversions ([`skyhook_core::frames`]) and the MAVLink codec ([`skyhook_core::link`]), never
 //! the mechanics, planner or controller, so agreement between this simulator and the closed-form
 //! mechanics is a real cross-check.
 //!

@@ -19,9 +19,9 @@ use crate::noise::normal;
 use crate::physics::RigidBody;
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use rand_chacha::ChaCha8Rng;
-use skyhook::frames::{ned_frd_from_world_flu, ned_from_world, q_ned_frd};
-use skyhook::link::common::{self, MavEstimatorType, MavFrame};
-use skyhook::link::{Encoder, MavMessage};
+use skyhook_core::frames::{ned_frd_from_world_flu, ned_from_world, q_ned_frd};
+use skyhook_core::link::common::{self, MavEstimatorType, MavFrame};
+use skyhook_core::link::{Encoder, MavMessage};
 use std::collections::VecDeque;
 
 /// A tracked body and its MAVLink identity.
@@ -126,7 +126,7 @@ pub fn odometry(
     let q = q_ned_frd(&rot);
     let ned_from_frd = ned_frd_from_world_flu(&rot);
     let v_frd = ned_from_frd.inverse() * ned_from_world(&body.velocity_m_s);
-    let w_frd = skyhook::frames::frd_from_flu(&body.rates_body_rad_s);
+    let w_frd = skyhook_core::frames::frd_from_flu(&body.rates_body_rad_s);
     let mut pose_covariance = [0.0f32; 21];
     if noise_position_m == 0.0 && noise_attitude_rad == 0.0 {
         pose_covariance[0] = f32::NAN;
@@ -165,7 +165,7 @@ pub fn odometry(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use skyhook::frames::{rotation_angle_between, world_flu_from_q_ned_frd, world_from_ned};
+    use skyhook_core::frames::{rotation_angle_between, world_flu_from_q_ned_frd, world_from_ned};
 
     #[test]
     fn odometry_round_trips_through_the_frames() {

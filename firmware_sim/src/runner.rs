@@ -13,7 +13,7 @@
 
 use crate::config::SimConfig;
 use crate::sim::{Destination, Outbound, Sim};
-use skyhook::config::Config;
+use skyhook_core::config::Config;
 use std::io::ErrorKind;
 use std::net::{SocketAddr, UdpSocket};
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -13,7 +13,7 @@
 
 use crate::physics::{PayloadModel, RigidBody};
 use nalgebra::{UnitQuaternion, Vector3};
-use skyhook::config::Config;
+use skyhook_core::config::Config;
 
 /// How a run starts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

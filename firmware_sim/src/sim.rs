@@ -24,9 +24,9 @@ use crate::scenario::{Scenario, Start, initial_payload_pose};
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use skyhook::config::{Config, ConfigError};
-use skyhook::link::px4::Px4Mode;
-use skyhook::link::{
+use skyhook_core::config::{Config, ConfigError};
+use skyhook_core::link::px4::Px4Mode;
+use skyhook_core::link::{
     DecodeError, DecodeStats, Decoder, Frame, SigningKeyFileError, link_codec, signing_options,
 };
 use std::collections::VecDeque;

@@ -7,20 +7,20 @@ use common::{Gs, hover, hover_with, mode_params};
 use firmware_sim::config::{LinkCutConfig, OffboardLossAction};
 use firmware_sim::{Destination, SimConfig};
 use nalgebra::Vector3;
-use skyhook::frames::{
+use skyhook_core::frames::{
     q_ned_frd, rotation_angle_between, rotation_from_euler, world_flu_from_q_ned_frd,
     world_from_ned,
 };
-use skyhook::link::codec::frame_message_id;
-use skyhook::link::common::{
+use skyhook_core::link::codec::frame_message_id;
+use skyhook_core::link::common::{
     self as mav, ATTITUDE_QUATERNION_DATA, AttitudeTargetTypemask, COMMAND_ACK_DATA,
     COMMAND_LONG_DATA, EXTENDED_SYS_STATE_DATA, GPS_RAW_INT_DATA, HEARTBEAT_DATA,
     LOCAL_POSITION_NED_DATA, MavCmd, MavLandedState, MavModeFlag, MavParamType,
     MavProtocolCapability, MavResult, MavState, MavSysStatusSensor, SYS_STATUS_DATA,
 };
-use skyhook::link::mavlink::{Message, MessageData};
-use skyhook::link::px4::Px4Mode;
-use skyhook::link::{Encoder, MavMessage};
+use skyhook_core::link::mavlink::{Message, MessageData};
+use skyhook_core::link::px4::Px4Mode;
+use skyhook_core::link::{Encoder, MavMessage};
 
 const NO_PARAMS: [f32; 7] = [0.0; 7];
 

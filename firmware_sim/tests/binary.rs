@@ -3,8 +3,8 @@
 //! ground-station address (not to whoever sent them), prints status lines, and stops cleanly
 //! with its closing report on Ctrl-C or SIGTERM.
 
-use skyhook::link::common::{self, MavCmd, MavResult};
-use skyhook::link::{Decoder, Encoder, MavMessage};
+use skyhook_core::link::common::{self, MavCmd, MavResult};
+use skyhook_core::link::{Decoder, Encoder, MavMessage};
 use std::io::{BufRead, BufReader};
 use std::net::{SocketAddr, UdpSocket};
 use std::path::{Path, PathBuf};

@@ -6,9 +6,9 @@ mod common;
 
 use common::Gs;
 use firmware_sim::{Destination, Outbound, Scenario, Sim, SimConfig, SimError};
-use skyhook::config::Config;
-use skyhook::link::common::{self as mav, MavCmd, MavResult};
-use skyhook::link::{Decoder, Encoder, MavMessage, SigningOptions};
+use skyhook_core::config::Config;
+use skyhook_core::link::common::{self as mav, MavCmd, MavResult};
+use skyhook_core::link::{Decoder, Encoder, MavMessage, SigningOptions};
 use std::path::PathBuf;
 
 const KEY_HEX: &str = "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff";
@@ -28,7 +28,7 @@ fn hover(lab: &Config) -> Result<Sim, SimError> {
 }
 
 fn key(flip: u8) -> [u8; 32] {
-    let mut k = skyhook::link::parse_signing_key_hex(KEY_HEX).unwrap();
+    let mut k = skyhook_core::link::parse_signing_key_hex(KEY_HEX).unwrap();
     k[0] ^= flip;
     k
 }

@@ -7,7 +7,7 @@ use firmware_sim::physics::{
 };
 use firmware_sim::{Scenario, Sim, SimConfig};
 use nalgebra::{UnitQuaternion, Vector3};
-use skyhook::config::{Config, GRAVITY_M_S2};
+use skyhook_core::config::{Config, GRAVITY_M_S2};
 
 /// One free-flying vehicle (no payload, floor far below) with the given inputs.
 fn lone_vehicle(inputs: Inputs) -> World {

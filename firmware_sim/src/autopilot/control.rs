@@ -222,7 +222,7 @@ impl PositionController {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use skyhook::config::VehicleConfig;
+    use skyhook_core::config::VehicleConfig;
 
     #[test]
     fn attitude_from_force_points_the_thrust_along_the_force() {

@@ -41,10 +41,10 @@ pub use params::{Param, ParamKind, Params};
 use crate::config::{OffboardLossAction, SimConfig};
 use crate::physics::{Inputs, QuadModel, wrap_angle};
 use nalgebra::Vector3;
-use skyhook::config::Config;
-use skyhook::link::common::MavSeverity;
-use skyhook::link::px4::Px4Mode;
-use skyhook::link::{DecodeError, Encoder, Frame};
+use skyhook_core::config::Config;
+use skyhook_core::link::common::MavSeverity;
+use skyhook_core::link::px4::Px4Mode;
+use skyhook_core::link::{DecodeError, Encoder, Frame};
 use telemetry::Streams;
 
 /// Landed after resting on the floor this long (s).
@@ -174,7 +174,7 @@ impl Autopilot {
             rate_hz: a.rate_hz,
             payload_mass_kg: lab.payload.mass_kg,
             cables,
-            gravity_m_s2: skyhook::config::GRAVITY_M_S2,
+            gravity_m_s2: skyhook_core::config::GRAVITY_M_S2,
             floor_z_m,
             integrator_limit_m_s2: a.integrator_limit_m_s2,
             max_speed: (a.max_speed_xy_m_s, a.max_speed_up_m_s, a.max_speed_down_m_s),
@@ -314,7 +314,7 @@ impl Autopilot {
         self.send(&msg);
     }
 
-    fn send(&mut self, msg: &skyhook::link::MavMessage) {
+    fn send(&mut self, msg: &skyhook_core::link::MavMessage) {
         let bytes = self.encoder.encode(msg);
         self.outbox.push(bytes);
     }

@@ -8,7 +8,7 @@
 //! field.
 
 use crate::config::{AutopilotConfig, OffboardLossAction};
-use skyhook::config::VehicleConfig;
+use skyhook_core::config::VehicleConfig;
 
 /// A parameter's wire type.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

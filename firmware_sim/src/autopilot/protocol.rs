@@ -8,15 +8,15 @@
 use super::params::{Param, ParamKind, decode_wire_value};
 use super::{AttitudeSetpoint, Autopilot, VehicleEstimate, YawSetpoint};
 use crate::config::check_vehicle_model;
-use skyhook::frames::world_flu_from_q_ned_frd;
-use skyhook::link::common::{
+use skyhook_core::frames::world_flu_from_q_ned_frd;
+use skyhook_core::link::common::{
     self, AUTOPILOT_VERSION_DATA, AttitudeTargetTypemask, COMMAND_ACK_DATA, COMMAND_INT_DATA,
     COMMAND_LONG_DATA, HOME_POSITION_DATA, MESSAGE_INTERVAL_DATA, MavCmd, MavParamType, MavResult,
     MavSeverity, PROTOCOL_VERSION_DATA,
 };
-use skyhook::link::mavlink::{Message, MessageData};
-use skyhook::link::px4::Px4Mode;
-use skyhook::link::{DecodeError, Frame, MavMessage};
+use skyhook_core::link::mavlink::{Message, MessageData};
+use skyhook_core::link::px4::Px4Mode;
+use skyhook_core::link::{DecodeError, Frame, MavMessage};
 
 /// PX4's magic param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces the action.
 const FORCE_MAGIC: f32 = 21196.0;

@@ -3,16 +3,16 @@
 use super::{Autopilot, VehicleEstimate};
 use crate::config::TelemetryConfig;
 use nalgebra::Vector3;
-use skyhook::frames::{frd_from_flu, ned_from_world, q_ned_frd};
-use skyhook::link::MavMessage;
-use skyhook::link::common::{
+use skyhook_core::frames::{frd_from_flu, ned_from_world, q_ned_frd};
+use skyhook_core::link::MavMessage;
+use skyhook_core::link::common::{
     self, ATTITUDE_QUATERNION_DATA, AUTOPILOT_VERSION_DATA, EXTENDED_SYS_STATE_DATA,
     HEARTBEAT_DATA, HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, MavAutopilot, MavLandedState,
     MavModeFlag, MavProtocolCapability, MavSeverity, MavState, MavSysStatusSensor,
     MavSysStatusSensorExtended, MavType, MavVtolState, SYS_STATUS_DATA,
 };
-use skyhook::link::mavlink::MessageData;
-use skyhook::link::px4::Px4Mode;
+use skyhook_core::link::mavlink::MessageData;
+use skyhook_core::link::px4::Px4Mode;
 
 /// Mean Earth radius for the flat-earth projection of the lab (m).
 const EARTH_RADIUS_M: f64 = 6_371_000.0;

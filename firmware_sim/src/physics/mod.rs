@@ -23,7 +23,7 @@ pub use quadrotor::{Inputs, QuadModel, Quadrotor, wrap_angle};
 pub use rigid::RigidBody;
 
 use nalgebra::Vector3;
-use skyhook::config::GRAVITY_M_S2;
+use skyhook_core::config::GRAVITY_M_S2;
 
 /// The payload's model and state.
 #[derive(Debug, Clone, PartialEq)]

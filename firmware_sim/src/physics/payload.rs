@@ -7,7 +7,7 @@
 //! module, so the two are a cross-check).
 
 use nalgebra::{Matrix3, Vector3};
-use skyhook::config::PayloadConfig;
+use skyhook_core::config::PayloadConfig;
 
 /// Mass properties and geometry of the payload.
 #[derive(Debug, Clone, PartialEq)]

@@ -12,7 +12,7 @@
 
 use super::rigid::RigidBody;
 use nalgebra::{Matrix3, Vector3};
-use skyhook::config::VehicleConfig;
+use skyhook_core::config::VehicleConfig;
 
 /// Wraps an angle to (-pi, pi] (rad).
 pub fn wrap_angle(a: f64) -> f64 {

@@ -4,11 +4,11 @@
 #![allow(dead_code)]
 
 use firmware_sim::{Destination, Scenario, Sim, SimConfig};
-use skyhook::config::Config;
-use skyhook::frames::q_ned_frd;
-use skyhook::gateway::commands::CommandRequest;
-use skyhook::link::common::{self, AttitudeTargetTypemask, MavCmd, MavResult};
-use skyhook::link::{Decoder, Encoder, Frame, MavMessage};
+use skyhook_core::config::Config;
+use skyhook_core::frames::q_ned_frd;
+use skyhook_core::link::command::CommandRequest;
+use skyhook_core::link::common::{self, AttitudeTargetTypemask, MavCmd, MavResult};
+use skyhook_core::link::{Decoder, Encoder, Frame, MavMessage};
 
 /// One frame the simulator sent.
 #[derive(Debug, Clone)]
@@ -207,6 +207,6 @@ impl Gs {
 }
 
 /// DO_SET_MODE parameters for a PX4 mode (the ground station's own request).
-pub fn mode_params(mode: skyhook::link::px4::Px4Mode) -> [f32; 7] {
+pub fn mode_params(mode: skyhook_core::link::px4::Px4Mode) -> [f32; 7] {
     CommandRequest::set_mode(mode, 0, 0).params
 }

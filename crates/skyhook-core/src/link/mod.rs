@@ -7,13 +7,13 @@
 //!   in-memory pair for lockstep tests.
 //! - [`tlog`]: per-mission telemetry logs in QGroundControl's format, and a checking reader.
 //! - [`px4`]: PX4's flight-mode encoding in HEARTBEAT `custom_mode` and DO_SET_MODE parameters.
+//! - [`command`]: COMMAND_LONG requests (arm, disarm, set mode, land) both ends build.
 //!
 //! The `mavlink` crate is re-exported so every crate of the workspace uses the same version and
-//! dialect: `skyhook::link::mavlink::dialects::common`, aliased as [`common`].
-
-#![warn(missing_docs)]
+//! dialect: `skyhook_core::link::mavlink::dialects::common`, aliased as [`common`].
 
 pub mod codec;
+pub mod command;
 pub mod px4;
 pub mod tlog;
 pub mod transport;

@@ -1,0 +1,20 @@
+//! # skyhook-core
+//!
+//! What both ends of a vehicle link need, and nothing else: the ground station (`skyhook`) and the
+//! software-in-the-loop simulator (`firmware_sim`) depend on this crate and not on each other, so
+//! the simulator's physics stays an independent check of the station's mechanics (the compiler
+//! keeps that wall) and the station can link the simulator in-process for lockstep runs.
+//!
+//! | module | what it holds |
+//! |---|---|
+//! | [`config`] | the lab's configuration, loaded from TOML and validated field by field |
+//! | [`frames`] | world (z up) / NED and FLU / FRD conversions, Euler angles, quaternions |
+//! | [`cli`] | parsing of command-line point lists, errors naming the argument |
+//! | [`link`] | MAVLink 2 codec (signing), command frames, PX4 modes, transports (UDP, in-memory), tlogs |
+//!
+//! No async runtime, no HTTP, no solver: this crate compiles in seconds.
+
+pub mod cli;
+pub mod config;
+pub mod frames;
+pub mod link;
