@@ -163,21 +163,7 @@ fn a_cut_link_makes_the_whole_team_hold_and_the_payload_stays_up() {
         );
     }
     // The payload stays up and the team stays put for the next 10 s.
-    let start: Vec<_> = (0..3).map(|i| ls.sim.vehicle(i).body.position_m).collect();
-    let mut lowest = f64::INFINITY;
-    ls.run(10.0, |l| {
-        lowest = lowest.min(l.sim.payload().unwrap().body.position_m.z);
-        true
-    });
-    assert!(lowest > 0.8, "payload dropped to {lowest} m");
-    for (i, at) in start.iter().enumerate() {
-        let moved = (ls.sim.vehicle(i).body.position_m - at).norm();
-        assert!(
-            moved < 0.15,
-            "vehicle {} drifted {moved} m while holding",
-            i + 1
-        );
-    }
+    ls.assert_team_stays_put(10.0, 0.8);
     std::fs::remove_dir_all(&dir).ok();
 }
 

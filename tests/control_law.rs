@@ -552,7 +552,9 @@ fn a_goal_below_the_attachment_point_stops_the_robot_on_its_eta_3_guard() {
         let goal = start[0] - Vec3::z() * 2.0 * payload.cable_lengths_m()[0];
         assert!(goal.z < p[0].z);
         // The paper's guard acts once eta_03 < delta: it may overshoot delta by one step.
-        let a_inv = skyhook::mechanics::cone::cone_matrix(&p, 0).try_inverse().unwrap();
+        let a_inv = skyhook::mechanics::cone::cone_matrix(&p, 0)
+            .try_inverse()
+            .unwrap();
         let overshoot = if lookahead {
             1e-9
         } else {
@@ -593,7 +595,10 @@ fn a_goal_below_the_attachment_point_stops_the_robot_on_its_eta_3_guard() {
             (eta_3 - delta).abs() <= overshoot.max(1e-9),
             "look-ahead {lookahead}: stopped at eta_03 {eta_3}"
         );
-        assert!(q.z > p[0].z, "look-ahead {lookahead}: crossed the payload plane");
+        assert!(
+            q.z > p[0].z,
+            "look-ahead {lookahead}: crossed the payload plane"
+        );
         println!("look-ahead {lookahead}: stopped at eta_03 = {eta_3:.6} (delta {delta})");
     }
 }

@@ -58,6 +58,20 @@ fn run_while(ls: &mut Lockstep, phase: MissionPhase, seconds: f64) {
     ls.run(seconds, |l| l.station.mission_phase() == Some(phase));
 }
 
+/// Runs through `phases` in turn (at most 5 s each).
+fn run_through(ls: &mut Lockstep, phases: &[MissionPhase]) {
+    for &phase in phases {
+        run_while(ls, phase, 5.0);
+    }
+}
+
+/// The phases before following.
+const TO_FOLLOWING: [MissionPhase; 3] = [
+    MissionPhase::Preflight,
+    MissionPhase::Streaming,
+    MissionPhase::EnteringOffboard,
+];
+
 /// After a failsafe: within `within_s` every vehicle is in HOLD, and the team then stays put
 /// (each vehicle within 0.15 m over 3 s) with the payload up.
 fn assert_team_holds(ls: &mut Lockstep, within_s: f64) {
@@ -68,17 +82,7 @@ fn assert_team_holds(ls: &mut Lockstep, within_s: f64) {
         let mode = ls.sim.autopilot(i).status().mode;
         assert_eq!(mode, Px4Mode::Hold, "vehicle {} in {mode:?}", i + 1);
     }
-    let at: Vec<_> = (0..3).map(|i| ls.sim.vehicle(i).body.position_m).collect();
-    let mut lowest = f64::INFINITY;
-    ls.run(3.0, |l| {
-        lowest = lowest.min(l.sim.payload().unwrap().body.position_m.z);
-        true
-    });
-    assert!(lowest > 0.5, "payload dropped to {lowest} m");
-    for (i, p) in at.iter().enumerate() {
-        let moved = (ls.sim.vehicle(i).body.position_m - p).norm();
-        assert!(moved < 0.15, "vehicle {} drifted {moved} m", i + 1);
-    }
+    ls.assert_team_stays_put(3.0, 0.5);
     assert_eq!(ls.station.mission_phase(), Some(MissionPhase::Failsafe));
 }
 
@@ -98,9 +102,7 @@ fn a_cone_margin_below_the_failsafe_threshold_holds_the_team_after_its_persisten
         },
         |_| {},
     );
-    run_while(&mut ls, MissionPhase::Preflight, 5.0);
-    run_while(&mut ls, MissionPhase::Streaming, 5.0);
-    run_while(&mut ls, MissionPhase::EnteringOffboard, 5.0);
+    run_through(&mut ls, &TO_FOLLOWING);
     let mut shown = Vec::new();
     ls.run(5.0, |l| {
         shown.extend(l.station.telemetry().payload.cone_margin);
@@ -136,14 +138,8 @@ fn an_estimated_tension_above_the_failsafe_limit_holds_the_team_after_its_persis
         },
         |_| {},
     );
-    for phase in [
-        MissionPhase::Preflight,
-        MissionPhase::Streaming,
-        MissionPhase::EnteringOffboard,
-        MissionPhase::Following,
-    ] {
-        run_while(&mut ls, phase, 5.0);
-    }
+    run_through(&mut ls, &TO_FOLLOWING);
+    run_while(&mut ls, MissionPhase::Following, 5.0);
     let m = ls.station.mission().unwrap();
     assert_reason(&m, "estimated tension");
     let waited = entered(&m, MissionPhase::Failsafe) - entered(&m, MissionPhase::Following);
@@ -157,13 +153,7 @@ fn an_estimated_tension_above_the_failsafe_limit_holds_the_team_after_its_persis
 
 /// Flies `seconds` of following (the mission must still be following then).
 fn follow_for(ls: &mut Lockstep, seconds: f64) {
-    for phase in [
-        MissionPhase::Preflight,
-        MissionPhase::Streaming,
-        MissionPhase::EnteringOffboard,
-    ] {
-        run_while(ls, phase, 5.0);
-    }
+    run_through(ls, &TO_FOLLOWING);
     ls.run(seconds, |_| true);
     assert_eq!(ls.station.mission_phase(), Some(MissionPhase::Following));
 }
@@ -209,7 +199,11 @@ fn a_vehicle_leaving_offboard_holds_the_team_at_its_next_heartbeat() {
     ls.sim.set_link_cut(1, false);
     let left_at = left_at.expect("vehicle 2 left OFFBOARD during the dropout");
     assert_eq!(ls.sim.autopilot(1).status().mode, Px4Mode::Hold);
-    assert!(left_at - cut >= 1.0, "left OFFBOARD {} s after the cut", left_at - cut);
+    assert!(
+        left_at - cut >= 1.0,
+        "left OFFBOARD {} s after the cut",
+        left_at - cut
+    );
     assert_eq!(ls.station.mission_phase(), Some(MissionPhase::Following));
     let back = ls.sim.time_s();
     run_while(&mut ls, MissionPhase::Following, 3.0);
@@ -233,7 +227,11 @@ fn a_vehicle_not_in_offboard_in_time_holds_the_team_at_the_timeout() {
     // network.heartbeat_timeout_s (3 s). It never hears the request; the other two switch.
     // With mission.offboard_timeout_s = 1 s the timeout is the first thing to notice.
     let timeout = 1.0;
-    let mut ls = flight("timeout", |c| c.mission.offboard_timeout_s = timeout, |_| {});
+    let mut ls = flight(
+        "timeout",
+        |c| c.mission.offboard_timeout_s = timeout,
+        |_| {},
+    );
     run_while(&mut ls, MissionPhase::Preflight, 5.0);
     let lab = ls.station.config().clone();
     let streaming = entered(&ls.station.mission().unwrap(), MissionPhase::Streaming);
@@ -252,7 +250,12 @@ fn a_vehicle_not_in_offboard_in_time_holds_the_team_at_the_timeout() {
     );
     assert_eq!(ls.sim.autopilot(2).status().mode, Px4Mode::Hold);
     for i in 0..2 {
-        assert_eq!(ls.sim.autopilot(i).status().mode, Px4Mode::Offboard, "vehicle {}", i + 1);
+        assert_eq!(
+            ls.sim.autopilot(i).status().mode,
+            Px4Mode::Offboard,
+            "vehicle {}",
+            i + 1
+        );
     }
     // The link comes back before it counts as lost; the two in OFFBOARD hold on command.
     ls.run(cut + 2.5 - ls.sim.time_s(), |_| true);

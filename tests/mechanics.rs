@@ -260,7 +260,12 @@ fn check_round_trip(
     let cone = skyhook::mechanics::cone::cone_report(&p, &robots);
     for i in 0..3 {
         for j in 0..3 {
-            prop_assert!((cone.eta[i][j] - eta[i][j]).abs() < 1e-9, "eta {:?} vs {:?}", cone.eta, eta);
+            prop_assert!(
+                (cone.eta[i][j] - eta[i][j]).abs() < 1e-9,
+                "eta {:?} vs {:?}",
+                cone.eta,
+                eta
+            );
         }
     }
     let params = InverseParams::from_array(free_parameters(pose, &p, &robots));
@@ -271,27 +276,57 @@ fn check_round_trip(
     prop_assert!(sol.residual(payload, pose) < 1e-9);
     for i in 0..3 {
         prop_assert!((sol.robots_m[i] - robots[i]).norm() < 1e-9, "robot {}", i);
-        prop_assert!((sol.tensions_n[i] - tensions[i]).abs() < 1e-9, "tension {}", i);
+        prop_assert!(
+            (sol.tensions_n[i] - tensions[i]).abs() < 1e-9,
+            "tension {}",
+            i
+        );
     }
     for socp in [false, true] {
         let rep = SOLVER
             .with(|s| {
                 let mut s = s.borrow_mut();
-                if socp { s.solve_socp(&robots) } else { s.solve(&robots) }
+                if socp {
+                    s.solve_socp(&robots)
+                } else {
+                    s.solve(&robots)
+                }
             })
             .unwrap();
         prop_assert_eq!(&rep.status, &DirectStatus::Solved);
         prop_assert_eq!(rep.method == DirectMethod::Socp, socp);
         let eq = rep.equilibrium.unwrap();
         // Exact to the polish's precision, not the interior point's (~1e-5 m).
-        prop_assert!(eq.polished, "{:?}: not polished, rigidity error {} (margin {})", rep.method, eq.rigidity_error_m, margin);
+        prop_assert!(
+            eq.polished,
+            "{:?}: not polished, rigidity error {} (margin {})",
+            rep.method,
+            eq.rigidity_error_m,
+            margin
+        );
         for i in 0..3 {
             let d = (eq.attachments_m[i] - p[i]).norm();
-            prop_assert!(d < 1e-8, "{:?}: attachment {} off by {} m (margin {})", rep.method, i, d, margin);
+            prop_assert!(
+                d < 1e-8,
+                "{:?}: attachment {} off by {} m (margin {})",
+                rep.method,
+                i,
+                d,
+                margin
+            );
             prop_assert!((eq.tensions_n[i] - tensions[i]).abs() < 1e-8 * (1.0 + tensions[i]));
         }
-        prop_assert!(eq.rigidity_error_m < 1e-8, "rigidity error {}", eq.rigidity_error_m);
-        prop_assert!((eq.cone.margin - margin).abs() < 1e-6, "margin {} vs {}", eq.cone.margin, margin);
+        prop_assert!(
+            eq.rigidity_error_m < 1e-8,
+            "rigidity error {}",
+            eq.rigidity_error_m
+        );
+        prop_assert!(
+            (eq.cone.margin - margin).abs() < 1e-6,
+            "margin {} vs {}",
+            eq.cone.margin,
+            margin
+        );
         prop_assert!(eq.unique());
     }
     Ok(())
@@ -310,16 +345,17 @@ fn socp_at_the_issues_cone_boundary_case_is_polished_to_the_exact_pose() {
         -0.17100481781800922,
         0.0,
     );
-    let params = InverseParams::from_array([
-        -1.0503645021258459,
-        -0.2062349090048195,
-        -0.806158057679567,
-    ]);
+    let params =
+        InverseParams::from_array([-1.0503645021258459, -0.2062349090048195, -0.806158057679567]);
     let sol = *solve_inverse(&payload, &pose, &params)
         .unwrap()
         .solution()
         .unwrap();
-    assert!((sol.cone.margin - 0.00101).abs() < 1e-5, "{}", sol.cone.margin);
+    assert!(
+        (sol.cone.margin - 0.00101).abs() < 1e-5,
+        "{}",
+        sol.cone.margin
+    );
     let mut solver = DirectSolver::new(&payload);
     let rep = solver.solve_socp(&sol.robots_m).unwrap();
     assert_eq!(rep.status, DirectStatus::Solved);
@@ -332,7 +368,12 @@ fn socp_at_the_issues_cone_boundary_case_is_polished_to_the_exact_pose() {
     }
     assert!((eq.cone.margin - sol.cone.margin).abs() < 1e-9);
     // The same case through the round trip's own construction and checks.
-    check_round_trip(&payload, &pose, compressions_of(&payload, &pose, &sol.robots_m)).unwrap();
+    check_round_trip(
+        &payload,
+        &pose,
+        compressions_of(&payload, &pose, &sol.robots_m),
+    )
+    .unwrap();
 }
 
 /// The edge compressions (N) of robots holding `pose` (inverse of
@@ -414,4 +455,3 @@ proptest! {
         prop_assert!(t.residual < 1e-9);
     }
 }
-

@@ -460,7 +460,8 @@ fn the_planners_choice_is_the_brute_force_optimum_over_its_samples() {
         let brute = brute_force_choice(&cfg, &trajectory, &opts);
         for (k, (w, want)) in planned.waypoints.iter().zip(&brute).enumerate() {
             assert_eq!(
-                w.params, *want,
+                w.params,
+                *want,
                 "{name}, {} metric, waypoint {k}: the planner chose {:?}, the brute force {want:?}",
                 metric.name(),
                 w.params

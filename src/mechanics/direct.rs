@@ -267,9 +267,8 @@ impl DirectSolver {
                 }
                 _ => None,
             };
-            polished.unwrap_or_else(|| {
-                self.equilibrium(attachments_m, pose, robots, tensions_n, false)
-            })
+            polished
+                .unwrap_or_else(|| self.equilibrium(attachments_m, pose, robots, tensions_n, false))
         });
         Ok(DirectReport {
             status,

@@ -114,6 +114,28 @@ impl Lockstep {
         }
     }
 
+    /// Runs `seconds` and asserts that the payload stays above `min_payload_z_m` and that
+    /// every vehicle stays within 0.15 m of where it was (a team that holds).
+    pub fn assert_team_stays_put(&mut self, seconds: f64, min_payload_z_m: f64) {
+        let start: Vec<_> = (0..3)
+            .map(|i| self.sim.vehicle(i).body.position_m)
+            .collect();
+        let mut lowest = f64::INFINITY;
+        self.run(seconds, |l| {
+            lowest = lowest.min(l.sim.payload().unwrap().body.position_m.z);
+            true
+        });
+        assert!(lowest > min_payload_z_m, "payload dropped to {lowest} m");
+        for (i, at) in start.iter().enumerate() {
+            let moved = (self.sim.vehicle(i).body.position_m - at).norm();
+            assert!(
+                moved < 0.15,
+                "vehicle {} drifted {moved} m while holding",
+                i + 1
+            );
+        }
+    }
+
     /// Steps until every vehicle link is connected (or `timeout_s`).
     pub fn connect(&mut self, timeout_s: f64) {
         self.run(timeout_s, |l| !l.station.all_connected());
