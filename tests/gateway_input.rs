@@ -94,8 +94,8 @@ proptest! {
             prop_assert!(gs.mocap().payload().is_none());
             prop_assert!((0..3).all(|i| gs.mocap().robot(i).is_none()));
             prop_assert_eq!(gs.mission_phase(), Some(MissionPhase::Preflight));
-            for i in 0..3 {
-                prop_assert_eq!(gs.link_counters(i).unwrap().sent, sent_before[i], "vehicle {}", i + 1);
+            for (i, &sent) in sent_before.iter().enumerate() {
+                prop_assert_eq!(gs.link_counters(i).unwrap().sent, sent, "vehicle {}", i + 1);
             }
         }
     }

@@ -427,7 +427,7 @@ fn brute_force_choice(cfg: &Config, trajectory: &Trajectory, opts: &PlanOptions)
                 &mut violations,
             );
             let stability = stability_measure(&payload, &pose, &sol.robots_m, &sol.tensions_n);
-            if !violations.is_empty() || !(stability > 0.0) {
+            if !violations.is_empty() || stability.is_nan() || stability <= 0.0 {
                 continue;
             }
             let key = match (opts.metric, &previous) {
