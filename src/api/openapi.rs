@@ -14,9 +14,10 @@
 //! - it targets JSON Schema 2020-12, the dialect of OpenAPI 3.1, with the definitions placed at
 //!   `#/components/schemas`, and validation attributes (`range`, `length`, `extend`) for the
 //!   bounds the server enforces;
-//! - the route table stays ours (the router is built from it, and it carries the access
-//!   class): utoipa's strength, operations declared by a macro on each handler, would duplicate
-//!   it, and its serde support is partial. `schemars` is also the smaller dependency.
+//! - utoipa's `ToSchema` gives a type one schema for both directions, so it cannot tell a
+//!   request's optional `default` field from an answer's always-present one; and its strength,
+//!   operations declared by a macro on each handler, would duplicate the route table, which
+//!   stays ours (the router is built from it, and it carries the access class).
 //!
 //! # Closed objects
 //!
