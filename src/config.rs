@@ -340,7 +340,9 @@ pub struct ControlConfig {
     pub gain_k: [f64; 3],
     /// Robot speed limit applied to the law's output (m/s).
     pub max_speed_m_s: f64,
-    /// Path speed v_path in waypoints per second: the look-ahead is ds = v_path * dt.
+    /// Path speed v_path in trajectory waypoints per second, for segments without a time or
+    /// speed of their own: a segment the planner densified into n planned steps goes at
+    /// n * v_path planned waypoints per second, so densification does not change the timing.
     pub path_speed_wp_s: f64,
     /// Position PID proportional gain (N/m).
     pub pid_kp: f64,
@@ -395,6 +397,15 @@ pub struct PlannerConfig {
     pub param_min: [f64; 3],
     /// Upper bounds of (x1^, y1^, y2^) (dimensionless).
     pub param_max: [f64; 3],
+    /// Densification: the planner inserts poses between trajectory waypoints so that the
+    /// payload's centre of mass moves at most this far from one planned pose to the next (m).
+    pub max_pose_step_m: f64,
+    /// ... and the payload turns at most this much from one planned pose to the next (rad, the
+    /// angle of the relative rotation).
+    pub max_pose_step_rad: f64,
+    /// The largest move of any one robot between consecutive planned configurations (m), for
+    /// both metrics.
+    pub max_robot_step_m: f64,
 }
 
 impl Default for PlannerConfig {
@@ -404,6 +415,9 @@ impl Default for PlannerConfig {
             seed: 1,
             param_min: [-2.5, -2.0, -2.0],
             param_max: [0.75; 3],
+            max_pose_step_m: 0.1,
+            max_pose_step_rad: 0.1,
+            max_robot_step_m: 0.3,
         }
     }
 }
@@ -965,6 +979,9 @@ impl PlannerConfig {
                 ));
             }
         }
+        positive("planner.max_pose_step_m", self.max_pose_step_m)?;
+        positive("planner.max_pose_step_rad", self.max_pose_step_rad)?;
+        positive("planner.max_robot_step_m", self.max_robot_step_m)?;
         Ok(())
     }
 }

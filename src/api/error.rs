@@ -3,6 +3,7 @@
 //! with an incident number that the answer repeats).
 
 use crate::gateway::mission::MissionError;
+use crate::mechanics::ViolationKind;
 use crate::planning::{PlanError, TrajectoryError};
 use crate::solve::SolveError;
 use crate::store::StoreError;
@@ -222,24 +223,49 @@ impl From<PlanError> for ApiError {
             PlanError::Trajectory(t) => t.into(),
             PlanError::Options { field, reason } => ApiError::invalid(field, reason),
             PlanError::NoFeasibleSample {
-                waypoint,
+                pose,
                 samples,
                 rejected,
                 dominant,
             } => {
-                let message = e.to_string();
                 let details = serde_json::json!({
-                    "waypoint": waypoint,
+                    "waypoint": pose.waypoint(),
+                    "pose": pose.index,
+                    "trajectory_s": pose.trajectory_s,
                     "samples": samples,
                     "dominant": dominant,
                     "rejected": rejected,
                 });
-                ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, code::INFEASIBLE, message)
-                    .with_field(format!("waypoints[{waypoint}]"))
-                    .with_details(details)
+                infeasible(e.to_string(), pose.waypoint(), details)
+            }
+            PlanError::NoCandidateWithinStep {
+                pose,
+                samples,
+                feasible,
+                max_robot_step_m,
+                rejected,
+            } => {
+                let details = serde_json::json!({
+                    "waypoint": pose.waypoint(),
+                    "pose": pose.index,
+                    "trajectory_s": pose.trajectory_s,
+                    "samples": samples,
+                    "feasible": feasible,
+                    "max_robot_step_m": max_robot_step_m,
+                    "dominant": ViolationKind::RobotStep,
+                    "rejected": rejected,
+                });
+                infeasible(e.to_string(), pose.waypoint(), details)
             }
         }
     }
+}
+
+/// 422 `infeasible` about trajectory waypoint `waypoint`.
+fn infeasible(message: String, waypoint: usize, details: serde_json::Value) -> ApiError {
+    ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, code::INFEASIBLE, message)
+        .with_field(format!("waypoints[{waypoint}]"))
+        .with_details(details)
 }
 
 impl From<MissionError> for ApiError {

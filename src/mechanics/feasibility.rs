@@ -37,11 +37,15 @@ pub enum ViolationKind {
     HoverTilt,
     /// The equilibrium is not a strict minimum of the potential energy (eig_min <= 0).
     Unstable,
+    /// Planning only, between poses rather than of one configuration: some robot would move
+    /// more than `planner.max_robot_step_m` from every configuration the plan can reach at the
+    /// previous pose.
+    RobotStep,
 }
 
 impl ViolationKind {
     /// Number of kinds.
-    pub const COUNT: usize = 11;
+    pub const COUNT: usize = 12;
 
     /// Every kind, in check order.
     pub const ALL: [ViolationKind; ViolationKind::COUNT] = [
@@ -56,6 +60,7 @@ impl ViolationKind {
         ViolationKind::HoverThrust,
         ViolationKind::HoverTilt,
         ViolationKind::Unstable,
+        ViolationKind::RobotStep,
     ];
 
     /// Position in [`ViolationKind::ALL`], for counting in arrays.
@@ -77,6 +82,7 @@ impl ViolationKind {
             ViolationKind::HoverThrust => "hover_thrust",
             ViolationKind::HoverTilt => "hover_tilt",
             ViolationKind::Unstable => "unstable",
+            ViolationKind::RobotStep => "robot_step",
         }
     }
 }

@@ -13,11 +13,13 @@
 //! energy rise after moving eps along Z z and projecting back onto the manifold (finite-difference
 //! Jacobian, geometry only), and the natural frequencies against det(H - w^2 Z^T M Z) = 0.
 //!
-//! H is in mixed coordinates (m for dr, rad for phi), so eig_min(H), the paper's D_frequency,
-//! depends on that choice of units; the natural frequencies do not.
+//! H is in mixed coordinates (m for dr, rad for phi), so eig_min(H), the paper's printed
+//! D_frequency, depends on that choice of units; the natural frequencies do not. The planner ranks
+//! by the lowest natural frequency (DESIGN Sect. 7: D_frequency = -omega_min) and keeps
+//! eig_min(H) > 0 as the stability filter; [`lowest_mode`] computes both for screening.
 
 use super::{Payload, Pose, Vec3};
-use nalgebra::{Matrix3, Matrix6, Matrix6x3, SMatrix, SymmetricEigen, Vector6};
+use nalgebra::{Matrix3, Matrix6, Matrix6x3, SMatrix, SymmetricEigen, Vector3, Vector6};
 
 /// The reduced Hessian and what follows from it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -31,6 +33,11 @@ pub struct Stability {
     /// Natural frequencies (Hz) from the generalized eigenproblem (H, Z^T M Z), ascending;
     /// NaN for a mode with a negative eigenvalue (unstable).
     pub natural_frequencies_hz: [f64; 3],
+    /// Mode shapes, one column per natural frequency in the same order: the pose displacement
+    /// x = Z y = (dr (m), phi (rad)) of the mode, normalized to unit mass, x^T M x = 1 (kg m^2
+    /// in these mixed units), with its largest component positive. NaN when Z^T M Z is not
+    /// positive definite.
+    pub mode_shapes: Matrix6x3<f64>,
 }
 
 impl Stability {
@@ -43,6 +50,22 @@ impl Stability {
     pub fn stable(&self) -> bool {
         self.eig_min() > 0.0
     }
+
+    /// The displacement x = (dr, phi) (m, rad) of mode `k` (0: the lowest frequency), see
+    /// [`Stability::mode_shapes`].
+    pub fn mode_shape(&self, k: usize) -> Vector6<f64> {
+        self.mode_shapes.column(k).into_owned()
+    }
+}
+
+/// The stability filter and the frequency metric's measure of one configuration, for
+/// screening many ([`lowest_mode`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LowestMode {
+    /// Smallest eigenvalue of H (J per unit of the (m, rad) coordinates); stable iff > 0.
+    pub eig_min: f64,
+    /// The lowest natural frequency (Hz); NaN when unstable.
+    pub frequency_hz: f64,
 }
 
 fn skew(v: &Vec3) -> Matrix3<f64> {
@@ -133,6 +156,56 @@ pub fn eig_min(payload: &Payload, pose: &Pose, robots_m: &[Vec3; 3], tensions_n:
     h.symmetric_eigenvalues().min()
 }
 
+/// eig_min(H) and, when it is positive, the lowest natural frequency, without eigenvectors:
+/// what the planner needs of every sample in Q_M. Same preconditions as [`reduced_hessian`].
+pub fn lowest_mode(
+    payload: &Payload,
+    pose: &Pose,
+    robots_m: &[Vec3; 3],
+    tensions_n: &[f64; 3],
+) -> LowestMode {
+    let (h, z) = reduced_hessian(payload, pose, robots_m, tensions_n);
+    let eig_min = h.symmetric_eigenvalues().min();
+    let frequency_hz = if eig_min > 0.0 {
+        mass_normalized(&h, &reduced_mass(payload, pose, &z))
+            .map_or(f64::NAN, |(a, _)| hz(a.symmetric_eigenvalues().min()))
+    } else {
+        f64::NAN
+    };
+    LowestMode {
+        eig_min,
+        frequency_hz,
+    }
+}
+
+/// Z^T M Z with M = diag(m I, J_world): the payload's mass and inertia on the tangent space.
+fn reduced_mass(payload: &Payload, pose: &Pose, z: &Matrix6x3<f64>) -> Matrix3<f64> {
+    let mut mass = Matrix6::zeros();
+    mass.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&(Matrix3::identity() * payload.mass_kg()));
+    mass.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&payload.inertia_world(pose));
+    z.transpose() * mass * z
+}
+
+/// The generalized eigenproblem H y = w^2 Mz y as the symmetric A = L^-1 H L^-T with
+/// Mz = L L^T: (A, L^-1). `None` when Mz is not positive definite (it is for a positive mass
+/// and inertia).
+fn mass_normalized(h: &Matrix3<f64>, mz: &Matrix3<f64>) -> Option<(Matrix3<f64>, Matrix3<f64>)> {
+    let l_inv = mz.cholesky()?.l().try_inverse()?;
+    let a = l_inv * h * l_inv.transpose();
+    Some(((a + a.transpose()) * 0.5, l_inv))
+}
+
+/// f = sqrt(w^2) / 2 pi (Hz); NaN for w^2 < 0.
+fn hz(w2: f64) -> f64 {
+    if w2 >= 0.0 {
+        w2.sqrt() / (2.0 * std::f64::consts::PI)
+    } else {
+        f64::NAN
+    }
+}
+
 /// Stability of the equilibrium with the payload at `pose`, robots at `robots_m` and cable
 /// tensions `tensions_n` (N) (the equilibrium tensions, e.g. from the inverse problem: see
 /// [`reduced_hessian`]).
@@ -145,34 +218,32 @@ pub fn stability(
     let (h, z) = reduced_hessian(payload, pose, robots_m, tensions_n);
     let eigenvalues = sorted(SymmetricEigen::new(h).eigenvalues.into());
 
-    // Generalized eigenproblem H y = w^2 Mz y with Mz = Z^T M Z = L L^T, M = diag(m I, J_world):
-    // the eigenvalues w^2 are those of L^-1 H L^-T.
-    let mut mass = Matrix6::zeros();
-    mass.fixed_view_mut::<3, 3>(0, 0)
-        .copy_from(&(Matrix3::identity() * payload.mass_kg()));
-    mass.fixed_view_mut::<3, 3>(3, 3)
-        .copy_from(&payload.inertia_world(pose));
-    let mz = z.transpose() * mass * z;
-    let natural_frequencies_hz = match mz.cholesky().and_then(|ch| ch.l().try_inverse()) {
-        Some(l_inv) => {
-            let a = l_inv * h * l_inv.transpose();
-            let a = (a + a.transpose()) * 0.5;
-            sorted(a.symmetric_eigenvalues().into()).map(|w2| {
-                if w2 >= 0.0 {
-                    w2.sqrt() / (2.0 * std::f64::consts::PI)
-                } else {
-                    f64::NAN
-                }
-            })
+    // Generalized eigenproblem H y = w^2 Mz y with Mz = Z^T M Z = L L^T: the eigenvalues w^2
+    // are those of A = L^-1 H L^-T, and an eigenvector u of A gives y = L^-T u, x = Z y.
+    let mut natural_frequencies_hz = [f64::NAN; 3];
+    let mut mode_shapes = Matrix6x3::from_element(f64::NAN);
+    if let Some((a, l_inv)) = mass_normalized(&h, &reduced_mass(payload, pose, &z)) {
+        let eig = SymmetricEigen::new(a);
+        let mut order = [0, 1, 2];
+        order.sort_by(|&i, &j| eig.eigenvalues[i].total_cmp(&eig.eigenvalues[j]));
+        for (k, &i) in order.iter().enumerate() {
+            natural_frequencies_hz[k] = hz(eig.eigenvalues[i]);
+            // u has unit length, so y^T Mz y = u^T u = 1 and x^T M x = 1.
+            let u: Vector3<f64> = eig.eigenvectors.column(i).into_owned();
+            let x = z * (l_inv.transpose() * u);
+            let largest = x.iter().copied().fold(0.0, |m: f64, v| {
+                if v.abs() > m.abs() { v } else { m }
+            });
+            let sign = if largest < 0.0 { -1.0 } else { 1.0 };
+            mode_shapes.set_column(k, &(x * sign));
         }
-        // Z^T M Z is positive definite for a positive mass and inertia; NaN rather than a guess.
-        None => [f64::NAN; 3],
-    };
+    }
     Stability {
         hessian: h,
         tangent: z,
         eigenvalues,
         natural_frequencies_hz,
+        mode_shapes,
     }
 }
 
@@ -219,5 +290,18 @@ mod tests {
                 .iter()
                 .all(|f| f.is_finite() && *f > 0.0)
         );
+        let low = lowest_mode(&payload, &pose, &sol.robots_m, &sol.tensions_n);
+        assert_eq!(low.eig_min, fast);
+        assert!((low.frequency_hz - s.natural_frequencies_hz[0]).abs() < 1e-12);
+        // Each mode shape is tangent, unit in the mass metric, and solves H y = w^2 Mz y.
+        let mz = reduced_mass(&payload, &pose, &z);
+        for k in 0..3 {
+            let x = s.mode_shape(k);
+            assert!((g * x).norm() < 1e-12, "mode {k} leaves the manifold");
+            let y = z.transpose() * x;
+            assert!(((y.transpose() * mz * y)[0] - 1.0).abs() < 1e-12);
+            let w2 = (2.0 * std::f64::consts::PI * s.natural_frequencies_hz[k]).powi(2);
+            assert!((s.hessian * y - mz * y * w2).norm() < 1e-9 * w2.max(1.0), "mode {k}");
+        }
     }
 }

@@ -4,7 +4,11 @@
 //! Pure library code: no I/O, no clock, no async.
 //!
 //! - [`trajectory`]: payload trajectories (JSON), their validation and the named examples.
+//! - [`densify`](mod@densify): the poses planned for, inserted between waypoints within the
+//!   step bounds.
 //! - [`planner`]: the sampler, the feasibility screen and the choice by distance or frequency.
+//! - `search` (private): the choice as a shortest path over the poses' candidates
+//!   with every robot step bounded.
 //! - [`plan`](mod@plan): the serializable plan report.
 //!
 //! ```
@@ -15,14 +19,19 @@
 //! let trajectory = Trajectory::example("rotate120").unwrap();
 //! let options = PlanOptions { metric: Metric::Distance, samples: 500, seed: 1 };
 //! let p = plan(&config, &trajectory, &options).unwrap();
-//! assert_eq!(p.waypoints.len(), 2);
+//! // Two waypoints 120 deg apart in yaw, densified into 21 turns of at most 0.1 rad.
+//! assert_eq!((p.trajectory_waypoints, p.waypoints.len()), (2, 22));
 //! assert!(p.totals.min_cone_margin >= config.limits.cone_delta);
+//! assert!(p.totals.max_robot_step_m <= config.planner.max_robot_step_m);
 //! ```
 
+pub mod densify;
 pub mod plan;
 pub mod planner;
+mod search;
 pub mod trajectory;
 
 pub use plan::{Metric, Plan, PlanTotals, PlannedWaypoint, Rejections, Selection};
-pub use planner::{MAX_SAMPLES, MAX_TOTAL_SAMPLES, PlanError, PlanOptions, Planner, plan};
+pub use densify::{DensePose, MAX_POSES, densify};
+pub use planner::{MAX_SAMPLES, MAX_TOTAL_SAMPLES, PlanError, PlanOptions, Planner, PoseRef, plan};
 pub use trajectory::{EXAMPLES, MAX_WAYPOINTS, Trajectory, TrajectoryError, Waypoint};

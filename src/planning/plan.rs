@@ -8,15 +8,19 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt;
 
-/// The quality measure D(q^{k+1}, q^k) of paper Sect. 5.1 the planner minimizes.
+/// The quality measure D(q^{k+1}, q^k) of paper Sect. 5.1 whose sum over the plan the planner
+/// minimizes, subject to `planner.max_robot_step_m` between consecutive configurations.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Metric {
     /// D_distance = |q^{k+1} - q^k| (m, over the stacked 9-vector of robot positions): short
-    /// robot paths.
+    /// robot paths. The first configuration takes the largest cone margin.
     Distance,
-    /// D_frequency = -eig_min(H) (J per unit of the (m, rad) coordinates): a stiff equilibrium
-    /// that attenuates disturbances quickly.
+    /// D_frequency = -f_min(q^{k+1}) (Hz), f_min the payload's lowest natural frequency about
+    /// the equilibrium, from the generalized eigenproblem of the reduced Hessian H and the
+    /// payload's mass and inertia on the taut-cable manifold (DESIGN Sect. 7: the paper's
+    /// -eig_0(H) mixes J/m^2 and J/rad^2): a stiff equilibrium that attenuates disturbances
+    /// quickly. The first configuration counts too: the sum is over every planned pose.
     Frequency,
 }
 
@@ -44,17 +48,20 @@ impl std::str::FromStr for Metric {
     }
 }
 
-/// Which rule chose a waypoint's configuration.
+/// Which rule chose a pose's configuration.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Selection {
-    /// The first waypoint of a distance plan (no previous configuration): the feasible sample
-    /// with the largest cone margin, the one farthest from losing uniqueness.
+    /// The first pose of a distance plan (no previous configuration): the largest cone margin
+    /// (the farthest from losing uniqueness) among the feasible samples from which the rest of
+    /// the trajectory can be planned within the step bound.
     MaxConeMargin,
-    /// The feasible sample closest to the previous waypoint's configuration.
+    /// On the path of feasible samples from the first configuration that minimizes the sum of
+    /// |q^{k+1} - q^k| with every robot step within the bound.
     MinDistance,
-    /// The feasible sample with the largest eig_min(H).
-    MaxEigMin,
+    /// On the path of feasible samples that maximizes the sum of the lowest natural
+    /// frequencies with every robot step within the bound.
+    MaxFrequency,
 }
 
 /// Samples rejected per violated constraint. A sample that violates several constraints counts
@@ -78,6 +85,11 @@ impl Rejections {
         for (c, s) in self.counts.iter_mut().zip(seen) {
             *c += usize::from(s);
         }
+    }
+
+    /// Counts `n` more samples rejected by `kind`.
+    pub fn add_count(&mut self, kind: ViolationKind, n: usize) {
+        self.counts[kind.index()] += n;
     }
 
     /// Adds another tally to this one.
@@ -148,17 +160,26 @@ impl From<BTreeMap<ViolationKind, usize>> for Rejections {
     }
 }
 
-/// One waypoint of a plan.
+/// One planned pose: a trajectory waypoint or a pose the planner inserted between two
+/// (densification, see [`crate::planning::densify`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlannedWaypoint {
-    /// Index of the waypoint in the trajectory (0-based).
+    /// Index of the pose in the plan (0-based); the path follower's progress counts these.
     pub index: usize,
+    /// The trajectory waypoint this pose came from (0-based): the waypoint itself, or for an
+    /// inserted pose the waypoint that starts its segment.
+    pub trajectory_waypoint: usize,
+    /// The pose's parameter along the trajectory: `trajectory_waypoint + t`, with t in [0, 1)
+    /// the fraction of the segment to the next waypoint (0 for a waypoint).
+    pub trajectory_s: f64,
     /// The requested payload pose.
     pub pose: EulerPose,
-    /// The waypoint's time from the trajectory (s), when it had one.
+    /// When to reach it (s): the waypoint's time from the trajectory or, for an inserted pose
+    /// between two timed waypoints, the interpolated time.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub time_s: Option<f64>,
-    /// The payload speed on the way to this waypoint from the trajectory (m/s), when it had one.
+    /// The payload speed on the way to this pose (m/s): that of the trajectory waypoint ending
+    /// its segment, when it had one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub speed_m_s: Option<f64>,
     /// The chosen free parameters (x1^, y1^, y2^) (dimensionless).
@@ -181,57 +202,67 @@ pub struct PlannedWaypoint {
     pub hessian_eigenvalues: [f64; 3],
     /// Natural frequencies of the payload about this equilibrium (Hz), ascending.
     pub natural_frequencies_hz: [f64; 3],
-    /// The chosen configuration's D: |q^k - q^{k-1}| (m) for distance, -eig_min for frequency;
-    /// `null` for the first waypoint of a distance plan (no previous configuration).
+    /// The chosen configuration's D: |q^k - q^{k-1}| (m) for distance, -f_min (Hz, the lowest
+    /// natural frequency) for frequency; `null` for the first pose of a distance plan (no
+    /// previous configuration).
     pub metric_value: Option<f64>,
     /// Which rule chose this configuration.
     pub selection: Selection,
-    /// Each robot's straight-line move from the previous waypoint (m); zeros at the first.
+    /// Each robot's straight-line move from the previous pose (m), at most
+    /// `planner.max_robot_step_m`; zeros at the first.
     pub step_m: [f64; 3],
-    /// Samples drawn at this waypoint.
+    /// Samples drawn for this pose.
     pub samples_tried: usize,
-    /// Samples that passed every check run on them (see [`PlanTotals::samples_accepted`]).
+    /// Samples in Q_M and stable that the plan can reach within the step bound from the
+    /// previous pose's (all of them at the first pose).
     pub samples_accepted: usize,
-    /// Samples rejected, per violated constraint.
+    /// Samples rejected, per violated constraint; `robot_step` counts the feasible samples the
+    /// step bound leaves out.
     pub rejected: Rejections,
 }
 
 /// Totals over a plan.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlanTotals {
-    /// Each robot's path length through its waypoints, on straight lines (m).
+    /// Each robot's path length through its planned poses, on straight lines (m).
     pub path_length: [f64; 3],
     /// Sum of the three path lengths (m).
     pub total_path_length: f64,
-    /// Smallest cone margin over the waypoints (dimensionless).
+    /// Largest move of any robot between consecutive planned configurations (m).
+    pub max_robot_step_m: f64,
+    /// Smallest cone margin over the poses (dimensionless).
     pub min_cone_margin: f64,
-    /// Smallest eig_min over the waypoints (J per unit of the (m, rad) coordinates).
+    /// Smallest eig_min over the poses (J per unit of the (m, rad) coordinates).
     pub min_eig_min: f64,
-    /// Lowest natural frequency over the waypoints (Hz).
+    /// Lowest natural frequency over the poses (Hz).
     pub min_natural_frequency_hz: f64,
-    /// Largest cable tension over the waypoints (N).
+    /// Mean over the poses of each pose's lowest natural frequency (Hz).
+    pub mean_natural_frequency_hz: f64,
+    /// Largest cable tension over the poses (N).
     pub max_tension: f64,
     /// Samples drawn in all.
     pub samples_tried: usize,
-    /// Samples that passed every check run on them. Stability is checked on every feasible
-    /// sample for the frequency metric; for the distance metric only on the candidates tried in
-    /// order of preference until one is stable, so there it counts samples in Q_M.
+    /// Samples in Q_M, stable and within the step bound of a reachable configuration of the
+    /// previous pose, summed over the poses.
     pub samples_accepted: usize,
-    /// Samples rejected, per violated constraint, over all waypoints.
+    /// Samples rejected, per violated constraint, over all poses.
     pub rejected: Rejections,
 }
 
 impl Plan {
-    /// The path speed of each segment (waypoints/s; segment k from waypoint k to k+1) that the
-    /// trajectory's timing asks for: `1 / (t_{k+1} - t_k)` where both waypoints have a time,
-    /// `speed / |r_{k+1} - r_k|` where waypoint k+1 has a payload speed (and the payload moves),
-    /// `default_wp_s` otherwise. `None` when the trajectory gave no timing at all.
+    /// The path speed of each segment (planned waypoints/s; segment k from pose k to k+1) that
+    /// the trajectory's timing asks for: `1 / (t_{k+1} - t_k)` where both poses have a time,
+    /// `speed / |r_{k+1} - r_k|` where pose k+1 has a payload speed (and the payload moves),
+    /// otherwise `default_wp_s` trajectory waypoints per second, i.e. `default_wp_s /
+    /// (s_{k+1} - s_k)` with s the poses' [`PlannedWaypoint::trajectory_s`] (a segment the planner
+    /// split into n steps takes as long as it would unsplit). `None` when neither timing nor
+    /// densification makes any segment differ from `default_wp_s`.
     pub fn segment_speeds_wp_s(&self, default_wp_s: f64) -> Option<Vec<f64>> {
         let w = &self.waypoints;
         let timed = w
             .iter()
             .any(|p| p.time_s.is_some() || p.speed_m_s.is_some());
-        if !timed {
+        if !timed && w.len() == self.trajectory_waypoints {
             return None;
         }
         let speeds = w
@@ -247,13 +278,38 @@ impl Plan {
                     .speed_m_s
                     .filter(|_| distance > 1e-9)
                     .map(|v| v / distance);
+                let default = default_wp_s / (b.trajectory_s - a.trajectory_s);
                 from_time
                     .or(from_speed)
                     .filter(|v| v.is_finite() && *v > 0.0)
+                    .or(Some(default).filter(|v| v.is_finite() && *v > 0.0))
                     .unwrap_or(default_wp_s)
             })
             .collect();
         Some(speeds)
+    }
+
+    /// The parameter along the trajectory (input waypoints, see
+    /// [`PlannedWaypoint::trajectory_s`]) at progress `s` along the plan (planned poses, as the
+    /// path follower counts), interpolated linearly; `s` is clamped to [0, n-1] (NaN reads 0).
+    pub fn trajectory_s_at(&self, s: f64) -> f64 {
+        let w = &self.waypoints;
+        let Some(last) = w.len().checked_sub(1) else {
+            return 0.0;
+        };
+        let s = if s.is_nan() {
+            0.0
+        } else {
+            s.clamp(0.0, last as f64)
+        };
+        let k = (s.floor() as usize).min(last);
+        match w.get(k + 1) {
+            Some(next) => {
+                let t = s - k as f64;
+                w[k].trajectory_s + t * (next.trajectory_s - w[k].trajectory_s)
+            }
+            None => w[k].trajectory_s,
+        }
     }
 }
 
@@ -264,9 +320,12 @@ pub struct Plan {
     pub metric: Metric,
     /// The sampler's seed.
     pub seed: u64,
-    /// Samples drawn per waypoint.
+    /// Samples drawn per planned pose.
     pub samples_per_waypoint: usize,
-    /// One entry per trajectory waypoint, in order.
+    /// Waypoints of the trajectory planned (before densification).
+    pub trajectory_waypoints: usize,
+    /// One entry per planned pose, in order: the trajectory's waypoints and the poses inserted
+    /// between them (each says which waypoint it came from).
     pub waypoints: Vec<PlannedWaypoint>,
     /// Totals over the plan.
     pub totals: PlanTotals,

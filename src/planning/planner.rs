@@ -1,40 +1,64 @@
-//! The sampling-based planner of paper Sect. 5.1 (DESIGN Sect. 8).
+//! The sampling-based planner of paper Sect. 5.1 (DESIGN Sect. 8, issue 12).
 //!
-//! For every waypoint A^k the planner draws `samples` free parameters (x1^, y1^, y2^) uniformly
-//! in `planner.param_min..param_max`, maps each through the closed-form inverse problem and keeps
-//! those in Q_M: the paper's constraints (positive tensions <= lambda_max, every cone coordinate
-//! eta_ij >= delta), plus minimum robot separation and the workspace box
-//! ([`check_configuration`]), plus the vehicle constraints ([`check_vehicle`]: clearance above
-//! the payload, hover thrust and hover tilt with the cable's pull), plus stability
-//! (eig_min(H) > 0, [`check_stability`]). Among the feasible samples it chooses, waypoint by
-//! waypoint:
-//! - [`Metric::Distance`]: the sample nearest the previous waypoint's configuration,
-//!   D = |q^k - q^{k-1}|; at the first waypoint the sample with the largest cone margin;
-//! - [`Metric::Frequency`]: the sample with the largest eig_min(H), D = -eig_min(H).
+//! 1. **Densification** ([`densify`](mod@super::densify)): poses are inserted between the
+//!    trajectory's waypoints so that consecutive poses differ by at most
+//!    `planner.max_pose_step_m` and `planner.max_pose_step_rad`.
+//! 2. **Sampling and screening**: for every pose the planner draws `samples` free parameters
+//!    (x1^, y1^, y2^) uniformly in `planner.param_min..param_max`, maps each through the
+//!    closed-form inverse problem and keeps those in Q_M: the paper's constraints (positive
+//!    tensions <= lambda_max, every cone coordinate eta_ij >= delta), plus minimum robot
+//!    separation and the workspace box ([`check_configuration`]), plus the vehicle constraints
+//!    ([`check_vehicle`]: clearance above the payload, hover thrust and hover tilt with the
+//!    cable's pull), plus stability, the reduced Hessian H positive definite
+//!    ([`check_stability`]). Every kept candidate carries its lowest natural frequency f_min,
+//!    from the generalized eigenproblem of (H, Z^T M Z).
+//! 3. **The choice** (module `search`): one candidate per pose minimizing
+//!    sum_k D(q^{k+1}, q^k) subject to every robot moving at most `planner.max_robot_step_m`
+//!    between consecutive poses, by dynamic programming over the poses' candidate sets (exact
+//!    for the samples drawn; a greedy pose-by-pose choice can dead-end):
+//!    - [`Metric::Distance`]: D = |q^{k+1} - q^k|. The first configuration takes the largest
+//!      cone margin among the candidates from which the rest can be planned within the bound,
+//!      then the shortest path from it.
+//!    - [`Metric::Frequency`]: D = -f_min(q^{k+1}), summed over every pose including the first
+//!      (where the team hovers before the mission starts): the plan that keeps the payload's
+//!      lowest natural frequency highest on average. Continuity is the step bound alone: among
+//!      the configurations within the bound of the previous one the choice is free to take the
+//!      stiffest, so the robots move more than in a distance plan, never more than the bound
+//!      per pose.
 //!
-//! Sampling is deterministic: waypoint k draws from ChaCha8 seeded with the plan's seed on
-//! stream k, so a plan depends only on (config, trajectory, metric, samples, seed), not on the
-//! thread count. The samples of a waypoint are checked in parallel (rayon) in fixed chunks whose
-//! results are merged in order.
+//!    A pose whose feasible candidates are all beyond the bound from every configuration the
+//!    plan can reach at the previous pose is an error naming it, with `robot_step` among its
+//!    rejection counts.
+//!
+//! Sampling is deterministic: pose k draws from ChaCha8 seeded with the plan's seed on stream
+//! k, so a plan depends only on (config, trajectory, metric, samples, seed), not on the thread
+//! count. The samples of a pose are checked in parallel (rayon) in fixed chunks whose results
+//! are merged in order, and the search breaks ties by sample order.
 
+use super::densify::{DensePose, densify};
 use super::plan::{Metric, Plan, PlanTotals, PlannedWaypoint, Rejections, Selection};
+use super::search::{EdgeCost, Node, Paths, configuration_distance};
 use super::trajectory::{Trajectory, TrajectoryError};
 use crate::config::{Config, PlannerConfig};
 use crate::mechanics::feasibility::{Limits, VehicleLimits, check_q_m, check_stability};
 use crate::mechanics::inverse::InverseAtPose;
-use crate::mechanics::stability::{eig_min, stability};
+use crate::mechanics::stability::{lowest_mode, stability};
 use crate::mechanics::{
     InverseOutcome, InverseParams, Payload, Pose, Vec3, Violation, ViolationKind,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
+use std::fmt;
 
-/// Most samples per waypoint a plan may ask for.
+#[cfg(doc)]
+use crate::mechanics::feasibility::{check_configuration, check_vehicle};
+
+/// Most samples per pose a plan may ask for.
 pub const MAX_SAMPLES: usize = 100_000;
 
-/// Most samples over a whole plan (waypoints x samples per waypoint): bounds the work one request
-/// can ask for (about a second per 10^6 samples on one core).
+/// Most samples over a whole plan (planned poses x samples per pose): bounds the work one
+/// request can ask for (about a second per 10^6 samples on one core).
 pub const MAX_TOTAL_SAMPLES: usize = 20_000_000;
 
 /// Samples checked per parallel task.
@@ -45,7 +69,7 @@ const CHUNK: usize = 256;
 pub struct PlanOptions {
     /// The quality measure to minimize.
     pub metric: Metric,
-    /// Samples of (x1^, y1^, y2^) per waypoint, 1..=[`MAX_SAMPLES`].
+    /// Samples of (x1^, y1^, y2^) per planned pose, 1..=[`MAX_SAMPLES`].
     pub samples: usize,
     /// Seed of the sampler.
     pub seed: u64,
@@ -58,6 +82,60 @@ impl PlanOptions {
             metric,
             samples: planner.samples,
             seed: planner.seed,
+        }
+    }
+}
+
+/// Which planned pose an error is about.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseRef {
+    /// The pose's index in the densified trajectory (0-based).
+    pub index: usize,
+    /// The trajectory waypoint it came from: the waypoint itself, or the one starting its
+    /// segment.
+    pub trajectory_waypoint: usize,
+    /// Its parameter along the trajectory (`trajectory_waypoint` + fraction of the segment).
+    pub trajectory_s: f64,
+}
+
+impl PoseRef {
+    fn of(index: usize, pose: &DensePose) -> PoseRef {
+        PoseRef {
+            index,
+            trajectory_waypoint: pose.trajectory_waypoint,
+            trajectory_s: pose.trajectory_s,
+        }
+    }
+
+    /// True for a trajectory waypoint, false for a pose inserted between two.
+    pub fn is_waypoint(&self) -> bool {
+        self.trajectory_s == self.trajectory_waypoint as f64
+    }
+
+    /// The trajectory waypoint to change: the waypoint itself, or the one ending the segment
+    /// of an inserted pose.
+    pub fn waypoint(&self) -> usize {
+        if self.is_waypoint() {
+            self.trajectory_waypoint
+        } else {
+            self.trajectory_waypoint + 1
+        }
+    }
+}
+
+impl fmt::Display for PoseRef {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.is_waypoint() {
+            write!(f, "waypoint {} (planned pose {})", self.trajectory_waypoint, self.index)
+        } else {
+            let k = self.trajectory_waypoint;
+            write!(
+                f,
+                "planned pose {}, {:.0} % of the way from waypoint {k} to waypoint {}",
+                self.index,
+                100.0 * (self.trajectory_s - k as f64),
+                k + 1
+            )
         }
     }
 }
@@ -76,11 +154,11 @@ pub enum PlanError {
         /// What is wrong with it.
         reason: String,
     },
-    /// No sample at a waypoint passed every constraint.
-    #[error("{}", no_feasible_message(*.waypoint, *.samples, rejected, *.dominant))]
+    /// No sample at a pose passed every constraint.
+    #[error("{}", no_feasible_message(pose, *.samples, rejected, *.dominant))]
     NoFeasibleSample {
-        /// The waypoint's index in the trajectory (0-based).
-        waypoint: usize,
+        /// The pose.
+        pose: PoseRef,
         /// Samples drawn there.
         samples: usize,
         /// Samples rejected per constraint.
@@ -88,17 +166,36 @@ pub enum PlanError {
         /// The constraint that rejected the most samples.
         dominant: ViolationKind,
     },
+    /// A pose has feasible samples, but none within `planner.max_robot_step_m` of a
+    /// configuration the plan can reach at the previous pose.
+    #[error(
+        "{pose}: {feasible} of {samples} samples are feasible, but none is within \
+         planner.max_robot_step_m = {max_robot_step_m} m of a configuration the plan can reach \
+         at the pose before; rejections per constraint: {rejected}"
+    )]
+    NoCandidateWithinStep {
+        /// The pose.
+        pose: PoseRef,
+        /// Samples drawn there.
+        samples: usize,
+        /// Samples that passed every constraint of the pose itself.
+        feasible: usize,
+        /// The bound (m).
+        max_robot_step_m: f64,
+        /// Samples rejected per constraint; `robot_step` counts the `feasible` ones.
+        rejected: Rejections,
+    },
 }
 
 fn no_feasible_message(
-    waypoint: usize,
+    pose: &PoseRef,
     samples: usize,
     rejected: &Rejections,
     dominant: ViolationKind,
 ) -> String {
     format!(
-        "waypoint {waypoint}: none of {samples} samples is feasible; most were rejected by \
-         `{}` ({} of {samples}); rejections per constraint: {rejected}",
+        "{pose}: none of {samples} samples is feasible; most were rejected by `{}` ({} of \
+         {samples}); rejections per constraint: {rejected}",
         dominant.name(),
         rejected.count(dominant)
     )
@@ -112,18 +209,17 @@ pub struct Planner {
     vehicle: VehicleLimits,
 }
 
-/// A sample in Q_M (stability not yet known for the distance metric).
+/// A sample in Q_M and stable.
 #[derive(Debug, Clone, Copy)]
 struct Candidate {
     params: [f64; 3],
     robots_m: [Vec3; 3],
-    tensions_n: [f64; 3],
     cone_margin: f64,
-    /// eig_min(H); NaN until computed.
-    eig_min: f64,
+    /// The lowest natural frequency (Hz).
+    frequency_hz: f64,
 }
 
-/// The checked samples of one waypoint.
+/// The checked samples of one pose.
 #[derive(Debug, Default)]
 struct Screened {
     candidates: Vec<Candidate>,
@@ -145,66 +241,68 @@ impl Planner {
         &self.config
     }
 
-    /// Plans robot configurations for every waypoint of `trajectory`.
+    /// Plans robot configurations for every pose of `trajectory` densified.
     ///
-    /// Bad input (an invalid trajectory, out-of-range options) and a waypoint without any
-    /// feasible sample are errors; the plan is deterministic for given inputs.
+    /// Bad input (an invalid trajectory, out-of-range options) and a pose without any feasible
+    /// sample, or without one within the step bound, are errors; the plan is deterministic
+    /// for given inputs.
     pub fn plan(&self, trajectory: &Trajectory, options: &PlanOptions) -> Result<Plan, PlanError> {
         trajectory.validate(&self.config)?;
-        check_options(options, trajectory.waypoints.len())?;
         check_sampling_box(&self.config.planner)?;
-        let mut waypoints: Vec<PlannedWaypoint> = Vec::with_capacity(trajectory.waypoints.len());
-        let mut rejected_all = Rejections::default();
-        for (k, wp) in trajectory.waypoints.iter().enumerate() {
-            let pose = wp.pose.to_pose();
+        let poses = densify(trajectory, &self.config)?;
+        check_options(options, poses.len())?;
+        let mut layers = Vec::with_capacity(poses.len());
+        for (k, dense) in poses.iter().enumerate() {
             let params = sample_params(&self.config.planner, options.seed, k, options.samples);
-            let need_eig = options.metric == Metric::Frequency;
-            let mut screened = self.screen(&pose, &params, need_eig);
-            let previous = waypoints.last().map(|w| w.robots.map(Vec3::from));
-            let chosen = self.choose(&pose, &mut screened, options.metric, previous.as_ref());
-            rejected_all.merge(&screened.rejected);
-            let Some((cand, selection, metric_value)) = chosen else {
+            let screened = self.screen(&dense.pose.to_pose(), &params);
+            if screened.candidates.is_empty() {
                 let dominant = screened
                     .rejected
                     .dominant()
                     .expect("samples >= 1 and none accepted, so some were rejected");
                 return Err(PlanError::NoFeasibleSample {
-                    waypoint: k,
+                    pose: PoseRef::of(k, dense),
                     samples: options.samples,
                     rejected: screened.rejected,
                     dominant,
                 });
-            };
-            let accepted = screened.candidates.len();
+            }
+            layers.push(screened);
+        }
+        let path = self.choose(&poses, &mut layers, options)?;
+        let mut waypoints: Vec<PlannedWaypoint> = Vec::with_capacity(poses.len());
+        let mut rejected_all = Rejections::default();
+        for (k, (dense, layer)) in poses.iter().zip(&layers).enumerate() {
+            rejected_all.merge(&layer.rejected);
+            let previous = waypoints.last().map(|w| w.robots.map(Vec3::from));
+            let chosen = &layer.candidates[path[k]];
             waypoints.push(self.report(
                 k,
-                wp,
-                &pose,
-                &cand,
-                selection,
-                metric_value,
+                dense,
+                chosen,
+                options.metric,
                 previous.as_ref(),
                 options.samples,
-                accepted,
-                screened.rejected,
+                layer,
             ));
         }
         Ok(Plan {
             metric: options.metric,
             seed: options.seed,
             samples_per_waypoint: options.samples,
+            trajectory_waypoints: trajectory.waypoints.len(),
             totals: totals(&waypoints, rejected_all),
             waypoints,
         })
     }
 
-    /// Maps every sample through the inverse problem and keeps those in Q_M (and stable, when
-    /// `need_eig`), counting the rejections.
-    fn screen(&self, pose: &Pose, params: &[[f64; 3]], need_eig: bool) -> Screened {
+    /// Maps every sample through the inverse problem and keeps those in Q_M and stable,
+    /// counting the rejections.
+    fn screen(&self, pose: &Pose, params: &[[f64; 3]]) -> Screened {
         let inverse = InverseAtPose::new(&self.payload, pose);
         let parts: Vec<Screened> = params
             .par_chunks(CHUNK)
-            .map(|chunk| self.screen_chunk(&inverse, pose, chunk, need_eig))
+            .map(|chunk| self.screen_chunk(&inverse, pose, chunk))
             .collect();
         let mut out = Screened {
             candidates: Vec::with_capacity(parts.iter().map(|p| p.candidates.len()).sum()),
@@ -217,13 +315,7 @@ impl Planner {
         out
     }
 
-    fn screen_chunk(
-        &self,
-        inverse: &InverseAtPose<'_>,
-        pose: &Pose,
-        params: &[[f64; 3]],
-        need_eig: bool,
-    ) -> Screened {
+    fn screen_chunk(&self, inverse: &InverseAtPose<'_>, pose: &Pose, params: &[[f64; 3]]) -> Screened {
         let limits = Limits {
             limits: &self.config.limits,
             workspace: &self.config.workspace,
@@ -247,18 +339,23 @@ impl Planner {
                 &self.vehicle,
                 &mut violations,
             );
-            let mut eig = f64::NAN;
-            if violations.is_empty() && need_eig {
-                eig = eig_min(&self.payload, pose, &sol.robots_m, &sol.tensions_n);
-                check_stability(eig, &mut violations);
+            let mut frequency_hz = f64::NAN;
+            if violations.is_empty() {
+                let mode = lowest_mode(&self.payload, pose, &sol.robots_m, &sol.tensions_n);
+                check_stability(mode.eig_min, &mut violations);
+                frequency_hz = mode.frequency_hz;
+            }
+            // A stable equilibrium has a finite lowest frequency (Z^T M Z is positive
+            // definite for a validated payload); anything else is not a candidate.
+            if violations.is_empty() && !frequency_hz.is_finite() {
+                violations.push(Violation::Unstable { eig_min: f64::NAN });
             }
             if violations.is_empty() {
                 out.candidates.push(Candidate {
                     params: p,
                     robots_m: sol.robots_m,
-                    tensions_n: sol.tensions_n,
                     cone_margin: sol.cone.margin,
-                    eig_min: eig,
+                    frequency_hz,
                 });
             } else {
                 out.rejected
@@ -268,97 +365,117 @@ impl Planner {
         out
     }
 
-    /// Picks the configuration for one waypoint: the best candidate by the metric's order that
-    /// is also stable. Unstable candidates met on the way are moved from the candidates to the
-    /// rejections. Returns the choice, the rule and D.
+    /// The candidate per pose on the best path within the step bound (see the module
+    /// documentation); counts each pose's candidates out of reach as `robot_step` rejections.
     fn choose(
         &self,
-        pose: &Pose,
-        screened: &mut Screened,
-        metric: Metric,
-        previous: Option<&[Vec3; 3]>,
-    ) -> Option<(Candidate, Selection, Option<f64>)> {
-        let selection = match (metric, previous) {
-            (Metric::Frequency, _) => Selection::MaxEigMin,
-            (Metric::Distance, None) => Selection::MaxConeMargin,
-            (Metric::Distance, Some(_)) => Selection::MinDistance,
-        };
-        // The sort key: smaller is better.
-        let key = |c: &Candidate| match (selection, previous) {
-            (Selection::MinDistance, Some(prev)) => configuration_distance(&c.robots_m, prev),
-            (Selection::MaxConeMargin, _) => -c.cone_margin,
-            _ => -c.eig_min,
-        };
-        let mut keyed: Vec<(f64, usize)> = screened
-            .candidates
+        poses: &[DensePose],
+        layers: &mut [Screened],
+        options: &PlanOptions,
+    ) -> Result<Vec<usize>, PlanError> {
+        let metric = options.metric;
+        let bound = self.config.planner.max_robot_step_m;
+        let nodes: Vec<Vec<Node>> = layers
             .iter()
-            .enumerate()
-            .map(|(i, c)| (key(c), i))
+            .map(|l| {
+                l.candidates
+                    .iter()
+                    .map(|c| Node {
+                        robots_m: c.robots_m,
+                        cost: match metric {
+                            Metric::Distance => 0.0,
+                            Metric::Frequency => -c.frequency_hz,
+                        },
+                    })
+                    .collect()
+            })
             .collect();
-        // Stable and deterministic: ties go to the earlier sample.
-        keyed.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        let mut unstable = Vec::new();
-        let mut chosen = None;
-        for &(d, i) in &keyed {
-            let mut c = screened.candidates[i];
-            if c.eig_min.is_nan() {
-                c.eig_min = eig_min(&self.payload, pose, &c.robots_m, &c.tensions_n);
+        let edge = match metric {
+            Metric::Distance => EdgeCost::Distance,
+            Metric::Frequency => EdgeCost::Zero,
+        };
+        let paths = match Paths::search(&nodes, bound, edge) {
+            Ok(p) => p,
+            Err(dead) => {
+                let k = dead.layer;
+                let layer = &mut layers[k];
+                let feasible = layer.candidates.len();
+                layer.rejected.add_count(ViolationKind::RobotStep, feasible);
+                return Err(PlanError::NoCandidateWithinStep {
+                    pose: PoseRef::of(k, &poses[k]),
+                    samples: options.samples,
+                    feasible,
+                    max_robot_step_m: bound,
+                    rejected: layer.rejected,
+                });
             }
-            if c.eig_min > 0.0 {
-                let metric_value = match selection {
-                    Selection::MaxConeMargin => None,
-                    Selection::MinDistance | Selection::MaxEigMin => Some(d),
-                };
-                chosen = Some((c, selection, metric_value));
-                break;
-            }
-            unstable.push(i);
+        };
+        for (k, layer) in layers.iter_mut().enumerate() {
+            let out_of_reach = paths.reachable(k).iter().filter(|&&r| !r).count();
+            layer.rejected.add_count(ViolationKind::RobotStep, out_of_reach);
         }
-        if !unstable.is_empty() {
-            for _ in &unstable {
-                screened.rejected.add_sample([ViolationKind::Unstable]);
-            }
-            unstable.sort_unstable();
-            for i in unstable.into_iter().rev() {
-                screened.candidates.swap_remove(i);
-            }
-        }
-        chosen
+        let first = &layers[0].candidates;
+        // Candidates of the first pose with a path to the end, in order of preference.
+        let better = |a: usize, b: usize| -> bool {
+            let (ca, cb) = (paths.cost_from(a), paths.cost_from(b));
+            let (ma, mb) = (first[a].cone_margin, first[b].cone_margin);
+            let by_margin = ma.total_cmp(&mb).reverse().then(ca.total_cmp(&cb));
+            let by_cost = ca.total_cmp(&cb).then(ma.total_cmp(&mb).reverse());
+            let order = match metric {
+                Metric::Distance => by_margin,
+                Metric::Frequency => by_cost,
+            };
+            order.then(a.cmp(&b)).is_lt()
+        };
+        let start = (0..first.len())
+            .filter(|&i| paths.cost_from(i).is_finite())
+            .reduce(|best, i| if better(i, best) { i } else { best })
+            .expect("the last pose is reachable, so some start has a path to it");
+        Ok(paths.path_from(start))
     }
 
     #[allow(clippy::too_many_arguments)]
     fn report(
         &self,
         index: usize,
-        wp: &super::trajectory::Waypoint,
-        pose: &Pose,
+        dense: &DensePose,
         cand: &Candidate,
-        selection: Selection,
-        metric_value: Option<f64>,
+        metric: Metric,
         previous: Option<&[Vec3; 3]>,
         samples_tried: usize,
-        samples_accepted: usize,
-        rejected: Rejections,
+        layer: &Screened,
     ) -> PlannedWaypoint {
-        let sol = *InverseAtPose::new(&self.payload, pose)
+        let pose = dense.pose.to_pose();
+        let sol = *InverseAtPose::new(&self.payload, &pose)
             .solve(&InverseParams::from_array(cand.params))
             .solution()
             .expect("the candidate was solved from the same input");
-        let st = stability(&self.payload, pose, &sol.robots_m, &sol.tensions_n);
+        let st = stability(&self.payload, &pose, &sol.robots_m, &sol.tensions_n);
         let step_m = match previous {
             Some(prev) => [0, 1, 2].map(|i| (sol.robots_m[i] - prev[i]).norm()),
             None => [0.0; 3],
         };
+        let (selection, metric_value) = match (metric, previous) {
+            (Metric::Distance, None) => (Selection::MaxConeMargin, None),
+            (Metric::Distance, Some(prev)) => (
+                Selection::MinDistance,
+                Some(configuration_distance(&sol.robots_m, prev)),
+            ),
+            (Metric::Frequency, _) => (Selection::MaxFrequency, Some(-cand.frequency_hz)),
+        };
+        let out_of_reach = layer.rejected.count(ViolationKind::RobotStep);
         PlannedWaypoint {
             index,
-            pose: wp.pose,
-            time_s: wp.time_s,
-            speed_m_s: wp.speed_m_s,
+            trajectory_waypoint: dense.trajectory_waypoint,
+            trajectory_s: dense.trajectory_s,
+            pose: dense.pose,
+            time_s: dense.time_s,
+            speed_m_s: dense.speed_m_s,
             params: cand.params,
             robots: sol.robots_m.map(|q| [q.x, q.y, q.z]),
             attachments: sol.attachments_m.map(|p| [p.x, p.y, p.z]),
             tensions: sol.tensions_n,
-            residual: sol.residual(&self.payload, pose),
+            residual: sol.residual(&self.payload, &pose),
             cone_margin: sol.cone.margin,
             eta: sol.cone.eta,
             eig_min: st.eig_min(),
@@ -368,8 +485,8 @@ impl Planner {
             selection,
             step_m,
             samples_tried,
-            samples_accepted,
-            rejected,
+            samples_accepted: layer.candidates.len() - out_of_reach,
+            rejected: layer.rejected,
         }
     }
 }
@@ -383,19 +500,19 @@ pub fn plan(
     Planner::new(config).plan(trajectory, options)
 }
 
-fn check_options(options: &PlanOptions, waypoints: usize) -> Result<(), PlanError> {
+fn check_options(options: &PlanOptions, poses: usize) -> Result<(), PlanError> {
     if options.samples == 0 || options.samples > MAX_SAMPLES {
         return Err(PlanError::Options {
             field: "samples",
             reason: format!("must be in 1..={MAX_SAMPLES}, got {}", options.samples),
         });
     }
-    let total = options.samples.saturating_mul(waypoints);
+    let total = options.samples.saturating_mul(poses);
     if total > MAX_TOTAL_SAMPLES {
         return Err(PlanError::Options {
             field: "samples",
             reason: format!(
-                "{} samples x {waypoints} waypoints = {total} exceeds {MAX_TOTAL_SAMPLES} in all",
+                "{} samples x {poses} planned poses = {total} exceeds {MAX_TOTAL_SAMPLES} in all",
                 options.samples
             ),
         });
@@ -421,7 +538,7 @@ fn check_sampling_box(cfg: &PlannerConfig) -> Result<(), PlanError> {
     Ok(())
 }
 
-/// The `n` samples of waypoint `k`: uniform in `param_min..param_max`, from ChaCha8 seeded with
+/// The `n` samples of pose `k`: uniform in `param_min..param_max`, from ChaCha8 seeded with
 /// `seed` on stream `k`.
 fn sample_params(cfg: &PlannerConfig, seed: u64, k: usize, n: usize) -> Vec<[f64; 3]> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -429,14 +546,6 @@ fn sample_params(cfg: &PlannerConfig, seed: u64, k: usize, n: usize) -> Vec<[f64
     (0..n)
         .map(|_| [0, 1, 2].map(|j| rng.random_range(cfg.param_min[j]..cfg.param_max[j])))
         .collect()
-}
-
-/// D_distance: the Euclidean norm of the stacked 9-vector q - q_prev (m).
-fn configuration_distance(q: &[Vec3; 3], prev: &[Vec3; 3]) -> f64 {
-    (0..3)
-        .map(|i| (q[i] - prev[i]).norm_squared())
-        .sum::<f64>()
-        .sqrt()
 }
 
 fn totals(waypoints: &[PlannedWaypoint], rejected: Rejections) -> PlanTotals {
@@ -448,12 +557,19 @@ fn totals(waypoints: &[PlannedWaypoint], rejected: Rejections) -> PlanTotals {
     }
     let min =
         |f: fn(&PlannedWaypoint) -> f64| waypoints.iter().map(f).fold(f64::INFINITY, f64::min);
+    let lowest = |w: &PlannedWaypoint| w.natural_frequencies_hz[0];
     PlanTotals {
         path_length,
         total_path_length: path_length.iter().sum(),
+        max_robot_step_m: waypoints
+            .iter()
+            .flat_map(|w| w.step_m)
+            .fold(0.0, f64::max),
         min_cone_margin: min(|w| w.cone_margin),
         min_eig_min: min(|w| w.eig_min),
-        min_natural_frequency_hz: min(|w| w.natural_frequencies_hz[0]),
+        min_natural_frequency_hz: min(lowest),
+        mean_natural_frequency_hz: waypoints.iter().map(lowest).sum::<f64>()
+            / waypoints.len() as f64,
         max_tension: waypoints
             .iter()
             .flat_map(|w| w.tensions)

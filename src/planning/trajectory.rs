@@ -166,57 +166,10 @@ impl Trajectory {
             ));
         }
         let payload = Payload::from_config(&config.payload);
-        let max_tilt = config.limits.max_tilt_rad;
-        let ws = &config.workspace;
         let mut last_time: Option<(usize, f64)> = None;
         for (k, wp) in self.waypoints.iter().enumerate() {
             let at = |field: &str| format!("waypoints[{k}].{field}");
-            wp.pose.check(&at("pose")).map_err(|e| match e {
-                InputError::NonFinite { field, value } => {
-                    TrajectoryError::new(field, format!("must be a finite number, got {value}"))
-                }
-            })?;
-            for (name, angle) in [("roll", wp.pose.roll), ("pitch", wp.pose.pitch)] {
-                if angle.abs() > max_tilt {
-                    return Err(TrajectoryError::new(
-                        at(&format!("pose.{name}")),
-                        format!(
-                            "|{name}| = {:.4} rad exceeds limits.max_tilt_rad = {max_tilt} rad",
-                            angle.abs()
-                        ),
-                    ));
-                }
-            }
-            if !ws.contains(wp.pose.position) {
-                return Err(TrajectoryError::new(
-                    at("pose.position"),
-                    format!(
-                        "centre of mass {:?} m is outside the workspace {:?}..{:?} m",
-                        wp.pose.position, ws.min_m, ws.max_m
-                    ),
-                ));
-            }
-            for (i, p) in payload
-                .attachments_world(&wp.pose.to_pose())
-                .iter()
-                .enumerate()
-            {
-                if !ws.contains([p.x, p.y, p.z]) {
-                    return Err(TrajectoryError::new(
-                        at("pose"),
-                        format!(
-                            "attachment point P{} at ({:.3}, {:.3}, {:.3}) m is outside the \
-                             workspace {:?}..{:?} m",
-                            i + 1,
-                            p.x,
-                            p.y,
-                            p.z,
-                            ws.min_m,
-                            ws.max_m
-                        ),
-                    ));
-                }
-            }
+            check_pose(&wp.pose, config, &payload, &at("pose"))?;
             if wp.time_s.is_some() && wp.speed_m_s.is_some() {
                 return Err(TrajectoryError::new(
                     at("speed_m_s"),
@@ -251,6 +204,67 @@ impl Trajectory {
         }
         Ok(())
     }
+}
+
+/// Checks one payload pose against the configuration: finite numbers, |roll| and |pitch| within
+/// `limits.max_tilt_rad`, the centre of mass and every attachment point inside the workspace.
+/// Errors name fields under `prefix` (e.g. `waypoints[3].pose`).
+pub(crate) fn check_pose(
+    pose: &EulerPose,
+    config: &Config,
+    payload: &Payload,
+    prefix: &str,
+) -> Result<(), TrajectoryError> {
+    let at = |field: &str| format!("{prefix}.{field}");
+    pose.check(prefix).map_err(|e| match e {
+        InputError::NonFinite { field, value } => {
+            TrajectoryError::new(field, format!("must be a finite number, got {value}"))
+        }
+    })?;
+    let max_tilt = config.limits.max_tilt_rad;
+    for (name, angle) in [("roll", pose.roll), ("pitch", pose.pitch)] {
+        if angle.abs() > max_tilt {
+            return Err(TrajectoryError::new(
+                at(name),
+                format!(
+                    "|{name}| = {:.4} rad exceeds limits.max_tilt_rad = {max_tilt} rad",
+                    angle.abs()
+                ),
+            ));
+        }
+    }
+    let ws = &config.workspace;
+    if !ws.contains(pose.position) {
+        return Err(TrajectoryError::new(
+            at("position"),
+            format!(
+                "centre of mass {:?} m is outside the workspace {:?}..{:?} m",
+                pose.position, ws.min_m, ws.max_m
+            ),
+        ));
+    }
+    for (i, p) in payload
+        .attachments_world(&pose.to_pose())
+        .iter()
+        .enumerate()
+    {
+        if !ws.contains([p.x, p.y, p.z]) {
+            return Err(TrajectoryError::new(
+                prefix,
+                format!(
+                    "attachment point P{} at ({:.3}, {:.3}, {:.3}) m is outside the workspace \
+                     {:?}..{:?} m",
+                    i + 1,
+                    p.x,
+                    p.y,
+                    p.z,
+                    ws.min_m,
+                    ws.max_m
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
