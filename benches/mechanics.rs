@@ -6,7 +6,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use skyhook::config::Config;
 use skyhook::mechanics::feasibility::{Limits, VehicleLimits, check_q_m};
 use skyhook::mechanics::inverse::{InverseAtPose, InverseParams, inverse_unchecked};
-use skyhook::mechanics::stability::{eig_min, stability};
+use skyhook::mechanics::stability::{lowest_mode, stability};
 use skyhook::mechanics::statics::equilibrium_tensions;
 use skyhook::mechanics::{DirectSolver, Payload, Pose, Vec3};
 use std::hint::black_box;
@@ -37,7 +37,8 @@ fn bench(c: &mut Criterion) {
     c.bench_function("inverse_closed_form_with_cone", |b| {
         b.iter(|| inverse_unchecked(black_box(&payload), black_box(&pose), black_box(&params)))
     });
-    // The planner's per-sample work: the inverse at a fixed pose, the Q_M checks, eig_min.
+    // The planner's per-sample work: the inverse at a fixed pose, the Q_M checks, then for the
+    // samples in Q_M eig_min(H) and the lowest natural frequency.
     let at_pose = InverseAtPose::new(&payload, &pose);
     c.bench_function("planner_sample_inverse_at_pose", |b| {
         b.iter(|| at_pose.solve(black_box(&params)))
@@ -63,8 +64,8 @@ fn bench(c: &mut Criterion) {
             violations.len()
         })
     });
-    c.bench_function("planner_sample_eig_min", |b| {
-        b.iter(|| eig_min(&payload, black_box(&pose), &sol.robots_m, &sol.tensions_n))
+    c.bench_function("planner_sample_lowest_mode", |b| {
+        b.iter(|| lowest_mode(&payload, black_box(&pose), &sol.robots_m, &sol.tensions_n))
     });
     c.bench_function("statics_pseudo_inverse", |b| {
         b.iter(|| {

@@ -1,5 +1,6 @@
-//! Planner benchmarks (issue floors: `circle` with 2000 samples per waypoint, distance < 50 ms,
-//! frequency < 300 ms). Run: `cargo bench --bench planning`.
+//! Planner benchmarks (issue 12 floor: `circle` with 2000 samples per pose < 50 ms, both metrics:
+//! screening with every candidate's lowest natural frequency, and the bounded-step search).
+//! Run: `cargo bench --bench planning`.
 //!
 //! Each metric is measured on rayon's global pool (all cores) and on a one-thread pool, to show
 //! what the parallel screen buys.

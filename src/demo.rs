@@ -86,7 +86,7 @@ pub struct DemoSummary {
     pub example: String,
     /// The planning metric.
     pub metric: String,
-    /// Waypoints in the plan.
+    /// Planned poses in the plan (the trajectory's waypoints and those the planner inserted).
     pub waypoints: usize,
     /// RMS robot position error (m).
     pub robot_rms_m: f64,
@@ -149,7 +149,7 @@ impl DemoSummary {
             .min_cone_margin
             .map_or("n/a".to_string(), |m| format!("{m:.3}"));
         let mut s = format!(
-            "mission {} ({}, {} waypoints, {} metric): {:?}{}\n\n",
+            "mission {} ({}, {} planned poses, {} metric): {:?}{}\n\n",
             self.mission_id,
             self.example,
             self.waypoints,
@@ -396,12 +396,16 @@ pub async fn run(
             body: format!("plan does not parse: {e}"),
         })?;
     progress(&format!(
-        "planned `{}` ({} waypoints, {} metric): total robot path {:.2} m, min cone margin {:.3}",
+        "planned `{}` ({} waypoints, {} poses, {} metric): total robot path {:.2} m, largest \
+         robot step {:.3} m, min cone margin {:.3}, lowest natural frequency {:.3} Hz",
         opts.example,
+        plan.trajectory_waypoints,
         plan.waypoints.len(),
         opts.metric,
         plan.totals.total_path_length,
-        plan.totals.min_cone_margin
+        plan.totals.max_robot_step_m,
+        plan.totals.min_cone_margin,
+        plan.totals.min_natural_frequency_hz
     ));
 
     let binary = opts

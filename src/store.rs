@@ -204,7 +204,7 @@ pub struct PlanSummary {
     pub samples_per_waypoint: usize,
     /// The sampler's seed.
     pub seed: u64,
-    /// Number of waypoints.
+    /// Number of planned poses (the trajectory's waypoints and those the planner inserted).
     pub waypoints: usize,
     /// Sum of the robots' path lengths (m).
     pub total_path_length: f64,
@@ -795,7 +795,10 @@ mod tests {
             .await
             .unwrap();
         assert_eq!(store.plan(&pr.id).await.unwrap().unwrap().plan, plan);
-        assert_eq!(store.plans(page).await.unwrap()[0].waypoints, 2);
+        assert_eq!(
+            store.plans(page).await.unwrap()[0].waypoints,
+            plan.waypoints.len()
+        );
 
         let done = store.insert_mission(pr.id.clone(), 2, 3_000).await.unwrap();
         let live = store.insert_mission(pr.id.clone(), 2, 4_000).await.unwrap();

@@ -37,12 +37,25 @@ fn check_plan_json(plan: &Value, n: usize) {
         let f = w["natural_frequencies_hz"].as_array().unwrap();
         assert!(f.len() == 3 && f.iter().all(|x| x.as_f64().unwrap() > 0.0));
         assert!(w.get("metric_value").is_some());
+        assert!(w["trajectory_waypoint"].is_u64() && w["trajectory_s"].is_f64());
+        let steps = w["step_m"].as_array().unwrap();
+        assert!(
+            steps.iter().all(|s| s.as_f64().unwrap() <= 0.3),
+            "{steps:?}"
+        );
     }
     let totals = &plan["totals"];
     assert_eq!(totals["path_length"].as_array().unwrap().len(), 3);
-    for k in ["min_cone_margin", "min_eig_min"] {
+    for k in [
+        "min_cone_margin",
+        "min_eig_min",
+        "min_natural_frequency_hz",
+        "mean_natural_frequency_hz",
+        "max_robot_step_m",
+    ] {
         assert!(totals[k].as_f64().unwrap() > 0.0, "{k}");
     }
+    assert!(totals["max_robot_step_m"].as_f64().unwrap() <= 0.3);
     for k in ["samples_tried", "samples_accepted"] {
         assert!(totals[k].as_u64().unwrap() > 0, "{k}");
     }
@@ -88,9 +101,18 @@ fn plans_an_example_and_a_file() {
         String::from_utf8_lossy(&out.stderr)
     );
     let plan: Value = serde_json::from_slice(&out.stdout).unwrap();
-    check_plan_json(&plan, 5);
+    // Five waypoints, densified to 0.1 m and 0.1 rad steps: 17 planned poses.
+    check_plan_json(&plan, 17);
+    assert_eq!(plan["trajectory_waypoints"], 5);
     assert_eq!(plan["samples_per_waypoint"], 2000);
-    assert_eq!(plan["waypoints"][3]["time_s"], 15.0);
+    let third = plan["waypoints"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|w| w["trajectory_s"] == 3.0)
+        .unwrap();
+    assert_eq!(third["trajectory_waypoint"], 3);
+    assert_eq!(third["time_s"], 15.0);
 }
 
 #[test]
@@ -175,7 +197,7 @@ fn an_infeasible_trajectory_names_the_waypoint() {
     ]);
     let err = stderr_line(&out);
     assert!(
-        err.contains("waypoint 0: none of 300 samples is feasible"),
+        err.contains("waypoint 0 (planned pose 0): none of 300 samples is feasible"),
         "{err}"
     );
     assert!(err.contains("most were rejected by"), "{err}");

@@ -1,6 +1,6 @@
-//! The planner (paper Sect. 5.1): every planned waypoint re-checked from scratch, the two
-//! metrics against each other on the paper's circle, determinism, and the infeasible-waypoint
-//! error.
+//! The planner (paper Sect. 5.1, issue 12): every planned pose re-checked from scratch (Q_M,
+//! stability, the densified poses, the robot-step bound), the two metrics against each other
+//! on the circle and the line, determinism, and the infeasible-pose errors.
 
 use skyhook::config::{Config, GRAVITY_M_S2};
 use skyhook::mechanics::cone::cone_report;
@@ -8,7 +8,7 @@ use skyhook::mechanics::stability::stability;
 use skyhook::mechanics::statics::equilibrium_tensions;
 use skyhook::mechanics::{DirectSolver, DirectStatus, Payload, Vec3, ViolationKind};
 use skyhook::planning::{
-    Metric, Plan, PlanError, PlanOptions, Selection, Trajectory, Waypoint, plan,
+    Metric, Plan, PlanError, PlanOptions, Selection, Trajectory, Waypoint, densify, plan,
 };
 
 fn options(metric: Metric, samples: usize, seed: u64) -> PlanOptions {
@@ -23,20 +23,38 @@ fn v(a: [f64; 3]) -> Vec3 {
     Vec3::from(a)
 }
 
-/// Re-derives every waypoint's feasibility from the robots and the pose alone: cable lengths,
-/// statics by pseudo-inverse, tension limits, cones, separation, workspace, the vehicle
-/// constraints, stability, and the direct SOCP finding the planned pose again.
+/// Re-derives every planned pose's feasibility from the robots and the pose alone: cable
+/// lengths, statics by pseudo-inverse, tension limits, cones, separation, workspace, the vehicle
+/// constraints, stability, the direct SOCP finding the planned pose again, and the robot-step
+/// bound from the previous pose.
 fn recheck(cfg: &Config, trajectory: &Trajectory, plan: &Plan) {
     let payload = Payload::from_config(&cfg.payload);
     let lim = &cfg.limits;
     let mut direct = DirectSolver::new(&payload);
-    assert_eq!(plan.waypoints.len(), trajectory.waypoints.len());
+    let poses = densify(trajectory, cfg).unwrap();
+    assert_eq!(plan.waypoints.len(), poses.len());
+    assert_eq!(plan.trajectory_waypoints, trajectory.waypoints.len());
     let mut path = [0.0; 3];
-    for (k, (wp, planned)) in trajectory.waypoints.iter().zip(&plan.waypoints).enumerate() {
-        let ctx = format!("{} plan, waypoint {k}", plan.metric.name());
+    for (k, (dense, planned)) in poses.iter().zip(&plan.waypoints).enumerate() {
+        let ctx = format!("{} plan, pose {k}", plan.metric.name());
         assert_eq!(planned.index, k);
-        assert_eq!(planned.pose, wp.pose, "{ctx}");
-        let pose = wp.pose.to_pose();
+        assert_eq!(planned.pose, dense.pose, "{ctx}");
+        assert_eq!(
+            planned.trajectory_waypoint, dense.trajectory_waypoint,
+            "{ctx}"
+        );
+        assert_eq!(planned.trajectory_s, dense.trajectory_s, "{ctx}");
+        assert_eq!(
+            (planned.time_s, planned.speed_m_s),
+            (dense.time_s, dense.speed_m_s)
+        );
+        if dense.is_waypoint() {
+            assert_eq!(
+                planned.pose,
+                trajectory.waypoints[dense.trajectory_waypoint].pose
+            );
+        }
+        let pose = dense.pose.to_pose();
         let q = planned.robots.map(v);
         let p = payload.attachments_world(&pose);
         // Cables taut at their free length.
@@ -142,17 +160,26 @@ fn recheck(cfg: &Config, trajectory: &Trajectory, plan: &Plan) {
                 assert!((planned.metric_value.unwrap() - d).abs() < 1e-12, "{ctx}");
             }
             (Metric::Frequency, _) => {
-                assert_eq!(planned.selection, Selection::MaxEigMin);
+                assert_eq!(planned.selection, Selection::MaxFrequency);
                 assert!(
-                    (planned.metric_value.unwrap() + st.eig_min()).abs() < 1e-9,
+                    (planned.metric_value.unwrap() + st.natural_frequencies_hz[0]).abs() < 1e-9,
                     "{ctx}"
                 );
             }
         }
+        // Every robot within the step bound of its previous position.
         if let Some(prev) = prev {
             for i in 0..3 {
-                path[i] += (q[i] - prev[i]).norm();
+                let step = (q[i] - prev[i]).norm();
+                assert!(
+                    step <= cfg.planner.max_robot_step_m,
+                    "{ctx}: robot {i} {step} m"
+                );
+                assert!((planned.step_m[i] - step).abs() < 1e-12, "{ctx}");
+                path[i] += step;
             }
+        } else {
+            assert_eq!(planned.step_m, [0.0; 3]);
         }
         assert!(planned.samples_accepted >= 1 && planned.samples_accepted <= planned.samples_tried);
         // Every rejected sample is counted under at least one constraint, at most once under each.
@@ -189,6 +216,24 @@ fn recheck(cfg: &Config, trajectory: &Trajectory, plan: &Plan) {
         .fold(f64::INFINITY, f64::min);
     assert_eq!(totals.min_cone_margin, min_margin);
     assert_eq!(totals.min_eig_min, min_eig);
+    let lowest: Vec<f64> = plan
+        .waypoints
+        .iter()
+        .map(|w| w.natural_frequencies_hz[0])
+        .collect();
+    assert_eq!(
+        totals.min_natural_frequency_hz,
+        lowest.iter().copied().fold(f64::INFINITY, f64::min)
+    );
+    let mean = lowest.iter().sum::<f64>() / lowest.len() as f64;
+    assert!((totals.mean_natural_frequency_hz - mean).abs() < 1e-12);
+    let max_step = plan
+        .waypoints
+        .iter()
+        .flat_map(|w| w.step_m)
+        .fold(0.0, f64::max);
+    assert_eq!(totals.max_robot_step_m, max_step);
+    assert!(max_step <= cfg.planner.max_robot_step_m);
     assert_eq!(
         totals.samples_tried,
         plan.samples_per_waypoint * plan.waypoints.len()
@@ -209,35 +254,149 @@ fn every_planned_waypoint_passes_the_checks_again() {
     }
 }
 
+/// The issue's table: `skyhook plan --example E --metric M --samples 2000 --seed 1`.
+fn both_plans(cfg: &Config, example: &str) -> (Plan, Plan) {
+    let t = Trajectory::example(example).unwrap();
+    let dist = plan(cfg, &t, &options(Metric::Distance, 2000, 1)).unwrap();
+    let freq = plan(cfg, &t, &options(Metric::Frequency, 2000, 1)).unwrap();
+    (dist, freq)
+}
+
 #[test]
-fn on_the_circle_frequency_is_stiffer_and_distance_is_shorter() {
+fn the_frequency_plan_is_stiffer_and_every_robot_step_is_within_the_bound() {
+    // Measured (2000 samples, seed 1): lowest natural frequency over the poses, distance vs
+    // frequency plan: circle 0.671 vs 0.767 Hz, line 1.000 vs 1.301 Hz (before issue 12, by
+    // eig_min(H) and without the bound: 0.626 vs 0.602 Hz and 0.845 vs 0.700 Hz).
     let cfg = Config::default();
-    let t = Trajectory::example("circle").unwrap();
-    let dist = plan(&cfg, &t, &options(Metric::Distance, 2000, 1)).unwrap();
-    let freq = plan(&cfg, &t, &options(Metric::Frequency, 2000, 1)).unwrap();
-    assert!(
-        freq.totals.min_eig_min > dist.totals.min_eig_min,
-        "min eig_min: frequency {} vs distance {}",
-        freq.totals.min_eig_min,
-        dist.totals.min_eig_min
-    );
-    assert!(
-        dist.totals.total_path_length < freq.totals.total_path_length,
-        "robot paths: distance {} m vs frequency {} m",
-        dist.totals.total_path_length,
-        freq.totals.total_path_length
-    );
-    // Both plans see the same samples (same seed, same streams), so the frequency plan's pick
-    // is at least as stiff as the distance plan's at every waypoint.
-    for (d, f) in dist.waypoints.iter().zip(&freq.waypoints) {
-        assert!(
-            f.eig_min >= d.eig_min,
-            "waypoint {}: {} < {}",
-            d.index,
-            f.eig_min,
-            d.eig_min
+    let bound = cfg.planner.max_robot_step_m;
+    for example in ["circle", "line"] {
+        let (dist, freq) = both_plans(&cfg, example);
+        println!(
+            "{example}: lowest {:.3} / {:.3} Hz, mean {:.3} / {:.3} Hz, robot path {:.2} / {:.2} m, \
+             largest step {:.3} / {:.3} m (distance / frequency)",
+            dist.totals.min_natural_frequency_hz,
+            freq.totals.min_natural_frequency_hz,
+            dist.totals.mean_natural_frequency_hz,
+            freq.totals.mean_natural_frequency_hz,
+            dist.totals.total_path_length,
+            freq.totals.total_path_length,
+            dist.totals.max_robot_step_m,
+            freq.totals.max_robot_step_m,
         );
-        assert_eq!(d.samples_accepted, f.samples_accepted);
+        assert!(
+            freq.totals.min_natural_frequency_hz > dist.totals.min_natural_frequency_hz,
+            "{example}: lowest natural frequency, frequency plan {} Hz vs distance plan {} Hz",
+            freq.totals.min_natural_frequency_hz,
+            dist.totals.min_natural_frequency_hz
+        );
+        // Both plans choose among the same candidates (same seed, same streams) and the
+        // distance plan's path is one of the paths the frequency plan maximizes over, so the
+        // frequency plan's sum of lowest frequencies is at least the distance plan's.
+        assert!(
+            freq.totals.mean_natural_frequency_hz >= dist.totals.mean_natural_frequency_hz,
+            "{example}"
+        );
+        assert!(
+            dist.totals.total_path_length < freq.totals.total_path_length,
+            "{example}: robot paths, distance {} m vs frequency {} m",
+            dist.totals.total_path_length,
+            freq.totals.total_path_length
+        );
+        for p in [&dist, &freq] {
+            assert!(
+                p.totals.max_robot_step_m <= bound,
+                "{example}: {:?}",
+                p.totals
+            );
+            for w in &p.waypoints {
+                assert!(
+                    w.step_m.iter().all(|&s| s <= bound),
+                    "{example}: pose {}",
+                    w.index
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn rotate120_is_densified_and_plans_under_the_bound() {
+    // Two waypoints today; 21 turns of 0.0997 rad once densified.
+    let cfg = Config::default();
+    let (dist, freq) = both_plans(&cfg, "rotate120");
+    for p in [&dist, &freq] {
+        assert_eq!((p.trajectory_waypoints, p.waypoints.len()), (2, 22));
+        assert!(p.totals.max_robot_step_m <= cfg.planner.max_robot_step_m);
+        assert!(p.totals.min_cone_margin >= cfg.limits.cone_delta);
+        let last = p.waypoints.last().unwrap();
+        assert_eq!((last.trajectory_waypoint, last.trajectory_s), (1, 1.0));
+        assert!((last.pose.yaw - 2.0 * std::f64::consts::PI / 3.0).abs() < 1e-12);
+    }
+    // Without densification the 120 deg turn is out of reach within 0.3 m.
+    let mut coarse = cfg.clone();
+    coarse.planner.max_pose_step_rad = 3.0;
+    let t = Trajectory::example("rotate120").unwrap();
+    match plan(&coarse, &t, &options(Metric::Distance, 2000, 1)) {
+        Err(e @ PlanError::NoCandidateWithinStep { .. }) => {
+            let PlanError::NoCandidateWithinStep {
+                pose,
+                feasible,
+                rejected,
+                ..
+            } = &e
+            else {
+                unreachable!()
+            };
+            assert_eq!((pose.index, pose.waypoint()), (1, 1));
+            assert_eq!(rejected.count(ViolationKind::RobotStep), *feasible);
+            let msg = e.to_string();
+            assert!(msg.starts_with("waypoint 1 (planned pose 1): "), "{msg}");
+            assert!(msg.contains("planner.max_robot_step_m = 0.3 m"), "{msg}");
+            assert!(msg.contains(&format!("robot_step {feasible}")), "{msg}");
+        }
+        other => panic!("expected NoCandidateWithinStep, got {other:?}"),
+    }
+}
+
+#[test]
+fn a_step_bound_no_robot_can_keep_names_the_inserted_pose() {
+    // The line moves the payload 0.1 m per planned pose; robots cannot follow in 2 cm steps.
+    let mut cfg = Config::default();
+    cfg.planner.max_robot_step_m = 0.02;
+    cfg.validate().unwrap();
+    let t = Trajectory::example("line").unwrap();
+    for metric in Metric::ALL {
+        match plan(&cfg, &t, &options(metric, 500, 2)) {
+            Err(e @ PlanError::NoCandidateWithinStep { .. }) => {
+                let msg = e.to_string();
+                let PlanError::NoCandidateWithinStep {
+                    pose,
+                    samples,
+                    feasible,
+                    max_robot_step_m,
+                    rejected,
+                } = e
+                else {
+                    unreachable!()
+                };
+                assert_eq!(
+                    (pose.index, pose.trajectory_waypoint, pose.waypoint()),
+                    (1, 0, 1)
+                );
+                assert_eq!(pose.trajectory_s, 0.5);
+                assert!(!pose.is_waypoint());
+                assert_eq!((samples, max_robot_step_m), (500, 0.02));
+                assert!(feasible > 0 && feasible < samples);
+                assert_eq!(rejected.count(ViolationKind::RobotStep), feasible);
+                assert!(
+                    msg.starts_with(
+                        "planned pose 1, 50 % of the way from waypoint 0 to waypoint 1: "
+                    ),
+                    "{msg}"
+                );
+            }
+            other => panic!("expected NoCandidateWithinStep, got {other:?}"),
+        }
     }
 }
 
@@ -265,12 +424,14 @@ fn same_seed_same_plan_whatever_the_thread_count() {
     }
 }
 
-fn no_feasible(result: Result<Plan, PlanError>) -> (usize, usize, ViolationKind, String) {
+fn no_feasible(
+    result: Result<Plan, PlanError>,
+) -> (skyhook::planning::PoseRef, usize, ViolationKind, String) {
     match result {
         Err(e @ PlanError::NoFeasibleSample { .. }) => {
             let msg = e.to_string();
             let PlanError::NoFeasibleSample {
-                waypoint,
+                pose,
                 samples,
                 rejected,
                 dominant,
@@ -288,7 +449,7 @@ fn no_feasible(result: Result<Plan, PlanError>) -> (usize, usize, ViolationKind,
                 assert!(msg.contains(&format!("{} {count}", kind.name())), "{msg}");
             }
             assert!(rejected.count(dominant) <= samples);
-            (waypoint, samples, dominant, msg)
+            (pose, samples, dominant, msg)
         }
         other => panic!("expected NoFeasibleSample, got {other:?}"),
     }
@@ -302,11 +463,20 @@ fn a_tilt_no_sample_can_hold_names_the_waypoint_and_the_constraint() {
     cfg.validate().unwrap();
     let mut t = Trajectory::example("line").unwrap();
     t.waypoints[4].pose.roll = 1.3;
-    let (waypoint, samples, dominant, msg) =
+    // The roll rises 1.3 rad from waypoint 3 to 4: densified in 0.1 rad steps, the first pose
+    // too steep to hold lies on that segment, and the error names it and waypoint 4.
+    let (pose, samples, dominant, msg) =
         no_feasible(plan(&cfg, &t, &options(Metric::Distance, 2000, 1)));
-    assert_eq!((waypoint, samples), (4, 2000));
+    assert_eq!(samples, 2000);
+    assert_eq!((pose.trajectory_waypoint, pose.waypoint()), (3, 4), "{msg}");
+    assert!(!pose.is_waypoint());
     assert!(
-        msg.starts_with("waypoint 4: none of 2000 samples is feasible"),
+        msg.starts_with(&format!(
+            "planned pose {}, {:.0} % of the way from waypoint 3 to waypoint 4: none of 2000 \
+             samples is feasible",
+            pose.index,
+            100.0 * (pose.trajectory_s - 3.0)
+        )),
         "{msg}"
     );
     assert!(
@@ -324,9 +494,12 @@ fn a_workspace_that_excludes_the_robots_is_the_dominant_rejection() {
     cfg.validate().unwrap();
     let t = Trajectory::example("rotate120").unwrap();
     for metric in Metric::ALL {
-        let (waypoint, samples, dominant, msg) =
-            no_feasible(plan(&cfg, &t, &options(metric, 500, 9)));
-        assert_eq!((waypoint, samples), (0, 500));
+        let (pose, samples, dominant, msg) = no_feasible(plan(&cfg, &t, &options(metric, 500, 9)));
+        assert_eq!((pose.index, pose.waypoint(), samples), (0, 0, 500));
+        assert!(
+            msg.starts_with("waypoint 0 (planned pose 0): none of 500"),
+            "{msg}"
+        );
         assert_eq!(dominant, ViolationKind::Workspace, "{msg}");
         assert!(msg.contains("`workspace`"), "{msg}");
     }
@@ -358,7 +531,7 @@ fn bad_options_and_trajectories_are_input_errors() {
         ),
         "{e}"
     );
-    // 33 waypoints x 100000 samples is within limits per waypoint but the total is bounded too.
+    // 100000 samples is within limits per pose but the total over 1000 poses is bounded too.
     let long = Trajectory {
         waypoints: vec![t.waypoints[0]; 1000],
     };

@@ -265,6 +265,16 @@ fn schemas() -> Map<String, Value> {
         object(
             &[
                 ("index", count()),
+                (
+                    "trajectory_waypoint",
+                    json!({ "type": "integer", "minimum": 0,
+                            "description": "the trajectory waypoint the pose came from" }),
+                ),
+                (
+                    "trajectory_s",
+                    json!({ "type": "number", "minimum": 0,
+                            "description": "parameter along the trajectory (waypoint + fraction)" }),
+                ),
                 ("pose", r("EulerPose")),
                 ("params", vec3("free parameters (x1^, y1^, y2^)")),
                 ("robots", mat3("robot positions q_i in W (m)")),
@@ -286,7 +296,7 @@ fn schemas() -> Map<String, Value> {
                 ("samples_accepted", count()),
                 ("rejected", r("Rejections")),
             ],
-            &[("time_s", number())],
+            &[("time_s", number()), ("speed_m_s", number())],
         ),
     );
     add(
@@ -295,9 +305,11 @@ fn schemas() -> Map<String, Value> {
             &[
                 ("path_length", vec3("each robot's path length (m)")),
                 ("total_path_length", number()),
+                ("max_robot_step_m", number()),
                 ("min_cone_margin", number()),
                 ("min_eig_min", number()),
                 ("min_natural_frequency_hz", number()),
+                ("mean_natural_frequency_hz", number()),
                 ("max_tension", number()),
                 ("samples_tried", count()),
                 ("samples_accepted", count()),
@@ -313,6 +325,7 @@ fn schemas() -> Map<String, Value> {
                 ("metric", r("Metric")),
                 ("seed", count()),
                 ("samples_per_waypoint", count()),
+                ("trajectory_waypoints", count()),
                 ("waypoints", array(r("PlannedWaypoint"))),
                 ("totals", r("PlanTotals")),
             ],

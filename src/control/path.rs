@@ -10,7 +10,11 @@
 //!    near itself (the paper's circular trajectory starts and ends at the same place);
 //! 2. looks ahead to the goal `q(s_g)`, `s_g = s* + Delta s`: the goal parameter advances by
 //!    `ds = v_path dt` per step (`v_path` in waypoints per second), so the goal moves along the
-//!    path at `v_path`, and the lead `Delta s` stays in `[ds, max_lead_wp]`;
+//!    path at `v_path`, and the lead `Delta s` stays at least `ds` and at most `max_lead_wp`
+//!    *trajectory* waypoints: where the planner densified the trajectory (each planned pose
+//!    knows its parameter along the trajectory, [`PathFollower::with_trajectory_s`]), a lead
+//!    of one trajectory waypoint spans all the planned poses of that segment, so densification
+//!    changes neither the timing nor the lead of a mission;
 //! 3. if `q(s_g)` is not in Q_M (a predicate the caller passes, so control stays independent of
 //!    the planner), sweeps forward to the next feasible point, the next waypoint `q^{k+1}` at
 //!    worst, and lets the per-robot law navigate around the infeasible stretch.
@@ -72,6 +76,9 @@ pub struct PathFollower {
     segment_speeds_wp_s: Vec<f64>,
     max_advance_wp: f64,
     max_lead_wp: f64,
+    /// Each waypoint's parameter along the trajectory it was planned from, strictly
+    /// increasing; empty: the waypoints are the trajectory's (the identity).
+    trajectory_s: Vec<f64>,
     s: f64,
     s_goal: f64,
 }
@@ -95,6 +102,7 @@ impl PathFollower {
             segment_speeds_wp_s: Vec::new(),
             max_advance_wp: DEFAULT_MAX_ADVANCE_WP,
             max_lead_wp: DEFAULT_MAX_LEAD_WP,
+            trajectory_s: Vec::new(),
             s: 0.0,
             s_goal: 0.0,
         })
@@ -131,6 +139,74 @@ impl PathFollower {
         Ok(self)
     }
 
+    /// Tells the follower each waypoint's parameter along the trajectory it was planned from
+    /// (a planned pose's `trajectory_s`: k for trajectory waypoint k, fractions for poses the
+    /// planner inserted), one per waypoint, finite and strictly increasing. The goal's lead is
+    /// then bounded in trajectory waypoints.
+    pub fn with_trajectory_s(
+        mut self,
+        trajectory_s: Vec<f64>,
+    ) -> Result<PathFollower, ControlError> {
+        let bad = |reason: String| ControlError::Parameter {
+            field: "trajectory_s",
+            reason,
+        };
+        if trajectory_s.len() != self.waypoints.len() {
+            return Err(bad(format!(
+                "{} values for {} waypoints",
+                trajectory_s.len(),
+                self.waypoints.len()
+            )));
+        }
+        if let Some(k) = trajectory_s.iter().position(|v| !v.is_finite()) {
+            return Err(bad(format!("value {k} is {}", trajectory_s[k])));
+        }
+        if let Some(k) = trajectory_s.windows(2).position(|p| p[1] <= p[0]) {
+            return Err(bad(format!(
+                "must increase strictly: value {} ({}) is not above value {k} ({})",
+                k + 1,
+                trajectory_s[k + 1],
+                trajectory_s[k]
+            )));
+        }
+        self.trajectory_s = trajectory_s;
+        Ok(self)
+    }
+
+    /// The parameter along the trajectory at path parameter `s` (clamped to [0, n-1]).
+    fn trajectory_at(&self, s: f64) -> f64 {
+        let s = s.clamp(0.0, self.end_s());
+        if self.trajectory_s.is_empty() {
+            return s;
+        }
+        let k = (s.floor() as usize).min(self.waypoints.len() - 1);
+        match self.trajectory_s.get(k + 1) {
+            Some(next) => {
+                let u = self.trajectory_s[k];
+                u + (s - k as f64) * (next - u)
+            }
+            None => self.trajectory_s[k],
+        }
+    }
+
+    /// The path parameter at trajectory parameter `u` (the inverse of `trajectory_at`,
+    /// clamped to the path).
+    fn path_at(&self, u: f64) -> f64 {
+        let ts = &self.trajectory_s;
+        if ts.is_empty() {
+            return u.clamp(0.0, self.end_s());
+        }
+        if u <= ts[0] {
+            return 0.0;
+        }
+        // The first waypoint beyond u ends the segment u lies on.
+        let k = ts.partition_point(|&v| v <= u);
+        if k >= ts.len() {
+            return self.end_s();
+        }
+        (k - 1) as f64 + (u - ts[k - 1]) / (ts[k] - ts[k - 1])
+    }
+
     /// The path speed (waypoints/s) at parameter `s`.
     pub fn speed_at(&self, s: f64) -> f64 {
         if self.segment_speeds_wp_s.is_empty() {
@@ -147,7 +223,8 @@ impl PathFollower {
         Ok(self)
     }
 
-    /// Changes the bound on the goal's lead over the closest point (waypoints).
+    /// Changes the bound on the goal's lead over the closest point (trajectory waypoints, see
+    /// [`PathFollower::with_trajectory_s`]; planned waypoints without it).
     pub fn with_max_lead(mut self, max_lead_wp: f64) -> Result<PathFollower, ControlError> {
         check_positive("max_lead_wp", max_lead_wp)?;
         self.max_lead_wp = max_lead_wp;
@@ -244,8 +321,9 @@ impl PathFollower {
         let (s_closest, d2) = self.closest(q, self.s, self.s + self.max_advance_wp);
         self.s = s_closest;
         let ds = self.speed_at(self.s_goal) * dt_s;
+        let lead_end = self.path_at(self.trajectory_at(s_closest) + self.max_lead_wp);
         let s0 = (self.s_goal + ds)
-            .min(s_closest + self.max_lead_wp.max(ds))
+            .min(lead_end.max(s_closest + ds))
             .max(s_closest + ds)
             .min(end);
         self.s_goal = s0;
@@ -386,6 +464,45 @@ mod tests {
             (t.s_goal - t.s_closest - DEFAULT_MAX_LEAD_WP).abs() < 1e-9,
             "{t:?}"
         );
+    }
+
+    #[test]
+    fn the_lead_is_bounded_in_trajectory_waypoints() {
+        // Trajectory waypoints at x = 0, 1, 2; the planner split the second segment in four.
+        let xs = [0.0, 1.0, 1.25, 1.5, 1.75, 2.0];
+        let ts = vec![0.0, 1.0, 1.25, 1.5, 1.75, 2.0];
+        let wps: Vec<_> = xs.iter().map(|&x| config(x)).collect();
+        let f = PathFollower::new(wps, 10.0).unwrap();
+        assert!(f.clone().with_trajectory_s(vec![0.0, 1.0]).is_err());
+        assert!(
+            f.clone()
+                .with_trajectory_s(vec![0.0, 1.0, 1.0, 1.5, 1.75, 2.0])
+                .is_err()
+        );
+        assert!(
+            f.clone()
+                .with_trajectory_s(vec![0.0, 1.0, f64::NAN, 1.5, 1.75, 2.0])
+                .is_err()
+        );
+        let mut f = f.with_trajectory_s(ts).unwrap();
+        assert_eq!(f.trajectory_at(3.5), 1.625);
+        assert_eq!(f.path_at(1.625), 3.5);
+        assert_eq!(f.path_at(0.5), 0.5);
+        assert_eq!((f.path_at(-1.0), f.path_at(9.0)), (0.0, 5.0));
+        // Held at x = 1 (s = 1), the fast goal stops one trajectory waypoint ahead: x = 2,
+        // four planned waypoints on.
+        let mut t = f.update(&config(1.0), 0.05, |_| true).unwrap();
+        for _ in 0..100 {
+            t = f.update(&config(1.0), 0.05, |_| true).unwrap();
+        }
+        assert!((t.s_closest - 1.0).abs() < 1e-12, "{t:?}");
+        assert!((t.s_goal - 5.0).abs() < 1e-9, "{t:?}");
+        // Held at x = 0.5, one trajectory waypoint ahead is x = 1.5: s = 3.
+        f.reset(0.5);
+        for _ in 0..100 {
+            t = f.update(&config(0.5), 0.05, |_| true).unwrap();
+        }
+        assert!((t.s_goal - 3.0).abs() < 1e-9, "{t:?}");
     }
 
     #[test]

@@ -195,7 +195,11 @@ impl MissionExecutor {
             ));
         }
         let bad = |e: crate::control::ControlError| MissionError::BadPlan(e.to_string());
-        let mut follower = PathFollower::from_config(waypoints, &config.control).map_err(bad)?;
+        let mut follower = PathFollower::from_config(waypoints, &config.control)
+            .and_then(|f| {
+                f.with_trajectory_s(plan.waypoints.iter().map(|w| w.trajectory_s).collect())
+            })
+            .map_err(bad)?;
         // The trajectory's own timing, where it has one.
         if let Some(speeds) = plan.segment_speeds_wp_s(config.control.path_speed_wp_s) {
             follower = follower.with_segment_speeds(speeds).map_err(bad)?;

@@ -88,7 +88,8 @@ pub struct MissionStatus {
     pub phase: MissionPhase,
     /// Progress s along the plan, in [0, waypoints - 1].
     pub progress_s: f64,
-    /// Number of waypoints in the plan.
+    /// Number of planned poses in the plan (see `PlannedWaypoint::trajectory_s` to map the
+    /// progress back to the trajectory's waypoints).
     pub waypoints: usize,
     /// Metrics so far.
     pub metrics: MissionMetrics,

@@ -31,7 +31,7 @@ pub mod planner;
 mod search;
 pub mod trajectory;
 
-pub use plan::{Metric, Plan, PlanTotals, PlannedWaypoint, Rejections, Selection};
 pub use densify::{DensePose, MAX_POSES, densify};
+pub use plan::{Metric, Plan, PlanTotals, PlannedWaypoint, Rejections, Selection};
 pub use planner::{MAX_SAMPLES, MAX_TOTAL_SAMPLES, PlanError, PlanOptions, Planner, PoseRef, plan};
 pub use trajectory::{EXAMPLES, MAX_WAYPOINTS, Trajectory, TrajectoryError, Waypoint};

@@ -262,7 +262,10 @@ impl Plan {
         let timed = w
             .iter()
             .any(|p| p.time_s.is_some() || p.speed_m_s.is_some());
-        if !timed && w.len() == self.trajectory_waypoints {
+        let densified = w
+            .windows(2)
+            .any(|p| p[1].trajectory_s - p[0].trajectory_s != 1.0);
+        if !timed && !densified {
             return None;
         }
         let speeds = w
@@ -336,37 +339,51 @@ mod tests {
     use super::*;
 
     #[test]
-    fn segment_speeds_follow_the_trajectorys_timing() {
+    fn segment_speeds_follow_the_trajectorys_timing_through_densification() {
         use crate::planning::{Metric, PlanOptions, Planner, Trajectory};
         let config = crate::config::Config::default();
-        let mut traj = Trajectory::example("line").unwrap();
+        let planner = Planner::new(&config);
         let options = PlanOptions {
             samples: 300,
             ..PlanOptions::from_config(&config.planner, Metric::Distance)
         };
-        let untimed = Planner::new(&config).plan(&traj, &options).unwrap();
-        assert_eq!(untimed.segment_speeds_wp_s(0.25), None);
-        // Waypoints 0.2 m apart: times 0, 4, 6 s on the first three, a speed of 0.1 m/s into
-        // the fourth, nothing after.
+        // The circle is not densified: untimed, every segment at the default.
+        let circle = planner
+            .plan(&Trajectory::example("circle").unwrap(), &options)
+            .unwrap();
+        assert_eq!(circle.waypoints.len(), circle.trajectory_waypoints);
+        assert_eq!(circle.segment_speeds_wp_s(0.25), None);
+        // The line's 0.2 m segments are split in two: twice the planned waypoints per second
+        // keeps 0.25 trajectory waypoints per second.
+        let mut traj = Trajectory::example("line").unwrap();
+        let untimed = planner.plan(&traj, &options).unwrap();
+        assert_eq!(
+            (untimed.trajectory_waypoints, untimed.waypoints.len()),
+            (11, 21)
+        );
+        let v = untimed.segment_speeds_wp_s(0.25).unwrap();
+        assert_eq!(v.len(), 20);
+        assert!(v.iter().all(|&x| (x - 0.5).abs() < 1e-9), "{v:?}");
+        // Times 0, 4, 6 s on the first three waypoints, a speed of 0.1 m/s into the fourth,
+        // nothing after.
         traj.waypoints[0].time_s = Some(0.0);
         traj.waypoints[1].time_s = Some(4.0);
         traj.waypoints[2].time_s = Some(6.0);
         traj.waypoints[3].speed_m_s = Some(0.1);
-        let timed = Planner::new(&config).plan(&traj, &options).unwrap();
+        let timed = planner.plan(&traj, &options).unwrap();
         let v = timed.segment_speeds_wp_s(0.25).unwrap();
-        assert_eq!(v.len(), traj.waypoints.len() - 1);
-        assert!(
-            (v[0] - 0.25).abs() < 1e-12 && (v[1] - 0.5).abs() < 1e-12,
-            "{v:?}"
-        );
-        let step = (0..3)
-            .map(|k| {
-                (traj.waypoints[3].pose.position[k] - traj.waypoints[2].pose.position[k]).powi(2)
-            })
-            .sum::<f64>()
-            .sqrt();
-        assert!((v[2] - 0.1 / step).abs() < 1e-9, "{v:?}");
-        assert!(v[3..].iter().all(|&x| x == 0.25), "{v:?}");
+        let expect = [0.5, 0.5, 1.0, 1.0, 1.0, 1.0];
+        for (k, (got, want)) in v.iter().zip(expect).enumerate() {
+            assert!((got - want).abs() < 1e-9, "segment {k}: {v:?}");
+        }
+        assert!(v[6..].iter().all(|&x| (x - 0.5).abs() < 1e-9), "{v:?}");
+        assert_eq!(timed.waypoints[1].time_s, Some(2.0));
+        // Progress along the plan maps back to the trajectory.
+        assert_eq!(timed.trajectory_s_at(0.0), 0.0);
+        assert!((timed.trajectory_s_at(3.0) - 1.5).abs() < 1e-12);
+        assert!((timed.trajectory_s_at(2.5) - 1.25).abs() < 1e-12);
+        assert_eq!(timed.trajectory_s_at(99.0), 10.0);
+        assert_eq!(timed.trajectory_s_at(f64::NAN), 0.0);
     }
 
     #[test]
