@@ -559,3 +559,157 @@ fn bad_options_and_trajectories_are_input_errors() {
         other => panic!("{other:?}"),
     }
 }
+
+/// The choice a brute-force pass makes over the planner's own seeded samples
+/// ([`skyhook::planning::sample_params`]) of every densified pose: every sample through the
+/// closed-form inverse, the shared Q_M check and the stability filter (with its lowest natural
+/// frequency, [`lowest_mode`]), then the optimum over all sequences of candidates with every
+/// robot step within `planner.max_robot_step_m`, by a plain backward recursion over every pair
+/// of candidates: the sum of D_distance ([`skyhook::planning::configuration_distance`]) from
+/// the start with the largest cone margin among those that reach the end, or the largest sum of
+/// lowest frequencies for the frequency metric. Ties go to the earlier sample. Returns the
+/// chosen free parameters per pose.
+fn brute_force_choice(cfg: &Config, trajectory: &Trajectory, opts: &PlanOptions) -> Vec<[f64; 3]> {
+    use skyhook::mechanics::feasibility::{Limits, VehicleLimits, check_q_m};
+    use skyhook::mechanics::inverse::{InverseOutcome, InverseParams, solve_inverse};
+    use skyhook::mechanics::stability::lowest_mode;
+    use skyhook::planning::{configuration_distance, sample_params};
+    struct Cand {
+        params: [f64; 3],
+        robots: [Vec3; 3],
+        margin: f64,
+        hz: f64,
+    }
+    let payload = Payload::from_config(&cfg.payload);
+    let limits = Limits {
+        limits: &cfg.limits,
+        workspace: &cfg.workspace,
+    };
+    let vehicle = VehicleLimits::from_config(&cfg.limits, &cfg.vehicle);
+    let bound = cfg.planner.max_robot_step_m;
+    let mut violations = Vec::new();
+    let mut layers: Vec<Vec<Cand>> = Vec::new();
+    for (k, dense) in densify(trajectory, cfg).unwrap().iter().enumerate() {
+        let pose = dense.pose.to_pose();
+        let mut layer = Vec::new();
+        for params in sample_params(&cfg.planner, opts.seed, k, opts.samples) {
+            let InverseOutcome::Solved(sol) =
+                solve_inverse(&payload, &pose, &InverseParams::from_array(params)).unwrap()
+            else {
+                continue;
+            };
+            check_q_m(
+                &sol.robots_m,
+                &sol.attachments_m,
+                &sol.tensions_n,
+                &sol.cone,
+                limits,
+                &vehicle,
+                &mut violations,
+            );
+            let mode = lowest_mode(&payload, &pose, &sol.robots_m, &sol.tensions_n);
+            let unstable = mode.eig_min.is_nan() || mode.eig_min <= 0.0;
+            if !violations.is_empty() || unstable || !mode.frequency_hz.is_finite() {
+                continue;
+            }
+            layer.push(Cand {
+                params,
+                robots: sol.robots_m,
+                margin: sol.cone.margin,
+                hz: mode.frequency_hz,
+            });
+        }
+        assert!(!layer.is_empty(), "pose {k}: no sample passes");
+        layers.push(layer);
+    }
+    let node = |c: &Cand| match opts.metric {
+        Metric::Distance => 0.0,
+        Metric::Frequency => -c.hz,
+    };
+    let edge = |a: &Cand, b: &Cand| match opts.metric {
+        Metric::Distance => configuration_distance(&b.robots, &a.robots),
+        Metric::Frequency => 0.0,
+    };
+    let within = |a: &Cand, b: &Cand| (0..3).all(|i| (a.robots[i] - b.robots[i]).norm() <= bound);
+    // cost[k][i]: the best sum from candidate i of pose k to the end; next[k][i] its successor.
+    let n = layers.len();
+    let mut cost: Vec<Vec<f64>> = vec![layers[n - 1].iter().map(node).collect()];
+    let mut next: Vec<Vec<usize>> = vec![vec![0; layers[n - 1].len()]];
+    for k in (0..n - 1).rev() {
+        let (later, succ) = (&cost[0], &layers[k + 1]);
+        let mut c_k = Vec::new();
+        let mut n_k = Vec::new();
+        for a in &layers[k] {
+            let mut best = (f64::INFINITY, 0);
+            for (j, b) in succ.iter().enumerate() {
+                if within(a, b) && edge(a, b) + later[j] < best.0 {
+                    best = (edge(a, b) + later[j], j);
+                }
+            }
+            c_k.push(node(a) + best.0);
+            n_k.push(best.1);
+        }
+        cost.insert(0, c_k);
+        next.insert(0, n_k);
+    }
+    let first = &layers[0];
+    let mut start: Option<usize> = None;
+    for i in 0..first.len() {
+        if !cost[0][i].is_finite() {
+            continue;
+        }
+        let better = match start {
+            None => true,
+            Some(s) => {
+                let (by_margin, by_cost) =
+                    (first[i].margin - first[s].margin, cost[0][s] - cost[0][i]);
+                match opts.metric {
+                    Metric::Distance => by_margin > 0.0 || (by_margin == 0.0 && by_cost > 0.0),
+                    Metric::Frequency => by_cost > 0.0 || (by_cost == 0.0 && by_margin > 0.0),
+                }
+            }
+        };
+        if better {
+            start = Some(i);
+        }
+    }
+    let mut i = start.expect("a start that reaches the end");
+    let mut chosen = vec![first[i].params];
+    for k in 0..n - 1 {
+        i = next[k][i];
+        chosen.push(layers[k + 1][i].params);
+    }
+    chosen
+}
+
+#[test]
+fn the_planners_choice_is_the_brute_force_optimum_over_its_samples() {
+    let cfg = Config::default();
+    for (name, metric, samples, seed) in [
+        ("circle", Metric::Distance, 600, 7),
+        ("rotate120", Metric::Distance, 2000, 1),
+        ("line", Metric::Frequency, 600, 3),
+        ("circle", Metric::Frequency, 600, 5),
+    ] {
+        let trajectory = Trajectory::example(name).unwrap();
+        let opts = options(metric, samples, seed);
+        let planned = plan(&cfg, &trajectory, &opts).unwrap();
+        let brute = brute_force_choice(&cfg, &trajectory, &opts);
+        assert_eq!(planned.waypoints.len(), brute.len());
+        for (k, (w, want)) in planned.waypoints.iter().zip(&brute).enumerate() {
+            assert_eq!(
+                w.params,
+                *want,
+                "{name}, {} metric, pose {k}: the planner chose {:?}, the brute force {want:?}",
+                metric.name(),
+                w.params
+            );
+        }
+        let first = &planned.waypoints[0];
+        let expected = match metric {
+            Metric::Distance => Selection::MaxConeMargin,
+            Metric::Frequency => Selection::MaxFrequency,
+        };
+        assert_eq!(first.selection, expected, "{name}");
+    }
+}

@@ -219,6 +219,7 @@ impl From<SolveError> for ApiError {
 
 impl From<PlanError> for ApiError {
     fn from(e: PlanError) -> ApiError {
+        let message = e.to_string();
         match e {
             PlanError::Trajectory(t) => t.into(),
             PlanError::Options { field, reason } => ApiError::invalid(field, reason),
@@ -236,7 +237,7 @@ impl From<PlanError> for ApiError {
                     "dominant": dominant,
                     "rejected": rejected,
                 });
-                infeasible(e.to_string(), pose.waypoint(), details)
+                infeasible(message, pose.waypoint(), details)
             }
             PlanError::NoCandidateWithinStep {
                 pose,
@@ -255,7 +256,7 @@ impl From<PlanError> for ApiError {
                     "dominant": ViolationKind::RobotStep,
                     "rejected": rejected,
                 });
-                infeasible(e.to_string(), pose.waypoint(), details)
+                infeasible(message, pose.waypoint(), details)
             }
         }
     }

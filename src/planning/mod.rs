@@ -33,5 +33,8 @@ pub mod trajectory;
 
 pub use densify::{DensePose, MAX_POSES, densify};
 pub use plan::{Metric, Plan, PlanTotals, PlannedWaypoint, Rejections, Selection};
-pub use planner::{MAX_SAMPLES, MAX_TOTAL_SAMPLES, PlanError, PlanOptions, Planner, PoseRef, plan};
+pub use planner::{
+    MAX_SAMPLES, MAX_TOTAL_SAMPLES, PlanError, PlanOptions, Planner, PoseRef,
+    configuration_distance, plan, sample_params,
+};
 pub use trajectory::{EXAMPLES, MAX_WAYPOINTS, Trajectory, TrajectoryError, Waypoint};

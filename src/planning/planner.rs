@@ -41,7 +41,8 @@
 
 use super::densify::{DensePose, densify};
 use super::plan::{Metric, Plan, PlanTotals, PlannedWaypoint, Rejections, Selection};
-use super::search::{EdgeCost, Node, Paths, configuration_distance};
+pub use super::search::configuration_distance;
+use super::search::{EdgeCost, Node, Paths};
 use super::trajectory::{Trajectory, TrajectoryError};
 use crate::config::{Config, PlannerConfig};
 use crate::mechanics::feasibility::{Limits, VehicleLimits, check_q_m, check_stability};
@@ -169,8 +170,8 @@ pub enum PlanError {
         pose: PoseRef,
         /// Samples drawn there.
         samples: usize,
-        /// Samples rejected per constraint.
-        rejected: Rejections,
+        /// Samples rejected per constraint (boxed: the error stays small).
+        rejected: Box<Rejections>,
         /// The constraint that rejected the most samples.
         dominant: ViolationKind,
     },
@@ -190,8 +191,9 @@ pub enum PlanError {
         feasible: usize,
         /// The bound (m).
         max_robot_step_m: f64,
-        /// Samples rejected per constraint; `robot_step` counts the `feasible` ones.
-        rejected: Rejections,
+        /// Samples rejected per constraint; `robot_step` counts the `feasible` ones (boxed: the
+        /// error stays small).
+        rejected: Box<Rejections>,
     },
 }
 
@@ -271,7 +273,7 @@ impl Planner {
                 return Err(PlanError::NoFeasibleSample {
                     pose: PoseRef::of(k, dense),
                     samples: options.samples,
-                    rejected: screened.rejected,
+                    rejected: Box::new(screened.rejected),
                     dominant,
                 });
             }
@@ -419,7 +421,7 @@ impl Planner {
                     samples: options.samples,
                     feasible,
                     max_robot_step_m: bound,
-                    rejected: layer.rejected,
+                    rejected: Box::new(layer.rejected),
                 });
             }
         };
@@ -554,8 +556,9 @@ fn check_sampling_box(cfg: &PlannerConfig) -> Result<(), PlanError> {
 }
 
 /// The `n` samples of pose `k`: uniform in `param_min..param_max`, from ChaCha8 seeded with
-/// `seed` on stream `k`.
-fn sample_params(cfg: &PlannerConfig, seed: u64, k: usize, n: usize) -> Vec<[f64; 3]> {
+/// `seed` on stream `k` (the free parameters (x1^, y1^, y2^), dimensionless). The planner's own
+/// stream, public so that a check can replay it.
+pub fn sample_params(cfg: &PlannerConfig, seed: u64, k: usize, n: usize) -> Vec<[f64; 3]> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(k as u64);
     (0..n)

@@ -54,7 +54,7 @@ impl EdgeCost {
 }
 
 /// D_distance: the Euclidean norm of the stacked 9-vector q - q_prev (m).
-pub(crate) fn configuration_distance(q: &[Vec3; 3], prev: &[Vec3; 3]) -> f64 {
+pub fn configuration_distance(q: &[Vec3; 3], prev: &[Vec3; 3]) -> f64 {
     (0..3)
         .map(|i| (q[i] - prev[i]).norm_squared())
         .sum::<f64>()
