@@ -25,6 +25,8 @@
 //! | [`store`] | SQLite persistence of trajectories, plans and missions (WAL, synchronous FULL) |
 //! | [`api`] | the operator HTTP + websocket API (axum), OpenAPI document, dashboard |
 //! | [`demo`] | `skyhook demo`: simulator process + gateway + API, flies an example, prints Table 1 |
+//! | [`lockstep`] | the ground station and the simulator in one process on one virtual clock, over in-memory MAVLink |
+//! | [`report`] | `skyhook report`: the paper's experiments (Table 1, Fig. 5, Fig. 6, the frequency check) flown in lockstep, as JSON and HTML |
 
 pub use skyhook_core::{cli, config, frames, link};
 
@@ -32,7 +34,9 @@ pub mod api;
 pub mod control;
 pub mod demo;
 pub mod gateway;
+pub mod lockstep;
 pub mod mechanics;
 pub mod planning;
+pub mod report;
 pub mod solve;
 pub mod store;

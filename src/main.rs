@@ -58,6 +58,9 @@ enum Command {
     /// the paper's circle and prints its Table 1. Keeps serving the dashboard until Ctrl-C
     /// unless --exit-after.
     Demo(DemoArgs),
+    /// Fly the paper's experiments in lockstep (Table 1 over seeds 1..=N, Fig. 5, Fig. 6, the
+    /// frequency check) and write DIR/report.html and DIR/report.json.
+    Report(ReportArgs),
     /// Serve the operator API and dashboard, flying missions over MAVLink/UDP until Ctrl-C or
     /// SIGTERM. Prints the URL it serves on.
     Serve {
@@ -208,6 +211,85 @@ struct DemoArgs {
     data_dir: Option<PathBuf>,
 }
 
+/// Options of `skyhook report`.
+#[derive(Args)]
+struct ReportArgs {
+    /// Configuration file (TOML).
+    #[arg(long, default_value = "config/default.toml")]
+    config: PathBuf,
+    /// The lab's realism for Table 1 and Fig. 6 (simulator settings, TOML).
+    #[arg(long, default_value = "config/sim-lab.toml")]
+    sim: PathBuf,
+    /// Directory to write report.html and report.json into.
+    #[arg(long)]
+    out: PathBuf,
+    /// Print report.json on stdout too.
+    #[arg(long)]
+    json: bool,
+    /// Table 1 trials (simulator seeds 1..=N).
+    #[arg(long, default_value_t = 6, value_parser = clap::value_parser!(u64).range(1..=64))]
+    trials: u64,
+    /// Fig. 5's impulse (N s).
+    #[arg(long, default_value_t = skyhook::report::DEFAULT_IMPULSE_N_S, allow_hyphen_values = true)]
+    impulse: f64,
+}
+
+/// The progress bar of `skyhook report` (simulated seconds flown, on stderr).
+struct Bar(indicatif::ProgressBar);
+
+impl skyhook::report::Progress for Bar {
+    fn planned(&self, total_s: u64) {
+        self.0.set_length(total_s);
+    }
+    fn flown(&self, seconds: u64) {
+        self.0.inc(seconds);
+    }
+    fn finished(&self, what: &str) {
+        self.0.println(format!("done: {what}"));
+    }
+}
+
+/// `skyhook report`: see [`skyhook::report`].
+fn report(args: ReportArgs) -> Result<()> {
+    let config = load_config(&args.config)?;
+    let lab_sim = firmware_sim::SimConfig::load(&args.sim)
+        .with_context(|| format!("argument `--sim` ({})", args.sim.display()))?;
+    if !(args.impulse.is_finite() && args.impulse >= 0.0) {
+        anyhow::bail!("argument `--impulse`: must be a finite number >= 0 N s, got {}", args.impulse);
+    }
+    let scratch = std::env::temp_dir().join(format!("skyhook-report-{}", std::process::id()));
+    let options = skyhook::report::ReportOptions {
+        trials: usize::try_from(args.trials).context("argument `--trials`")?,
+        lab_sim,
+        impulse_n_s: args.impulse,
+        scratch_dir: scratch.display().to_string(),
+    };
+    let bar = indicatif::ProgressBar::new(1);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} simulated s ({eta} left)",
+        )
+        .context("progress bar template")?
+        .progress_chars("=> "),
+    );
+    let started = std::time::Instant::now();
+    let rep = skyhook::report::run(&config, &options, &Bar(bar.clone()));
+    bar.finish_and_clear();
+    std::fs::remove_dir_all(&scratch).ok();
+    let rep = rep?;
+    let json = skyhook::report::write(&args.out, &rep, &config)
+        .with_context(|| format!("argument `--out` ({})", args.out.display()))?;
+    eprintln!(
+        "wrote {0}/report.html and {0}/report.json in {1:.1} s",
+        args.out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    if args.json {
+        println!("{json}");
+    }
+    Ok(())
+}
+
 /// `skyhook demo`: see [`skyhook::demo`].
 fn demo(args: DemoArgs) -> Result<()> {
     let mut config = load_config(&args.config)?;
@@ -326,6 +408,7 @@ fn run(cli: Cli) -> Result<()> {
             data_dir,
         } => serve(config, bind, data_dir),
         Command::Demo(args) => demo(args),
+        Command::Report(args) => report(args),
     }
 }
 

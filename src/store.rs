@@ -848,11 +848,13 @@ mod tests {
             vehicles: Vec::new(),
             robots_m: Vec::new(),
             robot_goals_m: Vec::new(),
+            robot_references_m: Vec::new(),
             payload: crate::gateway::mission::PayloadTelemetry {
                 measured: None,
                 desired: None,
                 tensions_n: None,
                 cone_margin: None,
+                equilibrium_cone_margin: None,
             },
             mission: Some(status(id, phase, t)),
         };

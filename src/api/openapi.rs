@@ -373,6 +373,7 @@ fn schemas() -> Map<String, Value> {
         object(
             &[
                 ("robot_rms_m", number()),
+                ("robot_along_track_rms_m", number()),
                 ("payload_com_rms_m", number()),
                 ("payload_orientation_rms_deg", number()),
                 ("min_cone_margin", number_or_null()),
@@ -473,6 +474,7 @@ fn schemas() -> Map<String, Value> {
                 ("desired", or_null(r("EulerPose"))),
                 ("tensions_n", or_null(vec3("N"))),
                 ("cone_margin", number_or_null()),
+                ("equilibrium_cone_margin", number_or_null()),
             ],
             &[],
         ),
@@ -485,6 +487,7 @@ fn schemas() -> Map<String, Value> {
                 ("vehicles", array(r("VehicleState"))),
                 ("robots_m", array(or_null(vec3("W (m)")))),
                 ("robot_goals_m", array(or_null(vec3("W (m)")))),
+                ("robot_references_m", array(or_null(vec3("W (m)")))),
                 ("payload", r("PayloadTelemetry")),
                 ("mission", or_null(r("MissionStatus"))),
                 (

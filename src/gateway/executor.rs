@@ -8,9 +8,18 @@
 //!
 //! Phases: preflight (links, arming, start configuration) -> streaming setpoints -> OFFBOARD for
 //! all -> following -> completed (the team holds at the end). Any vehicle lost or out of
-//! OFFBOARD, stale motion capture, or a measured cone margin / tension beyond its threshold for
-//! `failsafe.persistence_s` makes the whole team hold where it is (one robot flying off would
-//! drag the payload), and so does an abort.
+//! OFFBOARD, stale motion capture, or for `failsafe.persistence_s`: the cone margin of the
+//! measured robots' equilibrium (the direct problem at the measured robot positions:
+//! Proposition 1 is about equilibria, not about the swinging payload) below its threshold, a
+//! cable estimated slack (geometrically, from the measured robots and payload), or an estimated
+//! tension above its threshold, makes the whole team hold where it is (one robot flying off
+//! would drag the payload), and so does an abort.
+//!
+//! References (what the metrics compare with): the payload's reference at progress s* is the
+//! equilibrium of the planned configuration q(s*) (the direct problem, not a slerp between
+//! waypoints); the robots' error is cross-track (from q(s*), the closest point) and
+//! along-track (the lag of q(s*) behind the time-indexed reference q(s_ref(t)), s_ref advancing
+//! at the path speed from the start of following). The instantaneous pose stays in telemetry.
 //!
 //! The executor owns no I/O and no clock: the gateway calls [`MissionExecutor::tick`] with the
 //! time, the registry and the motion capture, sends the [`Action`]s it returns and reports
@@ -18,7 +27,7 @@
 
 use crate::config::Config;
 use crate::control::{
-    LawSettings, MavAttitudeSetpoint, PathFollower, PayloadState, RobotLaw, RobotState,
+    LawSettings, MavAttitudeSetpoint, PathFollower, PathTarget, PayloadState, RobotLaw, RobotState,
     VehicleController, VehicleState as ControllerInput, VelocityEstimator,
     pid::cable_forces_on_robots_n,
 };
@@ -33,10 +42,13 @@ use crate::link::px4::Px4Mode;
 use crate::mechanics::cone::cone_report;
 use crate::mechanics::feasibility::{Limits, VehicleLimits, check_q_m};
 use crate::mechanics::statics::equilibrium_tensions;
-use crate::mechanics::{DirectSolver, EulerPose, Payload, Pose, Vec3, Violation};
+use crate::mechanics::{
+    DirectSolver, Equilibrium, EulerPose, Payload, Pose, Tensions, Vec3, Violation,
+};
 use crate::planning::Plan;
 use mavlink::dialects::common::MavCmd;
 use nalgebra::UnitQuaternion;
+use serde::Serialize;
 use std::sync::Arc;
 
 /// Something the gateway must send.
@@ -58,17 +70,67 @@ pub enum Action {
     },
 }
 
-/// What the executor shows of its last control step (for telemetry).
+/// What the executor shows of its last control step (for telemetry and the report).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct StepView {
+    /// When the last control step ran (s on the gateway clock).
+    pub time_s: Option<f64>,
     /// Robot goals of the last step (m).
     pub goals_m: Option<[Vec3; 3]>,
-    /// Payload pose the plan asks for at the current progress.
+    /// Progress s*: the closest point of the planned path to the measured configuration.
+    pub progress_s: Option<f64>,
+    /// The time-indexed reference's parameter s_ref (advances at the path speed).
+    pub reference_s: Option<f64>,
+    /// The time-indexed reference configuration q(s_ref) (m).
+    pub robot_references_m: Option<[Vec3; 3]>,
+    /// Each robot's cross-track error |q_i - q_i(s*)| (m), while following.
+    pub robot_cross_track_m: Option<[f64; 3]>,
+    /// Each robot's along-track lag |q_i(s_ref) - q_i(s*)| (m), while following.
+    pub robot_along_track_m: Option<[f64; 3]>,
+    /// The payload's reference at s*: the equilibrium of q(s*).
     pub desired_payload: Option<EulerPose>,
+    /// How the reference was obtained.
+    pub reference_kind: Option<ReferenceKind>,
     /// Tensions the statics predict at the measured configuration (N).
     pub tensions_n: Option<[f64; 3]>,
-    /// Measured cone margin.
+    /// Cone margin of the measured robots about the measured (instantaneous, swinging) pose.
     pub cone_margin: Option<f64>,
+    /// The equilibrium of the measured robot positions (the direct problem).
+    pub equilibrium: Option<EquilibriumView>,
+}
+
+/// How the payload's reference at the current progress was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReferenceKind {
+    /// The unique equilibrium of the planned configuration q(s) (the direct problem).
+    Equilibrium,
+    /// q(s) has no unique equilibrium: the neighbouring waypoints' poses, interpolated.
+    Interpolated,
+}
+
+/// The equilibrium of the measured robot positions, as the failsafe judges it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EquilibriumView {
+    /// The payload pose at the equilibrium; `None` when the relaxation was not rigid.
+    pub pose: Option<Pose>,
+    /// The nine cone coordinates eta_ij of the robots about it.
+    pub eta: [[f64; 3]; 3],
+    /// min_ij eta_ij when the equilibrium is rigid; NaN otherwise.
+    pub margin: f64,
+    /// Cable tensions at the equilibrium (N).
+    pub tensions_n: [f64; 3],
+}
+
+impl EquilibriumView {
+    fn of(eq: &Equilibrium) -> EquilibriumView {
+        EquilibriumView {
+            pose: eq.pose.filter(|_| eq.rigid()),
+            eta: eq.cone.eta,
+            margin: rigid_margin(Some(eq)),
+            tensions_n: eq.tensions_n,
+        }
+    }
 }
 
 /// A threshold that must stay crossed for a while before it counts.
@@ -91,6 +153,7 @@ impl Persistence {
 #[derive(Debug, Clone, Default)]
 struct MetricSums {
     robot_sq: f64,
+    along_sq: f64,
     com_sq: f64,
     angle_sq_deg: f64,
     samples: u64,
@@ -111,6 +174,7 @@ impl MetricSums {
         };
         MissionMetrics {
             robot_rms_m: (self.robot_sq / n).sqrt(),
+            robot_along_track_rms_m: (self.along_sq / n).sqrt(),
             payload_com_rms_m: (self.com_sq / n).sqrt(),
             payload_orientation_rms_deg: (self.angle_sq_deg / n).sqrt(),
             min_cone_margin: self.min_cone_margin,
@@ -150,6 +214,9 @@ pub struct MissionExecutor {
     estimator: VelocityEstimator,
     direct: DirectSolver,
     goal_pose_guess: Option<Pose>,
+    reference_guess: Option<Pose>,
+    equilibrium_guess: Option<Pose>,
+    s_ref: f64,
     vehicle_limits: VehicleLimits,
     violations: Vec<Violation>,
     arm_requested: [bool; 3],
@@ -159,6 +226,7 @@ pub struct MissionExecutor {
     end_reached_s: Option<f64>,
     last_tick_s: Option<f64>,
     cone_alarm: Persistence,
+    slack_alarm: Persistence,
     tension_alarm: Persistence,
     sums: MetricSums,
     view: StepView,
@@ -232,6 +300,9 @@ impl MissionExecutor {
             controllers,
             estimator,
             goal_pose_guess: None,
+            reference_guess: None,
+            equilibrium_guess: None,
+            s_ref: 0.0,
             vehicle_limits,
             violations: Vec::new(),
             arm_requested: [false; 3],
@@ -241,6 +312,7 @@ impl MissionExecutor {
             end_reached_s: None,
             last_tick_s: None,
             cone_alarm: Persistence::default(),
+            slack_alarm: Persistence::default(),
             tension_alarm: Persistence::default(),
             sums: MetricSums::default(),
             view: StepView::default(),
@@ -306,6 +378,7 @@ impl MissionExecutor {
         self.event(now_s, text);
         if phase == MissionPhase::Following {
             self.sums.following_since_s = Some(now_s);
+            self.s_ref = 0.0;
         }
         if self.phase == MissionPhase::Following {
             self.sums.following_until_s = Some(now_s);
@@ -573,46 +646,17 @@ impl MissionExecutor {
         let weight = self.payload.weight_n();
         let cone = cone_report(&attachments, &q);
         let tensions = equilibrium_tensions(&attachments, &q, &pose.position_m, weight);
+        let equilibrium = self.measured_equilibrium(&q, &pose);
+        self.view.time_s = Some(now_s);
         self.view.cone_margin = cone.margin.is_finite().then_some(cone.margin);
         self.view.tensions_n = Some(tensions.tensions_n);
+        self.view.equilibrium = equilibrium.map(|eq| EquilibriumView::of(&eq));
 
         // The coordinated goal (Sect. 5.2). While streaming and entering OFFBOARD the goal is
         // the start configuration; progress begins once every vehicle follows.
         let following = self.phase == MissionPhase::Following;
         let target = if following {
-            // q(s) is in Q_M when the payload hangs uniquely below it (direct problem) and the
-            // configuration passes the planner's own checks.
-            let limits = Limits {
-                limits: &self.config.limits,
-                workspace: &self.config.workspace,
-            };
-            let vehicle = &self.vehicle_limits;
-            let direct = &mut self.direct;
-            let guess = &mut self.goal_pose_guess;
-            let violations = &mut self.violations;
-            let feasible = |g: &[Vec3; 3]| {
-                let rep = match guess {
-                    Some(p) => direct.solve_warm(g, p),
-                    None => direct.solve(g),
-                };
-                match rep.ok().and_then(|r| r.equilibrium) {
-                    Some(eq) if eq.unique() => {
-                        *guess = eq.pose;
-                        check_q_m(
-                            g,
-                            &eq.attachments_m,
-                            &eq.tensions_n,
-                            &eq.cone,
-                            limits,
-                            vehicle,
-                            violations,
-                        );
-                        violations.is_empty()
-                    }
-                    _ => false,
-                }
-            };
-            match self.follower.update(&q, dt_s, feasible) {
+            match self.coordinated_target(&q, dt_s) {
                 Ok(t) => Some(t),
                 Err(e) => {
                     self.hold_team(
@@ -629,42 +673,26 @@ impl MissionExecutor {
         let goals = target.map_or(self.follower.at(0.0), |t| t.goal_m);
         self.view.goals_m = Some(goals);
         let s_now = target.map_or(0.0, |t| t.s_closest);
-        let desired_pose = planned_pose_at(&self.plan, s_now);
+        self.view.progress_s = Some(s_now);
+        let (desired_pose, kind) = self.reference_at(s_now);
         self.view.desired_payload = Some(desired_pose.to_euler_pose());
-
-        // Each robot's own law, then its own setpoint controller.
-        let payload_state = PayloadState::new(&self.payload, &pose, self.estimator.twist_or_rest());
-        let cable_forces = self.cable_feed_forward(&q, &pose, &tensions.tensions_n);
-        let mut setpoints = Vec::with_capacity(3);
-        for i in 0..3 {
-            let input = RobotState {
-                position_m: q[i],
-                desired_m: goals[i],
-                payload: payload_state,
-            };
-            let step = self.laws[i]
-                .update(&input, dt_s)
-                .map_err(|e| format!("robot {} law: {e}", i + 1))
-                .and_then(|cmd| {
-                    let state = ControllerInput {
-                        position_m: q[i],
-                        velocity_m_s: v[i],
-                        commanded_velocity_m_s: cmd.velocity_m_s,
-                        cable_force_n: cable_forces[i],
-                        yaw_rad: 0.0,
-                    };
-                    self.controllers[i]
-                        .update(&state, dt_s)
-                        .map_err(|e| format!("vehicle {} setpoint: {e}", i + 1))
-                });
-            match step {
-                Ok(sp) => setpoints.push(sp.mav),
-                Err(why) => {
-                    self.hold_team(MissionPhase::Failsafe, why, now_s);
-                    return self.stream_hold(dt_s, mocap, vehicles, out);
-                }
-            }
+        self.view.reference_kind = Some(kind);
+        if following {
+            self.s_ref = (self.s_ref + self.follower.speed_at(self.s_ref) * dt_s)
+                .min(self.follower.end_s());
         }
+        let reference = self.follower.at(self.s_ref);
+        self.view.reference_s = Some(self.s_ref);
+        self.view.robot_references_m = Some(reference);
+
+        let feed_forward = self.cable_feed_forward(&q, &pose, equilibrium.as_ref(), &tensions);
+        let setpoints = match self.robot_setpoints(&pose, &q, &v, &goals, &feed_forward, dt_s) {
+            Ok(s) => s,
+            Err(why) => {
+                self.hold_team(MissionPhase::Failsafe, why, now_s);
+                return self.stream_hold(dt_s, mocap, vehicles, out);
+            }
+        };
         for (vehicle, setpoint) in setpoints.into_iter().enumerate() {
             if following {
                 self.sums.setpoints[vehicle] += 1;
@@ -687,35 +715,142 @@ impl MissionExecutor {
                 self.enter(MissionPhase::Following, now_s, "every vehicle in OFFBOARD");
             }
             MissionPhase::Following => {
-                self.record(
-                    &pose,
-                    &q,
-                    &tensions.tensions_n,
-                    cone.margin,
-                    &desired_pose,
-                    s_now,
-                );
-                self.check_limits(now_s, cone.margin, &tensions.tensions_n);
-                if let Some(t) = target
-                    && t.finished
-                    && self.phase == MissionPhase::Following
-                {
-                    let end = self.follower.at(self.follower.end_s());
-                    let err = (0..3).map(|i| (q[i] - end[i]).norm()).fold(0.0, f64::max);
-                    let since = *self.end_reached_s.get_or_insert(now_s);
-                    if err <= self.config.mission.finish_tolerance_m
-                        || now_s - since >= self.config.mission.finish_timeout_s
-                    {
-                        self.sums.following_until_s = Some(now_s);
-                        self.hold_team(
-                            MissionPhase::Completed,
-                            format!("end of the plan reached (largest robot error {err:.3} m)"),
-                            now_s,
-                        );
-                    }
+                let margin = rigid_margin(equilibrium.as_ref());
+                self.record(&pose, &q, &tensions.tensions_n, margin, &desired_pose, s_now);
+                let slack = self.slack_cable(&attachments, &q);
+                self.check_limits(now_s, margin, slack, &tensions.tensions_n);
+                if let Some(t) = target {
+                    self.check_finished(now_s, &q, &t);
                 }
             }
             _ => {}
+        }
+    }
+
+    /// The goal q(s* + ds) of Sect. 5.2, swept forward past configurations outside Q_M. A
+    /// configuration is in Q_M when the payload hangs uniquely below it (the direct problem,
+    /// warm-started from the previous goal's equilibrium) and it passes the planner's checks.
+    fn coordinated_target(
+        &mut self,
+        q: &[Vec3; 3],
+        dt_s: f64,
+    ) -> Result<PathTarget, crate::control::ControlError> {
+        let limits = Limits {
+            limits: &self.config.limits,
+            workspace: &self.config.workspace,
+        };
+        let vehicle = &self.vehicle_limits;
+        let direct = &mut self.direct;
+        let guess = &mut self.goal_pose_guess;
+        let violations = &mut self.violations;
+        let feasible = |g: &[Vec3; 3]| match unique_equilibrium(direct, g, guess.as_ref()) {
+            Some(eq) => {
+                *guess = eq.pose;
+                check_q_m(
+                    g,
+                    &eq.attachments_m,
+                    &eq.tensions_n,
+                    &eq.cone,
+                    limits,
+                    vehicle,
+                    violations,
+                );
+                violations.is_empty()
+            }
+            None => false,
+        };
+        self.follower.update(q, dt_s, feasible)
+    }
+
+    /// The payload's reference at progress `s`: the equilibrium of the planned configuration
+    /// q(s) (the direct problem, warm-started from the previous step's reference). Where q(s)
+    /// has no unique equilibrium (a stretch of the straight-line path outside Q_M), the poses
+    /// of the neighbouring waypoints interpolated instead, and the kind says so.
+    fn reference_at(&mut self, s: f64) -> (Pose, ReferenceKind) {
+        let q_s = self.follower.at(s);
+        let guess = self
+            .reference_guess
+            .unwrap_or_else(|| planned_pose_at(&self.plan, s));
+        match unique_equilibrium(&mut self.direct, &q_s, Some(&guess)).and_then(|eq| eq.pose) {
+            Some(pose) => {
+                self.reference_guess = Some(pose);
+                (pose, ReferenceKind::Equilibrium)
+            }
+            None => (planned_pose_at(&self.plan, s), ReferenceKind::Interpolated),
+        }
+    }
+
+    /// The equilibrium of the measured robot positions (the direct problem, warm-started from
+    /// the previous step's, else from the measured pose): what the payload would settle to if
+    /// the robots stopped here. `None` when the solver found no equilibrium at all.
+    fn measured_equilibrium(&mut self, q: &[Vec3; 3], measured: &Pose) -> Option<Equilibrium> {
+        let guess = self.equilibrium_guess.unwrap_or(*measured);
+        let eq = self
+            .direct
+            .solve_warm(q, &guess)
+            .ok()
+            .and_then(|r| r.equilibrium)?;
+        if eq.rigid() {
+            self.equilibrium_guess = eq.pose;
+        }
+        Some(eq)
+    }
+
+    /// Each robot's own law (eq. 15, fed only its own position and goal and the payload's pose
+    /// and velocity), then its own setpoint controller. An error names the robot.
+    fn robot_setpoints(
+        &mut self,
+        pose: &Pose,
+        q: &[Vec3; 3],
+        v: &[Vec3; 3],
+        goals: &[Vec3; 3],
+        cable_forces: &[Vec3; 3],
+        dt_s: f64,
+    ) -> Result<Vec<MavAttitudeSetpoint>, String> {
+        let payload_state = PayloadState::new(&self.payload, pose, self.estimator.twist_or_rest());
+        let mut setpoints = Vec::with_capacity(3);
+        for i in 0..3 {
+            let input = RobotState {
+                position_m: q[i],
+                desired_m: goals[i],
+                payload: payload_state,
+            };
+            let cmd = self.laws[i]
+                .update(&input, dt_s)
+                .map_err(|e| format!("robot {} law: {e}", i + 1))?;
+            let state = ControllerInput {
+                position_m: q[i],
+                velocity_m_s: v[i],
+                commanded_velocity_m_s: cmd.velocity_m_s,
+                cable_force_n: cable_forces[i],
+                yaw_rad: 0.0,
+            };
+            let sp = self.controllers[i]
+                .update(&state, dt_s)
+                .map_err(|e| format!("vehicle {} setpoint: {e}", i + 1))?;
+            setpoints.push(sp.mav);
+        }
+        Ok(setpoints)
+    }
+
+    /// Completes the mission once the progress reached the end and every robot is within
+    /// `mission.finish_tolerance_m` of its final position (or `mission.finish_timeout_s` later).
+    fn check_finished(&mut self, now_s: f64, q: &[Vec3; 3], target: &PathTarget) {
+        if !target.finished || self.phase != MissionPhase::Following {
+            return;
+        }
+        let end = self.follower.at(self.follower.end_s());
+        let err = (0..3).map(|i| (q[i] - end[i]).norm()).fold(0.0, f64::max);
+        let since = *self.end_reached_s.get_or_insert(now_s);
+        if err <= self.config.mission.finish_tolerance_m
+            || now_s - since >= self.config.mission.finish_timeout_s
+        {
+            self.sums.following_until_s = Some(now_s);
+            self.hold_team(
+                MissionPhase::Completed,
+                format!("end of the plan reached (largest robot error {err:.3} m)"),
+                now_s,
+            );
         }
     }
 
@@ -784,7 +919,8 @@ impl MissionExecutor {
         let attachments = self.payload.attachments_world(&pose);
         let statics =
             equilibrium_tensions(&attachments, &q, &pose.position_m, self.payload.weight_n());
-        let cable_forces = self.cable_feed_forward(&q, &pose, &statics.tensions_n);
+        let equilibrium = self.measured_equilibrium(&q, &pose);
+        let cable_forces = self.cable_feed_forward(&q, &pose, equilibrium.as_ref(), &statics);
         for i in 0..3 {
             let reachable = vehicles
                 .get(i)
@@ -809,38 +945,70 @@ impl MissionExecutor {
     }
 
     /// The cable loads the statics predict for the robots where they are: the equilibrium of
-    /// the direct problem at the measured robot configuration q (warm-started from the measured
-    /// pose). It depends on q only, not on how the payload happens to swing, so it does not feed
-    /// the swing back into the vehicles. Falls back to `measured_tensions_n` (the statics at the
-    /// measured payload pose) when the direct problem has no unique answer.
+    /// the direct problem at the measured robot configuration q (`equilibrium`). It depends on
+    /// q only, not on how the payload happens to swing, so it does not feed the swing back into
+    /// the vehicles. Falls back to the statics at the measured payload pose when the direct
+    /// problem has no unique answer.
     fn cable_feed_forward(
-        &mut self,
+        &self,
         q: &[Vec3; 3],
         measured: &Pose,
-        measured_tensions_n: &[f64; 3],
+        equilibrium: Option<&Equilibrium>,
+        measured_tensions: &Tensions,
     ) -> [Vec3; 3] {
-        if let Ok(rep) = self.direct.solve_warm(q, measured)
-            && let Some(eq) = rep.equilibrium
-            && eq.unique()
-        {
+        if let Some(eq) = equilibrium.filter(|eq| eq.unique()) {
             return cable_forces_on_robots_n(&eq.attachments_m, q, &eq.tensions_n);
         }
         let attachments = self.payload.attachments_world(measured);
-        cable_forces_on_robots_n(&attachments, q, measured_tensions_n)
+        cable_forces_on_robots_n(&attachments, q, &measured_tensions.tensions_n)
     }
 
-    fn check_limits(&mut self, now_s: f64, margin: f64, tensions_n: &[f64; 3]) {
+    /// The first cable estimated slack, geometrically: (index, measured robot-to-attachment
+    /// distance in m) when it is shorter than the cable by more than
+    /// `failsafe.slack_tolerance_m`.
+    fn slack_cable(&self, attachments: &[Vec3; 3], q: &[Vec3; 3]) -> Option<(usize, f64)> {
+        let tol = self.config.failsafe.slack_tolerance_m;
+        let lengths = self.payload.cable_lengths_m();
+        (0..3)
+            .map(|i| (i, (q[i] - attachments[i]).norm()))
+            .find(|&(i, d)| d < lengths[i] - tol)
+    }
+
+    /// The team failsafe's thresholds, each with its own persistence: the cone margin of the
+    /// measured robots' equilibrium (NaN without a rigid one), a geometrically slack cable, and
+    /// the estimated tension.
+    fn check_limits(
+        &mut self,
+        now_s: f64,
+        margin: f64,
+        slack: Option<(usize, f64)>,
+        tensions_n: &[f64; 3],
+    ) {
         let fs = &self.config.failsafe;
         let limit = self.config.limits.max_tension_n * fs.tension_factor;
         let cone_bad = !margin.is_finite() || margin < fs.min_cone_margin;
         let max_t = tensions_n.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let tension_bad = !max_t.is_finite() || max_t > limit;
-        let (persist, min_margin) = (fs.persistence_s, fs.min_cone_margin);
+        let (persist, min_margin, tol) = (fs.persistence_s, fs.min_cone_margin, fs.slack_tolerance_m);
         if self.cone_alarm.update(cone_bad, now_s, persist) {
             self.hold_team(
                 MissionPhase::Failsafe,
                 format!(
-                    "measured cone margin {margin:.3} below failsafe.min_cone_margin {min_margin}"
+                    "cone margin {margin:.3} of the measured robots' equilibrium below \
+                     failsafe.min_cone_margin {min_margin}"
+                ),
+                now_s,
+            );
+        } else if self.slack_alarm.update(slack.is_some(), now_s, persist)
+            && let Some((i, d)) = slack
+        {
+            let l = self.payload.cable_lengths_m()[i];
+            self.hold_team(
+                MissionPhase::Failsafe,
+                format!(
+                    "cable {} slack: robot {d:.3} m from its attachment point, cable {l} m \
+                     (failsafe.slack_tolerance_m {tol})",
+                    i + 1
                 ),
                 now_s,
             );
@@ -853,6 +1021,9 @@ impl MissionExecutor {
         }
     }
 
+    /// Adds one control step to the metrics: the cross-track robot error at q(s), the
+    /// along-track lag between q(s) and the time-indexed reference q(s_ref), the payload's
+    /// error against its reference `desired`, the margin and the tensions.
     fn record(
         &mut self,
         pose: &Pose,
@@ -862,10 +1033,16 @@ impl MissionExecutor {
         desired: &Pose,
         s: f64,
     ) {
-        let want = self.follower.at(s);
-        let robot_sq = (0..3).map(|i| (q[i] - want[i]).norm_squared()).sum::<f64>() / 3.0;
+        let closest = self.follower.at(s);
+        let reference = self.follower.at(self.s_ref);
+        let cross: [f64; 3] = [0, 1, 2].map(|i| (q[i] - closest[i]).norm());
+        let along: [f64; 3] = [0, 1, 2].map(|i| (reference[i] - closest[i]).norm());
+        self.view.robot_cross_track_m = Some(cross);
+        self.view.robot_along_track_m = Some(along);
+        let mean_sq = |e: &[f64; 3]| e.iter().map(|x| x * x).sum::<f64>() / 3.0;
         let sums = &mut self.sums;
-        sums.robot_sq += robot_sq;
+        sums.robot_sq += mean_sq(&cross);
+        sums.along_sq += mean_sq(&along);
         sums.com_sq += (pose.position_m - desired.position_m).norm_squared();
         let angle_deg =
             rotation_angle_between(&pose.world_from_body, &desired.world_from_body).to_degrees();
@@ -882,8 +1059,31 @@ impl MissionExecutor {
     }
 }
 
-/// The plan's payload pose at progress `s` in [0, n-1]: positions interpolated linearly,
-/// attitudes by slerp between neighbouring waypoints.
+/// The direct problem at `robots` (warm-started from `guess` when there is one) when its
+/// answer is the unique rigid equilibrium of Proposition 1.
+fn unique_equilibrium(
+    direct: &mut DirectSolver,
+    robots: &[Vec3; 3],
+    guess: Option<&Pose>,
+) -> Option<Equilibrium> {
+    let rep = match guess {
+        Some(p) => direct.solve_warm(robots, p),
+        None => direct.solve(robots),
+    };
+    rep.ok()
+        .and_then(|r| r.equilibrium)
+        .filter(Equilibrium::unique)
+}
+
+/// The cone margin of an equilibrium whose triangle stayed rigid; NaN otherwise (no physical
+/// pose to measure the cones against: the failsafe counts it as a violation).
+fn rigid_margin(eq: Option<&Equilibrium>) -> f64 {
+    eq.filter(|e| e.rigid()).map_or(f64::NAN, |e| e.cone.margin)
+}
+
+/// The plan's payload poses interpolated at progress `s` in [0, n-1]: positions linearly,
+/// attitudes by slerp between neighbouring waypoints. Not the reference (that is the
+/// equilibrium of q(s)): the fallback where q(s) has none, and the warm start of the first.
 pub fn planned_pose_at(plan: &Plan, s: f64) -> Pose {
     let n = plan.waypoints.len();
     let s = if s.is_finite() {

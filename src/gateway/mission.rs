@@ -52,13 +52,20 @@ impl MissionPhase {
 /// The paper's Table 1 columns and the other figures recorded while flying.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct MissionMetrics {
-    /// RMS distance of the robots from their planned positions (m).
+    /// RMS cross-track robot error (m): each robot's distance from its position on the planned
+    /// path at the closest point q(s*) of the path to the measured configuration.
     pub robot_rms_m: f64,
-    /// RMS distance of the payload's centre of mass from its planned position (m).
+    /// RMS along-track robot error (m): each robot's distance along the plan between where the
+    /// closest point puts it, q_i(s*), and where the time-indexed reference puts it,
+    /// q_i(s_ref(t)), s_ref advancing at the path speed from the start of following (the lag).
+    #[serde(default)]
+    pub robot_along_track_rms_m: f64,
+    /// RMS distance of the payload's centre of mass from its reference (m): the equilibrium of
+    /// the planned configuration q(s*) (the direct problem), at the same progress s*.
     pub payload_com_rms_m: f64,
-    /// RMS angle between the payload's attitude and the planned one (deg).
+    /// RMS angle between the payload's attitude and its reference (deg).
     pub payload_orientation_rms_deg: f64,
-    /// Smallest cone margin measured while following.
+    /// Smallest cone margin of the measured robots' equilibrium while following.
     pub min_cone_margin: Option<f64>,
     /// Largest cable tension estimated while following (N).
     pub max_tension_n: f64,
@@ -103,14 +110,19 @@ pub struct MissionStatus {
 /// Payload telemetry: measured and desired pose and what the mechanics say about them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PayloadTelemetry {
-    /// Pose from motion capture.
+    /// Pose from motion capture (instantaneous: it swings).
     pub measured: Option<EulerPose>,
-    /// Pose the plan asks for at the current progress.
+    /// The reference at the current progress s*: the equilibrium of the planned configuration
+    /// q(s*).
     pub desired: Option<EulerPose>,
     /// Cable tensions the statics predict at the measured configuration (N).
     pub tensions_n: Option<[f64; 3]>,
-    /// Cone margin at the measured configuration.
+    /// Cone margin of the measured robots about the measured (instantaneous) payload pose.
     pub cone_margin: Option<f64>,
+    /// Cone margin of the measured robots' equilibrium (the direct problem at the measured
+    /// robot positions): what the team failsafe tests. `None` without a rigid equilibrium.
+    #[serde(default)]
+    pub equilibrium_cone_margin: Option<f64>,
 }
 
 /// What the gateway publishes at the telemetry rate.
@@ -124,6 +136,9 @@ pub struct Telemetry {
     pub robots_m: Vec<Option<[f64; 3]>>,
     /// Robot goals the control law is driving to (m, world), per vehicle.
     pub robot_goals_m: Vec<Option<[f64; 3]>>,
+    /// The time-indexed reference q_i(s_ref(t)) of each robot (m, world), per vehicle.
+    #[serde(default)]
+    pub robot_references_m: Vec<Option<[f64; 3]>>,
     /// The payload.
     pub payload: PayloadTelemetry,
     /// The current (or last) mission.

@@ -10,7 +10,7 @@
 
 use crate::config::{Config, VehicleLinkConfig};
 use crate::gateway::commands::{CommandId, CommandRequest, CommandTracker, Finished, SubmitError};
-use crate::gateway::executor::{Action, MissionExecutor};
+use crate::gateway::executor::{Action, MissionExecutor, StepView};
 use crate::gateway::mission::{
     MissionError, MissionPhase, MissionStatus, PayloadTelemetry, Telemetry,
 };
@@ -25,6 +25,7 @@ use crate::link::common::{
 };
 use crate::link::tlog::TlogWriter;
 use crate::link::transport::{MemoryTransport, Transport, TransportError, memory_pair};
+use crate::mechanics::Vec3;
 use crate::planning::Plan;
 use std::sync::Arc;
 
@@ -575,18 +576,30 @@ impl GroundStation {
                 .iter()
                 .map(|s| s.map(|s| [s.position_m.x, s.position_m.y, s.position_m.z]))
                 .collect(),
-            robot_goals_m: match view.as_ref().and_then(|v| v.goals_m) {
-                Some(g) => g.iter().map(|p| Some([p.x, p.y, p.z])).collect(),
-                None => vec![None; self.vehicles.len()],
-            },
+            robot_goals_m: per_vehicle(view.as_ref().and_then(|v| v.goals_m), self.vehicles.len()),
+            robot_references_m: per_vehicle(
+                view.as_ref().and_then(|v| v.robot_references_m),
+                self.vehicles.len(),
+            ),
             payload: PayloadTelemetry {
                 measured: payload_measured,
                 desired: view.as_ref().and_then(|v| v.desired_payload),
                 tensions_n: view.as_ref().and_then(|v| v.tensions_n),
                 cone_margin: view.as_ref().and_then(|v| v.cone_margin),
+                equilibrium_cone_margin: view
+                    .as_ref()
+                    .and_then(|v| v.equilibrium)
+                    .map(|e| e.margin)
+                    .filter(|m| m.is_finite()),
             },
             mission: self.mission(),
         }
+    }
+
+    /// What the mission executor computed at its last control step (`None` without a mission
+    /// in flight).
+    pub fn step_view(&self) -> Option<&StepView> {
+        self.executor.as_ref().map(|e| e.view())
     }
 
     /// True when every vehicle's link is connected.
@@ -603,4 +616,12 @@ impl GroundStation {
             None => self.last_mission.as_ref().map(|m| m.phase),
         }
     }
+}
+
+/// One optional position per vehicle (world, m): `points` for the first three, `None` for the
+/// rest (or all of them without points).
+fn per_vehicle(points: Option<[Vec3; 3]>, n: usize) -> Vec<Option<[f64; 3]>> {
+    (0..n)
+        .map(|i| points.and_then(|g| g.get(i).map(|p| [p.x, p.y, p.z])))
+        .collect()
 }

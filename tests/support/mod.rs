@@ -100,11 +100,13 @@ fn initial_telemetry() -> Telemetry {
             .map(|i| Some([i as f64 - 0.5, 0.2 + 0.1 * i as f64, 1.9]))
             .collect(),
         robot_goals_m: vec![None; 3],
+        robot_references_m: vec![None; 3],
         payload: PayloadTelemetry {
             measured: Some(hanging_pose()),
             desired: None,
             tensions_n: Some([0.8, 0.8, 0.85]),
             cone_margin: Some(0.21),
+            equilibrium_cone_margin: Some(0.2),
         },
         mission: None,
     }

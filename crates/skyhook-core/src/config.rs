@@ -464,9 +464,14 @@ impl MissionConfig {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct FailsafeConfig {
-    /// Hold the team when the measured cone margin falls below this (dimensionless, may be
-    /// negative to tolerate measurement noise).
+    /// Hold the team when the cone margin of the measured robots' equilibrium (the direct
+    /// problem at the measured robot positions: Proposition 1 is about equilibria) falls below
+    /// this (dimensionless, may be negative to tolerate measurement noise).
     pub min_cone_margin: f64,
+    /// Hold the team when a cable is estimated slack: the measured distance between a robot and
+    /// its attachment point on the measured payload is shorter than the cable by more than this
+    /// (m; motion-capture noise and latency stay well below it).
+    pub slack_tolerance_m: f64,
     /// Hold the team when an estimated cable tension exceeds `limits.max_tension_n` times this.
     pub tension_factor: f64,
     /// A threshold must be crossed for this long before the failsafe fires (s).
@@ -477,6 +482,7 @@ impl Default for FailsafeConfig {
     fn default() -> Self {
         FailsafeConfig {
             min_cone_margin: -0.05,
+            slack_tolerance_m: 0.02,
             tension_factor: 1.5,
             persistence_s: 0.25,
         }
@@ -972,6 +978,7 @@ impl PlannerConfig {
 impl FailsafeConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         finite("failsafe.min_cone_margin", self.min_cone_margin)?;
+        positive("failsafe.slack_tolerance_m", self.slack_tolerance_m)?;
         positive("failsafe.tension_factor", self.tension_factor)?;
         non_negative("failsafe.persistence_s", self.persistence_s)?;
         Ok(())

@@ -1,0 +1,157 @@
+//! Lockstep closed loop: the real ground station core ([`GroundStation`]) and the real simulator
+//! core ([`firmware_sim::Sim`]) exchanging real MAVLink bytes over in-memory transports, on one
+//! virtual clock, faster than real time. No UDP, no wall clock: `skyhook report` and the
+//! closed-loop tests fly through this.
+//!
+//! One [`Lockstep::step`] is [`STEP_S`] of simulated time: the simulator advances and sends,
+//! the ground station polls (it runs its control step when due) and sends, the simulator
+//! receives.
+
+use crate::config::Config;
+use crate::gateway::clock::{Clock, ManualClock};
+use crate::gateway::station::{GroundStation, StationError};
+use crate::link::transport::{MemoryTransport, Transport};
+use crate::mechanics::Vec3;
+use crate::planning::{Metric, Plan, PlanError, PlanOptions, Planner, Trajectory};
+use firmware_sim::{Destination, Outbound, Scenario, Sim, SimConfig, SimError};
+use std::sync::Arc;
+
+/// Physics and link step (s): the simulator's 1 kHz, and the ground station polls as often.
+pub const STEP_S: f64 = 0.001;
+
+/// The virtual clock's Unix epoch at simulated time 0 (us): 2025-12-06, any fixed value works.
+const EPOCH_UNIX_US: u64 = 1_765_000_000_000_000;
+
+/// Why a lockstep loop could not start or connect.
+#[derive(Debug, thiserror::Error)]
+pub enum LockstepError {
+    /// The simulator refused its configuration or scenario.
+    #[error("simulator: {0}")]
+    Sim(#[from] SimError),
+    /// The ground station could not start.
+    #[error("ground station: {0}")]
+    Station(#[from] StationError),
+    /// The vehicle links did not come up in time.
+    #[error("the vehicle links did not come up within {timeout_s} s")]
+    NotConnected {
+        /// How long was waited (simulated s).
+        timeout_s: f64,
+    },
+}
+
+/// The two cores and the wires between them.
+pub struct Lockstep {
+    /// The simulator.
+    pub sim: Sim,
+    /// The ground station.
+    pub station: GroundStation,
+    /// The shared virtual clock.
+    pub clock: ManualClock,
+    vehicle_wires: Vec<MemoryTransport>,
+    mocap_wire: MemoryTransport,
+    wire_errors: u64,
+    out: Vec<Outbound>,
+    buf: Vec<u8>,
+}
+
+impl std::fmt::Debug for Lockstep {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Lockstep")
+            .field("time_s", &self.sim.time_s())
+            .field("station", &self.station)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Plans a built-in example (`circle`, `line`, `rotate120`) with the configuration's planner
+/// settings and `metric`.
+pub fn plan_example(config: &Config, name: &str, metric: Metric) -> Result<Arc<Plan>, PlanError> {
+    let traj = Trajectory::example(name)?;
+    let options = PlanOptions::from_config(&config.planner, metric);
+    Ok(Arc::new(Planner::new(config).plan(&traj, &options)?))
+}
+
+/// The plan's first configuration, as simulator start positions (W, m).
+pub fn start_of(plan: &Plan) -> Vec<Vec3> {
+    plan.waypoints
+        .first()
+        .map(|w| w.robots.iter().map(|p| Vec3::from(*p)).collect())
+        .unwrap_or_default()
+}
+
+impl Lockstep {
+    /// Both cores, the simulator (settings `sim_cfg`) hovering at `robots`; the mission's tlog
+    /// goes under `tlog_dir`.
+    pub fn new(
+        mut lab: Config,
+        sim_cfg: SimConfig,
+        robots: Vec<Vec3>,
+        tlog_dir: &str,
+    ) -> Result<Lockstep, LockstepError> {
+        lab.mission.tlog_dir = tlog_dir.to_string();
+        let sim = Sim::new(&lab, &sim_cfg, &Scenario::hover(robots))?;
+        let (station, vehicle_wires, mocap_wire) = GroundStation::in_memory(Arc::new(lab))?;
+        Ok(Lockstep {
+            sim,
+            station,
+            clock: ManualClock::new(EPOCH_UNIX_US),
+            vehicle_wires,
+            mocap_wire,
+            wire_errors: 0,
+            out: Vec::new(),
+            buf: Vec::new(),
+        })
+    }
+
+    /// One step of [`STEP_S`]: the simulator advances and sends, the ground station polls and
+    /// sends, the simulator receives.
+    pub fn step(&mut self) {
+        self.sim.step(STEP_S);
+        self.clock.set(self.sim.time_s());
+        self.sim.poll_outbound(&mut self.out);
+        for o in self.out.drain(..) {
+            let wire = match o.to {
+                Destination::Vehicle(i) => self.vehicle_wires.get_mut(i),
+                Destination::Mocap => Some(&mut self.mocap_wire),
+            };
+            // Both ends of every wire live as long as `self`, so a send cannot find the peer
+            // closed; counted rather than trusted.
+            if wire.is_none_or(|w| w.send(&o.bytes).is_err()) {
+                self.wire_errors += 1;
+            }
+        }
+        self.station.poll(self.clock.now_s(), self.clock.unix_us());
+        for i in 0..self.vehicle_wires.len() {
+            while let Ok(true) = self.vehicle_wires[i].try_recv(&mut self.buf) {
+                self.sim.handle_datagram(i, &self.buf);
+            }
+        }
+    }
+
+    /// Steps for `seconds` of simulated time, calling `each` after every step; stops early
+    /// when `each` returns false.
+    pub fn run(&mut self, seconds: f64, mut each: impl FnMut(&mut Lockstep) -> bool) {
+        let n = (seconds / STEP_S).round() as usize;
+        for _ in 0..n {
+            self.step();
+            if !each(self) {
+                break;
+            }
+        }
+    }
+
+    /// Steps until every vehicle link is connected, at most `timeout_s` of simulated time.
+    pub fn connect(&mut self, timeout_s: f64) -> Result<(), LockstepError> {
+        self.run(timeout_s, |l| !l.station.all_connected());
+        if self.station.all_connected() {
+            Ok(())
+        } else {
+            Err(LockstepError::NotConnected { timeout_s })
+        }
+    }
+
+    /// Datagrams the in-memory wires could not carry (0 unless something is badly wrong).
+    pub fn wire_errors(&self) -> u64 {
+        self.wire_errors
+    }
+}
