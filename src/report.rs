@@ -30,7 +30,7 @@ use crate::mechanics::stability::stability;
 use crate::mechanics::{DirectSolver, Payload, Pose, Vec3};
 use crate::planning::{Metric, Plan, PlanError};
 use firmware_sim::SimConfig;
-use nalgebra::{Matrix3, Matrix6, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{UnitQuaternion, Vector3, Vector6};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::path::Path;
@@ -213,18 +213,38 @@ pub struct Impulse {
     pub impulse_n_s: Vector3<f64>,
 }
 
-/// Flies `plan` in lockstep (simulator settings `sim`) until the mission ends, at most
-/// `max_s` simulated seconds, recording every control step while following.
-pub fn fly(
-    name: &str,
-    config: &Config,
-    sim: SimConfig,
-    plan: Arc<Plan>,
-    impulse: Option<Impulse>,
-    scratch_dir: &str,
-    max_s: f64,
-    progress: &dyn Progress,
-) -> Result<Flight, ReportError> {
+/// What to fly.
+#[derive(Debug, Clone)]
+pub struct FlightSpec<'a> {
+    /// The mission's name (also its tlog directory under `scratch_dir`).
+    pub name: String,
+    /// The lab.
+    pub config: &'a Config,
+    /// The simulator's settings.
+    pub sim: SimConfig,
+    /// The plan.
+    pub plan: Arc<Plan>,
+    /// An impulse on the payload, if any.
+    pub impulse: Option<Impulse>,
+    /// Where the tlog goes (removed afterwards).
+    pub scratch_dir: &'a str,
+    /// Most simulated seconds to fly.
+    pub max_s: f64,
+}
+
+/// Flies `spec.plan` in lockstep until the mission ends (at most `spec.max_s` simulated
+/// seconds), recording every control step while following.
+pub fn fly(spec: FlightSpec<'_>, progress: &dyn Progress) -> Result<Flight, ReportError> {
+    let FlightSpec {
+        name,
+        config,
+        sim,
+        plan,
+        impulse,
+        scratch_dir,
+        max_s,
+    } = spec;
+    let name = name.as_str();
     let lockstep_err = |source| ReportError::Lockstep {
         flight: name.to_string(),
         source,
@@ -486,6 +506,11 @@ pub struct Fig5Plan {
     pub robot_peak_deviation_m: f64,
     /// Settling time of the robots' largest cross-track error by the same rule (s).
     pub robot_settling_time_s: Option<f64>,
+    /// The same impulse on the passive payload, the robots pinned at their measured positions
+    /// at the impulse: peak deviation (m).
+    pub pinned_peak_deviation_m: f64,
+    /// ... and its settling time by the same rule (s).
+    pub pinned_settling_time_s: Option<f64>,
     /// When the impulse hit, since following began (s); `None` if the progress never reached it.
     pub impulse_at_s: Option<f64>,
     /// A team failsafe tripped.
@@ -514,9 +539,10 @@ pub struct Fig5 {
     pub distance: Fig5Plan,
     /// The frequency plan.
     pub frequency: Fig5Plan,
-    /// Which plan settles faster (`None` when either never settled).
+    /// Which plan settles faster (`None` on a tie or when either never settled).
     pub faster: Option<Metric>,
-    /// The slower settling time over the faster one.
+    /// The slower settling time over the faster one (`None` when the faster one never left the
+    /// band: settling time 0).
     pub settling_ratio: Option<f64>,
     /// The robots' own position loop.
     pub position_loop: PositionLoop,
@@ -545,6 +571,28 @@ pub fn settling_time(series: &[(f64, f64)], t0: f64, centre: f64, band: f64, hol
     None
 }
 
+impl Fig5Plan {
+    /// Fig. 5's figures of one flight (see [`Fig5Plan`]), with the passive counterfactual: the
+    /// same impulse with the robots pinned where they were at the impulse.
+    pub fn of(f: &Flight, config: &Config, impulse_n_s: f64) -> Result<Fig5Plan, ReportError> {
+        let mut out = fig5_plan(f);
+        let Some(at) = f.samples.iter().find(|s| Some(s.t_s) == f.impulse_at_s) else {
+            return Ok(out);
+        };
+        let hold = f.samples.last().map_or(0.0, |s| s.t_s) - at.t_s;
+        let series = pinned_impulse_response(
+            config,
+            &at.robots_m,
+            Vector3::new(impulse_n_s, 0.0, 0.0),
+            hold.max(SETTLE_HOLD_S + 1.0),
+        )?;
+        out.pinned_peak_deviation_m = series.iter().map(|p| p.1).fold(0.0, f64::max);
+        out.pinned_settling_time_s =
+            settling_time(&series, 0.0, 0.0, SETTLE_BAND_M, SETTLE_HOLD_S);
+        Ok(out)
+    }
+}
+
 fn fig5_plan(f: &Flight) -> Fig5Plan {
     let dev: Vec<(f64, f64)> = f.samples.iter().map(|s| (s.t_s, s.com_error_m())).collect();
     let robot: Vec<(f64, f64)> = f
@@ -566,6 +614,8 @@ fn fig5_plan(f: &Flight) -> Fig5Plan {
         pre_impulse_mean_m: f64::NAN,
         robot_peak_deviation_m: f64::NAN,
         robot_settling_time_s: None,
+        pinned_peak_deviation_m: f64::NAN,
+        pinned_settling_time_s: None,
         impulse_at_s: f.impulse_at_s,
         failsafe: f.failsafe(),
         failsafe_reason: f.status.failsafe_reason.clone().filter(|_| f.failsafe()),
@@ -612,17 +662,23 @@ impl PositionLoop {
 }
 
 impl Fig5 {
-    fn new(impulse_n_s: f64, distance: &Flight, frequency: &Flight, config: &Config) -> Fig5 {
-        let d = fig5_plan(distance);
-        let f = fig5_plan(frequency);
+    /// Fig. 5 from the two flights (distance plan, frequency plan).
+    pub fn new(
+        impulse_n_s: f64,
+        distance: &Flight,
+        frequency: &Flight,
+        config: &Config,
+    ) -> Result<Fig5, ReportError> {
+        let d = Fig5Plan::of(distance, config, impulse_n_s)?;
+        let f = Fig5Plan::of(frequency, config, impulse_n_s)?;
         let position_loop = PositionLoop::from_config(config);
         let (faster, ratio) = match (d.settling_time_s, f.settling_time_s) {
-            (Some(a), Some(b)) if b < a => (Some(Metric::Frequency), Some(a / b.max(1e-9))),
-            (Some(a), Some(b)) => (Some(Metric::Distance), Some(b / a.max(1e-9))),
+            (Some(a), Some(b)) if b < a => (Some(Metric::Frequency), (b > 0.0).then(|| a / b)),
+            (Some(a), Some(b)) if a < b => (Some(Metric::Distance), (a > 0.0).then(|| b / a)),
             _ => (None, None),
         };
         let finding = fig5_finding(&d, &f, faster, ratio, &position_loop);
-        Fig5 {
+        Ok(Fig5 {
             impulse_n_s,
             distance: d,
             frequency: f,
@@ -630,7 +686,7 @@ impl Fig5 {
             settling_ratio: ratio,
             position_loop,
             finding,
-        }
+        })
     }
 }
 
@@ -643,37 +699,44 @@ fn fig5_finding(
 ) -> String {
     let secs = |s: Option<f64>| s.map_or("never (within the flight)".to_string(), |s| format!("{s:.2} s"));
     let head = match (faster, ratio) {
-        (Some(m), Some(r)) => format!(
-            "The {} plan settles faster, by a factor of {r:.2}.",
+        (Some(m), Some(r)) => format!("The {} plan settles faster, by a factor of {r:.2}.", m.name()),
+        (Some(m), None) => format!(
+            "The {} plan settles faster: its deviation never left the {SETTLE_BAND_M} m band \
+             (settling time 0), so there is no finite ratio.",
             m.name()
         ),
-        _ => "At least one plan did not settle within the flight: no ratio.".to_string(),
+        (None, _) if d.settling_time_s.is_some() && f.settling_time_s.is_some() => {
+            "Both plans settle equally fast.".to_string()
+        }
+        (None, _) => "At least one plan did not settle within the flight: no ratio.".to_string(),
     };
-    let robot_share = |p: &Fig5Plan| match (p.robot_settling_time_s, p.settling_time_s) {
-        (Some(r), Some(s)) if s > 0.0 => format!("{:.0}%", 100.0 * (r / s).min(1.0)),
-        _ => "n/a".to_string(),
+    let plan = |name: &str, p: &Fig5Plan| {
+        format!(
+            "{name} plan: lowest natural frequency {:.3} Hz over the plan, {:.3} Hz at the impulse; \
+             peak deviation {:.3} m, settling {}; the robots' largest cross-track error peaks at \
+             {:.3} m and settles in {}; the passive payload (robots pinned where they were) peaks \
+             at {:.3} m and settles in {}.",
+            p.min_natural_frequency_hz,
+            p.natural_frequencies_at_impulse_hz[0],
+            p.peak_deviation_m,
+            secs(p.settling_time_s),
+            p.robot_peak_deviation_m,
+            secs(p.robot_settling_time_s),
+            p.pinned_peak_deviation_m,
+            secs(p.pinned_settling_time_s),
+        )
     };
     format!(
-        "{head} Distance plan: lowest natural frequency {:.3} Hz, peak deviation {:.3} m, \
-         settling {}; frequency plan: {:.3} Hz, {:.3} m, {}. The payload's swing is not what \
-         is slow: its lowest mode at {:.2} / {:.2} Hz would ring down within a few periods. The \
-         robots' position loop (kp, kd on the vehicle's mass: {:.2} Hz, damping ratio {:.2}, \
-         settling about {:.1} s) is softer than the payload: the impulse drags the robots through \
-         the cables and the payload returns to its reference only as they do. The robots' own \
-         settling is {} of the payload's with the distance plan and {} with the frequency plan.",
-        d.min_natural_frequency_hz,
-        d.peak_deviation_m,
-        secs(d.settling_time_s),
-        f.min_natural_frequency_hz,
-        f.peak_deviation_m,
-        secs(f.settling_time_s),
-        d.natural_frequencies_at_impulse_hz[0],
-        f.natural_frequencies_at_impulse_hz[0],
+        "{head} {} {} The robots' position loop (PID on the vehicle's mass) is a {:.2} Hz \
+         second-order system with damping ratio {:.2}, settling in about {:.1} s: softer than the \
+         payload's lowest mode. Where the flying settling time exceeds the pinned one, the \
+         difference is what the soft loop sets (the robots are dragged through the cables and \
+         the payload's reference moves with them).",
+        plan("Distance", d),
+        plan("Frequency", f),
         pl.natural_frequency_hz,
         pl.damping_ratio,
         pl.settling_time_s,
-        robot_share(d),
-        robot_share(f),
     )
 }
 
@@ -705,6 +768,13 @@ pub struct Fig6 {
     pub completed: bool,
     /// Waypoints of the plan (after densification, when the planner densifies).
     pub waypoints: usize,
+}
+
+impl Fig6 {
+    /// Fig. 6's figures of the rotate120 flight.
+    pub fn of(f: &Flight) -> Fig6 {
+        fig6_of(f)
+    }
 }
 
 fn fig6_of(f: &Flight) -> Fig6 {
@@ -770,40 +840,6 @@ pub struct FrequencyCheck {
     pub periods: usize,
 }
 
-/// The lowest mode of the equilibrium (pose, robots, tensions): its frequency (Hz) and its
-/// shape as a pose displacement x = (dr, phi) (m, rad), from the generalized eigenproblem
-/// (H, Z^T M Z) of the reduced Hessian.
-pub fn lowest_mode(
-    payload: &Payload,
-    pose: &Pose,
-    robots: &[Vec3; 3],
-    tensions_n: &[f64; 3],
-) -> Option<(f64, Vector6<f64>)> {
-    let st = stability(payload, pose, robots, tensions_n);
-    let mass = mass_matrix(payload, pose);
-    let z = st.tangent;
-    let mz = z.transpose() * mass * z;
-    let l_inv = mz.cholesky()?.l().try_inverse()?;
-    let a = l_inv * st.hessian * l_inv.transpose();
-    let eig = ((a + a.transpose()) * 0.5).symmetric_eigen();
-    let k = (0..3).min_by(|&i, &j| eig.eigenvalues[i].total_cmp(&eig.eigenvalues[j]))?;
-    let w2 = eig.eigenvalues[k];
-    if w2 <= 0.0 {
-        return None;
-    }
-    let y = l_inv.transpose() * eig.eigenvectors.column(k);
-    Some((w2.sqrt() / (2.0 * std::f64::consts::PI), z * y))
-}
-
-fn mass_matrix(payload: &Payload, pose: &Pose) -> Matrix6<f64> {
-    let mut mass = Matrix6::zeros();
-    mass.fixed_view_mut::<3, 3>(0, 0)
-        .copy_from(&(Matrix3::identity() * payload.mass_kg()));
-    mass.fixed_view_mut::<3, 3>(3, 3)
-        .copy_from(&payload.inertia_world(pose));
-    mass
-}
-
 /// Pins the robots at `robots` in the simulator (no realism), lets the payload settle, moves it
 /// along its lowest mode so that no attachment point moves more than
 /// [`CHECK_DISPLACEMENT_M`] (then back onto the cables' lengths), releases it and measures the
@@ -820,29 +856,16 @@ pub fn frequency_check(config: &Config, robots: [Vec3; 3]) -> Result<FrequencyCh
         .filter(|e| e.unique())
         .ok_or_else(|| fail("the robots have no unique equilibrium"))?;
     let pose = eq.pose.ok_or_else(|| fail("the equilibrium has no pose"))?;
-    let predicted_all_hz = stability(&payload, &pose, &robots, &eq.tensions_n).natural_frequencies_hz;
-    let (predicted_hz, mode) = lowest_mode(&payload, &pose, &robots, &eq.tensions_n)
-        .ok_or_else(|| fail("the equilibrium is not stable"))?;
-
-    let mut sim = firmware_sim::Sim::new(
-        config,
-        &SimConfig::default(),
-        &firmware_sim::Scenario::hover(robots.to_vec()),
-    )
-    .map_err(|e| fail(&e.to_string()))?;
-    let world = sim.world_mut();
-    for v in &mut world.vehicles {
-        v.pinned = true;
+    let st = stability(&payload, &pose, &robots, &eq.tensions_n);
+    let predicted_all_hz = st.natural_frequencies_hz;
+    let predicted_hz = predicted_all_hz[0];
+    let mode = st.mode_shape(0);
+    if !(st.stable() && predicted_hz.is_finite() && mode.iter().all(|x| x.is_finite())) {
+        return Err(fail("the equilibrium is not stable"));
     }
-    let body = world
-        .payload
-        .as_ref()
-        .ok_or_else(|| fail("no payload in the simulator"))?
-        .body;
-    let rest = Pose {
-        position_m: body.position_m,
-        world_from_body: body.attitude.to_rotation_matrix(),
-    };
+
+    let (mut sim, rest) = pinned_sim(config, &robots)?;
+    let world = sim.world_mut();
     let lengths: [f64; 3] = {
         let p = payload.attachments_world(&rest);
         [0, 1, 2].map(|i| (robots[i] - p[i]).norm())
@@ -860,8 +883,14 @@ pub fn frequency_check(config: &Config, robots: [Vec3; 3]) -> Result<FrequencyCh
     pb.body.velocity_m_s = Vector3::zeros();
     pb.body.rates_body_rad_s = Vector3::zeros();
 
-    // The mode's coordinate: the M-weighted projection of the displacement on the mode shape.
-    let weight = mass_matrix(&payload, &rest) * mode;
+    // The mode's coordinate: the M-weighted projection x^T M x_mode of the displacement on the
+    // mode shape (the modes are M-orthogonal, so the other two drop out), M = diag(m I, J).
+    let j = payload.inertia_world(&rest);
+    let weight = {
+        let (dr, phi) = (mode.fixed_rows::<3>(0), mode.fixed_rows::<3>(3));
+        let (a, b) = (dr * payload.mass_kg(), j * phi);
+        Vector6::new(a.x, a.y, a.z, b.x, b.y, b.z)
+    };
     let dt = world.dt_s();
     let steps = ((CHECK_PERIODS as f64 + 3.0) / predicted_hz / dt).ceil() as usize;
     let mut crossings = Vec::new();
@@ -902,6 +931,63 @@ pub fn frequency_check(config: &Config, robots: [Vec3; 3]) -> Result<FrequencyCh
         relative_error: (measured_hz - predicted_hz).abs() / predicted_hz,
         periods,
     })
+}
+
+/// The simulator (no realism) with the payload settled below `robots` and the robots pinned
+/// there (kinematically: they do not move whatever the cables pull), and the payload's rest pose.
+fn pinned_sim(config: &Config, robots: &[Vec3; 3]) -> Result<(firmware_sim::Sim, Pose), ReportError> {
+    let fail = |why: String| ReportError::FrequencyCheck(why);
+    let mut sim = firmware_sim::Sim::new(
+        config,
+        &SimConfig::default(),
+        &firmware_sim::Scenario::hover(robots.to_vec()),
+    )
+    .map_err(|e| fail(e.to_string()))?;
+    let world = sim.world_mut();
+    for v in &mut world.vehicles {
+        v.pinned = true;
+    }
+    let body = world
+        .payload
+        .as_ref()
+        .ok_or_else(|| fail("no payload in the simulator".into()))?
+        .body;
+    let rest = Pose {
+        position_m: body.position_m,
+        world_from_body: body.attitude.to_rotation_matrix(),
+    };
+    Ok((sim, rest))
+}
+
+/// The passive payload: robots pinned at `robots`, the payload at rest below them, then the
+/// impulse `impulse_n_s` (N s, W, through the centre of mass) as in Fig. 5. Returns the series
+/// (time since the impulse, distance of the centre of mass from rest) for `seconds`.
+pub fn pinned_impulse_response(
+    config: &Config,
+    robots: &[Vec3; 3],
+    impulse_n_s: Vector3<f64>,
+    seconds: f64,
+) -> Result<Vec<(f64, f64)>, ReportError> {
+    let (mut sim, rest) = pinned_sim(config, robots)?;
+    let world = sim.world_mut();
+    let t0 = world.time_s();
+    world.add_pulse(firmware_sim::physics::Pulse {
+        start_s: t0,
+        end_s: t0 + IMPULSE_DURATION_S,
+        force_n: impulse_n_s / IMPULSE_DURATION_S,
+        offset_body_m: Vector3::zeros(),
+    });
+    let steps = (seconds / world.dt_s()).ceil() as usize;
+    let mut out = Vec::with_capacity(steps / 10 + 1);
+    for k in 0..steps {
+        world.step();
+        if k % 10 == 0
+            && let Some(p) = world.payload.as_ref()
+        {
+            out.push((world.time_s() - t0, (p.body.position_m - rest.position_m).norm()));
+        }
+    }
+    Ok(out)
 }
 
 /// `pose` moved (least squares, Gauss-Newton) until every cable spans `lengths` again.
@@ -974,6 +1060,77 @@ fn expected_s(plan: &Plan, config: &Config) -> f64 {
     path + 15.0
 }
 
+/// One Table 1 trial: `plan` (the circle) with the lab's realism `lab_sim`, its seed replaced
+/// by `seed`.
+pub fn fly_trial(
+    config: &Config,
+    lab_sim: &SimConfig,
+    plan: Arc<Plan>,
+    seed: u64,
+    scratch: &str,
+    progress: &dyn Progress,
+) -> Result<Flight, ReportError> {
+    let sim = SimConfig {
+        seed,
+        ..lab_sim.clone()
+    };
+    let spec = FlightSpec {
+        name: format!("circle-seed{seed}"),
+        config,
+        sim,
+        max_s: 2.0 * expected_s(&plan, config),
+        plan,
+        impulse: None,
+        scratch_dir: scratch,
+    };
+    fly(spec, progress)
+}
+
+/// One plan of Fig. 5: `plan` (the line) with the simulator's realism off and `impulse_n_s`
+/// (N s, +x, through the centre of mass) once the progress reaches the middle of the plan.
+pub fn fly_fig5(
+    config: &Config,
+    plan: Arc<Plan>,
+    impulse_n_s: f64,
+    scratch: &str,
+    progress: &dyn Progress,
+) -> Result<Flight, ReportError> {
+    let impulse = Impulse {
+        at_progress_s: (plan.waypoints.len() - 1) as f64 / 2.0,
+        impulse_n_s: Vector3::new(impulse_n_s, 0.0, 0.0),
+    };
+    let spec = FlightSpec {
+        name: format!("line-{}", plan.metric.name()),
+        config,
+        sim: SimConfig::default(),
+        max_s: 2.0 * expected_s(&plan, config),
+        plan,
+        impulse: Some(impulse),
+        scratch_dir: scratch,
+    };
+    fly(spec, progress)
+}
+
+/// Fig. 6: `plan` (rotate120) with the lab's realism `lab_sim`.
+pub fn fly_fig6(
+    config: &Config,
+    lab_sim: &SimConfig,
+    plan: Arc<Plan>,
+    scratch: &str,
+    progress: &dyn Progress,
+) -> Result<Flight, ReportError> {
+    let spec = FlightSpec {
+        name: "rotate120".into(),
+        config,
+        sim: lab_sim.clone(),
+        max_s: 2.0 * expected_s(&plan, config),
+        plan,
+        impulse: None,
+        scratch_dir: scratch,
+    };
+    fly(spec, progress)
+}
+
 /// Runs every experiment (in parallel) and returns the report.
 pub fn run(config: &Config, options: &ReportOptions, progress: &dyn Progress) -> Result<Report, ReportError> {
     let plan = |example: &'static str, metric: Metric| {
@@ -1001,39 +1158,19 @@ pub fn run(config: &Config, options: &ReportOptions, progress: &dyn Progress) ->
         Job::Rotate120,
         Job::FrequencyCheck,
     ]);
-    let lab = |seed: u64| SimConfig {
-        seed,
-        ..options.lab_sim.clone()
-    };
     let scratch = &options.scratch_dir;
-    let middle = |p: &Plan| (p.waypoints.len() - 1) as f64 / 2.0;
-    let impulse = |p: &Plan| Impulse {
-        at_progress_s: middle(p),
-        impulse_n_s: Vector3::new(options.impulse_n_s, 0.0, 0.0),
-    };
     let done: Vec<Result<Done, ReportError>> = jobs
         .into_par_iter()
         .map(|job| match job {
-            Job::Circle(seed) => {
-                let name = format!("circle-seed{seed}");
-                let max = 2.0 * expected_s(&circle, config);
-                fly(&name, config, lab(seed), circle.clone(), None, scratch, max, progress)
-                    .map(|f| Done::Circle(seed, Box::new(f)))
-            }
+            Job::Circle(seed) => fly_trial(config, &options.lab_sim, circle.clone(), seed, scratch, progress)
+                .map(|f| Done::Circle(seed, Box::new(f))),
             Job::Line(metric) => {
                 let p = if metric == Metric::Distance { &line_d } else { &line_f };
-                let name = format!("line-{}", metric.name());
-                let max = 2.0 * expected_s(p, config);
-                let sim = SimConfig::default();
-                fly(&name, config, sim, p.clone(), Some(impulse(p)), scratch, max, progress)
+                fly_fig5(config, p.clone(), options.impulse_n_s, scratch, progress)
                     .map(|f| Done::Line(metric, Box::new(f)))
             }
-            Job::Rotate120 => {
-                let max = 2.0 * expected_s(&rotate, config);
-                let sim = lab(options.lab_sim.seed);
-                fly("rotate120", config, sim, rotate.clone(), None, scratch, max, progress)
-                    .map(|f| Done::Rotate120(Box::new(f)))
-            }
+            Job::Rotate120 => fly_fig6(config, &options.lab_sim, rotate.clone(), scratch, progress)
+                .map(|f| Done::Rotate120(Box::new(f))),
             Job::FrequencyCheck => {
                 let w = &line_d.waypoints[line_d.waypoints.len() / 2];
                 let r = frequency_check(config, w.robots.map(Vec3::from));
@@ -1074,7 +1211,7 @@ fn assemble(done: Vec<Result<Done, ReportError>>, config: &Config, options: &Rep
     );
     Ok(Report {
         table1: Table1::new(trials),
-        fig5: Fig5::new(options.impulse_n_s, &line_d, &line_f, config),
+        fig5: Fig5::new(options.impulse_n_s, &line_d, &line_f, config)?,
         fig6: fig6_of(&rotate),
         frequency_check: check,
         flights: Flights {
