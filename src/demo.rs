@@ -88,8 +88,10 @@ pub struct DemoSummary {
     pub metric: String,
     /// Waypoints in the plan.
     pub waypoints: usize,
-    /// RMS robot position error (m).
+    /// RMS cross-track robot error (m): from the closest point of the planned path.
     pub robot_rms_m: f64,
+    /// RMS along-track robot error (m): the lag behind the time-indexed reference.
+    pub robot_along_track_rms_m: f64,
     /// RMS payload centre-of-mass error (m).
     pub payload_com_rms_m: f64,
     /// RMS payload orientation error (deg).
@@ -114,6 +116,7 @@ impl DemoSummary {
     fn new(m: &MissionStatus, opts: &DemoOptions, limit: f64, dashboard: String) -> DemoSummary {
         let MissionMetrics {
             robot_rms_m,
+            robot_along_track_rms_m,
             payload_com_rms_m,
             payload_orientation_rms_deg,
             min_cone_margin,
@@ -130,6 +133,7 @@ impl DemoSummary {
             metric: opts.metric.clone(),
             waypoints: m.waypoints,
             robot_rms_m,
+            robot_along_track_rms_m,
             payload_com_rms_m,
             payload_orientation_rms_deg,
             min_cone_margin,
@@ -162,8 +166,12 @@ impl DemoSummary {
         );
         s += "                                      this run    paper, Table 1 (trials 1-6)\n";
         s += &format!(
-            "  Robot error (m)                     {:>8.3}    0.087 - 0.106\n",
+            "  Robot error, cross-track (m)        {:>8.3}    0.087 - 0.106\n",
             self.robot_rms_m
+        );
+        s += &format!(
+            "  Robot error, along-track (m)        {:>8.3}\n",
+            self.robot_along_track_rms_m
         );
         s += &format!(
             "  Payload center of mass error (m)    {:>8.3}    0.067 - 0.089\n",

@@ -9,7 +9,7 @@
 //!
 //! Layers point one way: [`mechanics`] <- [`control`], [`planning`] <- gateway <- api. The math modules
 //! are pure (no I/O, no clock, no async). Conventions (frames, units, the corrected control
-//! constraint) follow `DESIGN.md`; [`frames`] is the only place that knows MAVLink's NED/FRD.
+//! constraint) follow `docs/DESIGN.md`; [`frames`] is the only place that knows MAVLink's NED/FRD.
 //!
 //! | module | what it holds |
 //! |---|---|

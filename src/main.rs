@@ -255,7 +255,10 @@ fn report(args: ReportArgs) -> Result<()> {
     let lab_sim = firmware_sim::SimConfig::load(&args.sim)
         .with_context(|| format!("argument `--sim` ({})", args.sim.display()))?;
     if !(args.impulse.is_finite() && args.impulse >= 0.0) {
-        anyhow::bail!("argument `--impulse`: must be a finite number >= 0 N s, got {}", args.impulse);
+        anyhow::bail!(
+            "argument `--impulse`: must be a finite number >= 0 N s, got {}",
+            args.impulse
+        );
     }
     let scratch = std::env::temp_dir().join(format!("skyhook-report-{}", std::process::id()));
     let options = skyhook::report::ReportOptions {

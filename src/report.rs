@@ -250,8 +250,8 @@ pub fn fly(spec: FlightSpec<'_>, progress: &dyn Progress) -> Result<Flight, Repo
         source,
     };
     let tlog_dir = Path::new(scratch_dir).join(name).display().to_string();
-    let mut ls = Lockstep::new(config.clone(), sim, start_of(&plan), &tlog_dir)
-        .map_err(lockstep_err)?;
+    let mut ls =
+        Lockstep::new(config.clone(), sim, start_of(&plan), &tlog_dir).map_err(lockstep_err)?;
     ls.connect(5.0).map_err(lockstep_err)?;
     let mission_err = |source| ReportError::Mission {
         flight: name.to_string(),
@@ -271,9 +271,10 @@ pub fn fly(spec: FlightSpec<'_>, progress: &dyn Progress) -> Result<Flight, Repo
         }
         l.station.mission_active()
     });
-    let status = ls.station.mission().ok_or_else(|| {
-        mission_err(MissionError::NotActive(name.to_string()))
-    })?;
+    let status = ls
+        .station
+        .mission()
+        .ok_or_else(|| mission_err(MissionError::NotActive(name.to_string())))?;
     std::fs::remove_dir_all(&tlog_dir).ok();
     progress.finished(name);
     Ok(Flight {
@@ -553,7 +554,13 @@ pub struct Fig5 {
 /// Settling of `series` (time, value) after `t0`: the first time from which every sample for
 /// `hold_s` lies within `band` of `centre`, minus `t0`. `None` if none did before the series
 /// ended.
-pub fn settling_time(series: &[(f64, f64)], t0: f64, centre: f64, band: f64, hold_s: f64) -> Option<f64> {
+pub fn settling_time(
+    series: &[(f64, f64)],
+    t0: f64,
+    centre: f64,
+    band: f64,
+    hold_s: f64,
+) -> Option<f64> {
     let after: Vec<&(f64, f64)> = series.iter().filter(|(t, _)| *t >= t0).collect();
     let end = after.last()?.0;
     let mut start: Option<f64> = None;
@@ -587,8 +594,7 @@ impl Fig5Plan {
             hold.max(SETTLE_HOLD_S + 1.0),
         )?;
         out.pinned_peak_deviation_m = series.iter().map(|p| p.1).fold(0.0, f64::max);
-        out.pinned_settling_time_s =
-            settling_time(&series, 0.0, 0.0, SETTLE_BAND_M, SETTLE_HOLD_S);
+        out.pinned_settling_time_s = settling_time(&series, 0.0, 0.0, SETTLE_BAND_M, SETTLE_HOLD_S);
         Ok(out)
     }
 }
@@ -635,7 +641,11 @@ fn fig5_plan(f: &Flight) -> Fig5Plan {
             .filter(|(t, _)| *t >= t0)
             .map(|(_, v)| *v)
             .fold(0.0, f64::max);
-        (mean, peak, settling_time(series, t0, mean, SETTLE_BAND_M, SETTLE_HOLD_S))
+        (
+            mean,
+            peak,
+            settling_time(series, t0, mean, SETTLE_BAND_M, SETTLE_HOLD_S),
+        )
     };
     let (mean, peak, settling) = settle(&dev);
     out.pre_impulse_mean_m = mean;
@@ -697,9 +707,16 @@ fn fig5_finding(
     ratio: Option<f64>,
     pl: &PositionLoop,
 ) -> String {
-    let secs = |s: Option<f64>| s.map_or("never (within the flight)".to_string(), |s| format!("{s:.2} s"));
+    let secs = |s: Option<f64>| {
+        s.map_or("never (within the flight)".to_string(), |s| {
+            format!("{s:.2} s")
+        })
+    };
     let head = match (faster, ratio) {
-        (Some(m), Some(r)) => format!("The {} plan settles faster, by a factor of {r:.2}.", m.name()),
+        (Some(m), Some(r)) => format!(
+            "The {} plan settles faster, by a factor of {r:.2}.",
+            m.name()
+        ),
         (Some(m), None) => format!(
             "The {} plan settles faster: its deviation never left the {SETTLE_BAND_M} m band \
              (settling time 0), so there is no finite ratio.",
@@ -726,17 +743,35 @@ fn fig5_finding(
             secs(p.pinned_settling_time_s),
         )
     };
+    let share = |name: &str, p: &Fig5Plan| match (p.settling_time_s, p.pinned_settling_time_s) {
+        (Some(fly), Some(pin)) if fly > pin + 0.05 => format!(
+            "{name}: flying settles {:.2} s later than the passive payload: that much the soft \
+             loop sets.",
+            fly - pin
+        ),
+        (Some(fly), Some(pin)) if pin > fly + 0.05 => format!(
+            "{name}: flying settles {:.2} s sooner than the passive payload: the robots' motion \
+             damps the swing, the loop does not slow it.",
+            pin - fly
+        ),
+        (Some(_), None) => format!(
+            "{name}: the passive payload never settles within the flight, the flying one does: \
+             the robots' motion damps the swing."
+        ),
+        (Some(_), Some(_)) => format!("{name}: flying and passive settle alike."),
+        (None, _) => format!("{name}: the flying payload did not settle within the flight."),
+    };
     format!(
         "{head} {} {} The robots' position loop (PID on the vehicle's mass) is a {:.2} Hz \
          second-order system with damping ratio {:.2}, settling in about {:.1} s: softer than the \
-         payload's lowest mode. Where the flying settling time exceeds the pinned one, the \
-         difference is what the soft loop sets (the robots are dragged through the cables and \
-         the payload's reference moves with them).",
+         payload's lowest mode. {} {}",
         plan("Distance", d),
         plan("Frequency", f),
         pl.natural_frequency_hz,
         pl.damping_ratio,
         pl.settling_time_s,
+        share("Distance plan", d),
+        share("Frequency plan", f),
     )
 }
 
@@ -876,8 +911,16 @@ pub fn frequency_check(config: &Config, robots: [Vec3; 3]) -> Result<FrequencyCh
         (0..3).map(|i| (p1[i] - p0[i]).norm()).fold(0.0, f64::max)
     };
     let x = mode * (CHECK_DISPLACEMENT_M / reach.max(1e-12));
-    let start = onto_cables(&payload, &crate::mechanics::stability::perturb(&rest, &x), &robots, &lengths);
-    let pb = world.payload.as_mut().ok_or_else(|| fail("no payload in the simulator"))?;
+    let start = onto_cables(
+        &payload,
+        &crate::mechanics::stability::perturb(&rest, &x),
+        &robots,
+        &lengths,
+    );
+    let pb = world
+        .payload
+        .as_mut()
+        .ok_or_else(|| fail("no payload in the simulator"))?;
     pb.body.position_m = start.position_m;
     pb.body.attitude = UnitQuaternion::from_rotation_matrix(&start.world_from_body);
     pb.body.velocity_m_s = Vector3::zeros();
@@ -935,7 +978,10 @@ pub fn frequency_check(config: &Config, robots: [Vec3; 3]) -> Result<FrequencyCh
 
 /// The simulator (no realism) with the payload settled below `robots` and the robots pinned
 /// there (kinematically: they do not move whatever the cables pull), and the payload's rest pose.
-fn pinned_sim(config: &Config, robots: &[Vec3; 3]) -> Result<(firmware_sim::Sim, Pose), ReportError> {
+fn pinned_sim(
+    config: &Config,
+    robots: &[Vec3; 3],
+) -> Result<(firmware_sim::Sim, Pose), ReportError> {
     let fail = |why: String| ReportError::FrequencyCheck(why);
     let mut sim = firmware_sim::Sim::new(
         config,
@@ -984,7 +1030,10 @@ pub fn pinned_impulse_response(
         if k % 10 == 0
             && let Some(p) = world.payload.as_ref()
         {
-            out.push((world.time_s() - t0, (p.body.position_m - rest.position_m).norm()));
+            out.push((
+                world.time_s() - t0,
+                (p.body.position_m - rest.position_m).norm(),
+            ));
         }
     }
     Ok(out)
@@ -995,7 +1044,8 @@ fn onto_cables(payload: &Payload, pose: &Pose, robots: &[Vec3; 3], lengths: &[f6
     let mut p = *pose;
     for _ in 0..5 {
         let att = payload.attachments_world(&p);
-        let r = Vec3::from_fn(|i, _| ((robots[i] - att[i]).norm_squared() - lengths[i].powi(2)) / 2.0);
+        let r =
+            Vec3::from_fn(|i, _| ((robots[i] - att[i]).norm_squared() - lengths[i].powi(2)) / 2.0);
         let g = crate::mechanics::stability::constraint_jacobian(payload, &p, robots);
         let Some(inv) = (g * g.transpose()).try_inverse() else {
             break;
@@ -1054,9 +1104,10 @@ enum Done {
 fn expected_s(plan: &Plan, config: &Config) -> f64 {
     let path = plan
         .segment_speeds_wp_s(config.control.path_speed_wp_s)
-        .map_or((plan.waypoints.len() - 1) as f64 / config.control.path_speed_wp_s, |v| {
-            v.iter().map(|s| 1.0 / s).sum()
-        });
+        .map_or(
+            (plan.waypoints.len() - 1) as f64 / config.control.path_speed_wp_s,
+            |v| v.iter().map(|s| 1.0 / s).sum(),
+        );
     path + 15.0
 }
 
@@ -1132,7 +1183,11 @@ pub fn fly_fig6(
 }
 
 /// Runs every experiment (in parallel) and returns the report.
-pub fn run(config: &Config, options: &ReportOptions, progress: &dyn Progress) -> Result<Report, ReportError> {
+pub fn run(
+    config: &Config,
+    options: &ReportOptions,
+    progress: &dyn Progress,
+) -> Result<Report, ReportError> {
     let plan = |example: &'static str, metric: Metric| {
         plan_example(config, example, metric).map_err(|source| ReportError::Plan {
             example,
@@ -1162,10 +1217,21 @@ pub fn run(config: &Config, options: &ReportOptions, progress: &dyn Progress) ->
     let done: Vec<Result<Done, ReportError>> = jobs
         .into_par_iter()
         .map(|job| match job {
-            Job::Circle(seed) => fly_trial(config, &options.lab_sim, circle.clone(), seed, scratch, progress)
-                .map(|f| Done::Circle(seed, Box::new(f))),
+            Job::Circle(seed) => fly_trial(
+                config,
+                &options.lab_sim,
+                circle.clone(),
+                seed,
+                scratch,
+                progress,
+            )
+            .map(|f| Done::Circle(seed, Box::new(f))),
             Job::Line(metric) => {
-                let p = if metric == Metric::Distance { &line_d } else { &line_f };
+                let p = if metric == Metric::Distance {
+                    &line_d
+                } else {
+                    &line_f
+                };
                 fly_fig5(config, p.clone(), options.impulse_n_s, scratch, progress)
                     .map(|f| Done::Line(metric, Box::new(f)))
             }
@@ -1182,7 +1248,11 @@ pub fn run(config: &Config, options: &ReportOptions, progress: &dyn Progress) ->
     assemble(done, config, options)
 }
 
-fn assemble(done: Vec<Result<Done, ReportError>>, config: &Config, options: &ReportOptions) -> Result<Report, ReportError> {
+fn assemble(
+    done: Vec<Result<Done, ReportError>>,
+    config: &Config,
+    options: &ReportOptions,
+) -> Result<Report, ReportError> {
     let mut trials = Vec::new();
     let mut first_circle = None;
     let (mut line_d, mut line_f, mut rotate, mut check) = (None, None, None, None);

@@ -86,9 +86,18 @@ fn report_writes_every_field_and_a_self_contained_page() {
     let html = std::fs::read_to_string(out.path().join("report.html")).unwrap();
     assert!(html.starts_with("<!DOCTYPE html>"));
     assert!(html.matches("<svg").count() >= 6, "inline SVG figures");
-    assert!(!html.contains("src=\"http") && !html.contains("href=\"http"), "self-contained");
+    assert!(
+        !html.contains("src=\"http") && !html.contains("href=\"http"),
+        "self-contained"
+    );
     assert!(html.contains("<text"), "labels as SVG text, no font files");
-    for fig in ["tracks", "errors", "fig6_cone", "fig5_deviation", "tensions"] {
+    for fig in [
+        "tracks",
+        "errors",
+        "fig6_cone",
+        "fig5_deviation",
+        "tensions",
+    ] {
         assert!(out.path().join(format!("{fig}.svg")).exists(), "{fig}.svg");
     }
 }

@@ -29,7 +29,8 @@ fn flies_the_circle_end_to_end_with_the_labs_realism() {
     let lab = Config::default();
     let plan = plan_example(&lab, "circle", Metric::Distance);
     let dir = tlog_dir("circle");
-    let mut ls = Lockstep::new(lab, lab_sim(), start_of(&plan), &dir).expect("the lockstep loop starts");
+    let mut ls =
+        Lockstep::new(lab, lab_sim(), start_of(&plan), &dir).expect("the lockstep loop starts");
     ls.connect(5.0).expect("the links come up");
     ls.station
         .start_mission("circle-1".into(), plan.clone())
@@ -126,7 +127,8 @@ fn a_cut_link_makes_the_whole_team_hold_and_the_payload_stays_up() {
     let lab = Config::default();
     let plan = plan_example(&lab, "circle", Metric::Distance);
     let dir = tlog_dir("cut");
-    let mut ls = Lockstep::new(lab, lab_sim(), start_of(&plan), &dir).expect("the lockstep loop starts");
+    let mut ls =
+        Lockstep::new(lab, lab_sim(), start_of(&plan), &dir).expect("the lockstep loop starts");
     ls.connect(5.0).expect("the links come up");
     ls.station.start_mission("cut-1".into(), plan).unwrap();
     // Fly 20 s, then cut vehicle 2's link (both directions).
@@ -186,7 +188,8 @@ fn denied_and_unanswered_commands_are_reported_after_their_retries() {
     let lab = Config::default();
     let plan = plan_example(&lab, "circle", Metric::Distance);
     let dir = tlog_dir("cmd");
-    let mut ls = Lockstep::new(lab, lab_sim(), start_of(&plan), &dir).expect("the lockstep loop starts");
+    let mut ls =
+        Lockstep::new(lab, lab_sim(), start_of(&plan), &dir).expect("the lockstep loop starts");
     ls.connect(5.0).expect("the links come up");
     // OFFBOARD without a setpoint stream: PX4 refuses it.
     let offboard = CommandRequest::set_mode(Px4Mode::Offboard, 1, 1);
@@ -235,7 +238,8 @@ fn follow_time_s(traj: &skyhook::planning::Trajectory, name: &str) -> f64 {
     let options = skyhook::planning::PlanOptions::from_config(&lab.planner, Metric::Distance);
     let plan = std::sync::Arc::new(skyhook::planning::plan(&lab, traj, &options).unwrap());
     let dir = tlog_dir(name);
-    let mut ls = Lockstep::new(lab, lab_sim(), start_of(&plan), &dir).expect("the lockstep loop starts");
+    let mut ls =
+        Lockstep::new(lab, lab_sim(), start_of(&plan), &dir).expect("the lockstep loop starts");
     ls.connect(5.0).expect("the links come up");
     ls.station.start_mission(name.into(), plan).unwrap();
     ls.run(200.0, |l| l.station.mission_active());

@@ -125,7 +125,10 @@ fn other_fields_are_checked_too() {
             "[planner]\nparam_min = [2.0, -1.5, -1.5]\n",
             "planner.param_max[0]",
         ),
-        ("[planner]\nmax_pose_step_m = 0.0\n", "planner.max_pose_step_m"),
+        (
+            "[planner]\nmax_pose_step_m = 0.0\n",
+            "planner.max_pose_step_m",
+        ),
         (
             "[planner]\nmax_pose_step_rad = -0.1\n",
             "planner.max_pose_step_rad",

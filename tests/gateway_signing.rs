@@ -121,7 +121,8 @@ fn the_simulator_flies_with_the_station_over_signed_links_and_configured_ids() {
     lab.validate().unwrap();
     let robots = Scenario::default_robots(&lab, 3);
     let tlog = dir.path().join("tlog").display().to_string();
-    let mut ls = Lockstep::new(lab, SimConfig::default(), robots, &tlog).expect("the lockstep loop starts");
+    let mut ls =
+        Lockstep::new(lab, SimConfig::default(), robots, &tlog).expect("the lockstep loop starts");
     ls.connect(3.0).expect("the links come up");
     // Motion capture: every robot found under its system id's component.
     ls.run(0.5, |_| true);

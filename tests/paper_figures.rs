@@ -33,7 +33,12 @@ fn fig6_rotate120_keeps_every_cone_coordinate_positive_with_the_labs_realism() {
     let flight = report::fly_fig6(&config, &lab_sim(), plan, &dir, &Quiet).unwrap();
     let fig = Fig6::of(&flight);
     println!("{fig:#?}");
-    assert_eq!(flight.status.phase, MissionPhase::Completed, "{:?}", fig.failsafe_reason);
+    assert_eq!(
+        flight.status.phase,
+        MissionPhase::Completed,
+        "{:?}",
+        fig.failsafe_reason
+    );
     assert!(!fig.failsafe);
     // One sample per control step (20 Hz) while following, each with all nine coordinates.
     let expected = flight.status.metrics.duration_s * 20.0;
@@ -44,7 +49,11 @@ fn fig6_rotate120_keeps_every_cone_coordinate_positive_with_the_labs_realism() {
     );
     assert_eq!(fig.steps_without_equilibrium, 0);
     assert!(flight.samples.iter().all(|s| s.eta.is_some()));
-    assert!(fig.min_eta > 0.0, "smallest cone coordinate {}", fig.min_eta);
+    assert!(
+        fig.min_eta > 0.0,
+        "smallest cone coordinate {}",
+        fig.min_eta
+    );
     assert!(
         fig.final_yaw_error_deg < 3.0,
         "final yaw {} deg",
@@ -64,19 +73,32 @@ fn fig5_the_same_impulse_on_both_plans_of_the_line() {
     let (d, f) = (fly(Metric::Distance), fly(Metric::Frequency));
     let fig = Fig5::new(report::DEFAULT_IMPULSE_N_S, &d, &f, &config).unwrap();
     println!("{fig:#?}");
-    for (name, flight, p) in [("distance", &d, &fig.distance), ("frequency", &f, &fig.frequency)] {
+    for (name, flight, p) in [
+        ("distance", &d, &fig.distance),
+        ("frequency", &f, &fig.frequency),
+    ] {
         assert_eq!(flight.status.phase, MissionPhase::Completed, "{name}");
         assert!(!p.failsafe, "{name}: {:?}", p.failsafe_reason);
         // The impulse fired at the middle of the line.
         let at = p.impulse_at_s.expect("the impulse fired");
         let s = flight.samples.iter().find(|s| s.t_s == at).unwrap();
         let middle = (flight.plan.waypoints.len() - 1) as f64 / 2.0;
-        assert!(s.progress_s >= middle && s.progress_s < middle + 0.1, "{name}: {}", s.progress_s);
+        assert!(
+            s.progress_s >= middle && s.progress_s < middle + 0.1,
+            "{name}: {}",
+            s.progress_s
+        );
         // 0.05 N s on 0.25 kg is 0.2 m/s: a swing of a few cm at about 1 Hz, seen in the
         // deviation and bounded by the free pendulum's v / omega.
         let swing = 0.2 / (2.0 * std::f64::consts::PI * p.natural_frequencies_at_impulse_hz[0]);
-        assert!(p.peak_deviation_m > p.pre_impulse_mean_m + 0.01, "{name}: {p:?}");
-        assert!(p.peak_deviation_m < p.pre_impulse_mean_m + 1.5 * swing, "{name}: {p:?}");
+        assert!(
+            p.peak_deviation_m > p.pre_impulse_mean_m + 0.01,
+            "{name}: {p:?}"
+        );
+        assert!(
+            p.peak_deviation_m < p.pre_impulse_mean_m + 1.5 * swing,
+            "{name}: {p:?}"
+        );
         assert!(p.settling_time_s.is_some(), "{name} never settled");
     }
     // The stiffer plan swings less.

@@ -1,4 +1,4 @@
-//! Independent check of the stability Hessian (DESIGN Sect. 7, `mechanics::stability`): moving
+//! Independent check of the stability Hessian (docs/DESIGN.md Sect. 7, `mechanics::stability`): moving
 //! the payload by eps along a tangent direction Z z and projecting back onto the taut-cable
 //! manifold (|q_i - p_i| = l_i, robots fixed) raises the potential energy m g0 z_C by
 //! 0.5 eps^2 z^T H z. The projection uses a finite-difference Jacobian of the cable constraints

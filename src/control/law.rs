@@ -1,4 +1,4 @@
-//! The decentralized per-robot control law (eq. 15, DESIGN Sect. 6).
+//! The decentralized per-robot control law (eq. 15, docs/DESIGN.md Sect. 6).
 //!
 //! Robot i's law sees only its own position `q_i`, its goal `q_i^d`, and the payload's attachment
 //! points, centre of mass and twist. It returns the commanded velocity

@@ -1,4 +1,4 @@
-//! Control of the team (paper Sects. 4, 5.2 and 6.1; DESIGN Sects. 6, 8, 9).
+//! Control of the team (paper Sects. 4, 5.2 and 6.1; docs/DESIGN.md Sects. 6, 8, 9).
 //!
 //! Pure library code: no I/O, no clock, no async. Every `update` takes the time step `dt_s` (s)
 //! from its caller, so the gateway and the simulator drive the same code at any speed.

@@ -1,4 +1,4 @@
-//! Coordinated path following in R^9 (paper Sect. 5.2, DESIGN Sect. 8).
+//! Coordinated path following in R^9 (paper Sect. 5.2, docs/DESIGN.md Sect. 8).
 //!
 //! The planned robot configurations `q^0 .. q^{n-1}` (each three robot positions, a point of R^9)
 //! define the piecewise-linear path `q(s) = q^k + (s - k)(q^{k+1} - q^k)` for `s in [k, k+1]`,

@@ -125,7 +125,7 @@ impl PositionPid {
 }
 
 /// The force each cable exerts on its robot (N, W): `-T_i (q_i - p_i) / |q_i - p_i|` for
-/// tensions `tensions_n` (e.g. the statics' `lambda = -W^+ g` at this configuration, DESIGN
+/// tensions `tensions_n` (e.g. the statics' `lambda = -W^+ g` at this configuration, docs/DESIGN.md
 /// Sect. 2); a negative tension (a cable that would have to push) counts as slack, zero force.
 pub fn cable_forces_on_robots_n(
     attachments_m: &[Vec3; 3],

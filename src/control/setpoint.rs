@@ -1,4 +1,4 @@
-//! From a world force to what a quadrotor accepts (paper Sect. 6.1, eqs. 16-17; DESIGN Sects. 1, 9).
+//! From a world force to what a quadrotor accepts (paper Sect. 6.1, eqs. 16-17; docs/DESIGN.md Sects. 1, 9).
 //!
 //! - [`force_to_attitude`]: the world force `F` and a yaw `gamma` give roll, pitch and thrust with
 //!   `F = f_z Rz(gamma) Ry(pitch) Rx(roll) e3` (eq. 17). With `F' = Rz(-gamma) F`:
@@ -290,7 +290,7 @@ pub fn force_to_attitude(force_w_n: &Vec3, yaw_rad: f64, limits: &InputMapping) 
     }
 }
 
-/// A `SET_ATTITUDE_TARGET`-ready setpoint (DESIGN Sects. 1, 9; MAVLink frames only here).
+/// A `SET_ATTITUDE_TARGET`-ready setpoint (docs/DESIGN.md Sects. 1, 9; MAVLink frames only here).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct MavAttitudeSetpoint {
     /// Attitude quaternion `[w, x, y, z]`, body FRD to local NED, w >= 0.

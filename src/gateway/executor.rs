@@ -678,8 +678,8 @@ impl MissionExecutor {
         self.view.desired_payload = Some(desired_pose.to_euler_pose());
         self.view.reference_kind = Some(kind);
         if following {
-            self.s_ref = (self.s_ref + self.follower.speed_at(self.s_ref) * dt_s)
-                .min(self.follower.end_s());
+            self.s_ref =
+                (self.s_ref + self.follower.speed_at(self.s_ref) * dt_s).min(self.follower.end_s());
         }
         let reference = self.follower.at(self.s_ref);
         self.view.reference_s = Some(self.s_ref);
@@ -716,7 +716,14 @@ impl MissionExecutor {
             }
             MissionPhase::Following => {
                 let margin = rigid_margin(equilibrium.as_ref());
-                self.record(&pose, &q, &tensions.tensions_n, margin, &desired_pose, s_now);
+                self.record(
+                    &pose,
+                    &q,
+                    &tensions.tensions_n,
+                    margin,
+                    &desired_pose,
+                    s_now,
+                );
                 let slack = self.slack_cable(&attachments, &q);
                 self.check_limits(now_s, margin, slack, &tensions.tensions_n);
                 if let Some(t) = target {
@@ -989,7 +996,8 @@ impl MissionExecutor {
         let cone_bad = !margin.is_finite() || margin < fs.min_cone_margin;
         let max_t = tensions_n.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let tension_bad = !max_t.is_finite() || max_t > limit;
-        let (persist, min_margin, tol) = (fs.persistence_s, fs.min_cone_margin, fs.slack_tolerance_m);
+        let (persist, min_margin, tol) =
+            (fs.persistence_s, fs.min_cone_margin, fs.slack_tolerance_m);
         if self.cone_alarm.update(cone_bad, now_s, persist) {
             self.hold_team(
                 MissionPhase::Failsafe,

@@ -1,4 +1,4 @@
-//! Motion capture input (the paper's Vicon, DESIGN Sect. 10): ODOMETRY from the motion-capture
+//! Motion capture input (the paper's Vicon, docs/DESIGN.md Sect. 10): ODOMETRY from the motion-capture
 //! system (one MAVLink component per tracked body), converted to the world frame at the boundary
 //! and kept as the latest sample per body.
 

@@ -1,4 +1,4 @@
-//! Cone constraints (Proposition 1, eqs. 9-10, DESIGN Sect. 5).
+//! Cone constraints (Proposition 1, eqs. 9-10, docs/DESIGN.md Sect. 5).
 //!
 //! For robot i, `A_i = [p_i - p_j, p_i - p_k, e3]` (j < k, both != i) and
 //! `eta_i = A_i^{-1} (q_i - p_i)`. The equilibrium found by the SOCP is the unique pose of the

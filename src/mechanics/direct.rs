@@ -1,4 +1,4 @@
-//! The direct problem (paper Problems 3-4, DESIGN Sect. 4): given the robots, where does the
+//! The direct problem (paper Problems 3-4, docs/DESIGN.md Sect. 4): given the robots, where does the
 //! payload hang?
 //!
 //! Problem 4, the convex relaxation, is solved as a second-order cone program with Clarabel:
@@ -19,7 +19,7 @@
 //! along directions where the potential energy is flat (a few micrometres here). When the SOCP's
 //! triangle is rigid and every cable taut, the answer is refined by Newton's method on the KKT
 //! system of the rigid problem (min U subject to |q_i - p_i| = l_i over the six pose
-//! coordinates, DESIGN Sect. 7's gradients and Hessians), as OSQP polishes its solutions. The
+//! coordinates, docs/DESIGN.md Sect. 7's gradients and Hessians), as OSQP polishes its solutions. The
 //! polished point is kept only when it lowers the KKT residual and stays within 1 mm of the SOCP's.
 //!
 //! Warm start: [`DirectSolver::solve_warm`] runs the same Newton iteration from a guess (the

@@ -1,4 +1,4 @@
-//! The constraints of the manipulation workspace Q_M (paper Sect. 5, DESIGN Sect. 8), each as a
+//! The constraints of the manipulation workspace Q_M (paper Sect. 5, docs/DESIGN.md Sect. 8), each as a
 //! named [`Violation`]: tension limits, the cone constraints with their margin, an upright
 //! payload, robot separation and the workspace box ([`check_configuration`]); what a real
 //! vehicle needs on top of them: clearance above the payload and the thrust and tilt to hover
@@ -356,7 +356,7 @@ pub fn check_configuration(
     }
 }
 
-/// The vehicle limits a configuration is checked against (DESIGN Sect. 8, "what real vehicles
+/// The vehicle limits a configuration is checked against (docs/DESIGN.md Sect. 8, "what real vehicles
 /// need"), in SI units.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct VehicleLimits {
@@ -449,7 +449,7 @@ pub fn check_stability(eig_min: f64, out: &mut Vec<Violation>) {
     }
 }
 
-/// Every constraint of Q_M on a configuration (DESIGN Sect. 8), into `out` (cleared first):
+/// Every constraint of Q_M on a configuration (docs/DESIGN.md Sect. 8), into `out` (cleared first):
 /// [`check_configuration`] (tensions, cones and their margin, separation, workspace), then
 /// [`check_vehicle`] (clearance, hover thrust and tilt). The one definition of Q_M the planner,
 /// the solve calls and the path follower's sweep all use; stability is checked apart

@@ -1,4 +1,4 @@
-//! The inverse problem (paper Sect. 2.2.2, DESIGN Sect. 3) in closed form.
+//! The inverse problem (paper Sect. 2.2.2, docs/DESIGN.md Sect. 3) in closed form.
 //!
 //! Given a payload pose and the three free parameters (x1^, y1^, y2^) of the normalized cable
 //! directions q_i^ = (x_i^, y_i^, 1) in B, the equilibrium fixes the other three, the robot
@@ -136,7 +136,7 @@ impl<'a> InverseAtPose<'a> {
         }
     }
 
-    /// The configuration for free parameters `params` (DESIGN Sect. 3).
+    /// The configuration for free parameters `params` (docs/DESIGN.md Sect. 3).
     pub fn solve(&self, params: &InverseParams) -> InverseOutcome {
         let payload = self.payload;
         let e = self.up_body;
@@ -185,7 +185,7 @@ impl<'a> InverseAtPose<'a> {
 }
 
 impl InverseSolution {
-    /// The statics residual |W T + g| of this configuration (DESIGN Sect. 2): ~1e-12.
+    /// The statics residual |W T + g| of this configuration (docs/DESIGN.md Sect. 2): ~1e-12.
     pub fn residual(&self, payload: &Payload, pose: &Pose) -> f64 {
         equilibrium_residual(
             &self.attachments_m,

@@ -1,4 +1,4 @@
-//! Mechanics of three robots carrying a rigid payload on cables (paper Sects. 2-3, DESIGN 1-5).
+//! Mechanics of three robots carrying a rigid payload on cables (paper Sects. 2-3, docs/DESIGN.md Sects. 1-5).
 //!
 //! Pure library code: no I/O, no clock, no async. Every function takes SI units in the world
 //! frame W (z up).

@@ -1,4 +1,4 @@
-//! The payload model (DESIGN Sect. 1): attachment points in the body frame B, the centre of
+//! The payload model (docs/DESIGN.md Sect. 1): attachment points in the body frame B, the centre of
 //! mass and its barycentric weights, the pose (R, r) and the attachment points in world.
 
 use super::{EDGES, InputError, Vec3, check_scalar};

@@ -1,4 +1,4 @@
-//! Stability of an equilibrium (paper Sect. 5.1, DESIGN Sect. 7): the reduced Hessian of the
+//! Stability of an equilibrium (paper Sect. 5.1, docs/DESIGN.md Sect. 7): the reduced Hessian of the
 //! potential energy on the taut-cable manifold and the natural frequencies.
 //!
 //! The pose is perturbed by x = (dr, phi) with `R = exp([phi]x) R0`. With d_i = R0 (P_i - C) and
@@ -15,7 +15,7 @@
 //!
 //! H is in mixed coordinates (m for dr, rad for phi), so eig_min(H), the paper's printed
 //! D_frequency, depends on that choice of units; the natural frequencies do not. The planner ranks
-//! by the lowest natural frequency (DESIGN Sect. 7: D_frequency = -omega_min) and keeps
+//! by the lowest natural frequency (docs/DESIGN.md Sect. 7: D_frequency = -omega_min) and keeps
 //! eig_min(H) > 0 as the stability filter; [`lowest_mode`] computes both for screening.
 
 use super::{Payload, Pose, Vec3};
@@ -231,9 +231,10 @@ pub fn stability(
             // u has unit length, so y^T Mz y = u^T u = 1 and x^T M x = 1.
             let u: Vector3<f64> = eig.eigenvectors.column(i).into_owned();
             let x = z * (l_inv.transpose() * u);
-            let largest = x.iter().copied().fold(0.0, |m: f64, v| {
-                if v.abs() > m.abs() { v } else { m }
-            });
+            let largest =
+                x.iter()
+                    .copied()
+                    .fold(0.0, |m: f64, v| if v.abs() > m.abs() { v } else { m });
             let sign = if largest < 0.0 { -1.0 } else { 1.0 };
             mode_shapes.set_column(k, &(x * sign));
         }
@@ -301,7 +302,10 @@ mod tests {
             let y = z.transpose() * x;
             assert!(((y.transpose() * mz * y)[0] - 1.0).abs() < 1e-12);
             let w2 = (2.0 * std::f64::consts::PI * s.natural_frequencies_hz[k]).powi(2);
-            assert!((s.hessian * y - mz * y * w2).norm() < 1e-9 * w2.max(1.0), "mode {k}");
+            assert!(
+                (s.hessian * y - mz * y * w2).norm() < 1e-9 * w2.max(1.0),
+                "mode {k}"
+            );
         }
     }
 }

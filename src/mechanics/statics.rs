@@ -1,4 +1,4 @@
-//! Statics (paper eq. 3, DESIGN Sect. 2): cable wrenches, gravity wrench, tensions by
+//! Statics (paper eq. 3, docs/DESIGN.md Sect. 2): cable wrenches, gravity wrench, tensions by
 //! Moore-Penrose pseudo-inverse and the equilibrium residual.
 
 use super::Vec3;

@@ -56,7 +56,10 @@ impl DensePose {
 ///
 /// Errors (bad input): more than [`MAX_POSES`] poses (field `waypoints`), or an inserted pose
 /// outside the tilt limit or the workspace (field of the waypoint ending its segment).
-pub fn densify(trajectory: &Trajectory, config: &Config) -> Result<Vec<DensePose>, TrajectoryError> {
+pub fn densify(
+    trajectory: &Trajectory,
+    config: &Config,
+) -> Result<Vec<DensePose>, TrajectoryError> {
     let w = &trajectory.waypoints;
     let steps: Vec<usize> = w
         .windows(2)
@@ -91,19 +94,23 @@ pub fn densify(trajectory: &Trajectory, config: &Config) -> Result<Vec<DensePose
         for j in 1..n {
             let t = j as f64 / n as f64;
             let pose = arc.at(t).to_euler_pose();
-            check_pose(&pose, config, &payload, &format!("waypoints[{}].pose", k + 1)).map_err(
-                |e| {
-                    TrajectoryError::new(
-                        e.field(),
-                        format!(
-                            "the pose the planner inserts {:.0} % of the way from \
+            check_pose(
+                &pose,
+                config,
+                &payload,
+                &format!("waypoints[{}].pose", k + 1),
+            )
+            .map_err(|e| {
+                TrajectoryError::new(
+                    e.field(),
+                    format!(
+                        "the pose the planner inserts {:.0} % of the way from \
                              waypoints[{k}]: {}",
-                            100.0 * t,
-                            e.reason()
-                        ),
-                    )
-                },
-            )?;
+                        100.0 * t,
+                        e.reason()
+                    ),
+                )
+            })?;
             out.push(DensePose {
                 pose,
                 time_s: a.time_s.zip(b.time_s).map(|(t0, t1)| t0 + t * (t1 - t0)),
@@ -212,18 +219,32 @@ mod tests {
             for pair in d.windows(2) {
                 let (a, b) = (pair[0].pose.to_pose(), pair[1].pose.to_pose());
                 let dist = (b.position_m - a.position_m).norm();
-                assert!(dist <= cfg.planner.max_pose_step_m * (1.0 + 1e-9), "{name}: {dist}");
+                assert!(
+                    dist <= cfg.planner.max_pose_step_m * (1.0 + 1e-9),
+                    "{name}: {dist}"
+                );
                 let angle = rotation_angle(&a, &b);
-                assert!(angle <= cfg.planner.max_pose_step_rad * (1.0 + 1e-9), "{name}: {angle}");
+                assert!(
+                    angle <= cfg.planner.max_pose_step_rad * (1.0 + 1e-9),
+                    "{name}: {angle}"
+                );
                 assert!(pair[1].trajectory_s > pair[0].trajectory_s);
             }
-            let kept: Vec<EulerPose> = d.iter().filter(|p| p.is_waypoint()).map(|p| p.pose).collect();
+            let kept: Vec<EulerPose> = d
+                .iter()
+                .filter(|p| p.is_waypoint())
+                .map(|p| p.pose)
+                .collect();
             let given: Vec<EulerPose> = t.waypoints.iter().map(|w| w.pose).collect();
             assert_eq!(kept, given, "{name}");
         }
         // The circle's waypoints are already close enough; the line's 0.2 m steps are halved;
         // rotate120's 2.09 rad turn becomes 21 steps of 0.0997 rad.
-        let count = |name| densify(&Trajectory::example(name).unwrap(), &cfg).unwrap().len();
+        let count = |name| {
+            densify(&Trajectory::example(name).unwrap(), &cfg)
+                .unwrap()
+                .len()
+        };
         assert_eq!(count("circle"), 33);
         assert_eq!(count("line"), 21);
         assert_eq!(count("rotate120"), 22);
@@ -249,7 +270,11 @@ mod tests {
         assert_eq!((mid.trajectory_waypoint, mid.trajectory_s), (0, 0.5));
         assert!(!mid.is_waypoint() && d[4].is_waypoint());
         assert!((mid.pose.position[0] - 0.175).abs() < 1e-12);
-        assert!((mid.pose.yaw.abs() - std::f64::consts::PI).abs() < 1e-9, "{:?}", mid.pose);
+        assert!(
+            (mid.pose.yaw.abs() - std::f64::consts::PI).abs() < 1e-9,
+            "{:?}",
+            mid.pose
+        );
         assert_eq!(mid.time_s, Some(4.0));
         assert_eq!(mid.speed_m_s, None);
         assert_eq!(d[5].time_s, None);

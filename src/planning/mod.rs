@@ -1,4 +1,4 @@
-//! Planning for aerial manipulation (paper Sect. 5.1, DESIGN Sect. 8): robot configurations for
+//! Planning for aerial manipulation (paper Sect. 5.1, docs/DESIGN.md Sect. 8): robot configurations for
 //! a payload trajectory, chosen by sampling the inverse problem's free parameters.
 //!
 //! Pure library code: no I/O, no clock, no async.
@@ -31,7 +31,7 @@ pub mod planner;
 mod search;
 pub mod trajectory;
 
-pub use plan::{Metric, Plan, PlanTotals, PlannedWaypoint, Rejections, Selection};
 pub use densify::{DensePose, MAX_POSES, densify};
+pub use plan::{Metric, Plan, PlanTotals, PlannedWaypoint, Rejections, Selection};
 pub use planner::{MAX_SAMPLES, MAX_TOTAL_SAMPLES, PlanError, PlanOptions, Planner, PoseRef, plan};
 pub use trajectory::{EXAMPLES, MAX_WAYPOINTS, Trajectory, TrajectoryError, Waypoint};

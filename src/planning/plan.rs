@@ -18,7 +18,7 @@ pub enum Metric {
     Distance,
     /// D_frequency = -f_min(q^{k+1}) (Hz), f_min the payload's lowest natural frequency about
     /// the equilibrium, from the generalized eigenproblem of the reduced Hessian H and the
-    /// payload's mass and inertia on the taut-cable manifold (DESIGN Sect. 7: the paper's
+    /// payload's mass and inertia on the taut-cable manifold (docs/DESIGN.md Sect. 7: the paper's
     /// -eig_0(H) mixes J/m^2 and J/rad^2): a stiff equilibrium that attenuates disturbances
     /// quickly. The first configuration counts too: the sum is over every planned pose.
     Frequency,

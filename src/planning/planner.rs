@@ -1,4 +1,4 @@
-//! The sampling-based planner of paper Sect. 5.1 (DESIGN Sect. 8, issue 12).
+//! The sampling-based planner of paper Sect. 5.1 (docs/DESIGN.md Sect. 8, issue 12).
 //!
 //! 1. **Densification** ([`densify`](mod@super::densify)): poses are inserted between the
 //!    trajectory's waypoints so that consecutive poses differ by at most
@@ -126,7 +126,11 @@ impl PoseRef {
 impl fmt::Display for PoseRef {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         if self.is_waypoint() {
-            write!(f, "waypoint {} (planned pose {})", self.trajectory_waypoint, self.index)
+            write!(
+                f,
+                "waypoint {} (planned pose {})",
+                self.trajectory_waypoint, self.index
+            )
         } else {
             let k = self.trajectory_waypoint;
             write!(
@@ -315,7 +319,12 @@ impl Planner {
         out
     }
 
-    fn screen_chunk(&self, inverse: &InverseAtPose<'_>, pose: &Pose, params: &[[f64; 3]]) -> Screened {
+    fn screen_chunk(
+        &self,
+        inverse: &InverseAtPose<'_>,
+        pose: &Pose,
+        params: &[[f64; 3]],
+    ) -> Screened {
         let limits = Limits {
             limits: &self.config.limits,
             workspace: &self.config.workspace,
@@ -412,7 +421,9 @@ impl Planner {
         };
         for (k, layer) in layers.iter_mut().enumerate() {
             let out_of_reach = paths.reachable(k).iter().filter(|&&r| !r).count();
-            layer.rejected.add_count(ViolationKind::RobotStep, out_of_reach);
+            layer
+                .rejected
+                .add_count(ViolationKind::RobotStep, out_of_reach);
         }
         let first = &layers[0].candidates;
         // Candidates of the first pose with a path to the end, in order of preference.
@@ -561,10 +572,7 @@ fn totals(waypoints: &[PlannedWaypoint], rejected: Rejections) -> PlanTotals {
     PlanTotals {
         path_length,
         total_path_length: path_length.iter().sum(),
-        max_robot_step_m: waypoints
-            .iter()
-            .flat_map(|w| w.step_m)
-            .fold(0.0, f64::max),
+        max_robot_step_m: waypoints.iter().flat_map(|w| w.step_m).fold(0.0, f64::max),
         min_cone_margin: min(|w| w.cone_margin),
         min_eig_min: min(|w| w.eig_min),
         min_natural_frequency_hz: min(lowest),

@@ -94,7 +94,10 @@ impl Sorted {
     fn new(layer: &[Node]) -> Sorted {
         let mut order: Vec<u32> = (0..layer.len() as u32).collect();
         order.sort_by(|&a, &b| {
-            let (xa, xb) = (layer[a as usize].robots_m[0].x, layer[b as usize].robots_m[0].x);
+            let (xa, xb) = (
+                layer[a as usize].robots_m[0].x,
+                layer[b as usize].robots_m[0].x,
+            );
             xa.total_cmp(&xb).then(a.cmp(&b))
         });
         let xs = order
@@ -116,7 +119,11 @@ impl Sorted {
 impl Paths {
     /// Searches `layers` (at least one, none empty) with steps bounded by `bound_m` (m) and
     /// edges costing `edge`.
-    pub fn search(layers: &[Vec<Node>], bound_m: f64, edge: EdgeCost) -> Result<Paths, Unreachable> {
+    pub fn search(
+        layers: &[Vec<Node>],
+        bound_m: f64,
+        edge: EdgeCost,
+    ) -> Result<Paths, Unreachable> {
         let sorted: Vec<Sorted> = layers.iter().map(|l| Sorted::new(l)).collect();
         let reachable = forward(layers, &sorted, bound_m)?;
         let n = layers.len();
@@ -193,7 +200,11 @@ impl Paths {
 
 /// Forward reachability: layer 0 entirely, then every candidate within the bound of a
 /// reachable one of the layer before.
-fn forward(layers: &[Vec<Node>], sorted: &[Sorted], bound_m: f64) -> Result<Vec<Vec<bool>>, Unreachable> {
+fn forward(
+    layers: &[Vec<Node>],
+    sorted: &[Sorted],
+    bound_m: f64,
+) -> Result<Vec<Vec<bool>>, Unreachable> {
     let mut reachable = Vec::with_capacity(layers.len());
     reachable.push(vec![true; layers[0].len()]);
     for k in 1..layers.len() {
@@ -207,7 +218,11 @@ fn forward(layers: &[Vec<Node>], sorted: &[Sorted], bound_m: f64) -> Result<Vec<
                     .iter()
                     .any(|&i| {
                         before[i as usize]
-                            && within_step(&layers[k - 1][i as usize].robots_m, &node.robots_m, bound_m)
+                            && within_step(
+                                &layers[k - 1][i as usize].robots_m,
+                                &node.robots_m,
+                                bound_m,
+                            )
                     })
             })
             .collect();
@@ -242,7 +257,9 @@ mod tests {
             let mut best = f64::INFINITY;
             for (j, succ) in layers[k + 1].iter().enumerate() {
                 if within_step(&here.robots_m, &succ.robots_m, bound) {
-                    best = best.min(edge.of(&here.robots_m, &succ.robots_m) + go(layers, k + 1, j, bound, edge));
+                    best = best.min(
+                        edge.of(&here.robots_m, &succ.robots_m) + go(layers, k + 1, j, bound, edge),
+                    );
                 }
             }
             here.cost + best
@@ -262,7 +279,11 @@ mod tests {
         let p = Paths::search(&layers, 0.3, EdgeCost::Distance).unwrap();
         assert_eq!(p.path_from(0), vec![0, 1, 0]);
         let expect = (0.25 + 0.05) * 3f64.sqrt();
-        assert!((p.cost_from(0) - expect).abs() < 1e-12, "{}", p.cost_from(0));
+        assert!(
+            (p.cost_from(0) - expect).abs() < 1e-12,
+            "{}",
+            p.cost_from(0)
+        );
         assert_eq!(p.reachable(1), &[true, true]);
         // Node costs: the path through the cheapest reachable nodes, not the cheapest nodes.
         let layers = vec![
@@ -277,7 +298,11 @@ mod tests {
 
     #[test]
     fn an_unreachable_layer_is_named() {
-        let layers = vec![vec![node(0.0, 0.0)], vec![node(0.2, 0.0)], vec![node(0.9, 0.0)]];
+        let layers = vec![
+            vec![node(0.0, 0.0)],
+            vec![node(0.2, 0.0)],
+            vec![node(0.9, 0.0)],
+        ];
         let e = Paths::search(&layers, 0.3, EdgeCost::Distance).unwrap_err();
         assert_eq!(e, Unreachable { layer: 2 });
     }

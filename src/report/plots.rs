@@ -16,7 +16,19 @@ struct Series {
     points: Vec<(f64, f64)>,
 }
 
+/// Most points drawn per line (longer series are thinned evenly: a 20 Hz flight of minutes
+/// has thousands, more than the chart has pixels).
+const MAX_POINTS: usize = 1200;
+
 fn series(name: impl Into<String>, color: RGBColor, points: Vec<(f64, f64)>) -> Series {
+    let every = points.len().div_ceil(MAX_POINTS).max(1);
+    let last = points.last().copied();
+    let mut points: Vec<(f64, f64)> = points.into_iter().step_by(every).collect();
+    if let Some(l) = last
+        && points.last() != Some(&l)
+    {
+        points.push(l);
+    }
     Series {
         name: name.into(),
         color,
@@ -52,7 +64,9 @@ fn light(c: RGBColor) -> RGBColor {
 fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = values
         .filter(|v| v.is_finite())
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
@@ -108,17 +122,23 @@ fn draw(
         .map_err(|e| err(&e))?;
     for h in hlines {
         let color = h.color;
-        c.draw_series(LineSeries::new([(x0, h.y), (x1, h.y)], color.stroke_width(1)))
-            .map_err(|e| err(&e))?
-            .label(h.name.clone())
-            .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], color));
+        c.draw_series(LineSeries::new(
+            [(x0, h.y), (x1, h.y)],
+            color.stroke_width(1),
+        ))
+        .map_err(|e| err(&e))?
+        .label(h.name.clone())
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], color));
     }
     for s in lines {
         let color = s.color;
-        c.draw_series(LineSeries::new(s.points.iter().copied(), color.stroke_width(2)))
-            .map_err(|e| err(&e))?
-            .label(s.name.clone())
-            .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], color.stroke_width(2)));
+        c.draw_series(LineSeries::new(
+            s.points.iter().copied(),
+            color.stroke_width(2),
+        ))
+        .map_err(|e| err(&e))?
+        .label(s.name.clone())
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], color.stroke_width(2)));
     }
     c.configure_series_labels()
         .position(SeriesLabelPosition::UpperRight)
@@ -189,9 +209,21 @@ fn errors(f: &Flight) -> String {
         "t (s)",
         "error (m)",
         &[
-            series("robot cross-track (mean of 3)", PALETTE[0], over_time(f, |s| mean(&s.cross_track_m))),
-            series("robot along-track (mean of 3)", PALETTE[1], over_time(f, |s| mean(&s.along_track_m))),
-            series("payload CoM", PALETTE[3], over_time(f, StepSample::com_error_m)),
+            series(
+                "robot cross-track (mean of 3)",
+                PALETTE[0],
+                over_time(f, |s| mean(&s.cross_track_m)),
+            ),
+            series(
+                "robot along-track (mean of 3)",
+                PALETTE[1],
+                over_time(f, |s| mean(&s.along_track_m)),
+            ),
+            series(
+                "payload CoM",
+                PALETTE[3],
+                over_time(f, StepSample::com_error_m),
+            ),
         ],
         &[],
     );
@@ -199,7 +231,11 @@ fn errors(f: &Flight) -> String {
         "Circle (trial 1): payload orientation error",
         "t (s)",
         "error (deg)",
-        &[series("payload orientation", PALETTE[4], over_time(f, StepSample::orientation_error_deg))],
+        &[series(
+            "payload orientation",
+            PALETTE[4],
+            over_time(f, StepSample::orientation_error_deg),
+        )],
         &[],
     );
     m + &deg
@@ -254,7 +290,13 @@ fn deviation(d: &Flight, f: &Flight) -> String {
 
 fn tensions(f: &Flight, config: &Config) -> String {
     let lines: Vec<Series> = (0..3)
-        .map(|i| series(format!("cable {}", i + 1), PALETTE[i], over_time(f, |s| s.tensions_n[i])))
+        .map(|i| {
+            series(
+                format!("cable {}", i + 1),
+                PALETTE[i],
+                over_time(f, |s| s.tensions_n[i]),
+            )
+        })
         .collect();
     chart(
         "Circle (trial 1): estimated cable tensions",
@@ -276,13 +318,18 @@ pub(super) fn figures(report: &Report, config: &Config) -> Vec<(&'static str, St
         ("tracks.svg", tracks(&fl.circle)),
         ("errors.svg", errors(&fl.circle)),
         ("fig6_cone.svg", cone(&fl.rotate120)),
-        ("fig5_deviation.svg", deviation(&fl.line_distance, &fl.line_frequency)),
+        (
+            "fig5_deviation.svg",
+            deviation(&fl.line_distance, &fl.line_frequency),
+        ),
         ("tensions.svg", tensions(&fl.circle, config)),
     ]
 }
 
 fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 fn opt(v: Option<f64>, unit: &str) -> String {

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Generates tests/data/mechanics_golden.json: golden cases for the mechanics, computed by an
 implementation independent of the Rust code (numpy + scipy, written from the paper, not from
-DESIGN.md's closed form).
+docs/DESIGN.md's closed form).
 
 - Inverse cases: the six equilibrium equations W(q) lambda = -g of paper eq. (3) are solved as a
   nonlinear system in (x2^, x3^, y3^, lambda_1..3) with scipy.optimize.least_squares, given the

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use std::net::SocketAddr;
 use std::path::Path;
 
-/// Standard gravity (m/s^2), the `g0` of DESIGN.md.
+/// Standard gravity (m/s^2), the `g0` of docs/DESIGN.md.
 pub const GRAVITY_M_S2: f64 = 9.80665;
 
 /// Why a configuration was rejected.
@@ -91,7 +91,7 @@ pub struct Config {
     pub api: ApiConfig,
 }
 
-/// The payload plate and its cables (DESIGN Sect. 1). Attachment points are given in the payload
+/// The payload plate and its cables (docs/DESIGN.md Sect. 1). Attachment points are given in the payload
 /// frame B: P1 = 0, P2 = (x2p, 0, 0), P3 = (x3p, y3p, 0).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -128,7 +128,7 @@ impl Default for PayloadConfig {
     }
 }
 
-/// Feasibility limits: the set Q_M of the paper plus what real vehicles need (DESIGN Sect. 8).
+/// Feasibility limits: the set Q_M of the paper plus what real vehicles need (docs/DESIGN.md Sect. 8).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct LimitsConfig {
@@ -256,7 +256,7 @@ fn default_autopilot_component() -> u8 {
     1
 }
 
-/// MAVLink endpoints and link timing (DESIGN Sect. 10).
+/// MAVLink endpoints and link timing (docs/DESIGN.md Sect. 10).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct NetworkConfig {
@@ -662,7 +662,7 @@ impl PayloadConfig {
             .unwrap_or([(self.x2p_m + self.x3p_m) / 3.0, self.y3p_m / 3.0])
     }
 
-    /// Barycentric weights (w1, w2, w3) of the centre of mass (DESIGN Sect. 1).
+    /// Barycentric weights (w1, w2, w3) of the centre of mass (docs/DESIGN.md Sect. 1).
     pub fn barycentric_weights(&self) -> [f64; 3] {
         let [xc, yc] = self.centre_of_mass();
         let w3 = yc / self.y3p_m;

@@ -2,7 +2,7 @@
 //!
 //! All planning and control math works in the world frame W (x, y horizontal, z up) with
 //! FLU bodies (x forward, y left, z up). MAVLink speaks NED (north, east, down) and FRD bodies
-//! (forward, right, down). DESIGN Sect. 1:
+//! (forward, right, down). docs/DESIGN.md Sect. 1:
 //! `v_ned = T v_w` with `T = [[0,1,0],[1,0,0],[0,0,-1]]` and
 //! `R_ned_frd = T * R_w_flu * diag(1,-1,-1)`.
 //!

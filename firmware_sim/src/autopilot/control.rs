@@ -2,7 +2,7 @@
 //!
 //! Position P loop to a velocity setpoint (limited), velocity PID to an acceleration setpoint
 //! (the integrator learns the cable's pull, which the vehicle does not measure), plus gravity,
-//! to a world force `F = m (a_sp + g e3)`; then eq. (17) to roll, pitch and thrust (DESIGN
+//! to a world force `F = m (a_sp + g e3)`; then eq. (17) to roll, pitch and thrust (docs/DESIGN.md
 //! Sect. 9): rotate F by -yaw, `roll = asin(-F'_y / |F|)`, `pitch = atan2(F'_x, F'_z)`, clamped to
 //! alpha_max / beta_max with the vertical thrust kept, and finally the normalized inputs `v`.
 

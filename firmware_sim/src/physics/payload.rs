@@ -1,6 +1,6 @@
 //! The rigid payload: a plate with three attachment points, its mass and inertia.
 //!
-//! Frame B as in DESIGN Sect. 1: P1 = 0, P2 = (x2p, 0, 0), P3 = (x3p, y3p, 0); the rigid body's
+//! Frame B as in docs/DESIGN.md Sect. 1: P1 = 0, P2 = (x2p, 0, 0), P3 = (x3p, y3p, 0); the rigid body's
 //! reference point is the centre of mass C, so attachment points are kept as offsets `P_i - C`
 //! in B. The inertia is the configured one or, by default, that of a uniform thin triangular
 //! plate computed here from the second moment of the triangle (independently of the mechanics

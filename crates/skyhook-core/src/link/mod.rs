@@ -1,4 +1,4 @@
-//! The MAVLink link layer shared by the ground station and the simulator (DESIGN Sect. 10).
+//! The MAVLink link layer shared by the ground station and the simulator (docs/DESIGN.md Sect. 10).
 //!
 //! - [`codec`]: MAVLink 2 frames to and from bytes, transport-free: an [`Encoder`] per sending
 //!   identity (system id, component id, sequence counter, optional signing) and a [`Decoder`]
