@@ -970,15 +970,14 @@ impl MissionExecutor {
         cable_forces_on_robots_n(&attachments, q, &measured_tensions.tensions_n)
     }
 
-    /// The first cable estimated slack, geometrically: (index, measured robot-to-attachment
-    /// distance in m) when it is shorter than the cable by more than
-    /// `failsafe.slack_tolerance_m`.
+    /// The first cable estimated slack (see [`slack_cable`]).
     fn slack_cable(&self, attachments: &[Vec3; 3], q: &[Vec3; 3]) -> Option<(usize, f64)> {
-        let tol = self.config.failsafe.slack_tolerance_m;
-        let lengths = self.payload.cable_lengths_m();
-        (0..3)
-            .map(|i| (i, (q[i] - attachments[i]).norm()))
-            .find(|&(i, d)| d < lengths[i] - tol)
+        slack_cable(
+            attachments,
+            q,
+            self.payload.cable_lengths_m(),
+            self.config.failsafe.slack_tolerance_m,
+        )
     }
 
     /// The team failsafe's thresholds, each with its own persistence: the cone margin of the
@@ -1067,6 +1066,20 @@ impl MissionExecutor {
     }
 }
 
+/// The first cable estimated slack, geometrically: (index, measured robot-to-attachment
+/// distance in m) when the distance is shorter than the cable's `lengths_m[i]` by more than
+/// `tolerance_m`.
+pub fn slack_cable(
+    attachments: &[Vec3; 3],
+    robots: &[Vec3; 3],
+    lengths_m: &[f64; 3],
+    tolerance_m: f64,
+) -> Option<(usize, f64)> {
+    (0..3)
+        .map(|i| (i, (robots[i] - attachments[i]).norm()))
+        .find(|&(i, d)| d < lengths_m[i] - tolerance_m)
+}
+
 /// The direct problem at `robots` (warm-started from `guess` when there is one) when its
 /// answer is the unique rigid equilibrium of Proposition 1.
 fn unique_equilibrium(
@@ -1122,5 +1135,62 @@ fn outcome_text(o: &CommandOutcome) -> String {
         CommandOutcome::TimedOut { attempts } => {
             format!("not acknowledged after {attempts} attempts")
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cable_is_slack_only_beyond_the_tolerance() {
+        let p = [Vec3::zeros(), Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.5, 0.87, 0.0)];
+        let up = Vec3::new(0.0, 0.0, 1.0);
+        let taut = p.map(|a| a + up);
+        let l = [1.0; 3];
+        assert_eq!(slack_cable(&p, &taut, &l, 0.02), None);
+        // Stretched (a taut elastic cable) or within the tolerance: not slack.
+        let mut q = taut;
+        q[0].z = 1.003;
+        q[2].z = 0.985;
+        assert_eq!(slack_cable(&p, &q, &l, 0.02), None);
+        // Robot 2 dropped 5 cm towards its attachment point: cable 2 slack, at 0.95 m.
+        q[1].z = 0.95;
+        let (i, d) = slack_cable(&p, &q, &l, 0.02).unwrap();
+        assert_eq!(i, 1);
+        assert!((d - 0.95).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_reference_is_the_equilibrium_of_the_planned_configuration() {
+        // Between two waypoints the robots are on the straight line in R^9; the payload's
+        // reference is where that configuration hangs it, which is the plan's pose at the
+        // waypoints and the direct problem's answer in between.
+        let config = Arc::new(Config::default());
+        let traj = crate::planning::Trajectory::example("line").unwrap();
+        let options = crate::planning::PlanOptions {
+            samples: 400,
+            ..crate::planning::PlanOptions::from_config(&config.planner, crate::planning::Metric::Distance)
+        };
+        let plan = Arc::new(crate::planning::plan(&config, &traj, &options).unwrap());
+        let mut exec = MissionExecutor::new("t".into(), plan.clone(), config).unwrap();
+        for k in [0usize, 3] {
+            let (pose, kind) = exec.reference_at(k as f64);
+            assert_eq!(kind, ReferenceKind::Equilibrium);
+            let want = plan.waypoints[k].pose.to_pose();
+            assert!((pose.position_m - want.position_m).norm() < 1e-6, "waypoint {k}");
+        }
+        let s = 2.5;
+        let (pose, kind) = exec.reference_at(s);
+        assert_eq!(kind, ReferenceKind::Equilibrium);
+        let q = exec.follower.at(s);
+        let eq = DirectSolver::new(&exec.payload)
+            .solve_socp(&q)
+            .unwrap()
+            .equilibrium
+            .unwrap();
+        let socp = eq.pose.unwrap();
+        assert!((pose.position_m - socp.position_m).norm() < 1e-6);
+        assert!(rotation_angle_between(&pose.world_from_body, &socp.world_from_body) < 1e-6);
     }
 }

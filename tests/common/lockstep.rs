@@ -1,7 +1,7 @@
 //! The lockstep harness of the tests: the library's [`skyhook::lockstep`] (shared with
 //! `skyhook report`) plus the lab's simulator settings and a planning shortcut that panics.
 
-#![allow(dead_code)]
+#![allow(dead_code, unused_imports)]
 
 pub use skyhook::lockstep::{Lockstep, STEP_S, start_of};
 
