@@ -232,6 +232,28 @@ pub struct FlightSpec<'a> {
     pub max_s: f64,
 }
 
+impl<'a> FlightSpec<'a> {
+    /// A flight of `plan` given twice the time its mission should take.
+    pub fn new(
+        name: String,
+        config: &'a Config,
+        sim: SimConfig,
+        plan: Arc<Plan>,
+        impulse: Option<Impulse>,
+        scratch_dir: &'a str,
+    ) -> FlightSpec<'a> {
+        FlightSpec {
+            name,
+            config,
+            sim,
+            max_s: 2.0 * expected_s(&plan, config),
+            plan,
+            impulse,
+            scratch_dir,
+        }
+    }
+}
+
 /// Flies `spec.plan` in lockstep until the mission ends (at most `spec.max_s` simulated
 /// seconds), recording every control step while following.
 pub fn fly(spec: FlightSpec<'_>, progress: &dyn Progress) -> Result<Flight, ReportError> {
@@ -1125,16 +1147,17 @@ pub fn fly_trial(
         seed,
         ..lab_sim.clone()
     };
-    let spec = FlightSpec {
-        name: format!("circle-seed{seed}"),
-        config,
-        sim,
-        max_s: 2.0 * expected_s(&plan, config),
-        plan,
-        impulse: None,
-        scratch_dir: scratch,
-    };
-    fly(spec, progress)
+    fly(
+        FlightSpec::new(
+            format!("circle-seed{seed}"),
+            config,
+            sim,
+            plan,
+            None,
+            scratch,
+        ),
+        progress,
+    )
 }
 
 /// One plan of Fig. 5: `plan` (the line) with the simulator's realism off and `impulse_n_s`
@@ -1150,16 +1173,17 @@ pub fn fly_fig5(
         at_progress_s: (plan.waypoints.len() - 1) as f64 / 2.0,
         impulse_n_s: Vector3::new(impulse_n_s, 0.0, 0.0),
     };
-    let spec = FlightSpec {
-        name: format!("line-{}", plan.metric.name()),
-        config,
-        sim: SimConfig::default(),
-        max_s: 2.0 * expected_s(&plan, config),
-        plan,
-        impulse: Some(impulse),
-        scratch_dir: scratch,
-    };
-    fly(spec, progress)
+    fly(
+        FlightSpec::new(
+            format!("line-{}", plan.metric.name()),
+            config,
+            SimConfig::default(),
+            plan,
+            Some(impulse),
+            scratch,
+        ),
+        progress,
+    )
 }
 
 /// Fig. 6: `plan` (rotate120) with the lab's realism `lab_sim`.
@@ -1170,16 +1194,17 @@ pub fn fly_fig6(
     scratch: &str,
     progress: &dyn Progress,
 ) -> Result<Flight, ReportError> {
-    let spec = FlightSpec {
-        name: "rotate120".into(),
-        config,
-        sim: lab_sim.clone(),
-        max_s: 2.0 * expected_s(&plan, config),
-        plan,
-        impulse: None,
-        scratch_dir: scratch,
-    };
-    fly(spec, progress)
+    fly(
+        FlightSpec::new(
+            "rotate120".into(),
+            config,
+            lab_sim.clone(),
+            plan,
+            None,
+            scratch,
+        ),
+        progress,
+    )
 }
 
 /// Runs every experiment (in parallel) and returns the report.

@@ -1144,7 +1144,11 @@ mod tests {
 
     #[test]
     fn a_cable_is_slack_only_beyond_the_tolerance() {
-        let p = [Vec3::zeros(), Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.5, 0.87, 0.0)];
+        let p = [
+            Vec3::zeros(),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.5, 0.87, 0.0),
+        ];
         let up = Vec3::new(0.0, 0.0, 1.0);
         let taut = p.map(|a| a + up);
         let l = [1.0; 3];
@@ -1170,7 +1174,10 @@ mod tests {
         let traj = crate::planning::Trajectory::example("line").unwrap();
         let options = crate::planning::PlanOptions {
             samples: 400,
-            ..crate::planning::PlanOptions::from_config(&config.planner, crate::planning::Metric::Distance)
+            ..crate::planning::PlanOptions::from_config(
+                &config.planner,
+                crate::planning::Metric::Distance,
+            )
         };
         let plan = Arc::new(crate::planning::plan(&config, &traj, &options).unwrap());
         let mut exec = MissionExecutor::new("t".into(), plan.clone(), config).unwrap();
@@ -1178,7 +1185,10 @@ mod tests {
             let (pose, kind) = exec.reference_at(k as f64);
             assert_eq!(kind, ReferenceKind::Equilibrium);
             let want = plan.waypoints[k].pose.to_pose();
-            assert!((pose.position_m - want.position_m).norm() < 1e-6, "waypoint {k}");
+            assert!(
+                (pose.position_m - want.position_m).norm() < 1e-6,
+                "waypoint {k}"
+            );
         }
         let s = 2.5;
         let (pose, kind) = exec.reference_at(s);

@@ -231,10 +231,10 @@ pub fn stability(
             // u has unit length, so y^T Mz y = u^T u = 1 and x^T M x = 1.
             let u: Vector3<f64> = eig.eigenvectors.column(i).into_owned();
             let x = z * (l_inv.transpose() * u);
-            let largest =
-                x.iter()
-                    .copied()
-                    .fold(0.0, |m: f64, v| if v.abs() > m.abs() { v } else { m });
+            let largest = x
+                .iter()
+                .copied()
+                .fold(0.0, |m: f64, v| if v.abs() > m.abs() { v } else { m });
             let sign = if largest < 0.0 { -1.0 } else { 1.0 };
             mode_shapes.set_column(k, &(x * sign));
         }
