@@ -1,4 +1,4 @@
-//! Stability of an equilibrium (paper Sect. 5.1, DESIGN Sect. 7): the reduced Hessian of the
+//! Stability of an equilibrium (paper Sect. 5.1, docs/DESIGN.md Sect. 7): the reduced Hessian of the
 //! potential energy on the taut-cable manifold and the natural frequencies.
 //!
 //! The pose is perturbed by x = (dr, phi) with `R = exp([phi]x) R0`. With d_i = R0 (P_i - C) and
@@ -15,7 +15,7 @@
 //!
 //! H is in mixed coordinates (m for dr, rad for phi), so eig_min(H), the paper's printed
 //! D_frequency, depends on that choice of units; the natural frequencies do not. The planner ranks
-//! by the lowest natural frequency (DESIGN Sect. 7: D_frequency = -omega_min) and keeps
+//! by the lowest natural frequency (docs/DESIGN.md Sect. 7: D_frequency = -omega_min) and keeps
 //! eig_min(H) > 0 as the stability filter; [`lowest_mode`] computes both for screening.
 
 use super::{Payload, Pose, Vec3};

@@ -1,4 +1,4 @@
-//! The sampling-based planner of paper Sect. 5.1 (DESIGN Sect. 8, issue 12).
+//! The sampling-based planner of paper Sect. 5.1 (docs/DESIGN.md Sect. 8, issue 12).
 //!
 //! 1. **Densification** ([`densify`](mod@super::densify)): poses are inserted between the
 //!    trajectory's waypoints so that consecutive poses differ by at most

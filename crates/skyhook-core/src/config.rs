@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use std::net::SocketAddr;
 use std::path::Path;
 
-/// Standard gravity (m/s^2), the `g0` of DESIGN.md.
+/// Standard gravity (m/s^2), the `g0` of docs/DESIGN.md.
 pub const GRAVITY_M_S2: f64 = 9.80665;
 
 /// Why a configuration was rejected.
@@ -91,7 +91,7 @@ pub struct Config {
     pub api: ApiConfig,
 }
 
-/// The payload plate and its cables (DESIGN Sect. 1). Attachment points are given in the payload
+/// The payload plate and its cables (docs/DESIGN.md Sect. 1). Attachment points are given in the payload
 /// frame B: P1 = 0, P2 = (x2p, 0, 0), P3 = (x3p, y3p, 0).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -128,7 +128,7 @@ impl Default for PayloadConfig {
     }
 }
 
-/// Feasibility limits: the set Q_M of the paper plus what real vehicles need (DESIGN Sect. 8).
+/// Feasibility limits: the set Q_M of the paper plus what real vehicles need (docs/DESIGN.md Sect. 8).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct LimitsConfig {
@@ -256,7 +256,7 @@ fn default_autopilot_component() -> u8 {
     1
 }
 
-/// MAVLink endpoints and link timing (DESIGN Sect. 10).
+/// MAVLink endpoints and link timing (docs/DESIGN.md Sect. 10).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct NetworkConfig {
@@ -478,9 +478,14 @@ impl MissionConfig {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct FailsafeConfig {
-    /// Hold the team when the measured cone margin falls below this (dimensionless, may be
-    /// negative to tolerate measurement noise).
+    /// Hold the team when the cone margin of the measured robots' equilibrium (the direct
+    /// problem at the measured robot positions: Proposition 1 is about equilibria) falls below
+    /// this (dimensionless, may be negative to tolerate measurement noise).
     pub min_cone_margin: f64,
+    /// Hold the team when a cable is estimated slack: the measured distance between a robot and
+    /// its attachment point on the measured payload is shorter than the cable by more than this
+    /// (m; motion-capture noise and latency stay well below it).
+    pub slack_tolerance_m: f64,
     /// Hold the team when an estimated cable tension exceeds `limits.max_tension_n` times this.
     pub tension_factor: f64,
     /// A threshold must be crossed for this long before the failsafe fires (s).
@@ -491,6 +496,7 @@ impl Default for FailsafeConfig {
     fn default() -> Self {
         FailsafeConfig {
             min_cone_margin: -0.05,
+            slack_tolerance_m: 0.02,
             tension_factor: 1.5,
             persistence_s: 0.25,
         }
@@ -656,7 +662,7 @@ impl PayloadConfig {
             .unwrap_or([(self.x2p_m + self.x3p_m) / 3.0, self.y3p_m / 3.0])
     }
 
-    /// Barycentric weights (w1, w2, w3) of the centre of mass (DESIGN Sect. 1).
+    /// Barycentric weights (w1, w2, w3) of the centre of mass (docs/DESIGN.md Sect. 1).
     pub fn barycentric_weights(&self) -> [f64; 3] {
         let [xc, yc] = self.centre_of_mass();
         let w3 = yc / self.y3p_m;
@@ -989,6 +995,7 @@ impl PlannerConfig {
 impl FailsafeConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         finite("failsafe.min_cone_margin", self.min_cone_margin)?;
+        positive("failsafe.slack_tolerance_m", self.slack_tolerance_m)?;
         positive("failsafe.tension_factor", self.tension_factor)?;
         non_negative("failsafe.persistence_s", self.persistence_s)?;
         Ok(())
