@@ -10,7 +10,7 @@
 #[path = "common/lockstep.rs"]
 mod lockstep;
 
-use lockstep::{Lockstep, lab_sim, plan_example, start_of};
+use lockstep::{Lockstep, LockstepChecks, lab_sim, plan_example, start_of};
 use skyhook::config::Config;
 use skyhook::gateway::commands::{CommandOutcome, CommandRequest};
 use skyhook::gateway::mission::MissionPhase;
