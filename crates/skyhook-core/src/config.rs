@@ -8,6 +8,8 @@
 //! Units are in the field names (`_m`, `_kg`, `_n`, `_s`, `_hz`, `_rad`) wherever they could be
 //! ambiguous. Angles are radians.
 
+use crate::check::Rule;
+use crate::{check, field_path};
 use serde::{Deserialize, Serialize};
 use std::net::SocketAddr;
 use std::path::Path;
@@ -440,26 +442,6 @@ impl Default for MissionConfig {
     }
 }
 
-impl MissionConfig {
-    fn validate(&self) -> Result<(), ConfigError> {
-        positive("mission.start_tolerance_m", self.start_tolerance_m)?;
-        positive(
-            "mission.stream_before_offboard_s",
-            self.stream_before_offboard_s,
-        )?;
-        positive("mission.offboard_timeout_s", self.offboard_timeout_s)?;
-        positive("mission.finish_tolerance_m", self.finish_tolerance_m)?;
-        non_negative("mission.finish_timeout_s", self.finish_timeout_s)?;
-        if self.tlog_dir.trim().is_empty() {
-            return Err(ConfigError::invalid(
-                "mission.tlog_dir",
-                "must not be empty",
-            ));
-        }
-        Ok(())
-    }
-}
-
 /// Team failsafe thresholds: crossing any of them makes every vehicle hold.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -551,33 +533,6 @@ impl Config {
         config.validate()?;
         Ok(config)
     }
-
-    /// Checks every field; the first problem found is returned, naming its field.
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        self.payload.validate()?;
-        self.limits.validate()?;
-        self.workspace.validate()?;
-        self.vehicle.validate()?;
-        let tilt_range = self.vehicle.alpha_max_rad.min(self.vehicle.beta_max_rad);
-        if self.limits.max_hover_tilt_rad > tilt_range {
-            return Err(ConfigError::invalid(
-                "limits.max_hover_tilt_rad",
-                format!(
-                    "{} rad exceeds the attitude command range min(vehicle.alpha_max_rad, \
-                     vehicle.beta_max_rad) = {tilt_range} rad",
-                    self.limits.max_hover_tilt_rad
-                ),
-            ));
-        }
-        self.network.validate(self.vehicle.count)?;
-        self.mocap.validate(&self.network)?;
-        self.control.validate()?;
-        self.planner.validate()?;
-        self.failsafe.validate()?;
-        self.mission.validate()?;
-        self.api.validate()?;
-        Ok(())
-    }
 }
 
 /// One line for a TOML error: where it is, the offending line's text, and what is wrong
@@ -597,42 +552,26 @@ pub fn parse_message(text: &str, e: &toml::de::Error) -> String {
     }
 }
 
-/// `v` if finite, else [`ConfigError::Invalid`] naming `field`.
+/// `v` if finite, else [`ConfigError::Invalid`] naming `field` (for paths built at run time;
+/// prefer [`crate::check!`], which writes the path from the expression).
 pub fn finite(field: &str, v: f64) -> Result<f64, ConfigError> {
-    if v.is_finite() {
-        Ok(v)
-    } else {
-        Err(ConfigError::invalid(
-            field,
-            format!("must be a finite number, got {v}"),
-        ))
-    }
+    by_rule(Rule::Finite, field, v)
 }
 
 /// `v` if finite and positive, else [`ConfigError::Invalid`] naming `field`.
 pub fn positive(field: &str, v: f64) -> Result<f64, ConfigError> {
-    finite(field, v)?;
-    if v > 0.0 {
-        Ok(v)
-    } else {
-        Err(ConfigError::invalid(
-            field,
-            format!("must be positive, got {v}"),
-        ))
-    }
+    by_rule(Rule::Positive, field, v)
 }
 
 /// `v` if finite and not negative, else [`ConfigError::Invalid`] naming `field`.
 pub fn non_negative(field: &str, v: f64) -> Result<f64, ConfigError> {
-    finite(field, v)?;
-    if v >= 0.0 {
-        Ok(v)
-    } else {
-        Err(ConfigError::invalid(
-            field,
-            format!("must not be negative, got {v}"),
-        ))
-    }
+    by_rule(Rule::NonNegative, field, v)
+}
+
+fn by_rule(rule: Rule, field: &str, v: f64) -> Result<f64, ConfigError> {
+    rule.check(v)
+        .map(|()| v)
+        .map_err(|reason| ConfigError::invalid(field, reason))
 }
 
 impl PayloadConfig {
@@ -649,372 +588,400 @@ impl PayloadConfig {
         let w2 = (xc - self.x3p_m * w3) / self.x2p_m;
         [1.0 - w2 - w3, w2, w3]
     }
-
-    fn validate(&self) -> Result<(), ConfigError> {
-        positive("payload.x2p_m", self.x2p_m)?;
-        finite("payload.x3p_m", self.x3p_m)?;
-        finite("payload.y3p_m", self.y3p_m)?;
-        if self.y3p_m.abs() < 1e-6 {
-            return Err(ConfigError::invalid(
-                "payload.y3p_m",
-                "attachment points are collinear (y3p = 0): P3 must lie off the P1-P2 axis",
-            ));
-        }
-        if self.y3p_m < 0.0 {
-            return Err(ConfigError::invalid(
-                "payload.y3p_m",
-                format!(
-                    "must be positive (frame B has P3 at y > 0), got {}",
-                    self.y3p_m
-                ),
-            ));
-        }
-        if self.x2p_m <= self.x3p_m {
-            return Err(ConfigError::invalid(
-                "payload.x3p_m",
-                format!(
-                    "the paper's frame needs x2p > x3p, got x2p = {} and x3p = {}",
-                    self.x2p_m, self.x3p_m
-                ),
-            ));
-        }
-        positive("payload.mass_kg", self.mass_kg)?;
-        for (i, &l) in self.cable_lengths_m.iter().enumerate() {
-            positive(&format!("payload.cable_lengths_m[{i}]"), l)?;
-        }
-        if let Some([xc, yc]) = self.centre_of_mass_m {
-            finite("payload.centre_of_mass_m[0]", xc)?;
-            finite("payload.centre_of_mass_m[1]", yc)?;
-            let w = self.barycentric_weights();
-            if w.iter().any(|&wi| wi <= 1e-6) {
-                return Err(ConfigError::invalid(
-                    "payload.centre_of_mass_m",
-                    format!(
-                        "({xc}, {yc}) is not strictly inside the attachment triangle \
-                         (barycentric weights {:.3}, {:.3}, {:.3})",
-                        w[0], w[1], w[2]
-                    ),
-                ));
-            }
-        }
-        if let Some(j) = self.inertia_kg_m2 {
-            for (r, row) in j.iter().enumerate() {
-                for (c, &v) in row.iter().enumerate() {
-                    finite(&format!("payload.inertia_kg_m2[{r}][{c}]"), v)?;
-                }
-            }
-            let m = nalgebra::Matrix3::from_fn(|r, c| j[r][c]);
-            if (m - m.transpose()).abs().max() > 1e-9 {
-                return Err(ConfigError::invalid(
-                    "payload.inertia_kg_m2",
-                    "must be symmetric",
-                ));
-            }
-            if m.symmetric_eigenvalues().min() <= 0.0 {
-                return Err(ConfigError::invalid(
-                    "payload.inertia_kg_m2",
-                    "must be positive definite",
-                ));
-            }
-        }
-        Ok(())
-    }
 }
 
-impl LimitsConfig {
-    fn validate(&self) -> Result<(), ConfigError> {
-        positive("limits.max_tension_n", self.max_tension_n)?;
-        non_negative("limits.cone_delta", self.cone_delta)?;
-        non_negative("limits.min_separation_m", self.min_separation_m)?;
-        positive("limits.max_tilt_rad", self.max_tilt_rad)?;
-        if self.max_tilt_rad >= std::f64::consts::FRAC_PI_2 {
-            return Err(ConfigError::invalid(
-                "limits.max_tilt_rad",
-                format!(
-                    "must be below pi/2 (payload on its side), got {}",
-                    self.max_tilt_rad
-                ),
-            ));
-        }
-        finite(
-            "limits.min_payload_clearance_m",
-            self.min_payload_clearance_m,
+/// The checks of [`Config::validate`], one named step per concern. Every error names its field
+/// by the path of the expression that reads it ([`crate::check!`]), from the root of the file.
+impl Config {
+    /// Checks every field; the first problem found is returned, naming its field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.check_payload_geometry()?;
+        self.check_payload_mass()?;
+        self.check_payload_inertia()?;
+        self.check_limits()?;
+        self.check_workspace()?;
+        self.check_vehicle_model()?;
+        self.check_attitude_range()?;
+        self.check_network_timing()?;
+        self.check_vehicle_links()?;
+        self.check_mocap()?;
+        self.check_control()?;
+        self.check_planner()?;
+        self.check_failsafe()?;
+        self.check_mission()?;
+        self.check_api()?;
+        Ok(())
+    }
+
+    /// The attachment points P2, P3 and the cables: a proper triangle in the paper's frame.
+    fn check_payload_geometry(&self) -> Result<(), ConfigError> {
+        let c = self;
+        check!(c.payload.x2p_m, Positive)?;
+        check!(c.payload.x3p_m, Finite)?;
+        check!(c.payload.y3p_m, Finite)?;
+        check!(
+            c.payload.y3p_m,
+            c.payload.y3p_m.abs() >= 1e-6,
+            "attachment points are collinear (y3p = 0): P3 must lie off the P1-P2 axis"
         )?;
-        positive(
-            "limits.max_hover_thrust_fraction",
-            self.max_hover_thrust_fraction,
+        check!(
+            c.payload.y3p_m,
+            c.payload.y3p_m > 0.0,
+            "must be positive (frame B has P3 at y > 0), got {}",
+            c.payload.y3p_m
         )?;
-        if self.max_hover_thrust_fraction > 1.0 {
-            return Err(ConfigError::invalid(
-                "limits.max_hover_thrust_fraction",
-                format!(
-                    "a share of f_max, at most 1, got {}",
-                    self.max_hover_thrust_fraction
-                ),
-            ));
+        check!(
+            c.payload.x3p_m,
+            c.payload.x2p_m > c.payload.x3p_m,
+            "the paper's frame needs x2p > x3p, got x2p = {} and x3p = {}",
+            c.payload.x2p_m,
+            c.payload.x3p_m
+        )?;
+        for i in 0..c.payload.cable_lengths_m.len() {
+            check!(c.payload.cable_lengths_m[i], Positive)?;
         }
-        positive("limits.max_hover_tilt_rad", self.max_hover_tilt_rad)?;
         Ok(())
     }
-}
 
-impl WorkspaceConfig {
-    fn validate(&self) -> Result<(), ConfigError> {
-        for k in 0..3 {
-            finite(&format!("workspace.min_m[{k}]"), self.min_m[k])?;
-            finite(&format!("workspace.max_m[{k}]"), self.max_m[k])?;
-            if self.max_m[k] <= self.min_m[k] {
-                return Err(ConfigError::invalid(
-                    format!("workspace.max_m[{k}]"),
-                    format!(
-                        "must exceed workspace.min_m[{k}] = {}, got {}",
-                        self.min_m[k], self.max_m[k]
-                    ),
-                ));
+    /// The mass, and a configured centre of mass strictly inside the attachment triangle.
+    fn check_payload_mass(&self) -> Result<(), ConfigError> {
+        let c = self;
+        check!(c.payload.mass_kg, Positive)?;
+        let Some(com) = c.payload.centre_of_mass_m else {
+            return Ok(());
+        };
+        for (k, &v) in com.iter().enumerate() {
+            check!(c.payload.centre_of_mass_m[k], v, Finite)?;
+        }
+        let w = c.payload.barycentric_weights();
+        check!(
+            c.payload.centre_of_mass_m,
+            w.iter().all(|&wi| wi > 1e-6),
+            "({}, {}) is not strictly inside the attachment triangle \
+             (barycentric weights {:.3}, {:.3}, {:.3})",
+            com[0],
+            com[1],
+            w[0],
+            w[1],
+            w[2]
+        )
+    }
+
+    /// A configured inertia: finite, symmetric, positive definite.
+    fn check_payload_inertia(&self) -> Result<(), ConfigError> {
+        let c = self;
+        let Some(j) = c.payload.inertia_kg_m2 else {
+            return Ok(());
+        };
+        for (r, row) in j.iter().enumerate() {
+            for (k, &v) in row.iter().enumerate() {
+                check!(c.payload.inertia_kg_m2[r][k], v, Finite)?;
             }
         }
-        Ok(())
+        let m = nalgebra::Matrix3::from_fn(|r, k| j[r][k]);
+        check!(
+            c.payload.inertia_kg_m2,
+            (m - m.transpose()).abs().max() <= 1e-9,
+            "must be symmetric"
+        )?;
+        check!(
+            c.payload.inertia_kg_m2,
+            m.symmetric_eigenvalues().min() > 0.0,
+            "must be positive definite"
+        )
     }
-}
 
-impl VehicleConfig {
-    fn validate(&self) -> Result<(), ConfigError> {
-        if self.count != 3 {
-            return Err(ConfigError::invalid(
-                "vehicle.count",
-                format!(
-                    "the mechanics are those of three robots, got {}",
-                    self.count
-                ),
-            ));
-        }
-        positive("vehicle.mass_kg", self.mass_kg)?;
+    /// The feasibility limits of Q_M and of the vehicles.
+    fn check_limits(&self) -> Result<(), ConfigError> {
+        let c = self;
+        check!(c.limits.max_tension_n, Positive)?;
+        check!(c.limits.cone_delta, NonNegative)?;
+        check!(c.limits.min_separation_m, NonNegative)?;
+        check!(c.limits.max_tilt_rad, Positive)?;
+        check!(
+            c.limits.max_tilt_rad,
+            c.limits.max_tilt_rad < std::f64::consts::FRAC_PI_2,
+            "must be below pi/2 (payload on its side), got {}",
+            c.limits.max_tilt_rad
+        )?;
+        check!(c.limits.min_payload_clearance_m, Finite)?;
+        check!(c.limits.max_hover_thrust_fraction, Positive)?;
+        check!(
+            c.limits.max_hover_thrust_fraction,
+            c.limits.max_hover_thrust_fraction <= 1.0,
+            "a share of f_max, at most 1, got {}",
+            c.limits.max_hover_thrust_fraction
+        )?;
+        check!(c.limits.max_hover_tilt_rad, Positive)
+    }
+
+    /// The flight volume: a box with its upper corner above its lower one.
+    fn check_workspace(&self) -> Result<(), ConfigError> {
+        let c = self;
         for k in 0..3 {
-            positive(
-                &format!("vehicle.inertia_kg_m2[{k}]"),
-                self.inertia_kg_m2[k],
+            check!(c.workspace.min_m[k], Finite)?;
+            check!(c.workspace.max_m[k], Finite)?;
+            check!(
+                c.workspace.max_m[k],
+                c.workspace.max_m[k] > c.workspace.min_m[k],
+                "must exceed {} = {}, got {}",
+                field_path!(c.workspace.min_m[k]),
+                c.workspace.min_m[k],
+                c.workspace.max_m[k]
             )?;
-            positive(&format!("vehicle.attitude_kp[{k}]"), self.attitude_kp[k])?;
-            positive(&format!("vehicle.attitude_kv[{k}]"), self.attitude_kv[k])?;
-        }
-        for (name, v) in [
-            ("vehicle.alpha_max_rad", self.alpha_max_rad),
-            ("vehicle.beta_max_rad", self.beta_max_rad),
-        ] {
-            positive(name, v)?;
-            if v >= std::f64::consts::FRAC_PI_2 {
-                return Err(ConfigError::invalid(
-                    name,
-                    format!("must be below pi/2, got {v}"),
-                ));
-            }
-        }
-        positive("vehicle.gamma_inc_rad_s", self.gamma_inc_rad_s)?;
-        positive("vehicle.f_max_n", self.f_max_n)?;
-        if self.f_max_n <= self.mass_kg * GRAVITY_M_S2 {
-            return Err(ConfigError::invalid(
-                "vehicle.f_max_n",
-                format!(
-                    "{} N cannot lift the vehicle's own weight {:.3} N",
-                    self.f_max_n,
-                    self.mass_kg * GRAVITY_M_S2
-                ),
-            ));
         }
         Ok(())
     }
-}
 
-impl NetworkConfig {
-    fn validate(&self, vehicle_count: usize) -> Result<(), ConfigError> {
-        if self.gcs_system_id == 0 {
-            return Err(ConfigError::invalid(
-                "network.gcs_system_id",
-                "0 is the broadcast id",
-            ));
-        }
-        positive("network.heartbeat_period_s", self.heartbeat_period_s)?;
-        positive("network.heartbeat_timeout_s", self.heartbeat_timeout_s)?;
-        if self.heartbeat_timeout_s <= self.heartbeat_period_s {
-            return Err(ConfigError::invalid(
-                "network.heartbeat_timeout_s",
-                "must exceed network.heartbeat_period_s",
-            ));
-        }
-        positive("network.command_timeout_s", self.command_timeout_s)?;
-        if self.vehicles.len() != vehicle_count {
-            return Err(ConfigError::invalid(
-                "network.vehicles",
-                format!(
-                    "{} entries for vehicle.count = {vehicle_count}",
-                    self.vehicles.len()
-                ),
-            ));
-        }
-        for (i, v) in self.vehicles.iter().enumerate() {
-            if v.system_id == 0 || v.system_id == 255 {
-                return Err(ConfigError::invalid(
-                    format!("network.vehicles[{i}].system_id"),
-                    format!("must be in 1..=254, got {}", v.system_id),
-                ));
-            }
-            if v.system_id == self.gcs_system_id {
-                return Err(ConfigError::invalid(
-                    format!("network.vehicles[{i}].system_id"),
-                    "equals network.gcs_system_id",
-                ));
-            }
-            for (j, w) in self.vehicles.iter().enumerate().take(i) {
-                if w.system_id == v.system_id {
-                    return Err(ConfigError::invalid(
-                        format!("network.vehicles[{i}].system_id"),
-                        format!("{} is already used by network.vehicles[{j}]", v.system_id),
-                    ));
-                }
-                if w.listen == v.listen {
-                    return Err(ConfigError::invalid(
-                        format!("network.vehicles[{i}].listen"),
-                        format!("{} is already used by network.vehicles[{j}]", v.listen),
-                    ));
-                }
-            }
-        }
-        Ok(())
-    }
-}
-
-impl MocapConfig {
-    fn validate(&self, network: &NetworkConfig) -> Result<(), ConfigError> {
-        positive("mocap.rate_hz", self.rate_hz)?;
-        positive("mocap.timeout_s", self.timeout_s)?;
-        if self.system_id == 0 {
-            return Err(ConfigError::invalid(
-                "mocap.system_id",
-                "0 is the broadcast id",
-            ));
-        }
-        if network
-            .vehicles
-            .iter()
-            .any(|v| v.system_id == self.system_id)
-        {
-            return Err(ConfigError::invalid(
-                "mocap.system_id",
-                "equals a vehicle's system id",
-            ));
-        }
-        if network
-            .vehicles
-            .iter()
-            .any(|v| v.system_id == self.payload_component_id)
-        {
-            return Err(ConfigError::invalid(
-                "mocap.payload_component_id",
-                "equals a vehicle's system id, which tracks that robot",
-            ));
-        }
-        if network.vehicles.iter().any(|v| v.listen == self.listen) {
-            return Err(ConfigError::invalid(
-                "mocap.listen",
-                "equals a vehicle link's listen address",
-            ));
-        }
-        Ok(())
-    }
-}
-
-impl ControlConfig {
-    fn validate(&self) -> Result<(), ConfigError> {
-        positive("control.rate_hz", self.rate_hz)?;
-        if self.rate_hz > 200.0 {
-            return Err(ConfigError::invalid(
-                "control.rate_hz",
-                format!("at most 200 Hz, got {}", self.rate_hz),
-            ));
-        }
-        for k in 0..3 {
-            positive(&format!("control.gain_k[{k}]"), self.gain_k[k])?;
-        }
-        positive("control.max_speed_m_s", self.max_speed_m_s)?;
-        positive("control.path_speed_wp_s", self.path_speed_wp_s)?;
-        non_negative("control.pid_kp", self.pid_kp)?;
-        non_negative("control.pid_ki", self.pid_ki)?;
-        non_negative("control.pid_kd", self.pid_kd)?;
-        non_negative("control.pid_integral_limit_n", self.pid_integral_limit_n)?;
-        non_negative("control.velocity_filter_s", self.velocity_filter_s)?;
-        positive("control.reference_leash_m", self.reference_leash_m)?;
-        Ok(())
-    }
-}
-
-impl PlannerConfig {
-    fn validate(&self) -> Result<(), ConfigError> {
-        if self.samples == 0 {
-            return Err(ConfigError::invalid(
-                "planner.samples",
-                "must be at least 1",
-            ));
-        }
-        for k in 0..3 {
-            finite(&format!("planner.param_min[{k}]"), self.param_min[k])?;
-            finite(&format!("planner.param_max[{k}]"), self.param_max[k])?;
-            if self.param_max[k] <= self.param_min[k] {
-                return Err(ConfigError::invalid(
-                    format!("planner.param_max[{k}]"),
-                    format!("must exceed planner.param_min[{k}] = {}", self.param_min[k]),
-                ));
-            }
-        }
-        Ok(())
-    }
-}
-
-impl FailsafeConfig {
-    fn validate(&self) -> Result<(), ConfigError> {
-        finite("failsafe.min_cone_margin", self.min_cone_margin)?;
-        positive("failsafe.tension_factor", self.tension_factor)?;
-        non_negative("failsafe.persistence_s", self.persistence_s)?;
-        Ok(())
-    }
-}
-
-impl ApiConfig {
-    fn validate(&self) -> Result<(), ConfigError> {
-        if self.data_dir.trim().is_empty() {
-            return Err(ConfigError::invalid("api.data_dir", "must not be empty"));
-        }
-        if let Some(t) = &self.token {
-            if t.len() < 16 {
-                return Err(ConfigError::invalid(
-                    "api.token",
-                    "must be at least 16 characters",
-                ));
-            }
-            if !t.bytes().all(|b| b.is_ascii_graphic()) {
-                return Err(ConfigError::invalid(
-                    "api.token",
-                    "must be printable ASCII without spaces (it travels in an HTTP header)",
-                ));
-            }
-        }
-        positive("api.telemetry_hz", self.telemetry_hz)?;
-        if self.telemetry_hz > 100.0 {
-            return Err(ConfigError::invalid(
-                "api.telemetry_hz",
-                format!("at most 100 Hz, got {}", self.telemetry_hz),
-            ));
-        }
-        positive(
-            "api.telemetry_send_timeout_s",
-            self.telemetry_send_timeout_s,
+    /// The identified quadrotor model: three of them, positive gains, a thrust that lifts one.
+    fn check_vehicle_model(&self) -> Result<(), ConfigError> {
+        let c = self;
+        check!(
+            c.vehicle.count,
+            c.vehicle.count == 3,
+            "the mechanics are those of three robots, got {}",
+            c.vehicle.count
         )?;
-        if self.max_body_bytes < 1024 {
-            return Err(ConfigError::invalid(
-                "api.max_body_bytes",
-                format!("at least 1024 bytes, got {}", self.max_body_bytes),
-            ));
+        check!(c.vehicle.mass_kg, Positive)?;
+        for k in 0..3 {
+            check!(c.vehicle.inertia_kg_m2[k], Positive)?;
+            check!(c.vehicle.attitude_kp[k], Positive)?;
+            check!(c.vehicle.attitude_kv[k], Positive)?;
+        }
+        check!(c.vehicle.alpha_max_rad, Positive)?;
+        check!(
+            c.vehicle.alpha_max_rad,
+            c.vehicle.alpha_max_rad < std::f64::consts::FRAC_PI_2,
+            "must be below pi/2, got {}",
+            c.vehicle.alpha_max_rad
+        )?;
+        check!(c.vehicle.beta_max_rad, Positive)?;
+        check!(
+            c.vehicle.beta_max_rad,
+            c.vehicle.beta_max_rad < std::f64::consts::FRAC_PI_2,
+            "must be below pi/2, got {}",
+            c.vehicle.beta_max_rad
+        )?;
+        check!(c.vehicle.gamma_inc_rad_s, Positive)?;
+        check!(c.vehicle.f_max_n, Positive)?;
+        let weight_n = c.vehicle.mass_kg * GRAVITY_M_S2;
+        check!(
+            c.vehicle.f_max_n,
+            c.vehicle.f_max_n > weight_n,
+            "{} N cannot lift the vehicle's own weight {weight_n:.3} N",
+            c.vehicle.f_max_n
+        )
+    }
+
+    /// The hover tilt limit within the attitude command range of the vehicle model.
+    fn check_attitude_range(&self) -> Result<(), ConfigError> {
+        let c = self;
+        let range = c.vehicle.alpha_max_rad.min(c.vehicle.beta_max_rad);
+        check!(
+            c.limits.max_hover_tilt_rad,
+            c.limits.max_hover_tilt_rad <= range,
+            "{} rad exceeds the attitude command range min({}, {}) = {range} rad",
+            c.limits.max_hover_tilt_rad,
+            field_path!(c.vehicle.alpha_max_rad),
+            field_path!(c.vehicle.beta_max_rad)
+        )
+    }
+
+    /// The ground station's identity, heartbeats and command timing.
+    fn check_network_timing(&self) -> Result<(), ConfigError> {
+        let c = self;
+        check!(
+            c.network.gcs_system_id,
+            c.network.gcs_system_id != 0,
+            "0 is the broadcast id"
+        )?;
+        check!(c.network.heartbeat_period_s, Positive)?;
+        check!(c.network.heartbeat_timeout_s, Positive)?;
+        check!(
+            c.network.heartbeat_timeout_s,
+            c.network.heartbeat_timeout_s > c.network.heartbeat_period_s,
+            "must exceed {}",
+            field_path!(c.network.heartbeat_period_s)
+        )?;
+        check!(c.network.command_timeout_s, Positive)
+    }
+
+    /// One link per vehicle, each with its own system id and listen address.
+    fn check_vehicle_links(&self) -> Result<(), ConfigError> {
+        let c = self;
+        check!(
+            c.network.vehicles,
+            c.network.vehicles.len() == c.vehicle.count,
+            "{} entries for {} = {}",
+            c.network.vehicles.len(),
+            field_path!(c.vehicle.count),
+            c.vehicle.count
+        )?;
+        let links = &c.network.vehicles;
+        for i in 0..links.len() {
+            let id = links[i].system_id;
+            check!(
+                c.network.vehicles[i].system_id,
+                (1..=254).contains(&id),
+                "must be in 1..=254, got {id}"
+            )?;
+            check!(
+                c.network.vehicles[i].system_id,
+                id != c.network.gcs_system_id,
+                "equals {}",
+                field_path!(c.network.gcs_system_id)
+            )?;
+            for j in 0..i {
+                check!(
+                    c.network.vehicles[i].system_id,
+                    links[j].system_id != id,
+                    "{id} is already used by {}",
+                    field_path!(c.network.vehicles[j])
+                )?;
+                check!(
+                    c.network.vehicles[i].listen,
+                    links[j].listen != links[i].listen,
+                    "{} is already used by {}",
+                    links[i].listen,
+                    field_path!(c.network.vehicles[j])
+                )?;
+            }
         }
         Ok(())
+    }
+
+    /// Motion capture: its rate, and ids and an address no vehicle link uses.
+    fn check_mocap(&self) -> Result<(), ConfigError> {
+        let c = self;
+        let links = &c.network.vehicles;
+        check!(c.mocap.rate_hz, Positive)?;
+        check!(c.mocap.timeout_s, Positive)?;
+        check!(
+            c.mocap.system_id,
+            c.mocap.system_id != 0,
+            "0 is the broadcast id"
+        )?;
+        check!(
+            c.mocap.system_id,
+            links.iter().all(|v| v.system_id != c.mocap.system_id),
+            "equals a vehicle's system id"
+        )?;
+        check!(
+            c.mocap.payload_component_id,
+            links
+                .iter()
+                .all(|v| v.system_id != c.mocap.payload_component_id),
+            "equals a vehicle's system id, which tracks that robot"
+        )?;
+        check!(
+            c.mocap.listen,
+            links.iter().all(|v| v.listen != c.mocap.listen),
+            "equals a vehicle link's listen address"
+        )
+    }
+
+    /// The control loop's rate and gains.
+    fn check_control(&self) -> Result<(), ConfigError> {
+        let c = self;
+        check!(c.control.rate_hz, Positive)?;
+        check!(
+            c.control.rate_hz,
+            c.control.rate_hz <= 200.0,
+            "at most 200 Hz, got {}",
+            c.control.rate_hz
+        )?;
+        for k in 0..3 {
+            check!(c.control.gain_k[k], Positive)?;
+        }
+        check!(c.control.max_speed_m_s, Positive)?;
+        check!(c.control.path_speed_wp_s, Positive)?;
+        check!(c.control.pid_kp, NonNegative)?;
+        check!(c.control.pid_ki, NonNegative)?;
+        check!(c.control.pid_kd, NonNegative)?;
+        check!(c.control.pid_integral_limit_n, NonNegative)?;
+        check!(c.control.velocity_filter_s, NonNegative)?;
+        check!(c.control.reference_leash_m, Positive)
+    }
+
+    /// The sampler: at least one sample, a box of parameters with some volume.
+    fn check_planner(&self) -> Result<(), ConfigError> {
+        let c = self;
+        check!(
+            c.planner.samples,
+            c.planner.samples > 0,
+            "must be at least 1"
+        )?;
+        for k in 0..3 {
+            check!(c.planner.param_min[k], Finite)?;
+            check!(c.planner.param_max[k], Finite)?;
+            check!(
+                c.planner.param_max[k],
+                c.planner.param_max[k] > c.planner.param_min[k],
+                "must exceed {} = {}",
+                field_path!(c.planner.param_min[k]),
+                c.planner.param_min[k]
+            )?;
+        }
+        Ok(())
+    }
+
+    /// The team failsafe's thresholds.
+    fn check_failsafe(&self) -> Result<(), ConfigError> {
+        let c = self;
+        check!(c.failsafe.min_cone_margin, Finite)?;
+        check!(c.failsafe.tension_factor, Positive)?;
+        check!(c.failsafe.persistence_s, NonNegative)
+    }
+
+    /// How missions start and finish, and where their tlogs go.
+    fn check_mission(&self) -> Result<(), ConfigError> {
+        let c = self;
+        check!(c.mission.start_tolerance_m, Positive)?;
+        check!(c.mission.stream_before_offboard_s, Positive)?;
+        check!(c.mission.offboard_timeout_s, Positive)?;
+        check!(c.mission.finish_tolerance_m, Positive)?;
+        check!(c.mission.finish_timeout_s, NonNegative)?;
+        check!(
+            c.mission.tlog_dir,
+            !c.mission.tlog_dir.trim().is_empty(),
+            "must not be empty"
+        )
+    }
+
+    /// The operator API: its store, token and telemetry limits.
+    fn check_api(&self) -> Result<(), ConfigError> {
+        let c = self;
+        check!(
+            c.api.data_dir,
+            !c.api.data_dir.trim().is_empty(),
+            "must not be empty"
+        )?;
+        if let Some(token) = &c.api.token {
+            check!(
+                c.api.token,
+                token.len() >= 16,
+                "must be at least 16 characters"
+            )?;
+            check!(
+                c.api.token,
+                token.bytes().all(|b| b.is_ascii_graphic()),
+                "must be printable ASCII without spaces (it travels in an HTTP header)"
+            )?;
+        }
+        check!(c.api.telemetry_hz, Positive)?;
+        check!(
+            c.api.telemetry_hz,
+            c.api.telemetry_hz <= 100.0,
+            "at most 100 Hz, got {}",
+            c.api.telemetry_hz
+        )?;
+        check!(c.api.telemetry_send_timeout_s, Positive)?;
+        check!(
+            c.api.max_body_bytes,
+            c.api.max_body_bytes >= 1024,
+            "at least 1024 bytes, got {}",
+            c.api.max_body_bytes
+        )
     }
 }
 

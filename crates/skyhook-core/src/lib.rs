@@ -7,6 +7,7 @@
 //!
 //! | module | what it holds |
 //! |---|---|
+//! | [`check`] | field checks whose errors name the field by the path of the expression ([`check!`], [`field_path!`]) |
 //! | [`config`] | the lab's configuration, loaded from TOML and validated field by field |
 //! | [`frames`] | world (z up) / NED and FLU / FRD conversions, Euler angles, quaternions |
 //! | [`cli`] | parsing of command-line point lists, errors naming the argument |
@@ -14,6 +15,7 @@
 //!
 //! No async runtime, no HTTP, no solver: this crate compiles in seconds.
 
+pub mod check;
 pub mod cli;
 pub mod config;
 pub mod frames;
