@@ -9,10 +9,15 @@
 
 use crate::api::{self, RunError, Server};
 use crate::config::Config;
-use crate::gateway::mission::{MissionControl, MissionMetrics, MissionPhase, MissionStatus};
+use crate::gateway::mission::{
+    MissionControl, MissionMetrics, MissionPhase, MissionStatus, Telemetry,
+};
+use crate::gateway::outcome::{HoldReason, option_with_text};
 use crate::gateway::registry::LinkState;
 use crate::gateway::runtime::{GatewayHandle, start_udp};
 use crate::gateway::station::StationError;
+use crate::link::px4::Px4Mode;
+use crate::planning::{Metric, Plan};
 use axum::body::Body;
 use axum::http::{Request, StatusCode, header};
 use serde::Serialize;
@@ -28,8 +33,8 @@ use tower::ServiceExt;
 pub struct DemoOptions {
     /// Built-in trajectory: `circle`, `line` or `rotate120`.
     pub example: String,
-    /// `distance` or `frequency`.
-    pub metric: String,
+    /// The planning metric.
+    pub metric: Metric,
     /// Simulator settings passed to `firmware-sim --sim` (the lab's realism by default).
     pub sim_config: Option<PathBuf>,
     /// The `firmware-sim` binary; `None`: next to the running executable.
@@ -80,12 +85,13 @@ pub struct DemoSummary {
     pub mission_id: String,
     /// Final phase (`completed` when all went well).
     pub phase: MissionPhase,
-    /// Why the team held, if it did.
-    pub failsafe_reason: Option<String>,
+    /// Why the team held, if it did (with its sentence as `text`).
+    #[serde(serialize_with = "option_with_text")]
+    pub hold_reason: Option<HoldReason>,
     /// The trajectory flown.
     pub example: String,
     /// The planning metric.
-    pub metric: String,
+    pub metric: Metric,
     /// Waypoints in the plan.
     pub waypoints: usize,
     /// RMS robot position error (m).
@@ -125,9 +131,9 @@ impl DemoSummary {
         DemoSummary {
             mission_id: m.id.clone(),
             phase: m.phase,
-            failsafe_reason: m.failsafe_reason.clone(),
+            hold_reason: m.hold_reason.clone(),
             example: opts.example.clone(),
-            metric: opts.metric.clone(),
+            metric: opts.metric,
             waypoints: m.waypoints,
             robot_rms_m,
             payload_com_rms_m,
@@ -149,13 +155,13 @@ impl DemoSummary {
             .min_cone_margin
             .map_or("n/a".to_string(), |m| format!("{m:.3}"));
         let mut s = format!(
-            "mission {} ({}, {} waypoints, {} metric): {:?}{}\n\n",
+            "mission {} ({}, {} waypoints, {} metric): {}{}\n\n",
             self.mission_id,
             self.example,
             self.waypoints,
-            self.metric,
+            self.metric.name(),
             self.phase,
-            self.failsafe_reason
+            self.hold_reason
                 .as_ref()
                 .map(|r| format!(" ({r})"))
                 .unwrap_or_default()
@@ -194,6 +200,7 @@ impl DemoSummary {
 #[derive(Debug)]
 pub struct SimulatorProcess {
     child: Child,
+    binary: PathBuf,
 }
 
 impl SimulatorProcess {
@@ -233,7 +240,10 @@ impl SimulatorProcess {
             cmd.arg("--sim").arg(s);
         }
         let child = cmd.spawn().map_err(|e| fail(e.to_string()))?;
-        Ok(SimulatorProcess { child })
+        Ok(SimulatorProcess {
+            child,
+            binary: binary.to_path_buf(),
+        })
     }
 
     /// The `firmware-sim` next to the running executable (where `cargo build` puts it).
@@ -247,6 +257,17 @@ impl SimulatorProcess {
     /// True while it runs.
     pub fn running(&mut self) -> bool {
         matches!(self.child.try_wait(), Ok(None))
+    }
+
+    /// `Ok` while it runs, else the error that it exited `when` (e.g. "during the mission").
+    pub fn check_running(&mut self, when: &str) -> Result<(), DemoError> {
+        if self.running() {
+            return Ok(());
+        }
+        Err(DemoError::Simulator {
+            path: self.binary.display().to_string(),
+            reason: format!("exited {when}"),
+        })
     }
 }
 
@@ -339,71 +360,201 @@ async fn call(
     })
 }
 
+/// The running services of a demo: gateway, API, and what calling the API needs.
+struct Services {
+    config: Arc<Config>,
+    gateway: GatewayHandle,
+    gateway_thread: std::thread::JoinHandle<()>,
+    server: Server,
+    token: String,
+    dashboard: String,
+}
+
+impl Services {
+    /// Binds the gateway's links and starts the API with a fresh token (reads open on
+    /// loopback, as the dashboard on this machine needs).
+    async fn start(mut config: Config, progress: &mut dyn FnMut(&str)) -> Result<Self, DemoError> {
+        let token = api::generate_token().map_err(|e| DemoError::Token(e.to_string()))?;
+        config.api.token = Some(token.clone());
+        config.api.open_reads_on_loopback = true;
+        let config = Arc::new(config);
+        let (gateway, gateway_thread) = start_udp(config.clone())?;
+        let control: Arc<dyn MissionControl> = Arc::new(gateway.clone());
+        let server = api::start(config.clone(), control).await?;
+        let dashboard = format!("http://{}/#token={token}", server.local_addr());
+        progress(&format!("dashboard: {dashboard}"));
+        progress(&format!("API token: {token}"));
+        Ok(Services {
+            config,
+            gateway,
+            gateway_thread,
+            server,
+            token,
+            dashboard,
+        })
+    }
+
+    /// An API call with the demo's token.
+    async fn call(
+        &self,
+        method: &str,
+        path: &str,
+        body: Option<Value>,
+    ) -> Result<Value, DemoError> {
+        call(&self.server, &self.token, method, path, body).await
+    }
+
+    /// Uploads the example and plans it through the API; returns the plan's id and the plan.
+    async fn plan(
+        &self,
+        opts: &DemoOptions,
+        progress: &mut dyn FnMut(&str),
+    ) -> Result<(String, Plan), DemoError> {
+        let example = self
+            .call("GET", &format!("/api/v1/examples/{}", opts.example), None)
+            .await?;
+        let trajectory = self
+            .call("POST", "/api/v1/trajectories", Some(example))
+            .await?;
+        let request = json!({
+            "trajectory_id": trajectory["id"].as_str().unwrap_or_default(),
+            "metric": opts.metric,
+            "samples": self.config.planner.samples,
+            "seed": self.config.planner.seed,
+        });
+        let planned = self.call("POST", "/api/v1/plans", Some(request)).await?;
+        let plan: Plan =
+            serde_json::from_value(planned["plan"].clone()).map_err(|e| DemoError::Call {
+                what: "POST /api/v1/plans".into(),
+                status: 201,
+                body: format!("plan does not parse: {e}"),
+            })?;
+        progress(&format!(
+            "planned `{}` ({} waypoints, {} metric): total robot path {:.2} m, min cone margin {:.3}",
+            opts.example,
+            plan.waypoints.len(),
+            opts.metric.name(),
+            plan.totals.total_path_length,
+            plan.totals.min_cone_margin
+        ));
+        let plan_id = planned["id"].as_str().unwrap_or_default().to_string();
+        Ok((plan_id, plan))
+    }
+
+    /// Waits until every vehicle's link is up and motion capture sees the payload.
+    async fn wait_for_team(
+        &self,
+        simulator: &mut SimulatorProcess,
+        timeout_s: f64,
+    ) -> Result<(), DemoError> {
+        let deadline = Instant::now() + Duration::from_secs_f64(timeout_s);
+        loop {
+            let t = self.gateway.telemetry();
+            let connected = t.vehicles.iter().all(|v| v.link == LinkState::Connected);
+            if connected && t.payload.measured.is_some() {
+                return Ok(());
+            }
+            simulator.check_running("before the vehicles connected")?;
+            if Instant::now() > deadline {
+                return Err(DemoError::Timeout(format!(
+                    "the vehicles did not connect within {timeout_s} s (links: {:?})",
+                    t.vehicles.iter().map(|v| v.link).collect::<Vec<_>>()
+                )));
+            }
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    }
+
+    /// Starts the mission of `plan_id` through the API and follows it until it is final and
+    /// no vehicle is in OFFBOARD any more (the team holds on its own).
+    async fn fly(
+        &self,
+        plan_id: &str,
+        simulator: &mut SimulatorProcess,
+        progress: &mut dyn FnMut(&str),
+    ) -> Result<MissionStatus, DemoError> {
+        let mission = self
+            .call(
+                "POST",
+                "/api/v1/missions",
+                Some(json!({ "plan_id": plan_id })),
+            )
+            .await?;
+        let mission_id = mission["id"].as_str().unwrap_or_default().to_string();
+        progress(&format!("mission {mission_id} started"));
+        let mut watch = MissionWatch::new();
+        loop {
+            let t = self.gateway.telemetry();
+            if let Some(m) = t.mission.as_ref().filter(|m| m.id == mission_id) {
+                watch.report(&t, m, progress);
+                let released = t.vehicles.iter().all(|v| v.mode != Some(Px4Mode::Offboard));
+                if m.phase.is_final() && released {
+                    return Ok(m.clone());
+                }
+            }
+            simulator.check_running("during the mission")?;
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    }
+
+    fn into_demo(self, simulator: SimulatorProcess, summary: DemoSummary) -> Demo {
+        Demo {
+            server: self.server,
+            gateway: self.gateway,
+            gateway_thread: Some(self.gateway_thread),
+            simulator: Some(simulator),
+            summary,
+        }
+    }
+}
+
+/// What the demo narrates of a flying mission: phase changes, and the progress every 10 s
+/// while following.
+struct MissionWatch {
+    phase: MissionPhase,
+    last_report: Instant,
+}
+
+impl MissionWatch {
+    fn new() -> MissionWatch {
+        MissionWatch {
+            phase: MissionPhase::Pending,
+            last_report: Instant::now(),
+        }
+    }
+
+    fn report(&mut self, t: &Telemetry, m: &MissionStatus, progress: &mut dyn FnMut(&str)) {
+        if m.phase != self.phase {
+            self.phase = m.phase;
+            progress(&format!("mission phase: {}", m.phase));
+        }
+        if m.phase == MissionPhase::Following
+            && self.last_report.elapsed() > Duration::from_secs(10)
+        {
+            self.last_report = Instant::now();
+            progress(&format!(
+                "  progress s = {:.2} of {}, cone margin {}",
+                m.progress_s,
+                m.waypoints.saturating_sub(1),
+                t.payload
+                    .cone_margin
+                    .map_or("n/a".into(), |c| format!("{c:.3}"))
+            ));
+        }
+    }
+}
+
 /// Runs the demo up to the end of the mission; `progress` gets one line per notable event.
 /// The caller keeps the returned [`Demo`] serving (or shuts it down).
 pub async fn run(
-    mut config: Config,
+    config: Config,
     config_path: &Path,
     opts: DemoOptions,
     mut progress: impl FnMut(&str),
 ) -> Result<Demo, DemoError> {
-    let token = api::generate_token().map_err(|e| DemoError::Token(e.to_string()))?;
-    config.api.token = Some(token.clone());
-    config.api.open_reads_on_loopback = true;
-    let config = Arc::new(config);
-    let (gateway, gateway_thread) = start_udp(config.clone())?;
-    let control: Arc<dyn MissionControl> = Arc::new(gateway.clone());
-    let server = api::start(config.clone(), control).await?;
-    let dashboard = format!("http://{}/#token={token}", server.local_addr());
-    progress(&format!("dashboard: {dashboard}"));
-    progress(&format!("API token: {token}"));
-
-    let example = call(
-        &server,
-        &token,
-        "GET",
-        &format!("/api/v1/examples/{}", opts.example),
-        None,
-    )
-    .await?;
-    let trajectory = call(
-        &server,
-        &token,
-        "POST",
-        "/api/v1/trajectories",
-        Some(example),
-    )
-    .await?;
-    let trajectory_id = trajectory["id"].as_str().unwrap_or_default().to_string();
-    let planned = call(
-        &server,
-        &token,
-        "POST",
-        "/api/v1/plans",
-        Some(json!({
-            "trajectory_id": trajectory_id,
-            "metric": opts.metric,
-            "samples": config.planner.samples,
-            "seed": config.planner.seed,
-        })),
-    )
-    .await?;
-    let plan_id = planned["id"].as_str().unwrap_or_default().to_string();
-    let plan: crate::planning::Plan =
-        serde_json::from_value(planned["plan"].clone()).map_err(|e| DemoError::Call {
-            what: "POST /api/v1/plans".into(),
-            status: 201,
-            body: format!("plan does not parse: {e}"),
-        })?;
-    progress(&format!(
-        "planned `{}` ({} waypoints, {} metric): total robot path {:.2} m, min cone margin {:.3}",
-        opts.example,
-        plan.waypoints.len(),
-        opts.metric,
-        plan.totals.total_path_length,
-        plan.totals.min_cone_margin
-    ));
-
+    let progress: &mut dyn FnMut(&str) = &mut progress;
+    let services = Services::start(config, progress).await?;
+    let (plan_id, plan) = services.plan(&opts, progress).await?;
     let binary = opts
         .sim_binary
         .clone()
@@ -415,80 +566,12 @@ pub async fn run(
         opts.sim_config.as_deref(),
     )?;
     progress("simulator started: three vehicles hovering at the plan's first configuration");
-    let deadline = Instant::now() + Duration::from_secs_f64(opts.connect_timeout_s);
-    loop {
-        let t = gateway.telemetry();
-        let connected = t.vehicles.iter().all(|v| v.link == LinkState::Connected);
-        if connected && t.payload.measured.is_some() {
-            break;
-        }
-        if !simulator.running() {
-            return Err(DemoError::Simulator {
-                path: binary.display().to_string(),
-                reason: "exited before the vehicles connected".into(),
-            });
-        }
-        if Instant::now() > deadline {
-            return Err(DemoError::Timeout(format!(
-                "the vehicles did not connect within {} s (links: {:?})",
-                opts.connect_timeout_s,
-                t.vehicles.iter().map(|v| v.link).collect::<Vec<_>>()
-            )));
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    services
+        .wait_for_team(&mut simulator, opts.connect_timeout_s)
+        .await?;
     progress("vehicles connected over MAVLink/UDP, motion capture streaming");
-
-    let mission = call(
-        &server,
-        &token,
-        "POST",
-        "/api/v1/missions",
-        Some(json!({ "plan_id": plan_id })),
-    )
-    .await?;
-    let mission_id = mission["id"].as_str().unwrap_or_default().to_string();
-    progress(&format!("mission {mission_id} started"));
-    let mut phase = MissionPhase::Pending;
-    let mut last_report = Instant::now();
-    let status = loop {
-        let t = gateway.telemetry();
-        if let Some(m) = t.mission.as_ref().filter(|m| m.id == mission_id) {
-            if m.phase != phase {
-                phase = m.phase;
-                progress(&format!("mission phase: {phase:?}"));
-            }
-            if phase == MissionPhase::Following && last_report.elapsed() > Duration::from_secs(10) {
-                last_report = Instant::now();
-                progress(&format!(
-                    "  progress s = {:.2} of {}, cone margin {}",
-                    m.progress_s,
-                    m.waypoints.saturating_sub(1),
-                    t.payload
-                        .cone_margin
-                        .map_or("n/a".into(), |c| format!("{c:.3}"))
-                ));
-            }
-            // Final, and the vehicles released (holding on their own).
-            let released = !t.vehicles.iter().any(|v| v.mode_name == "OFFBOARD");
-            if m.phase.is_final() && released {
-                break m.clone();
-            }
-        }
-        if !simulator.running() {
-            return Err(DemoError::Simulator {
-                path: binary.display().to_string(),
-                reason: "exited during the mission".into(),
-            });
-        }
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    };
-    let summary = DemoSummary::new(&status, &opts, config.limits.max_tension_n, dashboard);
-    Ok(Demo {
-        server,
-        gateway,
-        gateway_thread: Some(gateway_thread),
-        simulator: Some(simulator),
-        summary,
-    })
+    let status = services.fly(&plan_id, &mut simulator, progress).await?;
+    let limit = services.config.limits.max_tension_n;
+    let summary = DemoSummary::new(&status, &opts, limit, services.dashboard.clone());
+    Ok(services.into_demo(simulator, summary))
 }

@@ -227,7 +227,7 @@ fn demo(args: DemoArgs) -> Result<()> {
     init_tracing("warn");
     let options = skyhook::demo::DemoOptions {
         example: args.example.name().to_string(),
-        metric: Metric::from(args.metric).name().to_string(),
+        metric: Metric::from(args.metric),
         sim_config: Some(args.sim.clone()),
         sim_binary: None,
         connect_timeout_s: 30.0,

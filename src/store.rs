@@ -13,8 +13,14 @@
 //!   [`MissionPhase::Interrupted`]: the process died while it flew.
 //! - [`Store::record_missions`] follows the gateway's telemetry and persists each mission's phase
 //!   changes, progress (at most once a second of gateway time) and final state.
+//! - Schema versions (`PRAGMA user_version`): 1 kept a mission's reason (`failsafe_reason`) and
+//!   events (`{t_s, text}`) as text; 2 keeps them typed ([`HoldReason`], [`EventKind`]) and
+//!   counts the tlog's write errors. [`Store::open`] migrates a version-1 file in one
+//!   transaction ([`migrate_v1_status`]): the text it cannot type is kept word for word as
+//!   `legacy` reasons and events.
 
 use crate::gateway::mission::{MissionEvent, MissionPhase, MissionStatus, Telemetry};
+use crate::gateway::outcome::{EventKind, HoldReason};
 use crate::planning::{Metric, Plan, Trajectory};
 use rusqlite::{Connection, OptionalExtension, params};
 use serde::{Deserialize, Serialize};
@@ -26,8 +32,8 @@ use tokio::sync::watch;
 /// File name of the database inside the data directory.
 pub const DATABASE_FILE: &str = "skyhook.db";
 
-/// Schema version written to `PRAGMA user_version`.
-const SCHEMA_VERSION: i64 = 1;
+/// Schema version written to `PRAGMA user_version` (see the module documentation).
+const SCHEMA_VERSION: i64 = 2;
 
 /// Gateway time between two progress writes of the same mission and phase (s).
 const PROGRESS_WRITE_PERIOD_S: f64 = 1.0;
@@ -249,10 +255,7 @@ impl std::fmt::Debug for Store {
 
 /// The name of a [`MissionPhase`] as JSON writes it (`following`), also the `phase` column.
 pub fn phase_name(phase: MissionPhase) -> String {
-    match serde_json::to_value(phase) {
-        Ok(serde_json::Value::String(s)) => s,
-        _ => format!("{phase:?}"),
-    }
+    phase.name().to_string()
 }
 
 fn to_json<T: Serialize>(kind: &'static str, value: &T) -> Result<String, StoreError> {
@@ -298,15 +301,7 @@ impl Store {
         }
         conn.pragma_update(None, "synchronous", "FULL")?;
         conn.pragma_update(None, "foreign_keys", true)?;
-        let version: i64 = conn.query_row("PRAGMA user_version", [], |r| r.get(0))?;
-        if version > SCHEMA_VERSION {
-            return Err(StoreError::Schema {
-                found: version,
-                known: SCHEMA_VERSION,
-            });
-        }
-        conn.execute_batch(SCHEMA)?;
-        conn.pragma_update(None, "user_version", SCHEMA_VERSION)?;
+        migrate(&mut conn)?;
         let interrupted = mark_interrupted(&mut conn, now_unix_ms)?;
         if !interrupted.is_empty() {
             tracing::warn!(missions = ?interrupted, "marked missions interrupted by the last stop");
@@ -518,8 +513,9 @@ impl Store {
                 progress_s: 0.0,
                 waypoints,
                 metrics: Default::default(),
-                failsafe_reason: None,
+                hold_reason: None,
                 tlog: None,
+                tlog_write_errors: 0,
                 events: Vec::new(),
             };
             c.execute(
@@ -697,6 +693,89 @@ fn update_mission(
     Ok(changed > 0)
 }
 
+/// Brings the database to [`SCHEMA_VERSION`] in one transaction: creates the tables of a new
+/// file, migrates the mission rows of a version-1 file, refuses a newer one.
+fn migrate(c: &mut Connection) -> Result<(), StoreError> {
+    let tx = c.transaction()?;
+    let version: i64 = tx.query_row("PRAGMA user_version", [], |r| r.get(0))?;
+    if version > SCHEMA_VERSION {
+        return Err(StoreError::Schema {
+            found: version,
+            known: SCHEMA_VERSION,
+        });
+    }
+    tx.execute_batch(SCHEMA)?;
+    if version == 1 {
+        let rows: Vec<(String, String)> = {
+            let mut stmt = tx.prepare("SELECT id, status FROM missions")?;
+            stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
+                .collect::<Result<_, _>>()?
+        };
+        for (id, text) in rows {
+            let v1: serde_json::Value = from_json("mission", &id, &text)?;
+            let status = migrate_v1_status(v1).map_err(|source| StoreError::Corrupt {
+                kind: "mission",
+                id: id.clone(),
+                source,
+            })?;
+            tx.execute(
+                "UPDATE missions SET status = ?2 WHERE id = ?1",
+                params![id, to_json("mission", &status)?],
+            )?;
+        }
+    }
+    tx.pragma_update(None, "user_version", SCHEMA_VERSION)?;
+    tx.commit()?;
+    Ok(())
+}
+
+/// A mission status as schema 1 stored it, in schema 2's types: `failsafe_reason` (text)
+/// becomes `hold_reason` (an operator's abort is [`HoldReason::Aborted`], the only reason
+/// version 1 gave that phase; any other text is kept as [`HoldReason::Legacy`]), each event's
+/// `text` becomes an [`EventKind::Legacy`] event, and `tlog_write_errors` (not counted then)
+/// is 0.
+pub fn migrate_v1_status(mut v1: serde_json::Value) -> Result<MissionStatus, serde_json::Error> {
+    use serde::de::Error;
+    use serde_json::{Value, json};
+    let Value::Object(row) = &mut v1 else {
+        return Err(serde_json::Error::custom(
+            "a mission status is a JSON object",
+        ));
+    };
+    let phase: MissionPhase =
+        serde_json::from_value(row.get("phase").cloned().unwrap_or(Value::Null))?;
+    let reason = match row.remove("failsafe_reason") {
+        None | Some(Value::Null) => None,
+        Some(text) => {
+            let message: String = serde_json::from_value(text)?;
+            Some(match phase {
+                MissionPhase::Aborted => HoldReason::Aborted,
+                _ => HoldReason::Legacy { message },
+            })
+        }
+    };
+    row.insert("hold_reason".into(), serde_json::to_value(reason)?);
+    let events: Vec<V1Event> =
+        serde_json::from_value(row.remove("events").unwrap_or_else(|| json!([])))?;
+    let events: Vec<MissionEvent> = events
+        .into_iter()
+        .map(|e| MissionEvent {
+            t_s: e.t_s,
+            event: EventKind::Legacy { message: e.text },
+        })
+        .collect();
+    row.insert("events".into(), serde_json::to_value(events)?);
+    row.insert("tlog_write_errors".into(), json!(0));
+    serde_json::from_value(v1)
+}
+
+/// An event as schema 1 stored it.
+#[derive(Deserialize)]
+struct V1Event {
+    t_s: f64,
+    text: String,
+}
+
 /// Marks every mission not in a final phase as interrupted; returns their ids.
 fn mark_interrupted(c: &mut Connection, unix_ms: u64) -> Result<Vec<String>, StoreError> {
     let tx = c.transaction()?;
@@ -708,15 +787,20 @@ fn mark_interrupted(c: &mut Connection, unix_ms: u64) -> Result<Vec<String>, Sto
     let mut ids = Vec::with_capacity(rows.len());
     for (id, text) in rows {
         let mut status: MissionStatus = from_json("mission", &id, &text)?;
-        let was = phase_name(status.phase);
-        let reason = format!("the ground station stopped while the mission was {was}");
+        let reason = HoldReason::Interrupted {
+            phase: status.phase,
+        };
         let t_s = status.events.last().map_or(0.0, |e| e.t_s);
         status.events.push(MissionEvent {
             t_s,
-            text: format!("interrupted: {reason}"),
+            event: EventKind::PhaseChanged {
+                from: status.phase,
+                to: MissionPhase::Interrupted,
+                reason: Some(reason.clone()),
+            },
         });
         status.phase = MissionPhase::Interrupted;
-        status.failsafe_reason.get_or_insert(reason);
+        status.hold_reason.get_or_insert(reason);
         update_mission(&tx, &status, unix_ms)?;
         ids.push(id);
     }
@@ -753,8 +837,9 @@ mod tests {
             progress_s,
             waypoints: 2,
             metrics: Default::default(),
-            failsafe_reason: None,
+            hold_reason: None,
             tlog: None,
+            tlog_write_errors: 0,
             events: Vec::new(),
         }
     }
@@ -834,7 +919,20 @@ mod tests {
         let m = reopened.mission(&live.id).await.unwrap().unwrap();
         assert_eq!(m.status.phase, MissionPhase::Interrupted);
         assert_eq!(m.status.progress_s, 0.4);
-        assert!(m.status.failsafe_reason.unwrap().contains("following"));
+        assert_eq!(
+            m.status.hold_reason,
+            Some(HoldReason::Interrupted {
+                phase: MissionPhase::Following
+            })
+        );
+        assert!(matches!(
+            m.status.events.last().map(|e| &e.event),
+            Some(EventKind::PhaseChanged {
+                from: MissionPhase::Following,
+                to: MissionPhase::Interrupted,
+                ..
+            })
+        ));
         assert_eq!(m.updated_at, rfc3339(9_000));
         let d = reopened.mission(&done.id).await.unwrap().unwrap();
         assert_eq!(d.status.phase, MissionPhase::Completed);

@@ -14,6 +14,7 @@ use lockstep::{Lockstep, lab_sim, plan_example, start_of};
 use skyhook::config::Config;
 use skyhook::gateway::commands::{CommandOutcome, CommandRequest};
 use skyhook::gateway::mission::MissionPhase;
+use skyhook::gateway::outcome::{FailsafeReason, HoldReason};
 use skyhook::link::common::{MavCmd, MavMessage};
 use skyhook::link::px4::Px4Mode;
 use skyhook::link::tlog::read_tlog_file;
@@ -50,10 +51,10 @@ fn flies_the_circle_end_to_end_with_the_labs_realism() {
     });
     let m = ls.station.mission().unwrap();
     for e in &m.events {
-        println!("{:8.3} {}", e.t_s, e.text);
+        println!("{:8.3} {}", e.t_s, e.event);
     }
     println!("{:#?}", m.metrics);
-    assert_eq!(m.phase, MissionPhase::Completed, "{:?}", m.failsafe_reason);
+    assert_eq!(m.phase, MissionPhase::Completed, "{:?}", m.hold_reason);
     assert!(
         (m.progress_s - 32.0).abs() < 1e-6,
         "progress {}",
@@ -140,8 +141,12 @@ fn a_cut_link_makes_the_whole_team_hold_and_the_payload_stays_up() {
     });
     let m = ls.station.mission().unwrap();
     assert_eq!(m.phase, MissionPhase::Failsafe);
-    let reason = m.failsafe_reason.clone().unwrap();
-    assert!(reason.contains("vehicle 2 lost"), "{reason}");
+    assert_eq!(
+        m.hold_reason,
+        Some(HoldReason::Failsafe(FailsafeReason::VehicleLost {
+            vehicle: 1
+        }))
+    );
     let detected_at = ls.sim.time_s();
     let timeout = ls.station.config().network.heartbeat_timeout_s;
     assert!(
@@ -240,7 +245,7 @@ fn follow_time_s(traj: &skyhook::planning::Trajectory, name: &str) -> f64 {
     ls.station.start_mission(name.into(), plan).unwrap();
     ls.run(200.0, |l| l.station.mission_active());
     let m = ls.station.mission().unwrap();
-    assert_eq!(m.phase, MissionPhase::Completed, "{:?}", m.failsafe_reason);
+    assert_eq!(m.phase, MissionPhase::Completed, "{:?}", m.hold_reason);
     assert!(m.metrics.robot_rms_m < 0.05, "{}", m.metrics.robot_rms_m);
     std::fs::remove_dir_all(&dir).ok();
     m.metrics.duration_s

@@ -12,6 +12,7 @@ use sim_process::{lab_on_ports, start_sim_process, write_config};
 use skyhook::gateway::mission::{MissionControl, MissionPhase};
 use skyhook::gateway::registry::LinkState;
 use skyhook::gateway::runtime::start_udp;
+use skyhook::link::px4::Px4Mode;
 use skyhook::link::tlog::read_tlog_file;
 use skyhook::planning::Metric;
 use std::sync::Arc;
@@ -59,7 +60,7 @@ fn flies_a_quarter_circle_over_udp_against_the_simulator_process() {
         let t = gateway.telemetry();
         if let Some(m) = &t.mission
             && m.phase.is_final()
-            && !t.vehicles.iter().any(|v| v.mode_name == "OFFBOARD")
+            && !t.vehicles.iter().any(|v| v.mode == Some(Px4Mode::Offboard))
         {
             break m.clone();
         }
@@ -74,14 +75,14 @@ fn flies_a_quarter_circle_over_udp_against_the_simulator_process() {
     gateway.stop();
     thread.join().unwrap();
     for e in &status.events {
-        println!("{:8.3} {}", e.t_s, e.text);
+        println!("{:8.3} {}", e.t_s, e.event);
     }
     println!("{:#?}", status.metrics);
     assert_eq!(
         status.phase,
         MissionPhase::Completed,
         "{:?}",
-        status.failsafe_reason
+        status.hold_reason
     );
     let m = &status.metrics;
     assert!(m.robot_rms_m < 0.05, "robot RMS {}", m.robot_rms_m);

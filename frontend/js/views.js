@@ -63,8 +63,10 @@ export function renderMission(m) {
   progress.max = Math.max(end, 1);
   progress.value = m ? Math.min(m.progress_s, end) : 0;
   $("mission-progress-text").textContent = m ? `s = ${fmt(m.progress_s, 2)} / ${end}` : "–";
-  $("mission-reason").textContent = (m && m.failsafe_reason) || "–";
-  $("mission-tlog").textContent = (m && m.tlog) || "–";
+  $("mission-reason").textContent = (m && m.hold_reason && m.hold_reason.text) || "–";
+  const lost = m ? m.tlog_write_errors : 0;
+  $("mission-tlog").textContent =
+    ((m && m.tlog) || "–") + (lost ? ` (${lost} frames not written)` : "");
   const k = (m && m.metrics) || {};
   $("m-robot").textContent = fmt(k.robot_rms_m, 3);
   $("m-com").textContent = fmt(k.payload_com_rms_m, 3);
@@ -76,7 +78,7 @@ export function renderMission(m) {
     k.setpoint_hz && k.setpoint_hz.length ? k.setpoint_hz.map((x) => fmt(x, 1)).join(" / ") : "–";
   const events = ((m && m.events) || []).slice(-8).map((e) => {
     const li = document.createElement("li");
-    li.textContent = `${fmt(e.t_s, 1)} s: ${e.text}`;
+    li.textContent = `${fmt(e.t_s, 1)} s: ${e.event.text}`;
     return li;
   });
   $("mission-events").replaceChildren(...events);

@@ -8,6 +8,7 @@ use super::error::code;
 use super::routes::{Content, MAX_PAGE, ParamIn, Route, table};
 use crate::config::Config;
 use crate::gateway::mission::MissionPhase;
+use crate::gateway::outcome::{EventKind, HoldReason};
 use crate::gateway::registry::LinkState;
 use crate::link::px4::Px4Mode;
 use crate::mechanics::{DirectMethod, ViolationKind};
@@ -384,9 +385,32 @@ fn schemas() -> Map<String, Value> {
             &[],
         ),
     );
+    // Typed outcomes: a tag and `text` in every variant, the variant's own fields beside them
+    // (see `gateway::outcome`), so these objects are open.
+    let tagged = |tag: &str, names: Vec<String>, about: &str| {
+        json!({ "type": "object", "required": [tag, "text"], "description": about,
+                "properties": { tag: { "type": "string", "enum": names },
+                                "text": { "type": "string" } } })
+    };
+    add(
+        "HoldReason",
+        tagged(
+            "cause",
+            variant_names::<HoldReason>(r#"{"cause": "\u0000"}"#),
+            "why the team holds or never flew; `failsafe` and `preflight` also carry `kind`",
+        ),
+    );
+    add(
+        "MissionEventKind",
+        tagged(
+            "kind",
+            variant_names::<EventKind>(r#"{"kind": "\u0000"}"#),
+            "what happened, with the kind's own fields",
+        ),
+    );
     add(
         "MissionEvent",
-        object(&[("t_s", number()), ("text", string())], &[]),
+        object(&[("t_s", number()), ("event", r("MissionEventKind"))], &[]),
     );
     add(
         "MissionStatus",
@@ -397,8 +421,9 @@ fn schemas() -> Map<String, Value> {
                 ("progress_s", number()),
                 ("waypoints", count()),
                 ("metrics", r("MissionMetrics")),
-                ("failsafe_reason", string_or_null()),
+                ("hold_reason", or_null(r("HoldReason"))),
                 ("tlog", string_or_null()),
+                ("tlog_write_errors", count()),
                 ("events", array(r("MissionEvent"))),
             ],
             &[],

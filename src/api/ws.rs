@@ -194,6 +194,23 @@ pub async fn telemetry(
         .on_upgrade(move |socket| stream(socket, state, period, send_timeout, slot)))
 }
 
+/// Why a telemetry stream ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Disconnect {
+    /// The client closed the socket or went away.
+    ClientLeft,
+    /// The server is shutting down: the client gets a close frame.
+    ServerStopping,
+    /// The gateway dropped its telemetry channel.
+    GatewayStopped,
+    /// A snapshot could not be serialized (a bug).
+    FrameNotSerializable,
+    /// Writing to the socket failed.
+    SendFailed,
+    /// The client did not take a frame within `api.telemetry_send_timeout_s`.
+    ClientTooSlow,
+}
+
 /// Sends frames to one client until it leaves, stalls, or the server stops.
 async fn stream(
     socket: WebSocket,
@@ -222,28 +239,28 @@ async fn stream(
         // At most one frame per period...
         tokio::select! {
             _ = ticker.tick() => {}
-            _ = &mut left => break "client left",
-            _ = stop.wait_for(|s| *s) => break "server stopping",
+            _ = &mut left => break Disconnect::ClientLeft,
+            _ = stop.wait_for(|s| *s) => break Disconnect::ServerStopping,
         }
         // ...and only a new one.
         tokio::select! {
-            changed = snapshots.changed() => if changed.is_err() { break "gateway stopped" },
-            _ = &mut left => break "client left",
-            _ = stop.wait_for(|s| *s) => break "server stopping",
+            changed = snapshots.changed() => if changed.is_err() { break Disconnect::GatewayStopped },
+            _ = &mut left => break Disconnect::ClientLeft,
+            _ = stop.wait_for(|s| *s) => break Disconnect::ServerStopping,
         }
         let snapshot = snapshots.borrow_and_update().clone();
         let text = match state.hub().frame(state.payload(), &snapshot) {
             Ok(t) => t,
-            Err(_) => break "frame not serializable",
+            Err(_) => break Disconnect::FrameNotSerializable,
         };
         match tokio::time::timeout(send_timeout, sink.send(Message::Text(text))).await {
             Ok(Ok(())) => {}
-            Ok(Err(_)) => break "send failed",
-            Err(_) => break "client too slow",
+            Ok(Err(_)) => break Disconnect::SendFailed,
+            Err(_) => break Disconnect::ClientTooSlow,
         }
     };
-    tracing::debug!(reason, "telemetry client disconnected");
-    if reason == "server stopping" {
+    tracing::debug!(?reason, "telemetry client disconnected");
+    if reason == Disconnect::ServerStopping {
         let _ = tokio::time::timeout(send_timeout, sink.send(Message::Close(None))).await;
     }
     reader.abort();

@@ -4,30 +4,105 @@
 //! retries. Pure state machine: the gateway feeds it ACKs and the time, and sends what it returns.
 
 pub use crate::link::command::CommandRequest;
+use crate::link::px4::Px4Mode;
 use mavlink::dialects::common::{COMMAND_ACK_DATA, COMMAND_LONG_DATA, MavCmd, MavResult};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
+use std::fmt;
 
 /// A command's identity in the tracker.
 pub type CommandId = u64;
 
-/// How a command ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+/// How a command ended. JSON: `{"outcome": "accepted"}`, `{"outcome": "denied", "result": 2}`,
+/// `{"outcome": "timed_out", "attempts": 4}`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", tag = "outcome")]
 pub enum CommandOutcome {
     /// MAV_RESULT_ACCEPTED.
     Accepted,
     /// Any other final result (DENIED, UNSUPPORTED, FAILED, TEMPORARILY_REJECTED, ...).
     Denied {
-        /// The MAV_RESULT value.
+        /// The MAV_RESULT value (its name: [`CommandOutcome::result_name`]).
         result: u8,
-        /// Its name, e.g. `MAV_RESULT_DENIED`.
-        name: &'static str,
     },
     /// No final ACK after every attempt.
     TimedOut {
         /// How many times the command was sent.
         attempts: u32,
     },
+}
+
+impl CommandOutcome {
+    /// The MAV_RESULT's name of a denial, e.g. `MAV_RESULT_DENIED`.
+    pub fn result_name(&self) -> Option<&'static str> {
+        match self {
+            CommandOutcome::Denied { result } => Some(result_name(*result)),
+            _ => None,
+        }
+    }
+}
+
+impl fmt::Display for CommandOutcome {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            CommandOutcome::Accepted => write!(f, "accepted"),
+            CommandOutcome::Denied { result } => write!(f, "denied ({})", result_name(*result)),
+            CommandOutcome::TimedOut { attempts } => {
+                write!(f, "not acknowledged after {attempts} attempts")
+            }
+        }
+    }
+}
+
+/// What a command asked, as the station's reasons and logs name it. JSON: `{"command": "arm"}`,
+/// `{"command": "set_mode", "mode": "offboard"}` (the [`Px4Mode`] fields merged in),
+/// `{"command": "other", "id": 21}`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "command")]
+pub enum CommandKind {
+    /// MAV_CMD_COMPONENT_ARM_DISARM with param1 = 1.
+    Arm,
+    /// MAV_CMD_COMPONENT_ARM_DISARM with param1 = 0.
+    Disarm,
+    /// MAV_CMD_DO_SET_MODE selecting a PX4 mode.
+    SetMode(Px4Mode),
+    /// MAV_CMD_NAV_LAND.
+    Land,
+    /// Any other MAV_CMD.
+    Other {
+        /// The MAV_CMD number.
+        id: u32,
+    },
+}
+
+impl CommandKind {
+    /// What `request` asks.
+    pub fn of(request: &CommandRequest) -> CommandKind {
+        let [p1, p2, p3, ..] = request.params;
+        match request.command {
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM if p1 >= 0.5 => CommandKind::Arm,
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => CommandKind::Disarm,
+            MavCmd::MAV_CMD_DO_SET_MODE => match Px4Mode::from_set_mode_params(p1, p2, p3) {
+                Some(mode) => CommandKind::SetMode(mode),
+                None => CommandKind::Other {
+                    id: request.command as u32,
+                },
+            },
+            MavCmd::MAV_CMD_NAV_LAND => CommandKind::Land,
+            other => CommandKind::Other { id: other as u32 },
+        }
+    }
+}
+
+impl fmt::Display for CommandKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            CommandKind::Arm => write!(f, "arm"),
+            CommandKind::Disarm => write!(f, "disarm"),
+            CommandKind::SetMode(mode) => write!(f, "set mode {}", mode.name()),
+            CommandKind::Land => write!(f, "land"),
+            CommandKind::Other { id } => write!(f, "command {id}"),
+        }
+    }
 }
 
 /// Why a command could not be submitted.
@@ -87,17 +162,24 @@ pub struct CommandTracker {
     pending: Vec<Pending>,
 }
 
-fn result_name(r: MavResult) -> &'static str {
-    match r {
-        MavResult::MAV_RESULT_ACCEPTED => "MAV_RESULT_ACCEPTED",
-        MavResult::MAV_RESULT_TEMPORARILY_REJECTED => "MAV_RESULT_TEMPORARILY_REJECTED",
-        MavResult::MAV_RESULT_DENIED => "MAV_RESULT_DENIED",
-        MavResult::MAV_RESULT_UNSUPPORTED => "MAV_RESULT_UNSUPPORTED",
-        MavResult::MAV_RESULT_FAILED => "MAV_RESULT_FAILED",
-        MavResult::MAV_RESULT_IN_PROGRESS => "MAV_RESULT_IN_PROGRESS",
-        MavResult::MAV_RESULT_CANCELLED => "MAV_RESULT_CANCELLED",
-        _ => "MAV_RESULT_OTHER",
-    }
+/// The name of MAV_RESULT value `result`.
+fn result_name(result: u8) -> &'static str {
+    const NAMES: [(MavResult, &str); 7] = [
+        (MavResult::MAV_RESULT_ACCEPTED, "MAV_RESULT_ACCEPTED"),
+        (
+            MavResult::MAV_RESULT_TEMPORARILY_REJECTED,
+            "MAV_RESULT_TEMPORARILY_REJECTED",
+        ),
+        (MavResult::MAV_RESULT_DENIED, "MAV_RESULT_DENIED"),
+        (MavResult::MAV_RESULT_UNSUPPORTED, "MAV_RESULT_UNSUPPORTED"),
+        (MavResult::MAV_RESULT_FAILED, "MAV_RESULT_FAILED"),
+        (MavResult::MAV_RESULT_IN_PROGRESS, "MAV_RESULT_IN_PROGRESS"),
+        (MavResult::MAV_RESULT_CANCELLED, "MAV_RESULT_CANCELLED"),
+    ];
+    NAMES
+        .iter()
+        .find(|(r, _)| *r as u8 == result)
+        .map_or("MAV_RESULT_OTHER", |(_, name)| name)
 }
 
 impl CommandTracker {
@@ -159,7 +241,6 @@ impl CommandTracker {
         } else {
             CommandOutcome::Denied {
                 result: ack.result as u8,
-                name: result_name(ack.result),
             }
         };
         Some(Finished {
@@ -307,12 +388,42 @@ mod tests {
             MavResult::MAV_RESULT_DENIED,
         );
         let f = t.on_ack(1, 1, &d, 0.85).unwrap();
+        assert_eq!(f.outcome, CommandOutcome::Denied { result: 2 });
+        assert_eq!(f.outcome.result_name(), Some("MAV_RESULT_DENIED"));
+    }
+
+    #[test]
+    fn command_kinds_read_the_request() {
+        let kinds = [
+            (CommandRequest::arm(1, 1), CommandKind::Arm),
+            (CommandRequest::disarm(1, 1), CommandKind::Disarm),
+            (
+                CommandRequest::set_mode(Px4Mode::Offboard, 1, 1),
+                CommandKind::SetMode(Px4Mode::Offboard),
+            ),
+            (
+                CommandRequest::set_mode(Px4Mode::Hold, 1, 1),
+                CommandKind::SetMode(Px4Mode::Hold),
+            ),
+            (CommandRequest::land(1, 1), CommandKind::Land),
+        ];
+        for (request, kind) in kinds {
+            assert_eq!(CommandKind::of(&request), kind);
+            let json = serde_json::to_value(kind).unwrap();
+            assert_eq!(serde_json::from_value::<CommandKind>(json).unwrap(), kind);
+        }
+        let json = serde_json::to_value(CommandKind::SetMode(Px4Mode::Offboard)).unwrap();
         assert_eq!(
-            f.outcome,
-            CommandOutcome::Denied {
-                result: 2,
-                name: "MAV_RESULT_DENIED"
-            }
+            json,
+            serde_json::json!({"command": "set_mode", "mode": "offboard"})
         );
+        for o in [
+            CommandOutcome::Accepted,
+            CommandOutcome::Denied { result: 4 },
+            CommandOutcome::TimedOut { attempts: 4 },
+        ] {
+            let json = serde_json::to_value(o).unwrap();
+            assert_eq!(serde_json::from_value::<CommandOutcome>(json).unwrap(), o);
+        }
     }
 }

@@ -18,16 +18,19 @@
 
 use crate::config::Config;
 use crate::control::{
-    LawSettings, MavAttitudeSetpoint, PathFollower, PayloadState, RobotLaw, RobotState,
+    LawSettings, MavAttitudeSetpoint, PathFollower, PathTarget, PayloadState, RobotLaw, RobotState,
     VehicleController, VehicleState as ControllerInput, VelocityEstimator,
     pid::cable_forces_on_robots_n,
 };
 use crate::frames::rotation_angle_between;
-use crate::gateway::commands::{CommandOutcome, CommandRequest};
+use crate::gateway::commands::{CommandKind, CommandOutcome, CommandRequest};
 use crate::gateway::mission::{
     MissionError, MissionEvent, MissionMetrics, MissionPhase, MissionStatus,
 };
 use crate::gateway::mocap::MocapState;
+use crate::gateway::outcome::{
+    EventKind, FailsafeReason, HoldReason, PreflightFailure, VehicleCommand, finite,
+};
 use crate::gateway::registry::{LinkState, VehicleState};
 use crate::link::px4::Px4Mode;
 use crate::mechanics::cone::cone_report;
@@ -35,7 +38,6 @@ use crate::mechanics::feasibility::{Limits, VehicleLimits, check_q_m};
 use crate::mechanics::statics::equilibrium_tensions;
 use crate::mechanics::{DirectSolver, EulerPose, Payload, Pose, Vec3, Violation};
 use crate::planning::Plan;
-use mavlink::dialects::common::MavCmd;
 use nalgebra::UnitQuaternion;
 use std::sync::Arc;
 
@@ -141,7 +143,7 @@ pub struct MissionExecutor {
     payload: Payload,
     phase: MissionPhase,
     phase_since_s: f64,
-    reason: Option<String>,
+    reason: Option<HoldReason>,
     events: Vec<MissionEvent>,
     tlog: Option<String>,
     follower: PathFollower,
@@ -273,7 +275,8 @@ impl MissionExecutor {
         !self.phase.is_final() || self.hold_requested.iter().any(|&h| h)
     }
 
-    /// The mission as the API shows it.
+    /// The mission as the API shows it (`tlog_write_errors` is the station's to fill in: the
+    /// station writes the tlog).
     pub fn status(&self) -> MissionStatus {
         MissionStatus {
             id: self.id.clone(),
@@ -281,29 +284,30 @@ impl MissionExecutor {
             progress_s: self.follower.progress(),
             waypoints: self.plan.waypoints.len(),
             metrics: self.sums.metrics(self.last_tick_s),
-            failsafe_reason: self.reason.clone(),
+            hold_reason: self.reason.clone(),
             tlog: self.tlog.clone(),
+            tlog_write_errors: 0,
             events: self.events.clone(),
         }
     }
 
-    fn event(&mut self, now_s: f64, text: impl Into<String>) {
-        self.events.push(MissionEvent {
-            t_s: now_s,
-            text: text.into(),
-        });
+    fn event(&mut self, now_s: f64, event: EventKind) {
+        self.events.push(MissionEvent { t_s: now_s, event });
     }
 
-    fn enter(&mut self, phase: MissionPhase, now_s: f64, why: &str) {
+    /// Enters `phase` (once), logging the change and its reason.
+    fn enter(&mut self, phase: MissionPhase, now_s: f64, reason: Option<HoldReason>) {
         if self.phase == phase {
             return;
         }
-        let text = if why.is_empty() {
-            format!("{:?} -> {:?}", self.phase, phase)
-        } else {
-            format!("{:?} -> {:?}: {why}", self.phase, phase)
-        };
-        self.event(now_s, text);
+        self.event(
+            now_s,
+            EventKind::PhaseChanged {
+                from: self.phase,
+                to: phase,
+                reason,
+            },
+        );
         if phase == MissionPhase::Following {
             self.sums.following_since_s = Some(now_s);
         }
@@ -319,24 +323,34 @@ impl MissionExecutor {
         if self.phase.is_final() {
             return;
         }
+        self.hold_team(MissionPhase::Aborted, Some(HoldReason::Aborted), now_s);
+    }
+
+    /// The team failsafe: every vehicle holds, for `reason`.
+    fn failsafe(&mut self, reason: FailsafeReason, now_s: f64) {
         self.hold_team(
-            MissionPhase::Aborted,
-            "aborted by the operator".into(),
+            MissionPhase::Failsafe,
+            Some(HoldReason::Failsafe(reason)),
             now_s,
         );
     }
 
+    /// Preflight failed for `reason`: nothing was flown.
+    fn fail_preflight(&mut self, reason: PreflightFailure, now_s: f64) {
+        let reason = HoldReason::Preflight(reason);
+        self.reason = Some(reason.clone());
+        self.enter(MissionPhase::Failed, now_s, Some(reason));
+    }
+
     /// Ends the mission in `phase` (completed, failsafe or aborted): every vehicle holds.
-    fn hold_team(&mut self, phase: MissionPhase, reason: String, now_s: f64) {
-        if phase != MissionPhase::Completed {
-            self.reason = Some(reason.clone());
-        }
+    fn hold_team(&mut self, phase: MissionPhase, reason: Option<HoldReason>, now_s: f64) {
+        self.reason.clone_from(&reason);
         // Streamed setpoints freeze at the current positions (u = 0) until HOLD is confirmed.
         for c in &mut self.controllers {
             c.reset();
         }
         self.hold_requested = [true; 3];
-        self.enter(phase, now_s, &reason);
+        self.enter(phase, now_s, reason);
     }
 
     /// Tells the executor how a command it asked for ended.
@@ -347,15 +361,12 @@ impl MissionExecutor {
         outcome: &CommandOutcome,
         now_s: f64,
     ) {
-        let what = match request.command {
-            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => "arm",
-            MavCmd::MAV_CMD_DO_SET_MODE => "set mode",
-            _ => "command",
+        let report = VehicleCommand {
+            vehicle,
+            command: CommandKind::of(request),
+            outcome: *outcome,
         };
-        self.event(
-            now_s,
-            format!("vehicle {}: {what} -> {outcome:?}", vehicle + 1),
-        );
+        self.event(now_s, EventKind::Command(report));
         if *outcome == CommandOutcome::Accepted {
             return;
         }
@@ -365,17 +376,11 @@ impl MissionExecutor {
             self.hold_requested[vehicle] = false;
             return;
         }
-        let reason = format!(
-            "vehicle {}: {what} was {}",
-            vehicle + 1,
-            outcome_text(outcome)
-        );
         match self.phase {
             MissionPhase::Preflight => {
-                self.reason = Some(reason.clone());
-                self.enter(MissionPhase::Failed, now_s, &reason);
+                self.fail_preflight(PreflightFailure::Command(report), now_s)
             }
-            p if !p.is_final() => self.hold_team(MissionPhase::Failsafe, reason, now_s),
+            p if !p.is_final() => self.failsafe(FailsafeReason::Command(report), now_s),
             _ => {}
         }
     }
@@ -395,14 +400,14 @@ impl MissionExecutor {
         };
         self.last_tick_s = Some(now_s);
         if self.phase == MissionPhase::Pending {
-            self.enter(MissionPhase::Preflight, now_s, "");
+            self.enter(MissionPhase::Preflight, now_s, None);
         }
         self.feed_estimator(mocap);
         match self.phase {
             MissionPhase::Preflight => self.preflight(now_s, vehicles, mocap, out),
             MissionPhase::Streaming | MissionPhase::EnteringOffboard | MissionPhase::Following => {
                 if let Some(why) = self.team_fault(now_s, vehicles, mocap) {
-                    self.hold_team(MissionPhase::Failsafe, why, now_s);
+                    self.failsafe(why, now_s);
                     self.stream_hold(dt_s, mocap, vehicles, out);
                 } else {
                     self.fly(now_s, dt_s, vehicles, mocap, out);
@@ -436,6 +441,8 @@ impl MissionExecutor {
         Some((pose, q, v))
     }
 
+    /// Preflight, one step: links, motion capture, the start configuration, arming; then
+    /// streaming.
     fn preflight(
         &mut self,
         now_s: f64,
@@ -443,78 +450,110 @@ impl MissionExecutor {
         mocap: &MocapState,
         out: &mut Vec<Action>,
     ) {
-        let timeout = self.config.network.heartbeat_timeout_s + 2.0;
-        let waited = now_s - self.phase_since_s;
-        let fail = |this: &mut Self, why: String| {
-            this.reason = Some(why.clone());
-            this.enter(MissionPhase::Failed, now_s, &why);
-        };
-        for (i, v) in vehicles.iter().enumerate().take(3) {
-            if v.link != LinkState::Connected {
-                if waited > timeout {
-                    fail(
-                        self,
-                        format!("vehicle {} is not connected ({:?})", i + 1, v.link),
-                    );
-                }
-                return;
+        let timeout_s = self.config.network.heartbeat_timeout_s + 2.0;
+        let timed_out = now_s - self.phase_since_s > timeout_s;
+        let ready = self
+            .team_connected(vehicles, mocap, now_s, timed_out)
+            .and_then(|()| self.team_at_start(mocap))
+            .and_then(|()| self.team_armed(vehicles, now_s, timeout_s + 5.0, out));
+        match ready {
+            Ok(true) => {
+                self.follower.reset(0.0);
+                self.enter(MissionPhase::Streaming, now_s, None);
             }
+            Ok(false) => {}
+            Err(Some(failure)) => self.fail_preflight(failure, now_s),
+            // Not ready yet, and not given up on.
+            Err(None) => {}
         }
-        if !mocap.fresh(now_s, self.config.mocap.timeout_s) {
-            if waited > timeout {
-                let stale = mocap.stale_bodies(now_s, self.config.mocap.timeout_s);
-                fail(self, format!("no motion capture of {stale:?}"));
-            }
-            return;
+    }
+
+    /// Every vehicle connected and every body seen by motion capture. `Err(None)`: not yet;
+    /// `Err(Some)`: not within the preflight timeout.
+    fn team_connected(
+        &self,
+        vehicles: &[VehicleState],
+        mocap: &MocapState,
+        now_s: f64,
+        timed_out: bool,
+    ) -> Result<(), Option<PreflightFailure>> {
+        let give_up = |failure| Err(timed_out.then_some(failure));
+        if let Some((vehicle, v)) = vehicles
+            .iter()
+            .enumerate()
+            .take(3)
+            .find(|(_, v)| v.link != LinkState::Connected)
+        {
+            return give_up(PreflightFailure::NotConnected {
+                vehicle,
+                link: v.link,
+            });
         }
+        let timeout = self.config.mocap.timeout_s;
+        if !mocap.fresh(now_s, timeout) {
+            return give_up(PreflightFailure::NoMotionCapture {
+                bodies: mocap.stale_bodies(now_s, timeout),
+            });
+        }
+        Ok(())
+    }
+
+    /// Every robot within `mission.start_tolerance_m` of the plan's first configuration.
+    fn team_at_start(&self, mocap: &MocapState) -> Result<(), Option<PreflightFailure>> {
         let Some((_, q, _)) = self.measured(mocap) else {
-            return;
+            return Err(None);
         };
         let start = self.follower.at(0.0);
-        for i in 0..3 {
-            let d = (q[i] - start[i]).norm();
-            if d > self.config.mission.start_tolerance_m {
-                fail(
-                    self,
-                    format!(
-                        "robot {} is {d:.2} m from the plan's first configuration \
-                         (mission.start_tolerance_m = {})",
-                        i + 1,
-                        self.config.mission.start_tolerance_m
+        let tolerance_m = self.config.mission.start_tolerance_m;
+        for (robot, (at, want)) in q.iter().zip(&start).enumerate() {
+            let distance_m = (at - want).norm();
+            if distance_m > tolerance_m {
+                return Err(Some(PreflightFailure::AwayFromStart {
+                    robot,
+                    distance_m,
+                    tolerance_m,
+                }));
+            }
+        }
+        Ok(())
+    }
+
+    /// Asks every vehicle not armed to arm (once); `Ok(true)` when all are armed, an error when
+    /// some are not after `give_up_s` of preflight.
+    fn team_armed(
+        &mut self,
+        vehicles: &[VehicleState],
+        now_s: f64,
+        give_up_s: f64,
+        out: &mut Vec<Action>,
+    ) -> Result<bool, Option<PreflightFailure>> {
+        let unarmed: Vec<usize> = vehicles
+            .iter()
+            .enumerate()
+            .take(3)
+            .filter(|(_, v)| !v.armed)
+            .map(|(i, _)| i)
+            .collect();
+        for &i in &unarmed {
+            if !self.arm_requested[i] {
+                self.arm_requested[i] = true;
+                self.event(now_s, EventKind::Arming { vehicle: i });
+                out.push(Action::Command {
+                    vehicle: i,
+                    request: CommandRequest::arm(
+                        vehicles[i].system_id,
+                        self.config.network.vehicles[i].component_id,
                     ),
-                );
-                return;
+                });
             }
         }
-        let mut all_armed = true;
-        for (i, v) in vehicles.iter().enumerate().take(3) {
-            if !v.armed {
-                all_armed = false;
-                if !self.arm_requested[i] {
-                    self.arm_requested[i] = true;
-                    self.event(now_s, format!("vehicle {}: arming", i + 1));
-                    out.push(Action::Command {
-                        vehicle: i,
-                        request: CommandRequest::arm(
-                            v.system_id,
-                            self.config.network.vehicles[i].component_id,
-                        ),
-                    });
-                }
-            }
+        if unarmed.is_empty() {
+            Ok(true)
+        } else if now_s - self.phase_since_s > give_up_s {
+            Err(Some(PreflightFailure::NotArmed { vehicles: unarmed }))
+        } else {
+            Ok(false)
         }
-        if !all_armed {
-            if waited > timeout + 5.0 {
-                fail(self, "vehicles did not arm".into());
-            }
-            return;
-        }
-        self.follower.reset(0.0);
-        self.enter(
-            MissionPhase::Streaming,
-            now_s,
-            "all vehicles connected, armed and at the start",
-        );
     }
 
     /// A reason for the team to hold, if any.
@@ -523,41 +562,41 @@ impl MissionExecutor {
         now_s: f64,
         vehicles: &[VehicleState],
         mocap: &MocapState,
-    ) -> Option<String> {
-        for (i, v) in vehicles.iter().enumerate().take(3) {
+    ) -> Option<FailsafeReason> {
+        for (vehicle, v) in vehicles.iter().enumerate().take(3) {
             if v.link != LinkState::Connected {
-                return Some(format!("vehicle {} lost (no heartbeat)", i + 1));
+                return Some(FailsafeReason::VehicleLost { vehicle });
             }
             let offboard_settled = matches!(self.phase, MissionPhase::Following);
             if offboard_settled && v.mode != Some(Px4Mode::Offboard) {
-                return Some(format!(
-                    "vehicle {} left OFFBOARD (now {})",
-                    i + 1,
-                    v.mode_name
-                ));
+                return Some(FailsafeReason::LeftOffboard {
+                    vehicle,
+                    mode: v.mode,
+                });
             }
         }
         if !mocap.fresh(now_s, self.config.mocap.timeout_s) {
-            let stale = mocap.stale_bodies(now_s, self.config.mocap.timeout_s);
-            return Some(format!("motion capture lost for {stale:?}"));
+            let bodies = mocap.stale_bodies(now_s, self.config.mocap.timeout_s);
+            return Some(FailsafeReason::MotionCaptureLost { bodies });
         }
         if self.phase == MissionPhase::EnteringOffboard
             && now_s - self.phase_since_s > self.config.mission.offboard_timeout_s
         {
-            let missing: Vec<usize> = vehicles
+            let vehicles: Vec<usize> = vehicles
                 .iter()
                 .enumerate()
                 .take(3)
                 .filter(|(_, v)| v.mode != Some(Px4Mode::Offboard))
-                .map(|(i, _)| i + 1)
+                .map(|(i, _)| i)
                 .collect();
-            return Some(format!(
-                "vehicles {missing:?} did not enter OFFBOARD in time"
-            ));
+            return Some(FailsafeReason::OffboardTimeout { vehicles });
         }
         None
     }
 
+    /// One control step while streaming, entering OFFBOARD or following: the measured
+    /// configuration, the coordinated goal, each robot's law and setpoint, then the phase's
+    /// next step. A step that fails holds the team.
     fn fly(
         &mut self,
         now_s: f64,
@@ -570,101 +609,33 @@ impl MissionExecutor {
             return;
         };
         let attachments = self.payload.attachments_world(&pose);
-        let weight = self.payload.weight_n();
         let cone = cone_report(&attachments, &q);
-        let tensions = equilibrium_tensions(&attachments, &q, &pose.position_m, weight);
+        let tensions =
+            equilibrium_tensions(&attachments, &q, &pose.position_m, self.payload.weight_n())
+                .tensions_n;
         self.view.cone_margin = cone.margin.is_finite().then_some(cone.margin);
-        self.view.tensions_n = Some(tensions.tensions_n);
+        self.view.tensions_n = Some(tensions);
 
         // The coordinated goal (Sect. 5.2). While streaming and entering OFFBOARD the goal is
         // the start configuration; progress begins once every vehicle follows.
-        let following = self.phase == MissionPhase::Following;
-        let target = if following {
-            // q(s) is in Q_M when the payload hangs uniquely below it (direct problem) and the
-            // configuration passes the planner's own checks.
-            let limits = Limits {
-                limits: &self.config.limits,
-                workspace: &self.config.workspace,
-            };
-            let vehicle = &self.vehicle_limits;
-            let direct = &mut self.direct;
-            let guess = &mut self.goal_pose_guess;
-            let violations = &mut self.violations;
-            let feasible = |g: &[Vec3; 3]| {
-                let rep = match guess {
-                    Some(p) => direct.solve_warm(g, p),
-                    None => direct.solve(g),
-                };
-                match rep.ok().and_then(|r| r.equilibrium) {
-                    Some(eq) if eq.unique() => {
-                        *guess = eq.pose;
-                        check_q_m(
-                            g,
-                            &eq.attachments_m,
-                            &eq.tensions_n,
-                            &eq.cone,
-                            limits,
-                            vehicle,
-                            violations,
-                        );
-                        violations.is_empty()
-                    }
-                    _ => false,
-                }
-            };
-            match self.follower.update(&q, dt_s, feasible) {
+        let target = match self.phase {
+            MissionPhase::Following => match self.follow(&q, dt_s) {
                 Ok(t) => Some(t),
-                Err(e) => {
-                    self.hold_team(
-                        MissionPhase::Failsafe,
-                        format!("path following failed: {e}"),
-                        now_s,
-                    );
-                    return self.stream_hold(dt_s, mocap, vehicles, out);
-                }
-            }
-        } else {
-            None
+                Err(why) => return self.fail_step(why, now_s, dt_s, mocap, vehicles, out),
+            },
+            _ => None,
         };
         let goals = target.map_or(self.follower.at(0.0), |t| t.goal_m);
         self.view.goals_m = Some(goals);
         let s_now = target.map_or(0.0, |t| t.s_closest);
-        let desired_pose = planned_pose_at(&self.plan, s_now);
-        self.view.desired_payload = Some(desired_pose.to_euler_pose());
+        let desired = planned_pose_at(&self.plan, s_now);
+        self.view.desired_payload = Some(desired.to_euler_pose());
 
-        // Each robot's own law, then its own setpoint controller.
-        let payload_state = PayloadState::new(&self.payload, &pose, self.estimator.twist_or_rest());
-        let cable_forces = self.cable_feed_forward(&q, &pose, &tensions.tensions_n);
-        let mut setpoints = Vec::with_capacity(3);
-        for i in 0..3 {
-            let input = RobotState {
-                position_m: q[i],
-                desired_m: goals[i],
-                payload: payload_state,
-            };
-            let step = self.laws[i]
-                .update(&input, dt_s)
-                .map_err(|e| format!("robot {} law: {e}", i + 1))
-                .and_then(|cmd| {
-                    let state = ControllerInput {
-                        position_m: q[i],
-                        velocity_m_s: v[i],
-                        commanded_velocity_m_s: cmd.velocity_m_s,
-                        cable_force_n: cable_forces[i],
-                        yaw_rad: 0.0,
-                    };
-                    self.controllers[i]
-                        .update(&state, dt_s)
-                        .map_err(|e| format!("vehicle {} setpoint: {e}", i + 1))
-                });
-            match step {
-                Ok(sp) => setpoints.push(sp.mav),
-                Err(why) => {
-                    self.hold_team(MissionPhase::Failsafe, why, now_s);
-                    return self.stream_hold(dt_s, mocap, vehicles, out);
-                }
-            }
-        }
+        let setpoints = match self.team_setpoints(&pose, &q, &v, &goals, &tensions, dt_s) {
+            Ok(sp) => sp,
+            Err(why) => return self.fail_step(why, now_s, dt_s, mocap, vehicles, out),
+        };
+        let following = self.phase == MissionPhase::Following;
         for (vehicle, setpoint) in setpoints.into_iter().enumerate() {
             if following {
                 self.sums.setpoints[vehicle] += 1;
@@ -684,38 +655,142 @@ impl MissionExecutor {
                     .take(3)
                     .all(|v| v.mode == Some(Px4Mode::Offboard)) =>
             {
-                self.enter(MissionPhase::Following, now_s, "every vehicle in OFFBOARD");
+                self.enter(MissionPhase::Following, now_s, None);
             }
             MissionPhase::Following => {
-                self.record(
-                    &pose,
-                    &q,
-                    &tensions.tensions_n,
-                    cone.margin,
-                    &desired_pose,
-                    s_now,
-                );
-                self.check_limits(now_s, cone.margin, &tensions.tensions_n);
+                self.record(&pose, &q, &tensions, cone.margin, &desired, s_now);
+                self.check_limits(now_s, cone.margin, &tensions);
                 if let Some(t) = target
                     && t.finished
-                    && self.phase == MissionPhase::Following
                 {
-                    let end = self.follower.at(self.follower.end_s());
-                    let err = (0..3).map(|i| (q[i] - end[i]).norm()).fold(0.0, f64::max);
-                    let since = *self.end_reached_s.get_or_insert(now_s);
-                    if err <= self.config.mission.finish_tolerance_m
-                        || now_s - since >= self.config.mission.finish_timeout_s
-                    {
-                        self.sums.following_until_s = Some(now_s);
-                        self.hold_team(
-                            MissionPhase::Completed,
-                            format!("end of the plan reached (largest robot error {err:.3} m)"),
-                            now_s,
-                        );
-                    }
+                    self.finish_at_end(now_s, &q);
                 }
             }
             _ => {}
+        }
+    }
+
+    /// A control step failed for `why`: the team failsafe, and hold setpoints right away.
+    fn fail_step(
+        &mut self,
+        why: FailsafeReason,
+        now_s: f64,
+        dt_s: f64,
+        mocap: &MocapState,
+        vehicles: &[VehicleState],
+        out: &mut Vec<Action>,
+    ) {
+        self.failsafe(why, now_s);
+        self.stream_hold(dt_s, mocap, vehicles, out);
+    }
+
+    /// The path follower's step from the measured configuration `q`: the goal q(s* + ds), swept
+    /// past goals outside Q_M (the direct problem must have a unique answer there and the
+    /// configuration pass the planner's own checks).
+    fn follow(&mut self, q: &[Vec3; 3], dt_s: f64) -> Result<PathTarget, FailsafeReason> {
+        let limits = Limits {
+            limits: &self.config.limits,
+            workspace: &self.config.workspace,
+        };
+        let vehicle = &self.vehicle_limits;
+        let direct = &mut self.direct;
+        let guess = &mut self.goal_pose_guess;
+        let violations = &mut self.violations;
+        let feasible = |g: &[Vec3; 3]| {
+            let rep = match guess {
+                Some(p) => direct.solve_warm(g, p),
+                None => direct.solve(g),
+            };
+            match rep.ok().and_then(|r| r.equilibrium) {
+                Some(eq) if eq.unique() => {
+                    *guess = eq.pose;
+                    check_q_m(
+                        g,
+                        &eq.attachments_m,
+                        &eq.tensions_n,
+                        &eq.cone,
+                        limits,
+                        vehicle,
+                        violations,
+                    );
+                    violations.is_empty()
+                }
+                _ => false,
+            }
+        };
+        self.follower
+            .update(q, dt_s, feasible)
+            .map_err(|e| FailsafeReason::PathFollowing {
+                error: e.to_string(),
+            })
+    }
+
+    /// Each robot's own law (fed its own position and goal and the payload's state), then its
+    /// own setpoint controller with the cable-load feed-forward.
+    fn team_setpoints(
+        &mut self,
+        pose: &Pose,
+        q: &[Vec3; 3],
+        v: &[Vec3; 3],
+        goals: &[Vec3; 3],
+        tensions_n: &[f64; 3],
+        dt_s: f64,
+    ) -> Result<Vec<MavAttitudeSetpoint>, FailsafeReason> {
+        let payload = PayloadState::new(&self.payload, pose, self.estimator.twist_or_rest());
+        let cable_forces = self.cable_feed_forward(q, pose, tensions_n);
+        (0..3)
+            .map(|i| {
+                let input = RobotState {
+                    position_m: q[i],
+                    desired_m: goals[i],
+                    payload,
+                };
+                let cmd =
+                    self.laws[i]
+                        .update(&input, dt_s)
+                        .map_err(|e| FailsafeReason::RobotLaw {
+                            robot: i,
+                            error: e.to_string(),
+                        })?;
+                let state = ControllerInput {
+                    position_m: q[i],
+                    velocity_m_s: v[i],
+                    commanded_velocity_m_s: cmd.velocity_m_s,
+                    cable_force_n: cable_forces[i],
+                    yaw_rad: 0.0,
+                };
+                let sp = self.controllers[i].update(&state, dt_s).map_err(|e| {
+                    FailsafeReason::Setpoint {
+                        vehicle: i,
+                        error: e.to_string(),
+                    }
+                })?;
+                Ok(sp.mav)
+            })
+            .collect()
+    }
+
+    /// At the end of the plan: completes once every robot is within
+    /// `mission.finish_tolerance_m` of its final position or `mission.finish_timeout_s` after
+    /// the end was first reached.
+    fn finish_at_end(&mut self, now_s: f64, q: &[Vec3; 3]) {
+        if self.phase != MissionPhase::Following {
+            return;
+        }
+        let end = self.follower.at(self.follower.end_s());
+        let err = (0..3).map(|i| (q[i] - end[i]).norm()).fold(0.0, f64::max);
+        let since = *self.end_reached_s.get_or_insert(now_s);
+        let within = err <= self.config.mission.finish_tolerance_m;
+        if within || now_s - since >= self.config.mission.finish_timeout_s {
+            self.sums.following_until_s = Some(now_s);
+            self.event(
+                now_s,
+                EventKind::EndReached {
+                    largest_error_m: err,
+                    timed_out: !within,
+                },
+            );
+            self.hold_team(MissionPhase::Completed, None, now_s);
         }
     }
 
@@ -734,11 +809,7 @@ impl MissionExecutor {
                 ),
             });
         }
-        self.enter(
-            MissionPhase::EnteringOffboard,
-            now_s,
-            "setpoints streaming, requesting OFFBOARD",
-        );
+        self.enter(MissionPhase::EnteringOffboard, now_s, None);
     }
 
     fn request_holds(&mut self, vehicles: &[VehicleState], out: &mut Vec<Action>) {
@@ -837,17 +908,19 @@ impl MissionExecutor {
         let tension_bad = !max_t.is_finite() || max_t > limit;
         let (persist, min_margin) = (fs.persistence_s, fs.min_cone_margin);
         if self.cone_alarm.update(cone_bad, now_s, persist) {
-            self.hold_team(
-                MissionPhase::Failsafe,
-                format!(
-                    "measured cone margin {margin:.3} below failsafe.min_cone_margin {min_margin}"
-                ),
+            self.failsafe(
+                FailsafeReason::ConeMargin {
+                    margin: finite(margin),
+                    min_margin,
+                },
                 now_s,
             );
         } else if self.tension_alarm.update(tension_bad, now_s, persist) {
-            self.hold_team(
-                MissionPhase::Failsafe,
-                format!("estimated tension {max_t:.2} N above {limit:.2} N"),
+            self.failsafe(
+                FailsafeReason::Tension {
+                    tension_n: finite(max_t),
+                    limit_n: limit,
+                },
                 now_s,
             );
         }
@@ -904,15 +977,5 @@ pub fn planned_pose_at(plan: &Plan, s: f64) -> Pose {
     Pose {
         position_m: a.position_m + (b.position_m - a.position_m) * t,
         world_from_body: q.to_rotation_matrix(),
-    }
-}
-
-fn outcome_text(o: &CommandOutcome) -> String {
-    match o {
-        CommandOutcome::Accepted => "accepted".into(),
-        CommandOutcome::Denied { name, .. } => format!("denied ({name})"),
-        CommandOutcome::TimedOut { attempts } => {
-            format!("not acknowledged after {attempts} attempts")
-        }
     }
 }

@@ -1,7 +1,9 @@
 //! What a mission looks like from outside the gateway: its phase, progress, metrics and why it
 //! stopped; the telemetry snapshot the gateway publishes; and the [`MissionControl`] interface
-//! the operator API drives. The executor that flies missions implements it.
+//! the operator API drives. The executor that flies missions implements it. Reasons and events
+//! are the typed outcomes of [`crate::gateway::outcome`].
 
+use crate::gateway::outcome::{self, EventKind, HoldReason};
 use crate::gateway::registry::VehicleState;
 use crate::mechanics::EulerPose;
 use crate::planning::Plan;
@@ -36,6 +38,22 @@ pub enum MissionPhase {
 }
 
 impl MissionPhase {
+    /// The phase's JSON name, e.g. `entering_offboard` (also its `Display`).
+    pub fn name(self) -> &'static str {
+        match self {
+            MissionPhase::Pending => "pending",
+            MissionPhase::Preflight => "preflight",
+            MissionPhase::Streaming => "streaming",
+            MissionPhase::EnteringOffboard => "entering_offboard",
+            MissionPhase::Following => "following",
+            MissionPhase::Completed => "completed",
+            MissionPhase::Failsafe => "failsafe",
+            MissionPhase::Aborted => "aborted",
+            MissionPhase::Interrupted => "interrupted",
+            MissionPhase::Failed => "failed",
+        }
+    }
+
     /// True for phases after which nothing more happens.
     pub fn is_final(self) -> bool {
         matches!(
@@ -46,6 +64,12 @@ impl MissionPhase {
                 | MissionPhase::Interrupted
                 | MissionPhase::Failed
         )
+    }
+}
+
+impl std::fmt::Display for MissionPhase {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 
@@ -70,13 +94,15 @@ pub struct MissionMetrics {
     pub samples: u64,
 }
 
-/// One line of a mission's log.
+/// One line of a mission's log. JSON: `{"t_s": 5.05, "event": {"kind": "phase_changed", ...,
+/// "text": "following -> failsafe: vehicle 2 lost (no heartbeat)"}}`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MissionEvent {
     /// When (s on the gateway clock).
     pub t_s: f64,
-    /// What happened.
-    pub text: String,
+    /// What happened; serialized with its sentence as `text`.
+    #[serde(serialize_with = "outcome::with_text")]
+    pub event: EventKind,
 }
 
 /// A mission's state as the API and the dashboard see it.
@@ -92,10 +118,15 @@ pub struct MissionStatus {
     pub waypoints: usize,
     /// Metrics so far.
     pub metrics: MissionMetrics,
-    /// Why the team is holding, for `failsafe` and `aborted`, or why preflight failed.
-    pub failsafe_reason: Option<String>,
+    /// Why the team holds (`failsafe`, `aborted`), why preflight failed (`failed`) or why the
+    /// mission stopped (`interrupted`); `null` otherwise. Serialized with its sentence as `text`.
+    #[serde(serialize_with = "outcome::option_with_text")]
+    pub hold_reason: Option<HoldReason>,
     /// Path of the mission's tlog.
     pub tlog: Option<String>,
+    /// Frames the mission's tlog could not write (a full disk, ...): the tlog misses that many.
+    #[serde(default)]
+    pub tlog_write_errors: u64,
     /// Phase transitions and other notable events, oldest first.
     pub events: Vec<MissionEvent>,
 }
@@ -161,4 +192,30 @@ pub trait MissionControl: Send + Sync {
     fn telemetry(&self) -> Arc<Telemetry>;
     /// A receiver that sees every new snapshot (slow readers skip to the newest).
     fn subscribe(&self) -> tokio::sync::watch::Receiver<Arc<Telemetry>>;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::MissionPhase;
+
+    #[test]
+    fn phase_names_are_the_json_names() {
+        use MissionPhase::*;
+        for phase in [
+            Pending,
+            Preflight,
+            Streaming,
+            EnteringOffboard,
+            Following,
+            Completed,
+            Failsafe,
+            Aborted,
+            Interrupted,
+            Failed,
+        ] {
+            let json = serde_json::to_value(phase).unwrap();
+            assert_eq!(json.as_str(), Some(phase.name()));
+            assert_eq!(phase.to_string(), phase.name());
+        }
+    }
 }

@@ -9,13 +9,23 @@ use mavlink::MavHeader;
 use mavlink::dialects::common::{MavFrame, MavMessage, ODOMETRY_DATA};
 use nalgebra::Rotation3;
 
-/// Which body a motion-capture component tracks.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which body a motion-capture component tracks. JSON: `{"robot": 0}` or `"payload"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Body {
     /// Robot `i` (0-based team index).
     Robot(usize),
     /// The payload (pose of frame B at the centre of mass).
     Payload,
+}
+
+impl std::fmt::Display for Body {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Body::Robot(i) => write!(f, "robot {}", i + 1),
+            Body::Payload => write!(f, "payload"),
+        }
+    }
 }
 
 /// One motion-capture sample in the world frame.

@@ -21,6 +21,16 @@ pub enum LinkState {
     Lost,
 }
 
+impl std::fmt::Display for LinkState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            LinkState::Waiting => "waiting",
+            LinkState::Connected => "connected",
+            LinkState::Lost => "lost",
+        })
+    }
+}
+
 /// Packet loss counted from MAVLink sequence numbers of one sender.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct LossCounter {

@@ -133,8 +133,12 @@ pub fn spawn(
                     next_telemetry = now + telemetry_period;
                     tel_tx.send_replace(Arc::new(station.telemetry()));
                 }
-                for line in station.take_log() {
-                    tracing::info!(target: "skyhook::gateway", "{line}");
+                for entry in station.take_log() {
+                    if entry.is_warning() {
+                        tracing::warn!(target: "skyhook::gateway", "{entry}");
+                    } else {
+                        tracing::info!(target: "skyhook::gateway", "{entry}");
+                    }
                 }
                 let wake = station
                     .next_deadline()

@@ -7,14 +7,22 @@
 //! clock with in-memory transports), receives everything pending, runs what is due and sends.
 //! Every frame to a vehicle is addressed to that vehicle's own link; frames on a vehicle's link
 //! from any other system id are counted and ignored.
+//!
+//! What it has to tell comes out as typed [`StationLog`] entries ([`GroundStation::take_log`]),
+//! command outcomes as [`Finished`] ([`GroundStation::take_command_outcomes`], the newest
+//! [`KEPT_COMMAND_OUTCOMES`] of them), and tlog write failures as a count in the mission's
+//! status (`tlog_write_errors`), so a tlog that misses frames says so in the telemetry.
 
 use crate::config::{Config, VehicleLinkConfig};
-use crate::gateway::commands::{CommandId, CommandRequest, CommandTracker, Finished, SubmitError};
+use crate::gateway::commands::{
+    CommandId, CommandKind, CommandRequest, CommandTracker, Finished, SubmitError,
+};
 use crate::gateway::executor::{Action, MissionExecutor};
 use crate::gateway::mission::{
     MissionError, MissionPhase, MissionStatus, PayloadTelemetry, Telemetry,
 };
 use crate::gateway::mocap::MocapState;
+use crate::gateway::outcome::{HoldReason, VehicleCommand};
 use crate::gateway::registry::{LinkState, VehicleState};
 use crate::link::codec::{
     Decoder, Encoder, Frame, SigningKeyFileError, link_codec, signing_options,
@@ -26,7 +34,186 @@ use crate::link::common::{
 use crate::link::tlog::TlogWriter;
 use crate::link::transport::{MemoryTransport, Transport, TransportError, memory_pair};
 use crate::planning::Plan;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+use std::fmt;
 use std::sync::Arc;
+
+/// Command outcomes kept for [`GroundStation::take_command_outcomes`] until a caller takes
+/// them; beyond this the oldest is dropped. A mission ends at most nine commands (arm, OFFBOARD
+/// and HOLD per vehicle) and an operator's a few more, so 256 keeps the outcomes of dozens of
+/// missions for a caller that reads now and then, while a runner that never reads them (the
+/// real-time one logs every outcome instead) holds at most 256 x 64 bytes.
+pub const KEPT_COMMAND_OUTCOMES: usize = 256;
+
+/// Something the ground station reports (one log line). JSON: tagged by `kind`, 0-based team
+/// indices; `Display` is the line people read (vehicles counted from 1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum StationLog {
+    /// A mission started.
+    MissionStarted {
+        /// Mission id.
+        mission: String,
+    },
+    /// A mission's tlog could not be created: it flies without one.
+    NoTlog {
+        /// Mission id.
+        mission: String,
+        /// The error (names the path).
+        error: String,
+    },
+    /// A frame could not be written to the mission's tlog. Logged once per mission; every
+    /// failure is counted in the mission's `tlog_write_errors`.
+    TlogWriteFailed {
+        /// Mission id.
+        mission: String,
+        /// The first error (names the path).
+        error: String,
+    },
+    /// Receiving on a vehicle's link failed.
+    VehicleLinkError {
+        /// Team index.
+        vehicle: usize,
+        /// The transport's error.
+        error: String,
+    },
+    /// Receiving on the motion-capture link failed.
+    MocapLinkError {
+        /// The transport's error.
+        error: String,
+    },
+    /// A vehicle's heartbeats stopped for `network.heartbeat_timeout_s`.
+    VehicleLost {
+        /// Team index.
+        vehicle: usize,
+        /// The timeout (s).
+        timeout_s: f64,
+    },
+    /// A command ended.
+    Command(VehicleCommand),
+    /// A command was not sent: the same command to the same vehicle still waits for its ACK.
+    CommandBusy {
+        /// Team index.
+        vehicle: usize,
+        /// The command.
+        #[serde(flatten)]
+        command: CommandKind,
+    },
+    /// The flying mission changed phase.
+    PhaseChanged {
+        /// Mission id.
+        mission: String,
+        /// The phase it left.
+        from: MissionPhase,
+        /// The phase it entered.
+        to: MissionPhase,
+    },
+    /// A mission ended and released its vehicles.
+    MissionEnded {
+        /// Mission id.
+        mission: String,
+        /// Its final phase.
+        phase: MissionPhase,
+        /// Why it held, if it did.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        reason: Option<HoldReason>,
+    },
+}
+
+impl StationLog {
+    /// True for entries an operator should look at (lost links, failed writes or commands, a
+    /// mission that did not complete); the rest is the normal course of a mission.
+    pub fn is_warning(&self) -> bool {
+        match self {
+            StationLog::MissionStarted { .. } | StationLog::PhaseChanged { .. } => false,
+            StationLog::Command(c) => {
+                c.outcome != crate::gateway::commands::CommandOutcome::Accepted
+            }
+            StationLog::MissionEnded { phase, .. } => *phase != MissionPhase::Completed,
+            StationLog::NoTlog { .. }
+            | StationLog::TlogWriteFailed { .. }
+            | StationLog::VehicleLinkError { .. }
+            | StationLog::MocapLinkError { .. }
+            | StationLog::VehicleLost { .. }
+            | StationLog::CommandBusy { .. } => true,
+        }
+    }
+}
+
+impl fmt::Display for StationLog {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            StationLog::MissionStarted { mission } => write!(f, "mission {mission}: started"),
+            StationLog::NoTlog { mission, error } => {
+                write!(f, "mission {mission}: no tlog: {error}")
+            }
+            StationLog::TlogWriteFailed { mission, error } => write!(
+                f,
+                "mission {mission}: tlog write failed: {error} (further failures are counted \
+                 in the mission's tlog_write_errors)"
+            ),
+            StationLog::VehicleLinkError { vehicle, error } => {
+                write!(f, "vehicle {} link: {error}", vehicle + 1)
+            }
+            StationLog::MocapLinkError { error } => write!(f, "motion capture link: {error}"),
+            StationLog::VehicleLost { vehicle, timeout_s } => write!(
+                f,
+                "vehicle {} lost: no heartbeat for {timeout_s} s",
+                vehicle + 1
+            ),
+            StationLog::Command(c) => c.fmt(f),
+            StationLog::CommandBusy { vehicle, command } => write!(
+                f,
+                "vehicle {}: {command} not sent: the same command is still waiting for its \
+                 acknowledgement",
+                vehicle + 1
+            ),
+            StationLog::PhaseChanged { mission, from, to } => {
+                write!(f, "mission {mission}: {from} -> {to}")
+            }
+            StationLog::MissionEnded {
+                mission,
+                phase,
+                reason,
+            } => {
+                write!(f, "mission {mission}: ended {phase}")?;
+                match reason {
+                    Some(r) => write!(f, " ({r})"),
+                    None => Ok(()),
+                }
+            }
+        }
+    }
+}
+
+/// The flying mission's tlog and how many frames it failed to take.
+struct MissionTlog {
+    writer: TlogWriter,
+    mission: String,
+    write_errors: u64,
+}
+
+/// Appends `bytes` to the mission's tlog, if there is one; counts a failure and logs the first.
+fn tlog_frame(
+    tlog: &mut Option<MissionTlog>,
+    log: &mut Vec<StationLog>,
+    unix_us: u64,
+    bytes: &[u8],
+) {
+    let Some(t) = tlog else {
+        return;
+    };
+    if let Err(e) = t.writer.write_frame(unix_us, bytes) {
+        t.write_errors += 1;
+        if t.write_errors == 1 {
+            log.push(StationLog::TlogWriteFailed {
+                mission: t.mission.clone(),
+                error: e.to_string(),
+            });
+        }
+    }
+}
 
 /// Why the ground station could not start.
 #[derive(Debug, thiserror::Error)]
@@ -86,7 +273,7 @@ pub struct GroundStation {
     commands: CommandTracker,
     executor: Option<MissionExecutor>,
     last_mission: Option<MissionStatus>,
-    tlog: Option<TlogWriter>,
+    tlog: Option<MissionTlog>,
     next_heartbeat_s: f64,
     next_control_s: f64,
     now_s: f64,
@@ -94,8 +281,8 @@ pub struct GroundStation {
     rx_buf: Vec<u8>,
     frames: Vec<Frame>,
     errors: Vec<crate::link::codec::DecodeError>,
-    log: Vec<String>,
-    outcomes: Vec<Finished>,
+    log: Vec<StationLog>,
+    outcomes: VecDeque<Finished>,
 }
 
 impl std::fmt::Debug for GroundStation {
@@ -170,7 +357,7 @@ impl GroundStation {
             frames: Vec::new(),
             errors: Vec::new(),
             log: Vec::new(),
-            outcomes: Vec::new(),
+            outcomes: VecDeque::new(),
         })
     }
 
@@ -216,22 +403,32 @@ impl GroundStation {
         &self.mocap.state
     }
 
-    /// Lines logged since the last call (phase changes, lost links, command outcomes).
-    pub fn take_log(&mut self) -> Vec<String> {
+    /// Entries logged since the last call (phase changes, lost links, command outcomes, tlog
+    /// failures).
+    pub fn take_log(&mut self) -> Vec<StationLog> {
         std::mem::take(&mut self.log)
     }
 
-    /// Commands that ended since the last call, with their outcomes.
+    /// Commands that ended since the last call (at most [`KEPT_COMMAND_OUTCOMES`], the newest),
+    /// oldest first, with their outcomes.
     pub fn take_command_outcomes(&mut self) -> Vec<Finished> {
-        std::mem::take(&mut self.outcomes)
+        std::mem::take(&mut self.outcomes).into()
     }
 
     /// The flying mission, or the last one.
     pub fn mission(&self) -> Option<MissionStatus> {
-        self.executor
-            .as_ref()
-            .map(|e| e.status())
-            .or_else(|| self.last_mission.clone())
+        match &self.executor {
+            Some(e) => Some(self.status_of(e)),
+            None => self.last_mission.clone(),
+        }
+    }
+
+    /// The executor's status with the station's tlog write failures.
+    fn status_of(&self, exec: &MissionExecutor) -> MissionStatus {
+        MissionStatus {
+            tlog_write_errors: self.tlog.as_ref().map_or(0, |t| t.write_errors),
+            ..exec.status()
+        }
     }
 
     /// True while a mission still drives the vehicles.
@@ -257,17 +454,24 @@ impl GroundStation {
         let mut exec = MissionExecutor::new(id.clone(), plan, self.config.clone())?;
         let path =
             std::path::Path::new(&self.config.mission.tlog_dir).join(format!("{safe_id}.tlog"));
-        match TlogWriter::create(&path) {
-            Ok(w) => {
+        self.tlog = match TlogWriter::create(&path) {
+            Ok(writer) => {
                 exec.set_tlog(path.display().to_string());
-                self.tlog = Some(w);
+                Some(MissionTlog {
+                    writer,
+                    mission: id.clone(),
+                    write_errors: 0,
+                })
             }
             Err(e) => {
-                self.log.push(format!("mission {id}: no tlog: {e}"));
-                self.tlog = None;
+                self.log.push(StationLog::NoTlog {
+                    mission: id.clone(),
+                    error: e.to_string(),
+                });
+                None
             }
-        }
-        self.log.push(format!("mission {id}: started"));
+        };
+        self.log.push(StationLog::MissionStarted { mission: id });
         self.executor = Some(exec);
         self.next_control_s = self.now_s;
         Ok(())
@@ -328,7 +532,10 @@ impl GroundStation {
                     Ok(true) => self.on_vehicle_datagram(i),
                     Ok(false) => break,
                     Err(e) => {
-                        self.log.push(format!("vehicle {} link: {e}", i + 1));
+                        self.log.push(StationLog::VehicleLinkError {
+                            vehicle: i,
+                            error: e.to_string(),
+                        });
                         break;
                     }
                 }
@@ -339,7 +546,9 @@ impl GroundStation {
                 Ok(true) => self.on_mocap_datagram(),
                 Ok(false) => break,
                 Err(e) => {
-                    self.log.push(format!("motion capture link: {e}"));
+                    self.log.push(StationLog::MocapLinkError {
+                        error: e.to_string(),
+                    });
                     break;
                 }
             }
@@ -355,9 +564,12 @@ impl GroundStation {
         link.counters.rejected += self.errors.len() as u64;
         let frames = std::mem::take(&mut self.frames);
         for f in &frames {
-            if let Some(t) = &mut self.tlog {
-                let _ = t.write_frame(self.unix_us, &self.rx_buf[f.span.clone()]);
-            }
+            tlog_frame(
+                &mut self.tlog,
+                &mut self.log,
+                self.unix_us,
+                &self.rx_buf[f.span.clone()],
+            );
             let link = &mut self.vehicles[i];
             if f.header.system_id != u32::from(link.config.system_id) {
                 link.counters.foreign += 1;
@@ -390,9 +602,12 @@ impl GroundStation {
             .decode_into(&self.rx_buf, &mut self.frames, &mut self.errors);
         self.mocap.counters.rejected += self.errors.len() as u64;
         for f in &self.frames {
-            if let Some(t) = &mut self.tlog {
-                let _ = t.write_frame(self.unix_us, &self.rx_buf[f.span.clone()]);
-            }
+            tlog_frame(
+                &mut self.tlog,
+                &mut self.log,
+                self.unix_us,
+                &self.rx_buf[f.span.clone()],
+            );
             match self
                 .mocap
                 .state
@@ -414,9 +629,7 @@ impl GroundStation {
             Ok(()) => link.counters.sent += 1,
             Err(_) => link.counters.send_errors += 1,
         }
-        if let Some(t) = &mut self.tlog {
-            let _ = t.write_frame(self.unix_us, &bytes);
-        }
+        tlog_frame(&mut self.tlog, &mut self.log, self.unix_us, &bytes);
     }
 
     fn send_heartbeats(&mut self) {
@@ -437,10 +650,10 @@ impl GroundStation {
         let timeout = self.config.network.heartbeat_timeout_s;
         for i in 0..self.vehicles.len() {
             if self.vehicles[i].state.check_link(self.now_s, timeout) {
-                self.log.push(format!(
-                    "vehicle {} lost: no heartbeat for {timeout} s",
-                    i + 1
-                ));
+                self.log.push(StationLog::VehicleLost {
+                    vehicle: i,
+                    timeout_s: timeout,
+                });
                 let sys = self.vehicles[i].config.system_id;
                 for done in self.commands.abandon(sys, self.now_s) {
                     self.command_finished(done);
@@ -472,20 +685,18 @@ impl GroundStation {
         let Some(i) = self.index_of(done.request.target_system) else {
             return;
         };
-        self.log.push(format!(
-            "vehicle {}: {:?} -> {:?}",
-            i + 1,
-            done.request.command,
-            done.outcome
-        ));
+        self.log.push(StationLog::Command(VehicleCommand {
+            vehicle: i,
+            command: CommandKind::of(&done.request),
+            outcome: done.outcome,
+        }));
         if let Some(e) = &mut self.executor {
             e.on_command(i, &done.request, &done.outcome, self.now_s);
         }
-        // Kept for the caller; bounded so an unread log cannot grow forever.
-        if self.outcomes.len() >= 1024 {
-            self.outcomes.remove(0);
+        if self.outcomes.len() == KEPT_COMMAND_OUTCOMES {
+            self.outcomes.pop_front();
         }
-        self.outcomes.push(done);
+        self.outcomes.push_back(done);
     }
 
     /// Sends a command to vehicle `i` through the tracker (retries, ACK matching). The outcome
@@ -498,7 +709,12 @@ impl GroundStation {
                 Ok(id)
             }
             Err(e) => {
-                self.log.push(format!("vehicle {}: {e}", i + 1));
+                match e {
+                    SubmitError::Busy { .. } => self.log.push(StationLog::CommandBusy {
+                        vehicle: i,
+                        command: CommandKind::of(&request),
+                    }),
+                }
                 Err(e)
             }
         }
@@ -514,8 +730,11 @@ impl GroundStation {
         exec.tick(self.now_s, &states, &self.mocap.state, &mut actions);
         let after = exec.phase();
         if before != after {
-            self.log
-                .push(format!("mission {}: {before:?} -> {after:?}", exec.id()));
+            self.log.push(StationLog::PhaseChanged {
+                mission: exec.id().to_string(),
+                from: before,
+                to: after,
+            });
         }
         for a in actions {
             match a {
@@ -544,17 +763,12 @@ impl GroundStation {
         if let Some(exec) = &self.executor
             && !exec.active()
         {
-            let status = exec.status();
-            self.log.push(format!(
-                "mission {}: ended {:?}{}",
-                status.id,
-                status.phase,
-                status
-                    .failsafe_reason
-                    .as_ref()
-                    .map(|r| format!(" ({r})"))
-                    .unwrap_or_default()
-            ));
+            let status = self.status_of(exec);
+            self.log.push(StationLog::MissionEnded {
+                mission: status.id.clone(),
+                phase: status.phase,
+                reason: status.hold_reason.clone(),
+            });
             self.last_mission = Some(status);
             self.executor = None;
             self.tlog = None;
@@ -602,5 +816,167 @@ impl GroundStation {
             Some(e) => Some(e.phase()),
             None => self.last_mission.as_ref().map(|m| m.phase),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gateway::commands::CommandOutcome;
+    use crate::gateway::outcome::{EventKind, PreflightFailure};
+    use crate::planning::{Metric, PlanOptions, Planner, Trajectory};
+
+    /// A station over in-memory links nobody answers, its tlogs under `tlog_dir`.
+    fn lonely_station(tlog_dir: &Path) -> GroundStation {
+        let mut config = Config::default();
+        config.mission.tlog_dir = tlog_dir.display().to_string();
+        GroundStation::in_memory(Arc::new(config)).unwrap().0
+    }
+
+    fn plan() -> Arc<Plan> {
+        let config = Config::default();
+        let options = PlanOptions {
+            metric: Metric::Distance,
+            samples: 300,
+            seed: 1,
+        };
+        let trajectory = Trajectory::example("rotate120").unwrap();
+        Arc::new(Planner::new(&config).plan(&trajectory, &options).unwrap())
+    }
+
+    /// Polls every 10 ms of station time for `seconds`.
+    fn run(station: &mut GroundStation, from_s: f64, seconds: f64) {
+        let steps = (seconds / 0.01).round() as u64;
+        for k in 1..=steps {
+            let t = from_s + k as f64 * 0.01;
+            station.poll(t, 1_765_000_000_000_000 + (t * 1e6) as u64);
+        }
+    }
+
+    use std::path::Path;
+
+    #[test]
+    fn preflight_without_vehicles_fails_naming_the_first_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut station = lonely_station(dir.path());
+        station.start_mission("m-1".into(), plan()).unwrap();
+        run(&mut station, 0.0, 6.0);
+        let m = station.mission().unwrap();
+        assert_eq!(m.phase, MissionPhase::Failed);
+        let failure = HoldReason::Preflight(PreflightFailure::NotConnected {
+            vehicle: 0,
+            link: LinkState::Waiting,
+        });
+        assert_eq!(m.hold_reason.as_ref(), Some(&failure));
+        assert!(matches!(
+            &m.events.last().unwrap().event,
+            EventKind::PhaseChanged {
+                from: MissionPhase::Preflight,
+                to: MissionPhase::Failed,
+                reason: Some(r),
+            } if *r == failure
+        ));
+        let log = station.take_log();
+        assert_eq!(
+            log.first(),
+            Some(&StationLog::MissionStarted {
+                mission: "m-1".into()
+            })
+        );
+        let ended = log.last().unwrap();
+        assert_eq!(
+            ended,
+            &StationLog::MissionEnded {
+                mission: "m-1".into(),
+                phase: MissionPhase::Failed,
+                reason: Some(failure),
+            }
+        );
+        assert!(ended.is_warning());
+        assert!(!station.mission_active());
+    }
+
+    #[test]
+    fn an_abort_holds_for_the_operator() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut station = lonely_station(dir.path());
+        station.start_mission("m-2".into(), plan()).unwrap();
+        run(&mut station, 0.0, 0.5);
+        station.abort_mission("m-2").unwrap();
+        let m = station.mission().unwrap();
+        assert_eq!(m.phase, MissionPhase::Aborted);
+        assert_eq!(m.hold_reason, Some(HoldReason::Aborted));
+        assert!(matches!(
+            station.abort_mission("m-2"),
+            Err(MissionError::NotActive(_))
+        ));
+    }
+
+    /// Every frame the station sends or receives goes to the tlog; a tlog on a full disk
+    /// (`/dev/full`: every write fails with ENOSPC) loses them all, and says so once in the log
+    /// and by the count in the mission's status and the telemetry.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn tlog_write_failures_are_counted_and_shown() {
+        let dir = tempfile::tempdir().unwrap();
+        std::os::unix::fs::symlink("/dev/full", dir.path().join("full-1.tlog")).unwrap();
+        let mut station = lonely_station(dir.path());
+        station.start_mission("full-1".into(), plan()).unwrap();
+        run(&mut station, 0.0, 2.5);
+        let m = station.mission().unwrap();
+        // Three heartbeats to each of three vehicles at least (t = 0, 1, 2 s).
+        assert!(m.tlog_write_errors >= 9, "{}", m.tlog_write_errors);
+        let telemetry = station.telemetry();
+        assert_eq!(
+            telemetry.mission.unwrap().tlog_write_errors,
+            m.tlog_write_errors
+        );
+        let failures: Vec<_> = station
+            .take_log()
+            .into_iter()
+            .filter(|e| matches!(e, StationLog::TlogWriteFailed { .. }))
+            .collect();
+        assert_eq!(failures.len(), 1, "{failures:?}");
+        assert!(failures[0].is_warning());
+        // A tlog that writes counts nothing.
+        let mut fine = lonely_station(dir.path());
+        fine.start_mission("fine-1".into(), plan()).unwrap();
+        run(&mut fine, 0.0, 2.5);
+        assert_eq!(fine.mission().unwrap().tlog_write_errors, 0);
+    }
+
+    #[test]
+    fn command_outcomes_keep_the_newest_within_the_bound() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut station = lonely_station(dir.path());
+        let total = KEPT_COMMAND_OUTCOMES as u64 + 40;
+        for id in 0..total {
+            station.command_finished(Finished {
+                id,
+                request: CommandRequest::arm(1, 1),
+                outcome: CommandOutcome::TimedOut { attempts: 4 },
+                at_s: 0.0,
+            });
+        }
+        let kept = station.take_command_outcomes();
+        assert_eq!(kept.len(), KEPT_COMMAND_OUTCOMES);
+        assert_eq!(
+            kept.first().unwrap().id,
+            total - KEPT_COMMAND_OUTCOMES as u64
+        );
+        assert_eq!(kept.last().unwrap().id, total - 1);
+        assert!(station.take_command_outcomes().is_empty());
+        // The bound's explanation counts 64 bytes an outcome.
+        assert!(std::mem::size_of::<Finished>() <= 64);
+        let log = station.take_log();
+        assert_eq!(log.len(), total as usize);
+        assert_eq!(
+            log[0],
+            StationLog::Command(VehicleCommand {
+                vehicle: 0,
+                command: CommandKind::Arm,
+                outcome: CommandOutcome::TimedOut { attempts: 4 },
+            })
+        );
     }
 }

@@ -9,6 +9,7 @@ use axum::http::{Method, Request, header};
 use proptest::prelude::*;
 use serde_json::{Value, json};
 use skyhook::gateway::mission::MissionPhase;
+use skyhook::gateway::outcome::HoldReason;
 use std::net::SocketAddr;
 
 async fn upload(app: &TestApp, name: &str) -> String {
@@ -449,7 +450,13 @@ async fn missions_start_one_at_a_time_abort_and_record() {
     .await
     .expect(202);
     assert_eq!(ab.json["status"]["phase"], "aborted");
-    assert_eq!(ab.json["status"]["failsafe_reason"], "operator abort");
+    let reason: Option<HoldReason> =
+        serde_json::from_value(ab.json["status"]["hold_reason"].clone()).unwrap();
+    assert_eq!(reason, Some(HoldReason::Aborted));
+    assert_eq!(
+        ab.json["status"]["hold_reason"]["text"],
+        HoldReason::Aborted.to_string()
+    );
     post(
         &app.router,
         &format!("/api/v1/missions/{mid}/abort"),

@@ -18,6 +18,7 @@ use skyhook::gateway::mission::{
     MissionControl, MissionError, MissionEvent, MissionMetrics, MissionPhase, MissionStatus,
     PayloadTelemetry, Telemetry,
 };
+use skyhook::gateway::outcome::{EventKind, HoldReason};
 use skyhook::gateway::registry::{LinkState, VehicleState};
 use skyhook::link::px4::Px4Mode;
 use skyhook::mechanics::EulerPose;
@@ -175,9 +176,20 @@ impl DoubleControl {
             m.metrics.payload_orientation_rms_deg = 4.1;
             m.metrics.min_cone_margin = Some(0.12);
             m.metrics.max_tension_n = 1.1;
+            let from = m
+                .events
+                .last()
+                .map_or(MissionPhase::Pending, |e| match e.event {
+                    EventKind::PhaseChanged { to, .. } => to,
+                    _ => MissionPhase::Pending,
+                });
             m.events.push(MissionEvent {
                 t_s: progress_s,
-                text: format!("{phase:?}"),
+                event: EventKind::PhaseChanged {
+                    from,
+                    to: phase,
+                    reason: None,
+                },
             });
             (m.clone(), s.plan.clone())
         };
@@ -232,7 +244,9 @@ impl DoubleControl {
         let events: Vec<MissionEvent> = (0..event_bytes / 100)
             .map(|i| MissionEvent {
                 t_s: i as f64,
-                text: "x".repeat(90),
+                event: EventKind::Legacy {
+                    message: "x".repeat(90),
+                },
             })
             .collect();
         let stop = Arc::new(AtomicBool::new(false));
@@ -249,8 +263,9 @@ impl DoubleControl {
                     progress_s: 0.0,
                     waypoints: 2,
                     metrics: MissionMetrics::default(),
-                    failsafe_reason: None,
+                    hold_reason: None,
                     tlog: None,
+                    tlog_write_errors: 0,
                     events: events.clone(),
                 };
                 let t0 = Instant::now();
@@ -319,8 +334,9 @@ impl MissionControl for DoubleControl {
                 progress_s: 0.0,
                 waypoints: plan.waypoints.len(),
                 metrics: MissionMetrics::default(),
-                failsafe_reason: None,
+                hold_reason: None,
                 tlog: Some("/tmp/skyhook-double.tlog".into()),
+                tlog_write_errors: 0,
                 events: Vec::new(),
             };
             s.current = Some(status.clone());
@@ -340,7 +356,7 @@ impl MissionControl for DoubleControl {
             match s.current.as_mut() {
                 Some(m) if m.id == id && !m.phase.is_final() => {
                     m.phase = MissionPhase::Aborted;
-                    m.failsafe_reason = Some("operator abort".into());
+                    m.hold_reason = Some(HoldReason::Aborted);
                     m.clone()
                 }
                 _ => return Err(MissionError::NotActive(id.to_string())),
