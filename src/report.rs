@@ -25,6 +25,7 @@ use crate::config::Config;
 use crate::frames::rotation_angle_between;
 use crate::gateway::executor::StepView;
 use crate::gateway::mission::{MissionError, MissionPhase, MissionStatus};
+use crate::gateway::outcome::HoldReason;
 use crate::lockstep::{Lockstep, LockstepError, plan_example, start_of};
 use crate::mechanics::stability::stability;
 use crate::mechanics::{DirectSolver, Payload, Pose, Vec3};
@@ -435,7 +436,7 @@ pub struct Trial {
     /// The mission completed (no failsafe, no timeout).
     pub completed: bool,
     /// Why the team held, if it did.
-    pub failsafe_reason: Option<String>,
+    pub failsafe_reason: Option<HoldReason>,
     /// Time following the plan (s).
     pub duration_s: f64,
     /// Smallest cone margin of the measured robots' equilibrium.
@@ -504,7 +505,7 @@ fn trial_of(seed: u64, f: &Flight) -> Trial {
             payload_orientation_rms_deg: m.payload_orientation_rms_deg,
         },
         completed: f.status.phase == MissionPhase::Completed,
-        failsafe_reason: f.status.failsafe_reason.clone(),
+        failsafe_reason: f.status.hold_reason.clone(),
         duration_s: m.duration_s,
         min_cone_margin: m.min_cone_margin,
         max_tension_n: m.max_tension_n,
@@ -539,7 +540,7 @@ pub struct Fig5Plan {
     /// A team failsafe tripped.
     pub failsafe: bool,
     /// Why, if it did.
-    pub failsafe_reason: Option<String>,
+    pub failsafe_reason: Option<HoldReason>,
 }
 
 /// The robots' position loop (PID on each vehicle's mass), as a second-order system.
@@ -646,7 +647,7 @@ fn fig5_plan(f: &Flight) -> Fig5Plan {
         pinned_settling_time_s: None,
         impulse_at_s: f.impulse_at_s,
         failsafe: f.failsafe(),
-        failsafe_reason: f.status.failsafe_reason.clone().filter(|_| f.failsafe()),
+        failsafe_reason: f.status.hold_reason.clone().filter(|_| f.failsafe()),
     };
     let Some(t0) = f.impulse_at_s else {
         return out;
@@ -820,7 +821,7 @@ pub struct Fig6 {
     /// A team failsafe tripped.
     pub failsafe: bool,
     /// Why the team held, if it did.
-    pub failsafe_reason: Option<String>,
+    pub failsafe_reason: Option<HoldReason>,
     /// The mission completed.
     pub completed: bool,
     /// Waypoints of the plan (after densification, when the planner densifies).
@@ -870,7 +871,7 @@ fn fig6_of(f: &Flight) -> Fig6 {
         payload_com_rms_m: m.payload_com_rms_m,
         payload_orientation_rms_deg: m.payload_orientation_rms_deg,
         failsafe: f.failsafe(),
-        failsafe_reason: f.status.failsafe_reason.clone(),
+        failsafe_reason: f.status.hold_reason.clone(),
         completed: f.status.phase == MissionPhase::Completed,
         waypoints: f.plan.waypoints.len(),
     }

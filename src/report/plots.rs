@@ -347,7 +347,11 @@ fn trial_row(t: &Trial) -> String {
         if t.completed {
             "completed".to_string()
         } else {
-            escape(t.failsafe_reason.as_deref().unwrap_or("did not complete"))
+            escape(
+                &t.failsafe_reason
+                    .as_ref()
+                    .map_or("did not complete".to_string(), |r| r.to_string()),
+            )
         }
     )
 }
@@ -440,7 +444,11 @@ pub(super) fn html(report: &Report, config: &Config) -> String {
         f6.payload_com_rms_m,
         f6.payload_orientation_rms_deg,
         if f6.failsafe {
-            escape(f6.failsafe_reason.as_deref().unwrap_or("yes"))
+            escape(
+                &f6.failsafe_reason
+                    .as_ref()
+                    .map_or("yes".to_string(), |r| r.to_string()),
+            )
         } else {
             "no".into()
         }
