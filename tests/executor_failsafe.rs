@@ -8,9 +8,10 @@
 mod lockstep;
 
 use firmware_sim::SimConfig;
-use lockstep::{Lockstep, plan_example, start_of};
+use lockstep::{Lockstep, LockstepChecks, plan_example, start_of};
 use skyhook::config::Config;
 use skyhook::gateway::mission::{MissionPhase, MissionStatus};
+use skyhook::gateway::outcome::{EventKind, FailsafeReason, HoldReason};
 use skyhook::link::px4::Px4Mode;
 use skyhook::planning::Metric;
 
@@ -20,20 +21,21 @@ fn control_slack_s(lab: &Config) -> f64 {
     2.0 / lab.control.rate_hz + 1e-6
 }
 
-/// The one place that reads a failsafe reason (issue 10 types the reasons; then this matches
-/// the variant instead of the text).
-fn assert_reason(m: &MissionStatus, want: &str) {
+/// The one place that reads a failsafe reason: the mission is in `Failsafe` and its typed
+/// reason matches `want`.
+fn assert_reason(m: &MissionStatus, want: impl Fn(&FailsafeReason) -> bool) {
     assert_eq!(m.phase, MissionPhase::Failsafe, "{m:#?}");
-    let reason = m.failsafe_reason.as_deref().unwrap_or_default();
-    assert!(reason.contains(want), "reason {reason:?}, want {want:?}");
+    match &m.hold_reason {
+        Some(HoldReason::Failsafe(r)) => assert!(want(r), "unexpected reason {r:?}"),
+        other => panic!("not a failsafe reason: {other:?}"),
+    }
 }
 
 /// When the mission entered `phase` (s on the gateway clock).
 fn entered(m: &MissionStatus, phase: MissionPhase) -> f64 {
-    let marker = format!("-> {phase:?}");
     m.events
         .iter()
-        .find(|e| e.text.contains(&marker))
+        .find(|e| matches!(&e.event, EventKind::PhaseChanged { to, .. } if *to == phase))
         .unwrap_or_else(|| panic!("never entered {phase:?}: {:#?}", m.events))
         .t_s
 }
@@ -47,8 +49,9 @@ fn flight(name: &str, lab: impl FnOnce(&mut Config), sim: impl FnOnce(&mut SimCo
     sim(&mut sim_cfg);
     let plan = plan_example(&config, "line", Metric::Distance);
     let dir = std::env::temp_dir().join(format!("skyhook-fs-{name}-{}", std::process::id()));
-    let mut ls = Lockstep::new(config, sim_cfg, start_of(&plan), &dir.display().to_string());
-    ls.connect(5.0);
+    let mut ls = Lockstep::new(config, sim_cfg, start_of(&plan), &dir.display().to_string())
+        .expect("the lockstep loop starts");
+    ls.connect(5.0).expect("the links come up");
     ls.station.start_mission(name.into(), plan).unwrap();
     ls
 }
@@ -109,7 +112,7 @@ fn a_cone_margin_below_the_failsafe_threshold_holds_the_team_after_its_persisten
         l.station.mission_phase() == Some(MissionPhase::Following)
     });
     let m = ls.station.mission().unwrap();
-    assert_reason(&m, "cone margin");
+    assert_reason(&m, |r| matches!(r, FailsafeReason::ConeMargin { .. }));
     let (following, failsafe) = (
         entered(&m, MissionPhase::Following),
         entered(&m, MissionPhase::Failsafe),
@@ -141,7 +144,7 @@ fn an_estimated_tension_above_the_failsafe_limit_holds_the_team_after_its_persis
     run_through(&mut ls, &TO_FOLLOWING);
     run_while(&mut ls, MissionPhase::Following, 5.0);
     let m = ls.station.mission().unwrap();
-    assert_reason(&m, "estimated tension");
+    assert_reason(&m, |r| matches!(r, FailsafeReason::Tension { .. }));
     let waited = entered(&m, MissionPhase::Failsafe) - entered(&m, MissionPhase::Following);
     let slack = control_slack_s(ls.station.config());
     assert!(
@@ -167,7 +170,9 @@ fn motion_capture_going_stale_holds_the_team_after_its_timeout() {
     ls.mocap_cut = true;
     run_while(&mut ls, MissionPhase::Following, 3.0);
     let m = ls.station.mission().unwrap();
-    assert_reason(&m, "motion capture lost");
+    assert_reason(&m, |r| {
+        matches!(r, FailsafeReason::MotionCaptureLost { .. })
+    });
     let lab = ls.station.config().clone();
     // The last sample before the cut is at most one capture period old.
     let waited = entered(&m, MissionPhase::Failsafe) - cut;
@@ -208,7 +213,9 @@ fn a_vehicle_leaving_offboard_holds_the_team_at_its_next_heartbeat() {
     let back = ls.sim.time_s();
     run_while(&mut ls, MissionPhase::Following, 3.0);
     let m = ls.station.mission().unwrap();
-    assert_reason(&m, "vehicle 2 left OFFBOARD");
+    assert_reason(&m, |r| {
+        matches!(r, FailsafeReason::LeftOffboard { vehicle: 1, .. })
+    });
     // No persistence: the first heartbeat after the link is back (1 Hz) carries the mode.
     let lab = ls.station.config().clone();
     let waited = entered(&m, MissionPhase::Failsafe) - back;
@@ -242,7 +249,10 @@ fn a_vehicle_not_in_offboard_in_time_holds_the_team_at_the_timeout() {
     run_while(&mut ls, MissionPhase::Streaming, 1.0);
     run_while(&mut ls, MissionPhase::EnteringOffboard, 2.0);
     let m = ls.station.mission().unwrap();
-    assert_reason(&m, "vehicles [3] did not enter OFFBOARD in time");
+    assert_reason(
+        &m,
+        |r| matches!(r, FailsafeReason::OffboardTimeout { vehicles } if vehicles == &[2]),
+    );
     let waited = entered(&m, MissionPhase::Failsafe) - entered(&m, MissionPhase::EnteringOffboard);
     assert!(
         waited > timeout && waited <= timeout + control_slack_s(&lab),

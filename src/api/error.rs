@@ -89,11 +89,23 @@ impl std::fmt::Display for ErrorCode {
 /// The details of an `infeasible` answer: where the planner gave up and why.
 #[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 pub struct InfeasibleDetails {
-    /// The waypoint without a feasible configuration (0-based index).
+    /// The trajectory waypoint to change: the pose's own, or the one ending the segment of a
+    /// pose inserted between two (0-based).
     pub waypoint: usize,
+    /// The pose's index in the densified trajectory (0-based).
+    pub pose: usize,
+    /// The pose's parameter along the trajectory (waypoint index + fraction of the segment).
+    pub trajectory_s: f64,
     /// Samples drawn there.
     pub samples: usize,
-    /// The constraint that rejected the most samples.
+    /// Samples feasible at the pose itself, when none was within `planner.max_robot_step_m`
+    /// of the previous pose's configurations.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub feasible: Option<usize>,
+    /// The robot step bound that no feasible sample met (m), with `feasible`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_robot_step_m: Option<f64>,
+    /// The constraint that rejected the most samples (`robot_step` with `feasible`).
     pub dominant: ViolationKind,
     /// Samples rejected per violated constraint.
     pub rejected: Rejections,
@@ -284,27 +296,56 @@ impl From<SolveError> for ApiError {
 
 impl From<PlanError> for ApiError {
     fn from(e: PlanError) -> ApiError {
+        let message = e.to_string();
         match e {
             PlanError::Trajectory(t) => t.into(),
             PlanError::Options { field, reason } => ApiError::invalid(field, reason),
             PlanError::NoFeasibleSample {
-                waypoint,
+                pose,
                 samples,
                 rejected,
                 dominant,
-            } => {
-                let message = e.to_string();
-                ApiError::new(ErrorCode::Infeasible, message)
-                    .with_field(format!("waypoints[{waypoint}]"))
-                    .with_details(InfeasibleDetails {
-                        waypoint,
-                        samples,
-                        dominant,
-                        rejected,
-                    })
-            }
+            } => infeasible(
+                message,
+                InfeasibleDetails {
+                    waypoint: pose.waypoint(),
+                    pose: pose.index,
+                    trajectory_s: pose.trajectory_s,
+                    samples,
+                    feasible: None,
+                    max_robot_step_m: None,
+                    dominant,
+                    rejected: *rejected,
+                },
+            ),
+            PlanError::NoCandidateWithinStep {
+                pose,
+                samples,
+                feasible,
+                max_robot_step_m,
+                rejected,
+            } => infeasible(
+                message,
+                InfeasibleDetails {
+                    waypoint: pose.waypoint(),
+                    pose: pose.index,
+                    trajectory_s: pose.trajectory_s,
+                    samples,
+                    feasible: Some(feasible),
+                    max_robot_step_m: Some(max_robot_step_m),
+                    dominant: ViolationKind::RobotStep,
+                    rejected: *rejected,
+                },
+            ),
         }
     }
+}
+
+/// 422 `infeasible` about the trajectory waypoint of `details`.
+fn infeasible(message: String, details: InfeasibleDetails) -> ApiError {
+    ApiError::new(ErrorCode::Infeasible, message)
+        .with_field(format!("waypoints[{}]", details.waypoint))
+        .with_details(details)
 }
 
 impl From<MissionError> for ApiError {

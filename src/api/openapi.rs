@@ -23,8 +23,9 @@
 //!
 //! Request types `deny_unknown_fields`, which `schemars` writes as `additionalProperties: false`.
 //! Answers are generated in the serialize contract, where serde writes exactly the declared
-//! fields, so [`CloseObjects`] closes every object schema there: the tests that validate every
-//! answer against this document notice any field the document does not describe.
+//! fields, so every object value there is closed too (`unevaluatedProperties: false`, see
+//! `close_answers`): the tests that validate every answer against this document notice any
+//! field the document does not describe.
 //!
 //! # Bounds
 //!
@@ -38,8 +39,8 @@ use super::auth::{WS_BEARER_PREFIX, WS_PROTOCOL};
 use super::routes::{Content, ERROR, MAX_PAGE, Route, SchemaFn, table};
 use crate::config::Config;
 use schemars::generate::{Contract, SchemaSettings};
-use schemars::transform::{RecursiveTransform, Transform};
 use schemars::{JsonSchema, Schema, SchemaGenerator, json_schema};
+use serde_json::map::Entry;
 use serde_json::{Map, Value, json};
 use std::borrow::Cow;
 
@@ -106,34 +107,119 @@ impl JsonSchema for OpenApiDocument {
     }
 }
 
-/// Closes every object schema that lists its properties and says nothing about others
-/// (`additionalProperties: false`): for answers, generated in the serialize contract, where
-/// serde writes exactly the declared fields. Maps carry their own `additionalProperties`.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct CloseObjects;
+/// Closes the objects of the answers' component schemas, generated in the serialize contract,
+/// where serde writes exactly the declared fields. First every `$ref` that sits beside
+/// properties of its own (how `schemars` writes a tagged enum's newtype variant: the tag beside
+/// the wrapped type) is inlined as an `allOf`, so that the referenced component, closed on its
+/// own, is not combined into a larger object. Then every schema that stands for a value of its
+/// own (a component, a property, an item, a map's value) and names properties, itself or through
+/// the `allOf` / `oneOf` / `anyOf` it combines, gets `unevaluatedProperties: false`, unless it
+/// already says what other properties may be (a map, or a type that denies unknown fields).
+/// Unlike `additionalProperties`, `unevaluatedProperties` sees the properties the combined
+/// subschemas name (a variant and the enum inside it, a flattened field, the `text` beside a
+/// typed outcome), so those stay open and the whole value is closed once.
+fn close_answers(components: &mut Map<String, Value>) {
+    let raw = components.clone();
+    for schema in components.values_mut().filter_map(Value::as_object_mut) {
+        inline_combined_refs(schema, &raw);
+        close_value(schema);
+    }
+}
 
-impl Transform for CloseObjects {
-    fn transform(&mut self, schema: &mut Schema) {
-        if schema.get("properties").is_some() && schema.get("additionalProperties").is_none() {
-            schema.insert("additionalProperties".into(), Value::Bool(false));
+/// Replaces, below `schema`, each `$ref` beside `properties` by an `allOf` of the (likewise
+/// inlined) component it names from `components`.
+fn inline_combined_refs(schema: &mut Map<String, Value>, components: &Map<String, Value>) {
+    if schema.contains_key("properties")
+        && let Some(Value::String(reference)) = schema.get("$ref")
+        && let Some(Value::Object(target)) = reference
+            .strip_prefix("#")
+            .and_then(|p| p.strip_prefix(COMPONENTS_PATH))
+            .and_then(|name| components.get(name))
+    {
+        let target = Value::Object(target.clone());
+        schema.remove("$ref");
+        match schema.entry("allOf") {
+            Entry::Occupied(mut all) => {
+                if let Some(all) = all.get_mut().as_array_mut() {
+                    all.push(target);
+                }
+            }
+            Entry::Vacant(v) => {
+                v.insert(Value::Array(vec![target]));
+            }
+        }
+    }
+    for value in schema.values_mut() {
+        match value {
+            Value::Object(sub) => inline_combined_refs(sub, components),
+            Value::Array(subs) => subs
+                .iter_mut()
+                .filter_map(Value::as_object_mut)
+                .for_each(|sub| inline_combined_refs(sub, components)),
+            _ => {}
+        }
+    }
+}
+
+/// The in-place combinators: their subschemas describe the same value as their parent.
+const COMBINATORS: [&str; 3] = ["allOf", "oneOf", "anyOf"];
+
+/// True when `schema` names properties, itself or through its combinators.
+fn names_properties(schema: &Map<String, Value>) -> bool {
+    schema.contains_key("properties")
+        || COMBINATORS.iter().any(|k| {
+            schema
+                .get(*k)
+                .and_then(Value::as_array)
+                .is_some_and(|subs| {
+                    subs.iter()
+                        .filter_map(Value::as_object)
+                        .any(names_properties)
+                })
+        })
+}
+
+/// Closes the value `schema` describes (see [`close_answers`]) and the values inside it.
+fn close_value(schema: &mut Map<String, Value>) {
+    let open = !schema.contains_key("additionalProperties")
+        && !schema.contains_key("unevaluatedProperties");
+    if open && names_properties(schema) {
+        schema.insert("unevaluatedProperties".into(), Value::Bool(false));
+    }
+    close_inner_values(schema);
+}
+
+/// Closes the values inside `schema`: its properties, items and map values, also those of its
+/// combined subschemas (which themselves stay open).
+fn close_inner_values(schema: &mut Map<String, Value>) {
+    for (key, value) in schema.iter_mut() {
+        match (key.as_str(), value) {
+            ("properties" | "patternProperties", Value::Object(props)) => props
+                .values_mut()
+                .filter_map(Value::as_object_mut)
+                .for_each(close_value),
+            ("items" | "additionalProperties", Value::Object(sub)) => close_value(sub),
+            ("prefixItems", Value::Array(subs)) => subs
+                .iter_mut()
+                .filter_map(Value::as_object_mut)
+                .for_each(close_value),
+            (k, Value::Array(subs)) if COMBINATORS.contains(&k) => subs
+                .iter_mut()
+                .filter_map(Value::as_object_mut)
+                .for_each(close_inner_values),
+            _ => {}
         }
     }
 }
 
 /// The generator settings of one contract: JSON Schema 2020-12 with the definitions at
-/// [`COMPONENTS_PATH`]; answers ([`Contract::Serialize`]) closed by [`CloseObjects`].
+/// [`COMPONENTS_PATH`].
 fn settings(contract: Contract) -> SchemaSettings {
-    let closing = contract.is_serialize();
-    let settings = SchemaSettings::draft2020_12().with(|s| {
+    SchemaSettings::draft2020_12().with(|s| {
         s.definitions_path = COMPONENTS_PATH.into();
         s.meta_schema = None;
         s.contract = contract;
-    });
-    if closing {
-        settings.with_transform(RecursiveTransform(CloseObjects))
-    } else {
-        settings
-    }
+    })
 }
 
 /// The two schema generators of a document: request bodies and queries as serde reads them,
@@ -156,19 +242,19 @@ impl Generators {
     }
 
     fn answer(&mut self, f: SchemaFn) -> Value {
-        let mut schema = f(&mut self.answers);
-        for transform in self.answers.transforms_mut() {
-            transform.transform(&mut schema);
+        let mut schema = f(&mut self.answers).to_value();
+        if let Some(map) = schema.as_object_mut() {
+            close_value(map);
         }
-        schema.to_value()
+        schema
     }
 
-    /// The component schemas of both contracts; a name may be shared only by equal schemas.
+    /// The component schemas of both contracts, the answers' closed ([`close_answers`]); a name
+    /// may be shared only by equal schemas.
     fn into_components(mut self) -> Result<Map<String, Value>, OpenApiError> {
-        merge_components(
-            self.answers.take_definitions(true),
-            self.requests.take_definitions(true),
-        )
+        let mut answers = self.answers.take_definitions(false);
+        close_answers(&mut answers);
+        merge_components(answers, self.requests.take_definitions(false))
     }
 }
 
@@ -480,34 +566,149 @@ mod tests {
         }
     }
 
-    /// Every object schema below `v` that lists properties, with its JSON pointer.
-    fn objects<'a>(v: &'a Value, at: String, out: &mut Vec<(String, &'a Value)>) {
+    /// The validator of component `name` of `doc`.
+    fn validator(doc: &Value, name: &str) -> jsonschema::Validator {
+        let root = json!({ "$ref": format!("#{COMPONENTS_PATH}{name}"),
+                           "components": doc["components"].clone() });
+        jsonschema::validator_for(&root).unwrap()
+    }
+
+    /// The JSON pointers of the objects inside `v` (itself included).
+    fn object_paths(v: &Value, at: String, out: &mut Vec<String>) {
         match v {
             Value::Object(m) => {
-                if m.contains_key("properties") {
-                    out.push((at.clone(), v));
-                }
+                out.push(at.clone());
                 for (k, x) in m {
-                    objects(x, format!("{at}/{k}"), out);
+                    object_paths(x, format!("{at}/{k}"), out);
                 }
             }
             Value::Array(a) => {
                 for (i, x) in a.iter().enumerate() {
-                    objects(x, format!("{at}/{i}"), out);
+                    object_paths(x, format!("{at}/{i}"), out);
                 }
             }
             _ => {}
         }
     }
 
+    /// Answers with typed outcomes, tagged enums nested in tagged enums, flattened fields.
+    fn answers() -> Vec<(&'static str, Value)> {
+        use crate::api::error::{ErrorBody, ErrorEnvelope, InfeasibleDetails};
+        use crate::gateway::commands::{CommandKind, CommandOutcome};
+        use crate::gateway::mission::{
+            MissionEvent, MissionMetrics, MissionStatus, PayloadTelemetry, Telemetry,
+        };
+        use crate::gateway::outcome::{EventKind, FailsafeReason, HoldReason, VehicleCommand};
+        use crate::gateway::registry::VehicleState;
+        use crate::link::px4::Px4Mode;
+        use crate::mechanics::{EulerPose, Payload};
+        use crate::planning::Rejections;
+        let reason = HoldReason::Failsafe(FailsafeReason::VehicleLost { vehicle: 1 });
+        let command = VehicleCommand {
+            vehicle: 2,
+            command: CommandKind::SetMode(Px4Mode::Offboard),
+            outcome: CommandOutcome::Denied { result: 2 },
+        };
+        let events = [
+            EventKind::PhaseChanged {
+                from: MissionPhase::Following,
+                to: MissionPhase::Failsafe,
+                reason: Some(reason.clone()),
+            },
+            EventKind::Command(command),
+            EventKind::EndReached {
+                largest_error_m: 0.01,
+                timed_out: false,
+            },
+        ];
+        let mission = MissionStatus {
+            id: "msn_1".into(),
+            phase: MissionPhase::Failsafe,
+            progress_s: 1.5,
+            waypoints: 4,
+            metrics: MissionMetrics::default(),
+            hold_reason: Some(reason),
+            tlog: Some("logs/msn_1.tlog".into()),
+            tlog_write_errors: 0,
+            events: events
+                .into_iter()
+                .map(|event| MissionEvent { t_s: 2.0, event })
+                .collect(),
+        };
+        let mut vehicle = VehicleState::new(0, 1);
+        vehicle.mode = Some(Px4Mode::Other { main: 4, sub: 9 });
+        let pose = EulerPose {
+            position: [0.4, 0.3, 1.0],
+            roll: 0.0,
+            pitch: 0.1,
+            yaw: 0.0,
+        };
+        let telemetry = Telemetry {
+            time_s: 3.0,
+            vehicles: vec![vehicle.clone()],
+            robots_m: vec![Some([0.0, 0.0, 2.0])],
+            robot_goals_m: vec![None],
+            robot_references_m: vec![None],
+            payload: PayloadTelemetry {
+                measured: Some(pose),
+                desired: None,
+                tensions_n: Some([1.0; 3]),
+                cone_margin: Some(0.2),
+                equilibrium_cone_margin: None,
+            },
+            mission: Some(mission.clone()),
+        };
+        let payload = Payload::from_config(&Config::default().payload);
+        let frame = crate::api::ws::frame_json(&payload, &telemetry).unwrap();
+        let details = InfeasibleDetails {
+            waypoint: 3,
+            pose: 5,
+            trajectory_s: 2.5,
+            samples: 300,
+            feasible: Some(2),
+            max_robot_step_m: Some(0.2),
+            dominant: ViolationKind::RobotStep,
+            rejected: Rejections::default(),
+        };
+        let error = ErrorEnvelope {
+            error: ErrorBody {
+                code: ErrorCode::Infeasible,
+                message: "no feasible configuration",
+                field: Some("waypoints[3]"),
+                details: Some(&details),
+            },
+        };
+        let json = |v: serde_json::Result<Value>| v.unwrap();
+        vec![
+            ("MissionStatus", json(serde_json::to_value(&mission))),
+            ("VehicleState", json(serde_json::to_value(&vehicle))),
+            ("TelemetryFrame", json(serde_json::from_str(&frame))),
+            ("Config", json(serde_json::to_value(Config::default()))),
+            ("Error", json(serde_json::to_value(&error))),
+        ]
+    }
+
     #[test]
-    fn every_object_is_closed() {
+    fn answers_match_and_every_object_in_them_is_closed() {
         let doc = doc();
-        let mut all = Vec::new();
-        objects(&doc["components"]["schemas"], String::new(), &mut all);
-        assert!(all.len() > 40, "{}", all.len());
-        for (at, schema) in all {
-            assert_eq!(schema["additionalProperties"], false, "{at}");
+        for (name, answer) in answers() {
+            let validator = validator(&doc, name);
+            let e: Vec<String> = validator
+                .iter_errors(&answer)
+                .map(|e| format!("{e} at {}", e.instance_path))
+                .collect();
+            assert!(e.is_empty(), "{name}: {e:?}\n{answer}");
+            let mut paths = Vec::new();
+            object_paths(&answer, String::new(), &mut paths);
+            assert!(paths.len() >= 3, "{name}: {paths:?}");
+            for path in paths {
+                let mut extended = answer.clone();
+                extended.pointer_mut(&path).unwrap()["zz_unknown"] = json!(1);
+                assert!(
+                    !validator.is_valid(&extended),
+                    "{name}: an unknown field at `{path}` passes"
+                );
+            }
         }
         // Maps name their keys: a rejection count is under a violation kind.
         let rejections = &doc["components"]["schemas"]["Rejections"];
