@@ -855,6 +855,8 @@ mod tests {
                 cone_margin: None,
             },
             mission: Some(status(id, phase, t)),
+            step: None,
+            setpoints: Vec::new(),
         };
         assert!(r.due(&snap("a", MissionPhase::Following, 0.0)).is_some());
         assert!(r.due(&snap("a", MissionPhase::Following, 0.5)).is_none());

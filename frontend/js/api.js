@@ -76,3 +76,37 @@ export function bearerProtocol(t) {
   for (const b of bytes) bin += String.fromCharCode(b);
   return "bearer." + btoa(bin).replace(/\+/g, "-").replace(/\//g, "_").replace(/=+$/, "");
 }
+
+/**
+ * Downloads `path` (with the token) and hands it to the browser as the file `filename`: a plain
+ * link cannot carry the bearer token.
+ */
+export async function download(path, filename) {
+  const headers = {};
+  const t = token();
+  if (t) headers.Authorization = `Bearer ${t}`;
+  let response;
+  try {
+    response = await fetch(path, { headers });
+  } catch (e) {
+    throw new ApiError(0, "network", `cannot reach the ground station: ${e.message}`);
+  }
+  if (!response.ok) {
+    let err = null;
+    try {
+      err = (await response.json()).error;
+    } catch {
+      err = null;
+    }
+    if (err) throw new ApiError(response.status, err.code, err.message, err.field, err.details);
+    throw new ApiError(response.status, "http", `${response.status} ${response.statusText}`);
+  }
+  const url = URL.createObjectURL(await response.blob());
+  const a = document.createElement("a");
+  a.href = url;
+  a.download = filename;
+  document.body.appendChild(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 10000);
+}

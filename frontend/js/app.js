@@ -1,37 +1,40 @@
-// The dashboard: live telemetry over the websocket, and the plan -> fly -> abort workflow over
-// the REST API. No build step, no dependencies.
+// The dashboard: live telemetry over the websocket (3D scene, charts, vehicles, mission), past
+// missions replayed from their recorded tracks, and the plan -> preview -> fly -> abort
+// workflow over the REST API. Team size, limits and defaults come from GET /api/v1/config.
+// No build step; three.js and uPlot are vendored under /static/vendor/.
 
-import { adoptTokenFromFragment, call, setToken, token } from "./api.js";
-import { View } from "./canvas.js";
+import { adoptTokenFromFragment, call, download, setToken, token } from "./api.js";
+import { ChartSet, missionCharts, planCharts } from "./charts.js";
+import { Scene3D } from "./scene.js";
 import { TelemetrySocket } from "./telemetry.js";
 import * as ui from "./views.js";
 
 const $ = (id) => document.getElementById(id);
-const CONE_HISTORY = 200;
+/** The rolling window of the live charts while a mission flies (s). */
+const LIVE_WINDOW_S = 60;
+/** Most live samples kept (an hour at 20 Hz). */
+const MAX_LIVE_SAMPLES = 72000;
+/** Most samples asked of a replayed track. */
+const REPLAY_POINTS = 3000;
+/** Replay playback: period of the timer (ms). */
+const PLAY_PERIOD_MS = 50;
 
 const state = {
+  config: null,
+  team: 0,
+  limits: { coneDelta: 0.05, coneFailsafe: -0.05, maxTension: 0.2 * 9.80665 },
   frame: null,
   frames: 0,
-  plan: null, // the PlanRecord drawn and flown
+  plan: null, // the PlanRecord shown (just planned, or the flying mission's)
   planOfMission: null, // mission id whose plan was fetched
-  limits: { coneDelta: 0.05, coneFailsafe: -0.05, maxTension: 0.2 * 9.80665 },
-  coneHistory: [],
-  drawQueued: false,
+  live: { missionId: null, t0: null, lastStepT: null, final: false, samples: [] },
+  replay: null, // { mission, track, plan, index, t0, timer }
+  missions: [],
+  charts: null,
+  planCharts: null,
 };
 
-const views = [new View($("view-top"), [0, 1]), new View($("view-side"), [0, 2])];
-
-function draw() {
-  state.drawQueued = false;
-  for (const v of views) v.draw(state.frame, state.plan && state.plan.plan);
-}
-
-function queueDraw() {
-  if (!state.drawQueued) {
-    state.drawQueued = true;
-    requestAnimationFrame(draw);
-  }
-}
+const scene = new Scene3D($("scene3d"));
 
 function report(title) {
   return (err) => {
@@ -40,25 +43,96 @@ function report(title) {
   };
 }
 
-// ---- telemetry ----
+// ---- what the scene draws ----
+
+/** Robot and payload paths of a PlanRecord, for the scene. */
+function planPaths(record) {
+  if (!record) return null;
+  const w = record.plan.waypoints;
+  return {
+    robots: Array.from({ length: state.team || 3 }, (_, i) => w.map((x) => x.robots[i])),
+    payload: w.map((x) => x.pose.position),
+  };
+}
+
+/** The scene's state from a live telemetry frame. */
+function sceneOfFrame(f) {
+  const vehicles = f.vehicles || [];
+  return {
+    robots: vehicles.map((v, i) => (f.robots_m && f.robots_m[i]) || v.position_m || null),
+    attitudes: vehicles.map((v) => v.attitude_rad),
+    goals: f.robot_goals_m,
+    attachments: f.payload_attachments_m,
+    tensions: f.payload && f.payload.tensions_n,
+    payloadCom: f.payload && f.payload.measured && f.payload.measured.position,
+    trail: true,
+  };
+}
+
+/** The scene's state from a sample of a recorded track (`TrackPoint`). */
+function sceneOfSample(p) {
+  return {
+    robots: p.robots_m,
+    attitudes: p.attitudes_rad,
+    goals: p.goals_m,
+    attachments: p.payload_attachments_m,
+    tensions: p.tensions_n,
+    payloadCom: p.payload && p.payload.position,
+    trail: false,
+  };
+}
+
+// ---- live telemetry ----
+
+/** What the charts need of a control step: the step and the setpoints beside it. */
+function liveSample(f) {
+  return { ...f.step, setpoints: f.setpoints };
+}
+
+function onMissionChange(m) {
+  state.live = { missionId: m ? m.id : null, t0: null, lastStepT: null, final: false, samples: [] };
+  if (!state.replay) {
+    if (state.charts) state.charts.clear();
+    scene.clearTrails();
+  }
+  refreshMissions();
+}
 
 function onFrame(frame) {
   state.frame = frame;
   state.frames += 1;
   $("frame-count").textContent = String(state.frames);
   $("gateway-time").textContent = ui.fmt(frame.time_s, 1);
-  ui.renderVehicles(frame.vehicles);
+  ui.renderVehicles(frame.vehicles, frame.setpoints);
   ui.renderMission(frame.mission);
-  state.coneHistory.push(frame.payload ? frame.payload.cone_margin : null);
-  if (state.coneHistory.length > CONE_HISTORY) state.coneHistory.shift();
-  ui.renderPayload(frame.payload, state.limits, state.coneHistory);
+  ui.renderPayload(frame.payload, state.limits);
   const m = frame.mission;
   $("abort").disabled = !m || frame.mission_final === true;
+  if ((m ? m.id : null) !== state.live.missionId) onMissionChange(m);
+  recordLiveStep(frame);
+  if (m && frame.mission_final && !state.live.final) {
+    state.live.final = true;
+    refreshMissions();
+  }
+  if (!state.replay && state.charts) state.charts.setWindow(state.live.final ? null : LIVE_WINDOW_S);
   if (m && m.id !== state.planOfMission) {
     state.planOfMission = m.id;
     showPlanOfMission(m.id);
   }
-  queueDraw();
+  if (!state.replay) scene.update(sceneOfFrame(frame));
+}
+
+/** Appends the frame's control step to the live charts (once per step). */
+function recordLiveStep(frame) {
+  const step = frame.step;
+  const live = state.live;
+  if (!step || step.t_s === live.lastStepT) return;
+  live.lastStepT = step.t_s;
+  if (live.t0 == null) live.t0 = step.t_s;
+  const sample = { x: step.t_s - live.t0, sample: liveSample(frame) };
+  live.samples.push(sample);
+  if (live.samples.length > MAX_LIVE_SAMPLES) live.samples.shift();
+  if (!state.replay && state.charts) state.charts.push(sample.x, sample.sample);
 }
 
 function onSocketState(s, detail) {
@@ -71,13 +145,19 @@ async function showPlanOfMission(missionId) {
   try {
     const mission = await call("GET", `/api/v1/missions/${encodeURIComponent(missionId)}`);
     if (!state.plan || state.plan.id !== mission.plan_id) {
-      state.plan = await call("GET", `/api/v1/plans/${encodeURIComponent(mission.plan_id)}`);
-      ui.renderPlan(state.plan);
-      queueDraw();
+      showPlan(await call("GET", `/api/v1/plans/${encodeURIComponent(mission.plan_id)}`));
     }
   } catch {
     // A mission started elsewhere (not through this API) has no stored plan: nothing to draw.
   }
+}
+
+/** Shows a plan: its summary, its paths in the scene (unless replaying) and its preview charts. */
+function showPlan(record) {
+  state.plan = record;
+  ui.renderPlan(record);
+  if (!state.replay) scene.setPlan(planPaths(record));
+  if (state.planCharts && record) state.planCharts.set(record.plan.waypoints, (w, k) => k);
 }
 
 const socket = new TelemetrySocket(onFrame, onSocketState);
@@ -87,21 +167,42 @@ const socket = new TelemetrySocket(onFrame, onSocketState);
 async function loadConfig() {
   try {
     const c = await call("GET", "/api/v1/config");
+    state.config = c;
+    state.team = c.network.vehicles.length;
     state.limits = {
       coneDelta: c.limits.cone_delta,
       coneFailsafe: c.failsafe.min_cone_margin,
       maxTension: c.limits.max_tension_n,
     };
-    for (const v of views) v.setWorkspace(c.workspace.min_m, c.workspace.max_m);
+    $("team-size").textContent = String(state.team);
+    scene.setTeam(state.team);
+    scene.setLambdaMax(state.limits.maxTension);
+    scene.setWorkspace(c.workspace.min_m, c.workspace.max_m);
+    buildCharts();
     $("cone-delta").textContent = ui.fmt(state.limits.coneDelta, 3);
     $("cone-failsafe").textContent = ui.fmt(state.limits.coneFailsafe, 3);
     $("lambda-max").textContent = ui.fmt(state.limits.maxTension, 2);
     if (!$("samples").value) $("samples").value = c.planner.samples;
     if (!$("seed").value) $("seed").value = c.planner.seed;
-    queueDraw();
+    if (state.plan) showPlan(state.plan);
   } catch (e) {
     report("Cannot read the configuration")(e);
   }
+}
+
+function buildCharts() {
+  state.charts = new ChartSet($("charts"), missionCharts(state.team, state.limits), "t (s)");
+  state.planCharts = new ChartSet($("plan-charts"), planCharts(state.team, state.limits), "waypoint");
+  showLiveCharts();
+}
+
+function showLiveCharts() {
+  const samples = state.live.samples;
+  state.charts.set(
+    samples.map((s) => s.sample),
+    (_, k) => samples[k].x,
+  );
+  state.charts.setWindow(state.live.final ? null : LIVE_WINDOW_S);
 }
 
 async function loadExamples() {
@@ -121,6 +222,134 @@ async function loadExamples() {
     o.textContent = "(unavailable)";
     select.replaceChildren(o);
     if (e.status !== 401) report("Cannot list the examples")(e);
+  }
+}
+
+// ---- missions and replay ----
+
+async function refreshMissions() {
+  try {
+    const list = await call("GET", "/api/v1/missions?limit=100");
+    state.missions = list.items;
+    ui.renderMissions(state.missions, state.replay && state.replay.mission.id, openReplay);
+  } catch (e) {
+    if (e.status !== 401) report("Cannot list the missions")(e);
+  }
+}
+
+async function openReplay(mission) {
+  try {
+    const [track, plan] = await Promise.all([
+      call("GET", `/api/v1/missions/${encodeURIComponent(mission.id)}/track?max_points=${REPLAY_POINTS}`),
+      call("GET", `/api/v1/plans/${encodeURIComponent(mission.plan_id)}`).catch(() => null),
+    ]);
+    stopPlaying();
+    const samples = track.samples;
+    state.replay = { mission, track, plan, index: 0, t0: samples.length ? samples[0].t_s : 0, timer: null };
+    setMode("replay");
+    ui.renderMissions(state.missions, mission.id, openReplay);
+    scene.setPlan(planPaths(plan));
+    state.charts.set(samples, (s) => s.t_s - state.replay.t0);
+    state.charts.setWindow(null);
+    const slider = $("replay");
+    slider.max = String(Math.max(samples.length - 1, 0));
+    slider.value = "0";
+    slider.disabled = samples.length === 0;
+    $("replay-play").disabled = samples.length === 0;
+    $("replay-live").disabled = false;
+    $("replay-tlog").disabled = false;
+    showReplayAt(0);
+    ui.clearError();
+  } catch (e) {
+    report(`Cannot replay mission ${mission.id}`)(e);
+  }
+}
+
+/** Shows sample `k` of the replayed track: the scene, the trails up to it, the charts' marker. */
+function showReplayAt(k) {
+  const r = state.replay;
+  if (!r) return;
+  const samples = r.track.samples;
+  if (!samples.length) {
+    $("replay-time").textContent = "no samples recorded";
+    return;
+  }
+  r.index = Math.max(0, Math.min(k, samples.length - 1));
+  const p = samples[r.index];
+  const upTo = samples.slice(0, r.index + 1);
+  scene.setTrails(
+    Array.from({ length: state.team }, (_, i) => upTo.map((s) => s.robots_m[i])),
+    upTo.map((s) => s.payload.position),
+  );
+  scene.update(sceneOfSample(p));
+  const x = p.t_s - r.t0;
+  state.charts.setMarker(x);
+  $("scene3d").dataset.replayIndex = String(r.index);
+  $("replay-time").textContent = `t = ${ui.fmt(x, 1)} s, s = ${ui.fmt(p.progress_s, 2)} (${p.phase})`;
+}
+
+function stopPlaying() {
+  const r = state.replay;
+  if (r && r.timer) {
+    clearInterval(r.timer);
+    r.timer = null;
+  }
+  $("replay-play").textContent = "Play";
+}
+
+/** Plays the replay in real time from the slider's position. */
+function togglePlay() {
+  const r = state.replay;
+  if (!r) return;
+  if (r.timer) {
+    stopPlaying();
+    return;
+  }
+  $("replay-play").textContent = "Pause";
+  const samples = r.track.samples;
+  let t = samples[r.index].t_s;
+  r.timer = setInterval(() => {
+    t += PLAY_PERIOD_MS / 1000;
+    let k = r.index;
+    while (k + 1 < samples.length && samples[k + 1].t_s <= t) k++;
+    $("replay").value = String(k);
+    showReplayAt(k);
+    if (k >= samples.length - 1) stopPlaying();
+  }, PLAY_PERIOD_MS);
+}
+
+function backToLive() {
+  stopPlaying();
+  state.replay = null;
+  setMode("live");
+  $("replay").disabled = true;
+  $("replay-play").disabled = true;
+  $("replay-live").disabled = true;
+  $("replay-tlog").disabled = true;
+  $("replay-time").textContent = "–";
+  delete $("scene3d").dataset.replayIndex;
+  ui.renderMissions(state.missions, null, openReplay);
+  scene.setPlan(planPaths(state.plan));
+  scene.clearTrails();
+  state.charts.setMarker(null);
+  showLiveCharts();
+  if (state.frame) scene.update(sceneOfFrame(state.frame));
+}
+
+function setMode(mode) {
+  $("scene3d").dataset.mode = mode;
+  const pill = $("mode-pill");
+  pill.dataset.mode = mode;
+  pill.textContent = mode === "replay" ? `replay: ${state.replay.mission.id}` : "live";
+}
+
+async function downloadTlog() {
+  const r = state.replay;
+  if (!r) return;
+  try {
+    await download(`/api/v1/missions/${encodeURIComponent(r.mission.id)}/tlog`, `${r.mission.id}.tlog`);
+  } catch (e) {
+    report("Cannot download the tlog")(e);
   }
 }
 
@@ -183,11 +412,9 @@ async function planTrajectory() {
     if (seed !== undefined) request.seed = seed;
     const trajectory = await call("POST", "/api/v1/trajectories", text);
     request.trajectory_id = trajectory.id;
-    state.plan = await call("POST", "/api/v1/plans", request);
-    ui.renderPlan(state.plan);
+    showPlan(await call("POST", "/api/v1/plans", request));
     ui.clearError();
     $("fly").disabled = false;
-    queueDraw();
   } catch (e) {
     report(e.code === "infeasible" ? "No feasible plan" : "Cannot plan")(e);
   } finally {
@@ -203,6 +430,8 @@ async function fly() {
     state.planOfMission = mission.id;
     ui.renderMission(mission.status);
     ui.clearError();
+    if (state.replay) backToLive();
+    refreshMissions();
   } catch (e) {
     report("Cannot start the mission")(e);
   }
@@ -230,6 +459,7 @@ function saveToken(event) {
   socket.connect();
   loadConfig();
   loadExamples();
+  refreshMissions();
 }
 
 function init() {
@@ -247,12 +477,22 @@ function init() {
   $("plan").addEventListener("click", planTrajectory);
   $("fly").addEventListener("click", fly);
   $("abort").addEventListener("click", abort);
-  window.addEventListener("resize", queueDraw);
-  ui.renderPayload(null, state.limits, state.coneHistory);
-  queueDraw();
+  $("missions-refresh").addEventListener("click", refreshMissions);
+  $("replay").addEventListener("input", (e) => {
+    stopPlaying();
+    showReplayAt(Number(e.target.value));
+  });
+  $("replay-play").addEventListener("click", togglePlay);
+  $("replay-live").addEventListener("click", backToLive);
+  $("replay-tlog").addEventListener("click", downloadTlog);
+  for (const b of document.querySelectorAll("[data-preset]")) {
+    b.addEventListener("click", () => scene.preset(b.dataset.preset));
+  }
+  ui.renderPayload(null, state.limits);
   socket.connect();
   loadConfig();
   loadExamples();
+  refreshMissions();
 }
 
 init();

@@ -1,5 +1,7 @@
 // DOM rendering of telemetry, missions and plans. Text goes in with textContent only.
 
+import { robotColour } from "./colours.js";
+
 const $ = (id) => document.getElementById(id);
 
 /** A number with `digits` decimals, or an en dash when missing. */
@@ -15,13 +17,29 @@ function cell(row, text, className) {
   return td;
 }
 
-/** The vehicle table from the registry (VehicleState[]). */
-export function renderVehicles(vehicles) {
+const DEG = 180 / Math.PI;
+
+function triple(v, digits, scale = 1) {
+  return v ? v.map((x) => fmt(x * scale, digits)).join(" ") : "–";
+}
+
+/** A landed state as the vehicle reports it in EXTENDED_SYS_STATE, or an en dash. */
+function landed(state) {
+  return state ? state.replace(/_/g, " ") : "–";
+}
+
+/**
+ * The vehicle table: the registry (VehicleState[]) and what the station commands each vehicle
+ * (the frame's `setpoints`: last commanded attitude and thrust, setpoint rate).
+ */
+export function renderVehicles(vehicles, setpoints) {
   const body = $("vehicles").tBodies[0];
-  const rows = (vehicles || []).map((v) => {
+  const rows = (vehicles || []).map((v, i) => {
     const tr = document.createElement("tr");
     tr.dataset.systemId = String(v.system_id);
-    cell(tr, String(v.index + 1));
+    const index = cell(tr, String(v.index + 1));
+    index.className = "robot-index";
+    index.style.color = robotColour(v.index);
     cell(tr, String(v.system_id), "num");
     const link = cell(tr, "");
     const pill = document.createElement("span");
@@ -31,6 +49,7 @@ export function renderVehicles(vehicles) {
     link.appendChild(pill);
     cell(tr, v.armed ? "armed" : "disarmed");
     cell(tr, v.mode_name || "–");
+    cell(tr, landed(v.landed_state)).dataset.field = "landed";
     // Percent when the vehicle reports it (the voltage otherwise): keeps the table narrow.
     const battery =
       v.battery_percent != null
@@ -40,13 +59,22 @@ export function renderVehicles(vehicles) {
           : `${fmt(v.battery_v, 1)} V`;
     cell(tr, battery, "num");
     cell(tr, `${fmt(v.loss_percent, 1)} %`, "num");
+    cell(tr, triple(v.position_m, 2), "num");
+    cell(tr, triple(v.attitude_rad, 1, DEG), "num");
+    const sp = (setpoints || [])[i] || null;
+    const cmd = sp && sp.commanded;
+    const commanded = cmd ? `${triple(cmd.attitude_rad, 1, DEG)}, ${fmt(cmd.thrust * 100, 0)} %` : "–";
+    cell(tr, commanded, "num").dataset.field = "commanded";
+    cell(tr, sp ? `${fmt(sp.rate_hz, 1)} Hz` : "–", "num");
+    const status = cell(tr, v.status_text || "–", "status");
+    status.title = v.status_text || "";
     return tr;
   });
   if (rows.length === 0) {
     const tr = document.createElement("tr");
     tr.className = "empty";
     const td = cell(tr, "no vehicles");
-    td.colSpan = 7;
+    td.colSpan = 13;
     rows.push(tr);
   }
   body.replaceChildren(...rows);
@@ -83,13 +111,12 @@ export function renderMission(m) {
 }
 
 /** The payload panel: cone margin with its thresholds, tensions against lambda_max. */
-export function renderPayload(payload, limits, history) {
+export function renderPayload(payload, limits) {
   const margin = payload ? payload.cone_margin : null;
   const value = $("cone-margin");
   value.textContent = fmt(margin, 3);
   value.classList.toggle("warn", margin != null && margin < limits.coneDelta);
   value.classList.toggle("bad", margin != null && margin < limits.coneFailsafe);
-  drawSparkline($("cone-history"), history, limits);
   const tensions = (payload && payload.tensions_n) || [null, null, null];
   const bars = tensions.map((t, i) => {
     const row = document.createElement("div");
@@ -114,42 +141,6 @@ export function renderPayload(payload, limits, history) {
   $("tensions").replaceChildren(...bars);
 }
 
-function drawSparkline(canvas, history, limits) {
-  const dpr = window.devicePixelRatio || 1;
-  const w = canvas.clientWidth || 160;
-  const h = canvas.clientHeight || 36;
-  canvas.width = Math.round(w * dpr);
-  canvas.height = Math.round(h * dpr);
-  const g = canvas.getContext("2d");
-  g.setTransform(dpr, 0, 0, dpr, 0, 0);
-  g.clearRect(0, 0, w, h);
-  const values = history.filter((x) => Number.isFinite(x));
-  const lo = Math.min(limits.coneFailsafe, ...values, 0);
-  const hi = Math.max(limits.coneDelta * 2, ...values);
-  const y = (v) => h - 2 - ((v - lo) / (hi - lo || 1)) * (h - 4);
-  g.strokeStyle = "#b35900";
-  g.setLineDash([3, 3]);
-  g.beginPath();
-  g.moveTo(0, y(limits.coneDelta));
-  g.lineTo(w, y(limits.coneDelta));
-  g.stroke();
-  g.strokeStyle = "#c62828";
-  g.beginPath();
-  g.moveTo(0, y(limits.coneFailsafe));
-  g.lineTo(w, y(limits.coneFailsafe));
-  g.stroke();
-  g.setLineDash([]);
-  g.strokeStyle = "#1f6feb";
-  g.beginPath();
-  history.forEach((v, i) => {
-    if (!Number.isFinite(v)) return;
-    const x = (i / Math.max(history.length - 1, 1)) * w;
-    if (i === 0) g.moveTo(x, y(v));
-    else g.lineTo(x, y(v));
-  });
-  g.stroke();
-}
-
 /** The plan summary from a PlanRecord. */
 export function renderPlan(record) {
   const box = $("plan-summary");
@@ -166,6 +157,50 @@ export function renderPlan(record) {
   $("plan-cone").textContent = fmt(t.min_cone_margin, 3);
   $("plan-freq").textContent = `${fmt(t.min_natural_frequency_hz, 2)} Hz`;
   $("plan-tension").textContent = `${fmt(t.max_tension, 2)} N`;
+}
+
+function shortTime(iso) {
+  const d = new Date(iso);
+  return Number.isNaN(d.getTime()) ? iso : d.toLocaleString();
+}
+
+/**
+ * The missions table (Mission[] from GET /api/v1/missions, newest first): one row per mission,
+ * `selected` marked, a click on a row calls `onOpen(mission)`.
+ */
+export function renderMissions(missions, selected, onOpen) {
+  const body = $("missions").tBodies[0];
+  const rows = missions.map((m) => {
+    const tr = document.createElement("tr");
+    tr.dataset.missionId = m.id;
+    tr.dataset.phase = m.status.phase;
+    if (m.id === selected) tr.classList.add("selected");
+    const k = m.status.metrics || {};
+    cell(tr, m.id, "mono");
+    const phase = cell(tr, "");
+    const pill = document.createElement("span");
+    pill.className = "pill";
+    pill.dataset.phase = m.status.phase;
+    pill.textContent = m.live && !m.final ? `${m.status.phase} (live)` : m.status.phase;
+    phase.appendChild(pill);
+    cell(tr, shortTime(m.created_at));
+    cell(tr, fmt(k.duration_s, 1), "num");
+    cell(tr, fmt(k.robot_rms_m, 3), "num");
+    cell(tr, fmt(k.payload_com_rms_m, 3), "num");
+    cell(tr, fmt(k.payload_orientation_rms_deg, 2), "num");
+    cell(tr, fmt(k.min_cone_margin, 3), "num");
+    cell(tr, fmt(k.max_tension_n, 2), "num");
+    cell(tr, (k.setpoint_hz || []).map((x) => fmt(x, 1)).join(" / ") || "–", "num");
+    tr.addEventListener("click", () => onOpen(m));
+    return tr;
+  });
+  if (rows.length === 0) {
+    const tr = document.createElement("tr");
+    tr.className = "empty";
+    cell(tr, "no missions yet").colSpan = 10;
+    rows.push(tr);
+  }
+  body.replaceChildren(...rows);
 }
 
 /** Shows an error to the operator, with the field it is about. */

@@ -8,7 +8,7 @@ use super::error::code;
 use super::routes::{Content, MAX_PAGE, ParamIn, Route, table};
 use crate::config::Config;
 use crate::gateway::mission::MissionPhase;
-use crate::gateway::registry::LinkState;
+use crate::gateway::registry::{LandedState, LinkState};
 use crate::link::px4::Px4Mode;
 use crate::mechanics::{DirectMethod, ViolationKind};
 use crate::planning::{MAX_SAMPLES, Metric, Selection};
@@ -449,6 +449,7 @@ fn schemas() -> Map<String, Value> {
                 ("position_m", or_null(vec3("W"))),
                 ("velocity_m_s", or_null(vec3("W"))),
                 ("status_text", string_or_null()),
+                ("landed_state", or_null(variants_of::<LandedState>())),
                 (
                     "loss",
                     object(&[("received", count()), ("lost", count())], &[]),
@@ -487,21 +488,15 @@ fn schemas() -> Map<String, Value> {
                 ("robot_goals_m", array(or_null(vec3("W (m)")))),
                 ("payload", r("PayloadTelemetry")),
                 ("mission", or_null(r("MissionStatus"))),
-                (
-                    "payload_attachments_m",
-                    object(
-                        &[
-                            ("measured", or_null(mat3("W (m)"))),
-                            ("desired", or_null(mat3("W (m)"))),
-                        ],
-                        &[],
-                    ),
-                ),
+                ("payload_attachments_m", r("FrameAttachments")),
                 ("mission_final", json!({ "type": ["boolean", "null"] })),
+                ("step", or_null(r("StepSample"))),
+                ("setpoints", array(r("VehicleSetpoint"))),
             ],
             &[],
         ),
     );
+    track_schemas(&mut add);
     add(
         "DirectRequest",
         object(&[("robots", mat3("robot positions q_i in W (m)"))], &[]),
@@ -562,6 +557,87 @@ fn schemas() -> Map<String, Value> {
     s
 }
 
+/// The schemas of a mission's control steps: in telemetry frames and in recorded tracks.
+fn track_schemas(add: &mut impl FnMut(&str, Value)) {
+    add(
+        "FrameAttachments",
+        object(
+            &[
+                ("measured", or_null(mat3("W (m)"))),
+                ("desired", or_null(mat3("W (m)"))),
+            ],
+            &[],
+        ),
+    );
+    add(
+        "TrackErrors",
+        object(
+            &[
+                ("robot_m", vec3("each robot's distance from its planned position (m)")),
+                ("payload_com_m", number()),
+                ("payload_orientation_deg", number()),
+            ],
+            &[],
+        ),
+    );
+    let step = [
+        ("t_s", number()),
+        ("phase", r("MissionPhase")),
+        ("progress_s", number()),
+        ("robots_m", mat3("W (m)")),
+        ("goals_m", mat3("W (m)")),
+        ("payload", r("EulerPose")),
+        ("desired", r("EulerPose")),
+        ("tensions_n", or_null(vec3("N"))),
+        ("eta", or_null(mat3("cone coordinates eta_ij, row i: cable i"))),
+        ("cone_min", or_null(vec3("min_j eta_ij per cable"))),
+        ("cone_margin", number_or_null()),
+        ("errors", r("TrackErrors")),
+    ];
+    add("StepSample", object(&step, &[]));
+    add(
+        "CommandedSetpoint",
+        object(
+            &[
+                ("t_s", number()),
+                ("attitude_rad", vec3("roll, pitch, yaw of the body in W")),
+                ("thrust", json!({ "type": "number", "description": "normalized, 0..1" })),
+            ],
+            &[],
+        ),
+    );
+    add(
+        "VehicleSetpoint",
+        object(
+            &[
+                ("commanded", or_null(r("CommandedSetpoint"))),
+                ("rate_hz", number()),
+            ],
+            &[],
+        ),
+    );
+    let mut point = step.to_vec();
+    point.extend([
+        ("attitudes_rad", array(or_null(vec3("roll, pitch, yaw in W")))),
+        ("setpoints", array(r("VehicleSetpoint"))),
+        ("payload_attachments_m", r("FrameAttachments")),
+    ]);
+    add("TrackPoint", object(&point, &[]));
+    add(
+        "MissionTrack",
+        object(
+            &[
+                ("mission_id", string()),
+                ("total_samples", count()),
+                ("stride", json!({ "type": "integer", "minimum": 1 })),
+                ("skipped", count()),
+                ("samples", array(r("TrackPoint"))),
+            ],
+            &[],
+        ),
+    );
+}
+
 fn error_reply(description: &str) -> Value {
     json!({ "description": description,
             "content": { "application/json": { "schema": r("Error") } } })
@@ -618,6 +694,9 @@ fn operation(route: &Route) -> Value {
                 "text/html": { "schema": string() },
                 "text/javascript": { "schema": string() },
                 "text/css": { "schema": string() },
+            })),
+            Content::Binary => Some(json!({
+                "application/octet-stream": { "schema": { "type": "string", "format": "binary" } },
             })),
         };
         let mut v = json!({ "description": reply.description });

@@ -57,7 +57,8 @@ pub struct TelemetryFrame<'a> {
     pub mission_final: Option<bool>,
 }
 
-fn attachments(payload: &Payload, pose: Option<&EulerPose>) -> Option<[[f64; 3]; 3]> {
+/// The payload's attachment points (m, world) at `pose`, if there is a valid one.
+pub fn attachments(payload: &Payload, pose: Option<&EulerPose>) -> Option<[[f64; 3]; 3]> {
     let pose = pose?;
     pose.check("pose").ok()?;
     Some(

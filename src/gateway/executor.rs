@@ -22,15 +22,15 @@ use crate::control::{
     VehicleController, VehicleState as ControllerInput, VelocityEstimator,
     pid::cable_forces_on_robots_n,
 };
-use crate::frames::rotation_angle_between;
 use crate::gateway::commands::{CommandOutcome, CommandRequest};
 use crate::gateway::mission::{
     MissionError, MissionEvent, MissionMetrics, MissionPhase, MissionStatus,
 };
 use crate::gateway::mocap::MocapState;
 use crate::gateway::registry::{LinkState, VehicleState};
+use crate::gateway::track::{StepSample, TrackErrors};
 use crate::link::px4::Px4Mode;
-use crate::mechanics::cone::cone_report;
+use crate::mechanics::cone::{ConeReport, cone_report};
 use crate::mechanics::feasibility::{Limits, VehicleLimits, check_q_m};
 use crate::mechanics::statics::equilibrium_tensions;
 use crate::mechanics::{DirectSolver, EulerPose, Payload, Pose, Vec3, Violation};
@@ -69,6 +69,8 @@ pub struct StepView {
     pub tensions_n: Option<[f64; 3]>,
     /// Measured cone margin.
     pub cone_margin: Option<f64>,
+    /// The whole step (for telemetry and the mission's track).
+    pub step: Option<StepSample>,
 }
 
 /// A threshold that must stay crossed for a while before it counts.
@@ -631,6 +633,8 @@ impl MissionExecutor {
         let s_now = target.map_or(0.0, |t| t.s_closest);
         let desired_pose = planned_pose_at(&self.plan, s_now);
         self.view.desired_payload = Some(desired_pose.to_euler_pose());
+        let errors = TrackErrors::between(&q, &self.follower.at(s_now), &pose, &desired_pose);
+        self.view.step = Some(self.step_sample(now_s, s_now, &pose, &q, &goals, &cone, errors));
 
         // Each robot's own law, then its own setpoint controller.
         let payload_state = PayloadState::new(&self.payload, &pose, self.estimator.twist_or_rest());
@@ -687,14 +691,7 @@ impl MissionExecutor {
                 self.enter(MissionPhase::Following, now_s, "every vehicle in OFFBOARD");
             }
             MissionPhase::Following => {
-                self.record(
-                    &pose,
-                    &q,
-                    &tensions.tensions_n,
-                    cone.margin,
-                    &desired_pose,
-                    s_now,
-                );
+                self.record(&errors, &tensions.tensions_n, cone.margin);
                 self.check_limits(now_s, cone.margin, &tensions.tensions_n);
                 if let Some(t) = target
                     && t.finished
@@ -853,23 +850,13 @@ impl MissionExecutor {
         }
     }
 
-    fn record(
-        &mut self,
-        pose: &Pose,
-        q: &[Vec3; 3],
-        tensions_n: &[f64; 3],
-        margin: f64,
-        desired: &Pose,
-        s: f64,
-    ) {
-        let want = self.follower.at(s);
-        let robot_sq = (0..3).map(|i| (q[i] - want[i]).norm_squared()).sum::<f64>() / 3.0;
+    /// Adds one following step to the metrics: the RMS errors average the same
+    /// [`TrackErrors`] the telemetry and the track show.
+    fn record(&mut self, errors: &TrackErrors, tensions_n: &[f64; 3], margin: f64) {
         let sums = &mut self.sums;
-        sums.robot_sq += robot_sq;
-        sums.com_sq += (pose.position_m - desired.position_m).norm_squared();
-        let angle_deg =
-            rotation_angle_between(&pose.world_from_body, &desired.world_from_body).to_degrees();
-        sums.angle_sq_deg += angle_deg * angle_deg;
+        sums.robot_sq += errors.robot_mean_sq();
+        sums.com_sq += errors.payload_com_m * errors.payload_com_m;
+        sums.angle_sq_deg += errors.payload_orientation_deg * errors.payload_orientation_deg;
         sums.samples += 1;
         if margin.is_finite() {
             sums.min_cone_margin = Some(sums.min_cone_margin.map_or(margin, |m| m.min(margin)));
@@ -878,6 +865,36 @@ impl MissionExecutor {
             if t.is_finite() {
                 sums.max_tension_n = sums.max_tension_n.max(t);
             }
+        }
+    }
+
+    /// The step as telemetry and the mission's track show it.
+    #[allow(clippy::too_many_arguments)]
+    fn step_sample(
+        &self,
+        now_s: f64,
+        s: f64,
+        pose: &Pose,
+        q: &[Vec3; 3],
+        goals: &[Vec3; 3],
+        cone: &ConeReport,
+        errors: TrackErrors,
+    ) -> StepSample {
+        let point = |p: &Vec3| [p.x, p.y, p.z];
+        let finite = cone.eta.iter().flatten().all(|x| x.is_finite());
+        StepSample {
+            t_s: now_s,
+            phase: self.phase,
+            progress_s: s,
+            robots_m: q.each_ref().map(point),
+            goals_m: goals.each_ref().map(point),
+            payload: pose.to_euler_pose(),
+            desired: self.view.desired_payload.unwrap_or_else(|| pose.to_euler_pose()),
+            tensions_n: self.view.tensions_n.filter(|t| t.iter().all(|x| x.is_finite())),
+            eta: finite.then_some(cone.eta),
+            cone_min: finite.then(|| std::array::from_fn(|i| cone.robot_margin(i))),
+            cone_margin: cone.margin.is_finite().then_some(cone.margin),
+            errors,
         }
     }
 }

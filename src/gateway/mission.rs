@@ -3,6 +3,7 @@
 //! the operator API drives. The executor that flies missions implements it.
 
 use crate::gateway::registry::VehicleState;
+use crate::gateway::track::{StepSample, VehicleSetpoint};
 use crate::mechanics::EulerPose;
 use crate::planning::Plan;
 use serde::{Deserialize, Serialize};
@@ -128,6 +129,13 @@ pub struct Telemetry {
     pub payload: PayloadTelemetry,
     /// The current (or last) mission.
     pub mission: Option<MissionStatus>,
+    /// The flying mission's last control step (errors, tensions, cone coordinates...); null
+    /// without a mission driving the vehicles.
+    #[serde(default)]
+    pub step: Option<StepSample>,
+    /// Per vehicle: the attitude setpoint last sent and the setpoint rate now.
+    #[serde(default)]
+    pub setpoints: Vec<VehicleSetpoint>,
 }
 
 /// Why a mission could not be started or aborted.

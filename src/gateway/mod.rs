@@ -9,3 +9,4 @@ pub mod mocap;
 pub mod registry;
 pub mod runtime;
 pub mod station;
+pub mod track;

@@ -6,7 +6,7 @@ use crate::frames::{world_flu_from_q_ned_frd, world_from_ned};
 use crate::link::px4::Px4Mode;
 use crate::mechanics::Vec3;
 use mavlink::MavHeader;
-use mavlink::dialects::common::{MavMessage, MavModeFlag};
+use mavlink::dialects::common::{MavLandedState, MavMessage, MavModeFlag};
 use serde::{Deserialize, Serialize};
 
 /// The state of a vehicle's link.
@@ -19,6 +19,35 @@ pub enum LinkState {
     Connected,
     /// No heartbeat for longer than the timeout.
     Lost,
+}
+
+/// Whether a vehicle is on the ground or flying, as it reports it in EXTENDED_SYS_STATE.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LandedState {
+    /// The autopilot does not know.
+    Undefined,
+    /// On the ground.
+    OnGround,
+    /// Flying.
+    InAir,
+    /// Taking off.
+    Takeoff,
+    /// Landing.
+    Landing,
+}
+
+impl LandedState {
+    /// The state of MAVLink's `MAV_LANDED_STATE`.
+    pub fn from_mav(state: MavLandedState) -> LandedState {
+        match state {
+            MavLandedState::MAV_LANDED_STATE_UNDEFINED => LandedState::Undefined,
+            MavLandedState::MAV_LANDED_STATE_ON_GROUND => LandedState::OnGround,
+            MavLandedState::MAV_LANDED_STATE_IN_AIR => LandedState::InAir,
+            MavLandedState::MAV_LANDED_STATE_TAKEOFF => LandedState::Takeoff,
+            MavLandedState::MAV_LANDED_STATE_LANDING => LandedState::Landing,
+        }
+    }
 }
 
 /// Packet loss counted from MAVLink sequence numbers of one sender.
@@ -86,6 +115,8 @@ pub struct VehicleState {
     pub velocity_m_s: Option<[f64; 3]>,
     /// Last STATUSTEXT.
     pub status_text: Option<String>,
+    /// Landed state from EXTENDED_SYS_STATE, when the vehicle sends it.
+    pub landed_state: Option<LandedState>,
     /// Frames received and lost (sequence gaps) from this vehicle's autopilot.
     pub loss: LossCounter,
     /// Packet loss (%).
@@ -109,6 +140,7 @@ impl VehicleState {
             position_m: None,
             velocity_m_s: None,
             status_text: None,
+            landed_state: None,
             loss: LossCounter::default(),
             loss_percent: 0.0,
         }
@@ -156,6 +188,9 @@ impl VehicleState {
                     self.position_m = Some([pos.x, pos.y, pos.z]);
                     self.velocity_m_s = Some([vel.x, vel.y, vel.z]);
                 }
+            }
+            MavMessage::EXTENDED_SYS_STATE(s) => {
+                self.landed_state = Some(LandedState::from_mav(s.landed_state));
             }
             MavMessage::STATUSTEXT(t) => {
                 let text = String::from_utf8_lossy(&t.text[..]);
@@ -229,5 +264,36 @@ mod tests {
         assert!(v.check_link(4.1, 3.0));
         assert_eq!(v.link, LinkState::Lost);
         assert!(!v.check_link(5.0, 3.0), "reported once");
+    }
+
+    #[test]
+    fn landed_state_and_status_text() {
+        use mavlink::dialects::common::{
+            EXTENDED_SYS_STATE_DATA, MavSeverity, MavVtolState, STATUSTEXT_DATA,
+        };
+        let mut v = VehicleState::new(0, 1);
+        assert_eq!(v.landed_state, None, "unknown until the vehicle says");
+        for (mav, want) in [
+            (MavLandedState::MAV_LANDED_STATE_IN_AIR, LandedState::InAir),
+            (MavLandedState::MAV_LANDED_STATE_ON_GROUND, LandedState::OnGround),
+            (MavLandedState::MAV_LANDED_STATE_LANDING, LandedState::Landing),
+        ] {
+            let msg = MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
+                vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+                landed_state: mav,
+            });
+            v.on_message(&header(0), &msg, 1.0);
+            assert_eq!(v.landed_state, Some(want));
+        }
+        let mut text = [0u8; 50];
+        text[..9].copy_from_slice(b"Armed by ");
+        let msg = MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+            severity: MavSeverity::MAV_SEVERITY_INFO,
+            text: text.into(),
+            id: 0,
+            chunk_seq: 0,
+        });
+        v.on_message(&header(1), &msg, 1.0);
+        assert_eq!(v.status_text.as_deref(), Some("Armed by "));
     }
 }

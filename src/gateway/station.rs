@@ -16,6 +16,9 @@ use crate::gateway::mission::{
 };
 use crate::gateway::mocap::MocapState;
 use crate::gateway::registry::{LinkState, VehicleState};
+use crate::gateway::track::{
+    CommandedSetpoint, MissionFiles, RateMeter, TrackRecord, TrackWriter, VehicleSetpoint,
+};
 use crate::link::codec::{
     Decoder, Encoder, Frame, SigningKeyFileError, link_codec, signing_options,
 };
@@ -87,6 +90,9 @@ pub struct GroundStation {
     executor: Option<MissionExecutor>,
     last_mission: Option<MissionStatus>,
     tlog: Option<TlogWriter>,
+    track: Option<TrackWriter>,
+    commanded: Vec<Option<CommandedSetpoint>>,
+    setpoint_rates: Vec<RateMeter>,
     next_heartbeat_s: f64,
     next_control_s: f64,
     now_s: f64,
@@ -162,6 +168,9 @@ impl GroundStation {
             executor: None,
             last_mission: None,
             tlog: None,
+            track: None,
+            commanded: vec![None; want],
+            setpoint_rates: vec![RateMeter::default(); want],
             next_heartbeat_s: 0.0,
             next_control_s: 0.0,
             now_s: 0.0,
@@ -239,27 +248,17 @@ impl GroundStation {
         self.executor.is_some()
     }
 
-    /// Starts flying `plan` as mission `id`; its tlog goes to `mission.tlog_dir/<id>.tlog`.
+    /// Starts flying `plan` as mission `id`; its tlog and its track go under
+    /// `api.data_dir/mission.tlog_dir` ([`MissionFiles`]).
     pub fn start_mission(&mut self, id: String, plan: Arc<Plan>) -> Result<(), MissionError> {
         if let Some(e) = &self.executor {
             return Err(MissionError::Busy(e.id().to_string()));
         }
-        let safe_id: String = id
-            .chars()
-            .map(|c| {
-                if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                    c
-                } else {
-                    '_'
-                }
-            })
-            .collect();
         let mut exec = MissionExecutor::new(id.clone(), plan, self.config.clone())?;
-        let path =
-            std::path::Path::new(&self.config.mission.tlog_dir).join(format!("{safe_id}.tlog"));
-        match TlogWriter::create(&path) {
+        let files = MissionFiles::of(&self.config, &id);
+        match TlogWriter::create(&files.tlog) {
             Ok(w) => {
-                exec.set_tlog(path.display().to_string());
+                exec.set_tlog(files.tlog.display().to_string());
                 self.tlog = Some(w);
             }
             Err(e) => {
@@ -267,6 +266,13 @@ impl GroundStation {
                 self.tlog = None;
             }
         }
+        self.track = match TrackWriter::create(&files.track) {
+            Ok(w) => Some(w),
+            Err(e) => {
+                self.log.push(format!("mission {id}: no track: {e}"));
+                None
+            }
+        };
         self.log.push(format!("mission {id}: started"));
         self.executor = Some(exec);
         self.next_control_s = self.now_s;
@@ -534,12 +540,15 @@ impl GroundStation {
                         ..SET_ATTITUDE_TARGET_DATA::DEFAULT
                     });
                     self.send(vehicle, &msg);
+                    self.commanded[vehicle] = CommandedSetpoint::from_mav(self.now_s, &setpoint);
+                    self.setpoint_rates[vehicle].tick(self.now_s);
                 }
                 Action::Command { vehicle, request } => {
                     let _ = self.command(vehicle, request);
                 }
             }
         }
+        self.record_step();
         // A finished mission that no longer needs its vehicles is retired.
         if let Some(exec) = &self.executor
             && !exec.active()
@@ -558,6 +567,46 @@ impl GroundStation {
             self.last_mission = Some(status);
             self.executor = None;
             self.tlog = None;
+            self.track = None;
+        }
+    }
+
+    /// What the station commands each vehicle now: the last setpoint and the setpoint rate.
+    pub fn setpoints(&self) -> Vec<VehicleSetpoint> {
+        self.commanded
+            .iter()
+            .zip(&self.setpoint_rates)
+            .map(|(c, r)| VehicleSetpoint {
+                commanded: *c,
+                rate_hz: r.rate_hz(self.now_s),
+            })
+            .collect()
+    }
+
+    /// Appends this control step to the mission's track, if the executor flew one now. A write
+    /// that fails is logged and ends the track (the tlog and the flight go on).
+    fn record_step(&mut self) {
+        let Some(exec) = self.executor.as_ref().filter(|_| self.track.is_some()) else {
+            return;
+        };
+        let Some(step) = exec.view().step.as_ref().filter(|s| s.t_s == self.now_s) else {
+            return;
+        };
+        let record = TrackRecord {
+            step: step.clone(),
+            attitudes_rad: self.vehicles.iter().map(|v| v.state.attitude_rad).collect(),
+            setpoints: self.setpoints(),
+        };
+        let Some(track) = &mut self.track else {
+            return;
+        };
+        if let Err(e) = track.append(&record) {
+            let records = track.records();
+            let id = self.executor.as_ref().map(|e| e.id()).unwrap_or_default();
+            self.log.push(format!(
+                "mission {id}: track stopped after {records} records: {e}"
+            ));
+            self.track = None;
         }
     }
 
@@ -586,6 +635,8 @@ impl GroundStation {
                 cone_margin: view.as_ref().and_then(|v| v.cone_margin),
             },
             mission: self.mission(),
+            step: view.and_then(|v| v.step),
+            setpoints: self.setpoints(),
         }
     }
 

@@ -19,6 +19,7 @@ use skyhook::gateway::mission::{
     PayloadTelemetry, Telemetry,
 };
 use skyhook::gateway::registry::{LinkState, VehicleState};
+use skyhook::gateway::track::VehicleSetpoint;
 use skyhook::link::px4::Px4Mode;
 use skyhook::mechanics::EulerPose;
 use skyhook::planning::Plan;
@@ -107,6 +108,8 @@ fn initial_telemetry() -> Telemetry {
             cone_margin: Some(0.21),
         },
         mission: None,
+        step: None,
+        setpoints: vec![VehicleSetpoint::default(); 3],
     }
 }
 

@@ -1,17 +1,22 @@
 //! `POST/GET /api/v1/missions`, `POST /api/v1/missions/{id}/abort`: flying stored plans through
-//! the gateway's [`MissionControl`].
+//! the gateway's [`MissionControl`]; `GET /api/v1/missions/{id}/track` and `/tlog`: what a
+//! mission recorded, for replays and downloads.
 
 use super::{Created, Items, PageQuery};
 use crate::api::AppState;
 use crate::api::error::ApiError;
 use crate::api::extract::{ApiJson, ApiQuery, PathParam};
+use crate::api::ws::{FrameAttachments, attachments};
 use crate::gateway::mission::{MissionControl, MissionError, MissionStatus};
+use crate::gateway::track::{MissionFiles, TrackError, TrackRecord, read_track};
 use crate::store::{MissionRecord, phase_name};
 use axum::Json;
+use axum::body::{Body, Bytes};
 use axum::extract::State;
-use axum::http::StatusCode;
+use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
+use std::io::ErrorKind;
 use std::sync::Arc;
 
 /// The body of `POST /api/v1/missions`.
@@ -177,4 +182,162 @@ pub async fn abort(
     }
     let view = MissionView::new(record, current(&state).as_ref());
     Ok((StatusCode::ACCEPTED, Json(view)).into_response())
+}
+
+/// Samples a track answer holds by default.
+pub const DEFAULT_TRACK_POINTS: usize = 2000;
+/// Most samples a track answer holds.
+pub const MAX_TRACK_POINTS: usize = 20_000;
+
+/// `?max_points=` of `GET /api/v1/missions/{id}/track`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrackQuery {
+    /// Most samples to return, 2..=[`MAX_TRACK_POINTS`] (default [`DEFAULT_TRACK_POINTS`]).
+    pub max_points: Option<usize>,
+}
+
+/// One sample of a track answer: the recorded step and the payload triangle's corners.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrackPoint {
+    /// The step as the station recorded it.
+    #[serde(flatten)]
+    pub record: TrackRecord,
+    /// The payload's attachment points at the measured and the desired pose (m, world).
+    pub payload_attachments_m: FrameAttachments,
+}
+
+/// `GET /api/v1/missions/{id}/track`: the mission's recorded control steps, decimated.
+#[derive(Debug, Clone, Serialize)]
+pub struct MissionTrack {
+    /// The mission.
+    pub mission_id: String,
+    /// Control steps recorded.
+    pub total_samples: usize,
+    /// One sample kept out of every `stride` (the last one always kept).
+    pub stride: usize,
+    /// Damaged lines skipped (a torn last line after a crash).
+    pub skipped: usize,
+    /// The samples, oldest first.
+    pub samples: Vec<TrackPoint>,
+}
+
+/// The 404 of a mission that is stored but has no `what` file.
+fn not_recorded(id: &str, what: &str) -> ApiError {
+    ApiError::not_found(
+        "id",
+        format!("mission `{id}` has no {what} (it never reached the gateway's control loop)"),
+    )
+}
+
+/// `GET /api/v1/missions/{id}/track`: at most `max_points` evenly spaced control steps of the
+/// mission's track (desired pose, goals, cone coordinates, tensions, progress, errors,
+/// setpoints), with the payload triangles; live while the mission flies.
+pub async fn track(
+    State(state): State<AppState>,
+    PathParam(id): PathParam,
+    ApiQuery(q): ApiQuery<TrackQuery>,
+) -> Result<Json<MissionTrack>, ApiError> {
+    let max_points = q.max_points.unwrap_or(DEFAULT_TRACK_POINTS);
+    if !(2..=MAX_TRACK_POINTS).contains(&max_points) {
+        return Err(ApiError::invalid(
+            "max_points",
+            format!("must be in 2..={MAX_TRACK_POINTS}, got {max_points}"),
+        ));
+    }
+    find(&state, &id).await?;
+    let path = MissionFiles::of(state.config(), &id).track;
+    let read = tokio::task::spawn_blocking(move || read_track(&path, max_points))
+        .await
+        .map_err(ApiError::internal)?;
+    let track = match read {
+        Ok(t) => t,
+        Err(TrackError::Io { source, .. }) if source.kind() == ErrorKind::NotFound => {
+            return Err(not_recorded(&id, "recorded track"));
+        }
+        Err(e) => return Err(ApiError::internal(e)),
+    };
+    let payload = state.payload();
+    let samples = track
+        .records
+        .into_iter()
+        .map(|record| TrackPoint {
+            payload_attachments_m: FrameAttachments {
+                measured: attachments(payload, Some(&record.step.payload)),
+                desired: attachments(payload, Some(&record.step.desired)),
+            },
+            record,
+        })
+        .collect();
+    Ok(Json(MissionTrack {
+        mission_id: id,
+        total_samples: track.total,
+        stride: track.stride,
+        skipped: track.skipped,
+        samples,
+    }))
+}
+
+/// Bytes per chunk of a streamed tlog.
+const TLOG_CHUNK_BYTES: usize = 64 * 1024;
+
+/// `GET /api/v1/missions/{id}/tlog`: the mission's tlog as a download
+/// (`application/octet-stream`, `Content-Disposition: attachment; filename="<id>.tlog"`),
+/// streamed from disk in chunks; while the mission flies, the bytes written so far.
+pub async fn tlog(
+    State(state): State<AppState>,
+    PathParam(id): PathParam,
+) -> Result<Response, ApiError> {
+    find(&state, &id).await?;
+    let path = MissionFiles::of(state.config(), &id).tlog;
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_else(|| "mission.tlog".into());
+    let opened = tokio::task::spawn_blocking(move || {
+        let file = std::fs::File::open(&path)?;
+        let len = file.metadata()?.len();
+        Ok::<_, std::io::Error>((file, len))
+    })
+    .await
+    .map_err(ApiError::internal)?;
+    let (file, len) = match opened {
+        Ok(f) => f,
+        Err(e) if e.kind() == ErrorKind::NotFound => return Err(not_recorded(&id, "tlog")),
+        Err(e) => return Err(ApiError::internal(e)),
+    };
+    let (tx, rx) = tokio::sync::mpsc::channel::<std::io::Result<Bytes>>(4);
+    tokio::task::spawn_blocking(move || {
+        use std::io::Read;
+        // Exactly the length announced, even if the log grows meanwhile.
+        let mut reader = file.take(len);
+        let mut buf = vec![0u8; TLOG_CHUNK_BYTES];
+        loop {
+            let chunk = match reader.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => Ok(Bytes::copy_from_slice(&buf[..n])),
+                Err(e) => Err(e),
+            };
+            let failed = chunk.is_err();
+            if tx.blocking_send(chunk).is_err() || failed {
+                break;
+            }
+        }
+    });
+    let chunks = futures_util::stream::unfold(rx, |mut rx| async move {
+        rx.recv().await.map(|chunk| (chunk, rx))
+    });
+    let headers = [
+        (
+            header::CONTENT_TYPE,
+            HeaderValue::from_static("application/octet-stream"),
+        ),
+        (
+            header::CONTENT_DISPOSITION,
+            HeaderValue::from_str(&format!("attachment; filename=\"{name}\""))
+                .map_err(ApiError::internal)?,
+        ),
+        (header::CONTENT_LENGTH, HeaderValue::from(len)),
+    ];
+    Ok((StatusCode::OK, headers, Body::from_stream(chunks)).into_response())
 }

@@ -116,6 +116,8 @@ pub enum Content {
     Json(&'static str),
     /// A file of the dashboard (HTML, JavaScript, CSS).
     File,
+    /// A binary download (`application/octet-stream`).
+    Binary,
 }
 
 /// A documented response.
@@ -463,6 +465,55 @@ pub fn table() -> Vec<Route> {
             body: None,
             replies: const { &[ok("Mission")] },
             handler: || get(missions::get_one),
+        },
+        Route {
+            method: Method::GET,
+            path: "/api/v1/missions/{id}/track",
+            operation_id: "getMissionTrack",
+            tag: "missions",
+            summary: "The mission's recorded control steps (desired pose, goals, cone \
+                      coordinates, tensions, progress, errors, setpoints), decimated, for replays",
+            access: Access::Read,
+            params: &[
+                ID,
+                Param {
+                    name: "max_points",
+                    location: ParamIn::Query,
+                    kind: "integer",
+                    description: "most samples to return, 2..=20000 (default 2000); evenly \
+                                  spaced, the last one always included",
+                },
+            ],
+            body: None,
+            replies: const {
+                &[
+                    ok("MissionTrack"),
+                    error(404, "No mission with that id, or it recorded no track"),
+                ]
+            },
+            handler: || get(missions::track),
+        },
+        Route {
+            method: Method::GET,
+            path: "/api/v1/missions/{id}/tlog",
+            operation_id: "getMissionTlog",
+            tag: "missions",
+            summary: "The mission's tlog (every MAVLink frame sent and received, QGroundControl's \
+                      format) as a download",
+            access: Access::Read,
+            params: &[ID],
+            body: None,
+            replies: const {
+                &[
+                    Reply {
+                        status: 200,
+                        description: "The tlog (Content-Disposition: attachment with its file name)",
+                        content: Content::Binary,
+                    },
+                    error(404, "No mission with that id, or it has no tlog"),
+                ]
+            },
+            handler: || get(missions::tlog),
         },
         Route {
             method: Method::POST,
