@@ -423,7 +423,8 @@ pub struct MissionConfig {
     pub finish_tolerance_m: f64,
     /// ... or this long after the progress reached the end (s).
     pub finish_timeout_s: f64,
-    /// Directory for the per-mission telemetry logs (tlog).
+    /// Directory of the per-mission telemetry logs (`<mission>.tlog`) and tracks
+    /// (`<mission>.track.jsonl`), relative to `api.data_dir` (an absolute path is used as it is).
     pub tlog_dir: String,
 }
 

@@ -4,38 +4,21 @@
 //! JavaScript ran, took the token from the URL fragment and the websocket worked.
 //!
 //! Chromium is required, not optional: without it the test fails and says how to install it.
+//! The same page during a real flight, in 3D and with its charts: tests/dashboard_live.rs.
 
+#[path = "common/browser.rs"]
+mod browser;
 mod support;
 
-use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use support::*;
 
-const CHROMIUM: &str = "/usr/bin/chromium";
-
 /// Runs headless Chromium on `url` and returns the DOM it dumps.
 fn dump_dom(url: &str, budget_ms: u64) -> String {
-    assert!(
-        Path::new(CHROMIUM).exists(),
-        "this test needs Debian's headless Chromium at {CHROMIUM}: install it with \
-         `apt-get install -y chromium` (.ci/run does)"
-    );
     let profile = tempfile::tempdir().unwrap();
-    let mut child = Command::new(CHROMIUM)
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--disable-quic",
-            "--no-first-run",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--disable-sync",
-            "--disable-dev-shm-usage",
-        ])
-        .arg(format!("--user-data-dir={}", profile.path().display()))
+    let mut child = browser::chromium(profile.path())
         .arg(format!("--virtual-time-budget={budget_ms}"))
         .arg("--dump-dom")
         .arg(url)

@@ -5,7 +5,7 @@
 
 import { adoptTokenFromFragment, call, download, setToken, token } from "./api.js";
 import { ChartSet, missionCharts, planCharts } from "./charts.js";
-import { Scene3D } from "./scene.js";
+import { createScene } from "./scene.js";
 import { TelemetrySocket } from "./telemetry.js";
 import * as ui from "./views.js";
 
@@ -32,9 +32,10 @@ const state = {
   missions: [],
   charts: null,
   planCharts: null,
+  focused: false, // the 3D preset has been pointed at the team
 };
 
-const scene = new Scene3D($("scene3d"));
+const scene = createScene($("scene3d"));
 
 function report(title) {
   return (err) => {
@@ -96,6 +97,27 @@ function onMissionChange(m) {
     scene.clearTrails();
   }
   refreshMissions();
+  if (m) loadLiveHistory(m.id);
+}
+
+/**
+ * Fills the live charts with what the mission recorded before this page saw it (its track so
+ * far): the charts then hold the whole mission, however late the page was opened.
+ */
+async function loadLiveHistory(missionId) {
+  let track;
+  try {
+    track = await call("GET", `/api/v1/missions/${encodeURIComponent(missionId)}/track?max_points=${REPLAY_POINTS}`);
+  } catch {
+    return; // nothing recorded yet (or a mission from elsewhere): the live steps will do
+  }
+  const live = state.live;
+  if (live.missionId !== missionId || !track.samples.length) return;
+  const seen = live.samples.length ? live.samples[0].t : Infinity;
+  const before = track.samples.filter((p) => p.t_s < seen).map((p) => ({ t: p.t_s, sample: p }));
+  live.samples = [...before, ...live.samples];
+  live.t0 = live.samples[0].t;
+  if (!state.replay && state.charts) showLiveCharts();
 }
 
 function onFrame(frame) {
@@ -119,7 +141,14 @@ function onFrame(frame) {
     state.planOfMission = m.id;
     showPlanOfMission(m.id);
   }
-  if (!state.replay) scene.update(sceneOfFrame(frame));
+  if (!state.replay) {
+    const view = sceneOfFrame(frame);
+    if (!state.focused && !state.plan && view.robots.some((q) => q)) {
+      state.focused = true;
+      scene.focus(view.robots);
+    }
+    scene.update(view);
+  }
 }
 
 /** Appends the frame's control step to the live charts (once per step). */
@@ -129,10 +158,10 @@ function recordLiveStep(frame) {
   if (!step || step.t_s === live.lastStepT) return;
   live.lastStepT = step.t_s;
   if (live.t0 == null) live.t0 = step.t_s;
-  const sample = { x: step.t_s - live.t0, sample: liveSample(frame) };
+  const sample = { t: step.t_s, sample: liveSample(frame) };
   live.samples.push(sample);
   if (live.samples.length > MAX_LIVE_SAMPLES) live.samples.shift();
-  if (!state.replay && state.charts) state.charts.push(sample.x, sample.sample);
+  if (!state.replay && state.charts) state.charts.push(sample.t - live.t0, sample.sample);
 }
 
 function onSocketState(s, detail) {
@@ -156,7 +185,11 @@ async function showPlanOfMission(missionId) {
 function showPlan(record) {
   state.plan = record;
   ui.renderPlan(record);
-  if (!state.replay) scene.setPlan(planPaths(record));
+  if (!state.replay) {
+    const paths = planPaths(record);
+    scene.setPlan(paths);
+    if (paths) scene.focus([...paths.robots.flat(), ...paths.payload]);
+  }
   if (state.planCharts && record) state.planCharts.set(record.plan.waypoints, (w, k) => k);
 }
 
@@ -198,9 +231,10 @@ function buildCharts() {
 
 function showLiveCharts() {
   const samples = state.live.samples;
+  const t0 = state.live.t0 || 0;
   state.charts.set(
     samples.map((s) => s.sample),
-    (_, k) => samples[k].x,
+    (_, k) => samples[k].t - t0,
   );
   state.charts.setWindow(state.live.final ? null : LIVE_WINDOW_S);
 }
@@ -248,7 +282,10 @@ async function openReplay(mission) {
     state.replay = { mission, track, plan, index: 0, t0: samples.length ? samples[0].t_s : 0, timer: null };
     setMode("replay");
     ui.renderMissions(state.missions, mission.id, openReplay);
-    scene.setPlan(planPaths(plan));
+    const paths = planPaths(plan);
+    scene.setPlan(paths);
+    if (paths) scene.focus([...paths.robots.flat(), ...paths.payload]);
+    else if (samples.length) scene.focus(samples[0].robots_m);
     state.charts.set(samples, (s) => s.t_s - state.replay.t0);
     state.charts.setWindow(null);
     const slider = $("replay");

@@ -184,7 +184,11 @@ export class ChartSet {
             value: (u, v) => (v == null ? "–" : v.toFixed(3)),
           })),
         ],
-        axes: [{ label: this.xLabel, size: 36, labelSize: 14 }, { size: 48 }],
+        axes: [
+          // Waypoints are whole numbers; times take uPlot's own steps.
+          { label: this.xLabel, size: 36, labelSize: 14, incrs: this.xLabel === "waypoint" ? [1, 2, 5, 10, 20, 50, 100] : undefined },
+          { size: 48 },
+        ],
         legend: { live: true },
         cursor: { drag: { x: false, y: false } },
         plugins: [markerPlugin(this)],

@@ -13,18 +13,20 @@ import { robotColour } from "./colours.js";
 const BACKGROUND = 0xf7f8fa;
 const DESIRED = 0x7a3cd6;
 const MEASURED = 0x5a5a6e;
-const SLACK = 0xa4abb4;
+const SLACK = 0xb8bec6;
+/** A cable whose tension is not known (no mission computing it). */
+const UNKNOWN = 0x4a5560;
 /** A cable below this share of lambda_max is drawn slack (grey). */
 const SLACK_SHARE = 0.02;
 /** Points per trail (at the telemetry rate: about 15 s at 20 Hz). */
 const TRAIL_POINTS = 300;
-const CABLE_RADIUS_M = 0.007;
+const CABLE_RADIUS_M = 0.01;
 
-/** The colour of a cable at `tension` (N) against `lambdaMax` (N): grey when slack, then green
- * through yellow to red at lambda_max. */
+/** The colour of a cable at `tension` (N) against `lambdaMax` (N): light grey when slack, then
+ * green through yellow to red at lambda_max; dark slate when the tension is not known. */
 export function cableColour(tension, lambdaMax) {
+  if (!Number.isFinite(tension) || !(lambdaMax > 0)) return new THREE.Color(UNKNOWN);
   const c = new THREE.Color(SLACK);
-  if (!Number.isFinite(tension) || !(lambdaMax > 0)) return c;
   const share = tension / lambdaMax;
   if (share < SLACK_SHARE) return c;
   const hue = (1 - Math.min(share, 1)) * (130 / 360);
@@ -100,18 +102,23 @@ class Trail {
 /** One quadrotor: body, four rotors, a heading arrow along body x. */
 function vehicleModel(colour) {
   const g = new THREE.Group();
+  // A Hummingbird-class frame: 0.34 m between opposite rotors, 0.2 m propellers.
   const body = new THREE.Mesh(
-    new THREE.BoxGeometry(0.11, 0.11, 0.04),
+    new THREE.BoxGeometry(0.14, 0.14, 0.05),
     new THREE.MeshBasicMaterial({ color: colour }),
   );
   g.add(body);
-  const rotorMaterial = new THREE.MeshBasicMaterial({ color: 0x3a3f47 });
+  const dark = new THREE.MeshBasicMaterial({ color: 0x3a3f47 });
   for (const [x, y] of [[1, 1], [1, -1], [-1, 1], [-1, -1]]) {
-    const rotor = new THREE.Mesh(new THREE.TorusGeometry(0.055, 0.008, 6, 20), rotorMaterial);
-    rotor.position.set(0.1 * x, 0.1 * y, 0.02);
+    const rotor = new THREE.Mesh(new THREE.TorusGeometry(0.1, 0.01, 6, 24), dark);
+    rotor.position.set(0.12 * x, 0.12 * y, 0.03);
     g.add(rotor);
+    const arm = new THREE.Mesh(new THREE.BoxGeometry(0.17, 0.015, 0.015), dark);
+    arm.position.set(0.06 * x, 0.06 * y, 0.02);
+    arm.rotation.z = Math.atan2(y, x);
+    g.add(arm);
   }
-  const heading = new THREE.ArrowHelper(new THREE.Vector3(1, 0, 0), new THREE.Vector3(0, 0, 0.03), 0.3, colour, 0.08, 0.05);
+  const heading = new THREE.ArrowHelper(new THREE.Vector3(1, 0, 0), new THREE.Vector3(0, 0, 0.04), 0.38, colour, 0.1, 0.06);
   g.add(heading);
   g.visible = false;
   return g;
@@ -195,6 +202,7 @@ export class Scene3D {
     this.floor = new THREE.Group();
     this.scene.add(this.floor);
     this.vehicles = [];
+    this.drops = [];
     this.cables = [];
     this.goals = [];
     this.trails = [];
@@ -220,8 +228,9 @@ export class Scene3D {
     if (n === this.vehicles.length) return;
     for (const o of [...this.vehicles, ...this.cables, ...this.goals]) this.scene.remove(o);
     for (const t of this.trails) this.scene.remove(t.line.line);
-    for (const p of this.plannedRobots) this.scene.remove(p.line);
+    for (const p of [...this.plannedRobots, ...this.drops]) this.scene.remove(p.line);
     this.vehicles = [];
+    this.drops = [];
     this.cables = [];
     this.goals = [];
     this.trails = [];
@@ -235,6 +244,8 @@ export class Scene3D {
         new THREE.MeshBasicMaterial({ color: colour, wireframe: true }),
       );
       goal.visible = false;
+      const drop = new Polyline(2, new THREE.LineBasicMaterial({ color: 0xb3bac3 }));
+      this.drops.push(drop);
       const trail = new Trail(colour);
       const planned = new Polyline(4096, new THREE.LineDashedMaterial({ color: colour, dashSize: 0.05, gapSize: 0.04, transparent: true, opacity: 0.7 }));
       this.vehicles.push(vehicle);
@@ -242,7 +253,7 @@ export class Scene3D {
       this.goals.push(goal);
       this.trails.push(trail);
       this.plannedRobots.push(planned);
-      this.scene.add(vehicle, cable, goal, trail.line.line, planned.line);
+      this.scene.add(vehicle, cable, goal, trail.line.line, planned.line, drop.line);
     }
     this.requestRender();
   }
@@ -270,15 +281,32 @@ export class Scene3D {
     this.preset(this.view || "orbit");
   }
 
-  /** Camera presets: "orbit" (three-quarter view), "top" (looking down z), "side" (along +y). */
+  /** Points the 3D preset at `points` (m, world): the team or a plan. Until then it looks at
+   * the workspace. */
+  focus(points) {
+    const ps = points.filter((p) => p && p.every(Number.isFinite)).map(v3);
+    if (!ps.length) return;
+    const sphere = new THREE.Sphere().setFromPoints(ps);
+    this.focusSphere = sphere;
+    if (this.view === "orbit") this.preset("orbit");
+  }
+
+  /** Camera presets: "orbit" (three-quarter view of the team or plan), "top" (the workspace
+   * from above), "side" (the workspace along +y). */
   preset(name) {
     this.view = name;
-    const c = this.center || new THREE.Vector3();
-    const d = (this.radius || 4) * 1.9;
-    if (name === "top") this.camera.position.set(c.x, c.y - 1e-3, c.z + d * 1.1);
-    else if (name === "side") this.camera.position.set(c.x, c.y - d * 1.1, c.z);
-    else this.camera.position.set(c.x - d * 0.55, c.y - d * 0.95, c.z + d * 0.6);
-    this.controls.target.copy(c);
+    const w = this.center || new THREE.Vector3();
+    const r = this.radius || 4;
+    let target = w;
+    if (name === "top") this.camera.position.set(w.x, w.y - 1e-3, w.z + r * 2.6);
+    else if (name === "side") this.camera.position.set(w.x, w.y - r * 2.6, w.z);
+    else {
+      const f = this.focusSphere;
+      target = f ? f.center : w;
+      const d = f ? Math.max(2.6, 2.4 * f.radius) : r * 1.9;
+      this.camera.position.set(target.x - d * 0.55, target.y - d * 0.75, target.z + d * 0.45);
+    }
+    this.controls.target.copy(target);
     this.controls.update();
     this.requestRender();
   }
@@ -317,6 +345,8 @@ export class Scene3D {
     this.vehicles.forEach((vehicle, i) => {
       const q = s.robots[i];
       vehicle.visible = !!q;
+      // A line down to the floor: where the vehicle is, seen in perspective.
+      this.drops[i].set(q ? [q, [q[0], q[1], 0]] : []);
       if (!q) return;
       vehicle.position.set(q[0], q[1], q[2]);
       const a = (s.attitudes && s.attitudes[i]) || [0, 0, 0];
@@ -362,5 +392,34 @@ export class Scene3D {
       this.renderer.render(this.scene, this.camera);
       this.container.dataset.frames = String(Number(this.container.dataset.frames || 0) + 1);
     });
+  }
+}
+
+/** Stands in for the scene when the browser has no WebGL: the rest of the dashboard works. */
+class NoScene {
+  setTeam() {}
+  setLambdaMax() {}
+  setWorkspace() {}
+  focus() {}
+  preset() {}
+  setPlan() {}
+  clearTrails() {}
+  setTrails() {}
+  update() {}
+}
+
+/** The 3D scene in `container`, or, without WebGL, a note there and a scene that draws nothing. */
+export function createScene(container) {
+  try {
+    const scene = new Scene3D(container);
+    container.dataset.webgl = "yes";
+    return scene;
+  } catch (e) {
+    container.dataset.webgl = "unavailable";
+    const note = document.createElement("p");
+    note.className = "muted small";
+    note.textContent = `The 3D view needs WebGL, which this browser does not offer (${e.message || e}).`;
+    container.replaceChildren(note);
+    return new NoScene();
   }
 }

@@ -1,7 +1,7 @@
 //! The operator API, tested against a test double of the gateway's `MissionControl`
 //! (tests/support): router tests with `oneshot` for every endpoint and error class, the
 //! OpenAPI document against the real routes, restart persistence over TCP, and the telemetry
-//! websocket.
+//! websocket, the recorded track and tlog of a mission.
 
 #[path = "../support/mod.rs"]
 mod support;
@@ -10,3 +10,4 @@ mod openapi;
 mod restart;
 mod router;
 mod telemetry_ws_double;
+mod track;
