@@ -18,6 +18,8 @@ const MAX_LIVE_SAMPLES = 72000;
 const REPLAY_POINTS = 3000;
 /** Replay playback: period of the timer (ms). */
 const PLAY_PERIOD_MS = 50;
+/** While a mission flies, the missions table is refreshed this often (ms). */
+const MISSIONS_REFRESH_MS = 5000;
 
 const state = {
   config: null,
@@ -27,7 +29,7 @@ const state = {
   frames: 0,
   plan: null, // the PlanRecord shown (just planned, or the flying mission's)
   planOfMission: null, // mission id whose plan was fetched
-  live: { missionId: null, t0: null, lastStepT: null, final: false, samples: [] },
+  live: { missionId: null, phase: null, t0: null, lastStepT: null, final: false, samples: [] },
   replay: null, // { mission, track, plan, index, t0, timer }
   missions: [],
   charts: null,
@@ -91,7 +93,7 @@ function liveSample(f) {
 }
 
 function onMissionChange(m) {
-  state.live = { missionId: m ? m.id : null, t0: null, lastStepT: null, final: false, samples: [] };
+  state.live = { missionId: m ? m.id : null, phase: null, t0: null, lastStepT: null, final: false, samples: [] };
   if (!state.replay) {
     if (state.charts) state.charts.clear();
     scene.clearTrails();
@@ -131,6 +133,10 @@ function onFrame(frame) {
   const m = frame.mission;
   $("abort").disabled = !m || frame.mission_final === true;
   if ((m ? m.id : null) !== state.live.missionId) onMissionChange(m);
+  if (m && m.phase !== state.live.phase) {
+    state.live.phase = m.phase;
+    refreshMissions();
+  }
   recordLiveStep(frame);
   if (m && frame.mission_final && !state.live.final) {
     state.live.final = true;
@@ -526,6 +532,9 @@ function init() {
     b.addEventListener("click", () => scene.preset(b.dataset.preset));
   }
   ui.renderPayload(null, state.limits);
+  setInterval(() => {
+    if (state.live.missionId && !state.live.final) refreshMissions();
+  }, MISSIONS_REFRESH_MS);
   socket.connect();
   loadConfig();
   loadExamples();

@@ -242,12 +242,14 @@ impl Browser {
         r["result"]["value"].clone()
     }
 
-    /// Waits until `expr` is truthy (polling every 250 ms); panics after `timeout`, showing
-    /// `explain` evaluated then.
+    /// Waits until `expr` is truthy (polling every 250 ms; while it throws, e.g. before the page
+    /// has loaded, it counts as false); panics after `timeout`, showing `explain` evaluated then.
     pub async fn wait_for(&self, what: &str, expr: &str, timeout: Duration, explain: &str) {
         let deadline = Instant::now() + timeout;
+        let guarded = format!("(() => {{ try {{ return ({expr}); }} catch (e) {{ return false; }} }})()");
+        let explain = format!("(() => {{ try {{ return ({explain}); }} catch (e) {{ return String(e); }} }})()");
         loop {
-            let v = self.eval(expr).await;
+            let v = self.eval(&guarded).await;
             let truthy = match &v {
                 Value::Bool(b) => *b,
                 Value::Null => false,
@@ -259,7 +261,7 @@ impl Browser {
                 return;
             }
             if Instant::now() > deadline {
-                let state = self.eval(explain).await;
+                let state = self.eval(&explain).await;
                 panic!(
                     "{what}: not within {timeout:?}; page says {state}; problems {:?}",
                     self.problems()
