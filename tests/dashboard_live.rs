@@ -13,6 +13,8 @@
 
 #[path = "common/browser.rs"]
 mod browser;
+#[path = "common/live.rs"]
+mod live;
 #[path = "common/lockstep.rs"]
 mod lockstep;
 #[path = "common/sim_process.rs"]
@@ -22,15 +24,10 @@ mod support;
 
 use axum::http::Method;
 use browser::{Browser, artifact};
-use firmware_sim::runner::{Endpoints, RunOptions, run_realtime};
-use firmware_sim::{Scenario, Sim};
-use lockstep::{lab_sim, plan_example, start_of};
+use live::{LiveSim, LiveStation};
+use lockstep::{plan_example, start_of};
 use serde_json::Value;
-use sim_process::lab_on_ports;
-use skyhook::gateway::runtime::start_udp;
 use skyhook::planning::Metric;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use support::TOKEN;
 
@@ -101,38 +98,13 @@ fn set_value(id: &str, value: &str) -> String {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_dashboard_flies_a_mission_in_3d_charts_it_and_replays_it() {
     let base = 41_000 + (std::process::id() % 300) as u16 * 64;
-    let mut lab = lab_on_ports(base);
-    let dir = tempfile::tempdir().unwrap();
-    lab.api.data_dir = dir.path().join("data").display().to_string();
-    lab.api.bind = "127.0.0.1:0".parse().unwrap();
-    lab.api.token = Some(TOKEN.into());
-    let lab = Arc::new(lab);
-
-    let (gateway, gateway_thread) = start_udp(lab.clone()).unwrap();
-    let server = skyhook::api::start(lab.clone(), Arc::new(gateway.clone()))
-        .await
-        .unwrap();
-    let addr = server.local_addr();
+    let station = LiveStation::start(base, TOKEN).await;
+    let (lab, addr) = (station.lab.clone(), station.addr);
 
     // The page will plan `line` with the configuration's defaults: the same plan as this one
     // (the planner is seeded), so the simulator hovers at its start.
     let plan = plan_example(&lab, "line", Metric::Distance);
-    let stop = Arc::new(AtomicBool::new(false));
-    let sim_thread = {
-        let lab = lab.clone();
-        let stop = stop.clone();
-        let robots = start_of(&plan);
-        std::thread::spawn(move || {
-            let cfg = lab_sim();
-            let mut sim = Sim::new(&lab, &cfg, &Scenario::hover(robots)).unwrap();
-            let endpoints = Endpoints::from_configs(&lab, &cfg, 3);
-            let options = RunOptions {
-                status_period_s: 0.0,
-                ..RunOptions::default()
-            };
-            run_realtime(&mut sim, &endpoints, &options, &stop, |_| {}).unwrap();
-        })
-    };
+    let sim = LiveSim::hover(lab.clone(), start_of(&plan));
     let deadline = Instant::now() + Duration::from_secs(30);
     loop {
         let v = support::http(addr, Method::GET, "/api/v1/vehicles", None, true).await;
@@ -140,12 +112,17 @@ async fn the_dashboard_flies_a_mission_in_3d_charts_it_and_replays_it() {
         if items.len() == 3 && items.iter().all(|v| v["link"] == "connected") {
             break;
         }
-        assert!(Instant::now() < deadline, "vehicles not connected: {}", v.text);
+        assert!(
+            Instant::now() < deadline,
+            "vehicles not connected: {}",
+            v.text
+        );
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
 
     let page = Browser::launch(WIDTH, HEIGHT).await;
-    page.navigate(&format!("http://{addr}/#token={TOKEN}")).await;
+    page.navigate(&format!("http://{addr}/#token={TOKEN}"))
+        .await;
     let long = Duration::from_secs(60);
     page.wait_for(
         "the configuration and the examples loaded",
@@ -316,9 +293,6 @@ async fn the_dashboard_flies_a_mission_in_3d_charts_it_and_replays_it() {
     );
 
     drop(page);
-    stop.store(true, Ordering::SeqCst);
-    sim_thread.join().unwrap();
-    server.stop().await.unwrap();
-    gateway.stop();
-    gateway_thread.join().unwrap();
+    sim.stop();
+    station.stop().await;
 }

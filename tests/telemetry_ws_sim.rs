@@ -1,7 +1,10 @@
 //! The telemetry websocket during a real mission: the simulator core in this process (on its
 //! own thread, real time, UDP on loopback), the real gateway, the real API; a websocket client
-//! reads the vehicles, the payload and the mission's phases while the team flies.
+//! reads the vehicles, the payload, the mission's phases and its control steps while the team
+//! flies, and the mission's track and tlog are read back over HTTP afterwards.
 
+#[path = "common/live.rs"]
+mod live;
 #[path = "common/lockstep.rs"]
 mod lockstep;
 #[path = "common/sim_process.rs"]
@@ -10,17 +13,11 @@ mod sim_process;
 mod support;
 
 use axum::http::Method;
-use firmware_sim::runner::{Endpoints, RunOptions, run_realtime};
-use firmware_sim::{Scenario, Sim};
 use futures_util::StreamExt;
-use lockstep::{lab_sim, start_of};
+use live::{LiveSim, LiveStation};
+use lockstep::start_of;
 use serde_json::{Value, json};
-use sim_process::lab_on_ports;
-use skyhook::gateway::mission::MissionControl;
-use skyhook::gateway::runtime::start_udp;
 use std::collections::BTreeSet;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use support::TOKEN;
 use tokio_tungstenite::tungstenite::Message;
@@ -44,22 +41,52 @@ async fn http(
     answer.json
 }
 
+/// A frame of a following mission carries the step the dashboard plots: errors, three tensions
+/// and cone coordinates, the setpoint last commanded to every vehicle, the landed state.
+fn check_step(f: &Value) {
+    let step = &f["step"];
+    let errors = &step["errors"];
+    assert_eq!(errors["robot_m"].as_array().unwrap().len(), 3, "{step}");
+    for e in errors["robot_m"].as_array().unwrap() {
+        let e = e.as_f64().unwrap();
+        assert!((0.0..0.5).contains(&e), "robot error {e} m: {step}");
+    }
+    assert!(errors["payload_com_m"].as_f64().unwrap() < 0.5, "{step}");
+    assert!(
+        errors["payload_orientation_deg"].as_f64().unwrap() < 30.0,
+        "{step}"
+    );
+    let cone_min: Vec<f64> = step["cone_min"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let margin = step["cone_margin"].as_f64().unwrap();
+    assert_eq!(cone_min.len(), 3);
+    assert!(
+        (cone_min.iter().copied().fold(f64::INFINITY, f64::min) - margin).abs() < 1e-12,
+        "the margin is the smallest cone coordinate: {step}"
+    );
+    assert_eq!(step["tensions_n"].as_array().unwrap().len(), 3, "{step}");
+    for (v, s) in f["vehicles"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(f["setpoints"].as_array().unwrap())
+    {
+        assert_eq!(v["landed_state"], "in_air", "{v}");
+        let thrust = s["commanded"]["thrust"].as_f64().unwrap();
+        assert!((0.05..0.95).contains(&thrust), "thrust {thrust}: {s}");
+        assert!(s["commanded"]["t_s"].as_f64().unwrap() <= f["time_s"].as_f64().unwrap());
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn telemetry_streams_while_the_team_flies() {
     let base = 40_000 + (std::process::id() % 300) as u16 * 64;
-    let mut lab = lab_on_ports(base);
-    let dir = tempfile::tempdir().unwrap();
-    lab.api.data_dir = dir.path().join("data").display().to_string();
-    lab.mission.tlog_dir = dir.path().join("logs").display().to_string();
-    lab.api.bind = "127.0.0.1:0".parse().unwrap();
-    lab.api.token = Some(TOKEN.into());
-    let lab = Arc::new(lab);
-
-    let (gateway, gateway_thread) = start_udp(lab.clone()).unwrap();
-    let server = skyhook::api::start(lab.clone(), Arc::new(gateway.clone()))
-        .await
-        .unwrap();
-    let addr = server.local_addr();
+    let station = LiveStation::start(base, TOKEN).await;
+    let (lab, addr) = (station.lab.clone(), station.addr);
 
     // Plan the 120 deg turn (two waypoints, short) through the API.
     let example = http(addr, Method::GET, "/api/v1/examples/rotate120", None).await;
@@ -74,22 +101,7 @@ async fn telemetry_streams_while_the_team_flies() {
     let plan: skyhook::planning::Plan = serde_json::from_value(planned["plan"].clone()).unwrap();
 
     // The simulator in this process, hovering at the plan's start, over UDP in real time.
-    let stop = Arc::new(AtomicBool::new(false));
-    let sim_thread = {
-        let lab = lab.clone();
-        let stop = stop.clone();
-        let robots = start_of(&plan);
-        std::thread::spawn(move || {
-            let cfg = lab_sim();
-            let mut sim = Sim::new(&lab, &cfg, &Scenario::hover(robots)).unwrap();
-            let endpoints = Endpoints::from_configs(&lab, &cfg, 3);
-            let options = RunOptions {
-                status_period_s: 0.0,
-                ..RunOptions::default()
-            };
-            run_realtime(&mut sim, &endpoints, &options, &stop, |_| {}).unwrap();
-        })
-    };
+    let sim = LiveSim::hover(lab.clone(), start_of(&plan));
 
     let mut req = format!("ws://{addr}/api/v1/telemetry")
         .into_client_request()
@@ -139,6 +151,8 @@ async fn telemetry_streams_while_the_team_flies() {
     let mut frames = 0;
     let mut offboard_seen = false;
     let mut margins = Vec::new();
+    let mut steps_following = 0;
+    let mut rates_following = Vec::new();
     let deadline = Instant::now() + Duration::from_secs(60);
     let last = loop {
         let f = next().await;
@@ -153,6 +167,18 @@ async fn telemetry_streams_while_the_team_flies() {
             .all(|v| v["mode_name"] == "OFFBOARD");
         if let Some(m) = f["payload"]["cone_margin"].as_f64() {
             margins.push(m);
+        }
+        // What the dashboard plots comes with every frame of a flying mission.
+        if f["step"]["phase"] == "following" {
+            steps_following += 1;
+            check_step(&f);
+            rates_following.extend(
+                f["setpoints"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|s| s["rate_hz"].as_f64().unwrap()),
+            );
         }
         if f["mission"]["phase"] == "completed" {
             break f;
@@ -175,15 +201,70 @@ async fn telemetry_streams_while_the_team_flies() {
     assert!(!margins.is_empty());
     assert_eq!(last["vehicles"].as_array().unwrap().len(), 3);
     assert!(last["payload"]["measured"]["position"].is_array());
+    assert!(steps_following > 20, "{steps_following} following steps");
+    // The setpoint rate of the last second, per vehicle, at control.rate_hz once streaming.
+    rates_following.sort_by(f64::total_cmp);
+    let median = rates_following[rates_following.len() / 2];
+    assert!(
+        (median - lab.control.rate_hz).abs() <= 1.0,
+        "median setpoint rate {median} Hz"
+    );
     // The store recorded it too.
     let stored = http(addr, Method::GET, &format!("/api/v1/missions/{id}"), None).await;
     assert_eq!(stored["status"]["phase"], "completed", "{stored}");
     assert_eq!(stored["final"], true);
+    // And the station its track, one record per control step, beside the tlog.
+    let track = http(
+        addr,
+        Method::GET,
+        &format!("/api/v1/missions/{id}/track?max_points=20000"),
+        None,
+    )
+    .await;
+    let samples = track["samples"].as_array().unwrap();
+    assert_eq!(track["stride"], 1);
+    assert_eq!(
+        samples.len() as u64,
+        track["total_samples"].as_u64().unwrap()
+    );
+    let following = samples.iter().filter(|s| s["phase"] == "following").count();
+    let duration = stored["status"]["metrics"]["duration_s"].as_f64().unwrap();
+    let expected = duration * lab.control.rate_hz;
+    assert!(
+        (following as f64 - expected).abs() <= 0.1 * expected + 2.0,
+        "{following} following steps recorded in {duration} s"
+    );
+    assert_eq!(
+        stored["status"]["metrics"]["samples"].as_u64().unwrap() as usize,
+        following,
+        "the metrics average the recorded steps"
+    );
+    for w in samples.windows(2) {
+        assert!(
+            w[1]["t_s"].as_f64() > w[0]["t_s"].as_f64(),
+            "time goes forward"
+        );
+    }
+    let files = skyhook::gateway::track::MissionFiles::of(&lab, &id);
+    assert!(files.track.exists() && files.tlog.exists(), "{files:?}");
+    let tlog = support::http(
+        addr,
+        Method::GET,
+        &format!("/api/v1/missions/{id}/tlog"),
+        None,
+        true,
+    )
+    .await
+    .expect(200);
+    assert_eq!(
+        tlog.headers["content-length"],
+        std::fs::metadata(&files.tlog)
+            .unwrap()
+            .len()
+            .to_string()
+            .as_str()
+    );
 
-    stop.store(true, Ordering::SeqCst);
-    sim_thread.join().unwrap();
-    server.stop().await.unwrap();
-    gateway.stop();
-    gateway_thread.join().unwrap();
-    let _ = gateway.telemetry();
+    sim.stop();
+    station.stop().await;
 }

@@ -201,12 +201,7 @@ export class Scene3D {
     this.scene.add(new THREE.AxesHelper(0.3));
     this.floor = new THREE.Group();
     this.scene.add(this.floor);
-    this.vehicles = [];
-    this.drops = [];
-    this.cables = [];
-    this.goals = [];
-    this.trails = [];
-    this.plannedRobots = [];
+    this.forgetTeam();
     this.payloadTrail = new Trail(MEASURED);
     this.scene.add(this.payloadTrail.line.line);
     this.measured = new Plate(MEASURED, 0.55, false);
@@ -223,18 +218,23 @@ export class Scene3D {
     this.resize();
   }
 
-  /** Builds the models of a team of `n` vehicles (the configuration's team). */
-  setTeam(n) {
-    if (n === this.vehicles.length) return;
-    for (const o of [...this.vehicles, ...this.cables, ...this.goals]) this.scene.remove(o);
-    for (const t of this.trails) this.scene.remove(t.line.line);
-    for (const p of [...this.plannedRobots, ...this.drops]) this.scene.remove(p.line);
+  /** Empties the per-vehicle model lists (the scene's objects are the caller's to remove). */
+  forgetTeam() {
     this.vehicles = [];
     this.drops = [];
     this.cables = [];
     this.goals = [];
     this.trails = [];
     this.plannedRobots = [];
+  }
+
+  /** Builds the models of a team of `n` vehicles (the configuration's team). */
+  setTeam(n) {
+    if (n === this.vehicles.length) return;
+    for (const o of [...this.vehicles, ...this.cables, ...this.goals]) this.scene.remove(o);
+    for (const t of this.trails) this.scene.remove(t.line.line);
+    for (const p of [...this.plannedRobots, ...this.drops]) this.scene.remove(p.line);
+    this.forgetTeam();
     for (let i = 0; i < n; i++) {
       const colour = robotColour(i);
       const vehicle = vehicleModel(colour);

@@ -573,7 +573,10 @@ fn track_schemas(add: &mut impl FnMut(&str, Value)) {
         "TrackErrors",
         object(
             &[
-                ("robot_m", vec3("each robot's distance from its planned position (m)")),
+                (
+                    "robot_m",
+                    vec3("each robot's distance from its planned position (m)"),
+                ),
                 ("payload_com_m", number()),
                 ("payload_orientation_deg", number()),
             ],
@@ -589,7 +592,10 @@ fn track_schemas(add: &mut impl FnMut(&str, Value)) {
         ("payload", r("EulerPose")),
         ("desired", r("EulerPose")),
         ("tensions_n", or_null(vec3("N"))),
-        ("eta", or_null(mat3("cone coordinates eta_ij, row i: cable i"))),
+        (
+            "eta",
+            or_null(mat3("cone coordinates eta_ij, row i: cable i")),
+        ),
         ("cone_min", or_null(vec3("min_j eta_ij per cable"))),
         ("cone_margin", number_or_null()),
         ("errors", r("TrackErrors")),
@@ -601,7 +607,10 @@ fn track_schemas(add: &mut impl FnMut(&str, Value)) {
             &[
                 ("t_s", number()),
                 ("attitude_rad", vec3("roll, pitch, yaw of the body in W")),
-                ("thrust", json!({ "type": "number", "description": "normalized, 0..1" })),
+                (
+                    "thrust",
+                    json!({ "type": "number", "description": "normalized, 0..1" }),
+                ),
             ],
             &[],
         ),
@@ -618,7 +627,10 @@ fn track_schemas(add: &mut impl FnMut(&str, Value)) {
     );
     let mut point = step.to_vec();
     point.extend([
-        ("attitudes_rad", array(or_null(vec3("roll, pitch, yaw in W")))),
+        (
+            "attitudes_rad",
+            array(or_null(vec3("roll, pitch, yaw in W"))),
+        ),
         ("setpoints", array(r("VehicleSetpoint"))),
         ("payload_attachments_m", r("FrameAttachments")),
     ]);

@@ -889,8 +889,14 @@ impl MissionExecutor {
             robots_m: q.each_ref().map(point),
             goals_m: goals.each_ref().map(point),
             payload: pose.to_euler_pose(),
-            desired: self.view.desired_payload.unwrap_or_else(|| pose.to_euler_pose()),
-            tensions_n: self.view.tensions_n.filter(|t| t.iter().all(|x| x.is_finite())),
+            desired: self
+                .view
+                .desired_payload
+                .unwrap_or_else(|| pose.to_euler_pose()),
+            tensions_n: self
+                .view
+                .tensions_n
+                .filter(|t| t.iter().all(|x| x.is_finite())),
             eta: finite.then_some(cone.eta),
             cone_min: finite.then(|| std::array::from_fn(|i| cone.robot_margin(i))),
             cone_margin: cone.margin.is_finite().then_some(cone.margin),

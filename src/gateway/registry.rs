@@ -275,8 +275,14 @@ mod tests {
         assert_eq!(v.landed_state, None, "unknown until the vehicle says");
         for (mav, want) in [
             (MavLandedState::MAV_LANDED_STATE_IN_AIR, LandedState::InAir),
-            (MavLandedState::MAV_LANDED_STATE_ON_GROUND, LandedState::OnGround),
-            (MavLandedState::MAV_LANDED_STATE_LANDING, LandedState::Landing),
+            (
+                MavLandedState::MAV_LANDED_STATE_ON_GROUND,
+                LandedState::OnGround,
+            ),
+            (
+                MavLandedState::MAV_LANDED_STATE_LANDING,
+                LandedState::Landing,
+            ),
         ] {
             let msg = MavMessage::EXTENDED_SYS_STATE(EXTENDED_SYS_STATE_DATA {
                 vtol_state: MavVtolState::MAV_VTOL_STATE_UNDEFINED,

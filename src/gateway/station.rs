@@ -50,6 +50,19 @@ pub enum StationError {
     },
 }
 
+/// The heartbeat the ground station sends every `network.heartbeat_period_s`: a GCS, no
+/// autopilot, active.
+pub fn gcs_heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
 /// Counters of one link.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct LinkCounters {
@@ -426,14 +439,7 @@ impl GroundStation {
     }
 
     fn send_heartbeats(&mut self) {
-        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-            custom_mode: 0,
-            mavtype: MavType::MAV_TYPE_GCS,
-            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-            base_mode: MavModeFlag::empty(),
-            system_status: MavState::MAV_STATE_ACTIVE,
-            mavlink_version: 3,
-        });
+        let hb = gcs_heartbeat();
         for i in 0..self.vehicles.len() {
             self.send(i, &hb);
         }

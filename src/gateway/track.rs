@@ -384,7 +384,11 @@ mod tests {
 
     #[test]
     fn errors_are_distances_and_the_rotation_angle() {
-        let q = [Vec3::new(0.0, 0.0, 2.0), Vec3::new(1.0, 0.0, 2.0), Vec3::new(0.5, 0.9, 2.0)];
+        let q = [
+            Vec3::new(0.0, 0.0, 2.0),
+            Vec3::new(1.0, 0.0, 2.0),
+            Vec3::new(0.5, 0.9, 2.0),
+        ];
         let mut planned = q;
         planned[1].x += 0.3;
         planned[2].z -= 0.4;

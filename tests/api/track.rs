@@ -10,14 +10,12 @@ use axum::http::{Method, Request, StatusCode, header};
 use serde_json::json;
 use skyhook::config::Config;
 use skyhook::gateway::mission::MissionPhase;
+use skyhook::gateway::station::gcs_heartbeat;
 use skyhook::gateway::track::{
     CommandedSetpoint, MissionFiles, StepSample, TrackErrors, TrackRecord, TrackWriter,
     VehicleSetpoint,
 };
 use skyhook::link::codec::Encoder;
-use skyhook::link::common::{
-    HEARTBEAT_DATA, MavAutopilot, MavMessage, MavModeFlag, MavState, MavType,
-};
 use skyhook::link::tlog::{TlogWriter, read_tlog};
 use skyhook::mechanics::{EulerPose, Payload};
 use std::net::SocketAddr;
@@ -76,9 +74,13 @@ fn config_in(dir: &std::path::Path) -> Config {
 
 /// Starts a mission of the rotate120 example through the API; returns its id.
 async fn start_mission(app: &TestApp) -> String {
-    let t = post(&app.router, "/api/v1/trajectories", &example_upload("rotate120"))
-        .await
-        .expect(201);
+    let t = post(
+        &app.router,
+        "/api/v1/trajectories",
+        &example_upload("rotate120"),
+    )
+    .await
+    .expect(201);
     let p = post(
         &app.router,
         "/api/v1/plans",
@@ -161,7 +163,12 @@ async fn a_missions_track_is_decimated_with_its_payload_triangles() {
     assert_eq!(some.json["total_samples"], 250);
 
     // Bad queries name the parameter; unknown missions are 404 naming the id.
-    for q in ["max_points=1", "max_points=20001", "max_points=abc", "points=5"] {
+    for q in [
+        "max_points=1",
+        "max_points=20001",
+        "max_points=abc",
+        "points=5",
+    ] {
         let a = get(&app.router, &format!("{uri}?{q}")).await;
         assert_eq!(a.status.as_u16(), 422, "{q}: {}", a.text);
         if q.starts_with("max_points") {
@@ -188,14 +195,7 @@ async fn a_missions_tlog_downloads_as_a_file() {
     let files = MissionFiles::of(&config, &id);
     let mut log = TlogWriter::create(&files.tlog).unwrap();
     let mut encoder = Encoder::new(255, 190);
-    let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-        custom_mode: 0,
-        mavtype: MavType::MAV_TYPE_GCS,
-        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-        base_mode: MavModeFlag::empty(),
-        system_status: MavState::MAV_STATE_ACTIVE,
-        mavlink_version: 3,
-    });
+    let hb = gcs_heartbeat();
     for k in 0..5000u64 {
         log.write_frame(1_700_000_000_000_000 + 1000 * k, &encoder.encode(&hb))
             .unwrap();

@@ -246,8 +246,11 @@ impl Browser {
     /// has loaded, it counts as false); panics after `timeout`, showing `explain` evaluated then.
     pub async fn wait_for(&self, what: &str, expr: &str, timeout: Duration, explain: &str) {
         let deadline = Instant::now() + timeout;
-        let guarded = format!("(() => {{ try {{ return ({expr}); }} catch (e) {{ return false; }} }})()");
-        let explain = format!("(() => {{ try {{ return ({explain}); }} catch (e) {{ return String(e); }} }})()");
+        let guarded =
+            format!("(() => {{ try {{ return ({expr}); }} catch (e) {{ return false; }} }})()");
+        let explain = format!(
+            "(() => {{ try {{ return ({explain}); }} catch (e) {{ return String(e); }} }})()"
+        );
         loop {
             let v = self.eval(&guarded).await;
             let truthy = match &v {
@@ -287,7 +290,8 @@ impl Browser {
         self.set_viewport(width, full.max(height)).await;
         // Let the page lay out and the charts and the scene redraw at the new size.
         tokio::time::sleep(Duration::from_millis(800)).await;
-        let clip = json!({"x": 0, "y": 0, "width": width, "height": full.max(height), "scale": scale});
+        let clip =
+            json!({"x": 0, "y": 0, "width": width, "height": full.max(height), "scale": scale});
         let shot = self
             .call(
                 "Page.captureScreenshot",
