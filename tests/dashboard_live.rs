@@ -97,7 +97,8 @@ fn set_value(id: &str, value: &str) -> String {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_dashboard_flies_a_mission_in_3d_charts_it_and_replays_it() {
-    let base = 41_000 + (std::process::id() % 300) as u16 * 64;
+    // The ports of telemetry_ws_sim.rs shifted by 32: the two never collide.
+    let base = 40_032 + (std::process::id() % 300) as u16 * 64;
     let station = LiveStation::start(base, TOKEN).await;
     let (lab, addr) = (station.lab.clone(), station.addr);
 

@@ -53,7 +53,7 @@ function planPaths(record) {
   if (!record) return null;
   const w = record.plan.waypoints;
   return {
-    robots: Array.from({ length: state.team || 3 }, (_, i) => w.map((x) => x.robots[i])),
+    robots: Array.from({ length: state.team }, (_, i) => w.map((x) => x.robots[i])),
     payload: w.map((x) => x.pose.position),
   };
 }
@@ -129,7 +129,7 @@ function onFrame(frame) {
   $("gateway-time").textContent = ui.fmt(frame.time_s, 1);
   ui.renderVehicles(frame.vehicles, frame.setpoints);
   ui.renderMission(frame.mission);
-  ui.renderPayload(frame.payload, state.limits);
+  ui.renderPayload(frame.payload, state.limits, state.team);
   const m = frame.mission;
   $("abort").disabled = !m || frame.mission_final === true;
   if ((m ? m.id : null) !== state.live.missionId) onMissionChange(m);
@@ -531,7 +531,7 @@ function init() {
   for (const b of document.querySelectorAll("[data-preset]")) {
     b.addEventListener("click", () => scene.preset(b.dataset.preset));
   }
-  ui.renderPayload(null, state.limits);
+  ui.renderPayload(null, state.limits, state.team);
   setInterval(() => {
     if (state.live.missionId && !state.live.final) refreshMissions();
   }, MISSIONS_REFRESH_MS);

@@ -212,7 +212,7 @@ export class Scene3D {
 
     this.lambdaMax = 1;
     this.setWorkspace([-3.35, -2.2, 0], [3.35, 2.2, 2.75]);
-    this.setTeam(3);
+
     this.preset("orbit");
     new ResizeObserver(() => this.resize()).observe(container);
     this.resize();

@@ -110,14 +110,15 @@ export function renderMission(m) {
   $("mission-events").replaceChildren(...events);
 }
 
-/** The payload panel: cone margin with its thresholds, tensions against lambda_max. */
-export function renderPayload(payload, limits) {
+/** The payload panel: cone margin with its thresholds, the `team`'s cable tensions against
+ * lambda_max. */
+export function renderPayload(payload, limits, team) {
   const margin = payload ? payload.cone_margin : null;
   const value = $("cone-margin");
   value.textContent = fmt(margin, 3);
   value.classList.toggle("warn", margin != null && margin < limits.coneDelta);
   value.classList.toggle("bad", margin != null && margin < limits.coneFailsafe);
-  const tensions = (payload && payload.tensions_n) || [null, null, null];
+  const tensions = (payload && payload.tensions_n) || Array(team).fill(null);
   const bars = tensions.map((t, i) => {
     const row = document.createElement("div");
     row.className = "bar";

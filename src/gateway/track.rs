@@ -328,7 +328,7 @@ pub fn read_track(path: &Path, max_points: usize) -> Result<DecimatedTrack, Trac
         if line.is_empty() {
             continue;
         }
-        let keep = k % stride == 0 || k + 1 == lines;
+        let keep = k.is_multiple_of(stride) || k + 1 == lines;
         k += 1;
         if !keep {
             continue;
