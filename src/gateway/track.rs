@@ -310,7 +310,8 @@ pub fn stride_for(total: usize, max_points: usize) -> usize {
 }
 
 /// Reads the track at `path`, keeping at most `max_points` records (evenly spaced, the last
-/// one always). Two passes: the first counts the lines, the second parses only those kept.
+/// one always). Two passes: the first counts the lines, the second parses only those kept (and
+/// ignores lines appended in between, while the mission flies).
 pub fn read_track(path: &Path, max_points: usize) -> Result<DecimatedTrack, TrackError> {
     let open = || File::open(path).map(BufReader::new).map_err(io_error(path));
     let mut lines = 0usize;
@@ -327,6 +328,10 @@ pub fn read_track(path: &Path, max_points: usize) -> Result<DecimatedTrack, Trac
         let line = line.map_err(io_error(path))?;
         if line.is_empty() {
             continue;
+        }
+        if k == lines {
+            // Appended since the count (the mission is flying): left for the next read.
+            break;
         }
         let keep = k.is_multiple_of(stride) || k + 1 == lines;
         k += 1;
