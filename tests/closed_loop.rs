@@ -10,7 +10,7 @@
 #[path = "common/lockstep.rs"]
 mod lockstep;
 
-use lockstep::{Lockstep, lab_sim, plan_example, start_of};
+use lockstep::{Lockstep, LockstepChecks, lab_sim, plan_example, start_of};
 use skyhook::config::Config;
 use skyhook::gateway::commands::{CommandOutcome, CommandRequest};
 use skyhook::gateway::mission::MissionPhase;
@@ -29,8 +29,9 @@ fn flies_the_circle_end_to_end_with_the_labs_realism() {
     let lab = Config::default();
     let plan = plan_example(&lab, "circle", Metric::Distance);
     let dir = tlog_dir("circle");
-    let mut ls = Lockstep::new(lab, lab_sim(), start_of(&plan), &dir);
-    ls.connect(5.0);
+    let mut ls =
+        Lockstep::new(lab, lab_sim(), start_of(&plan), &dir).expect("the lockstep loop starts");
+    ls.connect(5.0).expect("the links come up");
     ls.station
         .start_mission("circle-1".into(), plan.clone())
         .unwrap();
@@ -126,8 +127,9 @@ fn a_cut_link_makes_the_whole_team_hold_and_the_payload_stays_up() {
     let lab = Config::default();
     let plan = plan_example(&lab, "circle", Metric::Distance);
     let dir = tlog_dir("cut");
-    let mut ls = Lockstep::new(lab, lab_sim(), start_of(&plan), &dir);
-    ls.connect(5.0);
+    let mut ls =
+        Lockstep::new(lab, lab_sim(), start_of(&plan), &dir).expect("the lockstep loop starts");
+    ls.connect(5.0).expect("the links come up");
     ls.station.start_mission("cut-1".into(), plan).unwrap();
     // Fly 20 s, then cut vehicle 2's link (both directions).
     ls.run(20.0, |_| true);
@@ -172,8 +174,9 @@ fn denied_and_unanswered_commands_are_reported_after_their_retries() {
     let lab = Config::default();
     let plan = plan_example(&lab, "circle", Metric::Distance);
     let dir = tlog_dir("cmd");
-    let mut ls = Lockstep::new(lab, lab_sim(), start_of(&plan), &dir);
-    ls.connect(5.0);
+    let mut ls =
+        Lockstep::new(lab, lab_sim(), start_of(&plan), &dir).expect("the lockstep loop starts");
+    ls.connect(5.0).expect("the links come up");
     // OFFBOARD without a setpoint stream: PX4 refuses it.
     let offboard = CommandRequest::set_mode(Px4Mode::Offboard, 1, 1);
     ls.station.command(0, offboard).unwrap();
@@ -221,8 +224,9 @@ fn follow_time_s(traj: &skyhook::planning::Trajectory, name: &str) -> f64 {
     let options = skyhook::planning::PlanOptions::from_config(&lab.planner, Metric::Distance);
     let plan = std::sync::Arc::new(skyhook::planning::plan(&lab, traj, &options).unwrap());
     let dir = tlog_dir(name);
-    let mut ls = Lockstep::new(lab, lab_sim(), start_of(&plan), &dir);
-    ls.connect(5.0);
+    let mut ls =
+        Lockstep::new(lab, lab_sim(), start_of(&plan), &dir).expect("the lockstep loop starts");
+    ls.connect(5.0).expect("the links come up");
     ls.station.start_mission(name.into(), plan).unwrap();
     ls.run(200.0, |l| l.station.mission_active());
     let m = ls.station.mission().unwrap();

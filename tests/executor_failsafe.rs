@@ -8,7 +8,7 @@
 mod lockstep;
 
 use firmware_sim::SimConfig;
-use lockstep::{Lockstep, plan_example, start_of};
+use lockstep::{Lockstep, LockstepChecks, plan_example, start_of};
 use skyhook::config::Config;
 use skyhook::gateway::mission::{MissionPhase, MissionStatus};
 use skyhook::link::px4::Px4Mode;
@@ -47,8 +47,9 @@ fn flight(name: &str, lab: impl FnOnce(&mut Config), sim: impl FnOnce(&mut SimCo
     sim(&mut sim_cfg);
     let plan = plan_example(&config, "line", Metric::Distance);
     let dir = std::env::temp_dir().join(format!("skyhook-fs-{name}-{}", std::process::id()));
-    let mut ls = Lockstep::new(config, sim_cfg, start_of(&plan), &dir.display().to_string());
-    ls.connect(5.0);
+    let mut ls = Lockstep::new(config, sim_cfg, start_of(&plan), &dir.display().to_string())
+        .expect("the lockstep loop starts");
+    ls.connect(5.0).expect("the links come up");
     ls.station.start_mission(name.into(), plan).unwrap();
     ls
 }

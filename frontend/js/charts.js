@@ -31,7 +31,8 @@ function value(x) {
 }
 
 /**
- * The mission charts. `limits`: { maxTension (N, lambda_max), coneDelta (the planner's
+ * The mission charts (the errors are those of the paper report: cross-track and along-track per
+ * robot, the payload against the equilibrium of the planned configuration). `limits`: { maxTension (N, lambda_max), coneDelta (the planner's
  * threshold), coneFailsafe (the team failsafe's) }. Each chart: id, title, y unit, its series
  * after x, and `values(sample)` giving one value per series.
  */
@@ -39,9 +40,15 @@ export function missionCharts(team, limits) {
   return [
     {
       id: "robot-error",
-      title: "Robot error, cross-track (m)",
-      series: robotSeries(team, "robot"),
-      values: (s) => perRobot(team, s.errors && s.errors.robot_m),
+      title: "Robot error (m): cross-track, along-track dashed",
+      series: [
+        ...robotSeries(team, "robot"),
+        ...robotSeries(team, "along").map((x) => ({ ...x, dash: [4, 3], width: 1 })),
+      ],
+      values: (s) => [
+        ...perRobot(team, s.errors && s.errors.robot_m),
+        ...perRobot(team, s.errors && s.errors.robot_along_track_m),
+      ],
     },
     {
       id: "payload-com-error",

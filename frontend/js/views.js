@@ -95,6 +95,7 @@ export function renderMission(m) {
   $("mission-tlog").textContent = (m && m.tlog) || "–";
   const k = (m && m.metrics) || {};
   $("m-robot").textContent = fmt(k.robot_rms_m, 3);
+  $("m-along").textContent = fmt(k.robot_along_track_rms_m, 3);
   $("m-com").textContent = fmt(k.payload_com_rms_m, 3);
   $("m-orient").textContent = fmt(k.payload_orientation_rms_deg, 2);
   $("m-cone").textContent = fmt(k.min_cone_margin, 3);
@@ -187,6 +188,7 @@ export function renderMissions(missions, selected, onOpen) {
     cell(tr, shortTime(m.created_at));
     cell(tr, fmt(k.duration_s, 1), "num");
     cell(tr, fmt(k.robot_rms_m, 3), "num");
+    cell(tr, fmt(k.robot_along_track_rms_m, 3), "num");
     cell(tr, fmt(k.payload_com_rms_m, 3), "num");
     cell(tr, fmt(k.payload_orientation_rms_deg, 2), "num");
     cell(tr, fmt(k.min_cone_margin, 3), "num");
@@ -198,7 +200,7 @@ export function renderMissions(missions, selected, onOpen) {
   if (rows.length === 0) {
     const tr = document.createElement("tr");
     tr.className = "empty";
-    cell(tr, "no missions yet").colSpan = 10;
+    cell(tr, "no missions yet").colSpan = 11;
     rows.push(tr);
   }
   body.replaceChildren(...rows);

@@ -265,6 +265,16 @@ fn schemas() -> Map<String, Value> {
         object(
             &[
                 ("index", count()),
+                (
+                    "trajectory_waypoint",
+                    json!({ "type": "integer", "minimum": 0,
+                            "description": "the trajectory waypoint the pose came from" }),
+                ),
+                (
+                    "trajectory_s",
+                    json!({ "type": "number", "minimum": 0,
+                            "description": "parameter along the trajectory (waypoint + fraction)" }),
+                ),
                 ("pose", r("EulerPose")),
                 ("params", vec3("free parameters (x1^, y1^, y2^)")),
                 ("robots", mat3("robot positions q_i in W (m)")),
@@ -286,7 +296,7 @@ fn schemas() -> Map<String, Value> {
                 ("samples_accepted", count()),
                 ("rejected", r("Rejections")),
             ],
-            &[("time_s", number())],
+            &[("time_s", number()), ("speed_m_s", number())],
         ),
     );
     add(
@@ -295,9 +305,11 @@ fn schemas() -> Map<String, Value> {
             &[
                 ("path_length", vec3("each robot's path length (m)")),
                 ("total_path_length", number()),
+                ("max_robot_step_m", number()),
                 ("min_cone_margin", number()),
                 ("min_eig_min", number()),
                 ("min_natural_frequency_hz", number()),
+                ("mean_natural_frequency_hz", number()),
                 ("max_tension", number()),
                 ("samples_tried", count()),
                 ("samples_accepted", count()),
@@ -313,6 +325,7 @@ fn schemas() -> Map<String, Value> {
                 ("metric", r("Metric")),
                 ("seed", count()),
                 ("samples_per_waypoint", count()),
+                ("trajectory_waypoints", count()),
                 ("waypoints", array(r("PlannedWaypoint"))),
                 ("totals", r("PlanTotals")),
             ],
@@ -373,6 +386,7 @@ fn schemas() -> Map<String, Value> {
         object(
             &[
                 ("robot_rms_m", number()),
+                ("robot_along_track_rms_m", number()),
                 ("payload_com_rms_m", number()),
                 ("payload_orientation_rms_deg", number()),
                 ("min_cone_margin", number_or_null()),
@@ -474,6 +488,7 @@ fn schemas() -> Map<String, Value> {
                 ("desired", or_null(r("EulerPose"))),
                 ("tensions_n", or_null(vec3("N"))),
                 ("cone_margin", number_or_null()),
+                ("equilibrium_cone_margin", number_or_null()),
             ],
             &[],
         ),
@@ -486,6 +501,7 @@ fn schemas() -> Map<String, Value> {
                 ("vehicles", array(r("VehicleState"))),
                 ("robots_m", array(or_null(vec3("W (m)")))),
                 ("robot_goals_m", array(or_null(vec3("W (m)")))),
+                ("robot_references_m", array(or_null(vec3("W (m)")))),
                 ("payload", r("PayloadTelemetry")),
                 ("mission", or_null(r("MissionStatus"))),
                 ("payload_attachments_m", r("FrameAttachments")),
@@ -575,7 +591,11 @@ fn track_schemas(add: &mut impl FnMut(&str, Value)) {
             &[
                 (
                     "robot_m",
-                    vec3("each robot's distance from its planned position (m)"),
+                    vec3("each robot's cross-track error, from q_i(s*) (m)"),
+                ),
+                (
+                    "robot_along_track_m",
+                    vec3("each robot's along-track lag, q_i(s*) behind q_i(s_ref) (m)"),
                 ),
                 ("payload_com_m", number()),
                 ("payload_orientation_deg", number()),
@@ -587,18 +607,21 @@ fn track_schemas(add: &mut impl FnMut(&str, Value)) {
         ("t_s", number()),
         ("phase", r("MissionPhase")),
         ("progress_s", number()),
+        ("reference_s", number_or_null()),
         ("robots_m", mat3("W (m)")),
-        ("goals_m", mat3("W (m)")),
+        ("goals_m", or_null(mat3("W (m)"))),
         ("payload", r("EulerPose")),
-        ("desired", r("EulerPose")),
+        ("desired", or_null(r("EulerPose"))),
         ("tensions_n", or_null(vec3("N"))),
         (
             "eta",
-            or_null(mat3("cone coordinates eta_ij, row i: cable i")),
+            or_null(mat3(
+                "cone coordinates eta_ij of the measured robots' equilibrium, row i: cable i",
+            )),
         ),
         ("cone_min", or_null(vec3("min_j eta_ij per cable"))),
         ("cone_margin", number_or_null()),
-        ("errors", r("TrackErrors")),
+        ("errors", or_null(r("TrackErrors"))),
     ];
     add("StepSample", object(&step, &[]));
     add(

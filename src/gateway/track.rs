@@ -33,25 +33,36 @@ pub const TRACK_SUFFIX: &str = ".track.jsonl";
 /// second.
 pub const RATE_WINDOW_S: f64 = 1.0;
 
-/// The team's errors against its references at one control step: the one mapping from a step
-/// to the errors the dashboard plots and the mission's RMS metrics (paper Table 1) average.
+/// The team's errors against its references at one following step: the one mapping from a
+/// step to the errors the dashboard plots and the mission's RMS metrics (paper Table 1)
+/// average.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct TrackErrors {
-    /// Each robot's distance from its planned position at the current progress, i.e. at the
-    /// closest point of the path (cross-track) (m).
+    /// Each robot's distance from the closest point q_i(s*) of its planned path, cross-track
+    /// (m).
     pub robot_m: [f64; 3],
-    /// Distance of the payload's centre of mass from the desired one (m).
+    /// Each robot's along-track lag: how far q_i(s*) is behind the time-indexed reference
+    /// q_i(s_ref) (m).
+    pub robot_along_track_m: [f64; 3],
+    /// Distance of the payload's centre of mass from its reference (m).
     pub payload_com_m: f64,
-    /// Angle between the payload's attitude and the desired one (deg).
+    /// Angle between the payload's attitude and its reference (deg).
     pub payload_orientation_deg: f64,
 }
 
 impl TrackErrors {
-    /// The errors of robots at `q` against their planned positions `planned`, and of the
-    /// payload at `pose` against `desired`.
-    pub fn between(q: &[Vec3; 3], planned: &[Vec3; 3], pose: &Pose, desired: &Pose) -> TrackErrors {
+    /// The errors of robots at `q` against the closest configuration `closest` = q(s*) and
+    /// the time-indexed `reference` = q(s_ref), and of the payload at `pose` against `desired`.
+    pub fn between(
+        q: &[Vec3; 3],
+        closest: &[Vec3; 3],
+        reference: &[Vec3; 3],
+        pose: &Pose,
+        desired: &Pose,
+    ) -> TrackErrors {
         TrackErrors {
-            robot_m: std::array::from_fn(|i| (q[i] - planned[i]).norm()),
+            robot_m: std::array::from_fn(|i| (q[i] - closest[i]).norm()),
+            robot_along_track_m: std::array::from_fn(|i| (reference[i] - closest[i]).norm()),
             payload_com_m: (pose.position_m - desired.position_m).norm(),
             payload_orientation_deg: rotation_angle_between(
                 &pose.world_from_body,
@@ -59,11 +70,6 @@ impl TrackErrors {
             )
             .to_degrees(),
         }
-    }
-
-    /// The mean over the robots of the squared robot error (m^2), what the robot RMS averages.
-    pub fn robot_mean_sq(&self) -> f64 {
-        self.robot_m.iter().map(|e| e * e).sum::<f64>() / 3.0
     }
 }
 
@@ -75,27 +81,30 @@ pub struct StepSample {
     pub t_s: f64,
     /// The mission's phase at this step.
     pub phase: MissionPhase,
-    /// Progress s along the plan, in [0, waypoints - 1].
+    /// Progress s* along the plan (the closest point), in [0, waypoints - 1].
     pub progress_s: f64,
+    /// The time-indexed reference's parameter s_ref (advances at the path speed while
+    /// following).
+    pub reference_s: Option<f64>,
     /// Robot positions from motion capture (m, world).
     pub robots_m: [[f64; 3]; 3],
     /// The goals the robots' laws drive to (m, world).
-    pub goals_m: [[f64; 3]; 3],
+    pub goals_m: Option<[[f64; 3]; 3]>,
     /// The payload's pose from motion capture.
     pub payload: EulerPose,
-    /// The payload pose the plan asks for at the current progress.
-    pub desired: EulerPose,
+    /// The payload's reference at s*: the equilibrium of the planned configuration q(s*).
+    pub desired: Option<EulerPose>,
     /// Cable tensions the statics predict at the measured configuration (N), when finite.
     pub tensions_n: Option<[f64; 3]>,
-    /// The nine cone coordinates eta_ij of Proposition 1 at the measured configuration (row i:
-    /// cable i), when finite.
+    /// The nine cone coordinates eta_ij of Proposition 1 of the measured robots about their
+    /// equilibrium (row i: cable i), what the team failsafe judges; when it is rigid.
     pub eta: Option<[[f64; 3]; 3]>,
-    /// The smallest cone coordinate of each cable, min_j eta_ij, when finite.
+    /// The smallest cone coordinate of each cable, min_j eta_ij.
     pub cone_min: Option<[f64; 3]>,
-    /// The cone margin (the smallest of all nine), when finite.
+    /// The cone margin (the smallest of all nine).
     pub cone_margin: Option<f64>,
-    /// The errors against the references.
-    pub errors: TrackErrors,
+    /// The errors against the references, while following.
+    pub errors: Option<TrackErrors>,
 }
 
 /// The attitude setpoint last sent to a vehicle, in the world frame.
@@ -368,19 +377,21 @@ mod tests {
                 t_s,
                 phase: MissionPhase::Following,
                 progress_s: t_s / 10.0,
+                reference_s: Some(t_s / 9.0),
                 robots_m: [[0.0, 0.0, 2.0], [1.0, 0.0, 2.0], [0.5, 0.9, 2.0]],
-                goals_m: [[0.0, 0.0, 2.0], [1.0, 0.0, 2.0], [0.5, 0.9, 2.0]],
+                goals_m: Some([[0.0, 0.0, 2.0], [1.0, 0.0, 2.0], [0.5, 0.9, 2.0]]),
                 payload: pose,
-                desired: pose,
+                desired: Some(pose),
                 tensions_n: Some([0.8, 0.8, 0.85]),
                 eta: Some([[0.1, 0.2, 0.3], [0.2, 0.1, 0.4], [0.5, 0.3, 0.05]]),
                 cone_min: Some([0.1, 0.1, 0.05]),
                 cone_margin: Some(0.05),
-                errors: TrackErrors {
+                errors: Some(TrackErrors {
                     robot_m: [0.01, 0.02, 0.03],
+                    robot_along_track_m: [0.04, 0.04, 0.05],
                     payload_com_m: 0.02,
                     payload_orientation_deg: 1.5,
-                },
+                }),
             },
             attitudes_rad: vec![Some([0.0, 0.01, 0.0]), None, Some([0.0; 3])],
             setpoints: vec![VehicleSetpoint::default(); 3],
@@ -394,9 +405,11 @@ mod tests {
             Vec3::new(1.0, 0.0, 2.0),
             Vec3::new(0.5, 0.9, 2.0),
         ];
-        let mut planned = q;
-        planned[1].x += 0.3;
-        planned[2].z -= 0.4;
+        let mut closest = q;
+        closest[1].x += 0.3;
+        closest[2].z -= 0.4;
+        let mut reference = closest;
+        reference[0].y += 0.25;
         let pose = Pose {
             position_m: Vec3::new(0.5, 0.3, 1.0),
             world_from_body: rotation_from_euler(0.0, 0.0, 0.2),
@@ -405,13 +418,14 @@ mod tests {
             position_m: Vec3::new(0.5, 0.3 + 0.05, 1.0),
             world_from_body: rotation_from_euler(0.0, 0.0, 0.2 + 10f64.to_radians()),
         };
-        let e = TrackErrors::between(&q, &planned, &pose, &desired);
+        let e = TrackErrors::between(&q, &closest, &reference, &pose, &desired);
         assert_eq!(e.robot_m[0], 0.0);
         assert!((e.robot_m[1] - 0.3).abs() < 1e-12);
         assert!((e.robot_m[2] - 0.4).abs() < 1e-12);
+        assert!((e.robot_along_track_m[0] - 0.25).abs() < 1e-12);
+        assert_eq!(e.robot_along_track_m[1..], [0.0, 0.0]);
         assert!((e.payload_com_m - 0.05).abs() < 1e-12);
         assert!((e.payload_orientation_deg - 10.0).abs() < 1e-9);
-        assert!((e.robot_mean_sq() - (0.09 + 0.16) / 3.0).abs() < 1e-12);
     }
 
     #[test]

@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use std::net::SocketAddr;
 use std::path::Path;
 
-/// Standard gravity (m/s^2), the `g0` of DESIGN.md.
+/// Standard gravity (m/s^2), the `g0` of docs/DESIGN.md.
 pub const GRAVITY_M_S2: f64 = 9.80665;
 
 /// Why a configuration was rejected.
@@ -91,7 +91,7 @@ pub struct Config {
     pub api: ApiConfig,
 }
 
-/// The payload plate and its cables (DESIGN Sect. 1). Attachment points are given in the payload
+/// The payload plate and its cables (docs/DESIGN.md Sect. 1). Attachment points are given in the payload
 /// frame B: P1 = 0, P2 = (x2p, 0, 0), P3 = (x3p, y3p, 0).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -128,7 +128,7 @@ impl Default for PayloadConfig {
     }
 }
 
-/// Feasibility limits: the set Q_M of the paper plus what real vehicles need (DESIGN Sect. 8).
+/// Feasibility limits: the set Q_M of the paper plus what real vehicles need (docs/DESIGN.md Sect. 8).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct LimitsConfig {
@@ -256,7 +256,7 @@ fn default_autopilot_component() -> u8 {
     1
 }
 
-/// MAVLink endpoints and link timing (DESIGN Sect. 10).
+/// MAVLink endpoints and link timing (docs/DESIGN.md Sect. 10).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct NetworkConfig {
@@ -340,7 +340,9 @@ pub struct ControlConfig {
     pub gain_k: [f64; 3],
     /// Robot speed limit applied to the law's output (m/s).
     pub max_speed_m_s: f64,
-    /// Path speed v_path in waypoints per second: the look-ahead is ds = v_path * dt.
+    /// Path speed v_path in trajectory waypoints per second, for segments without a time or
+    /// speed of their own: a segment the planner densified into n planned steps goes at
+    /// n * v_path planned waypoints per second, so densification does not change the timing.
     pub path_speed_wp_s: f64,
     /// Position PID proportional gain (N/m).
     pub pid_kp: f64,
@@ -395,6 +397,15 @@ pub struct PlannerConfig {
     pub param_min: [f64; 3],
     /// Upper bounds of (x1^, y1^, y2^) (dimensionless).
     pub param_max: [f64; 3],
+    /// Densification: the planner inserts poses between trajectory waypoints so that the
+    /// payload's centre of mass moves at most this far from one planned pose to the next (m).
+    pub max_pose_step_m: f64,
+    /// ... and the payload turns at most this much from one planned pose to the next (rad, the
+    /// angle of the relative rotation).
+    pub max_pose_step_rad: f64,
+    /// The largest move of any one robot between consecutive planned configurations (m), for
+    /// both metrics.
+    pub max_robot_step_m: f64,
 }
 
 impl Default for PlannerConfig {
@@ -404,6 +415,9 @@ impl Default for PlannerConfig {
             seed: 1,
             param_min: [-2.5, -2.0, -2.0],
             param_max: [0.75; 3],
+            max_pose_step_m: 0.1,
+            max_pose_step_rad: 0.1,
+            max_robot_step_m: 0.3,
         }
     }
 }
@@ -465,9 +479,14 @@ impl MissionConfig {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct FailsafeConfig {
-    /// Hold the team when the measured cone margin falls below this (dimensionless, may be
-    /// negative to tolerate measurement noise).
+    /// Hold the team when the cone margin of the measured robots' equilibrium (the direct
+    /// problem at the measured robot positions: Proposition 1 is about equilibria) falls below
+    /// this (dimensionless, may be negative to tolerate measurement noise).
     pub min_cone_margin: f64,
+    /// Hold the team when a cable is estimated slack: the measured distance between a robot and
+    /// its attachment point on the measured payload is shorter than the cable by more than this
+    /// (m; motion-capture noise and latency stay well below it).
+    pub slack_tolerance_m: f64,
     /// Hold the team when an estimated cable tension exceeds `limits.max_tension_n` times this.
     pub tension_factor: f64,
     /// A threshold must be crossed for this long before the failsafe fires (s).
@@ -478,6 +497,7 @@ impl Default for FailsafeConfig {
     fn default() -> Self {
         FailsafeConfig {
             min_cone_margin: -0.05,
+            slack_tolerance_m: 0.02,
             tension_factor: 1.5,
             persistence_s: 0.25,
         }
@@ -643,7 +663,7 @@ impl PayloadConfig {
             .unwrap_or([(self.x2p_m + self.x3p_m) / 3.0, self.y3p_m / 3.0])
     }
 
-    /// Barycentric weights (w1, w2, w3) of the centre of mass (DESIGN Sect. 1).
+    /// Barycentric weights (w1, w2, w3) of the centre of mass (docs/DESIGN.md Sect. 1).
     pub fn barycentric_weights(&self) -> [f64; 3] {
         let [xc, yc] = self.centre_of_mass();
         let w3 = yc / self.y3p_m;
@@ -966,6 +986,9 @@ impl PlannerConfig {
                 ));
             }
         }
+        positive("planner.max_pose_step_m", self.max_pose_step_m)?;
+        positive("planner.max_pose_step_rad", self.max_pose_step_rad)?;
+        positive("planner.max_robot_step_m", self.max_robot_step_m)?;
         Ok(())
     }
 }
@@ -973,6 +996,7 @@ impl PlannerConfig {
 impl FailsafeConfig {
     fn validate(&self) -> Result<(), ConfigError> {
         finite("failsafe.min_cone_margin", self.min_cone_margin)?;
+        positive("failsafe.slack_tolerance_m", self.slack_tolerance_m)?;
         positive("failsafe.tension_factor", self.tension_factor)?;
         non_negative("failsafe.persistence_s", self.persistence_s)?;
         Ok(())

@@ -264,7 +264,7 @@ pub async fn track(
         .map(|record| TrackPoint {
             payload_attachments_m: FrameAttachments {
                 measured: attachments(payload, Some(&record.step.payload)),
-                desired: attachments(payload, Some(&record.step.desired)),
+                desired: attachments(payload, record.step.desired.as_ref()),
             },
             record,
         })
