@@ -1172,6 +1172,7 @@ fn outcome_text(o: &CommandOutcome) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::frames::rotation_angle_between;
 
     #[test]
     fn a_cable_is_slack_only_beyond_the_tolerance() {
