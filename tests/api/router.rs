@@ -325,7 +325,9 @@ async fn plans_create_get_list_and_errors() {
     assert!(pid.starts_with("pln_"));
     assert_eq!(a.json["trajectory_id"], tid);
     let plan = &a.json["plan"];
-    assert_eq!(plan["waypoints"].as_array().unwrap().len(), 2);
+    // Two waypoints 120 deg apart, densified into 21 turns of at most 0.1 rad.
+    assert_eq!(plan["trajectory_waypoints"], 2);
+    assert_eq!(plan["waypoints"].as_array().unwrap().len(), 22);
     assert_eq!(plan["samples_per_waypoint"], 300);
     assert!(plan["totals"]["min_cone_margin"].as_f64().unwrap() >= 0.05);
     let one = get(&app.router, &format!("/api/v1/plans/{pid}"))
@@ -394,10 +396,17 @@ async fn an_infeasible_waypoint_is_a_422_naming_it_and_the_constraint() {
         .await
         .expect_error(422, "infeasible", Some("waypoints[3]"));
     let d = &e.json["error"]["details"];
+    // The first pose the ceiling excludes lies on the way up from waypoint 2 (densified), and
+    // the error names waypoint 3, the end of that segment.
     assert_eq!(d["waypoint"], 3);
+    let s = d["trajectory_s"].as_f64().unwrap();
+    assert!(s > 2.0 && s < 3.0, "{d}");
+    // Waypoint 2 is planned pose 4 (the 0.2 m segments before it are split in two).
+    assert!(d["pose"].as_u64().unwrap() > 4, "{d}");
     assert_eq!(d["samples"], 300);
     assert_eq!(d["dominant"], "workspace");
-    assert_eq!(d["rejected"]["workspace"], 300);
+    let by_workspace = d["rejected"]["workspace"].as_u64().unwrap();
+    assert!(by_workspace > 150 && by_workspace <= 300, "{d}");
     assert!(
         e.json["error"]["message"]
             .as_str()
@@ -421,7 +430,7 @@ async fn missions_start_one_at_a_time_abort_and_record() {
     assert!(mid.starts_with("msn_"));
     assert_eq!(a.json["live"], true);
     assert_eq!(a.json["status"]["phase"], "pending");
-    assert_eq!(a.json["status"]["waypoints"], 2);
+    assert_eq!(a.json["status"]["waypoints"], 22);
     assert_eq!(app.control.started(), std::slice::from_ref(&mid));
 
     // Only one flies: 409, and the refused mission is not kept.
