@@ -13,10 +13,10 @@
 //! |---|---|
 //! | [`config`] | [`SimConfig`]: physics rate, cable model, autopilot parameters, telemetry rates, realism knobs, fault and disturbance schedules |
 //! | [`physics`] | rigid bodies, the identified quadrotor model (Sect. 6.1), unilateral cables, payload plate, floor, one fixed step |
-//! | [`autopilot`] | the PX4-like autopilot: modes, arming, offboard rules and failsafe, HOLD/LAND controller, parameters, telemetry |
+//! | [`autopilot`] | the PX4-like autopilot, as strict as PX4: parameters, modes and failsafes, offboard monitor, estimator (external vision), land detector, position control, streams |
 //! | [`mocap`] | the motion-capture source (system 250, ODOMETRY per body) with noise and latency |
 //! | [`noise`] | Gaussian and Gauss-Markov processes of the realism knobs |
-//! | [`scenario`] | the hover start: payload placement and settling by the simulator's own physics |
+//! | [`scenario`] | the hover and ground starts: placement, where vision comes from, the motors' thrust curves |
 //! | [`sim`] | [`Sim`]: the sans-IO core on a virtual clock (`step`, `handle_datagram`, `poll_outbound`) |
 //! | [`runner`] | real time with UDP sockets, one per vehicle, explicit addressing |
 //!
@@ -34,5 +34,5 @@ pub mod scenario;
 pub mod sim;
 
 pub use config::SimConfig;
-pub use scenario::Scenario;
-pub use sim::{Destination, Outbound, Sim, SimError};
+pub use scenario::{Scenario, Start, VisionSource};
+pub use sim::{Destination, Outbound, ScenarioProblem, Sim, SimError};

@@ -8,7 +8,7 @@
 use anyhow::{Context, Result, bail};
 use clap::{Parser, ValueEnum};
 use firmware_sim::runner::{Endpoints, RunOptions, run_realtime};
-use firmware_sim::{Scenario, Sim, SimConfig};
+use firmware_sim::{Scenario, Sim, SimConfig, VisionSource};
 use nalgebra::Vector3;
 use skyhook_core::cli::parse_points;
 use skyhook_core::config::Config;
@@ -18,10 +18,23 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-#[derive(Debug, Clone, Copy, ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum ScenarioArg {
-    /// Armed and holding position, payload at rest under the vehicles.
+    /// Armed and holding position, payload at rest under the vehicles; vision from the
+    /// simulator's motion capture, the lab's origin set, linear motors (tests, stock tools).
     Hover,
+    /// Disarmed in HOLD on the floor around the payload, cables slack; vision and origin
+    /// from the ground station, non-linear motors with differing hover thrusts (as a lab starts).
+    Ground,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum VisionArg {
+    /// VISION ODOMETRY received on each vehicle's own link, as PX4 takes it.
+    Link,
+    /// The simulator's own motion capture, as if a bridge forwarded it.
+    #[value(name = "self")]
+    Mocap,
 }
 
 #[derive(Parser)]
@@ -46,8 +59,13 @@ struct Cli {
     /// How the run starts.
     #[arg(long, value_enum, default_value = "hover")]
     scenario: ScenarioArg,
+    /// Where each vehicle's external vision comes from. Omitted: `self` for hover, `link` for
+    /// ground.
+    #[arg(long, value_enum)]
+    vision: Option<VisionArg>,
     /// Vehicle positions in the world frame, z up (m): "x,y,z;x,y,z;x,y,z". Omitted: a hover
-    /// configuration over the middle of the workspace with the payload at 1 m.
+    /// configuration over the middle of the workspace with the payload at 1 m, or for ground
+    /// the vehicles on the floor around the payload.
     #[arg(long, allow_hyphen_values = true)]
     robots: Option<String>,
     /// Initial yaw of the vehicles (rad).
@@ -101,20 +119,36 @@ fn run(cli: Cli) -> Result<()> {
             .into_iter()
             .map(Vector3::from)
             .collect(),
-        None => Scenario::default_robots(&lab, cli.vehicles),
+        None => match cli.scenario {
+            ScenarioArg::Hover => Scenario::default_robots(&lab, cli.vehicles),
+            ScenarioArg::Ground => Scenario::default_ground_robots(&lab, cli.vehicles),
+        },
     };
     let mut scenario = match cli.scenario {
         ScenarioArg::Hover => Scenario::hover(robots),
+        ScenarioArg::Ground => Scenario::ground(robots),
     };
     scenario.yaw_rad = cli.yaw;
     scenario.payload = !cli.no_payload;
+    if let Some(v) = cli.vision {
+        scenario.vision = match v {
+            VisionArg::Link => VisionSource::Link,
+            VisionArg::Mocap => VisionSource::Mocap,
+        };
+    }
     let mut sim = Sim::new(&lab, &cfg, &scenario).context("building the simulation")?;
     let endpoints = Endpoints::from_configs(&lab, &cfg, cli.vehicles);
     if !cli.quiet {
         let s = sim.settle_report();
         println!(
-            "firmware-sim: {} vehicles, payload {} (settled in {:.1} s simulated), physics {} Hz",
+            "firmware-sim: {} vehicles, {:?} start, vision from {}, payload {} (settled in {:.1} s \
+             simulated), physics {} Hz",
             cli.vehicles,
+            cli.scenario,
+            match sim.vision_source() {
+                VisionSource::Link => "each vehicle's link",
+                VisionSource::Mocap => "the simulator's motion capture",
+            },
             if sim.payload().is_some() { "on" } else { "off" },
             s.time_s,
             cfg.physics.rate_hz

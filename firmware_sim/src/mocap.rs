@@ -74,10 +74,22 @@ impl MocapSource {
         now_s + 1e-9 >= self.next_s
     }
 
-    /// Captures every body if a sample is due at `now_s` (bodies in tracker order).
-    pub fn capture(&mut self, now_s: f64, bodies: &[RigidBody], rng: &mut ChaCha8Rng) {
+    /// The delay between capture and sending (s).
+    pub fn latency_s(&self) -> f64 {
+        self.latency_s
+    }
+
+    /// Captures every body if a sample is due at `now_s` (bodies in tracker order) and returns
+    /// what was measured (with its noise), empty when no capture was due.
+    pub fn capture(
+        &mut self,
+        now_s: f64,
+        bodies: &[RigidBody],
+        rng: &mut ChaCha8Rng,
+    ) -> Vec<RigidBody> {
+        let mut measured = Vec::new();
         if !self.due(now_s) {
-            return;
+            return measured;
         }
         self.next_s += self.period_s;
         if self.next_s <= now_s {
@@ -98,7 +110,9 @@ impl MocapSource {
             let msg = odometry(now_s, &b, self.noise_position_m, self.noise_attitude_rad);
             self.queue
                 .push_back((release, tracker.encoder.encode(&msg)));
+            measured.push(b);
         }
+        measured
     }
 
     /// Moves every datagram whose latency has passed at `now_s` to `sink`.

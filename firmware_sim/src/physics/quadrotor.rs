@@ -2,7 +2,10 @@
 //!
 //! The vehicle takes four inputs `v = (v1, v2, v3, v4)`, `v1..v3` in [-1, 1], `v4` in [0, 1]:
 //! desired roll `v1 alpha_max`, desired pitch `v2 beta_max`, a yaw-rate command `v3 gamma_inc`
-//! and thrust `f_z = v4 f_max` along the body z axis (eq. 16). Its onboard attitude loop is
+//! and a thrust along the body z axis (eq. 16). The paper identifies `f_z = v4 f_max`; PX4
+//! passes its normalized thrust to the motors unscaled, and a motor's static thrust follows
+//! PX4's `THR_MDL_FAC` model, so here `f_z = f_max (k v4^2 + (1 - k) v4)` with the curve factor
+//! `k` of [`QuadModel::thrust_curve`] (0: the paper's linear model). Its onboard attitude loop is
 //! `tau = -K_v omega - K_p (angle - angle_d)` per axis (body frame, Z-Y-X Euler angles, body
 //! rates). The yaw input is an increment, as `gamma_inc` says: the onboard yaw setpoint moves at
 //! `v3 gamma_inc` (rad/s) and the same PD law tracks it, so a constant `v3` yields a steady yaw
@@ -26,6 +29,25 @@ pub fn wrap_angle(a: f64) -> f64 {
     r
 }
 
+/// PX4's `THR_MDL_FAC` thrust model: relative thrust `k u^2 + (1 - k) u` of the relative
+/// command `u` in [0, 1] (PX4 mixer documentation; `k` in [0, 1]).
+pub fn thrust_curve(k: f64, u: f64) -> f64 {
+    let u = u.clamp(0.0, 1.0);
+    k * u * u + (1.0 - k) * u
+}
+
+/// The command `u` in [0, 1] of relative thrust `t` under [`thrust_curve`] (its inverse; `t`
+/// clamped to [0, 1]).
+pub fn inverse_thrust_curve(k: f64, t: f64) -> f64 {
+    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+    if k <= 1e-9 {
+        return t;
+    }
+    // k u^2 + (1 - k) u - t = 0, the root in [0, 1].
+    let b = 1.0 - k;
+    ((-b + (b * b + 4.0 * k * t).sqrt()) / (2.0 * k)).clamp(0.0, 1.0)
+}
+
 /// The four normalized inputs of the identified model.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Inputs {
@@ -35,7 +57,7 @@ pub struct Inputs {
     pub v2: f64,
     /// Yaw-rate command v3 in [-1, 1]: yaw setpoint rate = v3 gamma_inc.
     pub v3: f64,
-    /// Thrust command v4 in [0, 1]: f_z = v4 f_max.
+    /// Thrust command v4 in [0, 1]: f_z = f_max (k v4^2 + (1 - k) v4).
     pub v4: f64,
 }
 
@@ -67,8 +89,10 @@ pub struct QuadModel {
     pub beta_max_rad: f64,
     /// gamma_inc: yaw setpoint rate per unit v3 (rad/s).
     pub gamma_inc_rad_s: f64,
-    /// f_max: thrust per unit v4 (N).
+    /// f_max: thrust at v4 = 1 (N).
     pub f_max_n: f64,
+    /// Thrust curve factor k in [0, 1] (PX4 `THR_MDL_FAC`'s model): 0 is linear.
+    pub thrust_curve: f64,
     /// K_p (roll, pitch, yaw) (N m/rad).
     pub kp: Vector3<f64>,
     /// K_v (roll, pitch, yaw) (N m s/rad).
@@ -87,6 +111,7 @@ impl QuadModel {
             beta_max_rad: v.beta_max_rad,
             gamma_inc_rad_s: v.gamma_inc_rad_s,
             f_max_n: v.f_max_n,
+            thrust_curve: 0.0,
             kp: Vector3::from(v.attitude_kp),
             kv: Vector3::from(v.attitude_kv),
         }
@@ -110,9 +135,27 @@ impl QuadModel {
         -self.kv.component_mul(rates_body_rad_s) - self.kp.component_mul(&err)
     }
 
-    /// Commanded thrust f_z = v4 f_max (N).
+    /// This model with the thrust curve factor `k` and the hover command `hover_thrust` of the
+    /// vehicle alone: `f_max` becomes `m g / curve(hover_thrust)`.
+    pub fn with_thrust_curve(mut self, k: f64, hover_thrust: f64, gravity_m_s2: f64) -> QuadModel {
+        self.thrust_curve = k;
+        self.f_max_n = self.mass_kg * gravity_m_s2 / thrust_curve(k, hover_thrust);
+        self
+    }
+
+    /// Commanded thrust f_z = f_max curve(v4) (N).
     pub fn thrust_n(&self, inputs: &Inputs) -> f64 {
-        inputs.v4 * self.f_max_n
+        self.f_max_n * thrust_curve(self.thrust_curve, inputs.v4)
+    }
+
+    /// The command v4 in [0, 1] that makes `thrust_n` newtons (clamped to what the motors can).
+    pub fn command_for_thrust(&self, thrust_n: f64) -> f64 {
+        inverse_thrust_curve(self.thrust_curve, thrust_n / self.f_max_n)
+    }
+
+    /// The command at which the vehicle alone hovers (its true MPC_THR_HOVER).
+    pub fn hover_command(&self, gravity_m_s2: f64) -> f64 {
+        self.command_for_thrust(self.mass_kg * gravity_m_s2)
     }
 }
 
@@ -213,6 +256,25 @@ mod tests {
         }
         .clamped();
         assert_eq!((v.v1, v.v2, v.v3, v.v4), (1.0, -1.0, 0.0, 0.0));
+    }
+
+    #[test]
+    fn the_thrust_curve_inverts_and_sets_f_max_from_the_hover_command() {
+        for k in [0.0, 0.3, 1.0] {
+            for u in [0.0, 0.2, 0.5, 0.9, 1.0] {
+                let t = thrust_curve(k, u);
+                assert!((inverse_thrust_curve(k, t) - u).abs() < 1e-9, "k {k} u {u}");
+            }
+            assert_eq!(thrust_curve(k, 1.0), 1.0);
+        }
+        let m = QuadModel::from_config(&VehicleConfig::default());
+        let g = 9.80665;
+        assert!((m.hover_command(g) - m.mass_kg * g / m.f_max_n).abs() < 1e-12, "linear");
+        let curved = m.clone().with_thrust_curve(0.3, 0.46, g);
+        assert!((curved.hover_command(g) - 0.46).abs() < 1e-9);
+        // Not f / f_max: half the command is less than half the thrust.
+        let half = Inputs { v4: 0.5, ..Inputs::default() };
+        assert!(curved.thrust_n(&half) < 0.5 * curved.f_max_n);
     }
 
     #[test]
