@@ -5,6 +5,7 @@ mod common;
 
 use common::{Gs, hover, hover_with, mode_params};
 use firmware_sim::config::{LinkCutConfig, OffboardLossAction};
+use firmware_sim::autopilot::NavState;
 use firmware_sim::{Destination, SimConfig};
 use nalgebra::Vector3;
 use skyhook_core::frames::{
@@ -13,10 +14,12 @@ use skyhook_core::frames::{
 };
 use skyhook_core::link::codec::frame_message_id;
 use skyhook_core::link::common::{
-    self as mav, ATTITUDE_QUATERNION_DATA, AttitudeTargetTypemask, COMMAND_ACK_DATA,
-    COMMAND_LONG_DATA, EXTENDED_SYS_STATE_DATA, GPS_RAW_INT_DATA, HEARTBEAT_DATA,
-    LOCAL_POSITION_NED_DATA, MavCmd, MavLandedState, MavModeFlag, MavParamType,
-    MavProtocolCapability, MavResult, MavState, MavSysStatusSensor, SYS_STATUS_DATA,
+    self as mav, ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, AttitudeTargetTypemask,
+    BATTERY_STATUS_DATA, COMMAND_ACK_DATA, COMMAND_LONG_DATA, ESTIMATOR_STATUS_DATA,
+    EXTENDED_SYS_STATE_DATA, GLOBAL_POSITION_INT_DATA, GPS_RAW_INT_DATA, HEARTBEAT_DATA,
+    HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, MavCmd, MavLandedState, MavModeFlag,
+    MavParamType, MavProtocolCapability, MavResult, MavState, MavSysStatusSensor, ODOMETRY_DATA,
+    SYS_STATUS_DATA,
 };
 use skyhook_core::link::mavlink::{Message, MessageData};
 use skyhook_core::link::px4::Px4Mode;
@@ -64,7 +67,7 @@ fn starts_armed_in_hold_and_says_so_like_px4() {
 }
 
 #[test]
-fn telemetry_streams_at_the_configured_rates_and_set_message_interval_changes_them() {
+fn telemetry_streams_at_px4s_onboard_rates_and_set_message_interval_changes_them() {
     let mut gs = hover();
     gs.idle(2.0);
     let count = |gs: &Gs, id: u32, from: f64| {
@@ -72,61 +75,81 @@ fn telemetry_streams_at_the_configured_rates_and_set_message_interval_changes_th
             .filter(|r| r.t > from && r.frame.message.message_id() == id)
             .count()
     };
-    assert!((2..=3).contains(&count(&gs, HEARTBEAT_DATA::ID, 0.0)));
-    let att = count(&gs, ATTITUDE_QUATERNION_DATA::ID, 0.0);
-    assert!(
-        (99..=101).contains(&att),
-        "{att} ATTITUDE_QUATERNION in 2 s"
-    );
-    let pos = count(&gs, LOCAL_POSITION_NED_DATA::ID, 0.0);
-    assert!((59..=61).contains(&pos), "{pos} LOCAL_POSITION_NED in 2 s");
-    assert!((1..=3).contains(&count(&gs, SYS_STATUS_DATA::ID, 0.0)));
-    assert!((1..=3).contains(&count(&gs, EXTENDED_SYS_STATE_DATA::ID, 0.0)));
-    // SET_MESSAGE_INTERVAL answers with an ACK and a MESSAGE_INTERVAL holding the interval
-    // actually used.
-    let set_interval = |gs: &mut Gs, id: u32, interval_us: f32| {
-        gs.clear();
+    // PX4's onboard link (mavlink_main.cpp, MAVLINK_MODE_ONBOARD), 2 s of it.
+    for (id, per_2s, name) in [
+        (HEARTBEAT_DATA::ID, 2, "HEARTBEAT"),
+        (ATTITUDE_DATA::ID, 200, "ATTITUDE"),
+        (ATTITUDE_QUATERNION_DATA::ID, 100, "ATTITUDE_QUATERNION"),
+        (LOCAL_POSITION_NED_DATA::ID, 60, "LOCAL_POSITION_NED"),
+        (GLOBAL_POSITION_INT_DATA::ID, 100, "GLOBAL_POSITION_INT"),
+        (ODOMETRY_DATA::ID, 60, "ODOMETRY"),
+        (SYS_STATUS_DATA::ID, 10, "SYS_STATUS"),
+        (EXTENDED_SYS_STATE_DATA::ID, 10, "EXTENDED_SYS_STATE"),
+        (BATTERY_STATUS_DATA::ID, 1, "BATTERY_STATUS"),
+        (HOME_POSITION_DATA::ID, 1, "HOME_POSITION"),
+        (ESTIMATOR_STATUS_DATA::ID, 2, "ESTIMATOR_STATUS"),
+    ] {
+        let n = count(&gs, id, 0.0);
+        assert!(
+            n.abs_diff(per_2s) <= 1 + per_2s / 50,
+            "{n} {name} in 2 s, PX4 sends {per_2s}"
+        );
+    }
+    // SET_MESSAGE_INTERVAL answers with an ACK only; GET answers MESSAGE_INTERVAL.
+    let set = |gs: &mut Gs, id: u32, interval_us: f32| {
         let p = [id as f32, interval_us, 0.0, 0.0, 0.0, 0.0, 0.0];
+        gs.clear();
         let ack = gs.command_ack(0, MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, p);
-        let used = sent!(gs, 0, MESSAGE_INTERVAL)
+        assert!(sent!(gs, 0, MESSAGE_INTERVAL).is_empty(), "no MESSAGE_INTERVAL to a SET");
+        ack
+    };
+    let get = |gs: &mut Gs, id: u32| {
+        gs.clear();
+        let p = [id as f32, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        #[allow(deprecated)]
+        let ack = gs.command_ack(0, MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL, p);
+        assert_eq!(ack, Some(MavResult::MAV_RESULT_ACCEPTED));
+        sent!(gs, 0, MESSAGE_INTERVAL)
             .into_iter()
             .find(|m| u32::from(m.message_id) == id)
-            .map(|m| m.interval_us);
-        (ack, used)
+            .map(|m| m.interval_us)
     };
-    let att_id = ATTITUDE_QUATERNION_DATA::ID;
+    let att_id = ATTITUDE_DATA::ID;
     let pos_id = LOCAL_POSITION_NED_DATA::ID;
-    // 10 Hz attitude, LOCAL_POSITION_NED off.
+    use MavResult::*;
+    // 10 Hz ATTITUDE, LOCAL_POSITION_NED off, HEARTBEAT and unknown messages refused.
+    assert_eq!(set(&mut gs, att_id, 100_000.0), Some(MAV_RESULT_ACCEPTED));
+    assert_eq!(get(&mut gs, att_id), Some(100_000));
+    assert_eq!(set(&mut gs, pos_id, -1.0), Some(MAV_RESULT_ACCEPTED));
+    assert_eq!(get(&mut gs, pos_id), Some(0), "PX4 reports 0 for a stopped stream");
+    assert_eq!(set(&mut gs, HEARTBEAT_DATA::ID, 100_000.0), Some(MAV_RESULT_FAILED));
     assert_eq!(
-        set_interval(&mut gs, att_id, 100_000.0),
-        (Some(MavResult::MAV_RESULT_ACCEPTED), Some(100_000))
-    );
-    assert_eq!(
-        set_interval(&mut gs, pos_id, -1.0),
-        (Some(MavResult::MAV_RESULT_ACCEPTED), Some(-1))
-    );
-    assert_eq!(
-        set_interval(&mut gs, GPS_RAW_INT_DATA::ID, 100_000.0),
-        (Some(MavResult::MAV_RESULT_FAILED), None),
-        "GPS_RAW_INT is not a stream of this vehicle"
+        set(&mut gs, GPS_RAW_INT_DATA::ID, 100_000.0),
+        Some(MAV_RESULT_FAILED),
+        "GPS_RAW_INT is not a message of this vehicle"
     );
     let t0 = gs.sim.time_s();
     gs.idle(2.0);
-    let att = count(&gs, ATTITUDE_QUATERNION_DATA::ID, t0);
+    let att = count(&gs, att_id, t0);
     assert!((19..=21).contains(&att), "{att}");
-    assert_eq!(count(&gs, LOCAL_POSITION_NED_DATA::ID, t0), 0);
-    // Faster than the autopilot polls its streams (1 kHz asked, 250 Hz loop): capped at the
-    // autopilot rate, reported as such, and sent at that rate.
+    assert_eq!(count(&gs, pos_id, t0), 0);
+    // Back to the default, and faster than the autopilot loop polls: capped at its rate.
+    assert_eq!(set(&mut gs, pos_id, 0.0), Some(MAV_RESULT_ACCEPTED));
+    assert_eq!(get(&mut gs, pos_id), Some(33_333));
     let rate_hz = SimConfig::default().autopilot.rate_hz;
-    let capped_us = (1e6 / rate_hz).round() as i32;
-    assert_eq!(
-        set_interval(&mut gs, att_id, 1_000.0),
-        (Some(MavResult::MAV_RESULT_ACCEPTED), Some(capped_us))
-    );
+    assert_eq!(set(&mut gs, att_id, 1_000.0), Some(MAV_RESULT_ACCEPTED));
+    assert_eq!(get(&mut gs, att_id), Some((1e6 / rate_hz).round() as i32));
     let t0 = gs.sim.time_s();
     gs.idle(1.0);
     let att = count(&gs, att_id, t0) as f64;
     assert!((att - rate_hz).abs() <= 2.0, "{att} in 1 s");
+    // REQUEST_MESSAGE of a message that does not stream: sent once.
+    gs.clear();
+    assert_eq!(
+        gs.command_ack(0, MavCmd::MAV_CMD_REQUEST_MESSAGE, [49.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        Some(MAV_RESULT_ACCEPTED)
+    );
+    assert_eq!(sent!(gs, 0, GPS_GLOBAL_ORIGIN).len(), 1);
 }
 
 #[test]
@@ -151,40 +174,35 @@ fn telemetry_reports_the_true_state_in_ned_frd() {
 }
 
 #[test]
-fn offboard_is_refused_without_a_setpoint_stream() {
+fn offboard_needs_one_setpoint_newer_than_com_of_loss_t() {
     let mut gs = hover();
     gs.idle(0.5);
-    let r = gs.command_ack(
-        0,
-        MavCmd::MAV_CMD_DO_SET_MODE,
-        mode_params(Px4Mode::Offboard),
-    );
-    // PX4's answer to a refused mode change.
-    assert_eq!(r, Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED));
+    let offboard = |gs: &mut Gs| {
+        gs.command_ack(
+            0,
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            mode_params(Px4Mode::Offboard),
+        )
+    };
+    // PX4's answer to a refused mode change, and its STATUSTEXT to a mission planner.
+    assert_eq!(offboard(&mut gs), Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED));
     assert_eq!(mode_of(&gs, 0), Px4Mode::Hold);
-    assert!(gs.statustexts(0).iter().any(|t| t.contains("Offboard")));
-    // A stream that is too slow (1 Hz, below PX4's 2 Hz) does not count either.
-    gs.stream(3.0, 1.0);
-    let r = gs.command_ack(
-        0,
-        MavCmd::MAV_CMD_DO_SET_MODE,
-        mode_params(Px4Mode::Offboard),
+    assert!(
+        gs.statustexts(0)
+            .contains(&"Switching to Offboard is currently not available".to_string())
     );
-    assert_eq!(r, Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED));
-    // Nor does a fast stream that has not lasted about 1 s.
-    gs.stream(0.5, 20.0);
-    let r = gs.command_ack(
-        0,
-        MavCmd::MAV_CMD_DO_SET_MODE,
-        mode_params(Px4Mode::Offboard),
-    );
-    assert_eq!(r, Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED));
-    gs.idle(0.5);
-    assert_eq!(mode_of(&gs, 0), Px4Mode::Hold);
-    assert_eq!(
-        gs.last_heartbeat(0).unwrap().custom_mode,
-        Px4Mode::Hold.custom_mode()
-    );
+    // One setpoint, older than COM_OF_LOSS_T (1 s) by the time of the request: refused.
+    let sp = gs.hover_setpoint(0);
+    gs.send(0, &sp);
+    gs.idle(1.1);
+    assert_eq!(offboard(&mut gs), Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED));
+    // One fresh setpoint: accepted, no stream needed.
+    let sp = gs.hover_setpoint(0);
+    gs.send(0, &sp);
+    gs.idle(0.05);
+    assert_eq!(offboard(&mut gs), Some(MavResult::MAV_RESULT_ACCEPTED));
+    gs.idle(0.02);
+    assert_eq!(mode_of(&gs, 0), Px4Mode::Offboard);
 }
 
 #[test]
@@ -247,7 +265,7 @@ fn offboard_loss_switches_to_hold_within_com_of_loss_t_plus_one_control_period()
         "left after {dt} s"
     );
     assert_eq!(mode_of(&gs, 0), Px4Mode::Hold);
-    // Reported: heartbeat with HOLD and CRITICAL status, and a STATUSTEXT.
+    // Reported: heartbeat with HOLD and CRITICAL status, and PX4's STATUSTEXT.
     let hb = gs.last_heartbeat(0).unwrap();
     assert_eq!(hb.custom_mode, Px4Mode::Hold.custom_mode());
     assert_eq!(hb.system_status, MavState::MAV_STATE_CRITICAL);
@@ -257,16 +275,12 @@ fn offboard_loss_switches_to_hold_within_com_of_loss_t_plus_one_control_period()
         .unwrap()
         .t;
     assert!(first_hold_hb - last <= loss_t + control_period);
-    assert!(
-        gs.statustexts(0)
-            .iter()
-            .any(|t| t.contains("Failsafe") && t.contains("HOLD"))
-    );
+    assert!(gs.statustexts(0).contains(&"Failsafe activated".to_string()));
     // It holds where it was: still flying, still carrying.
     gs.idle(3.0);
     assert!(gs.sim.autopilot(0).armed());
     assert!(gs.sim.tensions_n()[0] > 0.3);
-    // The status clears with the next commanded mode.
+    // The user takes over with a mode change: the failsafe ends.
     assert_eq!(
         gs.command_ack(0, MavCmd::MAV_CMD_DO_SET_MODE, mode_params(Px4Mode::Hold)),
         Some(MavResult::MAV_RESULT_ACCEPTED)
@@ -276,6 +290,18 @@ fn offboard_loss_switches_to_hold_within_com_of_loss_t_plus_one_control_period()
         gs.last_heartbeat(0).unwrap().system_status,
         MavState::MAV_STATE_ACTIVE
     );
+}
+
+#[test]
+fn offboard_resumes_when_the_setpoints_return_as_the_failsafe_clears_with_its_condition() {
+    let mut gs = hover();
+    offboard_then_silence(&mut gs);
+    assert_eq!(mode_of(&gs, 0), Px4Mode::Hold);
+    assert!(gs.sim.autopilot(0).status().failsafe);
+    assert_eq!(gs.sim.autopilot(0).status().intention, NavState::Offboard);
+    gs.stream(0.2, 20.0);
+    assert_eq!(mode_of(&gs, 0), Px4Mode::Offboard);
+    assert!(!gs.sim.autopilot(0).status().failsafe);
 }
 
 #[test]
@@ -325,7 +351,8 @@ fn offboard_loss_action_land_from_the_config() {
     let mut gs = hover_with(cfg);
     offboard_then_silence(&mut gs);
     assert_eq!(mode_of(&gs, 0), Px4Mode::Land);
-    assert!(gs.statustexts(0).iter().any(|t| t.contains("LAND")));
+    assert_eq!(gs.sim.autopilot(0).status().nav_state, NavState::Land);
+    assert!(gs.statustexts(0).contains(&"Failsafe activated".to_string()));
 }
 
 #[test]
@@ -333,7 +360,9 @@ fn every_command_long_and_command_int_addressed_to_the_vehicle_is_acknowledged()
     let mut gs = hover();
     gs.idle(0.2);
     use MavResult::*;
+    // PX4's answers (Commander::handle_command, mavlink_receiver handle_message_command_both).
     let cases: Vec<(MavCmd, [f32; 7], MavResult)> = vec![
+        // Already armed: ACCEPTED.
         (
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
             [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
@@ -344,15 +373,28 @@ fn every_command_long_and_command_int_addressed_to_the_vehicle_is_acknowledged()
             mode_params(Px4Mode::Hold),
             MAV_RESULT_ACCEPTED,
         ),
-        (
-            MavCmd::MAV_CMD_DO_SET_MODE,
-            [1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-            MAV_RESULT_DENIED,
-        ),
+        // Without the custom-mode flag and no base flag PX4 knows: accepted, nothing changes.
         (
             MavCmd::MAV_CMD_DO_SET_MODE,
             [0.0, 6.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-            MAV_RESULT_DENIED,
+            MAV_RESULT_ACCEPTED,
+        ),
+        // An unknown main mode: accepted without a change; an unknown AUTO sub mode: refused.
+        (
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 42.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_ACCEPTED,
+        ),
+        (
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 4.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_TEMPORARILY_REJECTED,
+        ),
+        // AUTO.MISSION needs a mission: refused while armed.
+        (
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            [1.0, 4.0, 4.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_TEMPORARILY_REJECTED,
         ),
         (
             MavCmd::MAV_CMD_REQUEST_MESSAGE,
@@ -389,15 +431,27 @@ fn every_command_long_and_command_int_addressed_to_the_vehicle_is_acknowledged()
             [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
             MAV_RESULT_TEMPORARILY_REJECTED,
         ),
+        // An arming action that is neither 0 nor 1.
         (
             MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
             [7.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            MAV_RESULT_UNSUPPORTED,
+        ),
+        (
+            MavCmd::MAV_CMD_DO_FLIGHTTERMINATION,
+            [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
             MAV_RESULT_DENIED,
         ),
     ];
     for (cmd, p, expect) in &cases {
         assert_eq!(gs.command_ack(0, *cmd, *p), Some(*expect), "{cmd:?} {p:?}");
     }
+    assert_eq!(mode_of(&gs, 0), Px4Mode::Hold);
+    assert!(
+        gs.statustexts(0)
+            .contains(&"Unsupported ARM_DISARM param: 7.000".to_string())
+    );
+    assert!(gs.statustexts(0).contains(&"Unsupported auto mode".to_string()));
     // Every ACK is addressed back to the sender.
     let acks = gs.acks(0);
     assert_eq!(acks.len(), cases.len());
@@ -440,7 +494,7 @@ fn every_command_long_and_command_int_addressed_to_the_vehicle_is_acknowledged()
     gs.idle(0.05);
     assert_eq!(gs.decode_errors, before + 1);
 
-    // Commands for another system or component are not ours: no ACK, as on PX4.
+    // Commands for another system or component: FAILED, as PX4's evaluate_target_ok.
     gs.clear();
     let msg = MavMessage::COMMAND_LONG(mav::COMMAND_LONG_DATA {
         command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
@@ -459,7 +513,10 @@ fn every_command_long_and_command_int_addressed_to_the_vehicle_is_acknowledged()
     });
     gs.send(0, &msg);
     gs.idle(0.1);
-    assert!(gs.acks(0).is_empty());
+    let acks = gs.acks(0);
+    assert_eq!(acks.len(), 2);
+    assert!(acks.iter().all(|a| a.result == MavResult::MAV_RESULT_FAILED));
+    assert!(gs.sim.autopilot(0).armed());
 }
 
 #[test]
@@ -582,10 +639,14 @@ fn parameters_list_read_and_set_with_validation() {
         }),
     );
     gs.idle(0.05);
-    let values = sent!(gs, 1, PARAM_VALUE);
+    let mut values = sent!(gs, 1, PARAM_VALUE);
+    // PX4 sends its _HASH_CHECK first (index 65535), then every parameter.
+    let hash = values.remove(0);
+    assert_eq!(hash.param_id.to_str().unwrap(), "_HASH_CHECK");
+    assert_eq!(hash.param_index, u16::MAX);
     let n = values[0].param_count as usize;
     assert_eq!(values.len(), n);
-    assert!(n >= 20);
+    assert!(n >= 40);
     let names: Vec<String> = values
         .iter()
         .map(|p| p.param_id.to_str().unwrap().to_string())
@@ -597,6 +658,12 @@ fn parameters_list_read_and_set_with_validation() {
         "SIM_F_MAX",
         "SIM_ATT_KP_R",
         "MAV_SYS_ID",
+        "EKF2_EV_CTRL",
+        "EKF2_HGT_REF",
+        "COM_RC_IN_MODE",
+        "MPC_THR_HOVER",
+        "COM_DISARM_PRFLT",
+        "COM_FAIL_ACT_T",
     ] {
         assert!(names.iter().any(|n| n == expected), "{expected} missing");
     }
@@ -629,6 +696,9 @@ fn parameters_list_read_and_set_with_validation() {
     let by_index = read(&mut gs, "", by_name.param_index as i16).unwrap();
     assert_eq!(by_index.param_id.to_str().unwrap(), "SIM_F_MAX");
     assert!(read(&mut gs, "NO_SUCH_PARAM", -1).is_none());
+    let error = sent!(gs, 1, PARAM_ERROR).pop().expect("a PARAM_ERROR");
+    assert_eq!(error.error, mav::MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST);
+    assert_eq!(error.param_id.to_str().unwrap(), "NO_SUCH_PARAM");
 
     let set = |gs: &mut Gs, name: &str, value: f32| {
         gs.clear();
@@ -647,10 +717,13 @@ fn parameters_list_read_and_set_with_validation() {
             .into_iter()
             .map(|v| v.param_value)
             .next()
-            .unwrap()
     };
-    // Rejected values come back unchanged, with a STATUSTEXT saying why.
-    assert_eq!(set(&mut gs, "COM_OF_LOSS_T", -3.0), 1.0);
+    let set = |gs: &mut Gs, name: &str, value: f32| set(gs, name, value).expect("PARAM_VALUE");
+    // PX4 has no range check: a value is stored and echoed.
+    assert_eq!(set(&mut gs, "COM_OF_LOSS_T", 0.25), 0.25);
+    assert_eq!(set(&mut gs, "COM_OF_LOSS_T", 1.0), 1.0);
+    // What the simulator's physics cannot take comes back unchanged with a STATUSTEXT.
+    assert_eq!(set(&mut gs, "COM_OF_LOSS_T", f32::NAN), 1.0);
     assert!(
         gs.statustexts(1)
             .iter()
@@ -697,12 +770,40 @@ fn parameters_list_read_and_set_with_validation() {
         assert_eq!(set(&mut gs, name, value), before, "{name} = {value}");
         assert_eq!(gs.statustexts(1), vec![why.to_string()], "{name} = {value}");
     }
-    assert_eq!(set(&mut gs, "MAV_SYS_ID", 9.0).to_bits(), 2, "read-only");
+    // A value declared with the wrong type is dropped without a reply (MAV_SYS_ID is INT32).
+    gs.clear();
+    gs.send(
+        1,
+        &MavMessage::PARAM_SET(mav::PARAM_SET_DATA {
+            param_value: 9.0,
+            target_system: 2,
+            target_component: 1,
+            param_id: "MAV_SYS_ID".into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+        }),
+    );
+    gs.idle(0.05);
+    assert!(sent!(gs, 1, PARAM_VALUE).is_empty());
+    // A boot parameter is stored and echoed, and acts only at the next boot.
+    gs.send(
+        1,
+        &MavMessage::PARAM_SET(mav::PARAM_SET_DATA {
+            param_value: f32::from_bits(9),
+            target_system: 2,
+            target_component: 1,
+            param_id: "MAV_SYS_ID".into(),
+            param_type: MavParamType::MAV_PARAM_TYPE_INT32,
+        }),
+    );
+    gs.idle(1.1);
+    assert_eq!(sent!(gs, 1, PARAM_VALUE)[0].param_value.to_bits(), 9);
+    assert_eq!(gs.rx(1).last().unwrap().frame.header.system_id, 2);
     // Accepted values change behaviour: a weaker motor model needs more thrust command.
     let v4 = gs.sim.vehicle(1).inputs.v4;
     assert_eq!(set(&mut gs, "SIM_F_MAX", 8.0), 8.0);
     assert_eq!(gs.sim.vehicle(1).model.f_max_n, 8.0);
-    gs.idle(5.0);
+    // MPC_THR_HOVER stays: the HOLD controller's integrator finds the new thrust.
+    gs.idle(10.0);
     let v4_new = gs.sim.vehicle(1).inputs.v4;
     assert!((v4_new - v4 * 10.0 / 8.0).abs() < 0.01, "{v4} -> {v4_new}");
 }
@@ -882,26 +983,60 @@ fn attitude_setpoints_fly_through_the_identified_model() {
     fly(&mut gs, &setpoint(0.0, 0.0, 0.3), 5.0);
     let (_, _, yaw) = gs.sim.vehicle(1).body.attitude.euler_angles();
     assert!((yaw - 0.3).abs() < 0.01, "yaw {yaw}");
-    // Body yaw rate in use (type_mask bit 4 clear): FRD yaw rate -0.4 rad/s is +0.4 about up.
-    let sp = MavMessage::SET_ATTITUDE_TARGET(mav::SET_ATTITUDE_TARGET_DATA {
-        q: q_ned_frd(&rotation_from_euler(0.0, 0.0, 0.0)),
-        body_yaw_rate: -0.4,
-        thrust,
-        target_system: 2,
-        target_component: 1,
-        type_mask: AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
-            | AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE,
-        ..Default::default()
-    });
-    gs.run(3.0, 0.05, |gs| {
+    // With an attitude, the body yaw rate (type_mask bit 2 clear) is only a feed-forward
+    // (PX4: yaw_sp_move_rate): the yaw still goes to the quaternion's.
+    let with_rate = |roll_pitch_ignored: bool| {
+        let mut mask = AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+            | AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE;
+        if !roll_pitch_ignored {
+            mask = AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE;
+        }
+        MavMessage::SET_ATTITUDE_TARGET(mav::SET_ATTITUDE_TARGET_DATA {
+            q: q_ned_frd(&rotation_from_euler(0.0, 0.0, 0.0)),
+            body_yaw_rate: -0.4,
+            thrust,
+            target_system: 2,
+            target_component: 1,
+            type_mask: mask,
+            ..Default::default()
+        })
+    };
+    fly(&mut gs, &with_rate(true), 5.0);
+    let (_, _, yaw) = gs.sim.vehicle(1).body.attitude.euler_angles();
+    let yaw_p = SimConfig::default().autopilot.yaw_p;
+    let r = gs.sim.vehicle(1).body.rates_world_rad_s().z;
+    assert!(r.abs() < 0.01, "no turn: the angle loop holds ({r} rad/s)");
+    assert!(
+        (yaw - 0.4 / yaw_p).abs() < 0.02,
+        "yaw {yaw}: the angle plus the feed-forward over MC_YAW_P"
+    );
+    // Body rates without an attitude (bit 7 set): FRD yaw rate -0.4 rad/s is +0.4 about up.
+    fly(&mut gs, &with_rate(false), 3.0);
+    let r = gs.sim.vehicle(1).body.rates_world_rad_s().z;
+    assert!((r - 0.4).abs() < 0.05, "yaw rate {r}");
+}
+
+#[test]
+fn throttle_ignore_means_no_thrust_not_the_previous_one() {
+    let mut gs = hover();
+    gs.stream(0.2, 20.0);
+    assert_eq!(
+        gs.command_ack(1, MavCmd::MAV_CMD_DO_SET_MODE, mode_params(Px4Mode::Offboard)),
+        Some(MavResult::MAV_RESULT_ACCEPTED)
+    );
+    let mut sp = gs.hover_setpoint(1);
+    if let MavMessage::SET_ATTITUDE_TARGET(s) = &mut sp {
+        s.type_mask |= AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE;
+    }
+    gs.run(0.2, 0.02, |gs| {
         gs.send(1, &sp);
         for i in [0, 2] {
             let h = gs.hover_setpoint(i);
             gs.send(i, &h);
         }
     });
-    let r = gs.sim.vehicle(1).body.rates_world_rad_s().z;
-    assert!((r - 0.4).abs() < 0.05, "yaw rate {r}");
+    assert_eq!(mode_of(&gs, 1), Px4Mode::Offboard);
+    assert_eq!(gs.sim.vehicle(1).inputs.v4, 0.0);
 }
 
 #[test]
@@ -912,7 +1047,10 @@ fn arming_rules_and_forced_disarm() {
         gs.command_ack(0, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [0.0; 7]),
         Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED)
     );
-    assert!(gs.statustexts(0).iter().any(|t| t.contains("Not landed")));
+    assert!(
+        gs.statustexts(0)
+            .contains(&"Disarming denied: not landed".to_string())
+    );
     let z0 = gs.sim.vehicle(0).body.position_m.z;
     assert_eq!(
         gs.command_ack(
@@ -931,19 +1069,30 @@ fn arming_rules_and_forced_disarm() {
             .base_mode
             .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED)
     );
-    // Arming in LAND is refused.
+    // Disarmed, any mode change is accepted; arming in LAND is refused, forced or not (PX4
+    // runs the checks for every MAVLink arm).
     assert_eq!(
         gs.command_ack(0, MavCmd::MAV_CMD_DO_SET_MODE, mode_params(Px4Mode::Land)),
         Some(MavResult::MAV_RESULT_ACCEPTED)
     );
-    assert_eq!(
-        gs.command_ack(
-            0,
-            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
-            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-        ),
-        Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED)
-    );
+    for magic in [0.0, 21196.0] {
+        gs.clear();
+        assert_eq!(
+            gs.command_ack(
+                0,
+                MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+                [1.0, magic, 0.0, 0.0, 0.0, 0.0, 0.0]
+            ),
+            Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED)
+        );
+        assert_eq!(
+            gs.statustexts(0),
+            vec![
+                "Preflight Fail: Mode not suitable for arming".to_string(),
+                "Arming denied: Resolve system health failures first".to_string()
+            ]
+        );
+    }
 }
 
 #[test]
@@ -961,19 +1110,20 @@ fn land_brings_the_team_down_and_disarms_on_the_floor() {
         .map(|v| v.landed_state)
         .unwrap();
     assert_eq!(landing, MavLandedState::MAV_LANDED_STATE_LANDING);
-    // 2 m at 0.3 m/s, touch-down detection and COM_DISARM_LAND = 2 s.
-    gs.idle(12.0);
+    // 2 m at 0.3 m/s, the controller unwinding to low thrust on the floor, PX4's land
+    // detector (LNDMC_TRIG_TIME in three steps) and COM_DISARM_LAND = 2 s.
+    gs.idle(19.0);
     for i in 0..3 {
         let st = gs.sim.autopilot(i).status();
         assert!(!st.armed, "vehicle {i} disarmed");
         assert!(st.landed);
         assert!(gs.sim.vehicle(i).body.position_m.z.abs() < 0.01);
     }
-    assert!(
-        gs.statustexts(0)
-            .iter()
-            .any(|t| t.contains("Landing detected"))
-    );
+    let texts = gs.statustexts(0);
+    assert!(texts.contains(&"Landing detected".to_string()), "{texts:?}");
+    assert!(texts.contains(&"Disarmed by landing".to_string()), "{texts:?}");
+    // Disarmed, the intended mode returns to the last one that does not prevent arming.
+    assert_eq!(mode_of(&gs, 0), Px4Mode::Hold);
     // The payload rests on the floor, every cable slack.
     let p = gs.sim.payload().unwrap();
     assert!(p.body.position_m.z.abs() < 0.01);

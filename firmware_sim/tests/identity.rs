@@ -90,7 +90,7 @@ fn heartbeats_commands_and_motion_capture_use_the_configured_ids() {
         _ => None,
     });
     assert_eq!(sys_id, vec![7]);
-    // Commands to system 7 are vehicle 0's; system 1 is nobody here.
+    // Commands to system 7 are vehicle 0's; system 1 is not this vehicle: FAILED, as PX4.
     assert_eq!(
         gs.command_ack(0, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [1.0; 7]),
         Some(MavResult::MAV_RESULT_ACCEPTED)
@@ -98,7 +98,9 @@ fn heartbeats_commands_and_motion_capture_use_the_configured_ids() {
     gs.clear();
     gs.send(0, &arm_request(1));
     gs.idle(0.1);
-    assert!(gs.acks(0).is_empty());
+    let acks = gs.acks(0);
+    assert_eq!(acks.len(), 1);
+    assert_eq!(acks[0].result, MavResult::MAV_RESULT_FAILED);
     // Motion capture: robot 0 is component 7 (its system id), the payload component 100.
     gs.clear();
     gs.idle(0.5);

@@ -8,9 +8,10 @@
 
 use super::estimator::VehicleEstimate;
 
-/// Vertical speed setpoint above which a climb-rate mode counts as descending (m/s, down
-/// positive in PX4: `DESCENT_TRAJECTORY_VZ_THRESHOLD`).
-pub const DESCENT_SPEED_M_S: f64 = 0.3;
+/// Vertical speed setpoint above which a climb-rate mode counts as descending (m/s; PX4's
+/// `DESCENT_TRAJECTORY_VZ_THRESHOLD`, whose value the stored PX4 sources did not show: taken
+/// below every landing speed PX4 flies, MPC_LAND_CRWL 0.3 m/s included).
+pub const DESCENT_SPEED_M_S: f64 = 0.1;
 
 /// Specific force under which the vehicle is in free fall (m/s^2).
 const FREEFALL_M_S2: f64 = 2.0;

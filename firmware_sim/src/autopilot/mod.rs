@@ -139,6 +139,7 @@ struct LinkState {
     outbox: Vec<Vec<u8>>,
     last_reject_print_s: Option<f64>,
     intention_updated: bool,
+    statustext_id: u16,
 }
 
 /// One vehicle's autopilot.
@@ -367,8 +368,10 @@ impl Autopilot {
     }
 
     fn statustext(&mut self, severity: MavSeverity, text: &str) {
-        let msg = streams::statustext(severity, text);
-        self.send(&msg);
+        self.link.statustext_id = self.link.statustext_id.wrapping_add(1).max(1);
+        for msg in streams::statustexts(severity, text, self.link.statustext_id) {
+            self.send(&msg);
+        }
     }
 
     fn estimator_params(&self) -> EstimatorParams {

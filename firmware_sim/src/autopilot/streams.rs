@@ -223,14 +223,34 @@ impl Streams {
     }
 }
 
-/// A STATUSTEXT (text cut to its 50 characters).
-pub(super) fn statustext(severity: MavSeverity, text: &str) -> MavMessage {
-    MavMessage::STATUSTEXT(common::STATUSTEXT_DATA {
-        severity,
-        text: text.into(),
-        id: 0,
-        chunk_seq: 0,
-    })
+/// Characters of one STATUSTEXT.
+const STATUSTEXT_LEN: usize = 50;
+
+/// The STATUSTEXTs of `text`: one when it fits 50 characters, else PX4's chunks of 50 sharing
+/// a non-zero `id` (here `chunk_id`) with rising `chunk_seq`, the last one shorter (an empty
+/// one when the text is a multiple of 50), as MAVLink 2's STATUSTEXT splitting has it.
+pub(super) fn statustexts(severity: MavSeverity, text: &str, chunk_id: u16) -> Vec<MavMessage> {
+    let bytes = text.as_bytes();
+    let one = |text: &[u8], id: u16, chunk_seq: u8| {
+        MavMessage::STATUSTEXT(common::STATUSTEXT_DATA {
+            severity,
+            text: String::from_utf8_lossy(text).as_ref().into(),
+            id,
+            chunk_seq,
+        })
+    };
+    if bytes.len() <= STATUSTEXT_LEN {
+        return vec![one(bytes, 0, 0)];
+    }
+    let mut out: Vec<MavMessage> = bytes
+        .chunks(STATUSTEXT_LEN)
+        .enumerate()
+        .map(|(k, c)| one(c, chunk_id, k.min(255) as u8))
+        .collect();
+    if bytes.len() % STATUSTEXT_LEN == 0 {
+        out.push(one(&[], chunk_id, (out.len()).min(255) as u8));
+    }
+    out
 }
 
 fn time_boot_ms(now_s: f64) -> u32 {

@@ -167,11 +167,23 @@ impl Gs {
     }
 
     /// STATUSTEXTs of vehicle i.
+    /// STATUSTEXTs of vehicle i, chunked ones (a shared non-zero id) joined in order.
     pub fn statustexts(&self, i: usize) -> Vec<String> {
-        self.sent(i, |m| match m {
-            MavMessage::STATUSTEXT(s) => Some(s.text.to_str().unwrap_or("").to_string()),
+        let parts = self.sent(i, |m| match m {
+            MavMessage::STATUSTEXT(s) => Some((s.id, s.text.to_str().unwrap_or("").to_string())),
             _ => None,
-        })
+        });
+        let mut out: Vec<String> = Vec::new();
+        let mut open: Option<u16> = None;
+        for (id, text) in parts {
+            match open {
+                Some(o) if o == id && id != 0 => out.last_mut().unwrap().push_str(&text),
+                _ => out.push(text.clone()),
+            }
+            // A chunk of 50 characters continues; a shorter one ends its text.
+            open = (id != 0 && text.len() == 50).then_some(id);
+        }
+        out
     }
 
     /// A SET_ATTITUDE_TARGET for vehicle i at its current attitude and thrust (it keeps
