@@ -84,7 +84,10 @@ impl fmt::Display for ScenarioProblem {
                 p[0], p[1], p[2]
             ),
             ScenarioProblem::OutOfReach { cable_m } => {
-                write!(f, "too far from its attachment point for a {cable_m} m cable")
+                write!(
+                    f,
+                    "too far from its attachment point for a {cable_m} m cable"
+                )
             }
             ScenarioProblem::NotOnFloor { z_m, floor_m } => write!(
                 f,
@@ -418,7 +421,11 @@ impl Sim {
     }
 
     fn autopilot_tick(&mut self, t: f64) {
-        for (ap, v) in self.autopilots.iter_mut().zip(self.world.vehicles.iter_mut()) {
+        for (ap, v) in self
+            .autopilots
+            .iter_mut()
+            .zip(self.world.vehicles.iter_mut())
+        {
             let inputs = ap.update(t, self.autopilot_period_s, &v.body);
             if let Some(m) = ap.take_model_change() {
                 v.model = m;
@@ -855,8 +862,7 @@ fn build_vehicles(
             landed: !hovering,
             origin,
             vision: scenario.vision,
-            home_m: hovering
-                .then(|| Vector3::new(v.body.position_m.x, v.body.position_m.y, floor)),
+            home_m: hovering.then(|| Vector3::new(v.body.position_m.x, v.body.position_m.y, floor)),
         };
         let mut ap = Autopilot::new(i, encoder, lab, cfg, v.model.clone(), cables, &ap_start);
         if let VehicleStart::Hovering {

@@ -4,8 +4,8 @@
 mod common;
 
 use common::{Gs, hover, hover_with, mode_params};
-use firmware_sim::config::{LinkCutConfig, OffboardLossAction};
 use firmware_sim::autopilot::NavState;
+use firmware_sim::config::{LinkCutConfig, OffboardLossAction};
 use firmware_sim::{Destination, SimConfig};
 use nalgebra::Vector3;
 use skyhook_core::frames::{
@@ -17,9 +17,8 @@ use skyhook_core::link::common::{
     self as mav, ATTITUDE_DATA, ATTITUDE_QUATERNION_DATA, AttitudeTargetTypemask,
     BATTERY_STATUS_DATA, COMMAND_ACK_DATA, COMMAND_LONG_DATA, ESTIMATOR_STATUS_DATA,
     EXTENDED_SYS_STATE_DATA, GLOBAL_POSITION_INT_DATA, GPS_RAW_INT_DATA, HEARTBEAT_DATA,
-    HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, MavCmd, MavLandedState, MavModeFlag,
-    MavParamType, MavProtocolCapability, MavResult, MavState, MavSysStatusSensor, ODOMETRY_DATA,
-    SYS_STATUS_DATA,
+    HOME_POSITION_DATA, LOCAL_POSITION_NED_DATA, MavCmd, MavLandedState, MavModeFlag, MavParamType,
+    MavProtocolCapability, MavResult, MavState, MavSysStatusSensor, ODOMETRY_DATA, SYS_STATUS_DATA,
 };
 use skyhook_core::link::mavlink::{Message, MessageData};
 use skyhook_core::link::px4::Px4Mode;
@@ -100,7 +99,10 @@ fn telemetry_streams_at_px4s_onboard_rates_and_set_message_interval_changes_them
         let p = [id as f32, interval_us, 0.0, 0.0, 0.0, 0.0, 0.0];
         gs.clear();
         let ack = gs.command_ack(0, MavCmd::MAV_CMD_SET_MESSAGE_INTERVAL, p);
-        assert!(sent!(gs, 0, MESSAGE_INTERVAL).is_empty(), "no MESSAGE_INTERVAL to a SET");
+        assert!(
+            sent!(gs, 0, MESSAGE_INTERVAL).is_empty(),
+            "no MESSAGE_INTERVAL to a SET"
+        );
         ack
     };
     let get = |gs: &mut Gs, id: u32| {
@@ -121,8 +123,15 @@ fn telemetry_streams_at_px4s_onboard_rates_and_set_message_interval_changes_them
     assert_eq!(set(&mut gs, att_id, 100_000.0), Some(MAV_RESULT_ACCEPTED));
     assert_eq!(get(&mut gs, att_id), Some(100_000));
     assert_eq!(set(&mut gs, pos_id, -1.0), Some(MAV_RESULT_ACCEPTED));
-    assert_eq!(get(&mut gs, pos_id), Some(0), "PX4 reports 0 for a stopped stream");
-    assert_eq!(set(&mut gs, HEARTBEAT_DATA::ID, 100_000.0), Some(MAV_RESULT_FAILED));
+    assert_eq!(
+        get(&mut gs, pos_id),
+        Some(0),
+        "PX4 reports 0 for a stopped stream"
+    );
+    assert_eq!(
+        set(&mut gs, HEARTBEAT_DATA::ID, 100_000.0),
+        Some(MAV_RESULT_FAILED)
+    );
     assert_eq!(
         set(&mut gs, GPS_RAW_INT_DATA::ID, 100_000.0),
         Some(MAV_RESULT_FAILED),
@@ -146,7 +155,11 @@ fn telemetry_streams_at_px4s_onboard_rates_and_set_message_interval_changes_them
     // REQUEST_MESSAGE of a message that does not stream: sent once.
     gs.clear();
     assert_eq!(
-        gs.command_ack(0, MavCmd::MAV_CMD_REQUEST_MESSAGE, [49.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+        gs.command_ack(
+            0,
+            MavCmd::MAV_CMD_REQUEST_MESSAGE,
+            [49.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        ),
         Some(MAV_RESULT_ACCEPTED)
     );
     assert_eq!(sent!(gs, 0, GPS_GLOBAL_ORIGIN).len(), 1);
@@ -185,7 +198,10 @@ fn offboard_needs_one_setpoint_newer_than_com_of_loss_t() {
         )
     };
     // PX4's answer to a refused mode change, and its STATUSTEXT to a mission planner.
-    assert_eq!(offboard(&mut gs), Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED));
+    assert_eq!(
+        offboard(&mut gs),
+        Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED)
+    );
     assert_eq!(mode_of(&gs, 0), Px4Mode::Hold);
     assert!(
         gs.statustexts(0)
@@ -195,7 +211,10 @@ fn offboard_needs_one_setpoint_newer_than_com_of_loss_t() {
     let sp = gs.hover_setpoint(0);
     gs.send(0, &sp);
     gs.idle(1.1);
-    assert_eq!(offboard(&mut gs), Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED));
+    assert_eq!(
+        offboard(&mut gs),
+        Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED)
+    );
     // One fresh setpoint: accepted, no stream needed.
     let sp = gs.hover_setpoint(0);
     gs.send(0, &sp);
@@ -275,7 +294,10 @@ fn offboard_loss_switches_to_hold_within_com_of_loss_t_plus_one_control_period()
         .unwrap()
         .t;
     assert!(first_hold_hb - last <= loss_t + control_period);
-    assert!(gs.statustexts(0).contains(&"Failsafe activated".to_string()));
+    assert!(
+        gs.statustexts(0)
+            .contains(&"Failsafe activated".to_string())
+    );
     // It holds where it was: still flying, still carrying.
     gs.idle(3.0);
     assert!(gs.sim.autopilot(0).armed());
@@ -352,7 +374,10 @@ fn offboard_loss_action_land_from_the_config() {
     offboard_then_silence(&mut gs);
     assert_eq!(mode_of(&gs, 0), Px4Mode::Land);
     assert_eq!(gs.sim.autopilot(0).status().nav_state, NavState::Land);
-    assert!(gs.statustexts(0).contains(&"Failsafe activated".to_string()));
+    assert!(
+        gs.statustexts(0)
+            .contains(&"Failsafe activated".to_string())
+    );
 }
 
 #[test]
@@ -451,7 +476,10 @@ fn every_command_long_and_command_int_addressed_to_the_vehicle_is_acknowledged()
         gs.statustexts(0)
             .contains(&"Unsupported ARM_DISARM param: 7.000".to_string())
     );
-    assert!(gs.statustexts(0).contains(&"Unsupported auto mode".to_string()));
+    assert!(
+        gs.statustexts(0)
+            .contains(&"Unsupported auto mode".to_string())
+    );
     // Every ACK is addressed back to the sender.
     let acks = gs.acks(0);
     assert_eq!(acks.len(), cases.len());
@@ -515,7 +543,10 @@ fn every_command_long_and_command_int_addressed_to_the_vehicle_is_acknowledged()
     gs.idle(0.1);
     let acks = gs.acks(0);
     assert_eq!(acks.len(), 2);
-    assert!(acks.iter().all(|a| a.result == MavResult::MAV_RESULT_FAILED));
+    assert!(
+        acks.iter()
+            .all(|a| a.result == MavResult::MAV_RESULT_FAILED)
+    );
     assert!(gs.sim.autopilot(0).armed());
 }
 
@@ -697,7 +728,10 @@ fn parameters_list_read_and_set_with_validation() {
     assert_eq!(by_index.param_id.to_str().unwrap(), "SIM_F_MAX");
     assert!(read(&mut gs, "NO_SUCH_PARAM", -1).is_none());
     let error = sent!(gs, 1, PARAM_ERROR).pop().expect("a PARAM_ERROR");
-    assert_eq!(error.error, mav::MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST);
+    assert_eq!(
+        error.error,
+        mav::MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST
+    );
     assert_eq!(error.param_id.to_str().unwrap(), "NO_SUCH_PARAM");
 
     let set = |gs: &mut Gs, name: &str, value: f32| {
@@ -1021,7 +1055,11 @@ fn throttle_ignore_means_no_thrust_not_the_previous_one() {
     let mut gs = hover();
     gs.stream(0.2, 20.0);
     assert_eq!(
-        gs.command_ack(1, MavCmd::MAV_CMD_DO_SET_MODE, mode_params(Px4Mode::Offboard)),
+        gs.command_ack(
+            1,
+            MavCmd::MAV_CMD_DO_SET_MODE,
+            mode_params(Px4Mode::Offboard)
+        ),
         Some(MavResult::MAV_RESULT_ACCEPTED)
     );
     let mut sp = gs.hover_setpoint(1);
@@ -1121,7 +1159,10 @@ fn land_brings_the_team_down_and_disarms_on_the_floor() {
     }
     let texts = gs.statustexts(0);
     assert!(texts.contains(&"Landing detected".to_string()), "{texts:?}");
-    assert!(texts.contains(&"Disarmed by landing".to_string()), "{texts:?}");
+    assert!(
+        texts.contains(&"Disarmed by landing".to_string()),
+        "{texts:?}"
+    );
     // Disarmed, the intended mode returns to the last one that does not prevent arming.
     assert_eq!(mode_of(&gs, 0), Px4Mode::Hold);
     // The payload rests on the floor, every cable slack.

@@ -229,3 +229,144 @@ fn bad_arguments_are_clear_errors() {
     ]);
     assert!(e.contains("robots[1]"), "{e}");
 }
+
+/// A ground station over real UDP: one socket per vehicle (the addresses the lab file gives
+/// the simulator to send to), sending to each vehicle's own port.
+struct UdpGs {
+    sockets: Vec<UdpSocket>,
+    vehicles: Vec<SocketAddr>,
+    decoders: Vec<Decoder>,
+    enc: Encoder,
+    buf: Vec<u8>,
+}
+
+impl UdpGs {
+    fn send(&mut self, i: usize, msg: &MavMessage) {
+        let bytes = self.enc.encode(msg);
+        self.sockets[i].send_to(&bytes, self.vehicles[i]).unwrap();
+    }
+
+    /// Receives for `window`, calling `each(self)` every 20 ms; returns every frame's
+    /// (vehicle index, message).
+    fn pump(
+        &mut self,
+        window: Duration,
+        mut each: impl FnMut(&mut UdpGs),
+    ) -> Vec<(usize, MavMessage)> {
+        let mut got = Vec::new();
+        let start = Instant::now();
+        let mut next = Duration::ZERO;
+        while start.elapsed() < window {
+            if start.elapsed() >= next {
+                each(self);
+                next += Duration::from_millis(20);
+            }
+            for i in 0..self.sockets.len() {
+                while let Ok((n, _)) = self.sockets[i].recv_from(&mut self.buf) {
+                    for f in self.decoders[i].decode(&self.buf[..n]).frames {
+                        got.push((i, f.message));
+                    }
+                }
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        got
+    }
+}
+
+fn arm_result(got: &[(usize, MavMessage)], vehicle: usize) -> Option<MavResult> {
+    got.iter().rev().find_map(|(i, m)| match m {
+        MavMessage::COMMAND_ACK(a)
+            if *i == vehicle && a.command == MavCmd::MAV_CMD_COMPONENT_ARM_DISARM =>
+        {
+            Some(a.result)
+        }
+        _ => None,
+    })
+}
+
+#[test]
+#[allow(deprecated)]
+fn the_binary_starts_on_the_ground_and_arms_only_with_vision_and_an_origin() {
+    use skyhook_core::link::common::{MavEstimatorType, MavLandedState};
+    let gs: Vec<UdpSocket> = (0..3).map(|_| listener()).collect();
+    let mocap = listener();
+    let vehicle_ports: Vec<u16> = (0..3).map(|_| free_port()).collect();
+    let dir = std::env::temp_dir().join(format!("firmware-sim-ground-{}", std::process::id()));
+    let lab_path = lab_file(&dir, &gs, &vehicle_ports, &mocap);
+    let child = Command::new(env!("CARGO_BIN_EXE_firmware-sim"))
+        .arg("--config")
+        .arg(&lab_path)
+        .args(["--scenario", "ground", "--duration", "6"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let lab = skyhook_core::config::Config::default();
+    let robots = firmware_sim::Scenario::default_ground_robots(&lab, 3);
+    let mut udp = UdpGs {
+        sockets: gs,
+        vehicles: vehicle_ports
+            .iter()
+            .map(|p| format!("127.0.0.1:{p}").parse().unwrap())
+            .collect(),
+        decoders: (0..3).map(|_| Decoder::new()).collect(),
+        enc: Encoder::new(255, 190),
+        buf: vec![0u8; 4096],
+    };
+    let arm = MavMessage::COMMAND_LONG(common::COMMAND_LONG_DATA {
+        param1: 1.0,
+        command: MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+        target_system: 1,
+        target_component: 1,
+        ..Default::default()
+    });
+    // On the floor, disarmed: no position, ON_GROUND, and arming is refused.
+    let got = udp.pump(Duration::from_millis(1500), |_| {});
+    assert!(got.iter().any(|(i, m)| *i == 0
+        && matches!(m, MavMessage::EXTENDED_SYS_STATE(s)
+            if s.landed_state == MavLandedState::MAV_LANDED_STATE_ON_GROUND)));
+    assert!(
+        !got.iter()
+            .any(|(_, m)| matches!(m, MavMessage::LOCAL_POSITION_NED(_)))
+    );
+    udp.send(0, &arm);
+    let got = udp.pump(Duration::from_millis(300), |_| {});
+    assert_eq!(
+        arm_result(&got, 0),
+        Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED)
+    );
+    // The origin and a second of 50 Hz VISION odometry, as the ground station will send it.
+    let origin = MavMessage::SET_GPS_GLOBAL_ORIGIN(common::SET_GPS_GLOBAL_ORIGIN_DATA {
+        latitude: 399_522_000,
+        longitude: -751_915_000,
+        altitude: 20_000,
+        target_system: 1,
+        time_usec: 0,
+    });
+    udp.send(0, &origin);
+    let body =
+        firmware_sim::physics::RigidBody::at_rest(robots[0], nalgebra::UnitQuaternion::identity());
+    let MavMessage::ODOMETRY(mut o) = firmware_sim::mocap::odometry(0.0, &body, 0.0, 0.0) else {
+        unreachable!()
+    };
+    o.estimator_type = MavEstimatorType::MAV_ESTIMATOR_TYPE_VISION;
+    let vision = MavMessage::ODOMETRY(o);
+    let got = udp.pump(Duration::from_millis(1200), |g| g.send(0, &vision));
+    assert!(
+        got.iter()
+            .any(|(i, m)| *i == 0 && matches!(m, MavMessage::LOCAL_POSITION_NED(_)))
+    );
+    udp.send(0, &arm);
+    let got = udp.pump(Duration::from_millis(300), |g| g.send(0, &vision));
+    assert_eq!(arm_result(&got, 0), Some(MavResult::MAV_RESULT_ACCEPTED));
+    let out = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}");
+    assert!(
+        stdout.contains("Ground start") && stdout.contains("1 DISARMED HOLD"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("1 ARMED HOLD"), "{stdout}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

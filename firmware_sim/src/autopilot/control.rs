@@ -217,7 +217,11 @@ impl PositionController {
     }
 
     /// The velocity setpoint of `sp` at `est` (m/s, limited).
-    fn velocity_setpoint(sp: &PositionSetpoint, est: &VehicleEstimate, g: &PositionGains) -> Vector3<f64> {
+    fn velocity_setpoint(
+        sp: &PositionSetpoint,
+        est: &VehicleEstimate,
+        g: &PositionGains,
+    ) -> Vector3<f64> {
         let p = est.position_m;
         let mut vel_sp = match sp.horizontal {
             Horizontal::Position(x, y) => Vector3::new(g.xy_p * (x - p.x), g.xy_p * (y - p.y), 0.0),
@@ -228,7 +232,9 @@ impl PositionController {
             vel_sp.x *= g.max_xy_m_s / xy;
             vel_sp.y *= g.max_xy_m_s / xy;
         }
-        vel_sp.z = sp.vertical_speed(est, g.z_p).clamp(-g.max_down_m_s, g.max_up_m_s);
+        vel_sp.z = sp
+            .vertical_speed(est, g.z_p)
+            .clamp(-g.max_down_m_s, g.max_up_m_s);
         vel_sp
     }
 
@@ -345,7 +351,10 @@ impl Task {
     /// positive), for the land detector.
     pub fn commanded_vertical_speed(&self, est: &VehicleEstimate, z_p: f64) -> Option<f64> {
         match self {
-            Task::Hold(sp) | Task::Altitude(sp) | Task::Takeoff(sp) | Task::Land(sp)
+            Task::Hold(sp)
+            | Task::Altitude(sp)
+            | Task::Takeoff(sp)
+            | Task::Land(sp)
             | Task::Descend(sp) => Some(sp.vertical_speed(est, z_p)),
             Task::Return { phase, z_m, .. } => Some(match phase {
                 ReturnPhase::Climb | ReturnPhase::Cruise => z_p * (z_m - est.position_m.z),
@@ -416,11 +425,17 @@ mod tests {
             hover_thrust: 0.6,
             min_thrust: 0.08,
         };
-        let body = crate::physics::RigidBody::at_rest(Vector3::new(0.0, 0.0, 1.0), UnitQuaternion::identity());
+        let body = crate::physics::RigidBody::at_rest(
+            Vector3::new(0.0, 0.0, 1.0),
+            UnitQuaternion::identity(),
+        );
         let est = VehicleEstimate::at_rest(&body, true);
         let mut c = PositionController::new();
         let cmd = c.update(&PositionSetpoint::here(&est), &est, &gains, &m, g, 0.004);
-        assert!((cmd.thrust - 0.6).abs() < 1e-9, "at rest on target: MPC_THR_HOVER");
+        assert!(
+            (cmd.thrust - 0.6).abs() < 1e-9,
+            "at rest on target: MPC_THR_HOVER"
+        );
         // The integrator preset from a thrust reproduces that thrust.
         let a = accel_of_thrust(&est.attitude, 0.7, 0.6, g);
         c.preset_integrator(a, 5.0);

@@ -129,10 +129,7 @@ enum Aiding {
     /// Fusing vision.
     Fusing,
     /// Lost vision at `since_s`; the error grows along `drift` (unit, horizontal).
-    DeadReckoning {
-        since_s: f64,
-        drift: Vector3<f64>,
-    },
+    DeadReckoning { since_s: f64, drift: Vector3<f64> },
 }
 
 /// What the vehicle knows about itself.
@@ -321,8 +318,7 @@ impl Estimator {
         let f = Fusion {
             horizontal_position: runs(self.fusion.horizontal_position, ctrl.horizontal_position()),
             vertical_position: runs(self.fusion.vertical_position, ctrl.vertical_position()),
-            velocity: runs(self.fusion.velocity, ctrl.velocity())
-                && sample.velocity_m_s.is_some(),
+            velocity: runs(self.fusion.velocity, ctrl.velocity()) && sample.velocity_m_s.is_some(),
             yaw: runs(self.fusion.yaw, ctrl.yaw()),
         };
         self.stop_lost_fusions(now_s, &f);
@@ -378,9 +374,7 @@ impl Estimator {
         {
             self.history.pop_front();
         }
-        let timed_out = self
-            .last_vision_s
-            .is_none_or(|t| now_s - t > EV_TIMEOUT_S);
+        let timed_out = self.last_vision_s.is_none_or(|t| now_s - t > EV_TIMEOUT_S);
         let mut next = self.fusion;
         if timed_out {
             next = Fusion::default();
@@ -422,7 +416,11 @@ impl Estimator {
         };
         let pn = noise3(&mut self.rng, sp);
         let vn = noise3(&mut self.rng, sv);
-        let yn = if sy > 0.0 { normal(&mut self.rng) * sy } else { 0.0 };
+        let yn = if sy > 0.0 {
+            normal(&mut self.rng) * sy
+        } else {
+            0.0
+        };
         let mut position = lagged.position_m + self.position_offset_m + drift_m + pn;
         if !valid {
             // No horizontal position: keep the last one reported; the height is the barometer.
@@ -432,7 +430,8 @@ impl Estimator {
         let (roll, pitch, yaw) = lagged.attitude.euler_angles();
         let yaw_est = wrap_angle(yaw + self.yaw_offset_rad + yn);
         let dv = (lagged.velocity_m_s - before.velocity_m_s) / 0.01;
-        let specific_force = (dv + Vector3::new(0.0, 0.0, skyhook_core::config::GRAVITY_M_S2)).norm();
+        let specific_force =
+            (dv + Vector3::new(0.0, 0.0, skyhook_core::config::GRAVITY_M_S2)).norm();
         VehicleEstimate {
             position_m: position,
             velocity_m_s: lagged.velocity_m_s + drift_m_s + vn,
@@ -512,14 +511,20 @@ mod tests {
         e.on_vision(0.0, &shifted, &none);
         e.on_vision(0.02, &shifted, &none);
         e.update(0.02, &b, &none);
-        assert!(!e.estimate().local_position_valid, "EKF2_EV_CTRL = 0 fuses nothing");
+        assert!(
+            !e.estimate().local_position_valid,
+            "EKF2_EV_CTRL = 0 fuses nothing"
+        );
         let hpos = params(1);
         e.on_vision(0.04, &shifted, &hpos);
         e.update(0.04, &b, &hpos);
         let est = *e.estimate();
         assert!(est.local_position_valid);
         assert!((est.position_m.x - 2.5).abs() < 1e-9);
-        assert!((est.euler().2).abs() < 1e-9, "no yaw fusion: magnetometer heading");
+        assert!(
+            (est.euler().2).abs() < 1e-9,
+            "no yaw fusion: magnetometer heading"
+        );
         let all = params(15);
         e.on_vision(0.06, &shifted, &all);
         e.update(0.06, &b, &all);

@@ -140,11 +140,17 @@ impl LandDetector {
         let maybe = self.maybe_landed_now(est, input, p, free);
         self.maybe_landed.update(now_s, maybe, third);
         let landed = !input.armed || self.maybe_landed.state;
-        self.landed.update(now_s, landed, if input.armed { third } else { 0.0 });
+        self.landed
+            .update(now_s, landed, if input.armed { third } else { 0.0 });
         self.state()
     }
 
-    fn ground_contact_now(&self, est: &VehicleEstimate, input: &LandInputs, p: &LandParams) -> bool {
+    fn ground_contact_now(
+        &self,
+        est: &VehicleEstimate,
+        input: &LandInputs,
+        p: &LandParams,
+    ) -> bool {
         if !input.armed {
             return true;
         }
@@ -154,8 +160,8 @@ impl LandDetector {
         }
         // The vertical speed is always estimated (barometer or vision).
         let vertical_movement = est.velocity_m_s.z.abs() > vz_max;
-        let horizontal_movement = est.local_position_valid
-            && est.velocity_m_s.xy().norm() > p.max_horizontal_speed_m_s;
+        let horizontal_movement =
+            est.local_position_valid && est.velocity_m_s.xy().norm() > p.max_horizontal_speed_m_s;
         // Low thrust: 60 % of the range between minimum and hover (a hover thrust estimate is
         // available in flight, MPC_USE_HTE).
         let low_thrust = input.thrust <= p.min_thrust + (p.hover_thrust - p.min_thrust) * 0.6;
@@ -232,19 +238,31 @@ mod tests {
             climb_rate_mode: true,
             commanded_descent: false,
         };
-        assert!(d.update(0.0, &still(), &idle, &p).landed, "disarmed: landed at once");
+        assert!(
+            d.update(0.0, &still(), &idle, &p).landed,
+            "disarmed: landed at once"
+        );
         // After a while disarmed every state holds, so arming at idle stays landed.
         for k in 1..400 {
             d.update(k as f64 * 0.004, &still(), &idle, &p);
         }
-        let armed_idle = LandInputs { armed: true, ..idle };
-        assert!(d.update(1.6, &still(), &armed_idle, &p).landed, "stays landed at idle");
+        let armed_idle = LandInputs {
+            armed: true,
+            ..idle
+        };
+        assert!(
+            d.update(1.6, &still(), &armed_idle, &p).landed,
+            "stays landed at idle"
+        );
         let thrust = LandInputs {
             thrust: 0.5,
             climb_rate_mode: false,
             ..armed_idle
         };
-        assert!(!d.update(1.61, &still(), &thrust, &p).landed, "takeoff at once");
+        assert!(
+            !d.update(1.61, &still(), &thrust, &p).landed,
+            "takeoff at once"
+        );
     }
 
     #[test]
@@ -274,7 +292,10 @@ mod tests {
             ..low
         };
         for k in 0..500 {
-            assert!(!d.update(k as f64 * 0.004, &still(), &hold, &p).ground_contact);
+            assert!(
+                !d.update(k as f64 * 0.004, &still(), &hold, &p)
+                    .ground_contact
+            );
         }
     }
 }

@@ -32,8 +32,8 @@ mod protocol;
 mod streams;
 
 pub use control::{
-    AttitudeCommand, Horizontal, PositionController, PositionGains, PositionSetpoint,
-    ReturnPhase, Task, Vertical, accel_of_thrust, attitude_from_force, attitude_from_vector,
+    AttitudeCommand, Horizontal, PositionController, PositionGains, PositionSetpoint, ReturnPhase,
+    Task, Vertical, accel_of_thrust, attitude_from_force, attitude_from_vector,
 };
 pub use estimator::{Fusion, GeoOrigin, VehicleEstimate, VisionSample, VisionStats};
 pub use land::LandState;
@@ -126,6 +126,8 @@ struct Flight {
     last_command: AttitudeCommand,
     home_m: Option<Vector3<f64>>,
     takeoff_target_z_m: Option<f64>,
+    /// Where the next Hold holds (the end of a takeoff: its target), instead of here.
+    next_hold: Option<PositionSetpoint>,
     landed_since_s: Option<f64>,
 }
 
@@ -224,6 +226,7 @@ impl Autopilot {
                 last_command: AttitudeCommand::IDLE,
                 home_m: start.home_m,
                 takeoff_target_z_m: None,
+                next_hold: None,
                 landed_since_s: None,
             },
             streams: Streams::new(&cfg.telemetry),
@@ -475,9 +478,11 @@ impl Autopilot {
     }
 
     /// The flight task of `mode` entered now, from the estimate.
-    fn task_for(&self, mode: NavState) -> Task {
-        let est = self.estimator.estimate();
+    fn task_for(&mut self, mode: NavState) -> Task {
+        let est = *self.estimator.estimate();
+        let est = &est;
         let here = PositionSetpoint::here(est);
+        let hold = self.flight.next_hold.take().unwrap_or(here);
         let (x, y) = (est.position_m.x, est.position_m.y);
         let yaw = est.euler().2;
         let land_speed = self.params.get(Param::MpcLandSpeed);
@@ -486,12 +491,14 @@ impl Autopilot {
             | NavState::Position
             | NavState::Mission
             | NavState::FollowTarget
-            | NavState::Precland => Task::Hold(here),
+            | NavState::Precland => Task::Hold(hold),
             NavState::Altitude => Task::Altitude(PositionSetpoint {
                 horizontal: Horizontal::Free,
                 ..here
             }),
-            NavState::Manual | NavState::Stabilized | NavState::Acro => Task::Level { yaw_rad: yaw },
+            NavState::Manual | NavState::Stabilized | NavState::Acro => {
+                Task::Level { yaw_rad: yaw }
+            }
             NavState::Takeoff => {
                 let base = self.flight.home_m.map_or(est.position_m.z, |h| h.z);
                 let z = self
@@ -789,15 +796,13 @@ impl Autopilot {
                     && est.position_m.z >= z - 0.2
                 {
                     self.flight.takeoff_target_z_m = None;
+                    self.flight.next_hold = Some(*sp);
                     self.modes.set_intention(NavState::Hold);
                     self.link.intention_updated = true;
                 }
             }
             Task::Return {
-                phase,
-                home_m,
-                z_m,
-                ..
+                phase, home_m, z_m, ..
             } => {
                 let horizontal = (est.position_m.xy() - home_m.xy()).norm();
                 match phase {
@@ -843,7 +848,10 @@ fn position_task(t: &Task) -> bool {
 /// The position setpoint of a position task.
 fn task_setpoint(t: &Task) -> Option<PositionSetpoint> {
     match *t {
-        Task::Hold(sp) | Task::Altitude(sp) | Task::Takeoff(sp) | Task::Land(sp)
+        Task::Hold(sp)
+        | Task::Altitude(sp)
+        | Task::Takeoff(sp)
+        | Task::Land(sp)
         | Task::Descend(sp) => Some(sp),
         Task::Return {
             phase,
@@ -926,7 +934,10 @@ mod tests {
             }
         }
         let t = disarmed_at.expect("COM_DISARM_PRFLT disarms it");
-        assert!((t - cfg.autopilot.com_disarm_prflt_s).abs() <= dt + 1e-9, "{t} s");
+        assert!(
+            (t - cfg.autopilot.com_disarm_prflt_s).abs() <= dt + 1e-9,
+            "{t} s"
+        );
     }
 
     #[test]

@@ -178,7 +178,6 @@ impl OffboardMonitor {
         }
         self.applied
     }
-
 }
 
 #[cfg(test)]
@@ -200,8 +199,13 @@ mod tests {
     #[test]
     fn thrust_and_rates_are_read_as_px4_reads_them() {
         type M = AttitudeTargetTypemask;
-        let sp = parse_attitude_target(&target(M::ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE)).unwrap();
-        assert_eq!(sp.thrust(), 0.0, "THROTTLE_IGNORE: no thrust, not the previous one");
+        let sp =
+            parse_attitude_target(&target(M::ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE)).unwrap();
+        assert_eq!(
+            sp.thrust(),
+            0.0,
+            "THROTTLE_IGNORE: no thrust, not the previous one"
+        );
         let OffboardSetpoint::Attitude {
             yaw_rad,
             yaw_rate_ff_rad_s,

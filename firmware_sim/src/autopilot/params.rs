@@ -381,7 +381,11 @@ mod tests {
 
     fn params() -> Params {
         let lab = Config::default();
-        Params::new(3, &SimConfig::default(), &QuadModel::from_config(&lab.vehicle))
+        Params::new(
+            3,
+            &SimConfig::default(),
+            &QuadModel::from_config(&lab.vehicle),
+        )
     }
 
     #[test]

@@ -96,13 +96,27 @@ pub(super) fn handle_frame(ap: &mut Autopilot, now_s: f64, frame: &Frame) {
             let p = [
                 c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
             ];
-            command(ap, now_s, c.command, p, (c.target_system, c.target_component), from);
+            command(
+                ap,
+                now_s,
+                c.command,
+                p,
+                (c.target_system, c.target_component),
+                from,
+            );
         }
         MavMessage::COMMAND_INT(c) => {
             let p = [
                 c.param1, c.param2, c.param3, c.param4, c.x as f32, c.y as f32, c.z,
             ];
-            command(ap, now_s, c.command, p, (c.target_system, c.target_component), from);
+            command(
+                ap,
+                now_s,
+                c.command,
+                p,
+                (c.target_system, c.target_component),
+                from,
+            );
         }
         MavMessage::SET_MODE(m) => {
             // Handled as DO_SET_MODE by the commander, for this system or all.
@@ -329,7 +343,11 @@ fn command(
                     .streams
                     .set_interval(id as u32, p[1], ap.vehicle.rate_hz, now_s)
                     .is_ok();
-            if ok { MAV_RESULT_ACCEPTED } else { MAV_RESULT_FAILED }
+            if ok {
+                MAV_RESULT_ACCEPTED
+            } else {
+                MAV_RESULT_FAILED
+            }
         }
         MavCmd::MAV_CMD_GET_MESSAGE_INTERVAL => {
             let id = p[0].round();
@@ -423,7 +441,14 @@ fn arm_disarm(ap: &mut Autopilot, now_s: f64, action: f32, magic: f32) -> MavRes
 }
 
 /// MAV_CMD_DO_SET_MODE (base mode, main mode, sub mode), as Commander decodes it.
-fn set_mode(ap: &mut Autopilot, now_s: f64, base: u8, main: u8, sub: u8, from: Sender) -> MavResult {
+fn set_mode(
+    ap: &mut Autopilot,
+    now_s: f64,
+    base: u8,
+    main: u8,
+    sub: u8,
+    from: Sender,
+) -> MavResult {
     match NavState::from_set_mode(base, main, sub) {
         ModeRequest::Mode(nav) => request_mode(ap, now_s, nav, from),
         ModeRequest::Nothing => MavResult::MAV_RESULT_ACCEPTED,
@@ -549,7 +574,13 @@ fn param_read(ap: &mut Autopilot, r: &common::PARAM_REQUEST_READ_DATA, from: Sen
 fn param_set(ap: &mut Autopilot, s: &common::PARAM_SET_DATA, from: Sender) {
     let name = s.param_id.to_str().unwrap_or("");
     let Some(p) = Param::by_name(name) else {
-        param_error(ap, name, -1, MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST, from);
+        param_error(
+            ap,
+            name,
+            -1,
+            MavParamError::MAV_PARAM_ERROR_DOES_NOT_EXIST,
+            from,
+        );
         return;
     };
     let declared = match s.param_type {

@@ -14,10 +14,9 @@ use crate::config::TelemetryConfig;
 use skyhook_core::frames::{frd_from_flu, ned_frd_from_world_flu, ned_from_world, q_ned_frd};
 use skyhook_core::link::MavMessage;
 use skyhook_core::link::common::{
-    self, MavAutopilot, MavBatteryChargeState, MavBatteryFault, MavBatteryFunction,
-    MavBatteryMode, MavBatteryType, MavEstimatorType, MavFrame, MavLandedState, MavModeFlag,
-    MavProtocolCapability, MavSeverity, MavState, MavSysStatusSensor, MavSysStatusSensorExtended,
-    MavType, MavVtolState,
+    self, MavAutopilot, MavBatteryChargeState, MavBatteryFault, MavBatteryFunction, MavBatteryMode,
+    MavBatteryType, MavEstimatorType, MavFrame, MavLandedState, MavModeFlag, MavProtocolCapability,
+    MavSeverity, MavState, MavSysStatusSensor, MavSysStatusSensorExtended, MavType, MavVtolState,
 };
 use skyhook_core::link::mavlink::MessageData;
 
@@ -543,12 +542,14 @@ impl Autopilot {
 
     fn gps_global_origin(&self, now_s: f64) -> Option<MavMessage> {
         let o = self.estimator.origin()?;
-        Some(MavMessage::GPS_GLOBAL_ORIGIN(common::GPS_GLOBAL_ORIGIN_DATA {
-            latitude: deg_e7(o.lat_deg),
-            longitude: deg_e7(o.lon_deg),
-            altitude: (o.alt_m * 1e3).round() as i32,
-            time_usec: (now_s.max(0.0) * 1e6) as u64,
-        }))
+        Some(MavMessage::GPS_GLOBAL_ORIGIN(
+            common::GPS_GLOBAL_ORIGIN_DATA {
+                latitude: deg_e7(o.lat_deg),
+                longitude: deg_e7(o.lon_deg),
+                altitude: (o.alt_m * 1e3).round() as i32,
+                time_usec: (now_s.max(0.0) * 1e6) as u64,
+            },
+        ))
     }
 
     /// ESTIMATOR_STATUS: which solutions EKF2 has, and its accuracy.
@@ -556,7 +557,8 @@ impl Autopilot {
         use common::EstimatorStatusFlags as E;
         let est = self.estimator.estimate();
         let fusion = self.estimator.fusion();
-        let mut flags = E::ESTIMATOR_ATTITUDE | E::ESTIMATOR_VELOCITY_VERT | E::ESTIMATOR_POS_VERT_ABS;
+        let mut flags =
+            E::ESTIMATOR_ATTITUDE | E::ESTIMATOR_VELOCITY_VERT | E::ESTIMATOR_POS_VERT_ABS;
         if est.local_position_valid {
             flags |= E::ESTIMATOR_VELOCITY_HORIZ
                 | E::ESTIMATOR_POS_HORIZ_REL
@@ -568,7 +570,11 @@ impl Autopilot {
         if !fusion.horizontal_position && !est.local_position_valid {
             flags |= E::ESTIMATOR_CONST_POS_MODE;
         }
-        let accuracy = if fusion.horizontal_position { 0.01 } else { f32::NAN };
+        let accuracy = if fusion.horizontal_position {
+            0.01
+        } else {
+            f32::NAN
+        };
         MavMessage::ESTIMATOR_STATUS(common::ESTIMATOR_STATUS_DATA {
             time_usec: (now_s.max(0.0) * 1e6) as u64,
             vel_ratio: 0.1,

@@ -719,10 +719,8 @@ impl SimConfig {
 
     fn validate_autopilot(&self) -> Result<(), SimConfigError> {
         field!(self.autopilot.rate_hz).positive()?;
-        field!(self.autopilot.rate_hz).at_most(
-            field_path!(SimConfig.physics.rate_hz),
-            self.physics.rate_hz,
-        )?;
+        field!(self.autopilot.rate_hz)
+            .at_most(field_path!(SimConfig.physics.rate_hz), self.physics.rate_hz)?;
         for f in [
             field!(self.autopilot.com_of_loss_t_s),
             field!(self.autopilot.land_speed_m_s),
@@ -759,7 +757,10 @@ impl SimConfig {
     }
 
     fn validate_telemetry(&self) -> Result<(), SimConfigError> {
-        let limit = (field_path!(SimConfig.autopilot.rate_hz), self.autopilot.rate_hz);
+        let limit = (
+            field_path!(SimConfig.autopilot.rate_hz),
+            self.autopilot.rate_hz,
+        );
         for f in [
             field!(self.telemetry.heartbeat_hz),
             field!(self.telemetry.attitude_hz),
@@ -807,10 +808,8 @@ impl SimConfig {
             "the estimator's truth history",
             crate::autopilot::estimator::HISTORY_S,
         )?;
-        field!(self.estimator.mag_heading_error_rad).within(
-            -std::f64::consts::PI,
-            std::f64::consts::PI,
-        )?;
+        field!(self.estimator.mag_heading_error_rad)
+            .within(-std::f64::consts::PI, std::f64::consts::PI)?;
         Ok(())
     }
 
@@ -900,7 +899,11 @@ impl SimConfig {
         self.validate_vehicle_indices(vehicles)
     }
 
-    fn validate_cable_stability(&self, lab: &Config, vehicles: usize) -> Result<(), SimConfigError> {
+    fn validate_cable_stability(
+        &self,
+        lab: &Config,
+        vehicles: usize,
+    ) -> Result<(), SimConfigError> {
         let payload = crate::physics::PayloadModel::from_config(&lab.payload);
         let p = &self.physics;
         let omega2 = cable_omega2_bound(
@@ -910,15 +913,22 @@ impl SimConfig {
             &payload.inertia_body,
             &payload.attachments_from_com_m[..vehicles.min(3)],
         );
-        let figure = stability_figure(omega2, p.cable_stiffness_n_m, p.cable_damping_n_s_m, self.dt_s());
+        let figure = stability_figure(
+            omega2,
+            p.cable_stiffness_n_m,
+            p.cable_damping_n_s_m,
+            self.dt_s(),
+        );
         if figure > STABILITY_MARGIN_LIMIT {
-            return Err(field!(self.physics.cable_stiffness_n_m).error(Problem::TooStiff {
-                stiffness_n_m: p.cable_stiffness_n_m,
-                damping_n_s_m: p.cable_damping_n_s_m,
-                rate_hz: p.rate_hz,
-                figure,
-                omega_max_rad_s: omega2.sqrt(),
-            }));
+            return Err(
+                field!(self.physics.cable_stiffness_n_m).error(Problem::TooStiff {
+                    stiffness_n_m: p.cable_stiffness_n_m,
+                    damping_n_s_m: p.cable_damping_n_s_m,
+                    rate_hz: p.rate_hz,
+                    figure,
+                    omega_max_rad_s: omega2.sqrt(),
+                }),
+            );
         }
         Ok(())
     }
@@ -935,7 +945,10 @@ impl SimConfig {
             }
         }
         let lists = [
-            (field_path!(SimConfig.faults.packet_loss), self.faults.packet_loss.len()),
+            (
+                field_path!(SimConfig.faults.packet_loss),
+                self.faults.packet_loss.len(),
+            ),
             (
                 field_path!(SimConfig.thrust.hover_thrust),
                 self.thrust.hover_thrust.as_ref().map_or(0, Vec::len),
@@ -1022,7 +1035,13 @@ mod tests {
         )
         .unwrap_err();
         assert_eq!(e.field(), Some("faults.link_cuts[0].until_s"));
-        assert!(matches!(e.problem(), Some(Problem::NotAfter { after_field: "at_s", .. })));
+        assert!(matches!(
+            e.problem(),
+            Some(Problem::NotAfter {
+                after_field: "at_s",
+                ..
+            })
+        ));
         let e = SimConfig::from_toml_str("[autopilot]\nekf2_ev_ctrl = 16\n").unwrap_err();
         assert_eq!(e.field(), Some("autopilot.ekf2_ev_ctrl"));
         let e = SimConfig::from_toml_str("[telemetry]\nattitude_hz = 300.0\n").unwrap_err();
@@ -1030,8 +1049,10 @@ mod tests {
         assert!(e.to_string().contains("autopilot.rate_hz"), "{e}");
         let e = SimConfig::from_toml_str("[thrust]\nhover_thrust = [0.4, 1.2]\n").unwrap_err();
         assert_eq!(e.field(), Some("thrust.hover_thrust[1]"));
-        let e = SimConfig::from_toml_str("[[disturbances]]\nat_s = 1.0\nduration_s = 0.1\nforce_n = [1.0, nan, 0.0]\n")
-            .unwrap_err();
+        let e = SimConfig::from_toml_str(
+            "[[disturbances]]\nat_s = 1.0\nduration_s = 0.1\nforce_n = [1.0, nan, 0.0]\n",
+        )
+        .unwrap_err();
         assert_eq!(e.field(), Some("disturbances[0].force_n[1]"));
     }
 
@@ -1049,7 +1070,10 @@ mod tests {
             "[autopilot]\noffboard_loss_action = \"position\"\ncom_rc_in_mode = \"rc_or_mavlink_keep_first\"\n",
         )
         .unwrap();
-        assert_eq!(c.autopilot.offboard_loss_action, OffboardLossAction::Position);
+        assert_eq!(
+            c.autopilot.offboard_loss_action,
+            OffboardLossAction::Position
+        );
         assert_eq!(c.autopilot.com_rc_in_mode, RcInMode::RcOrMavlinkKeepFirst);
     }
 
@@ -1084,7 +1108,8 @@ mod tests {
                 vehicles: 3
             })
         );
-        let c = SimConfig::from_toml_str("[thrust]\nhover_thrust = [0.4, 0.4, 0.4, 0.4]\n").unwrap();
+        let c =
+            SimConfig::from_toml_str("[thrust]\nhover_thrust = [0.4, 0.4, 0.4, 0.4]\n").unwrap();
         let e = c.validate_against(&Config::default(), 3).unwrap_err();
         assert_eq!(e.field(), Some("thrust.hover_thrust"));
     }

@@ -205,7 +205,11 @@ mod tests {
             Some(Problem::NotProbability(_))
         ));
         assert!(Field::new("t", 2.0).after("at_s", 2.0).is_err());
-        assert!(Field::new("r", 300.0).at_most("physics.rate_hz", 250.0).is_err());
+        assert!(
+            Field::new("r", 300.0)
+                .at_most("physics.rate_hz", 250.0)
+                .is_err()
+        );
         assert!(Field::new("bits", 16u8).within(0, 15).is_err());
     }
 }

@@ -19,9 +19,7 @@ pub mod rigid;
 
 pub use cable::Cable;
 pub use payload::PayloadModel;
-pub use quadrotor::{
-    Inputs, QuadModel, Quadrotor, inverse_thrust_curve, thrust_curve, wrap_angle,
-};
+pub use quadrotor::{Inputs, QuadModel, Quadrotor, inverse_thrust_curve, thrust_curve, wrap_angle};
 pub use rigid::RigidBody;
 
 use nalgebra::Vector3;

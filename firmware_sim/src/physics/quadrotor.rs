@@ -39,7 +39,11 @@ pub fn thrust_curve(k: f64, u: f64) -> f64 {
 /// The command `u` in [0, 1] of relative thrust `t` under [`thrust_curve`] (its inverse; `t`
 /// clamped to [0, 1]).
 pub fn inverse_thrust_curve(k: f64, t: f64) -> f64 {
-    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     if k <= 1e-9 {
         return t;
     }
@@ -269,11 +273,17 @@ mod tests {
         }
         let m = QuadModel::from_config(&VehicleConfig::default());
         let g = 9.80665;
-        assert!((m.hover_command(g) - m.mass_kg * g / m.f_max_n).abs() < 1e-12, "linear");
+        assert!(
+            (m.hover_command(g) - m.mass_kg * g / m.f_max_n).abs() < 1e-12,
+            "linear"
+        );
         let curved = m.clone().with_thrust_curve(0.3, 0.46, g);
         assert!((curved.hover_command(g) - 0.46).abs() < 1e-9);
         // Not f / f_max: half the command is less than half the thrust.
-        let half = Inputs { v4: 0.5, ..Inputs::default() };
+        let half = Inputs {
+            v4: 0.5,
+            ..Inputs::default()
+        };
         assert!(curved.thrust_n(&half) < 0.5 * curved.f_max_n);
     }
 

@@ -7,7 +7,10 @@ use firmware_sim::{Destination, Scenario, Sim, SimConfig};
 use skyhook_core::config::Config;
 use skyhook_core::frames::q_ned_frd;
 use skyhook_core::link::command::CommandRequest;
-use skyhook_core::link::common::{self, AttitudeTargetTypemask, MavCmd, MavResult};
+use skyhook_core::link::common::{
+    self, AttitudeTargetTypemask, MavAutopilot, MavCmd, MavEstimatorType, MavModeFlag,
+    MavParamType, MavResult, MavState, MavType,
+};
 use skyhook_core::link::{Decoder, Encoder, Frame, MavMessage};
 
 /// One frame the simulator sent.
@@ -34,6 +37,18 @@ pub struct Gs {
 /// The default lab and simulator with a hover start.
 pub fn hover() -> Gs {
     hover_with(SimConfig::default())
+}
+
+/// The default lab and simulator with a ground start (vision from the link, no origin).
+pub fn ground() -> Gs {
+    ground_with(SimConfig::default())
+}
+
+/// The default lab, `cfg`, a ground start.
+pub fn ground_with(cfg: SimConfig) -> Gs {
+    let lab = Config::default();
+    let robots = Scenario::default_ground_robots(&lab, 3);
+    Gs::new(Sim::new(&lab, &cfg, &Scenario::ground(robots)).unwrap())
 }
 
 /// The default lab, `cfg`, a hover start.
@@ -215,6 +230,95 @@ impl Gs {
                 gs.send(i, &sp);
             }
         });
+    }
+}
+
+impl Gs {
+    /// ODOMETRY of vehicle i's true pose as the ground station will send it: LOCAL_NED /
+    /// BODY_FRD, of estimator type `kind`.
+    pub fn odometry_of(&self, i: usize, kind: MavEstimatorType) -> MavMessage {
+        let body = self.sim.vehicle(i).body;
+        let MavMessage::ODOMETRY(mut o) =
+            firmware_sim::mocap::odometry(self.sim.time_s(), &body, 0.0, 0.0)
+        else {
+            unreachable!("odometry() builds ODOMETRY")
+        };
+        o.estimator_type = kind;
+        MavMessage::ODOMETRY(o)
+    }
+
+    /// SET_GPS_GLOBAL_ORIGIN for vehicle i (the GRASP lab). The dialect marks it superseded
+    /// by MAV_CMD_DO_SET_GLOBAL_ORIGIN; PX4 takes the message.
+    #[allow(deprecated)]
+    pub fn send_origin(&mut self, i: usize) {
+        let msg = MavMessage::SET_GPS_GLOBAL_ORIGIN(common::SET_GPS_GLOBAL_ORIGIN_DATA {
+            latitude: 399_522_000,
+            longitude: -751_915_000,
+            altitude: 20_000,
+            target_system: self.sim.system_id(i),
+            time_usec: 0,
+        });
+        self.send(i, &msg);
+    }
+
+    /// Streams ODOMETRY of type `kind` to every vehicle at `rate_hz` for `duration_s`.
+    pub fn stream_odometry(&mut self, duration_s: f64, rate_hz: f64, kind: MavEstimatorType) {
+        let n = self.sim.vehicle_count();
+        self.run(duration_s, 1.0 / rate_hz, |gs| {
+            for i in 0..n {
+                let o = gs.odometry_of(i, kind);
+                gs.send(i, &o);
+            }
+        });
+    }
+
+    /// A ground station's HEARTBEAT to vehicle i.
+    pub fn send_heartbeat(&mut self, i: usize) {
+        let msg = MavMessage::HEARTBEAT(common::HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: MavType::MAV_TYPE_GCS,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+            base_mode: MavModeFlag::empty(),
+            system_status: MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        });
+        self.send(i, &msg);
+    }
+
+    /// PARAM_SET of an INT32 parameter on vehicle i (PX4's byte-wise encoding).
+    pub fn set_int_param(&mut self, i: usize, name: &str, value: i32) {
+        self.set_param(
+            i,
+            name,
+            f32::from_bits(value as u32),
+            MavParamType::MAV_PARAM_TYPE_INT32,
+        );
+    }
+
+    /// PARAM_SET of a REAL32 parameter on vehicle i.
+    pub fn set_real_param(&mut self, i: usize, name: &str, value: f32) {
+        self.set_param(i, name, value, MavParamType::MAV_PARAM_TYPE_REAL32);
+    }
+
+    fn set_param(&mut self, i: usize, name: &str, value: f32, ty: MavParamType) {
+        let msg = MavMessage::PARAM_SET(common::PARAM_SET_DATA {
+            param_value: value,
+            target_system: self.sim.system_id(i),
+            target_component: 1,
+            param_id: name.into(),
+            param_type: ty,
+        });
+        self.send(i, &msg);
+        self.idle(0.02);
+    }
+
+    /// Arms vehicle i (param2 `magic`: 21196 forces) and returns the ACK's result.
+    pub fn arm(&mut self, i: usize, magic: f32) -> Option<MavResult> {
+        self.command_ack(
+            i,
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            [1.0, magic, 0.0, 0.0, 0.0, 0.0, 0.0],
+        )
     }
 }
 

@@ -236,9 +236,7 @@ impl Failsafe {
             self.takeover_active = false;
         }
         let mode_changed = i.intention_updated || self.last_intention != i.intention;
-        if (mode_changed || self.takeover_active)
-            && self.datalink.is_some_and(|d| !d.failing)
-        {
+        if (mode_changed || self.takeover_active) && self.datalink.is_some_and(|d| !d.failing) {
             self.datalink = None;
         }
         self.delay_s = (self.delay_s - dt_s).max(0.0);
@@ -302,7 +300,12 @@ impl Failsafe {
     }
 
     /// FailsafeBase::getSelectedAction.
-    fn select(&mut self, fallback: Action, i: &FailsafeInputs, mode_changed: bool) -> FailsafeOutcome {
+    fn select(
+        &mut self,
+        fallback: Action,
+        i: &FailsafeInputs,
+        mode_changed: bool,
+    ) -> FailsafeOutcome {
         let cond = &i.conditions;
         let mut out = FailsafeOutcome {
             action: Action::None,
@@ -347,9 +350,7 @@ impl Failsafe {
         action = resolve_chain(action, cond);
         // Already landing or returning: not into Return again.
         let resumes = |mode: NavState, a: Option<Action>| {
-            i.intention == mode
-                && a == Some(Action::Return)
-                && cond.failsafe_can_run(mode).is_ok()
+            i.intention == mode && a == Some(Action::Return) && cond.failsafe_can_run(mode).is_ok()
         };
         if resumes(NavState::Land, Some(action))
             || resumes(NavState::Land, out.delayed)
@@ -474,20 +475,35 @@ mod tests {
         };
         assert_eq!(run(lost, OffboardLossAction::Hold).mode, NavState::Hold);
         assert_eq!(run(lost, OffboardLossAction::Land).mode, NavState::Land);
-        assert_eq!(run(lost, OffboardLossAction::Position).mode, NavState::Position);
-        assert_eq!(run(lost, OffboardLossAction::Terminate).mode, NavState::Termination);
+        assert_eq!(
+            run(lost, OffboardLossAction::Position).mode,
+            NavState::Position
+        );
+        assert_eq!(
+            run(lost, OffboardLossAction::Terminate).mode,
+            NavState::Termination
+        );
         assert_eq!(run(lost, OffboardLossAction::Disarm).action, Action::Disarm);
         // No global position: Hold cannot run, Return cannot either; Land.
         let mut no_global = lost;
         no_global.global_position = false;
-        assert_eq!(run(no_global, OffboardLossAction::Hold).mode, NavState::Land);
+        assert_eq!(
+            run(no_global, OffboardLossAction::Hold).mode,
+            NavState::Land
+        );
         // No position at all: Descend.
         no_global.local_position = false;
-        assert_eq!(run(no_global, OffboardLossAction::Hold).mode, NavState::Descend);
+        assert_eq!(
+            run(no_global, OffboardLossAction::Hold).mode,
+            NavState::Descend
+        );
         // Position without manual control becomes NAV_RCL_ACT (Return).
         let mut no_rc = lost;
         no_rc.manual_control = false;
-        assert_eq!(run(no_rc, OffboardLossAction::Position).mode, NavState::Return);
+        assert_eq!(
+            run(no_rc, OffboardLossAction::Position).mode,
+            NavState::Return
+        );
         // The signal back: OFFBOARD again (the action clears with its condition).
         let mut f = Failsafe::new(true, NavState::Offboard, 5.0);
         let o = f.update(0.01, false, &inputs(lost, OffboardLossAction::Hold));

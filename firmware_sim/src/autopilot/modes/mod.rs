@@ -565,7 +565,10 @@ mod tests {
         assert_eq!(NavState::from_set_mode(1, 4, 1), UnsupportedAuto);
         assert_eq!(NavState::from_set_mode(1, 42, 0), Nothing);
         assert_eq!(NavState::from_set_mode(0, 6, 0), Nothing);
-        assert_eq!(NavState::from_set_mode(64 | 8, 0, 0), Mode(NavState::Position));
+        assert_eq!(
+            NavState::from_set_mode(64 | 8, 0, 0),
+            Mode(NavState::Position)
+        );
         for n in [
             NavState::Hold,
             NavState::Offboard,
@@ -585,18 +588,21 @@ mod tests {
     fn requirements_are_px4s() {
         let mut c = all_ok();
         c.global_position = false;
-        assert_eq!(
-            c.can_run(NavState::Hold),
-            Err(Requirement::GlobalPosition)
-        );
+        assert_eq!(c.can_run(NavState::Hold), Err(Requirement::GlobalPosition));
         assert_eq!(c.can_run(NavState::Offboard), Ok(()));
         c.local_position = false;
         c.offboard_signal = false;
-        assert_eq!(c.can_run(NavState::Offboard), Err(Requirement::OffboardSignal));
+        assert_eq!(
+            c.can_run(NavState::Offboard),
+            Err(Requirement::OffboardSignal)
+        );
         assert_eq!(c.can_run(NavState::Descend), Ok(()));
         assert_eq!(c.can_run(NavState::Land), Err(Requirement::LocalPosition));
         c.manual_control = false;
-        assert_eq!(c.can_run(NavState::Stabilized), Err(Requirement::ManualControl));
+        assert_eq!(
+            c.can_run(NavState::Stabilized),
+            Err(Requirement::ManualControl)
+        );
         assert_eq!(c.failsafe_can_run(NavState::Stabilized), Ok(()));
     }
 
@@ -619,10 +625,12 @@ mod tests {
             m.request(NavState::Hold, NavState::Offboard, &c),
             Err(Some(Requirement::LocalPosition))
         );
-        m.request(NavState::Land, NavState::Offboard, &all_ok()).unwrap();
+        m.request(NavState::Land, NavState::Offboard, &all_ok())
+            .unwrap();
         m.disarm();
         assert_eq!(m.intention(), NavState::Offboard);
-        m.request(NavState::Termination, NavState::Offboard, &c).unwrap();
+        m.request(NavState::Termination, NavState::Offboard, &c)
+            .unwrap();
         assert_eq!(
             m.request(NavState::Hold, NavState::Termination, &c),
             Err(None)
