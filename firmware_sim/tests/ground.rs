@@ -734,3 +734,27 @@ fn every_offboard_loss_action_and_its_fallbacks() {
         .collect();
     assert!(z[0] < z[1] - 0.05, "vehicle 0 falls: {z:?}");
 }
+
+#[test]
+fn vision_self_feeds_the_estimators_from_the_simulators_motion_capture() {
+    let lab = skyhook_core::config::Config::default();
+    let robots = firmware_sim::Scenario::default_ground_robots(&lab, 3);
+    let mut scenario = firmware_sim::Scenario::ground(robots);
+    scenario.vision = firmware_sim::VisionSource::Mocap;
+    let mut gs = Gs::new(firmware_sim::Sim::new(&lab, &SimConfig::default(), &scenario).unwrap());
+    // Nothing sent by the ground station: the position, the lab's origin and home are there.
+    gs.idle(0.5);
+    let st = gs.sim.autopilot(0).status();
+    assert!(st.local_position_valid && st.global_position_valid);
+    assert!(gs.sim.autopilot(0).home_m().is_some());
+    assert_eq!(gs.arm(0, 0.0), Some(MavResult::MAV_RESULT_ACCEPTED));
+    // The hover start's default is the same source; a hover start told to wait for the link
+    // has no position, so its HOLD cannot run: PX4's chain ends in DESCEND.
+    let robots = firmware_sim::Scenario::default_robots(&lab, 3);
+    let mut hover = firmware_sim::Scenario::hover(robots);
+    assert_eq!(hover.vision, firmware_sim::VisionSource::Mocap);
+    hover.vision = firmware_sim::VisionSource::Link;
+    let mut gs = Gs::new(firmware_sim::Sim::new(&lab, &SimConfig::default(), &hover).unwrap());
+    gs.idle(0.1);
+    assert_eq!(nav(&gs, 0), NavState::Descend);
+}
