@@ -87,10 +87,8 @@ pub(super) fn handle_frame(ap: &mut Autopilot, now_s: f64, frame: &Frame) {
     };
     match &frame.message {
         MavMessage::PING(p) => ping(ap, p, from),
-        MavMessage::HEARTBEAT(h) => {
-            if h.mavtype == MavType::MAV_TYPE_GCS {
-                ap.link.last_gcs_heartbeat_s = Some(now_s);
-            }
+        MavMessage::HEARTBEAT(h) if h.mavtype == MavType::MAV_TYPE_GCS => {
+            ap.link.last_gcs_heartbeat_s = Some(now_s);
         }
         MavMessage::COMMAND_LONG(c) => {
             let p = [
@@ -118,19 +116,17 @@ pub(super) fn handle_frame(ap: &mut Autopilot, now_s: f64, frame: &Frame) {
                 from,
             );
         }
-        MavMessage::SET_MODE(m) => {
-            // Handled as DO_SET_MODE by the commander, for this system or all.
-            if m.target_system == ap.system_id || m.target_system == 0 {
-                let px4 = skyhook_core::link::px4::Px4Mode::from_custom_mode(m.custom_mode);
-                let (main, sub) = px4.main_sub();
-                let result = set_mode(ap, now_s, m.base_mode.bits(), main, sub, from);
-                ap.ack(MavCmd::MAV_CMD_DO_SET_MODE, result, from);
-            }
+        // Handled as DO_SET_MODE by the commander, for this system or all.
+        MavMessage::SET_MODE(m) if m.target_system == ap.system_id || m.target_system == 0 => {
+            let px4 = skyhook_core::link::px4::Px4Mode::from_custom_mode(m.custom_mode);
+            let (main, sub) = px4.main_sub();
+            let result = set_mode(ap, now_s, m.base_mode.bits(), main, sub, from);
+            ap.ack(MavCmd::MAV_CMD_DO_SET_MODE, result, from);
         }
-        MavMessage::SET_ATTITUDE_TARGET(s) => {
-            if ap.addressed_or_broadcast(s.target_system, s.target_component) {
-                ap.offboard.on_attitude_target(now_s, s);
-            }
+        MavMessage::SET_ATTITUDE_TARGET(s)
+            if ap.addressed_or_broadcast(s.target_system, s.target_component) =>
+        {
+            ap.offboard.on_attitude_target(now_s, s);
         }
         MavMessage::ODOMETRY(o) => odometry(ap, now_s, o),
         MavMessage::SET_GPS_GLOBAL_ORIGIN(o) => {
@@ -146,40 +142,38 @@ pub(super) fn handle_frame(ap: &mut Autopilot, now_s: f64, frame: &Frame) {
                 ap.send(&msg);
             }
         }
-        MavMessage::PARAM_REQUEST_LIST(r) => {
-            if ap.addressed_exactly(r.target_system, r.target_component) {
-                send_hash_check(ap);
-                for &p in Param::ALL {
-                    send_param(ap, p);
-                }
+        MavMessage::PARAM_REQUEST_LIST(r)
+            if ap.addressed_exactly(r.target_system, r.target_component) =>
+        {
+            send_hash_check(ap);
+            for &p in Param::ALL {
+                send_param(ap, p);
             }
         }
-        MavMessage::PARAM_REQUEST_READ(r) => {
-            if ap.addressed_exactly(r.target_system, r.target_component) {
-                param_read(ap, r, from);
-            }
+        MavMessage::PARAM_REQUEST_READ(r)
+            if ap.addressed_exactly(r.target_system, r.target_component) =>
+        {
+            param_read(ap, r, from);
         }
-        MavMessage::PARAM_SET(s) => {
-            if ap.addressed_exactly(s.target_system, s.target_component) {
-                param_set(ap, s, from);
-            }
+        MavMessage::PARAM_SET(s) if ap.addressed_exactly(s.target_system, s.target_component) => {
+            param_set(ap, s, from);
         }
-        MavMessage::FILE_TRANSFER_PROTOCOL(f) => {
-            if ap.addressed_or_broadcast(f.target_system, f.target_component) {
-                ftp_reply(ap, &f.payload, from);
-            }
+        MavMessage::FILE_TRANSFER_PROTOCOL(f)
+            if ap.addressed_or_broadcast(f.target_system, f.target_component) =>
+        {
+            ftp_reply(ap, &f.payload, from);
         }
-        MavMessage::MISSION_REQUEST_LIST(r) => {
-            if ap.addressed_or_broadcast(r.target_system, r.target_component) {
-                let reply = MavMessage::MISSION_COUNT(common::MISSION_COUNT_DATA {
-                    count: 0,
-                    target_system: from.system_id,
-                    target_component: from.component_id,
-                    mission_type: r.mission_type,
-                    opaque_id: 0,
-                });
-                ap.send(&reply);
-            }
+        MavMessage::MISSION_REQUEST_LIST(r)
+            if ap.addressed_or_broadcast(r.target_system, r.target_component) =>
+        {
+            let reply = MavMessage::MISSION_COUNT(common::MISSION_COUNT_DATA {
+                count: 0,
+                target_system: from.system_id,
+                target_component: from.component_id,
+                mission_type: r.mission_type,
+                opaque_id: 0,
+            });
+            ap.send(&reply);
         }
         _ => {}
     }

@@ -246,7 +246,7 @@ pub(super) fn statustexts(severity: MavSeverity, text: &str, chunk_id: u16) -> V
         .enumerate()
         .map(|(k, c)| one(c, chunk_id, k.min(255) as u8))
         .collect();
-    if bytes.len() % STATUSTEXT_LEN == 0 {
+    if bytes.len().is_multiple_of(STATUSTEXT_LEN) {
         out.push(one(&[], chunk_id, (out.len()).min(255) as u8));
     }
     out
