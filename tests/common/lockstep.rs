@@ -25,6 +25,8 @@ pub struct Lockstep {
     pub clock: ManualClock,
     vehicle_wires: Vec<MemoryTransport>,
     mocap_wire: MemoryTransport,
+    /// While true the motion-capture network is unplugged: its datagrams are dropped.
+    pub mocap_cut: bool,
     out: Vec<Outbound>,
     buf: Vec<u8>,
 }
@@ -69,6 +71,7 @@ impl Lockstep {
             clock: ManualClock::new(1_765_000_000_000_000),
             vehicle_wires,
             mocap_wire,
+            mocap_cut: false,
             out: Vec::new(),
             buf: Vec::new(),
         }
@@ -83,6 +86,7 @@ impl Lockstep {
         for o in self.out.drain(..) {
             let wire = match o.to {
                 Destination::Vehicle(i) => &mut self.vehicle_wires[i],
+                Destination::Mocap if self.mocap_cut => continue,
                 Destination::Mocap => &mut self.mocap_wire,
             };
             wire.send(&o.bytes).expect("the station end is alive");
@@ -107,6 +111,28 @@ impl Lockstep {
             if !each(self) {
                 break;
             }
+        }
+    }
+
+    /// Runs `seconds` and asserts that the payload stays above `min_payload_z_m` and that
+    /// every vehicle stays within 0.15 m of where it was (a team that holds).
+    pub fn assert_team_stays_put(&mut self, seconds: f64, min_payload_z_m: f64) {
+        let start: Vec<_> = (0..3)
+            .map(|i| self.sim.vehicle(i).body.position_m)
+            .collect();
+        let mut lowest = f64::INFINITY;
+        self.run(seconds, |l| {
+            lowest = lowest.min(l.sim.payload().unwrap().body.position_m.z);
+            true
+        });
+        assert!(lowest > min_payload_z_m, "payload dropped to {lowest} m");
+        for (i, at) in start.iter().enumerate() {
+            let moved = (self.sim.vehicle(i).body.position_m - at).norm();
+            assert!(
+                moved < 0.15,
+                "vehicle {} drifted {moved} m while holding",
+                i + 1
+            );
         }
     }
 
