@@ -2,9 +2,10 @@
 //!
 //! - `physics_1s`: physics alone, 1000 steps of the world (cables, payload, identified vehicles,
 //!   floor) with the hover inputs held: one simulated second. Real-time factor = 1 s / median.
-//! - `sim_1s`: the whole core for one simulated second: physics, three autopilots at 250 Hz with
-//!   their HOLD controllers and telemetry (about 250 MAVLink frames encoded), motion capture at
-//!   100 Hz (400 ODOMETRY frames).
+//! - `sim_1s`: the whole core for one simulated second: physics, three autopilots at 250 Hz
+//!   (estimator, failsafe, land detector, HOLD controller) with PX4's onboard-link telemetry
+//!   (about 275 MAVLink frames per vehicle), motion capture at 100 Hz (400 ODOMETRY frames) also
+//!   feeding the estimators (`--vision self`).
 //!
 //! Run: `cargo bench -p firmware_sim --bench physics`.
 
