@@ -135,45 +135,53 @@ pub fn odometry(
     noise_position_m: f64,
     noise_attitude_rad: f64,
 ) -> MavMessage {
-    let rot: Rotation3<f64> = body.attitude.to_rotation_matrix();
-    let p = ned_from_world(&body.position_m);
-    let q = q_ned_frd(&rot);
-    let ned_from_frd = ned_frd_from_world_flu(&rot);
-    let v_frd = ned_from_frd.inverse() * ned_from_world(&body.velocity_m_s);
-    let w_frd = skyhook_core::frames::frd_from_flu(&body.rates_body_rad_s);
-    let mut pose_covariance = [0.0f32; 21];
-    if noise_position_m == 0.0 && noise_attitude_rad == 0.0 {
-        pose_covariance[0] = f32::NAN;
-    } else {
+    let mut o = odometry_data(capture_s, body, MavEstimatorType::MAV_ESTIMATOR_TYPE_MOCAP);
+    if noise_position_m != 0.0 || noise_attitude_rad != 0.0 {
         let vp = (noise_position_m * noise_position_m) as f32;
         let va = (noise_attitude_rad * noise_attitude_rad) as f32;
         // Upper triangle of the 6x6 covariance, row-major: diagonal at 0, 6, 11, 15, 18, 20.
         for (i, v) in [(0, vp), (6, vp), (11, vp), (15, va), (18, va), (20, va)] {
-            pose_covariance[i] = v;
+            o.pose_covariance[i] = v;
         }
     }
-    let mut velocity_covariance = [0.0f32; 21];
-    velocity_covariance[0] = f32::NAN;
-    MavMessage::ODOMETRY(common::ODOMETRY_DATA {
-        time_usec: (capture_s.max(0.0) * 1e6).round() as u64,
+    MavMessage::ODOMETRY(o)
+}
+
+/// The ODOMETRY fields of a body state at `time_s` (s since the simulator started), in the
+/// GUIDE conventions above, from an estimator of kind `estimator_type`; both covariances
+/// "unknown" (NaN in their first entry).
+pub fn odometry_data(
+    time_s: f64,
+    body: &RigidBody,
+    estimator_type: MavEstimatorType,
+) -> common::ODOMETRY_DATA {
+    let rot: Rotation3<f64> = body.attitude.to_rotation_matrix();
+    let p = ned_from_world(&body.position_m);
+    let ned_from_frd = ned_frd_from_world_flu(&rot);
+    let v_frd = ned_from_frd.inverse() * ned_from_world(&body.velocity_m_s);
+    let w_frd = skyhook_core::frames::frd_from_flu(&body.rates_body_rad_s);
+    let mut unknown = [0.0f32; 21];
+    unknown[0] = f32::NAN;
+    common::ODOMETRY_DATA {
+        time_usec: (time_s.max(0.0) * 1e6).round() as u64,
         x: p.x as f32,
         y: p.y as f32,
         z: p.z as f32,
-        q,
+        q: q_ned_frd(&rot),
         vx: v_frd.x as f32,
         vy: v_frd.y as f32,
         vz: v_frd.z as f32,
         rollspeed: w_frd.x as f32,
         pitchspeed: w_frd.y as f32,
         yawspeed: w_frd.z as f32,
-        pose_covariance,
-        velocity_covariance,
+        pose_covariance: unknown,
+        velocity_covariance: unknown,
         frame_id: MavFrame::MAV_FRAME_LOCAL_NED,
         child_frame_id: MavFrame::MAV_FRAME_BODY_FRD,
         reset_counter: 0,
-        estimator_type: MavEstimatorType::MAV_ESTIMATOR_TYPE_MOCAP,
+        estimator_type,
         quality: 100,
-    })
+    }
 }
 
 #[cfg(test)]

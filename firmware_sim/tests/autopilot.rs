@@ -1,6 +1,7 @@
 //! The autopilot as a ground station sees it: real MAVLink bytes in, decoded MAVLink out, on
 //! the simulator's virtual clock.
 
+#[macro_use]
 mod common;
 
 use common::{Gs, hover, hover_with, mode_params};
@@ -25,16 +26,6 @@ use skyhook_core::link::px4::Px4Mode;
 use skyhook_core::link::{Encoder, MavMessage};
 
 const NO_PARAMS: [f32; 7] = [0.0; 7];
-
-/// Every message of variant `$v` vehicle `$i` sent, cloned, in order.
-macro_rules! sent {
-    ($gs:expr, $i:expr, $v:ident) => {
-        $gs.sent($i, |m| match m {
-            MavMessage::$v(d) => Some(d.clone()),
-            _ => None,
-        })
-    };
-}
 
 fn mode_of(gs: &Gs, i: usize) -> Px4Mode {
     gs.sim.autopilot(i).status().mode
@@ -203,10 +194,7 @@ fn offboard_needs_one_setpoint_newer_than_com_of_loss_t() {
         Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED)
     );
     assert_eq!(mode_of(&gs, 0), Px4Mode::Hold);
-    assert!(
-        gs.statustexts(0)
-            .contains(&"Switching to Offboard is currently not available".to_string())
-    );
+    gs.assert_said(0, "Switching to Offboard is currently not available");
     // One setpoint, older than COM_OF_LOSS_T (1 s) by the time of the request: refused.
     let sp = gs.hover_setpoint(0);
     gs.send(0, &sp);
@@ -294,10 +282,7 @@ fn offboard_loss_switches_to_hold_within_com_of_loss_t_plus_one_control_period()
         .unwrap()
         .t;
     assert!(first_hold_hb - last <= loss_t + control_period);
-    assert!(
-        gs.statustexts(0)
-            .contains(&"Failsafe activated".to_string())
-    );
+    gs.assert_said(0, "Failsafe activated");
     // It holds where it was: still flying, still carrying.
     gs.idle(3.0);
     assert!(gs.sim.autopilot(0).armed());
@@ -374,10 +359,7 @@ fn offboard_loss_action_land_from_the_config() {
     offboard_then_silence(&mut gs);
     assert_eq!(mode_of(&gs, 0), Px4Mode::Land);
     assert_eq!(gs.sim.autopilot(0).status().nav_state, NavState::Land);
-    assert!(
-        gs.statustexts(0)
-            .contains(&"Failsafe activated".to_string())
-    );
+    gs.assert_said(0, "Failsafe activated");
 }
 
 #[test]
@@ -472,14 +454,8 @@ fn every_command_long_and_command_int_addressed_to_the_vehicle_is_acknowledged()
         assert_eq!(gs.command_ack(0, *cmd, *p), Some(*expect), "{cmd:?} {p:?}");
     }
     assert_eq!(mode_of(&gs, 0), Px4Mode::Hold);
-    assert!(
-        gs.statustexts(0)
-            .contains(&"Unsupported ARM_DISARM param: 7.000".to_string())
-    );
-    assert!(
-        gs.statustexts(0)
-            .contains(&"Unsupported auto mode".to_string())
-    );
+    gs.assert_said(0, "Unsupported ARM_DISARM param: 7.000");
+    gs.assert_said(0, "Unsupported auto mode");
     // Every ACK is addressed back to the sender.
     let acks = gs.acks(0);
     assert_eq!(acks.len(), cases.len());
@@ -662,15 +638,7 @@ fn malformed_and_unknown_input_is_ignored_without_a_panic() {
 #[test]
 fn parameters_list_read_and_set_with_validation() {
     let mut gs = hover();
-    gs.send(
-        1,
-        &MavMessage::PARAM_REQUEST_LIST(mav::PARAM_REQUEST_LIST_DATA {
-            target_system: 2,
-            target_component: 1,
-        }),
-    );
-    gs.idle(0.05);
-    let mut values = sent!(gs, 1, PARAM_VALUE);
+    let mut values = gs.param_list(1);
     // PX4 sends its _HASH_CHECK first (index 65535), then every parameter.
     let hash = values.remove(0);
     assert_eq!(hash.param_id.to_str().unwrap(), "_HASH_CHECK");
@@ -1085,10 +1053,7 @@ fn arming_rules_and_forced_disarm() {
         gs.command_ack(0, MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, [0.0; 7]),
         Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED)
     );
-    assert!(
-        gs.statustexts(0)
-            .contains(&"Disarming denied: not landed".to_string())
-    );
+    gs.assert_said(0, "Disarming denied: not landed");
     let z0 = gs.sim.vehicle(0).body.position_m.z;
     assert_eq!(
         gs.command_ack(

@@ -7,54 +7,18 @@ use skyhook_core::link::common::{self, MavCmd, MavResult};
 use skyhook_core::link::{Decoder, Encoder, MavMessage};
 use std::io::{BufRead, BufReader};
 use std::net::{SocketAddr, UdpSocket};
-use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-fn free_port() -> u16 {
-    UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-fn listener() -> UdpSocket {
-    let s = UdpSocket::bind("127.0.0.1:0").unwrap();
-    s.set_nonblocking(true).unwrap();
-    s
-}
-
-/// A lab file in `dir`: vehicle i sends to `gs[i]` from `vehicle_ports[i]`, motion capture to
-/// `mocap`.
-fn lab_file(dir: &Path, gs: &[UdpSocket], vehicle_ports: &[u16], mocap: &UdpSocket) -> PathBuf {
-    let mut lab = String::new();
-    for (i, (g, port)) in gs.iter().zip(vehicle_ports).enumerate() {
-        lab += &format!(
-            "[[network.vehicles]]\nsystem_id = {}\nlisten = \"{}\"\nremote = \"127.0.0.1:{}\"\n\n",
-            i + 1,
-            g.local_addr().unwrap(),
-            port
-        );
-    }
-    lab += &format!("[mocap]\nlisten = \"{}\"\n", mocap.local_addr().unwrap());
-    std::fs::create_dir_all(dir).unwrap();
-    let lab_path = dir.join("lab.toml");
-    std::fs::write(&lab_path, lab).unwrap();
-    lab_path
-}
+mod udp;
+use udp::{UdpLab, listener};
 
 #[test]
 fn the_binary_flies_three_vehicles_over_udp() {
-    let gs: Vec<UdpSocket> = (0..3).map(|_| listener()).collect();
-    let mocap = listener();
-    let vehicle_ports: Vec<u16> = (0..3).map(|_| free_port()).collect();
-    let dir = std::env::temp_dir().join(format!("firmware-sim-test-{}", std::process::id()));
-    let lab_path = lab_file(&dir, &gs, &vehicle_ports, &mocap);
-
-    let child = Command::new(env!("CARGO_BIN_EXE_firmware-sim"))
-        .arg("--config")
-        .arg(&lab_path)
+    let lab = UdpLab::new("test");
+    let (gs, mocap) = (&lab.gs, &lab.mocap);
+    let child = lab
+        .firmware_sim()
         .args(["--duration", "4", "--seed", "3"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -79,7 +43,7 @@ fn the_binary_flies_three_vehicles_over_udp() {
         target_component: 1,
         ..Default::default()
     }));
-    let vehicle0: SocketAddr = format!("127.0.0.1:{}", vehicle_ports[0]).parse().unwrap();
+    let vehicle0 = lab.vehicle(0);
     let start = Instant::now();
     let mut next_request = Duration::from_millis(500);
     while start.elapsed() < Duration::from_millis(3000) {
@@ -133,23 +97,16 @@ fn the_binary_flies_three_vehicles_over_udp() {
         stdout.contains("1 ARMED HOLD") && stdout.contains("payload z="),
         "{stdout}"
     );
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[cfg(unix)]
 #[test]
 fn ctrl_c_and_sigterm_stop_the_run_cleanly_with_the_closing_report() {
     for signal in ["INT", "TERM"] {
-        let gs: Vec<UdpSocket> = (0..3).map(|_| listener()).collect();
-        let mocap = listener();
-        let vehicle_ports: Vec<u16> = (0..3).map(|_| free_port()).collect();
-        let dir =
-            std::env::temp_dir().join(format!("firmware-sim-sig{signal}-{}", std::process::id()));
-        let lab_path = lab_file(&dir, &gs, &vehicle_ports, &mocap);
+        let lab = UdpLab::new(&format!("sig{signal}"));
         // No --duration: it runs until stopped.
-        let mut child = Command::new(env!("CARGO_BIN_EXE_firmware-sim"))
-            .arg("--config")
-            .arg(&lab_path)
+        let mut child = lab
+            .firmware_sim()
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
             .spawn()
@@ -191,7 +148,6 @@ fn ctrl_c_and_sigterm_stop_the_run_cleanly_with_the_closing_report() {
                 .any(|l| l.starts_with("firmware-sim: stopped at t=")),
             "SIG{signal}: {lines:#?}"
         );
-        let _ = std::fs::remove_dir_all(&dir);
     }
 }
 
@@ -289,27 +245,19 @@ fn arm_result(got: &[(usize, MavMessage)], vehicle: usize) -> Option<MavResult> 
 #[allow(deprecated)]
 fn the_binary_starts_on_the_ground_and_arms_only_with_vision_and_an_origin() {
     use skyhook_core::link::common::{MavEstimatorType, MavLandedState};
-    let gs: Vec<UdpSocket> = (0..3).map(|_| listener()).collect();
-    let mocap = listener();
-    let vehicle_ports: Vec<u16> = (0..3).map(|_| free_port()).collect();
-    let dir = std::env::temp_dir().join(format!("firmware-sim-ground-{}", std::process::id()));
-    let lab_path = lab_file(&dir, &gs, &vehicle_ports, &mocap);
-    let child = Command::new(env!("CARGO_BIN_EXE_firmware-sim"))
-        .arg("--config")
-        .arg(&lab_path)
+    let mut lab = UdpLab::new("ground");
+    let child = lab
+        .firmware_sim()
         .args(["--scenario", "ground", "--duration", "6"])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let lab = skyhook_core::config::Config::default();
-    let robots = firmware_sim::Scenario::default_ground_robots(&lab, 3);
+    let robots =
+        firmware_sim::Scenario::default_ground_robots(&skyhook_core::config::Config::default(), 3);
     let mut udp = UdpGs {
-        sockets: gs,
-        vehicles: vehicle_ports
-            .iter()
-            .map(|p| format!("127.0.0.1:{p}").parse().unwrap())
-            .collect(),
+        vehicles: (0..3).map(|i| lab.vehicle(i)).collect(),
+        sockets: std::mem::take(&mut lab.gs),
         decoders: (0..3).map(|_| Decoder::new()).collect(),
         enc: Encoder::new(255, 190),
         buf: vec![0u8; 4096],
@@ -347,11 +295,11 @@ fn the_binary_starts_on_the_ground_and_arms_only_with_vision_and_an_origin() {
     udp.send(0, &origin);
     let body =
         firmware_sim::physics::RigidBody::at_rest(robots[0], nalgebra::UnitQuaternion::identity());
-    let MavMessage::ODOMETRY(mut o) = firmware_sim::mocap::odometry(0.0, &body, 0.0, 0.0) else {
-        unreachable!()
-    };
-    o.estimator_type = MavEstimatorType::MAV_ESTIMATOR_TYPE_VISION;
-    let vision = MavMessage::ODOMETRY(o);
+    let vision = MavMessage::ODOMETRY(firmware_sim::mocap::odometry_data(
+        0.0,
+        &body,
+        MavEstimatorType::MAV_ESTIMATOR_TYPE_VISION,
+    ));
     let got = udp.pump(Duration::from_millis(1200), |g| g.send(0, &vision));
     assert!(
         got.iter()
@@ -368,5 +316,4 @@ fn the_binary_starts_on_the_ground_and_arms_only_with_vision_and_an_origin() {
         "{stdout}"
     );
     assert!(stdout.contains("1 ARMED HOLD"), "{stdout}");
-    let _ = std::fs::remove_dir_all(&dir);
 }

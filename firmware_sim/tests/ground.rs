@@ -4,6 +4,7 @@
 //! land detector, auto-disarm, thrust curve and parameters. Real MAVLink bytes in memory, on
 //! the simulator's virtual clock.
 
+#[macro_use]
 mod common;
 
 use common::{Gs, ground, ground_with, mode_params};
@@ -17,16 +18,6 @@ use skyhook_core::link::common::{
     MavResult,
 };
 use skyhook_core::link::px4::Px4Mode;
-
-/// Every message of variant `$v` vehicle `$i` sent, cloned, in order.
-macro_rules! sent {
-    ($gs:expr, $i:expr, $v:ident) => {
-        $gs.sent($i, |m| match m {
-            MavMessage::$v(d) => Some(d.clone()),
-            _ => None,
-        })
-    };
-}
 
 const VISION: MavEstimatorType = MavEstimatorType::MAV_ESTIMATOR_TYPE_VISION;
 const MOCAP: MavEstimatorType = MavEstimatorType::MAV_ESTIMATOR_TYPE_MOCAP;
@@ -100,11 +91,7 @@ fn the_team_starts_disarmed_in_hold_on_the_floor_with_slack_cables_and_no_positi
         );
     }
     assert_eq!(
-        gs.command_ack(
-            0,
-            MavCmd::MAV_CMD_REQUEST_MESSAGE,
-            [242.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-        ),
+        gs.request_message(0, 242),
         Some(MavResult::MAV_RESULT_DENIED),
         "no home to send yet"
     );
@@ -156,10 +143,7 @@ fn given_an_origin_hold_refuses_to_arm_without_vision_and_with_mocap_odometry_on
             Some(MavResult::MAV_RESULT_ACCEPTED),
             "vehicle {i}"
         );
-        assert!(
-            gs.statustexts(i)
-                .contains(&"Armed by external command".to_string())
-        );
+        gs.assert_said(i, "Armed by external command");
     }
 }
 
@@ -173,10 +157,7 @@ fn without_an_origin_hold_has_no_global_position_and_refuses_to_arm() {
         gs.arm(0, FORCE),
         Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED)
     );
-    assert!(
-        gs.statustexts(0)
-            .contains(&"Preflight Fail: No valid global position estimate".to_string())
-    );
+    gs.assert_said(0, "Preflight Fail: No valid global position estimate");
     assert!(sent!(gs, 0, GLOBAL_POSITION_INT).is_empty());
     assert!(!sent!(gs, 0, LOCAL_POSITION_NED).is_empty());
     // The origin: GPS_GLOBAL_ORIGIN echoed, a global position and home follow.
@@ -192,11 +173,7 @@ fn without_an_origin_hold_has_no_global_position_and_refuses_to_arm() {
         .expect("GLOBAL_POSITION_INT");
     assert!((g.lat - 399_522_000).abs() < 200);
     assert_eq!(
-        gs.command_ack(
-            0,
-            MavCmd::MAV_CMD_REQUEST_MESSAGE,
-            [242.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-        ),
+        gs.request_message(0, 242),
         Some(MavResult::MAV_RESULT_ACCEPTED),
         "a home on the ground, where the vehicle first had a position"
     );
@@ -236,15 +213,7 @@ fn fusion_starts_only_on_samples_under_200_ms_apart_and_stops_after_a_400_ms_gap
 #[test]
 fn ekf2_ev_ctrl_gates_the_fusion_and_the_lab_parameters_read_with_px4_types() {
     let mut gs = ground();
-    gs.send(
-        0,
-        &MavMessage::PARAM_REQUEST_LIST(mav::PARAM_REQUEST_LIST_DATA {
-            target_system: 1,
-            target_component: 1,
-        }),
-    );
-    gs.idle(0.05);
-    let values = sent!(gs, 0, PARAM_VALUE);
+    let values = gs.param_list(0);
     let param = |name: &str| {
         values
             .iter()
@@ -351,10 +320,7 @@ fn any_mode_change_is_accepted_while_disarmed_and_refused_armed_when_it_cannot_r
             "{mode:?} while disarmed"
         );
     }
-    for i in 0..3 {
-        gs.send_origin(i);
-    }
-    gs.stream_odometry(1.0, 50.0, VISION);
+    gs.localize();
     assert_eq!(gs.arm(0, 0.0), Some(MavResult::MAV_RESULT_ACCEPTED));
     // Armed without an offboard signal: OFFBOARD cannot run.
     gs.clear();
@@ -366,27 +332,18 @@ fn any_mode_change_is_accepted_while_disarmed_and_refused_armed_when_it_cannot_r
         ),
         Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED)
     );
-    assert!(
-        gs.statustexts(0)
-            .contains(&"Switching to Offboard is currently not available".to_string())
-    );
+    gs.assert_said(0, "Switching to Offboard is currently not available");
 }
 
 #[test]
 fn com_disarm_prflt_disarms_ten_seconds_after_arming_without_a_takeoff() {
     let mut gs = ground();
-    for i in 0..3 {
-        gs.send_origin(i);
-    }
-    gs.stream_odometry(1.0, 50.0, VISION);
+    gs.localize();
     assert_eq!(gs.arm(0, 0.0), Some(MavResult::MAV_RESULT_ACCEPTED));
     let armed_at = gs.sim.time_s();
     let mut disarmed_at = None;
     gs.run(11.0, 0.02, |gs| {
-        for i in 0..3 {
-            let o = gs.odometry_of(i, VISION);
-            gs.send(i, &o);
-        }
+        gs.send_odometry(VISION);
         if !gs.sim.autopilot(0).armed() && disarmed_at.is_none() {
             disarmed_at = Some(gs.sim.time_s());
         }
@@ -396,10 +353,7 @@ fn com_disarm_prflt_disarms_ten_seconds_after_arming_without_a_takeoff() {
         (after - 10.0).abs() < 0.1,
         "disarmed {after} s after arming"
     );
-    assert!(
-        gs.statustexts(0)
-            .contains(&"Disarmed by auto preflight disarming".to_string())
-    );
+    gs.assert_said(0, "Disarmed by auto preflight disarming");
     assert!(
         gs.sim.vehicle(0).body.position_m.z.abs() < 0.01,
         "it never left the floor"
@@ -409,10 +363,7 @@ fn com_disarm_prflt_disarms_ten_seconds_after_arming_without_a_takeoff() {
 /// Vehicle 0 off the floor in OFFBOARD with vision, origin and level thrust `thrust`: OFFBOARD
 /// chosen while disarmed, then armed (PX4's order for an offboard takeoff).
 fn offboard_takeoff(gs: &mut Gs, thrust: f32, seconds: f64) {
-    for i in 0..3 {
-        gs.send_origin(i);
-    }
-    gs.stream_odometry(1.0, 50.0, VISION);
+    gs.localize();
     assert_eq!(
         gs.command_ack(
             0,
@@ -430,10 +381,7 @@ fn offboard_takeoff(gs: &mut Gs, thrust: f32, seconds: f64) {
     gs.send(0, &sp);
     assert_eq!(gs.arm(0, 0.0), Some(MavResult::MAV_RESULT_ACCEPTED));
     gs.run(seconds, 0.02, |gs| {
-        for i in 0..3 {
-            let o = gs.odometry_of(i, VISION);
-            gs.send(i, &o);
-        }
+        gs.send_odometry(VISION);
         let sp = thrust_setpoint(gs, 0, thrust);
         gs.send(0, &sp);
     });
@@ -450,7 +398,7 @@ fn an_offboard_takeoff_is_detected_and_ends_preflight_disarming() {
     assert!(!st.landed);
     assert_eq!(st.mode, Px4Mode::Offboard);
     assert!(gs.sim.vehicle(0).body.position_m.z > 0.5);
-    assert!(gs.statustexts(0).contains(&"Takeoff detected".to_string()));
+    gs.assert_said(0, "Takeoff detected");
     assert_eq!(
         landed_state(&gs, 0),
         MavLandedState::MAV_LANDED_STATE_IN_AIR
@@ -471,10 +419,7 @@ fn normalized_thrust_is_not_force_over_f_max_the_hover_thrust_is_the_vehicles() 
     // The linear assumption's thrust (f / f_max) does not lift vehicle 2 (hover 0.50)...
     {
         let gs = &mut gs;
-        for i in 0..3 {
-            gs.send_origin(i);
-        }
-        gs.stream_odometry(1.0, 50.0, VISION);
+        gs.localize();
         gs.command_ack(
             2,
             MavCmd::MAV_CMD_DO_SET_MODE,
@@ -484,10 +429,7 @@ fn normalized_thrust_is_not_force_over_f_max_the_hover_thrust_is_the_vehicles() 
         gs.send(2, &sp);
         assert_eq!(gs.arm(2, 0.0), Some(MavResult::MAV_RESULT_ACCEPTED));
         gs.run(3.0, 0.02, |gs| {
-            for i in 0..3 {
-                let o = gs.odometry_of(i, VISION);
-                gs.send(i, &o);
-            }
+            gs.send_odometry(VISION);
             let sp = thrust_setpoint(gs, 2, assumed);
             gs.send(2, &sp);
         });
@@ -497,10 +439,7 @@ fn normalized_thrust_is_not_force_over_f_max_the_hover_thrust_is_the_vehicles() 
         );
         // ... its MPC_THR_HOVER (0.50) a little more than hovers it.
         gs.run(2.0, 0.02, |gs| {
-            for i in 0..3 {
-                let o = gs.odometry_of(i, VISION);
-                gs.send(i, &o);
-            }
+            gs.send_odometry(VISION);
             let sp = thrust_setpoint(gs, 2, 0.52);
             gs.send(2, &sp);
         });
@@ -516,10 +455,7 @@ fn normalized_thrust_is_not_force_over_f_max_the_hover_thrust_is_the_vehicles() 
 #[test]
 fn auto_takeoff_reports_takeoff_then_holds_in_the_air_and_land_comes_down_and_disarms() {
     let mut gs = ground();
-    for i in 0..3 {
-        gs.send_origin(i);
-    }
-    gs.stream_odometry(1.0, 50.0, VISION);
+    gs.localize();
     // Vehicle 1 alone: detach it from the payload by moving its cable away.
     gs.sim.world_mut().cables.retain(|c| c.vehicle != 1);
     assert_eq!(
@@ -532,14 +468,8 @@ fn auto_takeoff_reports_takeoff_then_holds_in_the_air_and_land_comes_down_and_di
     );
     assert_eq!(gs.arm(1, 0.0), Some(MavResult::MAV_RESULT_ACCEPTED));
     let mut states = Vec::new();
-    let vision = |gs: &mut Gs| {
-        for i in 0..3 {
-            let o = gs.odometry_of(i, VISION);
-            gs.send(i, &o);
-        }
-    };
     gs.run(8.0, 0.02, |gs| {
-        vision(gs);
+        gs.send_odometry(VISION);
         if let Some(s) = sent!(gs, 1, EXTENDED_SYS_STATE).pop() {
             states.push(s.landed_state);
         }
@@ -567,7 +497,7 @@ fn auto_takeoff_reports_takeoff_then_holds_in_the_air_and_land_comes_down_and_di
     );
     let mut seen_landing = false;
     gs.run(22.0, 0.02, |gs| {
-        vision(gs);
+        gs.send_odometry(VISION);
         seen_landing |= sent!(gs, 1, EXTENDED_SYS_STATE)
             .last()
             .map(|s| s.landed_state)
@@ -576,10 +506,7 @@ fn auto_takeoff_reports_takeoff_then_holds_in_the_air_and_land_comes_down_and_di
     assert!(seen_landing);
     let st = gs.sim.autopilot(1).status();
     assert!(!st.armed && st.landed, "{st:?}");
-    assert!(
-        gs.statustexts(1)
-            .contains(&"Disarmed by landing".to_string())
-    );
+    gs.assert_said(1, "Disarmed by landing");
 }
 
 #[test]
@@ -602,10 +529,7 @@ fn offboard_loss_without_a_global_position_falls_back_to_land_and_without_vision
     // Up at 0.45 (hover 0.42) for 2 s, then 0.42 for 1 s.
     let mut t = 0.0;
     gs.run(3.0, 0.02, |gs| {
-        for i in 0..3 {
-            let o = gs.odometry_of(i, VISION);
-            gs.send(i, &o);
-        }
+        gs.send_odometry(VISION);
         let sp = thrust_setpoint(gs, 0, if t < 2.0 { 0.45 } else { 0.42 });
         gs.send(0, &sp);
         t += 0.02;
@@ -662,10 +586,7 @@ fn datalink_loss_holds_com_fail_act_t_then_lands() {
         "Land {} s after the hold",
         land - hold
     );
-    assert!(
-        gs.statustexts(0)
-            .contains(&"Failsafe activated: entering Hold for 5 seconds".to_string())
-    );
+    gs.assert_said(0, "Failsafe activated: entering Hold for 5 seconds");
 }
 
 #[test]
@@ -725,10 +646,7 @@ fn every_offboard_loss_action_and_its_fallbacks() {
     gs.stream(0.5, 20.0);
     gs.idle(1.2);
     assert!(!gs.sim.autopilot(0).armed());
-    assert!(
-        gs.statustexts(0)
-            .contains(&"Disarmed by failsafe".to_string())
-    );
+    gs.assert_said(0, "Disarmed by failsafe");
     let z: Vec<f64> = (0..3)
         .map(|i| gs.sim.vehicle(i).body.position_m.z)
         .collect();

@@ -3,20 +3,15 @@
 //! attitude, position_velocity_ned and the flight mode (tests/mavsdk_smoke.py). Skipped, with
 //! the reason printed, when python3 or mavsdk is not installed.
 
-use std::net::UdpSocket;
+use std::net::SocketAddr;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
+mod udp;
+use udp::{free_port, lab_file};
+
 /// The script's exit status when mavsdk is not importable.
 const SKIP: i32 = 77;
-
-fn free_port() -> u16 {
-    UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
 
 #[test]
 fn mavsdk_gets_attitude_position_and_flight_mode_from_a_standalone_hover() {
@@ -26,20 +21,14 @@ fn mavsdk_gets_attitude_position_and_flight_mode_from_a_standalone_hover() {
         println!("skipping: python3 is not installed");
         return;
     }
-    // Ports of our own: vehicle i listens on `remote`, sends to the ground station at `listen`.
-    let ports: Vec<(u16, u16)> = (0..3).map(|_| (free_port(), free_port())).collect();
-    let mut lab = String::new();
-    for (i, (gs, vehicle)) in ports.iter().enumerate() {
-        lab += &format!(
-            "[[network.vehicles]]\nsystem_id = {}\nlisten = \"127.0.0.1:{gs}\"\nremote = \"127.0.0.1:{vehicle}\"\n\n",
-            i + 1
-        );
-    }
-    lab += &format!("[mocap]\nlisten = \"127.0.0.1:{}\"\n", free_port());
+    // Free ports for MAVSDK to bind (vehicle i's ground station) and for the vehicles.
+    let gs: Vec<SocketAddr> = (0..3)
+        .map(|_| SocketAddr::from(([127, 0, 0, 1], free_port())))
+        .collect();
+    let vehicles: Vec<u16> = (0..3).map(|_| free_port()).collect();
+    let mocap = SocketAddr::from(([127, 0, 0, 1], free_port()));
     let dir = std::env::temp_dir().join(format!("firmware-sim-mavsdk-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let lab_path = dir.join("lab.toml");
-    std::fs::write(&lab_path, lab).unwrap();
+    let lab_path = lab_file(&dir, &gs, &vehicles, mocap);
 
     let mut sim = Command::new(env!("CARGO_BIN_EXE_firmware-sim"))
         .arg("--config")
@@ -52,7 +41,7 @@ fn mavsdk_gets_attitude_position_and_flight_mode_from_a_standalone_hover() {
     let out = Command::new("python3")
         .arg(&script)
         .arg("--url")
-        .arg(format!("udpin://127.0.0.1:{}", ports[0].0))
+        .arg(format!("udpin://{}", gs[0]))
         .args(["--timeout", "20"])
         .output()
         .unwrap();

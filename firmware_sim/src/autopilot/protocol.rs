@@ -79,42 +79,49 @@ impl Autopilot {
     }
 }
 
+/// A COMMAND_LONG or COMMAND_INT as its command, its seven parameters and its target (system,
+/// component). COMMAND_INT's x and y are degrees * 1e7 (params 5 and 6 / 1e7, both NaN when
+/// both are INT32_MAX), as PX4's MavlinkReceiver::handle_message_command_int
+/// (src/modules/mavlink/mavlink_receiver.cpp).
+fn received_command(msg: &MavMessage) -> Option<(MavCmd, [f32; 7], (u8, u8))> {
+    match msg {
+        MavMessage::COMMAND_LONG(c) => Some((
+            c.command,
+            [
+                c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
+            ],
+            (c.target_system, c.target_component),
+        )),
+        MavMessage::COMMAND_INT(c) => Some((
+            c.command,
+            {
+                let (x, y) = if c.x == i32::MAX && c.y == i32::MAX {
+                    (f32::NAN, f32::NAN)
+                } else {
+                    ((f64::from(c.x) / 1e7) as f32, (f64::from(c.y) / 1e7) as f32)
+                };
+                [c.param1, c.param2, c.param3, c.param4, x, y, c.z]
+            },
+            (c.target_system, c.target_component),
+        )),
+        _ => None,
+    }
+}
+
 /// Dispatches one frame received at `now_s`.
 pub(super) fn handle_frame(ap: &mut Autopilot, now_s: f64, frame: &Frame) {
     let from = Sender {
         system_id: frame.header.system_id.min(255) as u8,
         component_id: frame.header.component_id,
     };
+    if let Some((cmd, p, target)) = received_command(&frame.message) {
+        command(ap, now_s, cmd, p, target, from);
+        return;
+    }
     match &frame.message {
         MavMessage::PING(p) => ping(ap, p, from),
         MavMessage::HEARTBEAT(h) if h.mavtype == MavType::MAV_TYPE_GCS => {
             ap.link.last_gcs_heartbeat_s = Some(now_s);
-        }
-        MavMessage::COMMAND_LONG(c) => {
-            let p = [
-                c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7,
-            ];
-            command(
-                ap,
-                now_s,
-                c.command,
-                p,
-                (c.target_system, c.target_component),
-                from,
-            );
-        }
-        MavMessage::COMMAND_INT(c) => {
-            let p = [
-                c.param1, c.param2, c.param3, c.param4, c.x as f32, c.y as f32, c.z,
-            ];
-            command(
-                ap,
-                now_s,
-                c.command,
-                p,
-                (c.target_system, c.target_component),
-                from,
-            );
         }
         // Handled as DO_SET_MODE by the commander, for this system or all.
         MavMessage::SET_MODE(m) if m.target_system == ap.system_id || m.target_system == 0 => {

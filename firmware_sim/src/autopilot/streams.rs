@@ -11,11 +11,12 @@ use super::Autopilot;
 use super::control::Task;
 use super::modes::NavState;
 use crate::config::TelemetryConfig;
+use crate::physics::RigidBody;
 use skyhook_core::frames::{frd_from_flu, ned_frd_from_world_flu, ned_from_world, q_ned_frd};
 use skyhook_core::link::MavMessage;
 use skyhook_core::link::common::{
     self, MavAutopilot, MavBatteryChargeState, MavBatteryFault, MavBatteryFunction, MavBatteryMode,
-    MavBatteryType, MavEstimatorType, MavFrame, MavLandedState, MavModeFlag, MavProtocolCapability,
+    MavBatteryType, MavEstimatorType, MavLandedState, MavModeFlag, MavProtocolCapability,
     MavSeverity, MavState, MavSysStatusSensor, MavSysStatusSensorExtended, MavType, MavVtolState,
 };
 use skyhook_core::link::mavlink::MessageData;
@@ -491,33 +492,17 @@ impl Autopilot {
         if !est.local_position_valid {
             return None;
         }
-        let rot = est.attitude.to_rotation_matrix();
-        let p = ned_from_world(&est.position_m);
-        let ned_from_frd = ned_frd_from_world_flu(&rot);
-        let v_frd = ned_from_frd.inverse() * ned_from_world(&est.velocity_m_s);
-        let w = frd_from_flu(&est.rates_body_rad_s);
-        let mut covariance = [0.0f32; 21];
-        covariance[0] = f32::NAN;
-        Some(MavMessage::ODOMETRY(common::ODOMETRY_DATA {
-            time_usec: (now_s.max(0.0) * 1e6).round() as u64,
-            x: p.x as f32,
-            y: p.y as f32,
-            z: p.z as f32,
-            q: q_ned_frd(&rot),
-            vx: v_frd.x as f32,
-            vy: v_frd.y as f32,
-            vz: v_frd.z as f32,
-            rollspeed: w.x as f32,
-            pitchspeed: w.y as f32,
-            yawspeed: w.z as f32,
-            pose_covariance: covariance,
-            velocity_covariance: covariance,
-            frame_id: MavFrame::MAV_FRAME_LOCAL_NED,
-            child_frame_id: MavFrame::MAV_FRAME_BODY_FRD,
-            reset_counter: 0,
-            estimator_type: MavEstimatorType::MAV_ESTIMATOR_TYPE_AUTOPILOT,
-            quality: 100,
-        }))
+        let body = RigidBody {
+            position_m: est.position_m,
+            velocity_m_s: est.velocity_m_s,
+            attitude: est.attitude,
+            rates_body_rad_s: est.rates_body_rad_s,
+        };
+        Some(MavMessage::ODOMETRY(crate::mocap::odometry_data(
+            now_s,
+            &body,
+            MavEstimatorType::MAV_ESTIMATOR_TYPE_AUTOPILOT,
+        )))
     }
 
     fn home_position(&self, now_s: f64) -> Option<MavMessage> {

@@ -13,6 +13,17 @@ use skyhook_core::link::common::{
 };
 use skyhook_core::link::{Decoder, Encoder, Frame, MavMessage};
 
+/// Every message of variant `$v` vehicle `$i` sent, cloned, in order.
+#[allow(unused_macros)]
+macro_rules! sent {
+    ($gs:expr, $i:expr, $v:ident) => {
+        $gs.sent($i, |m| match m {
+            MavMessage::$v(d) => Some(d.clone()),
+            _ => None,
+        })
+    };
+}
+
 /// One frame the simulator sent.
 #[derive(Debug, Clone)]
 pub struct Rx {
@@ -201,6 +212,16 @@ impl Gs {
         out
     }
 
+    /// Fails the test unless vehicle i sent the STATUSTEXT `text` (chunks joined).
+    #[track_caller]
+    pub fn assert_said(&self, i: usize, text: &str) {
+        let texts = self.statustexts(i);
+        assert!(
+            texts.iter().any(|t| t == text),
+            "vehicle {i} did not say {text:?}: {texts:?}"
+        );
+    }
+
     /// A SET_ATTITUDE_TARGET for vehicle i at its current attitude and thrust (it keeps
     /// roughly hovering), body rates ignored.
     pub fn hover_setpoint(&self, i: usize) -> MavMessage {
@@ -238,13 +259,11 @@ impl Gs {
     /// BODY_FRD, of estimator type `kind`.
     pub fn odometry_of(&self, i: usize, kind: MavEstimatorType) -> MavMessage {
         let body = self.sim.vehicle(i).body;
-        let MavMessage::ODOMETRY(mut o) =
-            firmware_sim::mocap::odometry(self.sim.time_s(), &body, 0.0, 0.0)
-        else {
-            unreachable!("odometry() builds ODOMETRY")
-        };
-        o.estimator_type = kind;
-        MavMessage::ODOMETRY(o)
+        MavMessage::ODOMETRY(firmware_sim::mocap::odometry_data(
+            self.sim.time_s(),
+            &body,
+            kind,
+        ))
     }
 
     /// SET_GPS_GLOBAL_ORIGIN for vehicle i (the GRASP lab). The dialect marks it superseded
@@ -263,13 +282,24 @@ impl Gs {
 
     /// Streams ODOMETRY of type `kind` to every vehicle at `rate_hz` for `duration_s`.
     pub fn stream_odometry(&mut self, duration_s: f64, rate_hz: f64, kind: MavEstimatorType) {
-        let n = self.sim.vehicle_count();
-        self.run(duration_s, 1.0 / rate_hz, |gs| {
-            for i in 0..n {
-                let o = gs.odometry_of(i, kind);
-                gs.send(i, &o);
-            }
-        });
+        self.run(duration_s, 1.0 / rate_hz, |gs| gs.send_odometry(kind));
+    }
+
+    /// One ODOMETRY of type `kind` of every vehicle's true pose, on its own link.
+    pub fn send_odometry(&mut self, kind: MavEstimatorType) {
+        for i in 0..self.sim.vehicle_count() {
+            let o = self.odometry_of(i, kind);
+            self.send(i, &o);
+        }
+    }
+
+    /// SET_GPS_GLOBAL_ORIGIN to every vehicle, then a second of 50 Hz VISION ODOMETRY: every
+    /// estimator has a local and a global position.
+    pub fn localize(&mut self) {
+        for i in 0..self.sim.vehicle_count() {
+            self.send_origin(i);
+        }
+        self.stream_odometry(1.0, 50.0, MavEstimatorType::MAV_ESTIMATOR_TYPE_VISION);
     }
 
     /// A ground station's HEARTBEAT to vehicle i.
@@ -283,6 +313,27 @@ impl Gs {
             mavlink_version: 3,
         });
         self.send(i, &msg);
+    }
+
+    /// MAV_CMD_REQUEST_MESSAGE for message `id` to vehicle i: the ACK's result.
+    pub fn request_message(&mut self, i: usize, id: u32) -> Option<MavResult> {
+        let mut p = [0.0; 7];
+        p[0] = id as f32;
+        self.command_ack(i, MavCmd::MAV_CMD_REQUEST_MESSAGE, p)
+    }
+
+    /// PARAM_REQUEST_LIST to vehicle i: every PARAM_VALUE it answers with, in order.
+    pub fn param_list(&mut self, i: usize) -> Vec<common::PARAM_VALUE_DATA> {
+        let msg = MavMessage::PARAM_REQUEST_LIST(common::PARAM_REQUEST_LIST_DATA {
+            target_system: self.sim.system_id(i),
+            target_component: 1,
+        });
+        self.send(i, &msg);
+        self.idle(0.05);
+        self.sent(i, |m| match m {
+            MavMessage::PARAM_VALUE(v) => Some(v.clone()),
+            _ => None,
+        })
     }
 
     /// PARAM_SET of an INT32 parameter on vehicle i (PX4's byte-wise encoding).

@@ -436,20 +436,6 @@ fn resolve_chain(action: Action, cond: &Conditions) -> Action {
 mod tests {
     use super::*;
 
-    fn cond() -> Conditions {
-        Conditions {
-            attitude: true,
-            angular_velocity: true,
-            local_position: true,
-            global_position: true,
-            local_altitude: true,
-            home_position: true,
-            offboard_signal: true,
-            manual_control: true,
-            gcs_connected: true,
-        }
-    }
-
     fn inputs(c: Conditions, obl: OffboardLossAction) -> FailsafeInputs {
         FailsafeInputs {
             armed: true,
@@ -467,7 +453,7 @@ mod tests {
 
     #[test]
     fn offboard_loss_follows_com_obl_rc_act_and_its_fallback_chain() {
-        let mut lost = cond();
+        let mut lost = Conditions::all_met();
         lost.offboard_signal = false;
         let run = |c: Conditions, a: OffboardLossAction| {
             let mut f = Failsafe::new(true, NavState::Offboard, 5.0);
@@ -509,7 +495,11 @@ mod tests {
         let o = f.update(0.01, false, &inputs(lost, OffboardLossAction::Hold));
         assert_eq!(o.notice, Some(Notice::Activated));
         assert!(f.active());
-        let o = f.update(0.01, false, &inputs(cond(), OffboardLossAction::Hold));
+        let o = f.update(
+            0.01,
+            false,
+            &inputs(Conditions::all_met(), OffboardLossAction::Hold),
+        );
         assert_eq!(o.mode, NavState::Offboard);
         assert!(!f.active());
     }
@@ -517,7 +507,7 @@ mod tests {
     #[test]
     fn a_lost_ground_station_holds_com_fail_act_t_before_its_action() {
         let mut f = Failsafe::new(true, NavState::Hold, 5.0);
-        let mut i = inputs(cond(), OffboardLossAction::Hold);
+        let mut i = inputs(Conditions::all_met(), OffboardLossAction::Hold);
         i.intention = NavState::Hold;
         i.params.datalink_loss = Some(LinkLossAction::Land);
         let o = f.update(0.01, true, &i);

@@ -371,6 +371,22 @@ pub struct Conditions {
 }
 
 impl Conditions {
+    /// Every condition met (for tests that take some away).
+    #[cfg(test)]
+    pub(crate) fn all_met() -> Conditions {
+        Conditions {
+            attitude: true,
+            angular_velocity: true,
+            local_position: true,
+            global_position: true,
+            local_altitude: true,
+            home_position: true,
+            offboard_signal: true,
+            manual_control: true,
+            gcs_connected: true,
+        }
+    }
+
     fn meets(&self, r: Requirement) -> bool {
         match r {
             Requirement::AngularVelocity => self.angular_velocity,
@@ -542,20 +558,6 @@ impl ModeState {
 mod tests {
     use super::*;
 
-    fn all_ok() -> Conditions {
-        Conditions {
-            attitude: true,
-            angular_velocity: true,
-            local_position: true,
-            global_position: true,
-            local_altitude: true,
-            home_position: true,
-            offboard_signal: true,
-            manual_control: true,
-            gcs_connected: true,
-        }
-    }
-
     #[test]
     fn set_mode_decodes_like_commander() {
         use ModeRequest::*;
@@ -586,7 +588,7 @@ mod tests {
 
     #[test]
     fn requirements_are_px4s() {
-        let mut c = all_ok();
+        let mut c = Conditions::all_met();
         c.global_position = false;
         assert_eq!(c.can_run(NavState::Hold), Err(Requirement::GlobalPosition));
         assert_eq!(c.can_run(NavState::Offboard), Ok(()));
@@ -608,7 +610,7 @@ mod tests {
 
     #[test]
     fn mode_changes_while_disarmed_are_free_and_disarm_returns_to_an_armable_mode() {
-        let mut c = all_ok();
+        let mut c = Conditions::all_met();
         c.local_position = false;
         c.global_position = false;
         let mut m = ModeState::new(NavState::Hold, false);
@@ -625,7 +627,7 @@ mod tests {
             m.request(NavState::Hold, NavState::Offboard, &c),
             Err(Some(Requirement::LocalPosition))
         );
-        m.request(NavState::Land, NavState::Offboard, &all_ok())
+        m.request(NavState::Land, NavState::Offboard, &Conditions::all_met())
             .unwrap();
         m.disarm();
         assert_eq!(m.intention(), NavState::Offboard);
