@@ -1,4 +1,4 @@
-//! Planning for aerial manipulation (paper Sect. 5.1, DESIGN Sect. 8): robot configurations for
+//! Planning for aerial manipulation (paper Sect. 5.1, docs/DESIGN.md Sect. 8): robot configurations for
 //! a payload trajectory, chosen by sampling the inverse problem's free parameters.
 //!
 //! Pure library code: no I/O, no clock, no async.
