@@ -21,6 +21,16 @@ pub enum LinkState {
     Lost,
 }
 
+impl std::fmt::Display for LinkState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            LinkState::Waiting => "waiting",
+            LinkState::Connected => "connected",
+            LinkState::Lost => "lost",
+        })
+    }
+}
+
 /// Whether a vehicle is on the ground or flying, as it reports it in EXTENDED_SYS_STATE.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
