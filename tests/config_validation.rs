@@ -171,3 +171,34 @@ fn a_missing_file_names_the_path() {
     let e = Config::load("/nonexistent/skyhook.toml").unwrap_err();
     assert!(e.to_string().contains("/nonexistent/skyhook.toml"));
 }
+
+#[test]
+fn vision_rate_covariance_and_origin_are_checked() {
+    for (toml, field, reason) in [
+        ("[vision]\nrate_hz = 10.0\n", "vision.rate_hz", "200 ms"),
+        ("[vision]\nrate_hz = 250.0\n", "vision.rate_hz", "20..=200"),
+        (
+            "[mocap]\nrate_hz = 25.0\n[vision]\nrate_hz = 30.0\n",
+            "vision.rate_hz",
+            "mocap.rate_hz",
+        ),
+        ("[vision]\nposition_std_m = 0.0\n", "vision.position_std_m", "positive"),
+        ("[vision]\nattitude_std_rad = nan\n", "vision.attitude_std_rad", "finite"),
+        ("[vision]\nvelocity_std_m_s = -1.0\n", "vision.velocity_std_m_s", "positive"),
+        ("[vision]\norigin_lat_deg = 91.0\n", "vision.origin_lat_deg", "-90..=90"),
+        ("[vision]\norigin_lon_deg = -180.5\n", "vision.origin_lon_deg", "-180..=180"),
+        ("[vision]\norigin_alt_m = 20000.0\n", "vision.origin_alt_m", "mean sea level"),
+        ("[vision]\norigin_resend_s = 0.0\n", "vision.origin_resend_s", "positive"),
+        ("[vision]\norigin_max_sends = 0\n", "vision.origin_max_sends", "at least 1"),
+    ] {
+        assert_field(&rejected(toml), field, reason);
+    }
+    // The edges of the ranges are valid.
+    let ok = Config::from_toml_str(
+        "[mocap]\nrate_hz = 200.0\n[vision]\nrate_hz = 200.0\norigin_lat_deg = -90.0\n\
+         origin_lon_deg = 180.0\norigin_alt_m = -500.0\n",
+    )
+    .unwrap();
+    assert_eq!(ok.vision.rate_hz, 200.0);
+    assert_eq!(Config::default().vision.rate_hz, 30.0);
+}

@@ -79,6 +79,8 @@ pub struct Config {
     pub network: NetworkConfig,
     /// Motion capture input.
     pub mocap: MocapConfig,
+    /// Motion capture forwarded to the vehicles as external vision, and the lab's EKF origin.
+    pub vision: VisionConfig,
     /// The control loop (paper Sects. 4, 5.2, 6.1).
     pub control: ControlConfig,
     /// The sampling-based planner (paper Sect. 5.1).
@@ -330,6 +332,51 @@ impl Default for MocapConfig {
     }
 }
 
+/// Motion capture forwarded to each vehicle as its external vision (PX4 indoors has a position
+/// only from it), and the lab's geographic origin sent once per connection as the vehicle's EKF
+/// origin (PX4's HOLD needs a global position). DESIGN Sect. 10.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct VisionConfig {
+    /// ODOMETRY rate per vehicle (Hz), 20..=200 and at most `mocap.rate_hz` (only new motion
+    /// capture samples are forwarded). PX4's EKF2 starts fusing external vision only with
+    /// samples less than 200 ms apart, so 20 Hz leaves room for three lost frames in a row.
+    pub rate_hz: f64,
+    /// Standard deviation of each position axis (m), sent as the ODOMETRY pose covariance.
+    pub position_std_m: f64,
+    /// Standard deviation of each attitude angle (rad), sent as the ODOMETRY pose covariance.
+    pub attitude_std_rad: f64,
+    /// Standard deviation of each velocity axis (m/s), sent as the ODOMETRY velocity covariance.
+    pub velocity_std_m_s: f64,
+    /// Latitude of the lab's origin, the world frame's (0, 0, 0) (degrees, WGS84, -90..=90).
+    pub origin_lat_deg: f64,
+    /// Longitude of the lab's origin (degrees, WGS84, -180..=180).
+    pub origin_lon_deg: f64,
+    /// Altitude of the lab's origin above mean sea level (m, -500..=10000).
+    pub origin_alt_m: f64,
+    /// SET_GPS_GLOBAL_ORIGIN is re-sent this often until the vehicle confirms it (s).
+    pub origin_resend_s: f64,
+    /// ... and at most this many times per connection.
+    pub origin_max_sends: u32,
+}
+
+impl Default for VisionConfig {
+    fn default() -> Self {
+        VisionConfig {
+            rate_hz: 30.0,
+            position_std_m: 0.01,
+            attitude_std_rad: 0.02,
+            velocity_std_m_s: 0.05,
+            // The GRASP Lab, University of Pennsylvania (the paper's lab).
+            origin_lat_deg: 39.9522,
+            origin_lon_deg: -75.1927,
+            origin_alt_m: 22.0,
+            origin_resend_s: 1.0,
+            origin_max_sends: 10,
+        }
+    }
+}
+
 /// The control loop: per-robot law (eq. 15), path following (Sect. 5.2), PID (Sect. 6.1).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -571,6 +618,7 @@ impl Config {
         }
         self.network.validate(self.vehicle.count)?;
         self.mocap.validate(&self.network)?;
+        self.vision.validate(&self.mocap)?;
         self.control.validate()?;
         self.planner.validate()?;
         self.failsafe.validate()?;
@@ -917,6 +965,65 @@ impl MocapConfig {
             return Err(ConfigError::invalid(
                 "mocap.listen",
                 "equals a vehicle link's listen address",
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl VisionConfig {
+    fn validate(&self, mocap: &MocapConfig) -> Result<(), ConfigError> {
+        positive("vision.rate_hz", self.rate_hz)?;
+        if !(20.0..=200.0).contains(&self.rate_hz) {
+            return Err(ConfigError::invalid(
+                "vision.rate_hz",
+                format!(
+                    "must be within 20..=200 Hz (PX4 fuses external vision only with samples \
+                     less than 200 ms apart), got {}",
+                    self.rate_hz
+                ),
+            ));
+        }
+        if self.rate_hz > mocap.rate_hz {
+            return Err(ConfigError::invalid(
+                "vision.rate_hz",
+                format!(
+                    "{} Hz exceeds mocap.rate_hz = {} Hz: only new motion capture samples are \
+                     forwarded",
+                    self.rate_hz, mocap.rate_hz
+                ),
+            ));
+        }
+        positive("vision.position_std_m", self.position_std_m)?;
+        positive("vision.attitude_std_rad", self.attitude_std_rad)?;
+        positive("vision.velocity_std_m_s", self.velocity_std_m_s)?;
+        for (field, v, bound) in [
+            ("vision.origin_lat_deg", self.origin_lat_deg, 90.0),
+            ("vision.origin_lon_deg", self.origin_lon_deg, 180.0),
+        ] {
+            finite(field, v)?;
+            if v.abs() > bound {
+                return Err(ConfigError::invalid(
+                    field,
+                    format!("must be within -{bound}..={bound} degrees, got {v}"),
+                ));
+            }
+        }
+        finite("vision.origin_alt_m", self.origin_alt_m)?;
+        if !(-500.0..=10_000.0).contains(&self.origin_alt_m) {
+            return Err(ConfigError::invalid(
+                "vision.origin_alt_m",
+                format!(
+                    "must be within -500..=10000 m above mean sea level, got {}",
+                    self.origin_alt_m
+                ),
+            ));
+        }
+        positive("vision.origin_resend_s", self.origin_resend_s)?;
+        if self.origin_max_sends == 0 {
+            return Err(ConfigError::invalid(
+                "vision.origin_max_sends",
+                "must be at least 1",
             ));
         }
         Ok(())

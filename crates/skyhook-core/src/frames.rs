@@ -7,6 +7,11 @@
 //! `R_ned_frd = T * R_w_flu * diag(1,-1,-1)`.
 //!
 //! Euler angles are Tait-Bryan Z-Y-X: `R = Rz(yaw) Ry(pitch) Rx(roll)`.
+//!
+//! Heading: a world yaw `psi` (from world +x, counter-clockwise seen from above) is the NED
+//! heading `pi/2 - psi` (from north = world +y, clockwise): world yaw 0 is NED heading +90 deg
+//! (east). The vehicles are told their own pose in this NED frame ([`odometry_ned_frd`]), so
+//! their estimators' headings and the headings the ground station commands are the same angle.
 
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
@@ -88,6 +93,51 @@ pub fn flu_from_frd(v_frd: &Vector3<f64>) -> Vector3<f64> {
     frd_from_flu(v_frd)
 }
 
+/// A world-frame state as MAVLink's ODOMETRY carries it: `frame_id` LOCAL_NED for the pose,
+/// `child_frame_id` BODY_FRD for the velocity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OdometryNedFrd {
+    /// Position in local NED (m).
+    pub position_ned_m: Vector3<f64>,
+    /// Attitude `[w, x, y, z]`, body FRD to local NED, w >= 0.
+    pub q_ned_frd: [f32; 4],
+    /// Velocity in the body's FRD axes (m/s).
+    pub velocity_frd_m_s: Vector3<f64>,
+}
+
+/// The ODOMETRY form of a body at `position_w` (W, m) with attitude `world_from_flu` moving at
+/// `velocity_w` (W, m/s): NED position, NED-from-FRD quaternion, FRD body velocity
+/// `diag(1,-1,-1) R^T v_w`.
+pub fn odometry_ned_frd(
+    position_w: &Vector3<f64>,
+    world_from_flu: &Rotation3<f64>,
+    velocity_w: &Vector3<f64>,
+) -> OdometryNedFrd {
+    OdometryNedFrd {
+        position_ned_m: ned_from_world(position_w),
+        q_ned_frd: q_ned_frd(world_from_flu),
+        velocity_frd_m_s: frd_from_flu(&(world_from_flu.inverse() * velocity_w)),
+    }
+}
+
+/// The NED heading (rad, from north, clockwise seen from above, in (-pi, pi]) of a world yaw
+/// (rad, from world +x, counter-clockwise): `pi/2 - yaw`.
+pub fn ned_heading_from_world_yaw(yaw_rad: f64) -> f64 {
+    wrap_pi(std::f64::consts::FRAC_PI_2 - yaw_rad)
+}
+
+/// The world yaw (rad, in (-pi, pi]) of a NED heading (rad): `pi/2 - heading`.
+pub fn world_yaw_from_ned_heading(heading_rad: f64) -> f64 {
+    wrap_pi(std::f64::consts::FRAC_PI_2 - heading_rad)
+}
+
+/// An angle (rad) wrapped to (-pi, pi].
+pub fn wrap_pi(angle_rad: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    let a = (angle_rad + PI).rem_euclid(TAU) - PI;
+    if a <= -PI { a + TAU } else { a }
+}
+
 /// The angle (rad) between two rotations: |log(a^T b)|.
 pub fn rotation_angle_between(a: &Rotation3<f64>, b: &Rotation3<f64>) -> f64 {
     // Through the quaternion: well defined for slightly non-orthonormal inputs (acos of a trace
@@ -147,6 +197,31 @@ mod tests {
         }
         assert!(world_flu_from_q_ned_frd([0.0; 4]).is_none());
         assert!(world_flu_from_q_ned_frd([f32::NAN, 0.0, 0.0, 1.0]).is_none());
+    }
+
+    #[test]
+    fn odometry_form_round_trips_and_headings_match_the_quaternion() {
+        let rot = rotation_from_euler(0.1, -0.2, 0.8);
+        let p = Vector3::new(0.4, -1.2, 0.9);
+        let v = Vector3::new(0.3, 0.1, -0.2);
+        let o = odometry_ned_frd(&p, &rot, &v);
+        assert_eq!(o.position_ned_m, Vector3::new(-1.2, 0.4, -0.9));
+        let back = world_flu_from_q_ned_frd(o.q_ned_frd).unwrap();
+        assert!(rotation_angle_between(&back, &rot) < 1e-6);
+        // The FRD body velocity, rotated back to the world, is the world velocity.
+        let v_back = rot * flu_from_frd(&o.velocity_frd_m_s);
+        assert!((v_back - v).norm() < 1e-12);
+        // The commanded world yaw and the NED heading the vehicle is told are one angle.
+        for yaw in [0.0, 0.8, -2.5, 3.1] {
+            let (_, _, ned_yaw) = ned_frd_from_world_flu(&rotation_from_euler(0.0, 0.0, yaw))
+                .euler_angles();
+            let h = ned_heading_from_world_yaw(yaw);
+            assert!(wrap_pi(h - ned_yaw).abs() < 1e-12, "{yaw}: {h} vs {ned_yaw}");
+            assert!(wrap_pi(world_yaw_from_ned_heading(h) - yaw).abs() < 1e-12);
+        }
+        assert!((ned_heading_from_world_yaw(0.0) - FRAC_PI_2).abs() < 1e-15);
+        assert_eq!(wrap_pi(-std::f64::consts::PI), std::f64::consts::PI);
+        assert!((wrap_pi(7.0) - (7.0 - std::f64::consts::TAU)).abs() < 1e-12);
     }
 
     #[test]
