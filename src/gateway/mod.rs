@@ -1,5 +1,6 @@
-//! The ground station proper: vehicle registry, commands with acknowledgement, clocks, and the
-//! mission interface the operator API drives.
+//! The ground station proper: vehicle registry, commands with acknowledgement, clocks, motion
+//! capture in and out (to the vehicles as external vision), and the mission interface the
+//! operator API drives.
 
 pub mod clock;
 pub mod commands;
@@ -9,3 +10,4 @@ pub mod mocap;
 pub mod registry;
 pub mod runtime;
 pub mod station;
+pub mod vision;

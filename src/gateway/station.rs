@@ -6,7 +6,9 @@
 //! time (by the real-time runner over UDP, or by a lockstep test on the simulator's virtual
 //! clock with in-memory transports), receives everything pending, runs what is due and sends.
 //! Every frame to a vehicle is addressed to that vehicle's own link; frames on a vehicle's link
-//! from any other system id are counted and ignored.
+//! from any other system id are counted and ignored. From the moment a vehicle connects it is
+//! sent its own motion-capture pose and the lab's origin ([`crate::gateway::vision`]); like every
+//! frame sent, they are in the mission's tlog.
 
 use crate::config::{Config, VehicleLinkConfig};
 use crate::gateway::commands::{CommandId, CommandRequest, CommandTracker, Finished, SubmitError};
@@ -16,6 +18,7 @@ use crate::gateway::mission::{
 };
 use crate::gateway::mocap::MocapState;
 use crate::gateway::registry::{LinkState, VehicleState};
+use crate::gateway::vision::{Outgoing, VisionEvent, VisionForwarder};
 use crate::link::codec::{
     Decoder, Encoder, Frame, SigningKeyFileError, link_codec, signing_options,
 };
@@ -83,6 +86,10 @@ pub struct GroundStation {
     config: Arc<Config>,
     vehicles: Vec<VehicleLink>,
     mocap: MocapLink,
+    vision: VisionForwarder,
+    vision_out: Vec<Outgoing>,
+    vision_events: Vec<(usize, VisionEvent)>,
+    link_states: Vec<LinkState>,
     commands: CommandTracker,
     executor: Option<MissionExecutor>,
     last_mission: Option<MissionStatus>,
@@ -154,7 +161,12 @@ impl GroundStation {
             state: MocapState::new(&config.mocap, &config.network),
             counters: LinkCounters::default(),
         };
+        let system_ids: Vec<u8> = net.vehicles.iter().map(|v| v.system_id).collect();
         Ok(GroundStation {
+            vision: VisionForwarder::new(&config.vision, &config.mocap, &system_ids),
+            vision_out: Vec::new(),
+            vision_events: Vec::new(),
+            link_states: Vec::with_capacity(want),
             commands: CommandTracker::new(net.command_timeout_s, net.command_retries),
             config,
             vehicles,
@@ -214,6 +226,11 @@ impl GroundStation {
     /// The motion capture as last received.
     pub fn mocap(&self) -> &MocapState {
         &self.mocap.state
+    }
+
+    /// What was forwarded to the vehicles: motion capture as external vision and the origin.
+    pub fn vision(&self) -> &VisionForwarder {
+        &self.vision
     }
 
     /// Lines logged since the last call (phase changes, lost links, command outcomes).
@@ -286,7 +303,7 @@ impl GroundStation {
 
     /// The earliest time `poll` has work to do that does not depend on incoming data (s).
     pub fn next_deadline(&self) -> f64 {
-        let mut t = self.next_heartbeat_s;
+        let mut t = self.next_heartbeat_s.min(self.vision.next_deadline());
         if self.executor.is_some() {
             t = t.min(self.next_control_s);
         }
@@ -307,6 +324,7 @@ impl GroundStation {
             self.send_heartbeats();
         }
         self.check_links();
+        self.forward_vision();
         self.poll_commands();
         if self.executor.is_some() && now_s >= self.next_control_s {
             let period = 1.0 / self.config.control.rate_hz;
@@ -368,9 +386,12 @@ impl GroundStation {
                 continue;
             }
             link.state.on_message(&f.header, &f.message, self.now_s);
+            if let Some(e) = self.vision.on_message(i, &f.message, self.now_s) {
+                self.log.push(format!("vehicle {}: {e}", i + 1));
+            }
             if let MavMessage::COMMAND_ACK(ack) = &f.message
                 && let Some(done) = self.commands.on_ack(
-                    link.config.system_id,
+                    self.vehicles[i].config.system_id,
                     f.header.component_id,
                     ack,
                     self.now_s,
@@ -447,6 +468,30 @@ impl GroundStation {
                 }
             }
         }
+    }
+
+    /// Each connected vehicle's own pose and the lab's origin, on its own link.
+    fn forward_vision(&mut self) {
+        self.link_states.clear();
+        self.link_states
+            .extend(self.vehicles.iter().map(|v| v.state.link));
+        let mut out = std::mem::take(&mut self.vision_out);
+        let mut events = std::mem::take(&mut self.vision_events);
+        self.vision.poll(
+            self.now_s,
+            &self.link_states,
+            &self.mocap.state,
+            &mut out,
+            &mut events,
+        );
+        for o in out.drain(..) {
+            self.send(o.vehicle, &o.message);
+        }
+        for (i, e) in events.drain(..) {
+            self.log.push(format!("vehicle {}: {e}", i + 1));
+        }
+        self.vision_out = out;
+        self.vision_events = events;
     }
 
     fn poll_commands(&mut self) {
