@@ -8,7 +8,7 @@ use rand_chacha::ChaCha8Rng;
 use skyhook::config::Config;
 use skyhook::control::{
     ActiveSet, InputMapping, LawSettings, MavAttitudeSetpoint, PayloadState, PayloadTwist, Qp3,
-    RobotLaw, RobotState, force_to_attitude,
+    RobotLaw, RobotState, ThrustCurve, ThrustMap, force_to_attitude,
 };
 use skyhook::mechanics::cone::cone_matrix;
 use skyhook::mechanics::{Payload, Pose, Vec3};
@@ -123,13 +123,15 @@ fn bench_setpoint(c: &mut Criterion) {
         })
     });
     let att = force_to_attitude(&f, 0.4, &mapping);
+    let linear = ThrustMap::nominal(&cfg.vehicle);
     g.bench_function("mav_setpoint", |b| {
-        b.iter(|| {
-            black_box(MavAttitudeSetpoint::from_attitude(
-                black_box(&att),
-                mapping.f_max_n,
-            ))
-        })
+        b.iter(|| black_box(MavAttitudeSetpoint::from_attitude(black_box(&att), &linear)))
+    });
+    // PX4's curved thrust model: the inverse is a square root instead of a division.
+    let curve = ThrustCurve::through(0.4, 0.6, cfg.vehicle.mass_kg * skyhook::config::GRAVITY_M_S2).unwrap();
+    let curved = ThrustMap::Uncalibrated { nominal: curve };
+    g.bench_function("mav_setpoint_curved_thrust", |b| {
+        b.iter(|| black_box(MavAttitudeSetpoint::from_attitude(black_box(&att), &curved)))
     });
     g.finish();
 }

@@ -31,7 +31,8 @@
 //! [`pid`] turns position / velocity errors into a world force with gravity and cable-load
 //! feed-forward; [`setpoint`] turns that force into roll, pitch and thrust (eq. 17), into the
 //! identified inputs `v = (v1..v4)` (eq. 16), and into a MAVLink `SET_ATTITUDE_TARGET`-ready
-//! NED/FRD quaternion with normalized thrust.
+//! NED/FRD quaternion with normalized thrust through the vehicle's [`thrust::ThrustMap`]
+//! (PX4's thrust is not force: the map is learned per vehicle in hover).
 
 pub mod estimator;
 pub mod law;
@@ -39,6 +40,7 @@ pub mod path;
 pub mod pid;
 pub mod qp;
 pub mod setpoint;
+pub mod thrust;
 
 pub use estimator::{PayloadTwist, SampleOutcome, VelocityEstimator};
 pub use law::{
@@ -51,6 +53,7 @@ pub use qp::{ActiveSet, Qp3, QpError, QpOutcome, QpSolution};
 pub use setpoint::{
     AttitudeThrust, ClampFlags, ControlInputs, InputMapping, MavAttitudeSetpoint, force_to_attitude,
 };
+pub use thrust::{HoverCalibration, HoverSample, HoverThrustEstimator, ThrustCurve, ThrustMap};
 
 use crate::mechanics::InputError;
 

@@ -13,12 +13,15 @@
 //! the previous setpoint was clamped (anti-windup). [`VehicleController`] closes the loop from the
 //! law's velocity command u: the reference position `q_ref` integrates u (kept within a leash of
 //! the measured position), `v_d = u`, and the force goes through
-//! [`super::setpoint::force_to_attitude`] to the inputs and the MAVLink setpoint.
+//! [`super::setpoint::force_to_attitude`] to the inputs and the MAVLink setpoint, whose
+//! normalized thrust comes from the vehicle's [`ThrustMap`] (uncalibrated until a hover
+//! calibration replaces it with [`VehicleController::set_thrust_map`]).
 
 use super::setpoint::{
     AttitudeCommand, AttitudeThrust, ControlInputs, InputMapping, MavAttitudeSetpoint,
     force_to_attitude,
 };
+use super::thrust::{ThrustCurve, ThrustMap};
 use super::{ControlError, check_dt, check_positive};
 use crate::config::{ControlConfig, GRAVITY_M_S2, VehicleConfig};
 use crate::mechanics::{Vec3, check_points};
@@ -180,11 +183,32 @@ pub struct VehicleSetpoint {
     pub mav: MavAttitudeSetpoint,
 }
 
+impl VehicleSetpoint {
+    /// This step's sample for the hover calibration ([`super::thrust::HoverThrustEstimator`]),
+    /// at time `t_s` (s) with the measured vertical velocity `velocity_z_m_s` (m/s, W) and the
+    /// cable's vertical force on the vehicle `cable_force_z_n` (N, W; 0 when slack).
+    pub fn hover_sample(
+        &self,
+        t_s: f64,
+        velocity_z_m_s: f64,
+        cable_force_z_n: f64,
+    ) -> super::thrust::HoverSample {
+        super::thrust::HoverSample {
+            t_s,
+            thrust_normalized: f64::from(self.mav.thrust_normalized),
+            thrust_axis_z: (self.attitude.world_from_body() * Vec3::z()).z,
+            velocity_z_m_s,
+            cable_force_z_n,
+        }
+    }
+}
+
 /// Velocity command -> vehicle setpoint for one vehicle (PID + feed-forward + eq. 17).
 #[derive(Debug, Clone, PartialEq)]
 pub struct VehicleController {
     pid: PositionPid,
     mapping: InputMapping,
+    thrust_map: ThrustMap,
     mass_kg: f64,
     leash_m: f64,
     reference_m: Option<Vec3>,
@@ -192,7 +216,9 @@ pub struct VehicleController {
 }
 
 impl VehicleController {
-    /// A controller; the reference starts at the first measured position.
+    /// A controller; the reference starts at the first measured position. Its thrust map is
+    /// [`ThrustMap::Uncalibrated`], linear with `mapping.f_max_n` at full thrust, until
+    /// [`VehicleController::set_thrust_map`].
     pub fn new(
         gains: PidGains,
         mapping: InputMapping,
@@ -201,9 +227,11 @@ impl VehicleController {
     ) -> Result<VehicleController, ControlError> {
         check_positive("mass_kg", mass_kg)?;
         check_positive("reference_leash_m", leash_m)?;
+        let nominal = ThrustCurve::linear(mapping.f_max_n)?;
         Ok(VehicleController {
             pid: PositionPid::new(gains)?,
             mapping,
+            thrust_map: ThrustMap::Uncalibrated { nominal },
             mass_kg,
             leash_m,
             reference_m: None,
@@ -222,6 +250,22 @@ impl VehicleController {
             vehicle.mass_kg,
             control.reference_leash_m,
         )
+    }
+
+    /// The map from force to normalized thrust in use.
+    pub fn thrust_map(&self) -> &ThrustMap {
+        &self.thrust_map
+    }
+
+    /// Uses `map` from the next step on (e.g. the hover calibration's estimate). The integral
+    /// is kept: with a better map it unwinds toward zero by itself.
+    pub fn set_thrust_map(&mut self, map: ThrustMap) {
+        self.thrust_map = map;
+    }
+
+    /// The PID's integral force (N, W): in a settled hover, what the thrust map gets wrong.
+    pub fn integral_force_n(&self) -> Vec3 {
+        self.pid.integral_force_n()
     }
 
     /// Forgets the reference and the integral (e.g. after a failsafe hold).
@@ -274,7 +318,7 @@ impl VehicleController {
             force_w_n: force,
             attitude,
             inputs,
-            mav: MavAttitudeSetpoint::from_attitude(&attitude, self.mapping.f_max_n),
+            mav: MavAttitudeSetpoint::from_attitude(&attitude, &self.thrust_map),
         })
     }
 }
@@ -352,6 +396,57 @@ mod tests {
         assert!((sp.attitude.force_w_n() - ff).norm() < 1e-9);
         assert!(!sp.attitude.clamped.any());
         assert!((sp.inputs.v4 - ff.norm() / cfg.vehicle.f_max_n).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_hover_calibration_replaces_what_the_integrator_was_making_up_for() {
+        use crate::control::thrust::{HoverCalibration, HoverThrustEstimator, ThrustCurve};
+        let cfg = Config::default();
+        let m = cfg.vehicle.mass_kg;
+        // This vehicle's own curve: its hover thrust is 0.62, not m g / f_max = 0.49.
+        let truth = ThrustCurve::through(0.35, 0.62, m * GRAVITY_M_S2).unwrap();
+        let mut ctl = VehicleController::from_config(&cfg.control, &cfg.vehicle).unwrap();
+        assert!(!ctl.thrust_map().is_calibrated());
+        let mut est = HoverThrustEstimator::new(HoverCalibration::new(m, 0.35)).unwrap();
+        // A point mass flown at the control rate, the physics at 1 kHz, hovering at 1 m.
+        let (dt, mut p, mut v) = (0.05, Vec3::new(0.0, 0.0, 1.0), Vec3::zeros());
+        let mut fly = |ctl: &mut VehicleController, seconds: f64, t0: f64, est: &mut HoverThrustEstimator| {
+            let mut last = None;
+            for k in 0..(seconds / dt) as usize {
+                let state = VehicleState {
+                    position_m: p,
+                    velocity_m_s: v,
+                    commanded_velocity_m_s: Vec3::zeros(),
+                    cable_force_n: Vec3::zeros(),
+                    yaw_rad: 0.0,
+                };
+                let sp = ctl.update(&state, dt).unwrap();
+                est.add(sp.hover_sample(t0 + k as f64 * dt, v.z, 0.0));
+                let b3 = sp.attitude.world_from_body() * Vec3::z();
+                let f = truth.force_n(sp.mav.thrust_normalized as f64);
+                for _ in 0..50 {
+                    let a = b3 * f / m - Vec3::new(0.0, 0.0, GRAVITY_M_S2);
+                    v += a * 0.001;
+                    p += v * 0.001;
+                }
+                last = Some(sp);
+            }
+            last.unwrap()
+        };
+        fly(&mut ctl, 40.0, 0.0, &mut est);
+        // The integrator holds the difference between the nominal map and the truth.
+        assert!(ctl.integral_force_n().z > 0.5, "{}", ctl.integral_force_n());
+        let map = est.estimate().expect("the slack hover has settled");
+        ctl.set_thrust_map(map);
+        let sp = fly(&mut ctl, 60.0, 40.0, &mut est);
+        // With the learned map the integral unwinds and the commanded force is produced.
+        assert!(ctl.integral_force_n().norm() < 0.05, "{}", ctl.integral_force_n());
+        let produced = truth.force_n(sp.mav.thrust_normalized as f64);
+        assert!(
+            (produced - sp.attitude.thrust_n).abs() < 0.01 * sp.attitude.thrust_n,
+            "{produced} vs {}",
+            sp.attitude.thrust_n
+        );
     }
 
     #[test]

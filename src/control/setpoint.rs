@@ -11,9 +11,15 @@
 //!   with `v1, v2, v3 in [-1, 1]`, `v4 in [0, 1]`, both ways.
 //! - [`MavAttitudeSetpoint`]: the `SET_ATTITUDE_TARGET` payload: the NED-from-FRD quaternion of
 //!   the commanded world-from-FLU attitude ([`crate::frames::q_ned_frd`]), thrust normalized to
-//!   0..1 as `f_z / f_max`, and the type mask that ignores the body rates (bits 1|2|4), except
-//!   the yaw rate when one is commanded.
+//!   0..1 through the vehicle's [`ThrustMap`] (PX4 sends it to the motors unscaled, so force is
+//!   not `f_z / f_max` in general; that is the map's linear special case), and the type mask
+//!   that ignores the body rates (bits 1|2|4), except the yaw rate when one is commanded.
+//!
+//! Heading: the yaw of [`force_to_attitude`] is a world yaw (from +x, counter-clockwise); the
+//! quaternion carries it to the vehicle as the NED heading `pi/2 - yaw`, the frame of the
+//! ODOMETRY the vehicle is sent (see [`crate::frames`]). World yaw 0 is NED heading +90 deg.
 
+use super::thrust::ThrustMap;
 use super::{ControlError, check_positive};
 use crate::config::VehicleConfig;
 use crate::frames::{frd_from_flu, q_ned_frd, rotation_from_euler};
@@ -297,21 +303,17 @@ pub struct MavAttitudeSetpoint {
     pub q_ned_frd: [f32; 4],
     /// Body rates (roll, pitch, yaw) in FRD (rad/s); only those not masked are used.
     pub body_rates_frd_rad_s: [f32; 3],
-    /// Collective thrust normalized to 0..1: `f_z / f_max`.
+    /// Collective thrust normalized to 0..1, through the vehicle's thrust map.
     pub thrust_normalized: f32,
     /// `ATTITUDE_TARGET_TYPEMASK` bits: 1|2|4 ignore the body rates.
     pub type_mask: u8,
 }
 
 impl MavAttitudeSetpoint {
-    /// The setpoint of an attitude and thrust for a vehicle of maximum thrust `f_max_n` (N);
-    /// body rates ignored.
-    pub fn from_attitude(att: &AttitudeThrust, f_max_n: f64) -> MavAttitudeSetpoint {
-        let thrust = if f_max_n > 0.0 {
-            (att.thrust_n / f_max_n).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
+    /// The setpoint of an attitude and thrust for a vehicle whose normalized thrust produces
+    /// force as `thrust_map` says; body rates ignored.
+    pub fn from_attitude(att: &AttitudeThrust, thrust_map: &ThrustMap) -> MavAttitudeSetpoint {
+        let thrust = thrust_map.normalized(att.thrust_n);
         MavAttitudeSetpoint {
             q_ned_frd: q_ned_frd(&att.world_from_body()),
             body_rates_frd_rad_s: [0.0; 3],
@@ -340,6 +342,11 @@ mod tests {
         InputMapping::from_config(&VehicleConfig::default())
     }
 
+    /// The linear map of the default vehicle: thrust = f / f_max.
+    fn linear() -> ThrustMap {
+        ThrustMap::nominal(&VehicleConfig::default())
+    }
+
     /// The NED-from-FRD rotation of a MAVLink quaternion [w, x, y, z].
     fn ned_from_frd(q: [f32; 4]) -> nalgebra::UnitQuaternion<f64> {
         let [w, x, y, z] = q.map(f64::from);
@@ -354,7 +361,7 @@ mod tests {
         assert_eq!((att.roll_rad, att.pitch_rad), (0.0, 0.0));
         assert!((att.thrust_n - w).abs() < 1e-12);
         assert!(!att.clamped.any());
-        let sp = MavAttitudeSetpoint::from_attitude(&att, m.f_max_n);
+        let sp = MavAttitudeSetpoint::from_attitude(&att, &linear());
         let h = std::f32::consts::FRAC_1_SQRT_2;
         for (a, b) in sp.q_ned_frd.iter().zip([h, 0.0, 0.0, h]) {
             assert!((a - b).abs() < 1e-6, "{:?}", sp.q_ned_frd);
@@ -369,20 +376,20 @@ mod tests {
         // Force toward world -y (right of a vehicle facing +x): positive roll, in W and in NED.
         let att = force_to_attitude(&Vec3::new(0.0, -1.0, 5.0), 0.0, &m);
         assert!(att.roll_rad > 0.0 && att.pitch_rad.abs() < 1e-15);
-        let sp = MavAttitudeSetpoint::from_attitude(&att, m.f_max_n);
+        let sp = MavAttitudeSetpoint::from_attitude(&att, &linear());
         let ned = ned_from_frd(sp.q_ned_frd);
         let (r, p, _) = ned.euler_angles();
         assert!((r - att.roll_rad).abs() < 1e-6 && p.abs() < 1e-6, "{r} {p}");
         // Force toward world +x: positive world pitch (nose down about +y left), negative NED.
         let att = force_to_attitude(&Vec3::new(1.0, 0.0, 5.0), 0.0, &m);
         assert!(att.pitch_rad > 0.0 && att.roll_rad.abs() < 1e-15);
-        let ned = ned_from_frd(MavAttitudeSetpoint::from_attitude(&att, m.f_max_n).q_ned_frd);
+        let ned = ned_from_frd(MavAttitudeSetpoint::from_attitude(&att, &linear()).q_ned_frd);
         let (_, p, _) = ned.euler_angles();
         assert!((p + att.pitch_rad).abs() < 1e-6, "{p}");
         // The NED thrust axis (-z FRD) is the world force direction.
         let f = Vec3::new(0.7, -0.4, 4.0);
         let att = force_to_attitude(&f, 0.9, &m);
-        let sp = MavAttitudeSetpoint::from_attitude(&att, m.f_max_n);
+        let sp = MavAttitudeSetpoint::from_attitude(&att, &linear());
         let ned = ned_from_frd(sp.q_ned_frd);
         let axis = ned * Vec3::new(0.0, 0.0, -1.0);
         assert!((axis - ned_from_world(&f.normalize())).norm() < 1e-6);
@@ -411,7 +418,7 @@ mod tests {
             }
             assert!((att.force_w_n() - f).norm() < 1e-12, "{f} {att:?}");
             // Through the MAVLink quaternion and back.
-            let sp = MavAttitudeSetpoint::from_attitude(&att, m.f_max_n);
+            let sp = MavAttitudeSetpoint::from_attitude(&att, &linear());
             let back = world_flu_from_q_ned_frd(sp.q_ned_frd).unwrap();
             let f_back = back * Vec3::z() * (sp.thrust_normalized as f64 * m.f_max_n);
             assert!((f_back - f).norm() < 1e-5 * f.norm(), "{f} {f_back}");
@@ -468,10 +475,31 @@ mod tests {
     }
 
     #[test]
+    fn thrust_goes_through_the_vehicles_map() {
+        let m = mapping();
+        let att = force_to_attitude(&Vec3::new(0.3, -0.2, 6.0), 0.4, &m);
+        let curve = crate::control::thrust::ThrustCurve::new(0.6, 9.0).unwrap();
+        let map = ThrustMap::Calibrated {
+            curve,
+            hover_thrust: curve.normalized(0.5 * GRAVITY_M_S2),
+            windows: 3,
+        };
+        let sp = MavAttitudeSetpoint::from_attitude(&att, &map);
+        // The vehicle's own curve turns the sent thrust back into the commanded force.
+        let produced = curve.force_n(sp.thrust_normalized as f64);
+        assert!((produced - att.thrust_n).abs() < 1e-5 * att.thrust_n, "{produced}");
+        // Not f / f_max.
+        let lin = MavAttitudeSetpoint::from_attitude(&att, &linear());
+        assert!((sp.thrust_normalized - lin.thrust_normalized).abs() > 0.05);
+        // The attitude does not depend on the map.
+        assert_eq!(sp.q_ned_frd, lin.q_ned_frd);
+    }
+
+    #[test]
     fn yaw_rate_is_sent_in_frd() {
         let m = mapping();
         let att = force_to_attitude(&Vec3::new(0.0, 0.0, 5.0), 0.0, &m);
-        let sp = MavAttitudeSetpoint::from_attitude(&att, m.f_max_n).with_yaw_rate(0.3);
+        let sp = MavAttitudeSetpoint::from_attitude(&att, &linear()).with_yaw_rate(0.3);
         assert_eq!(sp.type_mask, 3);
         assert!((sp.body_rates_frd_rad_s[2] + 0.3).abs() < 1e-7);
     }
