@@ -123,8 +123,10 @@ pub struct DirectReport {
     pub solve_time_s: f64,
 }
 
-const N_VARS: usize = 9;
-const N_ROWS: usize = 24;
+/// Variables of Problem 4: the three attachment points.
+pub(super) const N_VARS: usize = 9;
+/// Rows of Problem 4's cones: 6 second-order cones of dimension 4.
+pub(super) const N_ROWS: usize = 24;
 
 /// A reusable direct-problem solver for one payload. Not `Sync`: give each thread its own.
 pub struct DirectSolver {
@@ -139,7 +141,8 @@ impl std::fmt::Debug for DirectSolver {
     }
 }
 
-fn settings() -> DefaultSettings<f64> {
+/// The solver settings of the direct problem (shared with [`super::floor`]).
+pub(super) fn settings() -> DefaultSettings<f64> {
     DefaultSettingsBuilder::default()
         .verbose(false)
         // Keep the problem structure so that `b` can be updated in place.
@@ -181,22 +184,7 @@ impl DirectSolver {
     }
 
     fn fill_b(&mut self, robots: &[Vec3; 3]) {
-        let l = self.payload.cable_lengths_m();
-        let r = self.payload.edge_lengths_m();
-        for i in 0..3 {
-            let o = 4 * i;
-            self.b[o] = l[i];
-            self.b[o + 1] = robots[i].x;
-            self.b[o + 2] = robots[i].y;
-            self.b[o + 3] = robots[i].z;
-        }
-        for (e, _) in EDGES.iter().enumerate() {
-            let o = 12 + 4 * e;
-            self.b[o] = r[e];
-            self.b[o + 1] = 0.0;
-            self.b[o + 2] = 0.0;
-            self.b[o + 3] = 0.0;
-        }
+        fill_cone_b(&self.payload, robots, &mut self.b);
     }
 
     /// Solves the direct problem for robots at `robots` (W, m): first Newton's method from the
@@ -471,8 +459,36 @@ fn newton_rigid(
     })
 }
 
+/// The first [`N_ROWS`] entries of `b` for robots at `robots`: `[l_i; q_i]` per cable cone,
+/// `[r_ij; 0]` per edge cone (shared with [`super::floor`]).
+pub(super) fn fill_cone_b(payload: &Payload, robots: &[Vec3; 3], b: &mut [f64]) {
+    let l = payload.cable_lengths_m();
+    let r = payload.edge_lengths_m();
+    for i in 0..3 {
+        let o = 4 * i;
+        b[o] = l[i];
+        b[o + 1] = robots[i].x;
+        b[o + 2] = robots[i].y;
+        b[o + 3] = robots[i].z;
+    }
+    for (e, _) in EDGES.iter().enumerate() {
+        let o = 12 + 4 * e;
+        b[o] = r[e];
+        b[o + 1] = 0.0;
+        b[o + 2] = 0.0;
+        b[o + 3] = 0.0;
+    }
+}
+
 /// The constant A of `s = b - A x`: four rows per cone, the scalar row all zero.
 fn constraint_matrix() -> CscMatrix<f64> {
+    let (rows, cols, vals) = cone_triplets();
+    CscMatrix::new_from_triplets(N_ROWS, N_VARS, rows, cols, vals)
+}
+
+/// The triplets (row, column, value) of [`constraint_matrix`] (shared with [`super::floor`],
+/// which appends its own rows).
+pub(super) fn cone_triplets() -> (Vec<usize>, Vec<usize>, Vec<f64>) {
     let mut rows = Vec::new();
     let mut cols = Vec::new();
     let mut vals = Vec::new();
@@ -496,7 +512,7 @@ fn constraint_matrix() -> CscMatrix<f64> {
             vals.push(1.0);
         }
     }
-    CscMatrix::new_from_triplets(N_ROWS, N_VARS, rows, cols, vals)
+    (rows, cols, vals)
 }
 
 #[cfg(test)]

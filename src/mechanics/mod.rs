@@ -7,6 +7,7 @@
 //! - [`statics`]: cable wrenches, tensions by pseudo-inverse, the equilibrium residual.
 //! - [`inverse`]: the closed-form inverse problem (pose + free parameters -> robots).
 //! - [`direct`]: the direct problem as the SOCP of Problem 4, solved with Clarabel.
+//! - [`floor`]: the direct problem above a floor: floor reactions from the duals, lift-off.
 //! - [`cone`]: the cone coordinates eta of Proposition 1 and the uniqueness margin.
 //! - [`feasibility`]: the constraints of the manipulation workspace Q_M, as named violations.
 //! - [`stability`]: the reduced Hessian of the potential energy and natural frequencies.
@@ -14,6 +15,7 @@
 pub mod cone;
 pub mod direct;
 pub mod feasibility;
+pub mod floor;
 pub mod inverse;
 pub mod payload;
 pub mod stability;
@@ -22,6 +24,7 @@ pub mod statics;
 pub use cone::ConeReport;
 pub use direct::{DirectMethod, DirectReport, DirectSolver, DirectStatus, Equilibrium};
 pub use feasibility::{Violation, ViolationKind};
+pub use floor::{FloorEquilibrium, FloorMethod, FloorReport, FloorSolver};
 pub use inverse::{InverseOutcome, InverseParams, InverseSolution};
 pub use payload::{EulerPose, Payload, Pose};
 pub use statics::Tensions;
