@@ -8,9 +8,18 @@
 //!
 //! Phases: preflight (links, arming, start configuration) -> streaming setpoints -> OFFBOARD for
 //! all -> following -> completed (the team holds at the end). Any vehicle lost or out of
-//! OFFBOARD, stale motion capture, or a measured cone margin / tension beyond its threshold for
-//! `failsafe.persistence_s` makes the whole team hold where it is (one robot flying off would
-//! drag the payload), and so does an abort.
+//! OFFBOARD, stale motion capture, or for `failsafe.persistence_s`: the cone margin of the
+//! measured robots' equilibrium (the direct problem at the measured robot positions:
+//! Proposition 1 is about equilibria, not about the swinging payload) below its threshold, a
+//! cable estimated slack (geometrically, from the measured robots and payload), or an estimated
+//! tension above its threshold, makes the whole team hold where it is (one robot flying off
+//! would drag the payload), and so does an abort.
+//!
+//! References (what the metrics compare with): the payload's reference at progress s* is the
+//! equilibrium of the planned configuration q(s*) (the direct problem, not a slerp between
+//! waypoints); the robots' error is cross-track (from q(s*), the closest point) and
+//! along-track (the lag of q(s*) behind the time-indexed reference q(s_ref(t)), s_ref advancing
+//! at the path speed from the start of following). The instantaneous pose stays in telemetry.
 //!
 //! The executor owns no I/O and no clock: the gateway calls [`MissionExecutor::tick`] with the
 //! time, the registry and the motion capture, sends the [`Action`]s it returns and reports
@@ -18,25 +27,30 @@
 
 use crate::config::Config;
 use crate::control::{
-    LawSettings, MavAttitudeSetpoint, PathFollower, PayloadState, RobotLaw, RobotState,
+    LawSettings, MavAttitudeSetpoint, PathFollower, PathTarget, PayloadState, RobotLaw, RobotState,
     VehicleController, VehicleState as ControllerInput, VelocityEstimator,
     pid::cable_forces_on_robots_n,
 };
 use crate::frames::rotation_angle_between;
-use crate::gateway::commands::{CommandOutcome, CommandRequest};
+use crate::gateway::commands::{CommandKind, CommandOutcome, CommandRequest};
 use crate::gateway::mission::{
     MissionError, MissionEvent, MissionMetrics, MissionPhase, MissionStatus,
 };
 use crate::gateway::mocap::MocapState;
+use crate::gateway::outcome::{
+    EventKind, FailsafeReason, HoldReason, PreflightFailure, VehicleCommand, finite,
+};
 use crate::gateway::registry::{LinkState, VehicleState};
 use crate::link::px4::Px4Mode;
 use crate::mechanics::cone::cone_report;
 use crate::mechanics::feasibility::{Limits, VehicleLimits, check_q_m};
 use crate::mechanics::statics::equilibrium_tensions;
-use crate::mechanics::{DirectSolver, EulerPose, Payload, Pose, Vec3, Violation};
+use crate::mechanics::{
+    DirectSolver, Equilibrium, EulerPose, Payload, Pose, Tensions, Vec3, Violation,
+};
 use crate::planning::Plan;
-use mavlink::dialects::common::MavCmd;
 use nalgebra::UnitQuaternion;
+use serde::Serialize;
 use std::sync::Arc;
 
 /// Something the gateway must send.
@@ -58,17 +72,67 @@ pub enum Action {
     },
 }
 
-/// What the executor shows of its last control step (for telemetry).
+/// What the executor shows of its last control step (for telemetry and the report).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct StepView {
+    /// When the last control step ran (s on the gateway clock).
+    pub time_s: Option<f64>,
     /// Robot goals of the last step (m).
     pub goals_m: Option<[Vec3; 3]>,
-    /// Payload pose the plan asks for at the current progress.
+    /// Progress s*: the closest point of the planned path to the measured configuration.
+    pub progress_s: Option<f64>,
+    /// The time-indexed reference's parameter s_ref (advances at the path speed).
+    pub reference_s: Option<f64>,
+    /// The time-indexed reference configuration q(s_ref) (m).
+    pub robot_references_m: Option<[Vec3; 3]>,
+    /// Each robot's cross-track error |q_i - q_i(s*)| (m), while following.
+    pub robot_cross_track_m: Option<[f64; 3]>,
+    /// Each robot's along-track lag |q_i(s_ref) - q_i(s*)| (m), while following.
+    pub robot_along_track_m: Option<[f64; 3]>,
+    /// The payload's reference at s*: the equilibrium of q(s*).
     pub desired_payload: Option<EulerPose>,
+    /// How the reference was obtained.
+    pub reference_kind: Option<ReferenceKind>,
     /// Tensions the statics predict at the measured configuration (N).
     pub tensions_n: Option<[f64; 3]>,
-    /// Measured cone margin.
+    /// Cone margin of the measured robots about the measured (instantaneous, swinging) pose.
     pub cone_margin: Option<f64>,
+    /// The equilibrium of the measured robot positions (the direct problem).
+    pub equilibrium: Option<EquilibriumView>,
+}
+
+/// How the payload's reference at the current progress was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReferenceKind {
+    /// The unique equilibrium of the planned configuration q(s) (the direct problem).
+    Equilibrium,
+    /// q(s) has no unique equilibrium: the neighbouring waypoints' poses, interpolated.
+    Interpolated,
+}
+
+/// The equilibrium of the measured robot positions, as the failsafe judges it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EquilibriumView {
+    /// The payload pose at the equilibrium; `None` when the relaxation was not rigid.
+    pub pose: Option<Pose>,
+    /// The nine cone coordinates eta_ij of the robots about it.
+    pub eta: [[f64; 3]; 3],
+    /// min_ij eta_ij when the equilibrium is rigid; NaN otherwise.
+    pub margin: f64,
+    /// Cable tensions at the equilibrium (N).
+    pub tensions_n: [f64; 3],
+}
+
+impl EquilibriumView {
+    fn of(eq: &Equilibrium) -> EquilibriumView {
+        EquilibriumView {
+            pose: eq.pose.filter(|_| eq.rigid()),
+            eta: eq.cone.eta,
+            margin: rigid_margin(Some(eq)),
+            tensions_n: eq.tensions_n,
+        }
+    }
 }
 
 /// A threshold that must stay crossed for a while before it counts.
@@ -91,6 +155,7 @@ impl Persistence {
 #[derive(Debug, Clone, Default)]
 struct MetricSums {
     robot_sq: f64,
+    along_sq: f64,
     com_sq: f64,
     angle_sq_deg: f64,
     samples: u64,
@@ -111,6 +176,7 @@ impl MetricSums {
         };
         MissionMetrics {
             robot_rms_m: (self.robot_sq / n).sqrt(),
+            robot_along_track_rms_m: (self.along_sq / n).sqrt(),
             payload_com_rms_m: (self.com_sq / n).sqrt(),
             payload_orientation_rms_deg: (self.angle_sq_deg / n).sqrt(),
             min_cone_margin: self.min_cone_margin,
@@ -141,7 +207,7 @@ pub struct MissionExecutor {
     payload: Payload,
     phase: MissionPhase,
     phase_since_s: f64,
-    reason: Option<String>,
+    reason: Option<HoldReason>,
     events: Vec<MissionEvent>,
     tlog: Option<String>,
     follower: PathFollower,
@@ -150,6 +216,9 @@ pub struct MissionExecutor {
     estimator: VelocityEstimator,
     direct: DirectSolver,
     goal_pose_guess: Option<Pose>,
+    reference_guess: Option<Pose>,
+    equilibrium_guess: Option<Pose>,
+    s_ref: f64,
     vehicle_limits: VehicleLimits,
     violations: Vec<Violation>,
     arm_requested: [bool; 3],
@@ -159,6 +228,7 @@ pub struct MissionExecutor {
     end_reached_s: Option<f64>,
     last_tick_s: Option<f64>,
     cone_alarm: Persistence,
+    slack_alarm: Persistence,
     tension_alarm: Persistence,
     sums: MetricSums,
     view: StepView,
@@ -195,7 +265,11 @@ impl MissionExecutor {
             ));
         }
         let bad = |e: crate::control::ControlError| MissionError::BadPlan(e.to_string());
-        let mut follower = PathFollower::from_config(waypoints, &config.control).map_err(bad)?;
+        let mut follower = PathFollower::from_config(waypoints, &config.control)
+            .and_then(|f| {
+                f.with_trajectory_s(plan.waypoints.iter().map(|w| w.trajectory_s).collect())
+            })
+            .map_err(bad)?;
         // The trajectory's own timing, where it has one.
         if let Some(speeds) = plan.segment_speeds_wp_s(config.control.path_speed_wp_s) {
             follower = follower.with_segment_speeds(speeds).map_err(bad)?;
@@ -232,6 +306,9 @@ impl MissionExecutor {
             controllers,
             estimator,
             goal_pose_guess: None,
+            reference_guess: None,
+            equilibrium_guess: None,
+            s_ref: 0.0,
             vehicle_limits,
             violations: Vec::new(),
             arm_requested: [false; 3],
@@ -241,6 +318,7 @@ impl MissionExecutor {
             end_reached_s: None,
             last_tick_s: None,
             cone_alarm: Persistence::default(),
+            slack_alarm: Persistence::default(),
             tension_alarm: Persistence::default(),
             sums: MetricSums::default(),
             view: StepView::default(),
@@ -273,7 +351,8 @@ impl MissionExecutor {
         !self.phase.is_final() || self.hold_requested.iter().any(|&h| h)
     }
 
-    /// The mission as the API shows it.
+    /// The mission as the API shows it (`tlog_write_errors` is the station's to fill in: the
+    /// station writes the tlog).
     pub fn status(&self) -> MissionStatus {
         MissionStatus {
             id: self.id.clone(),
@@ -281,31 +360,33 @@ impl MissionExecutor {
             progress_s: self.follower.progress(),
             waypoints: self.plan.waypoints.len(),
             metrics: self.sums.metrics(self.last_tick_s),
-            failsafe_reason: self.reason.clone(),
+            hold_reason: self.reason.clone(),
             tlog: self.tlog.clone(),
+            tlog_write_errors: 0,
             events: self.events.clone(),
         }
     }
 
-    fn event(&mut self, now_s: f64, text: impl Into<String>) {
-        self.events.push(MissionEvent {
-            t_s: now_s,
-            text: text.into(),
-        });
+    fn event(&mut self, now_s: f64, event: EventKind) {
+        self.events.push(MissionEvent { t_s: now_s, event });
     }
 
-    fn enter(&mut self, phase: MissionPhase, now_s: f64, why: &str) {
+    /// Enters `phase` (once), logging the change and its reason.
+    fn enter(&mut self, phase: MissionPhase, now_s: f64, reason: Option<HoldReason>) {
         if self.phase == phase {
             return;
         }
-        let text = if why.is_empty() {
-            format!("{:?} -> {:?}", self.phase, phase)
-        } else {
-            format!("{:?} -> {:?}: {why}", self.phase, phase)
-        };
-        self.event(now_s, text);
+        self.event(
+            now_s,
+            EventKind::PhaseChanged {
+                from: self.phase,
+                to: phase,
+                reason,
+            },
+        );
         if phase == MissionPhase::Following {
             self.sums.following_since_s = Some(now_s);
+            self.s_ref = 0.0;
         }
         if self.phase == MissionPhase::Following {
             self.sums.following_until_s = Some(now_s);
@@ -319,24 +400,34 @@ impl MissionExecutor {
         if self.phase.is_final() {
             return;
         }
+        self.hold_team(MissionPhase::Aborted, Some(HoldReason::Aborted), now_s);
+    }
+
+    /// The team failsafe: every vehicle holds, for `reason`.
+    fn failsafe(&mut self, reason: FailsafeReason, now_s: f64) {
         self.hold_team(
-            MissionPhase::Aborted,
-            "aborted by the operator".into(),
+            MissionPhase::Failsafe,
+            Some(HoldReason::Failsafe(reason)),
             now_s,
         );
     }
 
+    /// Preflight failed for `reason`: nothing was flown.
+    fn fail_preflight(&mut self, reason: PreflightFailure, now_s: f64) {
+        let reason = HoldReason::Preflight(reason);
+        self.reason = Some(reason.clone());
+        self.enter(MissionPhase::Failed, now_s, Some(reason));
+    }
+
     /// Ends the mission in `phase` (completed, failsafe or aborted): every vehicle holds.
-    fn hold_team(&mut self, phase: MissionPhase, reason: String, now_s: f64) {
-        if phase != MissionPhase::Completed {
-            self.reason = Some(reason.clone());
-        }
+    fn hold_team(&mut self, phase: MissionPhase, reason: Option<HoldReason>, now_s: f64) {
+        self.reason.clone_from(&reason);
         // Streamed setpoints freeze at the current positions (u = 0) until HOLD is confirmed.
         for c in &mut self.controllers {
             c.reset();
         }
         self.hold_requested = [true; 3];
-        self.enter(phase, now_s, &reason);
+        self.enter(phase, now_s, reason);
     }
 
     /// Tells the executor how a command it asked for ended.
@@ -347,15 +438,12 @@ impl MissionExecutor {
         outcome: &CommandOutcome,
         now_s: f64,
     ) {
-        let what = match request.command {
-            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => "arm",
-            MavCmd::MAV_CMD_DO_SET_MODE => "set mode",
-            _ => "command",
+        let report = VehicleCommand {
+            vehicle,
+            command: CommandKind::of(request),
+            outcome: *outcome,
         };
-        self.event(
-            now_s,
-            format!("vehicle {}: {what} -> {outcome:?}", vehicle + 1),
-        );
+        self.event(now_s, EventKind::Command(report));
         if *outcome == CommandOutcome::Accepted {
             return;
         }
@@ -365,17 +453,11 @@ impl MissionExecutor {
             self.hold_requested[vehicle] = false;
             return;
         }
-        let reason = format!(
-            "vehicle {}: {what} was {}",
-            vehicle + 1,
-            outcome_text(outcome)
-        );
         match self.phase {
             MissionPhase::Preflight => {
-                self.reason = Some(reason.clone());
-                self.enter(MissionPhase::Failed, now_s, &reason);
+                self.fail_preflight(PreflightFailure::Command(report), now_s)
             }
-            p if !p.is_final() => self.hold_team(MissionPhase::Failsafe, reason, now_s),
+            p if !p.is_final() => self.failsafe(FailsafeReason::Command(report), now_s),
             _ => {}
         }
     }
@@ -395,14 +477,14 @@ impl MissionExecutor {
         };
         self.last_tick_s = Some(now_s);
         if self.phase == MissionPhase::Pending {
-            self.enter(MissionPhase::Preflight, now_s, "");
+            self.enter(MissionPhase::Preflight, now_s, None);
         }
         self.feed_estimator(mocap);
         match self.phase {
             MissionPhase::Preflight => self.preflight(now_s, vehicles, mocap, out),
             MissionPhase::Streaming | MissionPhase::EnteringOffboard | MissionPhase::Following => {
                 if let Some(why) = self.team_fault(now_s, vehicles, mocap) {
-                    self.hold_team(MissionPhase::Failsafe, why, now_s);
+                    self.failsafe(why, now_s);
                     self.stream_hold(dt_s, mocap, vehicles, out);
                 } else {
                     self.fly(now_s, dt_s, vehicles, mocap, out);
@@ -436,6 +518,8 @@ impl MissionExecutor {
         Some((pose, q, v))
     }
 
+    /// Preflight, one step: links, motion capture, the start configuration, arming; then
+    /// streaming.
     fn preflight(
         &mut self,
         now_s: f64,
@@ -443,78 +527,110 @@ impl MissionExecutor {
         mocap: &MocapState,
         out: &mut Vec<Action>,
     ) {
-        let timeout = self.config.network.heartbeat_timeout_s + 2.0;
-        let waited = now_s - self.phase_since_s;
-        let fail = |this: &mut Self, why: String| {
-            this.reason = Some(why.clone());
-            this.enter(MissionPhase::Failed, now_s, &why);
-        };
-        for (i, v) in vehicles.iter().enumerate().take(3) {
-            if v.link != LinkState::Connected {
-                if waited > timeout {
-                    fail(
-                        self,
-                        format!("vehicle {} is not connected ({:?})", i + 1, v.link),
-                    );
-                }
-                return;
+        let timeout_s = self.config.network.heartbeat_timeout_s + 2.0;
+        let timed_out = now_s - self.phase_since_s > timeout_s;
+        let ready = self
+            .team_connected(vehicles, mocap, now_s, timed_out)
+            .and_then(|()| self.team_at_start(mocap))
+            .and_then(|()| self.team_armed(vehicles, now_s, timeout_s + 5.0, out));
+        match ready {
+            Ok(true) => {
+                self.follower.reset(0.0);
+                self.enter(MissionPhase::Streaming, now_s, None);
             }
+            Ok(false) => {}
+            Err(Some(failure)) => self.fail_preflight(failure, now_s),
+            // Not ready yet, and not given up on.
+            Err(None) => {}
         }
-        if !mocap.fresh(now_s, self.config.mocap.timeout_s) {
-            if waited > timeout {
-                let stale = mocap.stale_bodies(now_s, self.config.mocap.timeout_s);
-                fail(self, format!("no motion capture of {stale:?}"));
-            }
-            return;
+    }
+
+    /// Every vehicle connected and every body seen by motion capture. `Err(None)`: not yet;
+    /// `Err(Some)`: not within the preflight timeout.
+    fn team_connected(
+        &self,
+        vehicles: &[VehicleState],
+        mocap: &MocapState,
+        now_s: f64,
+        timed_out: bool,
+    ) -> Result<(), Option<PreflightFailure>> {
+        let give_up = |failure| Err(timed_out.then_some(failure));
+        if let Some((vehicle, v)) = vehicles
+            .iter()
+            .enumerate()
+            .take(3)
+            .find(|(_, v)| v.link != LinkState::Connected)
+        {
+            return give_up(PreflightFailure::NotConnected {
+                vehicle,
+                link: v.link,
+            });
         }
+        let timeout = self.config.mocap.timeout_s;
+        if !mocap.fresh(now_s, timeout) {
+            return give_up(PreflightFailure::NoMotionCapture {
+                bodies: mocap.stale_bodies(now_s, timeout),
+            });
+        }
+        Ok(())
+    }
+
+    /// Every robot within `mission.start_tolerance_m` of the plan's first configuration.
+    fn team_at_start(&self, mocap: &MocapState) -> Result<(), Option<PreflightFailure>> {
         let Some((_, q, _)) = self.measured(mocap) else {
-            return;
+            return Err(None);
         };
         let start = self.follower.at(0.0);
-        for i in 0..3 {
-            let d = (q[i] - start[i]).norm();
-            if d > self.config.mission.start_tolerance_m {
-                fail(
-                    self,
-                    format!(
-                        "robot {} is {d:.2} m from the plan's first configuration \
-                         (mission.start_tolerance_m = {})",
-                        i + 1,
-                        self.config.mission.start_tolerance_m
+        let tolerance_m = self.config.mission.start_tolerance_m;
+        for (robot, (at, want)) in q.iter().zip(&start).enumerate() {
+            let distance_m = (at - want).norm();
+            if distance_m > tolerance_m {
+                return Err(Some(PreflightFailure::AwayFromStart {
+                    robot,
+                    distance_m,
+                    tolerance_m,
+                }));
+            }
+        }
+        Ok(())
+    }
+
+    /// Asks every vehicle not armed to arm (once); `Ok(true)` when all are armed, an error when
+    /// some are not after `give_up_s` of preflight.
+    fn team_armed(
+        &mut self,
+        vehicles: &[VehicleState],
+        now_s: f64,
+        give_up_s: f64,
+        out: &mut Vec<Action>,
+    ) -> Result<bool, Option<PreflightFailure>> {
+        let unarmed: Vec<usize> = vehicles
+            .iter()
+            .enumerate()
+            .take(3)
+            .filter(|(_, v)| !v.armed)
+            .map(|(i, _)| i)
+            .collect();
+        for &i in &unarmed {
+            if !self.arm_requested[i] {
+                self.arm_requested[i] = true;
+                self.event(now_s, EventKind::Arming { vehicle: i });
+                out.push(Action::Command {
+                    vehicle: i,
+                    request: CommandRequest::arm(
+                        vehicles[i].system_id,
+                        self.config.network.vehicles[i].component_id,
                     ),
-                );
-                return;
+                });
             }
         }
-        let mut all_armed = true;
-        for (i, v) in vehicles.iter().enumerate().take(3) {
-            if !v.armed {
-                all_armed = false;
-                if !self.arm_requested[i] {
-                    self.arm_requested[i] = true;
-                    self.event(now_s, format!("vehicle {}: arming", i + 1));
-                    out.push(Action::Command {
-                        vehicle: i,
-                        request: CommandRequest::arm(
-                            v.system_id,
-                            self.config.network.vehicles[i].component_id,
-                        ),
-                    });
-                }
-            }
+        if unarmed.is_empty() {
+            Ok(true)
+        } else if now_s - self.phase_since_s > give_up_s {
+            Err(Some(PreflightFailure::NotArmed { vehicles: unarmed }))
+        } else {
+            Ok(false)
         }
-        if !all_armed {
-            if waited > timeout + 5.0 {
-                fail(self, "vehicles did not arm".into());
-            }
-            return;
-        }
-        self.follower.reset(0.0);
-        self.enter(
-            MissionPhase::Streaming,
-            now_s,
-            "all vehicles connected, armed and at the start",
-        );
     }
 
     /// A reason for the team to hold, if any.
@@ -523,41 +639,41 @@ impl MissionExecutor {
         now_s: f64,
         vehicles: &[VehicleState],
         mocap: &MocapState,
-    ) -> Option<String> {
-        for (i, v) in vehicles.iter().enumerate().take(3) {
+    ) -> Option<FailsafeReason> {
+        for (vehicle, v) in vehicles.iter().enumerate().take(3) {
             if v.link != LinkState::Connected {
-                return Some(format!("vehicle {} lost (no heartbeat)", i + 1));
+                return Some(FailsafeReason::VehicleLost { vehicle });
             }
             let offboard_settled = matches!(self.phase, MissionPhase::Following);
             if offboard_settled && v.mode != Some(Px4Mode::Offboard) {
-                return Some(format!(
-                    "vehicle {} left OFFBOARD (now {})",
-                    i + 1,
-                    v.mode_name
-                ));
+                return Some(FailsafeReason::LeftOffboard {
+                    vehicle,
+                    mode: v.mode,
+                });
             }
         }
         if !mocap.fresh(now_s, self.config.mocap.timeout_s) {
-            let stale = mocap.stale_bodies(now_s, self.config.mocap.timeout_s);
-            return Some(format!("motion capture lost for {stale:?}"));
+            let bodies = mocap.stale_bodies(now_s, self.config.mocap.timeout_s);
+            return Some(FailsafeReason::MotionCaptureLost { bodies });
         }
         if self.phase == MissionPhase::EnteringOffboard
             && now_s - self.phase_since_s > self.config.mission.offboard_timeout_s
         {
-            let missing: Vec<usize> = vehicles
+            let vehicles: Vec<usize> = vehicles
                 .iter()
                 .enumerate()
                 .take(3)
                 .filter(|(_, v)| v.mode != Some(Px4Mode::Offboard))
-                .map(|(i, _)| i + 1)
+                .map(|(i, _)| i)
                 .collect();
-            return Some(format!(
-                "vehicles {missing:?} did not enter OFFBOARD in time"
-            ));
+            return Some(FailsafeReason::OffboardTimeout { vehicles });
         }
         None
     }
 
+    /// One control step while streaming, entering OFFBOARD or following: the measured
+    /// configuration, the coordinated goal, each robot's law and setpoint, then the phase's
+    /// next step. A step that fails holds the team.
     fn fly(
         &mut self,
         now_s: f64,
@@ -570,101 +686,45 @@ impl MissionExecutor {
             return;
         };
         let attachments = self.payload.attachments_world(&pose);
-        let weight = self.payload.weight_n();
         let cone = cone_report(&attachments, &q);
-        let tensions = equilibrium_tensions(&attachments, &q, &pose.position_m, weight);
+        let tensions =
+            equilibrium_tensions(&attachments, &q, &pose.position_m, self.payload.weight_n());
+        let equilibrium = self.measured_equilibrium(&q, &pose);
+        self.view.time_s = Some(now_s);
         self.view.cone_margin = cone.margin.is_finite().then_some(cone.margin);
         self.view.tensions_n = Some(tensions.tensions_n);
+        self.view.equilibrium = equilibrium.map(|eq| EquilibriumView::of(&eq));
 
         // The coordinated goal (Sect. 5.2). While streaming and entering OFFBOARD the goal is
         // the start configuration; progress begins once every vehicle follows.
         let following = self.phase == MissionPhase::Following;
-        let target = if following {
-            // q(s) is in Q_M when the payload hangs uniquely below it (direct problem) and the
-            // configuration passes the planner's own checks.
-            let limits = Limits {
-                limits: &self.config.limits,
-                workspace: &self.config.workspace,
-            };
-            let vehicle = &self.vehicle_limits;
-            let direct = &mut self.direct;
-            let guess = &mut self.goal_pose_guess;
-            let violations = &mut self.violations;
-            let feasible = |g: &[Vec3; 3]| {
-                let rep = match guess {
-                    Some(p) => direct.solve_warm(g, p),
-                    None => direct.solve(g),
-                };
-                match rep.ok().and_then(|r| r.equilibrium) {
-                    Some(eq) if eq.unique() => {
-                        *guess = eq.pose;
-                        check_q_m(
-                            g,
-                            &eq.attachments_m,
-                            &eq.tensions_n,
-                            &eq.cone,
-                            limits,
-                            vehicle,
-                            violations,
-                        );
-                        violations.is_empty()
-                    }
-                    _ => false,
-                }
-            };
-            match self.follower.update(&q, dt_s, feasible) {
+        let target = match self.phase {
+            MissionPhase::Following => match self.follow(&q, dt_s) {
                 Ok(t) => Some(t),
-                Err(e) => {
-                    self.hold_team(
-                        MissionPhase::Failsafe,
-                        format!("path following failed: {e}"),
-                        now_s,
-                    );
-                    return self.stream_hold(dt_s, mocap, vehicles, out);
-                }
-            }
-        } else {
-            None
+                Err(why) => return self.fail_step(why, now_s, dt_s, mocap, vehicles, out),
+            },
+            _ => None,
         };
         let goals = target.map_or(self.follower.at(0.0), |t| t.goal_m);
         self.view.goals_m = Some(goals);
         let s_now = target.map_or(0.0, |t| t.s_closest);
-        let desired_pose = planned_pose_at(&self.plan, s_now);
-        self.view.desired_payload = Some(desired_pose.to_euler_pose());
-
-        // Each robot's own law, then its own setpoint controller.
-        let payload_state = PayloadState::new(&self.payload, &pose, self.estimator.twist_or_rest());
-        let cable_forces = self.cable_feed_forward(&q, &pose, &tensions.tensions_n);
-        let mut setpoints = Vec::with_capacity(3);
-        for i in 0..3 {
-            let input = RobotState {
-                position_m: q[i],
-                desired_m: goals[i],
-                payload: payload_state,
-            };
-            let step = self.laws[i]
-                .update(&input, dt_s)
-                .map_err(|e| format!("robot {} law: {e}", i + 1))
-                .and_then(|cmd| {
-                    let state = ControllerInput {
-                        position_m: q[i],
-                        velocity_m_s: v[i],
-                        commanded_velocity_m_s: cmd.velocity_m_s,
-                        cable_force_n: cable_forces[i],
-                        yaw_rad: 0.0,
-                    };
-                    self.controllers[i]
-                        .update(&state, dt_s)
-                        .map_err(|e| format!("vehicle {} setpoint: {e}", i + 1))
-                });
-            match step {
-                Ok(sp) => setpoints.push(sp.mav),
-                Err(why) => {
-                    self.hold_team(MissionPhase::Failsafe, why, now_s);
-                    return self.stream_hold(dt_s, mocap, vehicles, out);
-                }
-            }
+        self.view.progress_s = Some(s_now);
+        let (desired, kind) = self.reference_at(s_now);
+        self.view.desired_payload = Some(desired.to_euler_pose());
+        self.view.reference_kind = Some(kind);
+        if following {
+            self.s_ref =
+                (self.s_ref + self.follower.speed_at(self.s_ref) * dt_s).min(self.follower.end_s());
         }
+        let reference = self.follower.at(self.s_ref);
+        self.view.reference_s = Some(self.s_ref);
+        self.view.robot_references_m = Some(reference);
+
+        let feed_forward = self.cable_feed_forward(&q, &pose, equilibrium.as_ref(), &tensions);
+        let setpoints = match self.team_setpoints(&pose, &q, &v, &goals, &feed_forward, dt_s) {
+            Ok(sp) => sp,
+            Err(why) => return self.fail_step(why, now_s, dt_s, mocap, vehicles, out),
+        };
         for (vehicle, setpoint) in setpoints.into_iter().enumerate() {
             if following {
                 self.sums.setpoints[vehicle] += 1;
@@ -684,38 +744,172 @@ impl MissionExecutor {
                     .take(3)
                     .all(|v| v.mode == Some(Px4Mode::Offboard)) =>
             {
-                self.enter(MissionPhase::Following, now_s, "every vehicle in OFFBOARD");
+                self.enter(MissionPhase::Following, now_s, None);
             }
             MissionPhase::Following => {
-                self.record(
-                    &pose,
-                    &q,
-                    &tensions.tensions_n,
-                    cone.margin,
-                    &desired_pose,
-                    s_now,
-                );
-                self.check_limits(now_s, cone.margin, &tensions.tensions_n);
+                let margin = rigid_margin(equilibrium.as_ref());
+                self.record(&pose, &q, &tensions.tensions_n, margin, &desired, s_now);
+                let slack = self.slack_cable(&attachments, &q);
+                self.check_limits(now_s, margin, slack, &tensions.tensions_n);
                 if let Some(t) = target
                     && t.finished
-                    && self.phase == MissionPhase::Following
                 {
-                    let end = self.follower.at(self.follower.end_s());
-                    let err = (0..3).map(|i| (q[i] - end[i]).norm()).fold(0.0, f64::max);
-                    let since = *self.end_reached_s.get_or_insert(now_s);
-                    if err <= self.config.mission.finish_tolerance_m
-                        || now_s - since >= self.config.mission.finish_timeout_s
-                    {
-                        self.sums.following_until_s = Some(now_s);
-                        self.hold_team(
-                            MissionPhase::Completed,
-                            format!("end of the plan reached (largest robot error {err:.3} m)"),
-                            now_s,
-                        );
-                    }
+                    self.finish_at_end(now_s, &q);
                 }
             }
             _ => {}
+        }
+    }
+
+    /// A control step failed for `why`: the team failsafe, and hold setpoints right away.
+    fn fail_step(
+        &mut self,
+        why: FailsafeReason,
+        now_s: f64,
+        dt_s: f64,
+        mocap: &MocapState,
+        vehicles: &[VehicleState],
+        out: &mut Vec<Action>,
+    ) {
+        self.failsafe(why, now_s);
+        self.stream_hold(dt_s, mocap, vehicles, out);
+    }
+
+    /// The path follower's step from the measured configuration `q`: the goal q(s* + ds), swept
+    /// past goals outside Q_M (the direct problem must have a unique answer there and the
+    /// configuration pass the planner's own checks).
+    fn follow(&mut self, q: &[Vec3; 3], dt_s: f64) -> Result<PathTarget, FailsafeReason> {
+        let limits = Limits {
+            limits: &self.config.limits,
+            workspace: &self.config.workspace,
+        };
+        let vehicle = &self.vehicle_limits;
+        let direct = &mut self.direct;
+        let guess = &mut self.goal_pose_guess;
+        let violations = &mut self.violations;
+        let feasible = |g: &[Vec3; 3]| match unique_equilibrium(direct, g, guess.as_ref()) {
+            Some(eq) => {
+                *guess = eq.pose;
+                check_q_m(
+                    g,
+                    &eq.attachments_m,
+                    &eq.tensions_n,
+                    &eq.cone,
+                    limits,
+                    vehicle,
+                    violations,
+                );
+                violations.is_empty()
+            }
+            None => false,
+        };
+        self.follower
+            .update(q, dt_s, feasible)
+            .map_err(|e| FailsafeReason::PathFollowing {
+                error: e.to_string(),
+            })
+    }
+
+    /// The payload's reference at progress `s`: the equilibrium of the planned configuration
+    /// q(s) (the direct problem, warm-started from the previous step's reference). Where q(s)
+    /// has no unique equilibrium (a stretch of the straight-line path outside Q_M), the poses
+    /// of the neighbouring waypoints interpolated instead, and the kind says so.
+    fn reference_at(&mut self, s: f64) -> (Pose, ReferenceKind) {
+        let q_s = self.follower.at(s);
+        let guess = self
+            .reference_guess
+            .unwrap_or_else(|| planned_pose_at(&self.plan, s));
+        match unique_equilibrium(&mut self.direct, &q_s, Some(&guess)).and_then(|eq| eq.pose) {
+            Some(pose) => {
+                self.reference_guess = Some(pose);
+                (pose, ReferenceKind::Equilibrium)
+            }
+            None => (planned_pose_at(&self.plan, s), ReferenceKind::Interpolated),
+        }
+    }
+
+    /// The equilibrium of the measured robot positions (the direct problem, warm-started from
+    /// the previous step's, else from the measured pose): what the payload would settle to if
+    /// the robots stopped here. `None` when the solver found no equilibrium at all.
+    fn measured_equilibrium(&mut self, q: &[Vec3; 3], measured: &Pose) -> Option<Equilibrium> {
+        let guess = self.equilibrium_guess.unwrap_or(*measured);
+        let eq = self
+            .direct
+            .solve_warm(q, &guess)
+            .ok()
+            .and_then(|r| r.equilibrium)?;
+        if eq.rigid() {
+            self.equilibrium_guess = eq.pose;
+        }
+        Some(eq)
+    }
+
+    /// Each robot's own law (eq. 15, fed only its own position and goal and the payload's pose
+    /// and velocity), then its own setpoint controller with the cable-load feed-forward
+    /// `cable_forces`. An error names the robot.
+    fn team_setpoints(
+        &mut self,
+        pose: &Pose,
+        q: &[Vec3; 3],
+        v: &[Vec3; 3],
+        goals: &[Vec3; 3],
+        cable_forces: &[Vec3; 3],
+        dt_s: f64,
+    ) -> Result<Vec<MavAttitudeSetpoint>, FailsafeReason> {
+        let payload = PayloadState::new(&self.payload, pose, self.estimator.twist_or_rest());
+        (0..3)
+            .map(|i| {
+                let input = RobotState {
+                    position_m: q[i],
+                    desired_m: goals[i],
+                    payload,
+                };
+                let cmd =
+                    self.laws[i]
+                        .update(&input, dt_s)
+                        .map_err(|e| FailsafeReason::RobotLaw {
+                            robot: i,
+                            error: e.to_string(),
+                        })?;
+                let state = ControllerInput {
+                    position_m: q[i],
+                    velocity_m_s: v[i],
+                    commanded_velocity_m_s: cmd.velocity_m_s,
+                    cable_force_n: cable_forces[i],
+                    yaw_rad: 0.0,
+                };
+                let sp = self.controllers[i].update(&state, dt_s).map_err(|e| {
+                    FailsafeReason::Setpoint {
+                        vehicle: i,
+                        error: e.to_string(),
+                    }
+                })?;
+                Ok(sp.mav)
+            })
+            .collect()
+    }
+
+    /// At the end of the plan: completes once every robot is within
+    /// `mission.finish_tolerance_m` of its final position or `mission.finish_timeout_s` after
+    /// the end was first reached.
+    fn finish_at_end(&mut self, now_s: f64, q: &[Vec3; 3]) {
+        if self.phase != MissionPhase::Following {
+            return;
+        }
+        let end = self.follower.at(self.follower.end_s());
+        let err = (0..3).map(|i| (q[i] - end[i]).norm()).fold(0.0, f64::max);
+        let since = *self.end_reached_s.get_or_insert(now_s);
+        let within = err <= self.config.mission.finish_tolerance_m;
+        if within || now_s - since >= self.config.mission.finish_timeout_s {
+            self.sums.following_until_s = Some(now_s);
+            self.event(
+                now_s,
+                EventKind::EndReached {
+                    largest_error_m: err,
+                    timed_out: !within,
+                },
+            );
+            self.hold_team(MissionPhase::Completed, None, now_s);
         }
     }
 
@@ -734,11 +928,7 @@ impl MissionExecutor {
                 ),
             });
         }
-        self.enter(
-            MissionPhase::EnteringOffboard,
-            now_s,
-            "setpoints streaming, requesting OFFBOARD",
-        );
+        self.enter(MissionPhase::EnteringOffboard, now_s, None);
     }
 
     fn request_holds(&mut self, vehicles: &[VehicleState], out: &mut Vec<Action>) {
@@ -784,7 +974,8 @@ impl MissionExecutor {
         let attachments = self.payload.attachments_world(&pose);
         let statics =
             equilibrium_tensions(&attachments, &q, &pose.position_m, self.payload.weight_n());
-        let cable_forces = self.cable_feed_forward(&q, &pose, &statics.tensions_n);
+        let equilibrium = self.measured_equilibrium(&q, &pose);
+        let cable_forces = self.cable_feed_forward(&q, &pose, equilibrium.as_ref(), &statics);
         for i in 0..3 {
             let reachable = vehicles
                 .get(i)
@@ -809,50 +1000,85 @@ impl MissionExecutor {
     }
 
     /// The cable loads the statics predict for the robots where they are: the equilibrium of
-    /// the direct problem at the measured robot configuration q (warm-started from the measured
-    /// pose). It depends on q only, not on how the payload happens to swing, so it does not feed
-    /// the swing back into the vehicles. Falls back to `measured_tensions_n` (the statics at the
-    /// measured payload pose) when the direct problem has no unique answer.
+    /// the direct problem at the measured robot configuration q (`equilibrium`). It depends on
+    /// q only, not on how the payload happens to swing, so it does not feed the swing back into
+    /// the vehicles. Falls back to the statics at the measured payload pose when the direct
+    /// problem has no unique answer.
     fn cable_feed_forward(
-        &mut self,
+        &self,
         q: &[Vec3; 3],
         measured: &Pose,
-        measured_tensions_n: &[f64; 3],
+        equilibrium: Option<&Equilibrium>,
+        measured_tensions: &Tensions,
     ) -> [Vec3; 3] {
-        if let Ok(rep) = self.direct.solve_warm(q, measured)
-            && let Some(eq) = rep.equilibrium
-            && eq.unique()
-        {
+        if let Some(eq) = equilibrium.filter(|eq| eq.unique()) {
             return cable_forces_on_robots_n(&eq.attachments_m, q, &eq.tensions_n);
         }
         let attachments = self.payload.attachments_world(measured);
-        cable_forces_on_robots_n(&attachments, q, measured_tensions_n)
+        cable_forces_on_robots_n(&attachments, q, &measured_tensions.tensions_n)
     }
 
-    fn check_limits(&mut self, now_s: f64, margin: f64, tensions_n: &[f64; 3]) {
+    /// The first cable estimated slack (see [`slack_cable`]).
+    fn slack_cable(&self, attachments: &[Vec3; 3], q: &[Vec3; 3]) -> Option<(usize, f64)> {
+        slack_cable(
+            attachments,
+            q,
+            self.payload.cable_lengths_m(),
+            self.config.failsafe.slack_tolerance_m,
+        )
+    }
+
+    /// The team failsafe's thresholds, each with its own persistence: the cone margin of the
+    /// measured robots' equilibrium (NaN without a rigid one), a geometrically slack cable, and
+    /// the estimated tension.
+    fn check_limits(
+        &mut self,
+        now_s: f64,
+        margin: f64,
+        slack: Option<(usize, f64)>,
+        tensions_n: &[f64; 3],
+    ) {
         let fs = &self.config.failsafe;
         let limit = self.config.limits.max_tension_n * fs.tension_factor;
         let cone_bad = !margin.is_finite() || margin < fs.min_cone_margin;
         let max_t = tensions_n.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let tension_bad = !max_t.is_finite() || max_t > limit;
-        let (persist, min_margin) = (fs.persistence_s, fs.min_cone_margin);
+        let (persist, min_margin, tol) =
+            (fs.persistence_s, fs.min_cone_margin, fs.slack_tolerance_m);
         if self.cone_alarm.update(cone_bad, now_s, persist) {
-            self.hold_team(
-                MissionPhase::Failsafe,
-                format!(
-                    "measured cone margin {margin:.3} below failsafe.min_cone_margin {min_margin}"
-                ),
+            self.failsafe(
+                FailsafeReason::ConeMargin {
+                    margin: finite(margin),
+                    min_margin,
+                },
+                now_s,
+            );
+        } else if self.slack_alarm.update(slack.is_some(), now_s, persist)
+            && let Some((cable, distance_m)) = slack
+        {
+            self.failsafe(
+                FailsafeReason::CableSlack {
+                    cable,
+                    distance_m,
+                    length_m: self.payload.cable_lengths_m()[cable],
+                    tolerance_m: tol,
+                },
                 now_s,
             );
         } else if self.tension_alarm.update(tension_bad, now_s, persist) {
-            self.hold_team(
-                MissionPhase::Failsafe,
-                format!("estimated tension {max_t:.2} N above {limit:.2} N"),
+            self.failsafe(
+                FailsafeReason::Tension {
+                    tension_n: finite(max_t),
+                    limit_n: limit,
+                },
                 now_s,
             );
         }
     }
 
+    /// Adds one control step to the metrics: the cross-track robot error at q(s), the
+    /// along-track lag between q(s) and the time-indexed reference q(s_ref), the payload's
+    /// error against its reference `desired`, the margin and the tensions.
     fn record(
         &mut self,
         pose: &Pose,
@@ -862,10 +1088,16 @@ impl MissionExecutor {
         desired: &Pose,
         s: f64,
     ) {
-        let want = self.follower.at(s);
-        let robot_sq = (0..3).map(|i| (q[i] - want[i]).norm_squared()).sum::<f64>() / 3.0;
+        let closest = self.follower.at(s);
+        let reference = self.follower.at(self.s_ref);
+        let cross: [f64; 3] = [0, 1, 2].map(|i| (q[i] - closest[i]).norm());
+        let along: [f64; 3] = [0, 1, 2].map(|i| (reference[i] - closest[i]).norm());
+        self.view.robot_cross_track_m = Some(cross);
+        self.view.robot_along_track_m = Some(along);
+        let mean_sq = |e: &[f64; 3]| e.iter().map(|x| x * x).sum::<f64>() / 3.0;
         let sums = &mut self.sums;
-        sums.robot_sq += robot_sq;
+        sums.robot_sq += mean_sq(&cross);
+        sums.along_sq += mean_sq(&along);
         sums.com_sq += (pose.position_m - desired.position_m).norm_squared();
         let angle_deg =
             rotation_angle_between(&pose.world_from_body, &desired.world_from_body).to_degrees();
@@ -882,8 +1114,45 @@ impl MissionExecutor {
     }
 }
 
-/// The plan's payload pose at progress `s` in [0, n-1]: positions interpolated linearly,
-/// attitudes by slerp between neighbouring waypoints.
+/// The first cable estimated slack, geometrically: (index, measured robot-to-attachment
+/// distance in m) when the distance is shorter than the cable's `lengths_m[i]` by more than
+/// `tolerance_m`.
+pub fn slack_cable(
+    attachments: &[Vec3; 3],
+    robots: &[Vec3; 3],
+    lengths_m: &[f64; 3],
+    tolerance_m: f64,
+) -> Option<(usize, f64)> {
+    (0..3)
+        .map(|i| (i, (robots[i] - attachments[i]).norm()))
+        .find(|&(i, d)| d < lengths_m[i] - tolerance_m)
+}
+
+/// The direct problem at `robots` (warm-started from `guess` when there is one) when its
+/// answer is the unique rigid equilibrium of Proposition 1.
+fn unique_equilibrium(
+    direct: &mut DirectSolver,
+    robots: &[Vec3; 3],
+    guess: Option<&Pose>,
+) -> Option<Equilibrium> {
+    let rep = match guess {
+        Some(p) => direct.solve_warm(robots, p),
+        None => direct.solve(robots),
+    };
+    rep.ok()
+        .and_then(|r| r.equilibrium)
+        .filter(Equilibrium::unique)
+}
+
+/// The cone margin of an equilibrium whose triangle stayed rigid; NaN otherwise (no physical
+/// pose to measure the cones against: the failsafe counts it as a violation).
+fn rigid_margin(eq: Option<&Equilibrium>) -> f64 {
+    eq.filter(|e| e.rigid()).map_or(f64::NAN, |e| e.cone.margin)
+}
+
+/// The plan's payload poses interpolated at progress `s` in [0, n-1]: positions linearly,
+/// attitudes by slerp between neighbouring waypoints. Not the reference (that is the
+/// equilibrium of q(s)): the fallback where q(s) has none, and the warm start of the first.
 pub fn planned_pose_at(plan: &Plan, s: f64) -> Pose {
     let n = plan.waypoints.len();
     let s = if s.is_finite() {
@@ -907,12 +1176,69 @@ pub fn planned_pose_at(plan: &Plan, s: f64) -> Pose {
     }
 }
 
-fn outcome_text(o: &CommandOutcome) -> String {
-    match o {
-        CommandOutcome::Accepted => "accepted".into(),
-        CommandOutcome::Denied { name, .. } => format!("denied ({name})"),
-        CommandOutcome::TimedOut { attempts } => {
-            format!("not acknowledged after {attempts} attempts")
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cable_is_slack_only_beyond_the_tolerance() {
+        let p = [
+            Vec3::zeros(),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.5, 0.87, 0.0),
+        ];
+        let up = Vec3::new(0.0, 0.0, 1.0);
+        let taut = p.map(|a| a + up);
+        let l = [1.0; 3];
+        assert_eq!(slack_cable(&p, &taut, &l, 0.02), None);
+        // Stretched (a taut elastic cable) or within the tolerance: not slack.
+        let mut q = taut;
+        q[0].z = 1.003;
+        q[2].z = 0.985;
+        assert_eq!(slack_cable(&p, &q, &l, 0.02), None);
+        // Robot 2 dropped 5 cm towards its attachment point: cable 2 slack, at 0.95 m.
+        q[1].z = 0.95;
+        let (i, d) = slack_cable(&p, &q, &l, 0.02).unwrap();
+        assert_eq!(i, 1);
+        assert!((d - 0.95).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_reference_is_the_equilibrium_of_the_planned_configuration() {
+        // Between two waypoints the robots are on the straight line in R^9; the payload's
+        // reference is where that configuration hangs it, which is the plan's pose at the
+        // waypoints and the direct problem's answer in between.
+        let config = Arc::new(Config::default());
+        let traj = crate::planning::Trajectory::example("line").unwrap();
+        let options = crate::planning::PlanOptions {
+            samples: 400,
+            ..crate::planning::PlanOptions::from_config(
+                &config.planner,
+                crate::planning::Metric::Distance,
+            )
+        };
+        let plan = Arc::new(crate::planning::plan(&config, &traj, &options).unwrap());
+        let mut exec = MissionExecutor::new("t".into(), plan.clone(), config).unwrap();
+        for k in [0usize, 3] {
+            let (pose, kind) = exec.reference_at(k as f64);
+            assert_eq!(kind, ReferenceKind::Equilibrium);
+            let want = plan.waypoints[k].pose.to_pose();
+            assert!(
+                (pose.position_m - want.position_m).norm() < 1e-6,
+                "waypoint {k}"
+            );
         }
+        let s = 2.5;
+        let (pose, kind) = exec.reference_at(s);
+        assert_eq!(kind, ReferenceKind::Equilibrium);
+        let q = exec.follower.at(s);
+        let eq = DirectSolver::new(&exec.payload)
+            .solve_socp(&q)
+            .unwrap()
+            .equilibrium
+            .unwrap();
+        let socp = eq.pose.unwrap();
+        assert!((pose.position_m - socp.position_m).norm() < 1e-6);
+        assert!(rotation_angle_between(&pose.world_from_body, &socp.world_from_body) < 1e-6);
     }
 }

@@ -41,7 +41,7 @@ use mavlink::dialects::common::{
     GPS_GLOBAL_ORIGIN_DATA, HOME_POSITION_DATA, MavEstimatorType, MavFrame, MavMessage,
     ODOMETRY_DATA, SET_GPS_GLOBAL_ORIGIN_DATA,
 };
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// ODOMETRY `quality` of a tracked body (0..100, 100 = best): motion capture either tracks a
 /// body or it does not, and an untracked body is not forwarded at all.
@@ -57,7 +57,7 @@ pub const ORIGIN_MATCH_ALT_MM: i64 = 100;
 pub const HOME_IN_LAB_M: f64 = 100.0;
 
 /// How a vehicle confirmed the origin.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum OriginConfirmation {
     /// Its GPS_GLOBAL_ORIGIN reported the configured origin.
@@ -151,8 +151,9 @@ impl VisionStatus {
     }
 }
 
-/// Something worth a log line.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Something worth a log line. JSON: tagged by `event`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
 pub enum VisionEvent {
     /// The vehicle connected (its `connection`-th time): forwarding and the origin start.
     Connected {
@@ -160,7 +161,10 @@ pub enum VisionEvent {
         connection: u32,
     },
     /// The vehicle confirmed the origin.
-    OriginConfirmed(OriginConfirmation),
+    OriginConfirmed {
+        /// Which message confirmed it.
+        by: OriginConfirmation,
+    },
     /// The origin was sent `sends` times without confirmation.
     OriginUnconfirmed {
         /// Times sent.
@@ -175,6 +179,16 @@ pub enum VisionEvent {
     },
 }
 
+impl VisionEvent {
+    /// True for what an operator should look at: an unconfirmed origin, stale motion capture.
+    pub fn is_warning(&self) -> bool {
+        matches!(
+            self,
+            VisionEvent::OriginUnconfirmed { .. } | VisionEvent::Stale
+        )
+    }
+}
+
 impl std::fmt::Display for VisionEvent {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
@@ -182,12 +196,12 @@ impl std::fmt::Display for VisionEvent {
                 f,
                 "connected (connection {connection}): forwarding motion capture, sending the origin"
             ),
-            VisionEvent::OriginConfirmed(OriginConfirmation::GpsGlobalOrigin) => {
-                write!(f, "origin confirmed by GPS_GLOBAL_ORIGIN")
-            }
-            VisionEvent::OriginConfirmed(OriginConfirmation::HomePosition) => {
-                write!(f, "origin confirmed by HOME_POSITION")
-            }
+            VisionEvent::OriginConfirmed {
+                by: OriginConfirmation::GpsGlobalOrigin,
+            } => write!(f, "origin confirmed by GPS_GLOBAL_ORIGIN"),
+            VisionEvent::OriginConfirmed {
+                by: OriginConfirmation::HomePosition,
+            } => write!(f, "origin confirmed by HOME_POSITION"),
             VisionEvent::OriginUnconfirmed { sends } => write!(
                 f,
                 "origin not confirmed after {sends} SET_GPS_GLOBAL_ORIGIN: no global position, \
@@ -316,7 +330,7 @@ impl VisionForwarder {
             at_s: now_s,
             sends,
         };
-        Some(VisionEvent::OriginConfirmed(by))
+        Some(VisionEvent::OriginConfirmed { by })
     }
 
     fn origin_e7(&self) -> (i64, i64) {
@@ -756,7 +770,9 @@ mod tests {
         assert_eq!(rig.fwd.on_message(1, &elsewhere, 21.2), None);
         assert_eq!(
             rig.fwd.on_message(1, &echo, 21.3),
-            Some(VisionEvent::OriginConfirmed(OriginConfirmation::GpsGlobalOrigin))
+            Some(VisionEvent::OriginConfirmed {
+                by: OriginConfirmation::GpsGlobalOrigin
+            })
         );
         assert!(rig.fwd.status(1).unwrap().origin.confirmed());
         for k in 0..500 {
@@ -782,7 +798,9 @@ mod tests {
         assert_eq!(rig.fwd.on_message(0, &MavMessage::HOME_POSITION(far), 0.5), None);
         assert_eq!(
             rig.fwd.on_message(0, &MavMessage::HOME_POSITION(near), 0.5),
-            Some(VisionEvent::OriginConfirmed(OriginConfirmation::HomePosition))
+            Some(VisionEvent::OriginConfirmed {
+                by: OriginConfirmation::HomePosition
+            })
         );
         match rig.fwd.status(0).unwrap().origin {
             OriginState::Confirmed { by, sends, .. } => {
