@@ -6,7 +6,9 @@
 //! time (by the real-time runner over UDP, or by a lockstep test on the simulator's virtual
 //! clock with in-memory transports), receives everything pending, runs what is due and sends.
 //! Every frame to a vehicle is addressed to that vehicle's own link; frames on a vehicle's link
-//! from any other system id are counted and ignored.
+//! from any other system id are counted and ignored. From the moment a vehicle connects it is
+//! sent its own motion-capture pose and the lab's origin ([`crate::gateway::vision`]); like every
+//! frame sent, they are in the mission's tlog.
 //!
 //! What it has to tell comes out as typed [`StationLog`] entries ([`GroundStation::take_log`]),
 //! command outcomes as [`Finished`] ([`GroundStation::take_command_outcomes`], the newest
@@ -27,6 +29,7 @@ use crate::gateway::registry::{LinkState, VehicleState};
 use crate::gateway::track::{
     CommandedSetpoint, MissionFiles, RateMeter, TrackRecord, TrackWriter, VehicleSetpoint,
 };
+use crate::gateway::vision::{Outgoing, VisionEvent, VisionForwarder};
 use crate::link::codec::{
     Decoder, Encoder, Frame, SigningKeyFileError, link_codec, signing_options,
 };
@@ -130,6 +133,13 @@ pub enum StationLog {
         /// The phase it entered.
         to: MissionPhase,
     },
+    /// Motion capture to a vehicle: connected, origin confirmed or not, stale or resumed.
+    Vision {
+        /// Team index.
+        vehicle: usize,
+        /// What happened.
+        event: VisionEvent,
+    },
     /// A mission ended and released its vehicles.
     MissionEnded {
         /// Mission id.
@@ -152,6 +162,7 @@ impl StationLog {
                 c.outcome != crate::gateway::commands::CommandOutcome::Accepted
             }
             StationLog::MissionEnded { phase, .. } => *phase != MissionPhase::Completed,
+            StationLog::Vision { event, .. } => event.is_warning(),
             StationLog::NoTlog { .. }
             | StationLog::TlogWriteFailed { .. }
             | StationLog::NoTrack { .. }
@@ -203,6 +214,7 @@ impl fmt::Display for StationLog {
                  acknowledgement",
                 vehicle + 1
             ),
+            StationLog::Vision { vehicle, event } => write!(f, "vehicle {}: {event}", vehicle + 1),
             StationLog::PhaseChanged { mission, from, to } => {
                 write!(f, "mission {mission}: {from} -> {to}")
             }
@@ -317,6 +329,10 @@ pub struct GroundStation {
     config: Arc<Config>,
     vehicles: Vec<VehicleLink>,
     mocap: MocapLink,
+    vision: VisionForwarder,
+    vision_out: Vec<Outgoing>,
+    vision_events: Vec<(usize, VisionEvent)>,
+    link_states: Vec<LinkState>,
     commands: CommandTracker,
     executor: Option<MissionExecutor>,
     last_mission: Option<MissionStatus>,
@@ -391,7 +407,12 @@ impl GroundStation {
             state: MocapState::new(&config.mocap, &config.network),
             counters: LinkCounters::default(),
         };
+        let system_ids: Vec<u8> = net.vehicles.iter().map(|v| v.system_id).collect();
         Ok(GroundStation {
+            vision: VisionForwarder::new(&config.vision, &config.mocap, &system_ids),
+            vision_out: Vec::new(),
+            vision_events: Vec::new(),
+            link_states: Vec::with_capacity(want),
             commands: CommandTracker::new(net.command_timeout_s, net.command_retries),
             config,
             vehicles,
@@ -454,6 +475,11 @@ impl GroundStation {
     /// The motion capture as last received.
     pub fn mocap(&self) -> &MocapState {
         &self.mocap.state
+    }
+
+    /// What was forwarded to the vehicles: motion capture as external vision and the origin.
+    pub fn vision(&self) -> &VisionForwarder {
+        &self.vision
     }
 
     /// Entries logged since the last call (phase changes, lost links, command outcomes, tlog
@@ -543,7 +569,7 @@ impl GroundStation {
 
     /// The earliest time `poll` has work to do that does not depend on incoming data (s).
     pub fn next_deadline(&self) -> f64 {
-        let mut t = self.next_heartbeat_s;
+        let mut t = self.next_heartbeat_s.min(self.vision.next_deadline());
         if self.executor.is_some() {
             t = t.min(self.next_control_s);
         }
@@ -564,6 +590,7 @@ impl GroundStation {
             self.send_heartbeats();
         }
         self.check_links();
+        self.forward_vision();
         self.poll_commands();
         if self.executor.is_some() && now_s >= self.next_control_s {
             let period = 1.0 / self.config.control.rate_hz;
@@ -633,9 +660,12 @@ impl GroundStation {
                 continue;
             }
             link.state.on_message(&f.header, &f.message, self.now_s);
+            if let Some(event) = self.vision.on_message(i, &f.message, self.now_s) {
+                self.log.push(StationLog::Vision { vehicle: i, event });
+            }
             if let MavMessage::COMMAND_ACK(ack) = &f.message
                 && let Some(done) = self.commands.on_ack(
-                    link.config.system_id,
+                    self.vehicles[i].config.system_id,
                     f.header.component_id,
                     ack,
                     self.now_s,
@@ -706,6 +736,30 @@ impl GroundStation {
                 }
             }
         }
+    }
+
+    /// Each connected vehicle's own pose and the lab's origin, on its own link.
+    fn forward_vision(&mut self) {
+        self.link_states.clear();
+        self.link_states
+            .extend(self.vehicles.iter().map(|v| v.state.link));
+        let mut out = std::mem::take(&mut self.vision_out);
+        let mut events = std::mem::take(&mut self.vision_events);
+        self.vision.poll(
+            self.now_s,
+            &self.link_states,
+            &self.mocap.state,
+            &mut out,
+            &mut events,
+        );
+        for o in out.drain(..) {
+            self.send(o.vehicle, &o.message);
+        }
+        for (vehicle, event) in events.drain(..) {
+            self.log.push(StationLog::Vision { vehicle, event });
+        }
+        self.vision_out = out;
+        self.vision_events = events;
     }
 
     fn poll_commands(&mut self) {

@@ -81,6 +81,8 @@ pub struct Config {
     pub network: NetworkConfig,
     /// Motion capture input.
     pub mocap: MocapConfig,
+    /// Motion capture forwarded to the vehicles as external vision, and the lab's EKF origin.
+    pub vision: VisionConfig,
     /// The control loop (paper Sects. 4, 5.2, 6.1).
     pub control: ControlConfig,
     /// The sampling-based planner (paper Sect. 5.1).
@@ -328,6 +330,51 @@ impl Default for MocapConfig {
             payload_component_id: 100,
             rate_hz: 100.0,
             timeout_s: 0.25,
+        }
+    }
+}
+
+/// Motion capture forwarded to each vehicle as its external vision (PX4 indoors has a position
+/// only from it), and the lab's geographic origin sent once per connection as the vehicle's EKF
+/// origin (PX4's HOLD needs a global position). DESIGN Sect. 10.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct VisionConfig {
+    /// ODOMETRY rate per vehicle (Hz), 20..=200 and at most `mocap.rate_hz` (only new motion
+    /// capture samples are forwarded). PX4's EKF2 starts fusing external vision only with
+    /// samples less than 200 ms apart, so 20 Hz leaves room for three lost frames in a row.
+    pub rate_hz: f64,
+    /// Standard deviation of each position axis (m), sent as the ODOMETRY pose covariance.
+    pub position_std_m: f64,
+    /// Standard deviation of each attitude angle (rad), sent as the ODOMETRY pose covariance.
+    pub attitude_std_rad: f64,
+    /// Standard deviation of each velocity axis (m/s), sent as the ODOMETRY velocity covariance.
+    pub velocity_std_m_s: f64,
+    /// Latitude of the lab's origin, the world frame's (0, 0, 0) (degrees, WGS84, -90..=90).
+    pub origin_lat_deg: f64,
+    /// Longitude of the lab's origin (degrees, WGS84, -180..=180).
+    pub origin_lon_deg: f64,
+    /// Altitude of the lab's origin above mean sea level (m, -500..=10000).
+    pub origin_alt_m: f64,
+    /// SET_GPS_GLOBAL_ORIGIN is re-sent this often until the vehicle confirms it (s).
+    pub origin_resend_s: f64,
+    /// ... and at most this many times per connection.
+    pub origin_max_sends: u32,
+}
+
+impl Default for VisionConfig {
+    fn default() -> Self {
+        VisionConfig {
+            rate_hz: 30.0,
+            position_std_m: 0.01,
+            attitude_std_rad: 0.02,
+            velocity_std_m_s: 0.05,
+            // The GRASP Lab, University of Pennsylvania (the paper's lab).
+            origin_lat_deg: 39.9522,
+            origin_lon_deg: -75.1927,
+            origin_alt_m: 22.0,
+            origin_resend_s: 1.0,
+            origin_max_sends: 10,
         }
     }
 }
@@ -626,6 +673,7 @@ impl Config {
         self.check_network_timing()?;
         self.check_vehicle_links()?;
         self.check_mocap()?;
+        self.check_vision()?;
         self.check_control()?;
         self.check_planner()?;
         self.check_failsafe()?;
@@ -898,6 +946,57 @@ impl Config {
             c.mocap.listen,
             links.iter().all(|v| v.listen != c.mocap.listen),
             "equals a vehicle link's listen address"
+        )
+    }
+
+    /// Motion capture to the vehicles: a rate PX4 fuses, covariances, an origin on the Earth.
+    fn check_vision(&self) -> Result<(), ConfigError> {
+        let c = self;
+        check!(c.vision.rate_hz, Positive)?;
+        check!(
+            c.vision.rate_hz,
+            (20.0..=200.0).contains(&c.vision.rate_hz),
+            "must be within 20..=200 Hz (PX4 fuses external vision only with samples less than \
+             200 ms apart), got {}",
+            c.vision.rate_hz
+        )?;
+        check!(
+            c.vision.rate_hz,
+            c.vision.rate_hz <= c.mocap.rate_hz,
+            "{} Hz exceeds {} = {} Hz: only new motion capture samples are forwarded",
+            c.vision.rate_hz,
+            field_path!(c.mocap.rate_hz),
+            c.mocap.rate_hz
+        )?;
+        check!(c.vision.position_std_m, Positive)?;
+        check!(c.vision.attitude_std_rad, Positive)?;
+        check!(c.vision.velocity_std_m_s, Positive)?;
+        check!(c.vision.origin_lat_deg, Finite)?;
+        check!(
+            c.vision.origin_lat_deg,
+            c.vision.origin_lat_deg.abs() <= 90.0,
+            "must be within -90..=90 degrees, got {}",
+            c.vision.origin_lat_deg
+        )?;
+        check!(c.vision.origin_lon_deg, Finite)?;
+        check!(
+            c.vision.origin_lon_deg,
+            c.vision.origin_lon_deg.abs() <= 180.0,
+            "must be within -180..=180 degrees, got {}",
+            c.vision.origin_lon_deg
+        )?;
+        check!(c.vision.origin_alt_m, Finite)?;
+        check!(
+            c.vision.origin_alt_m,
+            (-500.0..=10_000.0).contains(&c.vision.origin_alt_m),
+            "must be within -500..=10000 m above mean sea level, got {}",
+            c.vision.origin_alt_m
+        )?;
+        check!(c.vision.origin_resend_s, Positive)?;
+        check!(
+            c.vision.origin_max_sends,
+            c.vision.origin_max_sends >= 1,
+            "must be at least 1"
         )
     }
 
