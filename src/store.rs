@@ -706,6 +706,23 @@ fn migrate(c: &mut Connection) -> Result<(), StoreError> {
     }
     tx.execute_batch(SCHEMA)?;
     if version == 1 {
+        let plans: Vec<(String, String)> = {
+            let mut stmt = tx.prepare("SELECT id, body FROM plans")?;
+            stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
+                .collect::<Result<_, _>>()?
+        };
+        for (id, text) in plans {
+            let v1: serde_json::Value = from_json("plan", &id, &text)?;
+            let plan = migrate_v1_plan(v1).map_err(|source| StoreError::Corrupt {
+                kind: "plan",
+                id: id.clone(),
+                source,
+            })?;
+            tx.execute(
+                "UPDATE plans SET body = ?2 WHERE id = ?1",
+                params![id, to_json("plan", &plan)?],
+            )?;
+        }
         let rows: Vec<(String, String)> = {
             let mut stmt = tx.prepare("SELECT id, status FROM missions")?;
             stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
@@ -727,6 +744,41 @@ fn migrate(c: &mut Connection) -> Result<(), StoreError> {
     tx.pragma_update(None, "user_version", SCHEMA_VERSION)?;
     tx.commit()?;
     Ok(())
+}
+
+/// A plan as schema 1 stored it, in schema 2's types. Schema 1's planner did not densify: every
+/// planned pose is a trajectory waypoint (`trajectory_waypoint` = `trajectory_s` = its index), and
+/// the totals schema 2 added (largest robot step, mean lowest natural frequency) are computed
+/// from the waypoints the row holds.
+pub fn migrate_v1_plan(mut v1: serde_json::Value) -> Result<Plan, serde_json::Error> {
+    use serde_json::{Value, json};
+    let as_f64 = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
+    let mut max_step = 0.0f64;
+    let mut lowest = Vec::new();
+    if let Some(wps) = v1.get_mut("waypoints").and_then(Value::as_array_mut) {
+        let count = wps.len();
+        for (k, w) in wps.iter_mut().enumerate() {
+            if let Some(o) = w.as_object_mut() {
+                o.entry("trajectory_waypoint").or_insert(json!(k));
+                o.entry("trajectory_s").or_insert(json!(k as f64));
+                if let Some(step) = o.get("step_m").and_then(Value::as_array) {
+                    max_step = step.iter().map(as_f64).fold(max_step, f64::max);
+                }
+                if let Some(f) = o.get("natural_frequencies_hz").and_then(Value::as_array) {
+                    lowest.push(f.iter().map(as_f64).fold(f64::INFINITY, f64::min));
+                }
+            }
+        }
+        if let Some(o) = v1.as_object_mut() {
+            o.entry("trajectory_waypoints").or_insert(json!(count));
+        }
+    }
+    if let Some(t) = v1.get_mut("totals").and_then(Value::as_object_mut) {
+        t.entry("max_robot_step_m").or_insert(json!(max_step));
+        let mean = lowest.iter().sum::<f64>() / lowest.len().max(1) as f64;
+        t.entry("mean_natural_frequency_hz").or_insert(json!(mean));
+    }
+    serde_json::from_value(v1)
 }
 
 /// A mission status as schema 1 stored it, in schema 2's types: `failsafe_reason` (text)
