@@ -352,6 +352,10 @@ fn responses(route: &Route, generators: &mut Generators) -> Map<String, Value> {
                     "text/css": { "schema": { "type": "string" } },
                 });
             }
+            Content::Binary => {
+                v["content"] = json!({ "application/octet-stream":
+                    { "schema": { "type": "string", "format": "binary" } } });
+            }
         }
         replies.insert(reply.status.to_string(), v);
     }
@@ -600,6 +604,7 @@ mod tests {
         };
         use crate::gateway::outcome::{EventKind, FailsafeReason, HoldReason, VehicleCommand};
         use crate::gateway::registry::VehicleState;
+        use crate::gateway::track::{CommandedSetpoint, StepSample, TrackErrors, VehicleSetpoint};
         use crate::link::px4::Px4Mode;
         use crate::mechanics::{EulerPose, Payload};
         use crate::planning::Rejections;
@@ -657,6 +662,29 @@ mod tests {
                 equilibrium_cone_margin: None,
             },
             mission: Some(mission.clone()),
+            step: Some(StepSample {
+                t_s: 3.0,
+                phase: MissionPhase::Following,
+                progress_s: 1.5,
+                reference_s: Some(1.6),
+                robots_m: [[0.0, 0.0, 2.0]; 3],
+                goals_m: None,
+                payload: pose,
+                desired: Some(pose),
+                tensions_n: None,
+                eta: None,
+                cone_min: None,
+                cone_margin: Some(0.1),
+                errors: Some(TrackErrors::default()),
+            }),
+            setpoints: vec![VehicleSetpoint {
+                commanded: Some(CommandedSetpoint {
+                    t_s: 3.0,
+                    attitude_rad: [0.0; 3],
+                    thrust: 0.5,
+                }),
+                rate_hz: 20.0,
+            }],
         };
         let payload = Payload::from_config(&Config::default().payload);
         let frame = crate::api::ws::frame_json(&payload, &telemetry).unwrap();

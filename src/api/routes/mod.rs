@@ -124,6 +124,8 @@ pub enum Content {
     Json(SchemaFn),
     /// A file of the dashboard (HTML, JavaScript, CSS).
     File,
+    /// A binary download (`application/octet-stream`).
+    Binary,
 }
 
 /// A documented response.
