@@ -435,7 +435,8 @@ impl HoverThrustEstimator {
             .collect();
         let lo = hovers.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = hovers.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        if hovers.len() < n || !(lo > 0.0) || (hi - lo) / lo > self.settings.agreement {
+        if hovers.len() < n || lo.is_nan() || lo <= 0.0 || (hi - lo) / lo > self.settings.agreement
+        {
             return None;
         }
         let curve = self.shape_fit().or_else(|| self.scale_fit(&self.windows))?;

@@ -347,6 +347,8 @@ pub fn statics_residual(
 }
 
 #[cfg(test)]
+// The checks index the three cables, their robots and reactions together.
+#[allow(clippy::needless_range_loop)]
 mod tests {
     use super::*;
     use crate::config::PayloadConfig;
