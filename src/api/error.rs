@@ -4,7 +4,7 @@
 
 use crate::gateway::mission::MissionError;
 use crate::mechanics::ViolationKind;
-use crate::planning::{PlanError, Rejections, TrajectoryError};
+use crate::planning::{PlanError, PoseRef, Rejections, TrajectoryError};
 use crate::solve::SolveError;
 use crate::store::StoreError;
 use axum::Json;
@@ -109,6 +109,27 @@ pub struct InfeasibleDetails {
     pub dominant: ViolationKind,
     /// Samples rejected per violated constraint.
     pub rejected: Rejections,
+}
+
+impl InfeasibleDetails {
+    /// The details of no feasible sample at `pose` out of `samples`.
+    fn at(
+        pose: &PoseRef,
+        samples: usize,
+        dominant: ViolationKind,
+        rejected: Rejections,
+    ) -> InfeasibleDetails {
+        InfeasibleDetails {
+            waypoint: pose.waypoint(),
+            pose: pose.index,
+            trajectory_s: pose.trajectory_s,
+            samples,
+            feasible: None,
+            max_robot_step_m: None,
+            dominant,
+            rejected,
+        }
+    }
 }
 
 /// An API failure: HTTP status (from its code), code, message, and the offending field when
@@ -307,16 +328,7 @@ impl From<PlanError> for ApiError {
                 dominant,
             } => infeasible(
                 message,
-                InfeasibleDetails {
-                    waypoint: pose.waypoint(),
-                    pose: pose.index,
-                    trajectory_s: pose.trajectory_s,
-                    samples,
-                    feasible: None,
-                    max_robot_step_m: None,
-                    dominant,
-                    rejected: *rejected,
-                },
+                InfeasibleDetails::at(&pose, samples, dominant, *rejected),
             ),
             PlanError::NoCandidateWithinStep {
                 pose,
@@ -327,14 +339,9 @@ impl From<PlanError> for ApiError {
             } => infeasible(
                 message,
                 InfeasibleDetails {
-                    waypoint: pose.waypoint(),
-                    pose: pose.index,
-                    trajectory_s: pose.trajectory_s,
-                    samples,
                     feasible: Some(feasible),
                     max_robot_step_m: Some(max_robot_step_m),
-                    dominant: ViolationKind::RobotStep,
-                    rejected: *rejected,
+                    ..InfeasibleDetails::at(&pose, samples, ViolationKind::RobotStep, *rejected)
                 },
             ),
         }
