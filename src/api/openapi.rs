@@ -595,19 +595,17 @@ mod tests {
         }
     }
 
-    /// Answers with typed outcomes, tagged enums nested in tagged enums, flattened fields.
-    fn answers() -> Vec<(&'static str, Value)> {
-        use crate::api::error::{ErrorBody, ErrorEnvelope, InfeasibleDetails};
+    use crate::gateway::mission::MissionStatus;
+    use crate::gateway::registry::VehicleState;
+    use crate::link::px4::Px4Mode;
+    use crate::mechanics::EulerPose;
+
+    /// A mission held by the failsafe, with events that nest tagged enums (a hold reason in a
+    /// phase change, a PX4 mode in a command).
+    fn failsafe_mission() -> MissionStatus {
         use crate::gateway::commands::{CommandKind, CommandOutcome};
-        use crate::gateway::mission::{
-            MissionEvent, MissionMetrics, MissionStatus, PayloadTelemetry, Telemetry,
-        };
+        use crate::gateway::mission::{MissionEvent, MissionMetrics};
         use crate::gateway::outcome::{EventKind, FailsafeReason, HoldReason, VehicleCommand};
-        use crate::gateway::registry::VehicleState;
-        use crate::gateway::track::{CommandedSetpoint, StepSample, TrackErrors, VehicleSetpoint};
-        use crate::link::px4::Px4Mode;
-        use crate::mechanics::{EulerPose, Payload};
-        use crate::planning::Rejections;
         let reason = HoldReason::Failsafe(FailsafeReason::VehicleLost { vehicle: 1 });
         let command = VehicleCommand {
             vehicle: 2,
@@ -626,7 +624,7 @@ mod tests {
                 timed_out: false,
             },
         ];
-        let mission = MissionStatus {
+        MissionStatus {
             id: "msn_1".into(),
             phase: MissionPhase::Failsafe,
             progress_s: 1.5,
@@ -639,14 +637,35 @@ mod tests {
                 .into_iter()
                 .map(|event| MissionEvent { t_s: 2.0, event })
                 .collect(),
+        }
+    }
+
+    /// A telemetry frame (flattened snapshot) of `vehicle` flying `mission`.
+    fn frame(vehicle: &VehicleState, mission: &MissionStatus, pose: EulerPose) -> Value {
+        use crate::gateway::mission::{PayloadTelemetry, Telemetry};
+        use crate::gateway::track::{CommandedSetpoint, StepSample, TrackErrors, VehicleSetpoint};
+        let step = StepSample {
+            t_s: 3.0,
+            phase: MissionPhase::Following,
+            progress_s: 1.5,
+            reference_s: Some(1.6),
+            robots_m: [[0.0, 0.0, 2.0]; 3],
+            goals_m: None,
+            payload: pose,
+            desired: Some(pose),
+            tensions_n: None,
+            eta: None,
+            cone_min: None,
+            cone_margin: Some(0.1),
+            errors: Some(TrackErrors::default()),
         };
-        let mut vehicle = VehicleState::new(0, 1);
-        vehicle.mode = Some(Px4Mode::Other { main: 4, sub: 9 });
-        let pose = EulerPose {
-            position: [0.4, 0.3, 1.0],
-            roll: 0.0,
-            pitch: 0.1,
-            yaw: 0.0,
+        let setpoint = VehicleSetpoint {
+            commanded: Some(CommandedSetpoint {
+                t_s: 3.0,
+                attitude_rad: [0.0; 3],
+                thrust: 0.5,
+            }),
+            rate_hz: 20.0,
         };
         let telemetry = Telemetry {
             time_s: 3.0,
@@ -662,32 +681,17 @@ mod tests {
                 equilibrium_cone_margin: None,
             },
             mission: Some(mission.clone()),
-            step: Some(StepSample {
-                t_s: 3.0,
-                phase: MissionPhase::Following,
-                progress_s: 1.5,
-                reference_s: Some(1.6),
-                robots_m: [[0.0, 0.0, 2.0]; 3],
-                goals_m: None,
-                payload: pose,
-                desired: Some(pose),
-                tensions_n: None,
-                eta: None,
-                cone_min: None,
-                cone_margin: Some(0.1),
-                errors: Some(TrackErrors::default()),
-            }),
-            setpoints: vec![VehicleSetpoint {
-                commanded: Some(CommandedSetpoint {
-                    t_s: 3.0,
-                    attitude_rad: [0.0; 3],
-                    thrust: 0.5,
-                }),
-                rate_hz: 20.0,
-            }],
+            step: Some(step),
+            setpoints: vec![setpoint],
         };
-        let payload = Payload::from_config(&Config::default().payload);
-        let frame = crate::api::ws::frame_json(&payload, &telemetry).unwrap();
+        let payload = crate::mechanics::Payload::from_config(&Config::default().payload);
+        let text = crate::api::ws::frame_json(&payload, &telemetry).unwrap();
+        serde_json::from_str(&text).unwrap()
+    }
+
+    /// The error answer of a pose with feasible samples but none within the step bound.
+    fn infeasible_error() -> Value {
+        use crate::api::error::{ErrorBody, ErrorEnvelope, InfeasibleDetails};
         let details = InfeasibleDetails {
             waypoint: 3,
             pose: 5,
@@ -696,7 +700,7 @@ mod tests {
             feasible: Some(2),
             max_robot_step_m: Some(0.2),
             dominant: ViolationKind::RobotStep,
-            rejected: Rejections::default(),
+            rejected: crate::planning::Rejections::default(),
         };
         let error = ErrorEnvelope {
             error: ErrorBody {
@@ -706,13 +710,27 @@ mod tests {
                 details: Some(&details),
             },
         };
-        let json = |v: serde_json::Result<Value>| v.unwrap();
+        serde_json::to_value(&error).unwrap()
+    }
+
+    /// Answers with typed outcomes, tagged enums nested in tagged enums, flattened fields.
+    fn answers() -> Vec<(&'static str, Value)> {
+        let mission = failsafe_mission();
+        let mut vehicle = VehicleState::new(0, 1);
+        vehicle.mode = Some(Px4Mode::Other { main: 4, sub: 9 });
+        let pose = EulerPose {
+            position: [0.4, 0.3, 1.0],
+            roll: 0.0,
+            pitch: 0.1,
+            yaw: 0.0,
+        };
+        let value = |v: serde_json::Result<Value>| v.unwrap();
         vec![
-            ("MissionStatus", json(serde_json::to_value(&mission))),
-            ("VehicleState", json(serde_json::to_value(&vehicle))),
-            ("TelemetryFrame", json(serde_json::from_str(&frame))),
-            ("Config", json(serde_json::to_value(Config::default()))),
-            ("Error", json(serde_json::to_value(&error))),
+            ("MissionStatus", value(serde_json::to_value(&mission))),
+            ("VehicleState", value(serde_json::to_value(&vehicle))),
+            ("TelemetryFrame", frame(&vehicle, &mission, pose)),
+            ("Config", value(serde_json::to_value(Config::default()))),
+            ("Error", infeasible_error()),
         ]
     }
 
