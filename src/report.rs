@@ -79,7 +79,7 @@ pub enum ReportError {
     Lockstep {
         /// The flight.
         flight: String,
-        /// Why (boxed: the simulator's errors are large).
+        /// Why (boxed: the simulator's and the station's errors are large).
         source: Box<LockstepError>,
     },
     /// A mission could not be started.
