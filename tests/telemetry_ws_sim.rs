@@ -256,13 +256,17 @@ async fn telemetry_streams_while_the_team_flies() {
     )
     .await
     .expect(200);
-    assert_eq!(
-        tlog.headers["content-length"],
-        std::fs::metadata(&files.tlog)
-            .unwrap()
-            .len()
-            .to_string()
-            .as_str()
+    // The log still grows while the team settles into HOLD: the download is the bytes
+    // written when it was asked for.
+    let sent: u64 = tlog.headers["content-length"]
+        .to_str()
+        .unwrap()
+        .parse()
+        .unwrap();
+    let on_disk = std::fs::metadata(&files.tlog).unwrap().len();
+    assert!(
+        sent > 0 && sent <= on_disk,
+        "{sent} bytes sent, {on_disk} on disk"
     );
 
     sim.stop();
