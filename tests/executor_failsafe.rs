@@ -189,20 +189,22 @@ fn motion_capture_going_stale_holds_the_team_after_its_timeout() {
 fn a_vehicle_leaving_offboard_holds_the_team_at_its_next_heartbeat() {
     let mut ls = flight("left", |_| {}, |_| {});
     follow_for(&mut ls, 3.0);
-    // Vehicle 2's radio drops out for 1.6 s: longer than COM_OF_LOSS_T (1 s), so PX4 leaves
-    // OFFBOARD for HOLD, shorter than network.heartbeat_timeout_s (3 s), so the link never
-    // counts as lost. The ground station must notice the mode, not the link.
+    // Vehicle 2 stops hearing the ground station (an asymmetric radio fault: its own frames
+    // still arrive). After COM_OF_LOSS_T (1 s) without setpoints PX4 leaves OFFBOARD for HOLD;
+    // its heartbeats keep coming, so the link never counts as lost. The ground station must
+    // notice the mode, not the link. (A fault in both directions would not do: PX4's mode
+    // fallback clears with the signal, so the vehicle is back in OFFBOARD before a heartbeat
+    // in HOLD could be heard.)
     let cut = ls.sim.time_s();
-    ls.sim.set_link_cut(1, true);
+    ls.sim.set_uplink_cut(1, true);
     let mut left_at = None;
-    ls.run(1.6, |l| {
+    ls.run(2.0, |l| {
         if left_at.is_none() && l.sim.autopilot(1).status().mode != Px4Mode::Offboard {
             left_at = Some(l.sim.time_s());
         }
-        true
+        left_at.is_none()
     });
-    ls.sim.set_link_cut(1, false);
-    let left_at = left_at.expect("vehicle 2 left OFFBOARD during the dropout");
+    let left_at = left_at.expect("vehicle 2 left OFFBOARD without the ground station");
     assert_eq!(ls.sim.autopilot(1).status().mode, Px4Mode::Hold);
     assert!(
         left_at - cut >= 1.0,
@@ -210,21 +212,23 @@ fn a_vehicle_leaving_offboard_holds_the_team_at_its_next_heartbeat() {
         left_at - cut
     );
     assert_eq!(ls.station.mission_phase(), Some(MissionPhase::Following));
-    let back = ls.sim.time_s();
     run_while(&mut ls, MissionPhase::Following, 3.0);
     let m = ls.station.mission().unwrap();
     assert_reason(&m, |r| {
         matches!(r, FailsafeReason::LeftOffboard { vehicle: 1, .. })
     });
-    // No persistence: the first heartbeat after the link is back (1 Hz) carries the mode.
+    // No persistence: the first heartbeat after the change (1 Hz) carries the mode.
     let lab = ls.station.config().clone();
-    let waited = entered(&m, MissionPhase::Failsafe) - back;
+    let waited = entered(&m, MissionPhase::Failsafe) - left_at;
     assert!(
         waited <= 1.0 + control_slack_s(&lab),
-        "failsafe {waited} s after the link came back"
+        "failsafe {waited} s after vehicle 2 left OFFBOARD"
     );
     assert!(ls.station.all_connected(), "the link was never lost");
-    assert_team_holds(&mut ls, 0.5);
+    // The uplink back while the HOLD command is still retried: vehicle 2 must stay in HOLD
+    // (the command makes HOLD its own intention) rather than return to OFFBOARD.
+    ls.sim.set_uplink_cut(1, false);
+    assert_team_holds(&mut ls, 1.0);
 }
 
 #[test]

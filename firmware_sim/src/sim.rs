@@ -163,7 +163,10 @@ struct Link {
     system_id: u8,
     decoder: Decoder,
     uplink: VecDeque<(f64, Vec<u8>)>,
+    /// Both directions cut.
     cut: bool,
+    /// Only the uplink (ground station to vehicle) cut: the vehicle is still heard.
+    uplink_cut: bool,
     loss: f64,
 }
 
@@ -329,6 +332,18 @@ impl Sim {
         }
     }
 
+    /// Cuts or restores only vehicle i's uplink (ground station to vehicle) from now on: an
+    /// asymmetric radio fault. The vehicle keeps sending (its heartbeats are heard) but hears
+    /// nothing, so its offboard signal times out while its link still looks alive.
+    pub fn set_uplink_cut(&mut self, i: usize, cut: bool) {
+        if let Some(l) = self.links.get_mut(i) {
+            l.uplink_cut = cut;
+            if cut {
+                l.uplink.clear();
+            }
+        }
+    }
+
     /// Sets vehicle i's packet loss probability (both directions, clamped to 0..1).
     pub fn set_packet_loss(&mut self, i: usize, p: f64) {
         if let Some(l) = self.links.get_mut(i) {
@@ -366,7 +381,7 @@ impl Sim {
         let Some(link) = self.links.get_mut(i) else {
             return;
         };
-        if link.cut {
+        if link.cut || link.uplink_cut {
             return;
         }
         let keep = (1.0 - command_loss) * (1.0 - link.loss);
@@ -558,6 +573,8 @@ impl Sim {
             );
             if self.links[i].cut {
                 s.push_str(" (link cut)");
+            } else if self.links[i].uplink_cut {
+                s.push_str(" (uplink cut)");
             }
         }
         if let Some(p) = self.payload() {
@@ -879,6 +896,7 @@ fn build_vehicles(
             decoder,
             uplink: VecDeque::new(),
             cut: false,
+            uplink_cut: false,
             loss: cfg.faults.packet_loss.get(i).copied().unwrap_or(0.0),
         });
     }

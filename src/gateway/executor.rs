@@ -154,6 +154,40 @@ impl Persistence {
     }
 }
 
+/// Where one vehicle's HOLD stands once the team was told to hold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+enum HoldState {
+    /// Nothing to do: no hold asked yet, or done (confirmed, unreachable or refused).
+    #[default]
+    Idle,
+    /// The team holds; the command is not sent yet.
+    Wanted,
+    /// The command is out; the command tracker retries it until its ACK.
+    Sent,
+    /// The vehicle accepted it; a heartbeat in HOLD confirms it.
+    Accepted,
+}
+
+impl HoldState {
+    /// Still needs the executor: hold setpoints streamed, the command followed up.
+    fn pending(self) -> bool {
+        self != HoldState::Idle
+    }
+
+    /// The next state once vehicle `v` is seen: unreachable or confirmed ends it. A heartbeat
+    /// in HOLD counts only after the vehicle accepted the command: a vehicle in HOLD by its own
+    /// offboard-loss fallback goes back to OFFBOARD when the signal returns (PX4's mode fallback
+    /// clears with its condition), so only the commanded HOLD holds it.
+    fn seen(self, v: &VehicleState) -> HoldState {
+        match self {
+            HoldState::Idle => HoldState::Idle,
+            _ if v.link != LinkState::Connected => HoldState::Idle,
+            HoldState::Accepted if v.mode == Some(Px4Mode::Hold) => HoldState::Idle,
+            s => s,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Default)]
 struct MetricSums {
     robot_sq: f64,
@@ -225,8 +259,7 @@ pub struct MissionExecutor {
     violations: Vec<Violation>,
     arm_requested: [bool; 3],
     offboard_requested: bool,
-    hold_requested: [bool; 3],
-    hold_sent: [bool; 3],
+    holds: [HoldState; 3],
     end_reached_s: Option<f64>,
     last_tick_s: Option<f64>,
     cone_alarm: Persistence,
@@ -315,8 +348,7 @@ impl MissionExecutor {
             violations: Vec::new(),
             arm_requested: [false; 3],
             offboard_requested: false,
-            hold_requested: [false; 3],
-            hold_sent: [false; 3],
+            holds: [HoldState::Idle; 3],
             end_reached_s: None,
             last_tick_s: None,
             cone_alarm: Persistence::default(),
@@ -350,7 +382,7 @@ impl MissionExecutor {
     /// True while the executor still needs its vehicles: not in a final phase yet, or some
     /// vehicle not yet confirmed in HOLD after one.
     pub fn active(&self) -> bool {
-        !self.phase.is_final() || self.hold_requested.iter().any(|&h| h)
+        !self.phase.is_final() || self.holds.iter().any(|h| h.pending())
     }
 
     /// The mission as the API shows it (`tlog_write_errors` is the station's to fill in: the
@@ -428,7 +460,7 @@ impl MissionExecutor {
         for c in &mut self.controllers {
             c.reset();
         }
-        self.hold_requested = [true; 3];
+        self.holds = [HoldState::Wanted; 3];
         self.enter(phase, now_s, reason);
     }
 
@@ -446,13 +478,17 @@ impl MissionExecutor {
             outcome: *outcome,
         };
         self.event(now_s, EventKind::Command(report));
-        if *outcome == CommandOutcome::Accepted {
-            return;
+        let holding = request.selects_mode(Px4Mode::Hold);
+        if holding && let Some(h) = self.holds.get_mut(vehicle) {
+            *h = match (*outcome, *h) {
+                (CommandOutcome::Accepted, HoldState::Sent) => HoldState::Accepted,
+                (CommandOutcome::Accepted, other) => other,
+                // The vehicle will not (or cannot) hold on command: its own offboard-loss
+                // failsafe covers it once the hold setpoints stop.
+                _ => HoldState::Idle,
+            };
         }
-        if request.selects_mode(Px4Mode::Hold) {
-            // The vehicle will not (or cannot) hold on command; it keeps getting hold setpoints
-            // and its own offboard-loss failsafe covers a dead link.
-            self.hold_requested[vehicle] = false;
+        if *outcome == CommandOutcome::Accepted || holding {
             return;
         }
         match self.phase {
@@ -940,17 +976,12 @@ impl MissionExecutor {
 
     fn request_holds(&mut self, vehicles: &[VehicleState], out: &mut Vec<Action>) {
         for (i, v) in vehicles.iter().enumerate().take(3) {
-            if !self.hold_requested[i] {
-                continue;
-            }
-            if v.link != LinkState::Connected || v.mode == Some(Px4Mode::Hold) {
-                // Holding already, or unreachable (its own offboard-loss failsafe holds it).
-                self.hold_requested[i] = false;
-                continue;
-            }
-            if !self.hold_sent[i] {
+            // Unreachable (its own offboard-loss failsafe holds it) or confirmed: done. A
+            // vehicle already in HOLD still gets the command, so that HOLD is what it intends.
+            self.holds[i] = self.holds[i].seen(v);
+            if self.holds[i] == HoldState::Wanted {
                 // Sent once: the command tracker retries it.
-                self.hold_sent[i] = true;
+                self.holds[i] = HoldState::Sent;
                 out.push(Action::Command {
                     vehicle: i,
                     request: CommandRequest::set_mode(
@@ -975,7 +1006,7 @@ impl MissionExecutor {
         let Some((pose, q, v)) = self.measured(mocap) else {
             return;
         };
-        if !self.hold_requested.iter().any(|&h| h) {
+        if !self.holds.iter().any(|h| h.pending()) {
             return;
         }
         let attachments = self.payload.attachments_world(&pose);
@@ -984,10 +1015,12 @@ impl MissionExecutor {
         let equilibrium = self.measured_equilibrium(&q, &pose);
         let cable_forces = self.cable_feed_forward(&q, &pose, equilibrium.as_ref(), &statics);
         for i in 0..3 {
-            let reachable = vehicles
-                .get(i)
-                .is_some_and(|s| s.link == LinkState::Connected);
-            if !self.hold_requested[i] || !reachable {
+            // Only a vehicle heard in OFFBOARD gets hold setpoints: one that fell back to HOLD on
+            // its own would return to OFFBOARD with the signal.
+            let flying_offboard = vehicles.get(i).is_some_and(|s| {
+                s.link == LinkState::Connected && s.mode == Some(Px4Mode::Offboard)
+            });
+            if !self.holds[i].pending() || !flying_offboard {
                 continue;
             }
             let state = ControllerInput {
@@ -1214,6 +1247,34 @@ pub fn planned_pose_at(plan: &Plan, s: f64) -> Pose {
 mod tests {
     use super::*;
     use crate::frames::rotation_angle_between;
+
+    fn heard(link: LinkState, mode: Px4Mode) -> VehicleState {
+        let mut v = VehicleState::new(0, 1);
+        v.link = link;
+        v.mode = Some(mode);
+        v
+    }
+
+    #[test]
+    fn a_hold_is_confirmed_only_by_a_heartbeat_after_its_accept() {
+        let in_hold = heard(LinkState::Connected, Px4Mode::Hold);
+        // In HOLD by its own fallback before the command went out: still to be sent.
+        assert_eq!(HoldState::Wanted.seen(&in_hold), HoldState::Wanted);
+        assert_eq!(HoldState::Sent.seen(&in_hold), HoldState::Sent);
+        assert_eq!(HoldState::Accepted.seen(&in_hold), HoldState::Idle);
+        // Accepted, but the heartbeat is older than the change: keep waiting.
+        let offboard = heard(LinkState::Connected, Px4Mode::Offboard);
+        assert_eq!(HoldState::Accepted.seen(&offboard), HoldState::Accepted);
+        assert_eq!(HoldState::Idle.seen(&offboard), HoldState::Idle);
+    }
+
+    #[test]
+    fn a_hold_ends_when_its_vehicle_is_unreachable() {
+        let lost = heard(LinkState::Lost, Px4Mode::Offboard);
+        for s in [HoldState::Wanted, HoldState::Sent, HoldState::Accepted] {
+            assert_eq!(s.seen(&lost), HoldState::Idle, "{s:?}");
+        }
+    }
 
     #[test]
     fn a_cable_is_slack_only_beyond_the_tolerance() {
