@@ -15,11 +15,7 @@
 //! 3. **The choice** (module `search`): one candidate per pose minimizing
 //!    sum_k D(q^{k+1}, q^k) subject to every robot moving at most `planner.max_robot_step_m`
 //!    between consecutive poses, by dynamic programming over the poses' candidate sets (exact
-//!    for the samples drawn). A greedy pose-by-pose choice can dead-end: measured with 2000
-//!    samples over seeds 1-20, it does on the circle's distance plan for 2 seeds, and where it
-//!    does not, its sum of D_distance is 5-10 % above the search's (circle 7.26 vs 6.60 m, line
-//!    3.87 vs 3.57 m, rotate120 5.41 vs 5.08 m on average); for D_frequency the two mostly
-//!    agree (the search higher on 15 of 20 circle plans, by 0.2 % of the sum):
+//!    for the samples drawn):
 //!    - [`Metric::Distance`]: D = |q^{k+1} - q^k|. The first configuration takes the largest
 //!      cone margin among the candidates from which the rest can be planned within the bound,
 //!      then the shortest path from it.
@@ -32,7 +28,11 @@
 //!
 //!    A pose whose feasible candidates are all beyond the bound from every configuration the
 //!    plan can reach at the previous pose is an error naming it, with `robot_step` among its
-//!    rejection counts.
+//!    rejection counts. Why not greedy: a pose-by-pose choice can dead-end. Measured with 2000
+//!    samples over seeds 1-20, it does on the circle's distance plan for 2 seeds, and where it
+//!    does not, its sum of D_distance is 5-10 % above the search's (circle 7.26 vs 6.60 m, line
+//!    3.87 vs 3.57 m, rotate120 5.41 vs 5.08 m on average); for D_frequency the two mostly
+//!    agree (the search better on 15 of 20 circle plans, by 0.2 % of the sum).
 //!
 //! Sampling is deterministic: pose k draws from ChaCha8 seeded with the plan's seed on stream
 //! k, so a plan depends only on (config, trajectory, metric, samples, seed), not on the thread
