@@ -14,12 +14,11 @@
 use skyhook::config::Config;
 use skyhook::mechanics::Vec3;
 use skyhook::planning::{Metric, PlanOptions, Trajectory, plan};
-use skyhook::report::{CHECK_PERIODS, frequency_check};
+use skyhook::report::frequency_check;
 
 #[test]
 fn the_lowest_natural_frequency_is_the_one_the_physics_rings_at() {
     let lab = Config::default();
-    assert!(CHECK_PERIODS >= 10);
     for (example, metric, pose) in [
         ("line", Metric::Distance, 0),
         ("line", Metric::Frequency, 0),
@@ -50,11 +49,7 @@ fn the_lowest_natural_frequency_is_the_one_the_physics_rings_at() {
             "{name}: {} vs planned {planned} Hz",
             fc.predicted_hz
         );
-        assert!(
-            fc.periods >= CHECK_PERIODS,
-            "{name}: {} periods",
-            fc.periods
-        );
+        assert!(fc.periods >= 10, "{name}: {} periods", fc.periods);
         assert!(
             fc.relative_error < 0.05,
             "{name}: predicted {} Hz, measured {} Hz",
