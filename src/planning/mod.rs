@@ -10,6 +10,7 @@
 //! - `search` (private): the choice as a shortest path over the poses' candidates
 //!   with every robot step bounded.
 //! - [`plan`](mod@plan): the serializable plan report.
+//! - [`landing`]: where the vehicles land around the payload on the floor, and in which order.
 //!
 //! ```
 //! use skyhook::config::Config;
@@ -26,12 +27,14 @@
 //! ```
 
 pub mod densify;
+pub mod landing;
 pub mod plan;
 pub mod planner;
 mod search;
 pub mod trajectory;
 
 pub use densify::{DensePose, MAX_POSES, densify};
+pub use landing::{LandingInfeasible, LandingLayout, LandingOutcome, LandingRequest, landing_layout};
 pub use plan::{Metric, Plan, PlanTotals, PlannedWaypoint, Rejections, Selection};
 pub use planner::{
     MAX_SAMPLES, MAX_TOTAL_SAMPLES, PlanError, PlanOptions, Planner, PoseRef,

@@ -1,0 +1,525 @@
+//! Where the vehicles land around a payload resting on the floor, and the order they take off
+//! and land in.
+//!
+//! A landed vehicle stays tied to its attachment point, so its spot must be
+//! - **within cable reach**: `|v_i - p_i| <= l_i - cable_margin` (3-D, from the attachment point
+//!   to the landed vehicle's cable end), so the cable lies slack but never pulls the plate;
+//! - **off the plate**: the horizontal distance from the spot to the plate's footprint (the
+//!   triangle of attachment points seen from above) at least `plate_clearance` (the rotors'
+//!   radius and a margin);
+//! - **separated**: every two spots at least `min_separation` apart (`limits.min_separation_m`);
+//! - inside the workspace.
+//!
+//! Candidates: for each vehicle, directions every [`DIRECTION_STEP_RAD`] within +-90 deg of the
+//! outward direction (from the plate's centroid through its attachment point), at the nearest
+//! distance that clears the plate and at the middle of the reach left; the layout is the triple
+//! of candidates that keeps the most cable slack on its tightest vehicle (ties: the most
+//! separation). When none exists the answer is a status saying why ([`LandingInfeasible`]).
+//!
+//! Order: the vehicle on the most cramped spot (the smallest separation to another spot) takes
+//! off first and lands last, so it moves only while the others stand still on the floor or are
+//! already away; landing is take-off reversed.
+//!
+//! Pure geometry: no I/O, no clock.
+
+use crate::config::{Config, WorkspaceConfig};
+use crate::mechanics::{InputError, Payload, Pose, Vec3, check_points, check_scalar};
+use serde::Serialize;
+
+/// Angle between candidate directions (rad): 10 deg.
+pub const DIRECTION_STEP_RAD: f64 = std::f64::consts::PI / 18.0;
+/// Candidate directions each side of the outward one.
+const DIRECTIONS_EACH_SIDE: i32 = 9;
+/// A landed vehicle's cable end above the floor when its request gives no other (m).
+pub const DEFAULT_LANDED_HEIGHT_M: f64 = 0.05;
+/// Default cable margin: a cable this much shorter than its length counts as reach (m).
+pub const DEFAULT_CABLE_MARGIN_M: f64 = 0.15;
+/// Default horizontal clearance of a landed vehicle from the plate (m): a Hummingbird-class
+/// rotor radius (0.27 m) and a few centimetres.
+pub const DEFAULT_PLATE_CLEARANCE_M: f64 = 0.3;
+
+/// What a landing layout must respect.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LandingRequest {
+    /// The payload's pose resting on the floor (W).
+    pub payload_pose: Pose,
+    /// Height of a landed vehicle's cable end (W z, m).
+    pub landed_height_m: f64,
+    /// Reach is the cable length minus this (m).
+    pub cable_margin_m: f64,
+    /// Least horizontal distance from a landed vehicle to the plate's footprint (m).
+    pub plate_clearance_m: f64,
+    /// Least distance between two landed vehicles (m).
+    pub min_separation_m: f64,
+}
+
+impl LandingRequest {
+    /// The lab's request for a payload resting at `payload_pose`: the vehicles land on the
+    /// floor under the plate (its lowest attachment point) plus [`DEFAULT_LANDED_HEIGHT_M`],
+    /// with the default margins and `limits.min_separation_m`.
+    pub fn new(config: &Config, payload: &Payload, payload_pose: Pose) -> LandingRequest {
+        let floor = payload
+            .attachments_world(&payload_pose)
+            .iter()
+            .map(|p| p.z)
+            .fold(f64::INFINITY, f64::min);
+        LandingRequest {
+            payload_pose,
+            landed_height_m: floor + DEFAULT_LANDED_HEIGHT_M,
+            cable_margin_m: DEFAULT_CABLE_MARGIN_M,
+            plate_clearance_m: DEFAULT_PLATE_CLEARANCE_M,
+            min_separation_m: config.limits.min_separation_m,
+        }
+    }
+
+    fn check(&self) -> Result<(), InputError> {
+        check_points("payload_pose.position_m", &[self.payload_pose.position_m])?;
+        for (field, v) in [
+            ("landed_height_m", self.landed_height_m),
+            ("cable_margin_m", self.cable_margin_m),
+            ("plate_clearance_m", self.plate_clearance_m),
+            ("min_separation_m", self.min_separation_m),
+        ] {
+            check_scalar(field, v)?;
+        }
+        Ok(())
+    }
+}
+
+/// Where the vehicles land and in which order.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LandingLayout {
+    /// Landed position of each vehicle's cable end (W, m).
+    pub vehicles_m: [Vec3; 3],
+    /// Cable length left unused at each spot, `l_i - |v_i - p_i|` (m), at least the margin.
+    pub cable_slack_m: [f64; 3],
+    /// How high each vehicle can climb straight up from its spot before its cable tightens (m).
+    pub slack_climb_m: [f64; 3],
+    /// Horizontal distance of each spot from the plate's footprint (m).
+    pub plate_clearance_m: [f64; 3],
+    /// The smallest distance between two spots (m).
+    pub min_separation_m: f64,
+    /// Vehicles (team indices) in take-off order.
+    pub takeoff_order: [usize; 3],
+    /// Vehicles in landing order: take-off reversed.
+    pub landing_order: [usize; 3],
+}
+
+/// Why no layout exists.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "reason")]
+pub enum LandingInfeasible {
+    /// Vehicle `vehicle`'s cable cannot reach past the plate's clearance.
+    CableTooShort {
+        /// Team index.
+        vehicle: usize,
+        /// Horizontal reach of its cable at the landed height, minus the margin (m).
+        reach_m: f64,
+        /// The least horizontal distance from its attachment point that clears the plate (m).
+        needed_m: f64,
+    },
+    /// Every spot vehicle `vehicle` can reach clear of the plate is outside the workspace.
+    OutsideWorkspace {
+        /// Team index.
+        vehicle: usize,
+    },
+    /// Spots exist for each vehicle but no three are far enough apart.
+    NotSeparated {
+        /// The separation asked for (m).
+        min_separation_m: f64,
+        /// The largest smallest separation among the candidates (m).
+        best_m: f64,
+    },
+}
+
+/// A layout, or why there is none.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "status")]
+pub enum LandingOutcome {
+    /// Where to land.
+    Layout(LandingLayout),
+    /// No layout satisfies the request.
+    Infeasible(LandingInfeasible),
+}
+
+/// A candidate spot of one vehicle.
+#[derive(Debug, Clone, Copy)]
+struct Spot {
+    at: Vec3,
+    slack_m: f64,
+    /// |angle from the outward direction| (rad): the tie-breaker toward outward spots.
+    turn_rad: f64,
+}
+
+/// The landing layout for `request` around `payload` in `workspace` (see the module docs).
+pub fn landing_layout(
+    payload: &Payload,
+    request: &LandingRequest,
+    workspace: &WorkspaceConfig,
+) -> Result<LandingOutcome, InputError> {
+    request.check()?;
+    let p = payload.attachments_world(&request.payload_pose);
+    let footprint = p.map(|a| [a.x, a.y]);
+    let centroid = (p[0] + p[1] + p[2]) / 3.0;
+    let mut spots: [Vec<Spot>; 3] = Default::default();
+    for i in 0..3 {
+        match candidates(payload, request, workspace, &p, &footprint, &centroid, i) {
+            Ok(c) => spots[i] = c,
+            Err(why) => return Ok(LandingOutcome::Infeasible(why)),
+        }
+    }
+    let Some((best, separation)) = choose(&spots, request.min_separation_m) else {
+        let best_m = best_separation(&spots);
+        return Ok(LandingOutcome::Infeasible(LandingInfeasible::NotSeparated {
+            min_separation_m: request.min_separation_m,
+            best_m,
+        }));
+    };
+    let vehicles_m = best.map(|s| s.at);
+    let l = payload.cable_lengths_m();
+    let takeoff_order = takeoff_order(&vehicles_m);
+    let mut landing_order = takeoff_order;
+    landing_order.reverse();
+    Ok(LandingOutcome::Layout(LandingLayout {
+        vehicles_m,
+        cable_slack_m: [0, 1, 2].map(|i| l[i] - (vehicles_m[i] - p[i]).norm()),
+        slack_climb_m: [0, 1, 2].map(|i| {
+            let rho = horizontal(&(vehicles_m[i] - p[i]));
+            (l[i] * l[i] - rho * rho).max(0.0).sqrt() - (vehicles_m[i].z - p[i].z)
+        }),
+        plate_clearance_m: vehicles_m.map(|v| distance_to_triangle([v.x, v.y], &footprint)),
+        min_separation_m: separation,
+        takeoff_order,
+        landing_order,
+    }))
+}
+
+fn horizontal(v: &Vec3) -> f64 {
+    (v.x * v.x + v.y * v.y).sqrt()
+}
+
+/// Vehicle `i`'s candidate spots, or why it has none.
+fn candidates(
+    payload: &Payload,
+    request: &LandingRequest,
+    workspace: &WorkspaceConfig,
+    p: &[Vec3; 3],
+    footprint: &[[f64; 2]; 3],
+    centroid: &Vec3,
+    i: usize,
+) -> Result<Vec<Spot>, LandingInfeasible> {
+    let reach = payload.cable_lengths_m()[i] - request.cable_margin_m;
+    let dz = request.landed_height_m - p[i].z;
+    let rho_max = if reach > dz.abs() {
+        (reach * reach - dz * dz).sqrt()
+    } else {
+        0.0
+    };
+    let out = p[i] - centroid;
+    let outward = out.y.atan2(out.x);
+    let mut spots = Vec::new();
+    let mut needed = f64::INFINITY;
+    let mut any_clear = false;
+    for k in -DIRECTIONS_EACH_SIDE..=DIRECTIONS_EACH_SIDE {
+        let angle = outward + f64::from(k) * DIRECTION_STEP_RAD;
+        let u = Vec3::new(angle.cos(), angle.sin(), 0.0);
+        let at = |d: f64| p[i] + u * d + Vec3::z() * dz;
+        let clear = |d: f64| {
+            let v = at(d);
+            distance_to_triangle([v.x, v.y], footprint) >= request.plate_clearance_m
+        };
+        let d_min = nearest_clear(&clear, rho_max.max(4.0 * request.plate_clearance_m + 1.0));
+        needed = needed.min(d_min);
+        if d_min > rho_max {
+            continue;
+        }
+        any_clear = true;
+        for d in [d_min, 0.5 * (d_min + rho_max)] {
+            let v = at(d);
+            if workspace.contains([v.x, v.y, v.z]) {
+                spots.push(Spot {
+                    at: v,
+                    slack_m: reach - (v - p[i]).norm(),
+                    turn_rad: (f64::from(k) * DIRECTION_STEP_RAD).abs(),
+                });
+            }
+        }
+    }
+    if !any_clear {
+        return Err(LandingInfeasible::CableTooShort {
+            vehicle: i,
+            reach_m: rho_max,
+            needed_m: needed,
+        });
+    }
+    if spots.is_empty() {
+        return Err(LandingInfeasible::OutsideWorkspace { vehicle: i });
+    }
+    Ok(spots)
+}
+
+/// The least distance in [0, `limit`] along a ray at which `clear` holds and keeps holding to
+/// `limit` (scanned in 1/64 steps, refined by bisection); `INFINITY` if it never does.
+fn nearest_clear(clear: &impl Fn(f64) -> bool, limit: f64) -> f64 {
+    const STEPS: usize = 64;
+    let mut first_clear = None;
+    for s in (0..=STEPS).rev() {
+        let d = limit * s as f64 / STEPS as f64;
+        if clear(d) {
+            first_clear = Some(d);
+        } else {
+            break;
+        }
+    }
+    let Some(mut hi) = first_clear else {
+        return f64::INFINITY;
+    };
+    let mut lo = (hi - limit / STEPS as f64).max(0.0);
+    if clear(lo) {
+        return lo;
+    }
+    for _ in 0..40 {
+        let mid = 0.5 * (lo + hi);
+        if clear(mid) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    hi
+}
+
+/// The feasible triple with the most slack on its tightest vehicle, then the most separation,
+/// then the least turned from outward; with its smallest separation.
+fn choose(spots: &[Vec<Spot>; 3], min_separation_m: f64) -> Option<([Spot; 3], f64)> {
+    let mut best: Option<([Spot; 3], f64, (f64, f64, f64))> = None;
+    for a in &spots[0] {
+        for b in &spots[1] {
+            let ab = (a.at - b.at).norm();
+            if ab < min_separation_m {
+                continue;
+            }
+            for c in &spots[2] {
+                let sep = ab.min((b.at - c.at).norm()).min((c.at - a.at).norm());
+                if sep < min_separation_m {
+                    continue;
+                }
+                let score = (
+                    a.slack_m.min(b.slack_m).min(c.slack_m),
+                    sep,
+                    -(a.turn_rad + b.turn_rad + c.turn_rad),
+                );
+                if best.as_ref().is_none_or(|(_, _, s)| better(&score, s)) {
+                    best = Some(([*a, *b, *c], sep, score));
+                }
+            }
+        }
+    }
+    best.map(|(s, sep, _)| (s, sep))
+}
+
+/// Lexicographic comparison with a tolerance on the first two keys (m).
+fn better(a: &(f64, f64, f64), b: &(f64, f64, f64)) -> bool {
+    const TOL_M: f64 = 1e-6;
+    if (a.0 - b.0).abs() > TOL_M {
+        return a.0 > b.0;
+    }
+    if (a.1 - b.1).abs() > TOL_M {
+        return a.1 > b.1;
+    }
+    a.2 > b.2
+}
+
+/// The largest smallest pairwise separation over all triples of candidates (m).
+fn best_separation(spots: &[Vec<Spot>; 3]) -> f64 {
+    let mut best: f64 = 0.0;
+    for a in &spots[0] {
+        for b in &spots[1] {
+            for c in &spots[2] {
+                let sep = (a.at - b.at)
+                    .norm()
+                    .min((b.at - c.at).norm())
+                    .min((c.at - a.at).norm());
+                best = best.max(sep);
+            }
+        }
+    }
+    best
+}
+
+/// Most cramped first: ascending distance to the nearest other spot (ties: team order).
+fn takeoff_order(v: &[Vec3; 3]) -> [usize; 3] {
+    let nearest = |i: usize| {
+        (0..3)
+            .filter(|&j| j != i)
+            .map(|j| (v[i] - v[j]).norm())
+            .fold(f64::INFINITY, f64::min)
+    };
+    let mut order = [0, 1, 2];
+    order.sort_by(|&a, &b| nearest(a).total_cmp(&nearest(b)).then(a.cmp(&b)));
+    order
+}
+
+/// Horizontal distance (m) from `x` to the triangle `t` (0 inside).
+pub fn distance_to_triangle(x: [f64; 2], t: &[[f64; 2]; 3]) -> f64 {
+    let cross = |a: [f64; 2], b: [f64; 2], c: [f64; 2]| {
+        (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+    };
+    let s = [
+        cross(t[0], t[1], x),
+        cross(t[1], t[2], x),
+        cross(t[2], t[0], x),
+    ];
+    if s.iter().all(|&v| v >= 0.0) || s.iter().all(|&v| v <= 0.0) {
+        return 0.0;
+    }
+    (0..3)
+        .map(|k| segment_distance(x, t[k], t[(k + 1) % 3]))
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn segment_distance(x: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let len2 = dx * dx + dy * dy;
+    let s = if len2 > 0.0 {
+        (((x[0] - a[0]) * dx + (x[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let (px, py) = (a[0] + s * dx - x[0], a[1] + s * dy - x[1]);
+    (px * px + py * py).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lab() -> (Config, Payload) {
+        let c = Config::default();
+        let p = Payload::from_config(&c.payload);
+        (c, p)
+    }
+
+    fn resting_at(x: f64, y: f64, yaw: f64) -> Pose {
+        Pose::from_euler(Vec3::new(x, y, 0.0), 0.0, 0.0, yaw)
+    }
+
+    fn layout(outcome: LandingOutcome) -> LandingLayout {
+        match outcome {
+            LandingOutcome::Layout(l) => l,
+            LandingOutcome::Infeasible(why) => panic!("no layout: {why:?}"),
+        }
+    }
+
+    /// Every constraint, checked from scratch.
+    fn assert_respects(l: &LandingLayout, p: &Payload, req: &LandingRequest, ws: &WorkspaceConfig) {
+        let att = p.attachments_world(&req.payload_pose);
+        let fp = att.map(|a| [a.x, a.y]);
+        for i in 0..3 {
+            let v = l.vehicles_m[i];
+            let reach = p.cable_lengths_m()[i] - req.cable_margin_m;
+            assert!((v - att[i]).norm() <= reach + 1e-9, "vehicle {i} out of reach");
+            assert!(distance_to_triangle([v.x, v.y], &fp) >= req.plate_clearance_m - 1e-9);
+            assert!(ws.contains([v.x, v.y, v.z]));
+            assert!((v.z - req.landed_height_m).abs() < 1e-12);
+            assert!(l.cable_slack_m[i] >= req.cable_margin_m - 1e-9);
+            assert!(l.slack_climb_m[i] > 0.0);
+            // Climbing slack_climb straight up makes the cable exactly taut.
+            let top = v + Vec3::z() * l.slack_climb_m[i];
+            assert!(((top - att[i]).norm() - p.cable_lengths_m()[i]).abs() < 1e-9);
+            for j in 0..i {
+                assert!((v - l.vehicles_m[j]).norm() >= req.min_separation_m - 1e-12);
+            }
+        }
+        let mut seen = l.takeoff_order;
+        seen.sort();
+        assert_eq!(seen, [0, 1, 2]);
+        let mut rev = l.takeoff_order;
+        rev.reverse();
+        assert_eq!(l.landing_order, rev);
+    }
+
+    #[test]
+    fn the_lab_payload_gets_a_layout_that_respects_every_constraint() {
+        let (c, p) = lab();
+        for pose in [resting_at(0.0, 0.0, 0.0), resting_at(0.5, -0.4, 1.1)] {
+            let req = LandingRequest::new(&c, &p, pose);
+            let l = layout(landing_layout(&p, &req, &c.workspace).unwrap());
+            assert_respects(&l, &p, &req, &c.workspace);
+            // Close to the plate: the spots keep most of the cable slack.
+            assert!(l.cable_slack_m.iter().all(|&s| s > 0.4), "{:?}", l.cable_slack_m);
+        }
+    }
+
+    #[test]
+    fn near_a_wall_the_spots_stay_in_the_room() {
+        let (c, p) = lab();
+        // The plate's P2 corner 0.35 m from the +x wall: its outward spot would be outside.
+        let pose = resting_at(c.workspace.max_m[0] - 1.0, 0.0, 0.0);
+        let req = LandingRequest::new(&c, &p, pose);
+        let l = layout(landing_layout(&p, &req, &c.workspace).unwrap());
+        assert_respects(&l, &p, &req, &c.workspace);
+    }
+
+    #[test]
+    fn short_cables_crowding_and_walls_are_statuses() {
+        let (mut c, _) = lab();
+        c.payload.cable_lengths_m = [1.0, 0.35, 1.0];
+        let p = Payload::from_config(&c.payload);
+        let req = LandingRequest::new(&c, &p, resting_at(0.0, 0.0, 0.0));
+        match landing_layout(&p, &req, &c.workspace).unwrap() {
+            LandingOutcome::Infeasible(LandingInfeasible::CableTooShort {
+                vehicle,
+                reach_m,
+                needed_m,
+            }) => {
+                assert_eq!(vehicle, 1);
+                assert!(reach_m < needed_m && needed_m >= req.plate_clearance_m);
+            }
+            other => panic!("{other:?}"),
+        }
+        let (c, p) = lab();
+        let mut crowded = LandingRequest::new(&c, &p, resting_at(0.0, 0.0, 0.0));
+        crowded.min_separation_m = 4.0;
+        match landing_layout(&p, &crowded, &c.workspace).unwrap() {
+            LandingOutcome::Infeasible(LandingInfeasible::NotSeparated { best_m, .. }) => {
+                assert!(best_m < 4.0 && best_m > 1.0, "{best_m}");
+            }
+            other => panic!("{other:?}"),
+        }
+        // A room barely larger than the plate.
+        let tight = WorkspaceConfig {
+            min_m: [-0.5, -0.4, 0.0],
+            max_m: [0.6, 0.6, 2.0],
+        };
+        let req = LandingRequest::new(&c, &p, resting_at(0.0, 0.0, 0.0));
+        assert!(matches!(
+            landing_layout(&p, &req, &tight).unwrap(),
+            LandingOutcome::Infeasible(LandingInfeasible::OutsideWorkspace { .. })
+        ));
+        let mut bad = req;
+        bad.cable_margin_m = f64::NAN;
+        let err = landing_layout(&p, &bad, &c.workspace).unwrap_err();
+        assert!(err.to_string().contains("cable_margin_m"), "{err}");
+    }
+
+    #[test]
+    fn the_most_cramped_vehicle_takes_off_first() {
+        let v = [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(3.0, 0.0, 0.0),
+            Vec3::new(0.7, 0.0, 0.0),
+        ];
+        // 0 and 2 are 0.7 apart (0 first by team order), then 1.
+        assert_eq!(takeoff_order(&v), [0, 2, 1]);
+    }
+
+    #[test]
+    fn distance_to_the_footprint() {
+        let t = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+        assert_eq!(distance_to_triangle([0.2, 0.2], &t), 0.0);
+        assert!((distance_to_triangle([2.0, 0.0], &t) - 1.0).abs() < 1e-12);
+        assert!((distance_to_triangle([-1.0, -1.0], &t) - 2f64.sqrt()).abs() < 1e-12);
+        assert!((distance_to_triangle([1.0, 1.0], &t) - 0.5f64.sqrt()).abs() < 1e-12);
+    }
+}
