@@ -39,6 +39,17 @@ pub enum LockstepError {
     },
 }
 
+/// One datagram the ground station sent to a vehicle, as the simulator received it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Uplink {
+    /// Simulated time of delivery (s).
+    pub t_s: f64,
+    /// Team index of the vehicle whose link carried it.
+    pub vehicle: usize,
+    /// The datagram.
+    pub bytes: Vec<u8>,
+}
+
 /// The two cores and the wires between them.
 pub struct Lockstep {
     /// The simulator.
@@ -51,6 +62,9 @@ pub struct Lockstep {
     mocap_wire: MemoryTransport,
     /// While true the motion-capture network is unplugged: its datagrams are dropped.
     pub mocap_cut: bool,
+    /// Every datagram from the ground station to a vehicle, once [`Lockstep::record_uplink`]
+    /// turned recording on (`None`: off).
+    pub uplink: Option<Vec<Uplink>>,
     wire_errors: u64,
     out: Vec<Outbound>,
     buf: Vec<u8>,
@@ -100,6 +114,7 @@ impl Lockstep {
             vehicle_wires,
             mocap_wire,
             mocap_cut: false,
+            uplink: None,
             wire_errors: 0,
             out: Vec::new(),
             buf: Vec::new(),
@@ -127,6 +142,13 @@ impl Lockstep {
         self.station.poll(self.clock.now_s(), self.clock.unix_us());
         for i in 0..self.vehicle_wires.len() {
             while let Ok(true) = self.vehicle_wires[i].try_recv(&mut self.buf) {
+                if let Some(u) = &mut self.uplink {
+                    u.push(Uplink {
+                        t_s: self.sim.time_s(),
+                        vehicle: i,
+                        bytes: self.buf.clone(),
+                    });
+                }
                 self.sim.handle_datagram(i, &self.buf);
             }
         }
@@ -152,6 +174,12 @@ impl Lockstep {
         } else {
             Err(LockstepError::NotConnected { timeout_s })
         }
+    }
+
+    /// Records every datagram the ground station sends to a vehicle from now on, in
+    /// [`Lockstep::uplink`].
+    pub fn record_uplink(&mut self) {
+        self.uplink.get_or_insert_with(Vec::new);
     }
 
     /// Datagrams the in-memory wires could not carry (0 unless something is badly wrong).

@@ -31,7 +31,7 @@ use crate::control::{
     VehicleController, VehicleState as ControllerInput, VelocityEstimator,
     pid::cable_forces_on_robots_n,
 };
-use crate::frames::rotation_angle_between;
+use crate::frames::{euler_from_rotation, rotation_angle_between};
 use crate::gateway::commands::{CommandKind, CommandOutcome, CommandRequest};
 use crate::gateway::mission::{
     MissionError, MissionEvent, MissionMetrics, MissionPhase, MissionStatus,
@@ -213,6 +213,7 @@ pub struct MissionExecutor {
     follower: PathFollower,
     laws: Vec<RobotLaw>,
     controllers: Vec<VehicleController>,
+    headings_rad: [f64; 3],
     estimator: VelocityEstimator,
     direct: DirectSolver,
     goal_pose_guess: Option<Pose>,
@@ -304,6 +305,7 @@ impl MissionExecutor {
             follower,
             laws,
             controllers,
+            headings_rad: [0.0; 3],
             estimator,
             goal_pose_guess: None,
             reference_guess: None,
@@ -536,6 +538,14 @@ impl MissionExecutor {
         match ready {
             Ok(true) => {
                 self.follower.reset(0.0);
+                // Each vehicle keeps the heading it has now: a world yaw, which the vehicle
+                // knows as NED heading pi/2 - yaw from the ODOMETRY it is sent (README,
+                // "Frames and heading"), so no vehicle turns when the setpoints start.
+                self.headings_rad = [0, 1, 2].map(|i| {
+                    mocap
+                        .robot(i)
+                        .map_or(0.0, |s| euler_from_rotation(&s.world_from_body).2)
+                });
                 self.enter(MissionPhase::Streaming, now_s, None);
             }
             Ok(false) => {}
@@ -876,7 +886,7 @@ impl MissionExecutor {
                     velocity_m_s: v[i],
                     commanded_velocity_m_s: cmd.velocity_m_s,
                     cable_force_n: cable_forces[i],
-                    yaw_rad: 0.0,
+                    yaw_rad: self.headings_rad[i],
                 };
                 let sp = self.controllers[i].update(&state, dt_s).map_err(|e| {
                     FailsafeReason::Setpoint {
@@ -988,7 +998,7 @@ impl MissionExecutor {
                 velocity_m_s: v[i],
                 commanded_velocity_m_s: Vec3::zeros(),
                 cable_force_n: cable_forces[i],
-                yaw_rad: 0.0,
+                yaw_rad: self.headings_rad[i],
             };
             if let Ok(sp) = self.controllers[i].update(&state, dt_s) {
                 out.push(Action::Setpoint {
