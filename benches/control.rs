@@ -128,7 +128,12 @@ fn bench_setpoint(c: &mut Criterion) {
         b.iter(|| black_box(MavAttitudeSetpoint::from_attitude(black_box(&att), &linear)))
     });
     // PX4's curved thrust model: the inverse is a square root instead of a division.
-    let curve = ThrustCurve::through(0.4, 0.6, cfg.vehicle.mass_kg * skyhook::config::GRAVITY_M_S2).unwrap();
+    let curve = ThrustCurve::through(
+        0.4,
+        0.6,
+        cfg.vehicle.mass_kg * skyhook::config::GRAVITY_M_S2,
+    )
+    .unwrap();
     let curved = ThrustMap::Uncalibrated { nominal: curve };
     g.bench_function("mav_setpoint_curved_thrust", |b| {
         b.iter(|| black_box(MavAttitudeSetpoint::from_attitude(black_box(&att), &curved)))

@@ -194,14 +194,46 @@ fn vision_rate_covariance_and_origin_are_checked() {
             "vision.rate_hz",
             "mocap.rate_hz",
         ),
-        ("[vision]\nposition_std_m = 0.0\n", "vision.position_std_m", "positive"),
-        ("[vision]\nattitude_std_rad = nan\n", "vision.attitude_std_rad", "finite"),
-        ("[vision]\nvelocity_std_m_s = -1.0\n", "vision.velocity_std_m_s", "positive"),
-        ("[vision]\norigin_lat_deg = 91.0\n", "vision.origin_lat_deg", "-90..=90"),
-        ("[vision]\norigin_lon_deg = -180.5\n", "vision.origin_lon_deg", "-180..=180"),
-        ("[vision]\norigin_alt_m = 20000.0\n", "vision.origin_alt_m", "mean sea level"),
-        ("[vision]\norigin_resend_s = 0.0\n", "vision.origin_resend_s", "positive"),
-        ("[vision]\norigin_max_sends = 0\n", "vision.origin_max_sends", "at least 1"),
+        (
+            "[vision]\nposition_std_m = 0.0\n",
+            "vision.position_std_m",
+            "positive",
+        ),
+        (
+            "[vision]\nattitude_std_rad = nan\n",
+            "vision.attitude_std_rad",
+            "finite",
+        ),
+        (
+            "[vision]\nvelocity_std_m_s = -1.0\n",
+            "vision.velocity_std_m_s",
+            "positive",
+        ),
+        (
+            "[vision]\norigin_lat_deg = 91.0\n",
+            "vision.origin_lat_deg",
+            "-90..=90",
+        ),
+        (
+            "[vision]\norigin_lon_deg = -180.5\n",
+            "vision.origin_lon_deg",
+            "-180..=180",
+        ),
+        (
+            "[vision]\norigin_alt_m = 20000.0\n",
+            "vision.origin_alt_m",
+            "mean sea level",
+        ),
+        (
+            "[vision]\norigin_resend_s = 0.0\n",
+            "vision.origin_resend_s",
+            "positive",
+        ),
+        (
+            "[vision]\norigin_max_sends = 0\n",
+            "vision.origin_max_sends",
+            "at least 1",
+        ),
     ] {
         assert_field(&rejected(toml), field, reason);
     }

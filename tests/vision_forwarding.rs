@@ -110,18 +110,38 @@ fn every_vehicle_gets_its_own_pose_at_the_vision_rate_from_connection_to_the_end
         let t0 = connected_at[i].expect("connected");
         let times: Vec<f64> = odometry[i].iter().map(|(t, _)| *t).collect();
         // The first within a period of the connection, the last within a period of the end.
-        assert!(times[0] >= t0 - 1e-9, "vehicle {}: before it connected", i + 1);
-        assert!(times[0] - t0 < 1.5 / rate, "vehicle {}: first at {}", i + 1, times[0] - t0);
+        assert!(
+            times[0] >= t0 - 1e-9,
+            "vehicle {}: before it connected",
+            i + 1
+        );
+        assert!(
+            times[0] - t0 < 1.5 / rate,
+            "vehicle {}: first at {}",
+            i + 1,
+            times[0] - t0
+        );
         assert!(end_s - times.last().unwrap() < 1.5 / rate);
         let (hz, gap) = rate_and_gap(&times);
-        println!("vehicle {}: {} ODOMETRY, {hz:.2} Hz, largest gap {gap:.4} s", i + 1, times.len());
-        assert!((hz - rate).abs() < 0.03 * rate, "vehicle {}: {hz} Hz", i + 1);
+        println!(
+            "vehicle {}: {} ODOMETRY, {hz:.2} Hz, largest gap {gap:.4} s",
+            i + 1,
+            times.len()
+        );
+        assert!(
+            (hz - rate).abs() < 0.03 * rate,
+            "vehicle {}: {hz} Hz",
+            i + 1
+        );
         // 100 Hz motion capture quantizes the 33 ms period to 30 or 40 ms.
         assert!(gap <= 1.0 / rate + 0.011, "vehicle {}: gap {gap} s", i + 1);
         for (_, d) in &odometry[i] {
             assert_eq!(d.frame_id, MavFrame::MAV_FRAME_LOCAL_NED);
             assert_eq!(d.child_frame_id, MavFrame::MAV_FRAME_BODY_FRD);
-            assert_eq!(d.estimator_type, MavEstimatorType::MAV_ESTIMATOR_TYPE_VISION);
+            assert_eq!(
+                d.estimator_type,
+                MavEstimatorType::MAV_ESTIMATOR_TYPE_VISION
+            );
             assert_eq!(d.reset_counter, 0, "motion capture never went stale");
             assert!(d.pose_covariance[0] > 0.0);
         }
@@ -166,7 +186,11 @@ fn every_vehicle_gets_its_own_pose_at_the_vision_rate_from_connection_to_the_end
             .iter()
             .map(|(cmd, told)| wrap_pi(cmd - told).abs())
             .fold(0.0, f64::max);
-        assert!(worst < 0.05, "vehicle {}: heading commanded {worst} rad off", i + 1);
+        assert!(
+            worst < 0.05,
+            "vehicle {}: heading commanded {worst} rad off",
+            i + 1
+        );
     }
 
     // The tlog: the ODOMETRY frames sent during the mission, every one matched to the vehicle
@@ -186,16 +210,28 @@ fn every_vehicle_gets_its_own_pose_at_the_vision_rate_from_connection_to_the_end
         let owner: Vec<usize> = (0..3)
             .filter(|&i| odometry[i].iter().any(|(_, s)| key(s) == key(d)))
             .collect();
-        assert_eq!(owner.len(), 1, "an ODOMETRY in the tlog that was not sent once: {d:?}");
+        assert_eq!(
+            owner.len(),
+            1,
+            "an ODOMETRY in the tlog that was not sent once: {d:?}"
+        );
         logged[owner[0]].push((r.unix_us - start_us) as f64 * 1e-6);
     }
     let span_s = (end_us - start_us) as f64 * 1e-6;
     assert!(span_s > 12.0, "the tlog spans {span_s} s");
     for (i, times) in logged.iter().enumerate() {
         let (hz, gap) = rate_and_gap(times);
-        println!("tlog, vehicle {}: {} ODOMETRY, {hz:.2} Hz, gap {gap:.4} s", i + 1, times.len());
+        println!(
+            "tlog, vehicle {}: {} ODOMETRY, {hz:.2} Hz, gap {gap:.4} s",
+            i + 1,
+            times.len()
+        );
         assert!(times[0] < 1.5 / rate && span_s - times.last().unwrap() < 1.5 / rate);
-        assert!((hz - rate).abs() < 0.03 * rate, "vehicle {}: {hz} Hz in the tlog", i + 1);
+        assert!(
+            (hz - rate).abs() < 0.03 * rate,
+            "vehicle {}: {hz} Hz in the tlog",
+            i + 1
+        );
         assert!(gap <= 1.0 / rate + 0.011);
     }
     std::fs::remove_dir_all(&dir).ok();

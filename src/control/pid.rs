@@ -410,29 +410,30 @@ mod tests {
         let mut est = HoverThrustEstimator::new(HoverCalibration::new(m, 0.35)).unwrap();
         // A point mass flown at the control rate, the physics at 1 kHz, hovering at 1 m.
         let (dt, mut p, mut v) = (0.05, Vec3::new(0.0, 0.0, 1.0), Vec3::zeros());
-        let mut fly = |ctl: &mut VehicleController, seconds: f64, t0: f64, est: &mut HoverThrustEstimator| {
-            let mut last = None;
-            for k in 0..(seconds / dt) as usize {
-                let state = VehicleState {
-                    position_m: p,
-                    velocity_m_s: v,
-                    commanded_velocity_m_s: Vec3::zeros(),
-                    cable_force_n: Vec3::zeros(),
-                    yaw_rad: 0.0,
-                };
-                let sp = ctl.update(&state, dt).unwrap();
-                est.add(sp.hover_sample(t0 + k as f64 * dt, v.z, 0.0));
-                let b3 = sp.attitude.world_from_body() * Vec3::z();
-                let f = truth.force_n(sp.mav.thrust_normalized as f64);
-                for _ in 0..50 {
-                    let a = b3 * f / m - Vec3::new(0.0, 0.0, GRAVITY_M_S2);
-                    v += a * 0.001;
-                    p += v * 0.001;
+        let mut fly =
+            |ctl: &mut VehicleController, seconds: f64, t0: f64, est: &mut HoverThrustEstimator| {
+                let mut last = None;
+                for k in 0..(seconds / dt) as usize {
+                    let state = VehicleState {
+                        position_m: p,
+                        velocity_m_s: v,
+                        commanded_velocity_m_s: Vec3::zeros(),
+                        cable_force_n: Vec3::zeros(),
+                        yaw_rad: 0.0,
+                    };
+                    let sp = ctl.update(&state, dt).unwrap();
+                    est.add(sp.hover_sample(t0 + k as f64 * dt, v.z, 0.0));
+                    let b3 = sp.attitude.world_from_body() * Vec3::z();
+                    let f = truth.force_n(sp.mav.thrust_normalized as f64);
+                    for _ in 0..50 {
+                        let a = b3 * f / m - Vec3::new(0.0, 0.0, GRAVITY_M_S2);
+                        v += a * 0.001;
+                        p += v * 0.001;
+                    }
+                    last = Some(sp);
                 }
-                last = Some(sp);
-            }
-            last.unwrap()
-        };
+                last.unwrap()
+            };
         fly(&mut ctl, 40.0, 0.0, &mut est);
         // The integrator holds the difference between the nominal map and the truth.
         assert!(ctl.integral_force_n().z > 0.5, "{}", ctl.integral_force_n());
@@ -440,7 +441,11 @@ mod tests {
         ctl.set_thrust_map(map);
         let sp = fly(&mut ctl, 60.0, 40.0, &mut est);
         // With the learned map the integral unwinds and the commanded force is produced.
-        assert!(ctl.integral_force_n().norm() < 0.05, "{}", ctl.integral_force_n());
+        assert!(
+            ctl.integral_force_n().norm() < 0.05,
+            "{}",
+            ctl.integral_force_n()
+        );
         let produced = truth.force_n(sp.mav.thrust_normalized as f64);
         assert!(
             (produced - sp.attitude.thrust_n).abs() < 0.01 * sp.attitude.thrust_n,

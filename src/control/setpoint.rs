@@ -487,7 +487,10 @@ mod tests {
         let sp = MavAttitudeSetpoint::from_attitude(&att, &map);
         // The vehicle's own curve turns the sent thrust back into the commanded force.
         let produced = curve.force_n(sp.thrust_normalized as f64);
-        assert!((produced - att.thrust_n).abs() < 1e-5 * att.thrust_n, "{produced}");
+        assert!(
+            (produced - att.thrust_n).abs() < 1e-5 * att.thrust_n,
+            "{produced}"
+        );
         // Not f / f_max.
         let lin = MavAttitudeSetpoint::from_attitude(&att, &linear());
         assert!((sp.thrust_normalized - lin.thrust_normalized).abs() > 0.05);

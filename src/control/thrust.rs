@@ -72,16 +72,15 @@ impl ThrustCurve {
         thrust_normalized: f64,
         force_n: f64,
     ) -> Result<ThrustCurve, ControlError> {
-        if !(thrust_normalized.is_finite() && thrust_normalized > 0.0 && thrust_normalized <= 1.0)
-        {
+        if !(thrust_normalized.is_finite() && thrust_normalized > 0.0 && thrust_normalized <= 1.0) {
             return Err(ControlError::Parameter {
                 field: "thrust_normalized",
                 reason: format!("must be within (0, 1], got {thrust_normalized}"),
             });
         }
         check_positive("force_n", force_n)?;
-        let shape = factor * thrust_normalized * thrust_normalized
-            + (1.0 - factor) * thrust_normalized;
+        let shape =
+            factor * thrust_normalized * thrust_normalized + (1.0 - factor) * thrust_normalized;
         ThrustCurve::new(factor, force_n / shape)
     }
 
@@ -436,12 +435,11 @@ impl HoverThrustEstimator {
             .collect();
         let lo = hovers.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = hovers.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        if hovers.len() < n || !(lo > 0.0) || (hi - lo) / lo > self.settings.agreement {
+        if hovers.len() < n || lo.is_nan() || lo <= 0.0 || (hi - lo) / lo > self.settings.agreement
+        {
             return None;
         }
-        let curve = self
-            .shape_fit()
-            .or_else(|| self.scale_fit(&self.windows))?;
+        let curve = self.shape_fit().or_else(|| self.scale_fit(&self.windows))?;
         Some(ThrustMap::Calibrated {
             curve,
             hover_thrust: curve.normalized(weight),
@@ -514,8 +512,9 @@ mod tests {
             for _ in 0..(seconds / dt) as usize {
                 let e = 1.0 - self.z;
                 self.integral += 2.0 * e * dt;
-                let force = (self.mass_kg * GRAVITY_M_S2 + cable_n) / tilt_z
-                    + 3.0 * e - 2.5 * self.v + self.integral;
+                let force = (self.mass_kg * GRAVITY_M_S2 + cable_n) / tilt_z + 3.0 * e
+                    - 2.5 * self.v
+                    + self.integral;
                 let t = believed.normalized(force);
                 est.add(HoverSample {
                     t_s: self.t_s,
@@ -526,8 +525,8 @@ mod tests {
                 });
                 // The truth at 1 kHz over the step.
                 for _ in 0..20 {
-                    let a = (self.truth.force_n(t) * tilt_z - cable_n) / self.mass_kg
-                        - GRAVITY_M_S2;
+                    let a =
+                        (self.truth.force_n(t) * tilt_z - cable_n) / self.mass_kg - GRAVITY_M_S2;
                     self.v += a * 0.001;
                     self.z += self.v * 0.001;
                 }
@@ -571,7 +570,10 @@ mod tests {
         // a carrying vehicle uses.
         for f in [3.0, 4.9, 6.0, 7.0] {
             let got = truth.force_n(map.normalized(f));
-            assert!((got - f).abs() < 0.01 * f, "{f} N commanded, {got} N produced");
+            assert!(
+                (got - f).abs() < 0.01 * f,
+                "{f} N commanded, {got} N produced"
+            );
         }
         // The nominal linear map is off by far more on this vehicle.
         let wrong = truth.force_n(believed.normalized(4.9));
@@ -583,8 +585,8 @@ mod tests {
         let vehicle = Config::default().vehicle;
         let truth = ThrustCurve::new(0.7, 9.0).unwrap();
         // The prior says linear: one operating point would get only the scale right.
-        let mut est = HoverThrustEstimator::new(HoverCalibration::new(vehicle.mass_kg, 0.0))
-            .unwrap();
+        let mut est =
+            HoverThrustEstimator::new(HoverCalibration::new(vehicle.mass_kg, 0.0)).unwrap();
         let mut hover = Hover::new(truth, vehicle.mass_kg);
         let mut n = noise();
         let believed = ThrustMap::nominal(&vehicle);
@@ -599,9 +601,15 @@ mod tests {
         assert!((map.curve().factor - 0.7).abs() < 0.03, "{:?}", map.curve());
         for f in [4.0, 4.9, 6.1, 7.0] {
             let got = truth.force_n(map.normalized(f));
-            assert!((got - f).abs() < 0.01 * f, "{f} N commanded, {got} N produced");
+            assert!(
+                (got - f).abs() < 0.01 * f,
+                "{f} N commanded, {got} N produced"
+            );
         }
-        assert!(err_one > 0.02, "the one-point fit should have been off: {err_one}");
+        assert!(
+            err_one > 0.02,
+            "the one-point fit should have been off: {err_one}"
+        );
     }
 
     #[test]

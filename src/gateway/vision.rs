@@ -302,9 +302,9 @@ impl VisionForwarder {
             if let OriginState::Sending { last_sent_s, .. } = v.status.origin
                 && v.link == LinkState::Connected
             {
-                t = t.min(last_sent_s.map_or(f64::NEG_INFINITY, |s| {
-                    s + self.config.origin_resend_s
-                }));
+                t = t.min(
+                    last_sent_s.map_or(f64::NEG_INFINITY, |s| s + self.config.origin_resend_s),
+                );
             }
         }
         t
@@ -418,7 +418,12 @@ impl VisionForwarder {
     }
 
     #[allow(deprecated)] // SET_GPS_GLOBAL_ORIGIN: see the module documentation.
-    fn origin_step(&mut self, i: usize, now_s: f64, out: &mut Vec<Outgoing>) -> Option<VisionEvent> {
+    fn origin_step(
+        &mut self,
+        i: usize,
+        now_s: f64,
+        out: &mut Vec<Outgoing>,
+    ) -> Option<VisionEvent> {
         let v = &self.vehicles[i];
         let OriginState::Sending { sends, last_sent_s } = v.status.origin else {
             return None;
@@ -631,7 +636,10 @@ mod tests {
                     odometry_at.push(t);
                     assert_eq!(d.frame_id, MavFrame::MAV_FRAME_LOCAL_NED);
                     assert_eq!(d.child_frame_id, MavFrame::MAV_FRAME_BODY_FRD);
-                    assert_eq!(d.estimator_type, MavEstimatorType::MAV_ESTIMATOR_TYPE_VISION);
+                    assert_eq!(
+                        d.estimator_type,
+                        MavEstimatorType::MAV_ESTIMATOR_TYPE_VISION
+                    );
                     assert_eq!(d.quality, TRACKED_QUALITY);
                     assert_eq!(d.reset_counter, 0);
                     // Its own pose, through the frames module, back to the world.
@@ -659,7 +667,10 @@ mod tests {
             .fold(0.0, f64::max);
         assert!(max_gap <= 0.04 + 1e-9, "gap {max_gap}");
         assert_eq!(rig.fwd.status(0).unwrap().forwarding, Forwarding::Active);
-        assert_eq!(rig.fwd.status(1).unwrap().forwarding, Forwarding::NotConnected);
+        assert_eq!(
+            rig.fwd.status(1).unwrap().forwarding,
+            Forwarding::NotConnected
+        );
     }
 
     #[test]
@@ -713,7 +724,10 @@ mod tests {
         assert_eq!(resets.last(), Some(&1));
         let ev: Vec<_> = rig.events.iter().map(|e| e.1).collect();
         assert!(ev.contains(&VisionEvent::Stale), "{ev:?}");
-        assert!(ev.contains(&VisionEvent::Resumed { reset_counter: 1 }), "{ev:?}");
+        assert!(
+            ev.contains(&VisionEvent::Resumed { reset_counter: 1 }),
+            "{ev:?}"
+        );
     }
 
     #[allow(deprecated)]
@@ -795,7 +809,10 @@ mod tests {
         };
         // A home that is not in the lab (no origin yet: PX4 reports zeros).
         let far = HOME_POSITION_DATA::DEFAULT;
-        assert_eq!(rig.fwd.on_message(0, &MavMessage::HOME_POSITION(far), 0.5), None);
+        assert_eq!(
+            rig.fwd.on_message(0, &MavMessage::HOME_POSITION(far), 0.5),
+            None
+        );
         assert_eq!(
             rig.fwd.on_message(0, &MavMessage::HOME_POSITION(near), 0.5),
             Some(VisionEvent::OriginConfirmed {

@@ -196,7 +196,12 @@ impl FloorSolver {
                 return Ok(FloorReport {
                     status: DirectStatus::Solved,
                     method: FloorMethod::Airborne(rep.method),
-                    equilibrium: Some(self.report(eq.attachments_m, eq.tensions_n, [0.0; 3], robots)),
+                    equilibrium: Some(self.report(
+                        eq.attachments_m,
+                        eq.tensions_n,
+                        [0.0; 3],
+                        robots,
+                    )),
                     airborne: Some(eq),
                     iterations: 0,
                 });
@@ -260,8 +265,7 @@ impl FloorSolver {
         FloorReport {
             status,
             method: FloorMethod::FloorSocp,
-            equilibrium: equilibrium
-                .map(|(p, t, r)| self.report(p, t, r, robots)),
+            equilibrium: equilibrium.map(|(p, t, r)| self.report(p, t, r, robots)),
             airborne: None,
             iterations,
         }
@@ -343,6 +347,8 @@ pub fn statics_residual(
 }
 
 #[cfg(test)]
+// Per attachment point i: tensions, reactions, weights and points are parallel arrays.
+#[allow(clippy::needless_range_loop)]
 mod tests {
     use super::*;
     use crate::config::PayloadConfig;
@@ -425,11 +431,18 @@ mod tests {
         assert!((eq.tensions_n[0] - w[0] * g).abs() < 1e-4 * g, "{eq:?}");
         assert!(eq.floor_reactions_n[0] < 1e-6 * g);
         for i in 1..3 {
-            assert!((eq.floor_reactions_n[i] - w[i] * g).abs() < 1e-4 * g, "{eq:?}");
+            assert!(
+                (eq.floor_reactions_n[i] - w[i] * g).abs() < 1e-4 * g,
+                "{eq:?}"
+            );
             assert!(eq.tensions_n[i] < 1e-6);
         }
         assert!(eq.on_floor);
-        assert!((eq.attachments_m[0].z - 0.05).abs() < 1e-4, "{:?}", eq.attachments_m);
+        assert!(
+            (eq.attachments_m[0].z - 0.05).abs() < 1e-4,
+            "{:?}",
+            eq.attachments_m
+        );
         assert!(eq.rigid(), "rigidity {}", eq.rigidity_error_m);
         assert!((eq.lift_fraction() - w[0]).abs() < 1e-4);
         let (f, m) = independent_residual(&p, &eq, &robots);
@@ -476,9 +489,20 @@ mod tests {
         assert!((eq.lift_fraction() - 1.0).abs() < 1e-6);
         // With the floor just below the hanging payload's lowest corner the answer is the same;
         // with it above, the floor SOCP answers and the floor carries part of the weight.
-        let lowest = t.attachments_m.iter().map(|a| a.z).fold(f64::INFINITY, f64::min);
+        let lowest = t
+            .attachments_m
+            .iter()
+            .map(|a| a.z)
+            .fold(f64::INFINITY, f64::min);
         let mut below = FloorSolver::new(&p, lowest - 1e-3).unwrap();
-        assert!(!below.solve(&held.robots_m, None).unwrap().equilibrium.unwrap().on_floor);
+        assert!(
+            !below
+                .solve(&held.robots_m, None)
+                .unwrap()
+                .equilibrium
+                .unwrap()
+                .on_floor
+        );
         let mut above = FloorSolver::new(&p, lowest + 0.05).unwrap();
         let up = above.solve(&held.robots_m, None).unwrap();
         assert_eq!(up.method, FloorMethod::FloorSocp);
@@ -495,13 +519,19 @@ mod tests {
             Vec3::new(10.0, 0.0, 2.0),
             Vec3::new(5.0, 8.0, 2.0),
         ];
-        assert_eq!(s.solve(&far, None).unwrap().status, DirectStatus::Infeasible);
+        assert_eq!(
+            s.solve(&far, None).unwrap().status,
+            DirectStatus::Infeasible
+        );
         let err = s
             .solve(&[far[0], far[1], Vec3::new(f64::INFINITY, 0.0, 0.0)], None)
             .unwrap_err();
         assert!(err.to_string().contains("robots[2].x"), "{err}");
         // Robots sunk below the floor further than the cables reach: no placement above it.
         let sunk = [0, 1, 2].map(|i| p.attachments_world(&resting())[i] - Vec3::z() * 1.5);
-        assert_eq!(s.solve(&sunk, None).unwrap().status, DirectStatus::Infeasible);
+        assert_eq!(
+            s.solve(&sunk, None).unwrap().status,
+            DirectStatus::Infeasible
+        );
     }
 }

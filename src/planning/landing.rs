@@ -162,18 +162,20 @@ pub fn landing_layout(
     let footprint = p.map(|a| [a.x, a.y]);
     let centroid = (p[0] + p[1] + p[2]) / 3.0;
     let mut spots: [Vec<Spot>; 3] = Default::default();
-    for i in 0..3 {
+    for (i, slot) in spots.iter_mut().enumerate() {
         match candidates(payload, request, workspace, &p, &footprint, &centroid, i) {
-            Ok(c) => spots[i] = c,
+            Ok(c) => *slot = c,
             Err(why) => return Ok(LandingOutcome::Infeasible(why)),
         }
     }
     let Some((best, separation)) = choose(&spots, request.min_separation_m) else {
         let best_m = best_separation(&spots);
-        return Ok(LandingOutcome::Infeasible(LandingInfeasible::NotSeparated {
-            min_separation_m: request.min_separation_m,
-            best_m,
-        }));
+        return Ok(LandingOutcome::Infeasible(
+            LandingInfeasible::NotSeparated {
+                min_separation_m: request.min_separation_m,
+                best_m,
+            },
+        ));
     };
     let vehicles_m = best.map(|s| s.at);
     let l = payload.cable_lengths_m();
@@ -289,10 +291,13 @@ fn nearest_clear(clear: &impl Fn(f64) -> bool, limit: f64) -> f64 {
     hi
 }
 
+/// A triple of spots, its smallest separation (m) and its score (see [`choose`]).
+type Scored = ([Spot; 3], f64, (f64, f64, f64));
+
 /// The feasible triple with the most slack on its tightest vehicle, then the most separation,
 /// then the least turned from outward; with its smallest separation.
 fn choose(spots: &[Vec<Spot>; 3], min_separation_m: f64) -> Option<([Spot; 3], f64)> {
-    let mut best: Option<([Spot; 3], f64, (f64, f64, f64))> = None;
+    let mut best: Option<Scored> = None;
     for a in &spots[0] {
         for b in &spots[1] {
             let ab = (a.at - b.at).norm();
@@ -391,6 +396,8 @@ fn segment_distance(x: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
 }
 
 #[cfg(test)]
+// Per vehicle i: spots, attachment points and cable lengths are parallel arrays.
+#[allow(clippy::needless_range_loop)]
 mod tests {
     use super::*;
 
@@ -418,7 +425,10 @@ mod tests {
         for i in 0..3 {
             let v = l.vehicles_m[i];
             let reach = p.cable_lengths_m()[i] - req.cable_margin_m;
-            assert!((v - att[i]).norm() <= reach + 1e-9, "vehicle {i} out of reach");
+            assert!(
+                (v - att[i]).norm() <= reach + 1e-9,
+                "vehicle {i} out of reach"
+            );
             assert!(distance_to_triangle([v.x, v.y], &fp) >= req.plate_clearance_m - 1e-9);
             assert!(ws.contains([v.x, v.y, v.z]));
             assert!((v.z - req.landed_height_m).abs() < 1e-12);
@@ -447,7 +457,11 @@ mod tests {
             let l = layout(landing_layout(&p, &req, &c.workspace).unwrap());
             assert_respects(&l, &p, &req, &c.workspace);
             // Close to the plate: the spots keep most of the cable slack.
-            assert!(l.cable_slack_m.iter().all(|&s| s > 0.4), "{:?}", l.cable_slack_m);
+            assert!(
+                l.cable_slack_m.iter().all(|&s| s > 0.4),
+                "{:?}",
+                l.cable_slack_m
+            );
         }
     }
 

@@ -34,7 +34,9 @@ mod search;
 pub mod trajectory;
 
 pub use densify::{DensePose, MAX_POSES, densify};
-pub use landing::{LandingInfeasible, LandingLayout, LandingOutcome, LandingRequest, landing_layout};
+pub use landing::{
+    LandingInfeasible, LandingLayout, LandingOutcome, LandingRequest, landing_layout,
+};
 pub use plan::{Metric, Plan, PlanTotals, PlannedWaypoint, Rejections, Selection};
 pub use planner::{
     MAX_SAMPLES, MAX_TOTAL_SAMPLES, PlanError, PlanOptions, Planner, PoseRef,

@@ -213,10 +213,13 @@ mod tests {
         assert!((v_back - v).norm() < 1e-12);
         // The commanded world yaw and the NED heading the vehicle is told are one angle.
         for yaw in [0.0, 0.8, -2.5, 3.1] {
-            let (_, _, ned_yaw) = ned_frd_from_world_flu(&rotation_from_euler(0.0, 0.0, yaw))
-                .euler_angles();
+            let (_, _, ned_yaw) =
+                ned_frd_from_world_flu(&rotation_from_euler(0.0, 0.0, yaw)).euler_angles();
             let h = ned_heading_from_world_yaw(yaw);
-            assert!(wrap_pi(h - ned_yaw).abs() < 1e-12, "{yaw}: {h} vs {ned_yaw}");
+            assert!(
+                wrap_pi(h - ned_yaw).abs() < 1e-12,
+                "{yaw}: {h} vs {ned_yaw}"
+            );
             assert!(wrap_pi(world_yaw_from_ned_heading(h) - yaw).abs() < 1e-12);
         }
         assert!((ned_heading_from_world_yaw(0.0) - FRAC_PI_2).abs() < 1e-15);
