@@ -11,4 +11,5 @@ pub mod outcome;
 pub mod registry;
 pub mod runtime;
 pub mod station;
+pub mod track;
 pub mod vision;

@@ -26,6 +26,9 @@ use crate::gateway::mission::{
 use crate::gateway::mocap::MocapState;
 use crate::gateway::outcome::{HoldReason, VehicleCommand};
 use crate::gateway::registry::{LinkState, VehicleState};
+use crate::gateway::track::{
+    CommandedSetpoint, MissionFiles, RateMeter, TrackRecord, TrackWriter, VehicleSetpoint,
+};
 use crate::gateway::vision::{Outgoing, VisionEvent, VisionForwarder};
 use crate::link::codec::{
     Decoder, Encoder, Frame, SigningKeyFileError, link_codec, signing_options,
@@ -73,6 +76,23 @@ pub enum StationLog {
         /// Mission id.
         mission: String,
         /// The first error (names the path).
+        error: String,
+    },
+    /// A mission's track could not be created: it flies without one (no replay of its steps).
+    NoTrack {
+        /// Mission id.
+        mission: String,
+        /// The error (names the path).
+        error: String,
+    },
+    /// A control step could not be appended to the mission's track: the track ends there (the
+    /// flight and the tlog go on).
+    TrackStopped {
+        /// Mission id.
+        mission: String,
+        /// Records written before.
+        records: u64,
+        /// The error (names the path).
         error: String,
     },
     /// Receiving on a vehicle's link failed.
@@ -145,6 +165,8 @@ impl StationLog {
             StationLog::Vision { event, .. } => event.is_warning(),
             StationLog::NoTlog { .. }
             | StationLog::TlogWriteFailed { .. }
+            | StationLog::NoTrack { .. }
+            | StationLog::TrackStopped { .. }
             | StationLog::VehicleLinkError { .. }
             | StationLog::MocapLinkError { .. }
             | StationLog::VehicleLost { .. }
@@ -164,6 +186,17 @@ impl fmt::Display for StationLog {
                 f,
                 "mission {mission}: tlog write failed: {error} (further failures are counted \
                  in the mission's tlog_write_errors)"
+            ),
+            StationLog::NoTrack { mission, error } => {
+                write!(f, "mission {mission}: no track: {error}")
+            }
+            StationLog::TrackStopped {
+                mission,
+                records,
+                error,
+            } => write!(
+                f,
+                "mission {mission}: track stopped after {records} records: {error}"
             ),
             StationLog::VehicleLinkError { vehicle, error } => {
                 write!(f, "vehicle {} link: {error}", vehicle + 1)
@@ -247,6 +280,19 @@ pub enum StationError {
     },
 }
 
+/// The heartbeat the ground station sends every `network.heartbeat_period_s`: a GCS, no
+/// autopilot, active.
+pub fn gcs_heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
 /// Counters of one link.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct LinkCounters {
@@ -291,6 +337,9 @@ pub struct GroundStation {
     executor: Option<MissionExecutor>,
     last_mission: Option<MissionStatus>,
     tlog: Option<MissionTlog>,
+    track: Option<TrackWriter>,
+    commanded: Vec<Option<CommandedSetpoint>>,
+    setpoint_rates: Vec<RateMeter>,
     next_heartbeat_s: f64,
     next_control_s: f64,
     now_s: f64,
@@ -371,6 +420,9 @@ impl GroundStation {
             executor: None,
             last_mission: None,
             tlog: None,
+            track: None,
+            commanded: vec![None; want],
+            setpoint_rates: vec![RateMeter::default(); want],
             next_heartbeat_s: 0.0,
             next_control_s: 0.0,
             now_s: 0.0,
@@ -463,27 +515,17 @@ impl GroundStation {
         self.executor.is_some()
     }
 
-    /// Starts flying `plan` as mission `id`; its tlog goes to `mission.tlog_dir/<id>.tlog`.
+    /// Starts flying `plan` as mission `id`; its tlog and its track go under
+    /// `api.data_dir/mission.tlog_dir` ([`MissionFiles`]).
     pub fn start_mission(&mut self, id: String, plan: Arc<Plan>) -> Result<(), MissionError> {
         if let Some(e) = &self.executor {
             return Err(MissionError::Busy(e.id().to_string()));
         }
-        let safe_id: String = id
-            .chars()
-            .map(|c| {
-                if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                    c
-                } else {
-                    '_'
-                }
-            })
-            .collect();
         let mut exec = MissionExecutor::new(id.clone(), plan, self.config.clone())?;
-        let path =
-            std::path::Path::new(&self.config.mission.tlog_dir).join(format!("{safe_id}.tlog"));
-        self.tlog = match TlogWriter::create(&path) {
+        let files = MissionFiles::of(&self.config, &id);
+        self.tlog = match TlogWriter::create(&files.tlog) {
             Ok(writer) => {
-                exec.set_tlog(path.display().to_string());
+                exec.set_tlog(files.tlog.display().to_string());
                 Some(MissionTlog {
                     writer,
                     mission: id.clone(),
@@ -492,6 +534,16 @@ impl GroundStation {
             }
             Err(e) => {
                 self.log.push(StationLog::NoTlog {
+                    mission: id.clone(),
+                    error: e.to_string(),
+                });
+                None
+            }
+        };
+        self.track = match TrackWriter::create(&files.track) {
+            Ok(w) => Some(w),
+            Err(e) => {
+                self.log.push(StationLog::NoTrack {
                     mission: id.clone(),
                     error: e.to_string(),
                 });
@@ -664,14 +716,7 @@ impl GroundStation {
     }
 
     fn send_heartbeats(&mut self) {
-        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-            custom_mode: 0,
-            mavtype: MavType::MAV_TYPE_GCS,
-            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-            base_mode: MavModeFlag::empty(),
-            system_status: MavState::MAV_STATE_ACTIVE,
-            mavlink_version: 3,
-        });
+        let hb = gcs_heartbeat();
         for i in 0..self.vehicles.len() {
             self.send(i, &hb);
         }
@@ -808,12 +853,15 @@ impl GroundStation {
                         ..SET_ATTITUDE_TARGET_DATA::DEFAULT
                     });
                     self.send(vehicle, &msg);
+                    self.commanded[vehicle] = CommandedSetpoint::from_mav(self.now_s, &setpoint);
+                    self.setpoint_rates[vehicle].tick(self.now_s);
                 }
                 Action::Command { vehicle, request } => {
                     let _ = self.command(vehicle, request);
                 }
             }
         }
+        self.record_step();
         // A finished mission that no longer needs its vehicles is retired.
         if let Some(exec) = &self.executor
             && !exec.active()
@@ -827,6 +875,52 @@ impl GroundStation {
             self.last_mission = Some(status);
             self.executor = None;
             self.tlog = None;
+            self.track = None;
+        }
+    }
+
+    /// What the station commands each vehicle now: the last setpoint and the setpoint rate.
+    pub fn setpoints(&self) -> Vec<VehicleSetpoint> {
+        self.commanded
+            .iter()
+            .zip(&self.setpoint_rates)
+            .map(|(c, r)| VehicleSetpoint {
+                commanded: *c,
+                rate_hz: r.rate_hz(self.now_s),
+            })
+            .collect()
+    }
+
+    /// Appends this control step to the mission's track, if the executor flew one now. A write
+    /// that fails is logged and ends the track (the tlog and the flight go on).
+    fn record_step(&mut self) {
+        let Some(exec) = self.executor.as_ref().filter(|_| self.track.is_some()) else {
+            return;
+        };
+        let Some(step) = exec.view().step.as_ref().filter(|s| s.t_s == self.now_s) else {
+            return;
+        };
+        let record = TrackRecord {
+            step: step.clone(),
+            attitudes_rad: self.vehicles.iter().map(|v| v.state.attitude_rad).collect(),
+            setpoints: self.setpoints(),
+        };
+        let Some(track) = &mut self.track else {
+            return;
+        };
+        if let Err(e) = track.append(&record) {
+            let records = track.records();
+            let mission = self
+                .executor
+                .as_ref()
+                .map(|e| e.id().to_string())
+                .unwrap_or_default();
+            self.log.push(StationLog::TrackStopped {
+                mission,
+                records,
+                error: e.to_string(),
+            });
+            self.track = None;
         }
     }
 
@@ -861,6 +955,8 @@ impl GroundStation {
                     .filter(|m| m.is_finite()),
             },
             mission: self.mission(),
+            step: view.and_then(|v| v.step),
+            setpoints: self.setpoints(),
         }
     }
 

@@ -347,7 +347,7 @@ pub fn statics_residual(
 }
 
 #[cfg(test)]
-// Per attachment point i: tensions, reactions, weights and points are parallel arrays.
+// The checks index the three cables, their robots and reactions together.
 #[allow(clippy::needless_range_loop)]
 mod tests {
     use super::*;
