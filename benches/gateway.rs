@@ -121,7 +121,7 @@ fn bench(c: &mut Criterion) {
         exec.phase(),
         MissionPhase::Following,
         "{:?}",
-        exec.status().failsafe_reason
+        exec.status().hold_reason
     );
 
     let setpoint = MavMessage::SET_ATTITUDE_TARGET(SET_ATTITUDE_TARGET_DATA {

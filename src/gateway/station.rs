@@ -825,6 +825,7 @@ mod tests {
     use crate::gateway::commands::CommandOutcome;
     use crate::gateway::outcome::{EventKind, PreflightFailure};
     use crate::planning::{Metric, PlanOptions, Planner, Trajectory};
+    use std::path::Path;
 
     /// A station over in-memory links nobody answers, its tlogs under `tlog_dir`.
     fn lonely_station(tlog_dir: &Path) -> GroundStation {
@@ -853,14 +854,18 @@ mod tests {
         }
     }
 
-    use std::path::Path;
+    /// A lonely station (tlogs under `dir`) flying mission `id` for `seconds`.
+    fn flying(dir: &Path, id: &str, seconds: f64) -> GroundStation {
+        let mut station = lonely_station(dir);
+        station.start_mission(id.into(), plan()).unwrap();
+        run(&mut station, 0.0, seconds);
+        station
+    }
 
     #[test]
     fn preflight_without_vehicles_fails_naming_the_first_one() {
         let dir = tempfile::tempdir().unwrap();
-        let mut station = lonely_station(dir.path());
-        station.start_mission("m-1".into(), plan()).unwrap();
-        run(&mut station, 0.0, 6.0);
+        let mut station = flying(dir.path(), "m-1", 6.0);
         let m = station.mission().unwrap();
         assert_eq!(m.phase, MissionPhase::Failed);
         let failure = HoldReason::Preflight(PreflightFailure::NotConnected {
@@ -899,9 +904,7 @@ mod tests {
     #[test]
     fn an_abort_holds_for_the_operator() {
         let dir = tempfile::tempdir().unwrap();
-        let mut station = lonely_station(dir.path());
-        station.start_mission("m-2".into(), plan()).unwrap();
-        run(&mut station, 0.0, 0.5);
+        let mut station = flying(dir.path(), "m-2", 0.5);
         station.abort_mission("m-2").unwrap();
         let m = station.mission().unwrap();
         assert_eq!(m.phase, MissionPhase::Aborted);
@@ -920,9 +923,7 @@ mod tests {
     fn tlog_write_failures_are_counted_and_shown() {
         let dir = tempfile::tempdir().unwrap();
         std::os::unix::fs::symlink("/dev/full", dir.path().join("full-1.tlog")).unwrap();
-        let mut station = lonely_station(dir.path());
-        station.start_mission("full-1".into(), plan()).unwrap();
-        run(&mut station, 0.0, 2.5);
+        let mut station = flying(dir.path(), "full-1", 2.5);
         let m = station.mission().unwrap();
         // Three heartbeats to each of three vehicles at least (t = 0, 1, 2 s).
         assert!(m.tlog_write_errors >= 9, "{}", m.tlog_write_errors);
@@ -939,9 +940,7 @@ mod tests {
         assert_eq!(failures.len(), 1, "{failures:?}");
         assert!(failures[0].is_warning());
         // A tlog that writes counts nothing.
-        let mut fine = lonely_station(dir.path());
-        fine.start_mission("fine-1".into(), plan()).unwrap();
-        run(&mut fine, 0.0, 2.5);
+        let fine = flying(dir.path(), "fine-1", 2.5);
         assert_eq!(fine.mission().unwrap().tlog_write_errors, 0);
     }
 

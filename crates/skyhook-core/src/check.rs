@@ -46,6 +46,8 @@ pub enum Rule {
     Positive,
     /// Finite and not below zero.
     NonNegative,
+    /// An angle limit (rad): above zero and below pi/2.
+    AcuteAngle,
 }
 
 impl Rule {
@@ -60,6 +62,8 @@ impl Rule {
             Rule::Positive => Err(format!("must be positive, got {v}")),
             Rule::NonNegative if v >= 0.0 => Ok(()),
             Rule::NonNegative => Err(format!("must not be negative, got {v}")),
+            Rule::AcuteAngle if v > 0.0 && v < std::f64::consts::FRAC_PI_2 => Ok(()),
+            Rule::AcuteAngle => Err(format!("must be in (0, pi/2) rad, got {v}")),
         }
     }
 }
@@ -167,6 +171,10 @@ mod tests {
             Err("must be a finite number, got NaN".into())
         );
         assert!(Rule::Positive.check(f64::INFINITY).is_err());
+        assert_eq!(Rule::AcuteAngle.check(0.5), Ok(()));
+        for bad in [0.0, std::f64::consts::FRAC_PI_2, -0.1] {
+            assert!(Rule::AcuteAngle.check(bad).is_err(), "{bad}");
+        }
     }
 
     #[test]

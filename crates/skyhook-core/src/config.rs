@@ -697,13 +697,7 @@ impl Config {
         check!(c.limits.max_tension_n, Positive)?;
         check!(c.limits.cone_delta, NonNegative)?;
         check!(c.limits.min_separation_m, NonNegative)?;
-        check!(c.limits.max_tilt_rad, Positive)?;
-        check!(
-            c.limits.max_tilt_rad,
-            c.limits.max_tilt_rad < std::f64::consts::FRAC_PI_2,
-            "must be below pi/2 (payload on its side), got {}",
-            c.limits.max_tilt_rad
-        )?;
+        check!(c.limits.max_tilt_rad, AcuteAngle)?;
         check!(c.limits.min_payload_clearance_m, Finite)?;
         check!(c.limits.max_hover_thrust_fraction, Positive)?;
         check!(
@@ -748,20 +742,8 @@ impl Config {
             check!(c.vehicle.attitude_kp[k], Positive)?;
             check!(c.vehicle.attitude_kv[k], Positive)?;
         }
-        check!(c.vehicle.alpha_max_rad, Positive)?;
-        check!(
-            c.vehicle.alpha_max_rad,
-            c.vehicle.alpha_max_rad < std::f64::consts::FRAC_PI_2,
-            "must be below pi/2, got {}",
-            c.vehicle.alpha_max_rad
-        )?;
-        check!(c.vehicle.beta_max_rad, Positive)?;
-        check!(
-            c.vehicle.beta_max_rad,
-            c.vehicle.beta_max_rad < std::f64::consts::FRAC_PI_2,
-            "must be below pi/2, got {}",
-            c.vehicle.beta_max_rad
-        )?;
+        check!(c.vehicle.alpha_max_rad, AcuteAngle)?;
+        check!(c.vehicle.beta_max_rad, AcuteAngle)?;
         check!(c.vehicle.gamma_inc_rad_s, Positive)?;
         check!(c.vehicle.f_max_n, Positive)?;
         let weight_n = c.vehicle.mass_kg * GRAVITY_M_S2;
