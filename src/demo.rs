@@ -92,10 +92,12 @@ pub struct DemoSummary {
     pub example: String,
     /// The planning metric.
     pub metric: Metric,
-    /// Waypoints in the plan.
+    /// Planned poses in the plan (the trajectory's waypoints and those the planner inserted).
     pub waypoints: usize,
-    /// RMS robot position error (m).
+    /// RMS cross-track robot error (m): from the closest point of the planned path.
     pub robot_rms_m: f64,
+    /// RMS along-track robot error (m): the lag behind the time-indexed reference.
+    pub robot_along_track_rms_m: f64,
     /// RMS payload centre-of-mass error (m).
     pub payload_com_rms_m: f64,
     /// RMS payload orientation error (deg).
@@ -120,6 +122,7 @@ impl DemoSummary {
     fn new(m: &MissionStatus, opts: &DemoOptions, limit: f64, dashboard: String) -> DemoSummary {
         let MissionMetrics {
             robot_rms_m,
+            robot_along_track_rms_m,
             payload_com_rms_m,
             payload_orientation_rms_deg,
             min_cone_margin,
@@ -136,6 +139,7 @@ impl DemoSummary {
             metric: opts.metric,
             waypoints: m.waypoints,
             robot_rms_m,
+            robot_along_track_rms_m,
             payload_com_rms_m,
             payload_orientation_rms_deg,
             min_cone_margin,
@@ -155,7 +159,7 @@ impl DemoSummary {
             .min_cone_margin
             .map_or("n/a".to_string(), |m| format!("{m:.3}"));
         let mut s = format!(
-            "mission {} ({}, {} waypoints, {} metric): {}{}\n\n",
+            "mission {} ({}, {} planned poses, {} metric): {}{}\n\n",
             self.mission_id,
             self.example,
             self.waypoints,
@@ -168,8 +172,12 @@ impl DemoSummary {
         );
         s += "                                      this run    paper, Table 1 (trials 1-6)\n";
         s += &format!(
-            "  Robot error (m)                     {:>8.3}    0.087 - 0.106\n",
+            "  Robot error, cross-track (m)        {:>8.3}    0.087 - 0.106\n",
             self.robot_rms_m
+        );
+        s += &format!(
+            "  Robot error, along-track (m)        {:>8.3}\n",
+            self.robot_along_track_rms_m
         );
         s += &format!(
             "  Payload center of mass error (m)    {:>8.3}    0.067 - 0.089\n",
@@ -430,12 +438,16 @@ impl Services {
                 body: format!("plan does not parse: {e}"),
             })?;
         progress(&format!(
-            "planned `{}` ({} waypoints, {} metric): total robot path {:.2} m, min cone margin {:.3}",
+            "planned `{}` ({} waypoints, {} poses, {} metric): total robot path {:.2} m, largest \
+             robot step {:.3} m, min cone margin {:.3}, lowest natural frequency {:.3} Hz",
             opts.example,
+            plan.trajectory_waypoints,
             plan.waypoints.len(),
             opts.metric.name(),
             plan.totals.total_path_length,
-            plan.totals.min_cone_margin
+            plan.totals.max_robot_step_m,
+            plan.totals.min_cone_margin,
+            plan.totals.min_natural_frequency_hz
         ));
         let plan_id = planned["id"].as_str().unwrap_or_default().to_string();
         Ok((plan_id, plan))

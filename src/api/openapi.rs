@@ -266,6 +266,16 @@ fn schemas() -> Map<String, Value> {
         object(
             &[
                 ("index", count()),
+                (
+                    "trajectory_waypoint",
+                    json!({ "type": "integer", "minimum": 0,
+                            "description": "the trajectory waypoint the pose came from" }),
+                ),
+                (
+                    "trajectory_s",
+                    json!({ "type": "number", "minimum": 0,
+                            "description": "parameter along the trajectory (waypoint + fraction)" }),
+                ),
                 ("pose", r("EulerPose")),
                 ("params", vec3("free parameters (x1^, y1^, y2^)")),
                 ("robots", mat3("robot positions q_i in W (m)")),
@@ -287,7 +297,7 @@ fn schemas() -> Map<String, Value> {
                 ("samples_accepted", count()),
                 ("rejected", r("Rejections")),
             ],
-            &[("time_s", number())],
+            &[("time_s", number()), ("speed_m_s", number())],
         ),
     );
     add(
@@ -296,9 +306,11 @@ fn schemas() -> Map<String, Value> {
             &[
                 ("path_length", vec3("each robot's path length (m)")),
                 ("total_path_length", number()),
+                ("max_robot_step_m", number()),
                 ("min_cone_margin", number()),
                 ("min_eig_min", number()),
                 ("min_natural_frequency_hz", number()),
+                ("mean_natural_frequency_hz", number()),
                 ("max_tension", number()),
                 ("samples_tried", count()),
                 ("samples_accepted", count()),
@@ -314,6 +326,7 @@ fn schemas() -> Map<String, Value> {
                 ("metric", r("Metric")),
                 ("seed", count()),
                 ("samples_per_waypoint", count()),
+                ("trajectory_waypoints", count()),
                 ("waypoints", array(r("PlannedWaypoint"))),
                 ("totals", r("PlanTotals")),
             ],
@@ -374,6 +387,7 @@ fn schemas() -> Map<String, Value> {
         object(
             &[
                 ("robot_rms_m", number()),
+                ("robot_along_track_rms_m", number()),
                 ("payload_com_rms_m", number()),
                 ("payload_orientation_rms_deg", number()),
                 ("min_cone_margin", number_or_null()),
@@ -498,6 +512,7 @@ fn schemas() -> Map<String, Value> {
                 ("desired", or_null(r("EulerPose"))),
                 ("tensions_n", or_null(vec3("N"))),
                 ("cone_margin", number_or_null()),
+                ("equilibrium_cone_margin", number_or_null()),
             ],
             &[],
         ),
@@ -510,6 +525,7 @@ fn schemas() -> Map<String, Value> {
                 ("vehicles", array(r("VehicleState"))),
                 ("robots_m", array(or_null(vec3("W (m)")))),
                 ("robot_goals_m", array(or_null(vec3("W (m)")))),
+                ("robot_references_m", array(or_null(vec3("W (m)")))),
                 ("payload", r("PayloadTelemetry")),
                 ("mission", or_null(r("MissionStatus"))),
                 (

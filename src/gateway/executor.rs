@@ -8,9 +8,18 @@
 //!
 //! Phases: preflight (links, arming, start configuration) -> streaming setpoints -> OFFBOARD for
 //! all -> following -> completed (the team holds at the end). Any vehicle lost or out of
-//! OFFBOARD, stale motion capture, or a measured cone margin / tension beyond its threshold for
-//! `failsafe.persistence_s` makes the whole team hold where it is (one robot flying off would
-//! drag the payload), and so does an abort.
+//! OFFBOARD, stale motion capture, or for `failsafe.persistence_s`: the cone margin of the
+//! measured robots' equilibrium (the direct problem at the measured robot positions:
+//! Proposition 1 is about equilibria, not about the swinging payload) below its threshold, a
+//! cable estimated slack (geometrically, from the measured robots and payload), or an estimated
+//! tension above its threshold, makes the whole team hold where it is (one robot flying off
+//! would drag the payload), and so does an abort.
+//!
+//! References (what the metrics compare with): the payload's reference at progress s* is the
+//! equilibrium of the planned configuration q(s*) (the direct problem, not a slerp between
+//! waypoints); the robots' error is cross-track (from q(s*), the closest point) and
+//! along-track (the lag of q(s*) behind the time-indexed reference q(s_ref(t)), s_ref advancing
+//! at the path speed from the start of following). The instantaneous pose stays in telemetry.
 //!
 //! The executor owns no I/O and no clock: the gateway calls [`MissionExecutor::tick`] with the
 //! time, the registry and the motion capture, sends the [`Action`]s it returns and reports
@@ -36,9 +45,12 @@ use crate::link::px4::Px4Mode;
 use crate::mechanics::cone::cone_report;
 use crate::mechanics::feasibility::{Limits, VehicleLimits, check_q_m};
 use crate::mechanics::statics::equilibrium_tensions;
-use crate::mechanics::{DirectSolver, EulerPose, Payload, Pose, Vec3, Violation};
+use crate::mechanics::{
+    DirectSolver, Equilibrium, EulerPose, Payload, Pose, Tensions, Vec3, Violation,
+};
 use crate::planning::Plan;
 use nalgebra::UnitQuaternion;
+use serde::Serialize;
 use std::sync::Arc;
 
 /// Something the gateway must send.
@@ -60,17 +72,67 @@ pub enum Action {
     },
 }
 
-/// What the executor shows of its last control step (for telemetry).
+/// What the executor shows of its last control step (for telemetry and the report).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct StepView {
+    /// When the last control step ran (s on the gateway clock).
+    pub time_s: Option<f64>,
     /// Robot goals of the last step (m).
     pub goals_m: Option<[Vec3; 3]>,
-    /// Payload pose the plan asks for at the current progress.
+    /// Progress s*: the closest point of the planned path to the measured configuration.
+    pub progress_s: Option<f64>,
+    /// The time-indexed reference's parameter s_ref (advances at the path speed).
+    pub reference_s: Option<f64>,
+    /// The time-indexed reference configuration q(s_ref) (m).
+    pub robot_references_m: Option<[Vec3; 3]>,
+    /// Each robot's cross-track error |q_i - q_i(s*)| (m), while following.
+    pub robot_cross_track_m: Option<[f64; 3]>,
+    /// Each robot's along-track lag |q_i(s_ref) - q_i(s*)| (m), while following.
+    pub robot_along_track_m: Option<[f64; 3]>,
+    /// The payload's reference at s*: the equilibrium of q(s*).
     pub desired_payload: Option<EulerPose>,
+    /// How the reference was obtained.
+    pub reference_kind: Option<ReferenceKind>,
     /// Tensions the statics predict at the measured configuration (N).
     pub tensions_n: Option<[f64; 3]>,
-    /// Measured cone margin.
+    /// Cone margin of the measured robots about the measured (instantaneous, swinging) pose.
     pub cone_margin: Option<f64>,
+    /// The equilibrium of the measured robot positions (the direct problem).
+    pub equilibrium: Option<EquilibriumView>,
+}
+
+/// How the payload's reference at the current progress was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ReferenceKind {
+    /// The unique equilibrium of the planned configuration q(s) (the direct problem).
+    Equilibrium,
+    /// q(s) has no unique equilibrium: the neighbouring waypoints' poses, interpolated.
+    Interpolated,
+}
+
+/// The equilibrium of the measured robot positions, as the failsafe judges it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EquilibriumView {
+    /// The payload pose at the equilibrium; `None` when the relaxation was not rigid.
+    pub pose: Option<Pose>,
+    /// The nine cone coordinates eta_ij of the robots about it.
+    pub eta: [[f64; 3]; 3],
+    /// min_ij eta_ij when the equilibrium is rigid; NaN otherwise.
+    pub margin: f64,
+    /// Cable tensions at the equilibrium (N).
+    pub tensions_n: [f64; 3],
+}
+
+impl EquilibriumView {
+    fn of(eq: &Equilibrium) -> EquilibriumView {
+        EquilibriumView {
+            pose: eq.pose.filter(|_| eq.rigid()),
+            eta: eq.cone.eta,
+            margin: rigid_margin(Some(eq)),
+            tensions_n: eq.tensions_n,
+        }
+    }
 }
 
 /// A threshold that must stay crossed for a while before it counts.
@@ -93,6 +155,7 @@ impl Persistence {
 #[derive(Debug, Clone, Default)]
 struct MetricSums {
     robot_sq: f64,
+    along_sq: f64,
     com_sq: f64,
     angle_sq_deg: f64,
     samples: u64,
@@ -113,6 +176,7 @@ impl MetricSums {
         };
         MissionMetrics {
             robot_rms_m: (self.robot_sq / n).sqrt(),
+            robot_along_track_rms_m: (self.along_sq / n).sqrt(),
             payload_com_rms_m: (self.com_sq / n).sqrt(),
             payload_orientation_rms_deg: (self.angle_sq_deg / n).sqrt(),
             min_cone_margin: self.min_cone_margin,
@@ -152,6 +216,9 @@ pub struct MissionExecutor {
     estimator: VelocityEstimator,
     direct: DirectSolver,
     goal_pose_guess: Option<Pose>,
+    reference_guess: Option<Pose>,
+    equilibrium_guess: Option<Pose>,
+    s_ref: f64,
     vehicle_limits: VehicleLimits,
     violations: Vec<Violation>,
     arm_requested: [bool; 3],
@@ -161,6 +228,7 @@ pub struct MissionExecutor {
     end_reached_s: Option<f64>,
     last_tick_s: Option<f64>,
     cone_alarm: Persistence,
+    slack_alarm: Persistence,
     tension_alarm: Persistence,
     sums: MetricSums,
     view: StepView,
@@ -197,7 +265,11 @@ impl MissionExecutor {
             ));
         }
         let bad = |e: crate::control::ControlError| MissionError::BadPlan(e.to_string());
-        let mut follower = PathFollower::from_config(waypoints, &config.control).map_err(bad)?;
+        let mut follower = PathFollower::from_config(waypoints, &config.control)
+            .and_then(|f| {
+                f.with_trajectory_s(plan.waypoints.iter().map(|w| w.trajectory_s).collect())
+            })
+            .map_err(bad)?;
         // The trajectory's own timing, where it has one.
         if let Some(speeds) = plan.segment_speeds_wp_s(config.control.path_speed_wp_s) {
             follower = follower.with_segment_speeds(speeds).map_err(bad)?;
@@ -234,6 +306,9 @@ impl MissionExecutor {
             controllers,
             estimator,
             goal_pose_guess: None,
+            reference_guess: None,
+            equilibrium_guess: None,
+            s_ref: 0.0,
             vehicle_limits,
             violations: Vec::new(),
             arm_requested: [false; 3],
@@ -243,6 +318,7 @@ impl MissionExecutor {
             end_reached_s: None,
             last_tick_s: None,
             cone_alarm: Persistence::default(),
+            slack_alarm: Persistence::default(),
             tension_alarm: Persistence::default(),
             sums: MetricSums::default(),
             view: StepView::default(),
@@ -310,6 +386,7 @@ impl MissionExecutor {
         );
         if phase == MissionPhase::Following {
             self.sums.following_since_s = Some(now_s);
+            self.s_ref = 0.0;
         }
         if self.phase == MissionPhase::Following {
             self.sums.following_until_s = Some(now_s);
@@ -611,13 +688,16 @@ impl MissionExecutor {
         let attachments = self.payload.attachments_world(&pose);
         let cone = cone_report(&attachments, &q);
         let tensions =
-            equilibrium_tensions(&attachments, &q, &pose.position_m, self.payload.weight_n())
-                .tensions_n;
+            equilibrium_tensions(&attachments, &q, &pose.position_m, self.payload.weight_n());
+        let equilibrium = self.measured_equilibrium(&q, &pose);
+        self.view.time_s = Some(now_s);
         self.view.cone_margin = cone.margin.is_finite().then_some(cone.margin);
-        self.view.tensions_n = Some(tensions);
+        self.view.tensions_n = Some(tensions.tensions_n);
+        self.view.equilibrium = equilibrium.map(|eq| EquilibriumView::of(&eq));
 
         // The coordinated goal (Sect. 5.2). While streaming and entering OFFBOARD the goal is
         // the start configuration; progress begins once every vehicle follows.
+        let following = self.phase == MissionPhase::Following;
         let target = match self.phase {
             MissionPhase::Following => match self.follow(&q, dt_s) {
                 Ok(t) => Some(t),
@@ -628,14 +708,23 @@ impl MissionExecutor {
         let goals = target.map_or(self.follower.at(0.0), |t| t.goal_m);
         self.view.goals_m = Some(goals);
         let s_now = target.map_or(0.0, |t| t.s_closest);
-        let desired = planned_pose_at(&self.plan, s_now);
+        self.view.progress_s = Some(s_now);
+        let (desired, kind) = self.reference_at(s_now);
         self.view.desired_payload = Some(desired.to_euler_pose());
+        self.view.reference_kind = Some(kind);
+        if following {
+            self.s_ref =
+                (self.s_ref + self.follower.speed_at(self.s_ref) * dt_s).min(self.follower.end_s());
+        }
+        let reference = self.follower.at(self.s_ref);
+        self.view.reference_s = Some(self.s_ref);
+        self.view.robot_references_m = Some(reference);
 
-        let setpoints = match self.team_setpoints(&pose, &q, &v, &goals, &tensions, dt_s) {
+        let feed_forward = self.cable_feed_forward(&q, &pose, equilibrium.as_ref(), &tensions);
+        let setpoints = match self.team_setpoints(&pose, &q, &v, &goals, &feed_forward, dt_s) {
             Ok(sp) => sp,
             Err(why) => return self.fail_step(why, now_s, dt_s, mocap, vehicles, out),
         };
-        let following = self.phase == MissionPhase::Following;
         for (vehicle, setpoint) in setpoints.into_iter().enumerate() {
             if following {
                 self.sums.setpoints[vehicle] += 1;
@@ -658,8 +747,10 @@ impl MissionExecutor {
                 self.enter(MissionPhase::Following, now_s, None);
             }
             MissionPhase::Following => {
-                self.record(&pose, &q, &tensions, cone.margin, &desired, s_now);
-                self.check_limits(now_s, cone.margin, &tensions);
+                let margin = rigid_margin(equilibrium.as_ref());
+                self.record(&pose, &q, &tensions.tensions_n, margin, &desired, s_now);
+                let slack = self.slack_cable(&attachments, &q);
+                self.check_limits(now_s, margin, slack, &tensions.tensions_n);
                 if let Some(t) = target
                     && t.finished
                 {
@@ -696,27 +787,21 @@ impl MissionExecutor {
         let direct = &mut self.direct;
         let guess = &mut self.goal_pose_guess;
         let violations = &mut self.violations;
-        let feasible = |g: &[Vec3; 3]| {
-            let rep = match guess {
-                Some(p) => direct.solve_warm(g, p),
-                None => direct.solve(g),
-            };
-            match rep.ok().and_then(|r| r.equilibrium) {
-                Some(eq) if eq.unique() => {
-                    *guess = eq.pose;
-                    check_q_m(
-                        g,
-                        &eq.attachments_m,
-                        &eq.tensions_n,
-                        &eq.cone,
-                        limits,
-                        vehicle,
-                        violations,
-                    );
-                    violations.is_empty()
-                }
-                _ => false,
+        let feasible = |g: &[Vec3; 3]| match unique_equilibrium(direct, g, guess.as_ref()) {
+            Some(eq) => {
+                *guess = eq.pose;
+                check_q_m(
+                    g,
+                    &eq.attachments_m,
+                    &eq.tensions_n,
+                    &eq.cone,
+                    limits,
+                    vehicle,
+                    violations,
+                );
+                violations.is_empty()
             }
+            None => false,
         };
         self.follower
             .update(q, dt_s, feasible)
@@ -725,19 +810,53 @@ impl MissionExecutor {
             })
     }
 
-    /// Each robot's own law (fed its own position and goal and the payload's state), then its
-    /// own setpoint controller with the cable-load feed-forward.
+    /// The payload's reference at progress `s`: the equilibrium of the planned configuration
+    /// q(s) (the direct problem, warm-started from the previous step's reference). Where q(s)
+    /// has no unique equilibrium (a stretch of the straight-line path outside Q_M), the poses
+    /// of the neighbouring waypoints interpolated instead, and the kind says so.
+    fn reference_at(&mut self, s: f64) -> (Pose, ReferenceKind) {
+        let q_s = self.follower.at(s);
+        let guess = self
+            .reference_guess
+            .unwrap_or_else(|| planned_pose_at(&self.plan, s));
+        match unique_equilibrium(&mut self.direct, &q_s, Some(&guess)).and_then(|eq| eq.pose) {
+            Some(pose) => {
+                self.reference_guess = Some(pose);
+                (pose, ReferenceKind::Equilibrium)
+            }
+            None => (planned_pose_at(&self.plan, s), ReferenceKind::Interpolated),
+        }
+    }
+
+    /// The equilibrium of the measured robot positions (the direct problem, warm-started from
+    /// the previous step's, else from the measured pose): what the payload would settle to if
+    /// the robots stopped here. `None` when the solver found no equilibrium at all.
+    fn measured_equilibrium(&mut self, q: &[Vec3; 3], measured: &Pose) -> Option<Equilibrium> {
+        let guess = self.equilibrium_guess.unwrap_or(*measured);
+        let eq = self
+            .direct
+            .solve_warm(q, &guess)
+            .ok()
+            .and_then(|r| r.equilibrium)?;
+        if eq.rigid() {
+            self.equilibrium_guess = eq.pose;
+        }
+        Some(eq)
+    }
+
+    /// Each robot's own law (eq. 15, fed only its own position and goal and the payload's pose
+    /// and velocity), then its own setpoint controller with the cable-load feed-forward
+    /// `cable_forces`. An error names the robot.
     fn team_setpoints(
         &mut self,
         pose: &Pose,
         q: &[Vec3; 3],
         v: &[Vec3; 3],
         goals: &[Vec3; 3],
-        tensions_n: &[f64; 3],
+        cable_forces: &[Vec3; 3],
         dt_s: f64,
     ) -> Result<Vec<MavAttitudeSetpoint>, FailsafeReason> {
         let payload = PayloadState::new(&self.payload, pose, self.estimator.twist_or_rest());
-        let cable_forces = self.cable_feed_forward(q, pose, tensions_n);
         (0..3)
             .map(|i| {
                 let input = RobotState {
@@ -855,7 +974,8 @@ impl MissionExecutor {
         let attachments = self.payload.attachments_world(&pose);
         let statics =
             equilibrium_tensions(&attachments, &q, &pose.position_m, self.payload.weight_n());
-        let cable_forces = self.cable_feed_forward(&q, &pose, &statics.tensions_n);
+        let equilibrium = self.measured_equilibrium(&q, &pose);
+        let cable_forces = self.cable_feed_forward(&q, &pose, equilibrium.as_ref(), &statics);
         for i in 0..3 {
             let reachable = vehicles
                 .get(i)
@@ -880,38 +1000,68 @@ impl MissionExecutor {
     }
 
     /// The cable loads the statics predict for the robots where they are: the equilibrium of
-    /// the direct problem at the measured robot configuration q (warm-started from the measured
-    /// pose). It depends on q only, not on how the payload happens to swing, so it does not feed
-    /// the swing back into the vehicles. Falls back to `measured_tensions_n` (the statics at the
-    /// measured payload pose) when the direct problem has no unique answer.
+    /// the direct problem at the measured robot configuration q (`equilibrium`). It depends on
+    /// q only, not on how the payload happens to swing, so it does not feed the swing back into
+    /// the vehicles. Falls back to the statics at the measured payload pose when the direct
+    /// problem has no unique answer.
     fn cable_feed_forward(
-        &mut self,
+        &self,
         q: &[Vec3; 3],
         measured: &Pose,
-        measured_tensions_n: &[f64; 3],
+        equilibrium: Option<&Equilibrium>,
+        measured_tensions: &Tensions,
     ) -> [Vec3; 3] {
-        if let Ok(rep) = self.direct.solve_warm(q, measured)
-            && let Some(eq) = rep.equilibrium
-            && eq.unique()
-        {
+        if let Some(eq) = equilibrium.filter(|eq| eq.unique()) {
             return cable_forces_on_robots_n(&eq.attachments_m, q, &eq.tensions_n);
         }
         let attachments = self.payload.attachments_world(measured);
-        cable_forces_on_robots_n(&attachments, q, measured_tensions_n)
+        cable_forces_on_robots_n(&attachments, q, &measured_tensions.tensions_n)
     }
 
-    fn check_limits(&mut self, now_s: f64, margin: f64, tensions_n: &[f64; 3]) {
+    /// The first cable estimated slack (see [`slack_cable`]).
+    fn slack_cable(&self, attachments: &[Vec3; 3], q: &[Vec3; 3]) -> Option<(usize, f64)> {
+        slack_cable(
+            attachments,
+            q,
+            self.payload.cable_lengths_m(),
+            self.config.failsafe.slack_tolerance_m,
+        )
+    }
+
+    /// The team failsafe's thresholds, each with its own persistence: the cone margin of the
+    /// measured robots' equilibrium (NaN without a rigid one), a geometrically slack cable, and
+    /// the estimated tension.
+    fn check_limits(
+        &mut self,
+        now_s: f64,
+        margin: f64,
+        slack: Option<(usize, f64)>,
+        tensions_n: &[f64; 3],
+    ) {
         let fs = &self.config.failsafe;
         let limit = self.config.limits.max_tension_n * fs.tension_factor;
         let cone_bad = !margin.is_finite() || margin < fs.min_cone_margin;
         let max_t = tensions_n.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let tension_bad = !max_t.is_finite() || max_t > limit;
-        let (persist, min_margin) = (fs.persistence_s, fs.min_cone_margin);
+        let (persist, min_margin, tol) =
+            (fs.persistence_s, fs.min_cone_margin, fs.slack_tolerance_m);
         if self.cone_alarm.update(cone_bad, now_s, persist) {
             self.failsafe(
                 FailsafeReason::ConeMargin {
                     margin: finite(margin),
                     min_margin,
+                },
+                now_s,
+            );
+        } else if self.slack_alarm.update(slack.is_some(), now_s, persist)
+            && let Some((cable, distance_m)) = slack
+        {
+            self.failsafe(
+                FailsafeReason::CableSlack {
+                    cable,
+                    distance_m,
+                    length_m: self.payload.cable_lengths_m()[cable],
+                    tolerance_m: tol,
                 },
                 now_s,
             );
@@ -926,6 +1076,9 @@ impl MissionExecutor {
         }
     }
 
+    /// Adds one control step to the metrics: the cross-track robot error at q(s), the
+    /// along-track lag between q(s) and the time-indexed reference q(s_ref), the payload's
+    /// error against its reference `desired`, the margin and the tensions.
     fn record(
         &mut self,
         pose: &Pose,
@@ -935,10 +1088,16 @@ impl MissionExecutor {
         desired: &Pose,
         s: f64,
     ) {
-        let want = self.follower.at(s);
-        let robot_sq = (0..3).map(|i| (q[i] - want[i]).norm_squared()).sum::<f64>() / 3.0;
+        let closest = self.follower.at(s);
+        let reference = self.follower.at(self.s_ref);
+        let cross: [f64; 3] = [0, 1, 2].map(|i| (q[i] - closest[i]).norm());
+        let along: [f64; 3] = [0, 1, 2].map(|i| (reference[i] - closest[i]).norm());
+        self.view.robot_cross_track_m = Some(cross);
+        self.view.robot_along_track_m = Some(along);
+        let mean_sq = |e: &[f64; 3]| e.iter().map(|x| x * x).sum::<f64>() / 3.0;
         let sums = &mut self.sums;
-        sums.robot_sq += robot_sq;
+        sums.robot_sq += mean_sq(&cross);
+        sums.along_sq += mean_sq(&along);
         sums.com_sq += (pose.position_m - desired.position_m).norm_squared();
         let angle_deg =
             rotation_angle_between(&pose.world_from_body, &desired.world_from_body).to_degrees();
@@ -955,8 +1114,45 @@ impl MissionExecutor {
     }
 }
 
-/// The plan's payload pose at progress `s` in [0, n-1]: positions interpolated linearly,
-/// attitudes by slerp between neighbouring waypoints.
+/// The first cable estimated slack, geometrically: (index, measured robot-to-attachment
+/// distance in m) when the distance is shorter than the cable's `lengths_m[i]` by more than
+/// `tolerance_m`.
+pub fn slack_cable(
+    attachments: &[Vec3; 3],
+    robots: &[Vec3; 3],
+    lengths_m: &[f64; 3],
+    tolerance_m: f64,
+) -> Option<(usize, f64)> {
+    (0..3)
+        .map(|i| (i, (robots[i] - attachments[i]).norm()))
+        .find(|&(i, d)| d < lengths_m[i] - tolerance_m)
+}
+
+/// The direct problem at `robots` (warm-started from `guess` when there is one) when its
+/// answer is the unique rigid equilibrium of Proposition 1.
+fn unique_equilibrium(
+    direct: &mut DirectSolver,
+    robots: &[Vec3; 3],
+    guess: Option<&Pose>,
+) -> Option<Equilibrium> {
+    let rep = match guess {
+        Some(p) => direct.solve_warm(robots, p),
+        None => direct.solve(robots),
+    };
+    rep.ok()
+        .and_then(|r| r.equilibrium)
+        .filter(Equilibrium::unique)
+}
+
+/// The cone margin of an equilibrium whose triangle stayed rigid; NaN otherwise (no physical
+/// pose to measure the cones against: the failsafe counts it as a violation).
+fn rigid_margin(eq: Option<&Equilibrium>) -> f64 {
+    eq.filter(|e| e.rigid()).map_or(f64::NAN, |e| e.cone.margin)
+}
+
+/// The plan's payload poses interpolated at progress `s` in [0, n-1]: positions linearly,
+/// attitudes by slerp between neighbouring waypoints. Not the reference (that is the
+/// equilibrium of q(s)): the fallback where q(s) has none, and the warm start of the first.
 pub fn planned_pose_at(plan: &Plan, s: f64) -> Pose {
     let n = plan.waypoints.len();
     let s = if s.is_finite() {
@@ -977,5 +1173,72 @@ pub fn planned_pose_at(plan: &Plan, s: f64) -> Pose {
     Pose {
         position_m: a.position_m + (b.position_m - a.position_m) * t,
         world_from_body: q.to_rotation_matrix(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cable_is_slack_only_beyond_the_tolerance() {
+        let p = [
+            Vec3::zeros(),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.5, 0.87, 0.0),
+        ];
+        let up = Vec3::new(0.0, 0.0, 1.0);
+        let taut = p.map(|a| a + up);
+        let l = [1.0; 3];
+        assert_eq!(slack_cable(&p, &taut, &l, 0.02), None);
+        // Stretched (a taut elastic cable) or within the tolerance: not slack.
+        let mut q = taut;
+        q[0].z = 1.003;
+        q[2].z = 0.985;
+        assert_eq!(slack_cable(&p, &q, &l, 0.02), None);
+        // Robot 2 dropped 5 cm towards its attachment point: cable 2 slack, at 0.95 m.
+        q[1].z = 0.95;
+        let (i, d) = slack_cable(&p, &q, &l, 0.02).unwrap();
+        assert_eq!(i, 1);
+        assert!((d - 0.95).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_reference_is_the_equilibrium_of_the_planned_configuration() {
+        // Between two waypoints the robots are on the straight line in R^9; the payload's
+        // reference is where that configuration hangs it, which is the plan's pose at the
+        // waypoints and the direct problem's answer in between.
+        let config = Arc::new(Config::default());
+        let traj = crate::planning::Trajectory::example("line").unwrap();
+        let options = crate::planning::PlanOptions {
+            samples: 400,
+            ..crate::planning::PlanOptions::from_config(
+                &config.planner,
+                crate::planning::Metric::Distance,
+            )
+        };
+        let plan = Arc::new(crate::planning::plan(&config, &traj, &options).unwrap());
+        let mut exec = MissionExecutor::new("t".into(), plan.clone(), config).unwrap();
+        for k in [0usize, 3] {
+            let (pose, kind) = exec.reference_at(k as f64);
+            assert_eq!(kind, ReferenceKind::Equilibrium);
+            let want = plan.waypoints[k].pose.to_pose();
+            assert!(
+                (pose.position_m - want.position_m).norm() < 1e-6,
+                "waypoint {k}"
+            );
+        }
+        let s = 2.5;
+        let (pose, kind) = exec.reference_at(s);
+        assert_eq!(kind, ReferenceKind::Equilibrium);
+        let q = exec.follower.at(s);
+        let eq = DirectSolver::new(&exec.payload)
+            .solve_socp(&q)
+            .unwrap()
+            .equilibrium
+            .unwrap();
+        let socp = eq.pose.unwrap();
+        assert!((pose.position_m - socp.position_m).norm() < 1e-6);
+        assert!(rotation_angle_between(&pose.world_from_body, &socp.world_from_body) < 1e-6);
     }
 }

@@ -77,13 +77,27 @@ pub enum FailsafeReason {
         /// Team indices of the vehicles not in OFFBOARD.
         vehicles: Vec<usize>,
     },
-    /// The measured cone margin stayed below `failsafe.min_cone_margin` for
+    /// The cone margin of the measured robots' equilibrium (the direct problem at the measured
+    /// robot positions; `None` without a rigid one) stayed below `failsafe.min_cone_margin` for
     /// `failsafe.persistence_s`.
     ConeMargin {
-        /// The margin measured last (`None`: not a finite number).
+        /// The margin measured last (`None`: no rigid equilibrium, or not a finite number).
         margin: Option<f64>,
         /// The threshold.
         min_margin: f64,
+    },
+    /// A cable was estimated slack (the measured robot closer to its attachment point on the
+    /// measured payload than the cable's length less `failsafe.slack_tolerance_m`) for
+    /// `failsafe.persistence_s`.
+    CableSlack {
+        /// Team index of the cable (and its robot).
+        cable: usize,
+        /// The measured robot-to-attachment distance (m).
+        distance_m: f64,
+        /// The cable's length (m).
+        length_m: f64,
+        /// The tolerance (m).
+        tolerance_m: f64,
     },
     /// An estimated cable tension stayed above `limits.max_tension_n * failsafe.tension_factor`
     /// for `failsafe.persistence_s`.
@@ -138,8 +152,20 @@ impl fmt::Display for FailsafeReason {
             ),
             FailsafeReason::ConeMargin { margin, min_margin } => write!(
                 f,
-                "measured cone margin {} below failsafe.min_cone_margin {min_margin}",
+                "cone margin {} of the measured robots' equilibrium below \
+                 failsafe.min_cone_margin {min_margin}",
                 Measured(*margin, 3)
+            ),
+            FailsafeReason::CableSlack {
+                cable,
+                distance_m,
+                length_m,
+                tolerance_m,
+            } => write!(
+                f,
+                "cable {} slack: robot {distance_m:.3} m from its attachment point, cable \
+                 {length_m} m (failsafe.slack_tolerance_m {tolerance_m})",
+                cable + 1
             ),
             FailsafeReason::Tension { tension_n, limit_n } => write!(
                 f,
@@ -450,6 +476,12 @@ mod tests {
             FailsafeReason::ConeMargin {
                 margin: None,
                 min_margin: -0.05,
+            },
+            FailsafeReason::CableSlack {
+                cable: 1,
+                distance_m: 0.95,
+                length_m: 1.0,
+                tolerance_m: 0.02,
             },
             FailsafeReason::Tension {
                 tension_n: Some(3.1),
