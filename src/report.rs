@@ -79,8 +79,8 @@ pub enum ReportError {
     Lockstep {
         /// The flight.
         flight: String,
-        /// Why.
-        source: LockstepError,
+        /// Why (boxed: the simulator's errors are large, and every report result carries this).
+        source: Box<LockstepError>,
     },
     /// A mission could not be started.
     #[error("flight `{flight}`: {source}")]
@@ -270,7 +270,7 @@ pub fn fly(spec: FlightSpec<'_>, progress: &dyn Progress) -> Result<Flight, Repo
     let name = name.as_str();
     let lockstep_err = |source| ReportError::Lockstep {
         flight: name.to_string(),
-        source,
+        source: Box::new(source),
     };
     let tlog_dir = Path::new(scratch_dir).join(name).display().to_string();
     let mut ls =

@@ -157,8 +157,7 @@ fn over_time(f: &Flight, v: impl Fn(&StepSample) -> f64) -> Vec<(f64, f64)> {
 /// Top view of the circle: each robot and the payload's centre of mass against its reference.
 fn tracks(f: &Flight) -> String {
     let mut lines = Vec::new();
-    for i in 0..3 {
-        let c = PALETTE[i];
+    for (i, &c) in PALETTE.iter().enumerate().take(3) {
         lines.push(series(
             format!("robot {} reference", i + 1),
             light(c),
