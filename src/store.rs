@@ -15,13 +15,14 @@
 //!   changes, progress (at most once a second of gateway time) and final state.
 //! - Schema versions (`PRAGMA user_version`): 1 kept a mission's reason (`failsafe_reason`) and
 //!   events (`{t_s, text}`) as text; 2 keeps them typed ([`HoldReason`], [`EventKind`]) and
-//!   counts the tlog's write errors. [`Store::open`] migrates a version-1 file in one
-//!   transaction ([`migrate_v1_status`]): the text it cannot type is kept word for word as
-//!   `legacy` reasons and events.
+//!   counts the tlog's write errors; its plans are the densified ones (a pose knows its
+//!   trajectory waypoint). [`Store::open`] migrates a version-1 file in one transaction
+//!   ([`migrate_v1_plan`], [`migrate_v1_status`]): the text it cannot type is kept word for
+//!   word as `legacy` reasons and events.
 
 use crate::gateway::mission::{MissionEvent, MissionPhase, MissionStatus, Telemetry};
 use crate::gateway::outcome::{EventKind, HoldReason};
-use crate::planning::{Metric, Plan, Trajectory};
+use crate::planning::{Metric, Plan, Selection, Trajectory};
 use rusqlite::{Connection, OptionalExtension, params};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -706,27 +707,93 @@ fn migrate(c: &mut Connection) -> Result<(), StoreError> {
     }
     tx.execute_batch(SCHEMA)?;
     if version == 1 {
-        let rows: Vec<(String, String)> = {
-            let mut stmt = tx.prepare("SELECT id, status FROM missions")?;
-            stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
-                .collect::<Result<_, _>>()?
-        };
-        for (id, text) in rows {
-            let v1: serde_json::Value = from_json("mission", &id, &text)?;
-            let status = migrate_v1_status(v1).map_err(|source| StoreError::Corrupt {
-                kind: "mission",
-                id: id.clone(),
-                source,
-            })?;
-            tx.execute(
-                "UPDATE missions SET status = ?2 WHERE id = ?1",
-                params![id, to_json("mission", &status)?],
-            )?;
-        }
+        migrate_rows(&tx, "plans", "body", "plan", migrate_v1_plan)?;
+        migrate_rows(&tx, "missions", "status", "mission", migrate_v1_status)?;
     }
     tx.pragma_update(None, "user_version", SCHEMA_VERSION)?;
     tx.commit()?;
     Ok(())
+}
+
+/// Rewrites the JSON column `column` of every row of `table` (documents of `kind`) with
+/// `convert`; a row that does not convert is corrupt and fails the migration.
+fn migrate_rows<T: Serialize>(
+    tx: &Connection,
+    table: &str,
+    column: &str,
+    kind: &'static str,
+    convert: fn(serde_json::Value) -> Result<T, serde_json::Error>,
+) -> Result<(), StoreError> {
+    let rows: Vec<(String, String)> = {
+        let mut stmt = tx.prepare(&format!("SELECT id, {column} FROM {table}"))?;
+        stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
+            .collect::<Result<_, _>>()?
+    };
+    for (id, text) in rows {
+        let old: serde_json::Value = from_json(kind, &id, &text)?;
+        let new = convert(old).map_err(|source| StoreError::Corrupt {
+            kind,
+            id: id.clone(),
+            source,
+        })?;
+        tx.execute(
+            &format!("UPDATE {table} SET {column} = ?2 WHERE id = ?1"),
+            params![id, to_json(kind, &new)?],
+        )?;
+    }
+    Ok(())
+}
+
+/// A plan as schema 1 stored it, in schema 2's shape. Schema 1 planned one pose per trajectory
+/// waypoint, so pose k is trajectory waypoint k (`trajectory_waypoint` k, `trajectory_s` k) and
+/// `trajectory_waypoints` is the number of poses; the totals gain the largest robot step and the
+/// mean of the poses' lowest natural frequencies (both from the poses' own figures). A frequency
+/// plan's `max_eig_min` choice (the stiffest equilibrium, which schema 2's frequency metric
+/// measures by its lowest natural frequency) reads `max_frequency`, and its `metric_value`
+/// becomes schema 2's -f_min (Hz) from the pose's recorded frequencies.
+pub fn migrate_v1_plan(mut v1: serde_json::Value) -> Result<Plan, serde_json::Error> {
+    use serde::de::Error;
+    use serde_json::{Value, json};
+    let Value::Object(plan) = &mut v1 else {
+        return Err(serde_json::Error::custom("a plan is a JSON object"));
+    };
+    let Some(Value::Array(poses)) = plan.get_mut("waypoints") else {
+        return Err(serde_json::Error::missing_field("waypoints"));
+    };
+    let n = poses.len();
+    let (mut max_step, mut lowest_sum) = (0.0_f64, 0.0_f64);
+    for (k, pose) in poses.iter_mut().enumerate() {
+        let Value::Object(pose) = pose else {
+            return Err(serde_json::Error::custom(
+                "a planned waypoint is a JSON object",
+            ));
+        };
+        pose.insert("trajectory_waypoint".into(), json!(k));
+        pose.insert("trajectory_s".into(), json!(k as f64));
+        let step: [f64; 3] =
+            serde_json::from_value(pose.get("step_m").cloned().unwrap_or_default())?;
+        max_step = step.iter().copied().fold(max_step, f64::max);
+        let freqs: [f64; 3] = serde_json::from_value(
+            pose.get("natural_frequencies_hz")
+                .cloned()
+                .unwrap_or_default(),
+        )?;
+        lowest_sum += freqs[0];
+        let selection: V1Selection =
+            serde_json::from_value(pose.get("selection").cloned().unwrap_or_default())?;
+        pose.insert("selection".into(), serde_json::to_value(selection.v2())?);
+        if selection == V1Selection::MaxEigMin {
+            pose.insert("metric_value".into(), json!(-freqs[0]));
+        }
+    }
+    plan.insert("trajectory_waypoints".into(), json!(n));
+    let Some(Value::Object(totals)) = plan.get_mut("totals") else {
+        return Err(serde_json::Error::missing_field("totals"));
+    };
+    totals.insert("max_robot_step_m".into(), json!(max_step));
+    let mean = if n > 0 { lowest_sum / n as f64 } else { 0.0 };
+    totals.insert("mean_natural_frequency_hz".into(), json!(mean));
+    serde_json::from_value(v1)
 }
 
 /// A mission status as schema 1 stored it, in schema 2's types: `failsafe_reason` (text)
@@ -767,6 +834,26 @@ pub fn migrate_v1_status(mut v1: serde_json::Value) -> Result<MissionStatus, ser
     row.insert("events".into(), serde_json::to_value(events)?);
     row.insert("tlog_write_errors".into(), json!(0));
     serde_json::from_value(v1)
+}
+
+/// How schema 1 chose a plan's configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum V1Selection {
+    MaxConeMargin,
+    MinDistance,
+    MaxEigMin,
+}
+
+impl V1Selection {
+    /// The schema-2 rule it reads as.
+    fn v2(self) -> Selection {
+        match self {
+            V1Selection::MaxConeMargin => Selection::MaxConeMargin,
+            V1Selection::MinDistance => Selection::MinDistance,
+            V1Selection::MaxEigMin => Selection::MaxFrequency,
+        }
+    }
 }
 
 /// An event as schema 1 stored it.

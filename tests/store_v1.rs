@@ -5,9 +5,20 @@
 
 use skyhook::gateway::mission::MissionPhase;
 use skyhook::gateway::outcome::{EventKind, HoldReason};
-use skyhook::store::{DATABASE_FILE, Page, Store};
+use skyhook::planning::{Metric, Selection};
+use skyhook::store::{DATABASE_FILE, Page, Store, migrate_v1_plan};
 
 const FIXTURE: &str = include_str!("data/store_v1.sql");
+
+/// The JSON document of the fixture's first row of `table`.
+fn v1_document(table: &str) -> serde_json::Value {
+    let line = FIXTURE
+        .lines()
+        .find(|l| l.starts_with(&format!("INSERT INTO {table} ")))
+        .unwrap();
+    let json = &line[line.find("'{").unwrap() + 1..line.rfind("}'").unwrap() + 1];
+    serde_json::from_str(&json.replace("''", "'")).unwrap()
+}
 
 /// The fixture's (id, phase, failsafe_reason, event texts) per mission, read from its own JSON.
 fn v1_missions() -> Vec<(String, String, Option<String>, Vec<String>)> {
@@ -117,7 +128,23 @@ async fn a_schema_1_database_opens_migrated() {
     assert_eq!(plans.len(), 1);
     let p = store.plan(&plans[0].id).await.unwrap().unwrap();
     assert_eq!(p.trajectory_id, t.id);
-    assert_eq!(p.plan.waypoints.len(), 2);
+    // Schema 1 planned one pose per trajectory waypoint.
+    let plan = &p.plan;
+    assert_eq!(plan.waypoints.len(), 2);
+    assert_eq!(plan.trajectory_waypoints, 2);
+    for (k, w) in plan.waypoints.iter().enumerate() {
+        assert_eq!(w.trajectory_waypoint, k);
+        assert_eq!(w.trajectory_s, k as f64);
+    }
+    assert_eq!(plan.waypoints[0].selection, Selection::MaxConeMargin);
+    assert_eq!(plan.waypoints[1].selection, Selection::MinDistance);
+    let steps = plan.waypoints.iter().flat_map(|w| w.step_m);
+    assert_eq!(plan.totals.max_robot_step_m, steps.fold(0.0, f64::max));
+    let v1 = v1_document("plans");
+    assert_eq!(
+        serde_json::to_value(&plan.waypoints[1].robots).unwrap(),
+        v1["waypoints"][1]["robots"]
+    );
     drop(store);
 
     // Opening again changes nothing: the file is at the current version.
@@ -143,4 +170,34 @@ fn a_newer_database_is_refused() {
         ),
         "{err}"
     );
+}
+
+/// A frequency plan of schema 1 chose by the largest eig_min and recorded -eig_min; it reads
+/// as schema 2's frequency choice with -f_min (Hz) from the pose's own frequencies.
+#[test]
+fn a_schema_1_frequency_plan_reads_with_schema_2s_frequency_figures() {
+    let mut v1 = v1_document("plans");
+    v1["metric"] = "frequency".into();
+    for w in v1["waypoints"].as_array_mut().unwrap() {
+        w["selection"] = "max_eig_min".into();
+        w["metric_value"] = (-w["eig_min"].as_f64().unwrap()).into();
+    }
+    let plan = migrate_v1_plan(v1.clone()).unwrap();
+    assert_eq!(plan.metric, Metric::Frequency);
+    let mut lowest = 0.0;
+    for (w, old) in plan
+        .waypoints
+        .iter()
+        .zip(v1["waypoints"].as_array().unwrap())
+    {
+        assert_eq!(w.selection, Selection::MaxFrequency);
+        let f_min = old["natural_frequencies_hz"][0].as_f64().unwrap();
+        assert_eq!(w.metric_value, Some(-f_min));
+        lowest += f_min;
+    }
+    let mean = lowest / plan.waypoints.len() as f64;
+    assert!((plan.totals.mean_natural_frequency_hz - mean).abs() < 1e-12);
+    // A selection schema 1 never wrote is corrupt, not guessed.
+    v1["waypoints"][0]["selection"] = "max_frequency".into();
+    assert!(migrate_v1_plan(v1).is_err());
 }
