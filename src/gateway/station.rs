@@ -6,7 +6,9 @@
 //! time (by the real-time runner over UDP, or by a lockstep test on the simulator's virtual
 //! clock with in-memory transports), receives everything pending, runs what is due and sends.
 //! Every frame to a vehicle is addressed to that vehicle's own link; frames on a vehicle's link
-//! from any other system id are counted and ignored.
+//! from any other system id are counted and ignored. From the moment a vehicle connects it is
+//! sent its own motion-capture pose and the lab's origin ([`crate::gateway::vision`]); like every
+//! frame sent, they are in the mission's tlog.
 //!
 //! What it has to tell comes out as typed [`StationLog`] entries ([`GroundStation::take_log`]),
 //! command outcomes as [`Finished`] ([`GroundStation::take_command_outcomes`], the newest
@@ -24,6 +26,10 @@ use crate::gateway::mission::{
 use crate::gateway::mocap::MocapState;
 use crate::gateway::outcome::{HoldReason, VehicleCommand};
 use crate::gateway::registry::{LinkState, VehicleState};
+use crate::gateway::track::{
+    CommandedSetpoint, MissionFiles, RateMeter, TrackRecord, TrackWriter, VehicleSetpoint,
+};
+use crate::gateway::vision::{Outgoing, VisionEvent, VisionForwarder};
 use crate::link::codec::{
     Decoder, Encoder, Frame, SigningKeyFileError, link_codec, signing_options,
 };
@@ -72,6 +78,23 @@ pub enum StationLog {
         /// The first error (names the path).
         error: String,
     },
+    /// A mission's track could not be created: it flies without one (no replay of its steps).
+    NoTrack {
+        /// Mission id.
+        mission: String,
+        /// The error (names the path).
+        error: String,
+    },
+    /// A control step could not be appended to the mission's track: the track ends there (the
+    /// flight and the tlog go on).
+    TrackStopped {
+        /// Mission id.
+        mission: String,
+        /// Records written before.
+        records: u64,
+        /// The error (names the path).
+        error: String,
+    },
     /// Receiving on a vehicle's link failed.
     VehicleLinkError {
         /// Team index.
@@ -110,6 +133,13 @@ pub enum StationLog {
         /// The phase it entered.
         to: MissionPhase,
     },
+    /// Motion capture to a vehicle: connected, origin confirmed or not, stale or resumed.
+    Vision {
+        /// Team index.
+        vehicle: usize,
+        /// What happened.
+        event: VisionEvent,
+    },
     /// A mission ended and released its vehicles.
     MissionEnded {
         /// Mission id.
@@ -132,8 +162,11 @@ impl StationLog {
                 c.outcome != crate::gateway::commands::CommandOutcome::Accepted
             }
             StationLog::MissionEnded { phase, .. } => *phase != MissionPhase::Completed,
+            StationLog::Vision { event, .. } => event.is_warning(),
             StationLog::NoTlog { .. }
             | StationLog::TlogWriteFailed { .. }
+            | StationLog::NoTrack { .. }
+            | StationLog::TrackStopped { .. }
             | StationLog::VehicleLinkError { .. }
             | StationLog::MocapLinkError { .. }
             | StationLog::VehicleLost { .. }
@@ -154,6 +187,17 @@ impl fmt::Display for StationLog {
                 "mission {mission}: tlog write failed: {error} (further failures are counted \
                  in the mission's tlog_write_errors)"
             ),
+            StationLog::NoTrack { mission, error } => {
+                write!(f, "mission {mission}: no track: {error}")
+            }
+            StationLog::TrackStopped {
+                mission,
+                records,
+                error,
+            } => write!(
+                f,
+                "mission {mission}: track stopped after {records} records: {error}"
+            ),
             StationLog::VehicleLinkError { vehicle, error } => {
                 write!(f, "vehicle {} link: {error}", vehicle + 1)
             }
@@ -170,6 +214,7 @@ impl fmt::Display for StationLog {
                  acknowledgement",
                 vehicle + 1
             ),
+            StationLog::Vision { vehicle, event } => write!(f, "vehicle {}: {event}", vehicle + 1),
             StationLog::PhaseChanged { mission, from, to } => {
                 write!(f, "mission {mission}: {from} -> {to}")
             }
@@ -235,6 +280,19 @@ pub enum StationError {
     },
 }
 
+/// The heartbeat the ground station sends every `network.heartbeat_period_s`: a GCS, no
+/// autopilot, active.
+pub fn gcs_heartbeat() -> MavMessage {
+    MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_GCS,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
 /// Counters of one link.
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct LinkCounters {
@@ -271,10 +329,17 @@ pub struct GroundStation {
     config: Arc<Config>,
     vehicles: Vec<VehicleLink>,
     mocap: MocapLink,
+    vision: VisionForwarder,
+    vision_out: Vec<Outgoing>,
+    vision_events: Vec<(usize, VisionEvent)>,
+    link_states: Vec<LinkState>,
     commands: CommandTracker,
     executor: Option<MissionExecutor>,
     last_mission: Option<MissionStatus>,
     tlog: Option<MissionTlog>,
+    track: Option<TrackWriter>,
+    commanded: Vec<Option<CommandedSetpoint>>,
+    setpoint_rates: Vec<RateMeter>,
     next_heartbeat_s: f64,
     next_control_s: f64,
     now_s: f64,
@@ -342,7 +407,12 @@ impl GroundStation {
             state: MocapState::new(&config.mocap, &config.network),
             counters: LinkCounters::default(),
         };
+        let system_ids: Vec<u8> = net.vehicles.iter().map(|v| v.system_id).collect();
         Ok(GroundStation {
+            vision: VisionForwarder::new(&config.vision, &config.mocap, &system_ids),
+            vision_out: Vec::new(),
+            vision_events: Vec::new(),
+            link_states: Vec::with_capacity(want),
             commands: CommandTracker::new(net.command_timeout_s, net.command_retries),
             config,
             vehicles,
@@ -350,6 +420,9 @@ impl GroundStation {
             executor: None,
             last_mission: None,
             tlog: None,
+            track: None,
+            commanded: vec![None; want],
+            setpoint_rates: vec![RateMeter::default(); want],
             next_heartbeat_s: 0.0,
             next_control_s: 0.0,
             now_s: 0.0,
@@ -404,6 +477,11 @@ impl GroundStation {
         &self.mocap.state
     }
 
+    /// What was forwarded to the vehicles: motion capture as external vision and the origin.
+    pub fn vision(&self) -> &VisionForwarder {
+        &self.vision
+    }
+
     /// Entries logged since the last call (phase changes, lost links, command outcomes, tlog
     /// failures).
     pub fn take_log(&mut self) -> Vec<StationLog> {
@@ -437,27 +515,17 @@ impl GroundStation {
         self.executor.is_some()
     }
 
-    /// Starts flying `plan` as mission `id`; its tlog goes to `mission.tlog_dir/<id>.tlog`.
+    /// Starts flying `plan` as mission `id`; its tlog and its track go under
+    /// `api.data_dir/mission.tlog_dir` ([`MissionFiles`]).
     pub fn start_mission(&mut self, id: String, plan: Arc<Plan>) -> Result<(), MissionError> {
         if let Some(e) = &self.executor {
             return Err(MissionError::Busy(e.id().to_string()));
         }
-        let safe_id: String = id
-            .chars()
-            .map(|c| {
-                if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                    c
-                } else {
-                    '_'
-                }
-            })
-            .collect();
         let mut exec = MissionExecutor::new(id.clone(), plan, self.config.clone())?;
-        let path =
-            std::path::Path::new(&self.config.mission.tlog_dir).join(format!("{safe_id}.tlog"));
-        self.tlog = match TlogWriter::create(&path) {
+        let files = MissionFiles::of(&self.config, &id);
+        self.tlog = match TlogWriter::create(&files.tlog) {
             Ok(writer) => {
-                exec.set_tlog(path.display().to_string());
+                exec.set_tlog(files.tlog.display().to_string());
                 Some(MissionTlog {
                     writer,
                     mission: id.clone(),
@@ -466,6 +534,16 @@ impl GroundStation {
             }
             Err(e) => {
                 self.log.push(StationLog::NoTlog {
+                    mission: id.clone(),
+                    error: e.to_string(),
+                });
+                None
+            }
+        };
+        self.track = match TrackWriter::create(&files.track) {
+            Ok(w) => Some(w),
+            Err(e) => {
+                self.log.push(StationLog::NoTrack {
                     mission: id.clone(),
                     error: e.to_string(),
                 });
@@ -491,7 +569,7 @@ impl GroundStation {
 
     /// The earliest time `poll` has work to do that does not depend on incoming data (s).
     pub fn next_deadline(&self) -> f64 {
-        let mut t = self.next_heartbeat_s;
+        let mut t = self.next_heartbeat_s.min(self.vision.next_deadline());
         if self.executor.is_some() {
             t = t.min(self.next_control_s);
         }
@@ -512,6 +590,7 @@ impl GroundStation {
             self.send_heartbeats();
         }
         self.check_links();
+        self.forward_vision();
         self.poll_commands();
         if self.executor.is_some() && now_s >= self.next_control_s {
             let period = 1.0 / self.config.control.rate_hz;
@@ -581,9 +660,12 @@ impl GroundStation {
                 continue;
             }
             link.state.on_message(&f.header, &f.message, self.now_s);
+            if let Some(event) = self.vision.on_message(i, &f.message, self.now_s) {
+                self.log.push(StationLog::Vision { vehicle: i, event });
+            }
             if let MavMessage::COMMAND_ACK(ack) = &f.message
                 && let Some(done) = self.commands.on_ack(
-                    link.config.system_id,
+                    self.vehicles[i].config.system_id,
                     f.header.component_id,
                     ack,
                     self.now_s,
@@ -634,14 +716,7 @@ impl GroundStation {
     }
 
     fn send_heartbeats(&mut self) {
-        let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
-            custom_mode: 0,
-            mavtype: MavType::MAV_TYPE_GCS,
-            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
-            base_mode: MavModeFlag::empty(),
-            system_status: MavState::MAV_STATE_ACTIVE,
-            mavlink_version: 3,
-        });
+        let hb = gcs_heartbeat();
         for i in 0..self.vehicles.len() {
             self.send(i, &hb);
         }
@@ -661,6 +736,30 @@ impl GroundStation {
                 }
             }
         }
+    }
+
+    /// Each connected vehicle's own pose and the lab's origin, on its own link.
+    fn forward_vision(&mut self) {
+        self.link_states.clear();
+        self.link_states
+            .extend(self.vehicles.iter().map(|v| v.state.link));
+        let mut out = std::mem::take(&mut self.vision_out);
+        let mut events = std::mem::take(&mut self.vision_events);
+        self.vision.poll(
+            self.now_s,
+            &self.link_states,
+            &self.mocap.state,
+            &mut out,
+            &mut events,
+        );
+        for o in out.drain(..) {
+            self.send(o.vehicle, &o.message);
+        }
+        for (vehicle, event) in events.drain(..) {
+            self.log.push(StationLog::Vision { vehicle, event });
+        }
+        self.vision_out = out;
+        self.vision_events = events;
     }
 
     fn poll_commands(&mut self) {
@@ -754,12 +853,15 @@ impl GroundStation {
                         ..SET_ATTITUDE_TARGET_DATA::DEFAULT
                     });
                     self.send(vehicle, &msg);
+                    self.commanded[vehicle] = CommandedSetpoint::from_mav(self.now_s, &setpoint);
+                    self.setpoint_rates[vehicle].tick(self.now_s);
                 }
                 Action::Command { vehicle, request } => {
                     let _ = self.command(vehicle, request);
                 }
             }
         }
+        self.record_step();
         // A finished mission that no longer needs its vehicles is retired.
         if let Some(exec) = &self.executor
             && !exec.active()
@@ -773,6 +875,52 @@ impl GroundStation {
             self.last_mission = Some(status);
             self.executor = None;
             self.tlog = None;
+            self.track = None;
+        }
+    }
+
+    /// What the station commands each vehicle now: the last setpoint and the setpoint rate.
+    pub fn setpoints(&self) -> Vec<VehicleSetpoint> {
+        self.commanded
+            .iter()
+            .zip(&self.setpoint_rates)
+            .map(|(c, r)| VehicleSetpoint {
+                commanded: *c,
+                rate_hz: r.rate_hz(self.now_s),
+            })
+            .collect()
+    }
+
+    /// Appends this control step to the mission's track, if the executor flew one now. A write
+    /// that fails is logged and ends the track (the tlog and the flight go on).
+    fn record_step(&mut self) {
+        let Some(exec) = self.executor.as_ref().filter(|_| self.track.is_some()) else {
+            return;
+        };
+        let Some(step) = exec.view().step.as_ref().filter(|s| s.t_s == self.now_s) else {
+            return;
+        };
+        let record = TrackRecord {
+            step: step.clone(),
+            attitudes_rad: self.vehicles.iter().map(|v| v.state.attitude_rad).collect(),
+            setpoints: self.setpoints(),
+        };
+        let Some(track) = &mut self.track else {
+            return;
+        };
+        if let Err(e) = track.append(&record) {
+            let records = track.records();
+            let mission = self
+                .executor
+                .as_ref()
+                .map(|e| e.id().to_string())
+                .unwrap_or_default();
+            self.log.push(StationLog::TrackStopped {
+                mission,
+                records,
+                error: e.to_string(),
+            });
+            self.track = None;
         }
     }
 
@@ -807,6 +955,8 @@ impl GroundStation {
                     .filter(|m| m.is_finite()),
             },
             mission: self.mission(),
+            step: view.and_then(|v| v.step),
+            setpoints: self.setpoints(),
         }
     }
 
