@@ -142,7 +142,7 @@ async fn a_schema_1_database_opens_migrated() {
     assert_eq!(plan.totals.max_robot_step_m, steps.fold(0.0, f64::max));
     let v1 = v1_document("plans");
     assert_eq!(
-        serde_json::to_value(&plan.waypoints[1].robots).unwrap(),
+        serde_json::to_value(plan.waypoints[1].robots).unwrap(),
         v1["waypoints"][1]["robots"]
     );
     drop(store);
