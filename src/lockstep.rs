@@ -99,13 +99,36 @@ impl Lockstep {
     /// Both cores, the simulator (settings `sim_cfg`) hovering at `robots`; the mission's tlog
     /// goes under `tlog_dir`.
     pub fn new(
-        mut lab: Config,
+        lab: Config,
         sim_cfg: SimConfig,
         robots: Vec<Vec3>,
         tlog_dir: &str,
     ) -> Result<Lockstep, LockstepError> {
+        Lockstep::with_scenario(lab, sim_cfg, &Scenario::hover(robots), tlog_dir)
+    }
+
+    /// Both cores, the simulator starting from the ground (`firmware-sim --scenario ground`
+    /// with its default layout: vehicles disarmed on the floor around the resting payload) and
+    /// the ground station flying missions from the ground (`mission.start = "ground"`).
+    pub fn from_ground(
+        mut lab: Config,
+        sim_cfg: SimConfig,
+        tlog_dir: &str,
+    ) -> Result<Lockstep, LockstepError> {
+        lab.mission.start = crate::config::MissionStart::Ground;
+        let robots = Scenario::default_ground_robots(&lab, 3);
+        Lockstep::with_scenario(lab, sim_cfg, &Scenario::ground(robots), tlog_dir)
+    }
+
+    /// Both cores, the simulator starting as `scenario` says.
+    pub fn with_scenario(
+        mut lab: Config,
+        sim_cfg: SimConfig,
+        scenario: &Scenario,
+        tlog_dir: &str,
+    ) -> Result<Lockstep, LockstepError> {
         lab.mission.tlog_dir = tlog_dir.to_string();
-        let sim = Sim::new(&lab, &sim_cfg, &Scenario::hover(robots))?;
+        let sim = Sim::new(&lab, &sim_cfg, scenario)?;
         let (station, vehicle_wires, mocap_wire) = GroundStation::in_memory(Arc::new(lab))?;
         Ok(Lockstep {
             sim,

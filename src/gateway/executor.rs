@@ -25,7 +25,7 @@
 //! time, the registry and the motion capture, sends the [`Action`]s it returns and reports
 //! command outcomes back with [`MissionExecutor::on_command`].
 
-use crate::config::Config;
+use crate::config::{Config, MissionStart};
 use crate::control::{
     LawSettings, MavAttitudeSetpoint, PathFollower, PathTarget, PayloadState, RobotLaw, RobotState,
     VehicleController, VehicleState as ControllerInput, VelocityEstimator,
@@ -53,6 +53,8 @@ use crate::planning::Plan;
 use nalgebra::UnitQuaternion;
 use serde::Serialize;
 use std::sync::Arc;
+
+mod ground;
 
 /// Something the gateway must send.
 #[derive(Debug, Clone, PartialEq)]
@@ -269,6 +271,8 @@ pub struct MissionExecutor {
     tension_alarm: Persistence,
     sums: MetricSums,
     view: StepView,
+    /// A mission from the ground (`mission.start = "ground"`); `None`: the hover start.
+    ground: Option<ground::GroundState>,
 }
 
 impl MissionExecutor {
@@ -327,7 +331,12 @@ impl MissionExecutor {
         .map_err(bad)?;
         let payload = Payload::from_config(&config.payload);
         let vehicle_limits = VehicleLimits::from_config(&config.limits, &config.vehicle);
+        let ground = match config.mission.start {
+            MissionStart::Ground => Some(ground::GroundState::new(&config)?),
+            MissionStart::Hover => None,
+        };
         Ok(MissionExecutor {
+            ground,
             id,
             direct: DirectSolver::new(&payload),
             payload,
@@ -434,7 +443,7 @@ impl MissionExecutor {
 
     /// The operator's abort: the team holds where it is.
     pub fn abort(&mut self, now_s: f64) {
-        if self.phase.is_final() {
+        if self.phase.is_final() || (self.from_ground() && self.ground_abort(now_s)) {
             return;
         }
         self.hold_team(MissionPhase::Aborted, Some(HoldReason::Aborted), now_s);
@@ -442,6 +451,13 @@ impl MissionExecutor {
 
     /// The team failsafe: every vehicle holds, for `reason`.
     fn failsafe(&mut self, reason: FailsafeReason, now_s: f64) {
+        let reason = match self.from_ground() {
+            true => match self.ground_failsafe(reason, now_s) {
+                Some(r) => r,
+                None => return,
+            },
+            false => reason,
+        };
         self.hold_team(
             MissionPhase::Failsafe,
             Some(HoldReason::Failsafe(reason)),
@@ -491,7 +507,9 @@ impl MissionExecutor {
                 _ => HoldState::Idle,
             };
         }
-        if *outcome == CommandOutcome::Accepted || holding {
+        // A disarm refused on the floor is asked again by the disarm stage.
+        let disarming = report.command == CommandKind::Disarm;
+        if *outcome == CommandOutcome::Accepted || holding || disarming {
             return;
         }
         match self.phase {
@@ -521,6 +539,28 @@ impl MissionExecutor {
             self.enter(MissionPhase::Preflight, now_s, None);
         }
         self.feed_estimator(mocap);
+        if self.from_ground() {
+            self.ground_tick(now_s, dt_s, vehicles, mocap, out);
+        } else {
+            self.hover_tick(now_s, dt_s, vehicles, mocap, out);
+        }
+        if matches!(
+            self.phase,
+            MissionPhase::Completed | MissionPhase::Failsafe | MissionPhase::Aborted
+        ) {
+            self.request_holds(vehicles, out);
+        }
+    }
+
+    /// One control step of the hover start.
+    fn hover_tick(
+        &mut self,
+        now_s: f64,
+        dt_s: f64,
+        vehicles: &[VehicleState],
+        mocap: &MocapState,
+        out: &mut Vec<Action>,
+    ) {
         match self.phase {
             MissionPhase::Preflight => self.preflight(now_s, vehicles, mocap, out),
             MissionPhase::Streaming | MissionPhase::EnteringOffboard | MissionPhase::Following => {
@@ -532,12 +572,6 @@ impl MissionExecutor {
                 }
             }
             _ => self.stream_hold(dt_s, mocap, vehicles, out),
-        }
-        if matches!(
-            self.phase,
-            MissionPhase::Completed | MissionPhase::Failsafe | MissionPhase::Aborted
-        ) {
-            self.request_holds(vehicles, out);
         }
     }
 
@@ -963,7 +997,11 @@ impl MissionExecutor {
                     timed_out: !within,
                 },
             );
-            self.hold_team(MissionPhase::Completed, None, now_s);
+            if self.from_ground() {
+                self.ground_finish_following(now_s);
+            } else {
+                self.hold_team(MissionPhase::Completed, None, now_s);
+            }
         }
     }
 

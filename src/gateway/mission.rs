@@ -12,7 +12,11 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
-/// The phases of a mission, in order; the last five are final.
+/// The phases of a mission. A hover start: pending, preflight, streaming, entering_offboard,
+/// following, completed. A ground start: pending, preflight, arming, takeoff, tension, lift,
+/// climb, following, descend, set_down, release, landing, disarm, completed. Outside the order:
+/// holding (the team holds in the air, waiting for the operator), failsafe, aborted,
+/// interrupted, failed; those but holding are final, and so is completed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum MissionPhase {
@@ -20,12 +24,36 @@ pub enum MissionPhase {
     Pending,
     /// Checking links, arming state and the start configuration.
     Preflight,
+    /// Ground start: setpoints streaming, OFFBOARD asked while disarmed, then arming.
+    Arming,
+    /// Ground start: up from the floor, cables slack, to the pre-tension configuration; each
+    /// vehicle's hover thrust estimated there.
+    Takeoff,
+    /// Ground start: taking up the slack over the resting payload.
+    Tension,
+    /// Ground start: rising until motion capture sees the payload off the floor.
+    Lift,
+    /// Ground start: to the plan's first configuration.
+    Climb,
     /// Streaming setpoints before asking for OFFBOARD (PX4 needs > 2 Hz for ~1 s).
     Streaming,
     /// Waiting for every vehicle to acknowledge OFFBOARD.
     EnteringOffboard,
     /// Following the plan.
     Following,
+    /// Ground start: from the plan's last configuration down to just above the floor.
+    Descend,
+    /// Ground start: lowering until motion capture sees the payload on the floor.
+    SetDown,
+    /// Ground start: slackening the cables over the payload resting on the floor.
+    Release,
+    /// Ground start: to the landing layout around the payload, onto the floor.
+    Landing,
+    /// Ground start: every vehicle on the floor, disarming.
+    Disarm,
+    /// Ground start: the team holds in the air (a failsafe or the operator's abort while
+    /// flying), waiting for the operator to resume or to set down and land. Not final.
+    Holding,
     /// Reached the end of the plan; holding the final configuration.
     Completed,
     /// A team failsafe fired: every vehicle holds where it is.
@@ -47,7 +75,18 @@ impl MissionPhase {
             MissionPhase::Preflight => "preflight",
             MissionPhase::Streaming => "streaming",
             MissionPhase::EnteringOffboard => "entering_offboard",
+            MissionPhase::Arming => "arming",
+            MissionPhase::Takeoff => "takeoff",
+            MissionPhase::Tension => "tension",
+            MissionPhase::Lift => "lift",
+            MissionPhase::Climb => "climb",
             MissionPhase::Following => "following",
+            MissionPhase::Descend => "descend",
+            MissionPhase::SetDown => "set_down",
+            MissionPhase::Release => "release",
+            MissionPhase::Landing => "landing",
+            MissionPhase::Disarm => "disarm",
+            MissionPhase::Holding => "holding",
             MissionPhase::Completed => "completed",
             MissionPhase::Failsafe => "failsafe",
             MissionPhase::Aborted => "aborted",

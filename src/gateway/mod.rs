@@ -5,6 +5,7 @@
 pub mod clock;
 pub mod commands;
 pub mod executor;
+pub mod flight;
 pub mod mission;
 pub mod mocap;
 pub mod outcome;

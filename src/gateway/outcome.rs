@@ -132,6 +132,46 @@ pub enum FailsafeReason {
     },
     /// A command the mission needed was denied or not acknowledged.
     Command(VehicleCommand),
+    /// A move of a mission from the ground did not end in time.
+    LegTimeout {
+        /// The phase whose move it was.
+        phase: MissionPhase,
+        /// The largest distance of a robot from the move's end (m).
+        largest_error_m: f64,
+    },
+    /// The payload did not leave the floor by the end of the lift (or did not come down by the
+    /// end of the set-down).
+    PayloadNotDetected {
+        /// The phase (`lift` or `set_down`).
+        phase: MissionPhase,
+        /// The payload's centre of mass above where it rested (m).
+        height_m: f64,
+    },
+    /// Some vehicles' hover thrust could not be estimated within
+    /// `mission.ground.calibration_timeout_s` of hovering with slack cables.
+    CalibrationTimeout {
+        /// Team indices of the vehicles without an estimate.
+        vehicles: Vec<usize>,
+    },
+    /// No landing layout exists around the payload where it was set down.
+    NoLandingLayout {
+        /// Why (the planner's status).
+        reason: String,
+    },
+    /// A vehicle's battery fell below `mission.min_battery_pct`.
+    LowBattery {
+        /// Team index.
+        vehicle: usize,
+        /// Its remaining charge (%).
+        percent: f64,
+        /// `mission.min_battery_pct` (%).
+        min_pct: f64,
+    },
+    /// Some vehicles did not disarm within `mission.ground.disarm_timeout_s` on the floor.
+    DisarmTimeout {
+        /// Team indices of the vehicles still armed.
+        vehicles: Vec<usize>,
+    },
 }
 
 impl fmt::Display for FailsafeReason {
@@ -184,6 +224,40 @@ impl fmt::Display for FailsafeReason {
                 write!(f, "vehicle {} setpoint: {error}", vehicle + 1)
             }
             FailsafeReason::Command(c) => c.fmt(f),
+            FailsafeReason::LegTimeout {
+                phase,
+                largest_error_m,
+            } => write!(
+                f,
+                "{phase} did not end in time (a robot {largest_error_m:.3} m from its end)"
+            ),
+            FailsafeReason::PayloadNotDetected { phase, height_m } => write!(
+                f,
+                "{phase}: the payload measures {height_m:.3} m above where it rested"
+            ),
+            FailsafeReason::CalibrationTimeout { vehicles } => write!(
+                f,
+                "no hover thrust estimate for vehicles {} within \
+                 mission.ground.calibration_timeout_s",
+                Counted(vehicles)
+            ),
+            FailsafeReason::NoLandingLayout { reason } => {
+                write!(f, "no landing layout around the payload: {reason}")
+            }
+            FailsafeReason::LowBattery {
+                vehicle,
+                percent,
+                min_pct,
+            } => write!(
+                f,
+                "vehicle {} battery {percent:.0} % below mission.min_battery_pct {min_pct}",
+                vehicle + 1
+            ),
+            FailsafeReason::DisarmTimeout { vehicles } => write!(
+                f,
+                "vehicles {} did not disarm on the floor in time",
+                Counted(vehicles)
+            ),
         }
     }
 }
@@ -220,6 +294,34 @@ pub enum PreflightFailure {
     },
     /// A command preflight needed was denied or not acknowledged.
     Command(VehicleCommand),
+    /// Ground start: a body is not resting on the floor (`robot` `None`: the payload).
+    NotOnTheFloor {
+        /// Team index of the robot; `None` for the payload.
+        robot: Option<usize>,
+        /// Its height above the floor (m).
+        height_m: f64,
+        /// `mission.start_tolerance_m` (m).
+        tolerance_m: f64,
+    },
+    /// Ground start: a vehicle is already armed.
+    AlreadyArmed {
+        /// Team index.
+        vehicle: usize,
+    },
+    /// Ground start: a vehicle's battery is below `mission.min_battery_pct`.
+    LowBattery {
+        /// Team index.
+        vehicle: usize,
+        /// Its remaining charge (%).
+        percent: f64,
+        /// `mission.min_battery_pct` (%).
+        min_pct: f64,
+    },
+    /// Ground start: some vehicles did not enter OFFBOARD while disarmed in time.
+    NotInOffboard {
+        /// Team indices of the vehicles not in OFFBOARD.
+        vehicles: Vec<usize>,
+    },
 }
 
 impl fmt::Display for PreflightFailure {
@@ -245,6 +347,38 @@ impl fmt::Display for PreflightFailure {
                 write!(f, "vehicles {} did not arm", Counted(vehicles))
             }
             PreflightFailure::Command(c) => c.fmt(f),
+            PreflightFailure::NotOnTheFloor {
+                robot,
+                height_m,
+                tolerance_m,
+            } => {
+                match robot {
+                    Some(r) => write!(f, "robot {}", r + 1)?,
+                    None => write!(f, "the payload")?,
+                }
+                write!(
+                    f,
+                    " is {height_m:.2} m above the floor (mission.start_tolerance_m = \
+                     {tolerance_m})"
+                )
+            }
+            PreflightFailure::AlreadyArmed { vehicle } => {
+                write!(f, "vehicle {} is armed before the start", vehicle + 1)
+            }
+            PreflightFailure::LowBattery {
+                vehicle,
+                percent,
+                min_pct,
+            } => write!(
+                f,
+                "vehicle {} battery {percent:.0} % below mission.min_battery_pct {min_pct}",
+                vehicle + 1
+            ),
+            PreflightFailure::NotInOffboard { vehicles } => write!(
+                f,
+                "vehicles {} did not enter OFFBOARD while disarmed",
+                Counted(vehicles)
+            ),
         }
     }
 }
@@ -320,6 +454,16 @@ pub enum EventKind {
     },
     /// A command the executor sent ended.
     Command(VehicleCommand),
+    /// A vehicle's hover thrust was estimated (slack cables, hovering in takeoff) and its
+    /// thrust map replaced by the estimate.
+    ThrustCalibrated {
+        /// Team index.
+        vehicle: usize,
+        /// Normalized thrust that holds the vehicle's own weight.
+        hover_thrust: f64,
+        /// Settled windows the estimate used.
+        windows: usize,
+    },
     /// An event recorded as text by store schema 1, before events were typed (only the
     /// store's migration makes these).
     Legacy {
@@ -341,7 +485,9 @@ impl fmt::Display for EventKind {
                     (None, MissionPhase::EnteringOffboard) => {
                         write!(f, ": setpoints streaming, requesting OFFBOARD")
                     }
-                    (None, MissionPhase::Following) => write!(f, ": every vehicle in OFFBOARD"),
+                    (None, MissionPhase::Following) if *from == MissionPhase::EnteringOffboard => {
+                        write!(f, ": every vehicle in OFFBOARD")
+                    }
                     (None, _) => Ok(()),
                 }
             }
@@ -360,6 +506,15 @@ impl fmt::Display for EventKind {
             }
             EventKind::Arming { vehicle } => write!(f, "vehicle {}: arming", vehicle + 1),
             EventKind::Command(c) => c.fmt(f),
+            EventKind::ThrustCalibrated {
+                vehicle,
+                hover_thrust,
+                windows,
+            } => write!(
+                f,
+                "vehicle {}: hover thrust {hover_thrust:.3} estimated over {windows} windows",
+                vehicle + 1
+            ),
             EventKind::Legacy { message } => f.write_str(message),
         }
     }

@@ -490,6 +490,111 @@ pub struct MissionConfig {
     /// Directory of the per-mission telemetry logs (`<mission>.tlog`) and tracks
     /// (`<mission>.track.jsonl`), relative to `api.data_dir` (an absolute path is used as it is).
     pub tlog_dir: String,
+    /// How a mission starts: `hover` (the team armed and hovering at the plan's first
+    /// configuration, straight to following; the team holds at the end) or `ground` (disarmed
+    /// on the floor around the resting payload, from the floor to the floor).
+    pub start: MissionStart,
+    /// A battery below this share (%) on any vehicle sets the payload down and lands the team
+    /// (ground start; 0: never).
+    pub min_battery_pct: f64,
+    /// The timings and tolerances of a mission from the ground.
+    pub ground: GroundMissionConfig,
+}
+
+/// How a mission starts (`mission.start`).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, JsonSchema, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum MissionStart {
+    /// Armed and hovering at the plan's first configuration.
+    #[default]
+    Hover,
+    /// Disarmed on the floor, the payload resting, cables slack.
+    Ground,
+}
+
+/// The phases of a mission from the ground (`[mission.ground]`): each move is a straight leg
+/// of the whole team at a speed, finished when every robot is within `arrive_tolerance_m` of
+/// its end and has stayed there `settle_s`, and given up (the phase's abort) `leg_timeout_s`
+/// after its planned duration.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct GroundMissionConfig {
+    /// Arming: setpoints stream this long before OFFBOARD is asked while disarmed (s).
+    pub stream_before_offboard_s: f64,
+    /// Arming: every vehicle in OFFBOARD, then armed, within this (s), else the mission fails.
+    pub arming_timeout_s: f64,
+    /// Takeoff speed from the floor to the pre-tension configuration (m/s).
+    pub takeoff_speed_m_s: f64,
+    /// The pre-tension configuration: the taut configuration over the resting payload lowered
+    /// by this, so every cable is slack by about as much (m).
+    pub pretension_drop_m: f64,
+    /// Speed of the tension, lift, descend, set-down and release legs (m/s).
+    pub pickup_speed_m_s: f64,
+    /// Lift: the team rises this far above the taut configuration (m) ...
+    pub lift_height_m: f64,
+    /// ... and the payload is off the floor once its centre of mass measures this far above
+    /// where it rested (m).
+    pub lift_detect_m: f64,
+    /// Set-down: the payload is on the floor once its centre of mass measures within this of
+    /// where it rested (m).
+    pub set_down_detect_m: f64,
+    /// Climb speed to the plan's first configuration (and back down from its last) (m/s).
+    pub climb_speed_m_s: f64,
+    /// Landing speed to the landing layout (m/s).
+    pub landing_speed_m_s: f64,
+    /// Landing: each vehicle aims this far below the height it took off from, so it presses
+    /// onto the floor and its thrust falls (m).
+    pub landing_sink_m: f64,
+    /// A vehicle is on the floor within this height above where it took off (m).
+    pub landed_tolerance_m: f64,
+    /// Gain pulling each robot onto its leg's moving point (1/s).
+    pub leg_gain_per_s: f64,
+    /// A leg ends when every robot is within this of its end (m) ...
+    pub arrive_tolerance_m: f64,
+    /// ... and stayed there this long (s).
+    pub settle_s: f64,
+    /// A leg not finished this long after its planned duration aborts the phase (s).
+    pub leg_timeout_s: f64,
+    /// Takeoff: the hover thrust of every vehicle must be estimated (slack cables) within this
+    /// after reaching the pre-tension configuration, else the team lands (s).
+    pub calibration_timeout_s: f64,
+    /// Disarm: every vehicle disarmed within this, else the mission fails (s).
+    pub disarm_timeout_s: f64,
+    /// The thrust curve's shape assumed by the hover-thrust estimate while it knows one
+    /// operating point: PX4's `THR_MDL_FAC` of the airframes (dimensionless, [0, 1]).
+    pub thrust_curve_prior: f64,
+    /// Length of one settled window of the hover-thrust estimate (s).
+    pub calibration_window_s: f64,
+    /// The last three one-window hover thrusts must agree within this relative spread.
+    pub calibration_agreement: f64,
+}
+
+impl Default for GroundMissionConfig {
+    fn default() -> Self {
+        GroundMissionConfig {
+            stream_before_offboard_s: 1.2,
+            arming_timeout_s: 6.0,
+            takeoff_speed_m_s: 0.3,
+            pretension_drop_m: 0.15,
+            pickup_speed_m_s: 0.1,
+            lift_height_m: 0.25,
+            lift_detect_m: 0.05,
+            set_down_detect_m: 0.02,
+            climb_speed_m_s: 0.25,
+            landing_speed_m_s: 0.25,
+            landing_sink_m: 0.15,
+            landed_tolerance_m: 0.05,
+            leg_gain_per_s: 1.0,
+            arrive_tolerance_m: 0.08,
+            settle_s: 1.0,
+            leg_timeout_s: 20.0,
+            calibration_timeout_s: 30.0,
+            disarm_timeout_s: 10.0,
+            thrust_curve_prior: 0.3,
+            calibration_window_s: 1.0,
+            calibration_agreement: 0.02,
+        }
+    }
 }
 
 impl Default for MissionConfig {
@@ -501,6 +606,9 @@ impl Default for MissionConfig {
             finish_tolerance_m: 0.05,
             finish_timeout_s: 15.0,
             tlog_dir: "logs".to_string(),
+            start: MissionStart::Hover,
+            min_battery_pct: 0.0,
+            ground: GroundMissionConfig::default(),
         }
     }
 }
@@ -1047,11 +1155,53 @@ impl Config {
         check!(c.mission.offboard_timeout_s, Positive)?;
         check!(c.mission.finish_tolerance_m, Positive)?;
         check!(c.mission.finish_timeout_s, NonNegative)?;
+        check!(c.mission.min_battery_pct, NonNegative)?;
+        check!(
+            c.mission.min_battery_pct,
+            c.mission.min_battery_pct < 100.0,
+            "must be below 100"
+        )?;
+        self.check_ground_mission()?;
         check!(
             c.mission.tlog_dir,
             !c.mission.tlog_dir.trim().is_empty(),
             "must not be empty"
         )
+    }
+
+    /// The legs, detections and timeouts of a mission from the ground.
+    fn check_ground_mission(&self) -> Result<(), ConfigError> {
+        let c = self;
+        check!(c.mission.ground.stream_before_offboard_s, Positive)?;
+        check!(c.mission.ground.arming_timeout_s, Positive)?;
+        check!(c.mission.ground.takeoff_speed_m_s, Positive)?;
+        check!(c.mission.ground.pretension_drop_m, Positive)?;
+        check!(c.mission.ground.pickup_speed_m_s, Positive)?;
+        check!(c.mission.ground.lift_height_m, Positive)?;
+        check!(c.mission.ground.lift_detect_m, Positive)?;
+        check!(
+            c.mission.ground.lift_detect_m,
+            c.mission.ground.lift_detect_m < c.mission.ground.lift_height_m,
+            "must be below mission.ground.lift_height_m (the lift would never be detected)"
+        )?;
+        check!(c.mission.ground.set_down_detect_m, Positive)?;
+        check!(c.mission.ground.climb_speed_m_s, Positive)?;
+        check!(c.mission.ground.landing_speed_m_s, Positive)?;
+        check!(c.mission.ground.landing_sink_m, NonNegative)?;
+        check!(c.mission.ground.landed_tolerance_m, Positive)?;
+        check!(c.mission.ground.leg_gain_per_s, Positive)?;
+        check!(c.mission.ground.arrive_tolerance_m, Positive)?;
+        check!(c.mission.ground.settle_s, NonNegative)?;
+        check!(c.mission.ground.leg_timeout_s, Positive)?;
+        check!(c.mission.ground.calibration_timeout_s, Positive)?;
+        check!(c.mission.ground.disarm_timeout_s, Positive)?;
+        check!(
+            c.mission.ground.thrust_curve_prior,
+            (0.0..=1.0).contains(&c.mission.ground.thrust_curve_prior),
+            "must be within [0, 1] (PX4's THR_MDL_FAC)"
+        )?;
+        check!(c.mission.ground.calibration_window_s, Positive)?;
+        check!(c.mission.ground.calibration_agreement, Positive)
     }
 
     /// The operator API: its store, token and telemetry limits.

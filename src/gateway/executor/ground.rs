@@ -1,0 +1,496 @@
+//! The executor's side of a mission from the ground (`mission.start = "ground"`): preflight
+//! on the floor, then each control step the state machine of [`crate::gateway::flight`] on
+//! the measured team, its guidance turned into setpoints (idle, team moves with the cable
+//! loads of the stage, or the path following of the hover start), its requests into
+//! commands, the hover-thrust estimates of the takeoff into each vehicle's thrust map, and the
+//! failsafes judged per stage (a payload on the floor is not a violation; slack cables are
+//! expected in takeoff, release and landing).
+
+use super::{Action, MissionExecutor, slack_cable};
+use crate::control::{
+    AttitudeThrust, ClampFlags, HoverCalibration, HoverThrustEstimator, MavAttitudeSetpoint,
+    VehicleState as ControllerInput, pid::cable_forces_on_robots_n,
+};
+use crate::frames::euler_from_rotation;
+use crate::gateway::commands::CommandRequest;
+use crate::gateway::flight::{
+    Cables, GroundFlight, Guidance, Motion, Observation, Request, ground_preflight,
+};
+use crate::gateway::mission::{MissionError, MissionPhase};
+use crate::gateway::mocap::MocapState;
+use crate::gateway::outcome::{EventKind, FailsafeReason};
+use crate::gateway::registry::{LinkState, VehicleState};
+use crate::link::px4::Px4Mode;
+use crate::mechanics::floor::FloorSolver;
+use crate::mechanics::statics::equilibrium_tensions;
+use crate::mechanics::{Pose, Vec3};
+
+/// The measured team at the last ground step: what faults and aborts react from.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct LastMeasured {
+    pub payload: Pose,
+    pub robots_m: [Vec3; 3],
+}
+
+/// The executor's state of a mission from the ground.
+#[derive(Debug)]
+pub(super) struct GroundState {
+    /// The state machine, once preflight passed.
+    pub flight: Option<GroundFlight>,
+    /// One hover-thrust estimator per vehicle.
+    pub hover: Vec<HoverThrustEstimator>,
+    /// Which vehicles' thrust maps are calibrated.
+    pub calibrated: [bool; 3],
+    /// The direct problem above the floor the payload rested on.
+    pub floor: Option<FloorSolver>,
+    /// The measured team at the last step.
+    pub last: Option<LastMeasured>,
+}
+
+impl GroundState {
+    /// The state of a validated `config`.
+    pub fn new(config: &crate::config::Config) -> Result<GroundState, MissionError> {
+        let g = &config.mission.ground;
+        let settings = HoverCalibration {
+            window_s: g.calibration_window_s,
+            agreement: g.calibration_agreement,
+            ..HoverCalibration::new(config.vehicle.mass_kg, g.thrust_curve_prior)
+        };
+        let hover = (0..3)
+            .map(|_| HoverThrustEstimator::new(settings))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| MissionError::BadPlan(e.to_string()))?;
+        Ok(GroundState {
+            flight: None,
+            hover,
+            calibrated: [false; 3],
+            floor: None,
+            last: None,
+        })
+    }
+}
+
+impl MissionExecutor {
+    /// True when this mission starts from the ground.
+    pub(super) fn from_ground(&self) -> bool {
+        self.ground.is_some()
+    }
+
+    /// One control step of a mission from the ground.
+    pub(super) fn ground_tick(
+        &mut self,
+        now_s: f64,
+        dt_s: f64,
+        vehicles: &[VehicleState],
+        mocap: &MocapState,
+        out: &mut Vec<Action>,
+    ) {
+        match self.phase {
+            MissionPhase::Preflight => self.ground_preflight(now_s, vehicles, mocap),
+            p if p.is_final() => self.stream_hold(dt_s, mocap, vehicles, out),
+            _ => {
+                if let Some(why) = self.ground_fault(now_s, vehicles, mocap) {
+                    self.failsafe(why, now_s);
+                    self.stream_hold(dt_s, mocap, vehicles, out);
+                } else {
+                    self.ground_step(now_s, dt_s, vehicles, mocap, out);
+                }
+            }
+        }
+    }
+
+    /// Preflight on the floor: links and motion capture (as the hover start), then every body
+    /// resting on the floor, nobody armed, batteries; then arming.
+    fn ground_preflight(&mut self, now_s: f64, vehicles: &[VehicleState], mocap: &MocapState) {
+        let timeout_s = self.config.network.heartbeat_timeout_s + 2.0;
+        let timed_out = now_s - self.phase_since_s > timeout_s;
+        match self.team_connected(vehicles, mocap, now_s, timed_out) {
+            Ok(()) => {}
+            Err(Some(failure)) => return self.fail_preflight(failure, now_s),
+            Err(None) => return,
+        }
+        let Some((pose, q, _)) = self.measured(mocap) else {
+            return;
+        };
+        let start = self.follower.at(0.0);
+        let start_pose = self.plan.waypoints[0].pose.to_pose();
+        let geometry = match ground_preflight(
+            &self.config,
+            &self.payload,
+            vehicles,
+            q,
+            pose,
+            start,
+            &start_pose,
+        ) {
+            Ok(g) => g,
+            Err(failure) => return self.fail_preflight(failure, now_s),
+        };
+        let floor_m = self
+            .payload
+            .attachments_world(&pose)
+            .iter()
+            .map(|p| p.z)
+            .fold(f64::INFINITY, f64::min);
+        self.headings_rad = [0, 1, 2].map(|i| {
+            mocap
+                .robot(i)
+                .map_or(0.0, |s| euler_from_rotation(&s.world_from_body).2)
+        });
+        let flight = GroundFlight::new(&self.config, &self.payload, geometry, now_s);
+        if let Some(g) = self.ground.as_mut() {
+            g.floor = FloorSolver::new(&self.payload, floor_m).ok();
+            g.flight = Some(flight);
+            g.last = Some(LastMeasured {
+                payload: pose,
+                robots_m: q,
+            });
+        }
+        self.sync_ground(now_s);
+    }
+
+    /// The faults no stage can fly through: a vehicle lost, out of OFFBOARD while airborne,
+    /// motion capture stale. The team holds (PX4's HOLD, as the hover start does).
+    fn ground_fault(
+        &self,
+        now_s: f64,
+        vehicles: &[VehicleState],
+        mocap: &MocapState,
+    ) -> Option<FailsafeReason> {
+        let offboard_needed = !matches!(
+            self.phase,
+            MissionPhase::Arming | MissionPhase::Disarm | MissionPhase::Preflight
+        );
+        for (vehicle, v) in vehicles.iter().enumerate().take(3) {
+            if v.link != LinkState::Connected {
+                return Some(FailsafeReason::VehicleLost { vehicle });
+            }
+            if offboard_needed && v.mode != Some(Px4Mode::Offboard) {
+                return Some(FailsafeReason::LeftOffboard {
+                    vehicle,
+                    mode: v.mode,
+                });
+            }
+        }
+        let timeout = self.config.mocap.timeout_s;
+        if !mocap.fresh(now_s, timeout) {
+            let bodies = mocap.stale_bodies(now_s, timeout);
+            return Some(FailsafeReason::MotionCaptureLost { bodies });
+        }
+        None
+    }
+
+    /// The state machine's step on the measured team, and what it asks flown.
+    fn ground_step(
+        &mut self,
+        now_s: f64,
+        dt_s: f64,
+        vehicles: &[VehicleState],
+        mocap: &MocapState,
+        out: &mut Vec<Action>,
+    ) {
+        let Some((pose, q, v)) = self.measured(mocap) else {
+            return;
+        };
+        let Some(g) = self.ground.as_mut() else {
+            return;
+        };
+        g.last = Some(LastMeasured {
+            payload: pose,
+            robots_m: q,
+        });
+        let obs = Observation {
+            now_s,
+            vehicles,
+            robots_m: q,
+            payload: pose,
+            calibrated: g.calibrated,
+        };
+        let Some(guidance) = g.flight.as_mut().map(|f| f.step(&obs)) else {
+            return;
+        };
+        self.sync_ground(now_s);
+        self.send_requests(&guidance, vehicles, out);
+        match guidance.motion {
+            Motion::Idle => self.idle(out),
+            Motion::Follow => self.fly(now_s, dt_s, vehicles, mocap, out),
+            Motion::Move(u) => self.team_move(now_s, dt_s, &guidance, &pose, &q, &v, &u, out),
+        }
+    }
+
+    fn send_requests(&self, guidance: &Guidance, vehicles: &[VehicleState], out: &mut Vec<Action>) {
+        for r in &guidance.requests {
+            let (vehicle, make): (usize, fn(u8, u8) -> CommandRequest) = match *r {
+                Request::Offboard(i) => {
+                    (i, |s, c| CommandRequest::set_mode(Px4Mode::Offboard, s, c))
+                }
+                Request::Arm(i) => (i, CommandRequest::arm),
+                Request::Disarm(i) => (i, CommandRequest::disarm),
+            };
+            let Some(v) = vehicles.get(vehicle) else {
+                continue;
+            };
+            let component = self.config.network.vehicles[vehicle].component_id;
+            out.push(Action::Command {
+                vehicle,
+                request: make(v.system_id, component),
+            });
+        }
+    }
+
+    /// Level, zero thrust at each vehicle's heading; the controllers start afresh after.
+    fn idle(&mut self, out: &mut Vec<Action>) {
+        for (vehicle, c) in self.controllers.iter_mut().enumerate() {
+            c.reset();
+            let attitude = AttitudeThrust {
+                roll_rad: 0.0,
+                pitch_rad: 0.0,
+                yaw_rad: self.headings_rad[vehicle],
+                thrust_n: 0.0,
+                clamped: ClampFlags::default(),
+            };
+            let setpoint = MavAttitudeSetpoint::from_attitude(&attitude, c.thrust_map());
+            out.push(Action::Setpoint { vehicle, setpoint });
+        }
+    }
+
+    /// A team move: each robot's velocity command `u` through its setpoint controller with the
+    /// stage's cable loads; the stage's failsafes; the hover samples while calibrating.
+    #[allow(clippy::too_many_arguments)]
+    fn team_move(
+        &mut self,
+        now_s: f64,
+        dt_s: f64,
+        guidance: &Guidance,
+        pose: &Pose,
+        q: &[Vec3; 3],
+        v: &[Vec3; 3],
+        u: &[Vec3; 3],
+        out: &mut Vec<Action>,
+    ) {
+        let (cable_forces, tensions) = self.stage_loads(guidance.cables, pose, q);
+        for i in 0..3 {
+            let state = ControllerInput {
+                position_m: q[i],
+                velocity_m_s: v[i],
+                commanded_velocity_m_s: u[i],
+                cable_force_n: cable_forces[i],
+                yaw_rad: self.headings_rad[i],
+            };
+            let sp = match self.controllers[i].update(&state, dt_s) {
+                Ok(sp) => sp,
+                Err(e) => {
+                    let why = FailsafeReason::Setpoint {
+                        vehicle: i,
+                        error: e.to_string(),
+                    };
+                    return self.failsafe(why, now_s);
+                }
+            };
+            if guidance.calibrate {
+                self.calibrate(i, sp.hover_sample(now_s, v[i].z, 0.0), now_s);
+            }
+            out.push(Action::Setpoint {
+                vehicle: i,
+                setpoint: sp.mav,
+            });
+        }
+        self.view.time_s = Some(now_s);
+        self.view.tensions_n = Some(tensions);
+        self.view.goals_m = None;
+        self.judge(now_s, guidance.cables, pose, q, &tensions);
+        self.view.step = Some(self.step_sample(now_s, self.phase, pose, q, None));
+    }
+
+    /// The cables' forces on the robots and their tensions for a stage: none when slack, the
+    /// floor problem's with the payload on or near the floor, the airborne equilibrium's (as
+    /// the following) when hanging.
+    fn stage_loads(&mut self, cables: Cables, pose: &Pose, q: &[Vec3; 3]) -> ([Vec3; 3], [f64; 3]) {
+        match cables {
+            Cables::Slack => ([Vec3::zeros(); 3], [0.0; 3]),
+            Cables::Floor => {
+                let eq = self
+                    .ground
+                    .as_mut()
+                    .and_then(|g| g.floor.as_mut())
+                    .and_then(|f| f.solve(q, Some(pose)).ok())
+                    .and_then(|r| r.equilibrium);
+                match eq {
+                    Some(eq) => (
+                        cable_forces_on_robots_n(&eq.attachments_m, q, &eq.tensions_n),
+                        eq.tensions_n,
+                    ),
+                    None => ([Vec3::zeros(); 3], [0.0; 3]),
+                }
+            }
+            Cables::Hanging => {
+                let attachments = self.payload.attachments_world(pose);
+                let statics = equilibrium_tensions(
+                    &attachments,
+                    q,
+                    &pose.position_m,
+                    self.payload.weight_n(),
+                );
+                let eq = self.measured_equilibrium(q, pose);
+                let forces = self.cable_feed_forward(q, pose, eq.as_ref(), &statics);
+                self.view.equilibrium = eq.map(|e| super::EquilibriumView::of(&e));
+                (forces, statics.tensions_n)
+            }
+        }
+    }
+
+    /// The failsafes of a stage: none with slack cables, the tension with the payload on the
+    /// floor, all three hanging.
+    fn judge(&mut self, now_s: f64, cables: Cables, pose: &Pose, q: &[Vec3; 3], t: &[f64; 3]) {
+        match cables {
+            Cables::Slack => {}
+            Cables::Floor => self.check_limits(now_s, f64::MAX, None, t),
+            Cables::Hanging => {
+                let margin = self.view.equilibrium.map_or(f64::NAN, |e| e.margin);
+                let attachments = self.payload.attachments_world(pose);
+                let slack = slack_cable(
+                    &attachments,
+                    q,
+                    self.payload.cable_lengths_m(),
+                    self.config.failsafe.slack_tolerance_m,
+                );
+                self.check_limits(now_s, margin, slack, t);
+            }
+        }
+    }
+
+    /// Feeds vehicle `i`'s hover sample; the first estimate becomes its thrust map.
+    fn calibrate(&mut self, i: usize, sample: crate::control::HoverSample, now_s: f64) {
+        let Some(g) = self.ground.as_mut() else {
+            return;
+        };
+        g.hover[i].add(sample);
+        if g.calibrated[i] {
+            return;
+        }
+        let Some(map) = g.hover[i].estimate() else {
+            return;
+        };
+        g.calibrated[i] = true;
+        let windows = g.hover[i].windows();
+        if let crate::control::ThrustMap::Calibrated { hover_thrust, .. } = map {
+            self.event(
+                now_s,
+                EventKind::ThrustCalibrated {
+                    vehicle: i,
+                    hover_thrust,
+                    windows,
+                },
+            );
+        }
+        self.controllers[i].set_thrust_map(map);
+    }
+
+    /// Runs `f` on the state machine with the last measured team, then follows its phase.
+    pub(super) fn with_ground(
+        &mut self,
+        now_s: f64,
+        f: impl FnOnce(&mut GroundFlight, &Observation),
+    ) {
+        let Some(g) = self.ground.as_mut() else {
+            return;
+        };
+        let (Some(last), Some(flight)) = (g.last, g.flight.as_mut()) else {
+            return;
+        };
+        let obs = Observation {
+            now_s,
+            vehicles: &[],
+            robots_m: last.robots_m,
+            payload: last.payload,
+            calibrated: g.calibrated,
+        };
+        f(flight, &obs);
+        self.sync_ground(now_s);
+    }
+
+    /// True when the state machine flies (preflight passed, not over).
+    pub(super) fn ground_flying(&self) -> bool {
+        self.ground
+            .as_ref()
+            .and_then(|g| g.flight.as_ref())
+            .is_some_and(|f| !f.phase().is_final())
+    }
+
+    /// Enters the state machine's phase, with the reason of the fault or abort that caused it.
+    fn sync_ground(&mut self, now_s: f64) {
+        let Some(flight) = self.ground.as_mut().and_then(|g| g.flight.as_mut()) else {
+            return;
+        };
+        let phase = flight.phase();
+        let reason = flight.take_reason();
+        let ending = flight.ending_reason().cloned();
+        if phase == self.phase {
+            return;
+        }
+        if let Some(r) = &reason {
+            self.reason = Some(r.clone());
+        }
+        if phase.is_final() {
+            self.reason = ending;
+        }
+        if phase == MissionPhase::Following {
+            self.follower.reset(0.0);
+        }
+        self.enter(phase, now_s, reason);
+    }
+
+    /// The operator's resume of a hold (ground start). False when not holding.
+    pub fn resume(&mut self, now_s: f64) -> bool {
+        let mut resumed = false;
+        self.with_ground(now_s, |f, obs| resumed = f.resume(obs));
+        if resumed {
+            self.reason = None;
+        }
+        resumed
+    }
+
+    /// The operator's choice, while holding, to set the payload down and land (ground
+    /// start). False when not holding.
+    pub fn land(&mut self, now_s: f64) -> bool {
+        let mut landing = false;
+        self.with_ground(now_s, |f, obs| landing = f.land(obs));
+        landing
+    }
+
+    /// A fault of a mission from the ground: the stage's own reaction, unless the team cannot
+    /// be flown (a vehicle lost or out of OFFBOARD, motion capture stale), or the state
+    /// machine is not flying: then `None` back and the team holds as the hover start does.
+    pub(super) fn ground_failsafe(
+        &mut self,
+        reason: FailsafeReason,
+        now_s: f64,
+    ) -> Option<FailsafeReason> {
+        let unflyable = matches!(
+            reason,
+            FailsafeReason::VehicleLost { .. }
+                | FailsafeReason::LeftOffboard { .. }
+                | FailsafeReason::MotionCaptureLost { .. }
+        );
+        if unflyable || !self.ground_flying() {
+            return Some(reason);
+        }
+        self.with_ground(now_s, |f, obs| f.fault(obs, reason));
+        None
+    }
+
+    /// The operator's abort of a mission from the ground: the stage's reaction. False when
+    /// the state machine is not flying.
+    pub(super) fn ground_abort(&mut self, now_s: f64) -> bool {
+        if !self.ground_flying() {
+            return false;
+        }
+        self.with_ground(now_s, |f, obs| f.abort(obs));
+        true
+    }
+
+    /// The end of the following: the descent.
+    pub(super) fn ground_finish_following(&mut self, now_s: f64) {
+        self.with_ground(now_s, |f, obs| f.finish_following(obs));
+    }
+}

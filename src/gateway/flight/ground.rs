@@ -1,0 +1,970 @@
+//! The mission from the ground to the ground as one state machine ([`Stage`], one enum whose
+//! variants carry their own data), driven by [`GroundFlight::step`] with what the gateway
+//! measured ([`Observation`]) and answering what to fly ([`Guidance`]).
+//!
+//! In order: `arming` (idle setpoints streaming, OFFBOARD while disarmed, then arm: PX4 accepts
+//! any mode while disarmed and arming in OFFBOARD needs the offboard signal, so
+//! COM_DISARM_PRFLT never sees an armed vehicle wait), `takeoff` (straight to the pre-tension
+//! configuration with slack cables, then hovering there until every vehicle's hover thrust is
+//! estimated), `tension` (to the taut configuration over the resting payload), `lift` (up by
+//! `lift_height_m`; the payload must measure `lift_detect_m` above where it rested),
+//! `climb` (to the plan's first configuration), `following` (the executor's path following),
+//! `descend` (to `lift_height_m` above the set-down configuration below the plan's last),
+//! `set_down` (the payload must measure on the floor), `release` (slack), `landing` (to the
+//! landing layout of [`crate::planning::landing`], onto the floor), `disarm`, then the end.
+//!
+//! Faults and aborts per stage ([`GroundFlight::abort`]): on the floor (arming) disarm;
+//! with the payload on the floor or partly lifted (takeoff, tension, lift, set_down) set it
+//! down and land; flying with it (climb, following, descend) hold in the air (`holding`: the
+//! gateway's own hold, setpoints at where the team was, every vehicle staying in OFFBOARD)
+//! until the operator resumes ([`GroundFlight::resume`]) or lands ([`GroundFlight::land`]);
+//! release and landing carry on to the floor. A battery below `mission.min_battery_pct`
+//! sets the payload down and lands.
+//!
+//! Pure: no I/O, no clock; the time comes in the observation.
+
+use super::leg::{Leg, LegState, shifted};
+use crate::config::{Config, GroundMissionConfig};
+use crate::gateway::mission::MissionPhase;
+use crate::gateway::outcome::{FailsafeReason, HoldReason, PreflightFailure};
+use crate::gateway::registry::VehicleState;
+use crate::link::px4::Px4Mode;
+use crate::mechanics::{Payload, Pose, Vec3};
+use crate::planning::landing::{LandingOutcome, LandingRequest, landing_layout};
+
+/// Disarm commands are sent again this often while a vehicle stays armed on the floor (s).
+pub const DISARM_RETRY_S: f64 = 1.0;
+
+/// The configurations of a mission from the ground, fixed when preflight passes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GroundGeometry {
+    /// The payload's pose resting on the floor, as measured in preflight.
+    pub rest: Pose,
+    /// Where each vehicle stood (W, m): its floor height is where it lands back.
+    pub takeoff_m: [Vec3; 3],
+    /// Every cable just taut over the resting payload, leaning as at the plan's start (m).
+    pub taut_m: [Vec3; 3],
+    /// The taut configuration lowered by `pretension_drop_m`: cables slack (m).
+    pub pretension_m: [Vec3; 3],
+    /// The plan's first configuration (m).
+    pub start_m: [Vec3; 3],
+}
+
+impl GroundGeometry {
+    /// The geometry for a payload resting at `rest`, vehicles standing at `takeoff_m` and a
+    /// plan starting at `start_m` with the payload at `start_pose`.
+    pub fn new(
+        payload: &Payload,
+        rest: Pose,
+        takeoff_m: [Vec3; 3],
+        start_m: [Vec3; 3],
+        start_pose: &Pose,
+        cfg: &GroundMissionConfig,
+    ) -> GroundGeometry {
+        let at_start = payload.attachments_world(start_pose);
+        let at_rest = payload.attachments_world(&rest);
+        let lengths = payload.cable_lengths_m();
+        let taut_m = [0, 1, 2].map(|i| {
+            let along = (start_m[i] - at_start[i])
+                .try_normalize(1e-9)
+                .unwrap_or_else(Vec3::z);
+            at_rest[i] + along * lengths[i]
+        });
+        GroundGeometry {
+            rest,
+            takeoff_m,
+            taut_m,
+            pretension_m: shifted(&taut_m, -Vec3::z() * cfg.pretension_drop_m),
+            start_m,
+        }
+    }
+
+    /// The payload's centre of mass above where it rested (m).
+    pub fn payload_height_m(&self, payload: &Pose) -> f64 {
+        payload.position_m.z - self.rest.position_m.z
+    }
+}
+
+/// What the gateway measured at a step.
+#[derive(Debug, Clone, Copy)]
+pub struct Observation<'a> {
+    /// Now (s, gateway clock).
+    pub now_s: f64,
+    /// The vehicles as the registry knows them, in team order.
+    pub vehicles: &'a [VehicleState],
+    /// The robots' positions from motion capture (W, m).
+    pub robots_m: [Vec3; 3],
+    /// The payload's pose from motion capture.
+    pub payload: Pose,
+    /// Which vehicles have a hover-thrust estimate.
+    pub calibrated: [bool; 3],
+}
+
+/// What the vehicles fly at a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Motion {
+    /// Level, zero thrust: on the floor, disarmed or about to be.
+    Idle,
+    /// Each robot's velocity command (m/s, W) for its setpoint controller.
+    Move([Vec3; 3]),
+    /// The path follower's step (the executor's following).
+    Follow,
+}
+
+/// What the cables do in a stage: which load the feed-forward carries and which failsafes
+/// are judged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Cables {
+    /// Expected slack: no load, no cone, slack or tension failsafe.
+    Slack,
+    /// The payload on the floor or partly lifted: the floor problem's loads; tension judged.
+    Floor,
+    /// The payload hanging: the airborne loads; cone, slack and tension judged.
+    Hanging,
+}
+
+/// A command the machine asks of a vehicle (team index).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Request {
+    /// Switch to OFFBOARD.
+    Offboard(usize),
+    /// Arm.
+    Arm(usize),
+    /// Disarm.
+    Disarm(usize),
+}
+
+/// The answer of a step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Guidance {
+    /// What to fly.
+    pub motion: Motion,
+    /// What the cables do.
+    pub cables: Cables,
+    /// Feed the hover-thrust estimators (slack cables, hovering).
+    pub calibrate: bool,
+    /// Commands to send.
+    pub requests: Vec<Request>,
+}
+
+/// Where arming stands.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ArmingStep {
+    /// Idle setpoints streaming, so that OFFBOARD finds a fresh signal.
+    Streaming,
+    /// OFFBOARD asked (while disarmed) at `since_s`.
+    EnteringOffboard {
+        /// When it was asked (s).
+        since_s: f64,
+    },
+    /// Every vehicle in OFFBOARD; arming asked at `since_s`.
+    Arming {
+        /// When it was asked (s).
+        since_s: f64,
+    },
+}
+
+/// What the operator's hold returns to when resumed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Resume {
+    /// The climb to the plan's first configuration, again from where the team is.
+    Climb,
+    /// The path following, from the closest point.
+    Following,
+    /// The descent, again from where the team is.
+    Descend,
+}
+
+/// How a mission from the ground ends once the team is disarmed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ending {
+    /// The final phase: completed, aborted, failsafe or failed.
+    pub phase: MissionPhase,
+    /// Why, unless completed.
+    pub reason: Option<HoldReason>,
+}
+
+impl Ending {
+    fn completed() -> Ending {
+        Ending {
+            phase: MissionPhase::Completed,
+            reason: None,
+        }
+    }
+}
+
+/// The stages of a mission from the ground. See the module documentation.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Stage {
+    /// Streaming, OFFBOARD, arming; started at `since_s`.
+    Arming {
+        /// When arming began (s).
+        since_s: f64,
+        /// Where it stands.
+        step: ArmingStep,
+    },
+    /// Up to the pre-tension configuration, then hovering for the hover-thrust estimates.
+    Takeoff {
+        /// The move.
+        leg: Leg,
+        /// Since when the team hovers there (s).
+        hover_since_s: Option<f64>,
+    },
+    /// Taking up the slack.
+    Tension {
+        /// The move.
+        leg: Leg,
+    },
+    /// Lifting the payload off the floor.
+    Lift {
+        /// The move.
+        leg: Leg,
+    },
+    /// To the plan's first configuration.
+    Climb {
+        /// The move.
+        leg: Leg,
+    },
+    /// The executor follows the plan.
+    Following,
+    /// Down to just above the set-down configuration.
+    Descend {
+        /// The move.
+        leg: Leg,
+    },
+    /// Lowering the payload onto the floor.
+    SetDown {
+        /// The move.
+        leg: Leg,
+    },
+    /// Slackening the cables.
+    Release {
+        /// The move.
+        leg: Leg,
+    },
+    /// To the landing layout, onto the floor.
+    Landing {
+        /// The move.
+        leg: Leg,
+    },
+    /// On the floor, disarming.
+    Disarm {
+        /// When the stage began (s).
+        since_s: f64,
+        /// When each vehicle was last asked to disarm (s).
+        asked_s: [Option<f64>; 3],
+    },
+    /// The team holds in the air at `hold` (a zero-length leg), waiting for the operator.
+    Holding {
+        /// Where the team holds.
+        hold: Leg,
+        /// What resuming returns to.
+        resume: Resume,
+    },
+    /// The team is disarmed (or arming failed): the mission is over.
+    Done(Ending),
+}
+
+impl Stage {
+    /// The mission phase of the stage.
+    pub fn phase(&self) -> MissionPhase {
+        match self {
+            Stage::Arming { .. } => MissionPhase::Arming,
+            Stage::Takeoff { .. } => MissionPhase::Takeoff,
+            Stage::Tension { .. } => MissionPhase::Tension,
+            Stage::Lift { .. } => MissionPhase::Lift,
+            Stage::Climb { .. } => MissionPhase::Climb,
+            Stage::Following => MissionPhase::Following,
+            Stage::Descend { .. } => MissionPhase::Descend,
+            Stage::SetDown { .. } => MissionPhase::SetDown,
+            Stage::Release { .. } => MissionPhase::Release,
+            Stage::Landing { .. } => MissionPhase::Landing,
+            Stage::Disarm { .. } => MissionPhase::Disarm,
+            Stage::Holding { .. } => MissionPhase::Holding,
+            Stage::Done(e) => e.phase,
+        }
+    }
+
+    /// What the cables do in this stage.
+    pub fn cables(&self) -> Cables {
+        match self {
+            Stage::Arming { .. }
+            | Stage::Takeoff { .. }
+            | Stage::Landing { .. }
+            | Stage::Disarm { .. }
+            | Stage::Done(_) => Cables::Slack,
+            Stage::Tension { .. }
+            | Stage::Lift { .. }
+            | Stage::SetDown { .. }
+            | Stage::Release { .. } => Cables::Floor,
+            Stage::Climb { .. }
+            | Stage::Following
+            | Stage::Descend { .. }
+            | Stage::Holding { .. } => Cables::Hanging,
+        }
+    }
+}
+
+/// A mission from the ground. See the module documentation.
+#[derive(Debug, Clone)]
+pub struct GroundFlight {
+    stage: Stage,
+    geometry: GroundGeometry,
+    cfg: GroundMissionConfig,
+    min_battery_pct: f64,
+    persistence_s: f64,
+    payload: Payload,
+    config: Config,
+    /// How the mission ends once disarmed (completed unless a fault or abort said otherwise).
+    ending: Ending,
+    /// The reason of the last transition a fault or abort caused, for its event.
+    reason: Option<HoldReason>,
+    /// Since when the payload measures lifted (lift) or down (set-down) (s).
+    detected_since_s: Option<f64>,
+}
+
+/// Ground-start preflight on one measurement: every body resting on the floor, no vehicle
+/// armed, batteries above `mission.min_battery_pct`. The geometry when it passes.
+pub fn ground_preflight(
+    config: &Config,
+    payload: &Payload,
+    vehicles: &[VehicleState],
+    robots_m: [Vec3; 3],
+    rest: Pose,
+    start_m: [Vec3; 3],
+    start_pose: &Pose,
+) -> Result<GroundGeometry, PreflightFailure> {
+    let floor = config.workspace.min_m[2];
+    let tolerance_m = config.mission.start_tolerance_m;
+    let payload_height = rest.position_m.z - floor;
+    if payload_height > tolerance_m {
+        return Err(PreflightFailure::NotOnTheFloor {
+            robot: None,
+            height_m: payload_height,
+            tolerance_m,
+        });
+    }
+    for (robot, q) in robots_m.iter().enumerate() {
+        if q.z - floor > tolerance_m {
+            return Err(PreflightFailure::NotOnTheFloor {
+                robot: Some(robot),
+                height_m: q.z - floor,
+                tolerance_m,
+            });
+        }
+    }
+    for (vehicle, v) in vehicles.iter().enumerate().take(3) {
+        if v.armed {
+            return Err(PreflightFailure::AlreadyArmed { vehicle });
+        }
+        if let Some((percent, min_pct)) = low_battery(v, config.mission.min_battery_pct) {
+            return Err(PreflightFailure::LowBattery {
+                vehicle,
+                percent,
+                min_pct,
+            });
+        }
+    }
+    Ok(GroundGeometry::new(
+        payload,
+        rest,
+        robots_m,
+        start_m,
+        start_pose,
+        &config.mission.ground,
+    ))
+}
+
+/// `(percent, min)` when vehicle `v` reports a battery below `min_pct` (0: never).
+fn low_battery(v: &VehicleState, min_pct: f64) -> Option<(f64, f64)> {
+    v.battery_percent
+        .filter(|&p| min_pct > 0.0 && p >= 0.0 && p < min_pct)
+        .map(|p| (p, min_pct))
+}
+
+impl GroundFlight {
+    /// A mission from the ground with `geometry` (from [`ground_preflight`]), arming from
+    /// `now_s`.
+    pub fn new(config: &Config, payload: &Payload, geometry: GroundGeometry, now_s: f64) -> Self {
+        GroundFlight {
+            stage: Stage::Arming {
+                since_s: now_s,
+                step: ArmingStep::Streaming,
+            },
+            geometry,
+            cfg: config.mission.ground.clone(),
+            min_battery_pct: config.mission.min_battery_pct,
+            persistence_s: config.failsafe.persistence_s,
+            payload: payload.clone(),
+            config: config.clone(),
+            ending: Ending::completed(),
+            reason: None,
+            detected_since_s: None,
+        }
+    }
+
+    /// The current stage.
+    pub fn stage(&self) -> &Stage {
+        &self.stage
+    }
+
+    /// The current phase.
+    pub fn phase(&self) -> MissionPhase {
+        self.stage.phase()
+    }
+
+    /// The geometry fixed in preflight.
+    pub fn geometry(&self) -> &GroundGeometry {
+        &self.geometry
+    }
+
+    /// The reason of the last fault- or abort-caused transition, once.
+    pub fn take_reason(&mut self) -> Option<HoldReason> {
+        self.reason.take()
+    }
+
+    /// The reason the mission will end with (`None`: completing).
+    pub fn ending_reason(&self) -> Option<&HoldReason> {
+        self.ending.reason.as_ref()
+    }
+
+    fn leg(&self, q: &[Vec3; 3], to: [Vec3; 3], speed_m_s: f64, now_s: f64) -> Leg {
+        Leg::new(*q, to, speed_m_s, now_s)
+    }
+
+    fn guidance(&self, motion: Motion, requests: Vec<Request>) -> Guidance {
+        Guidance {
+            motion,
+            cables: self.stage.cables(),
+            calibrate: matches!(
+                self.stage,
+                Stage::Takeoff {
+                    hover_since_s: Some(_),
+                    ..
+                }
+            ),
+            requests,
+        }
+    }
+
+    /// One step: the stage's transition on `obs`, then what to fly in the stage it is in.
+    pub fn step(&mut self, obs: &Observation) -> Guidance {
+        let mut requests = Vec::new();
+        self.check_battery(obs);
+        self.transition(obs, &mut requests);
+        let q = &obs.robots_m;
+        let gain = self.cfg.leg_gain_per_s;
+        let motion = match &self.stage {
+            Stage::Arming { .. } | Stage::Disarm { .. } | Stage::Done(_) => Motion::Idle,
+            Stage::Following => Motion::Follow,
+            Stage::Takeoff { leg, .. }
+            | Stage::Tension { leg }
+            | Stage::Lift { leg }
+            | Stage::Climb { leg }
+            | Stage::Descend { leg }
+            | Stage::SetDown { leg }
+            | Stage::Release { leg }
+            | Stage::Landing { leg }
+            | Stage::Holding { hold: leg, .. } => Motion::Move(leg.velocity(obs.now_s, q, gain)),
+        };
+        self.guidance(motion, requests)
+    }
+
+    fn transition(&mut self, obs: &Observation, requests: &mut Vec<Request>) {
+        let now = obs.now_s;
+        let q = obs.robots_m;
+        let (tol, settle, timeout) = (
+            self.cfg.arrive_tolerance_m,
+            self.cfg.settle_s,
+            self.cfg.leg_timeout_s,
+        );
+        let phase = self.phase();
+        let leg_state = |leg: &mut Leg| leg.update(now, &q, tol, settle, timeout);
+        match &mut self.stage {
+            Stage::Arming { since_s, step } => {
+                let (since, step) = (*since_s, *step);
+                self.arming(obs, since, step, requests);
+            }
+            Stage::Takeoff { leg, hover_since_s } => {
+                let state = leg_state(leg);
+                let hover_since = *hover_since_s;
+                self.takeoff(obs, state, hover_since);
+            }
+            Stage::Tension { leg } => match leg_state(leg) {
+                LegState::Done => {
+                    let to = shifted(&self.geometry.taut_m, Vec3::z() * self.cfg.lift_height_m);
+                    let leg = self.leg(&q, to, self.cfg.pickup_speed_m_s, now);
+                    self.detected_since_s = None;
+                    self.stage = Stage::Lift { leg };
+                }
+                LegState::TimedOut => self.leg_timeout(obs, phase),
+                LegState::Moving => {}
+            },
+            Stage::Lift { leg } => {
+                let state = leg_state(leg);
+                self.lift(obs, state);
+            }
+            Stage::Climb { leg } => match leg_state(leg) {
+                LegState::Done => self.stage = Stage::Following,
+                LegState::TimedOut => self.leg_timeout(obs, phase),
+                LegState::Moving => {}
+            },
+            Stage::Following | Stage::Holding { .. } | Stage::Done(_) => {}
+            Stage::Descend { leg } => match leg_state(leg) {
+                LegState::Done => {
+                    let to = self.set_down_configuration(&q, &obs.payload);
+                    let leg = self.leg(&q, to, self.cfg.pickup_speed_m_s, now);
+                    self.detected_since_s = None;
+                    self.stage = Stage::SetDown { leg };
+                }
+                LegState::TimedOut => self.leg_timeout(obs, phase),
+                LegState::Moving => {}
+            },
+            Stage::SetDown { leg } => {
+                let state = leg_state(leg);
+                self.set_down(obs, state);
+            }
+            Stage::Release { leg } => match leg_state(leg) {
+                LegState::Done => self.start_landing(obs),
+                LegState::TimedOut => self.leg_timeout(obs, phase),
+                LegState::Moving => {}
+            },
+            Stage::Landing { leg } => {
+                let scheduled = leg.fraction(now) >= 1.0;
+                let timed_out = leg_state(leg) == LegState::TimedOut;
+                let on_floor = (0..3)
+                    .all(|i| q[i].z - self.geometry.takeoff_m[i].z <= self.cfg.landed_tolerance_m);
+                if (scheduled && on_floor) || timed_out {
+                    self.start_disarm(now);
+                }
+            }
+            Stage::Disarm { since_s, asked_s } => {
+                let since = *since_s;
+                let mut asked = *asked_s;
+                self.disarm(obs, since, &mut asked, requests);
+                if let Stage::Disarm { asked_s, .. } = &mut self.stage {
+                    *asked_s = asked;
+                }
+            }
+        }
+    }
+
+    fn arming(
+        &mut self,
+        obs: &Observation,
+        since_s: f64,
+        step: ArmingStep,
+        requests: &mut Vec<Request>,
+    ) {
+        let now = obs.now_s;
+        let vehicles = &obs.vehicles[..obs.vehicles.len().min(3)];
+        let next = match step {
+            ArmingStep::Streaming if now - since_s >= self.cfg.stream_before_offboard_s => {
+                requests.extend((0..3).map(Request::Offboard));
+                Some(ArmingStep::EnteringOffboard { since_s: now })
+            }
+            ArmingStep::EnteringOffboard { .. }
+                if vehicles.iter().all(|v| v.mode == Some(Px4Mode::Offboard)) =>
+            {
+                requests.extend((0..3).map(Request::Arm));
+                Some(ArmingStep::Arming { since_s: now })
+            }
+            ArmingStep::Arming { .. } if vehicles.iter().all(|v| v.armed) => {
+                let leg = self.leg(
+                    &obs.robots_m,
+                    self.geometry.pretension_m,
+                    self.cfg.takeoff_speed_m_s,
+                    now,
+                );
+                self.stage = Stage::Takeoff {
+                    leg,
+                    hover_since_s: None,
+                };
+                return;
+            }
+            _ => None,
+        };
+        if let Some(step) = next {
+            self.stage = Stage::Arming { since_s, step };
+            return;
+        }
+        let limit = self.cfg.stream_before_offboard_s + self.cfg.arming_timeout_s;
+        if now - since_s > limit {
+            let failure = match step {
+                ArmingStep::Arming { .. } => PreflightFailure::NotArmed {
+                    vehicles: indices(vehicles, |v| !v.armed),
+                },
+                _ => PreflightFailure::NotInOffboard {
+                    vehicles: indices(vehicles, |v| v.mode != Some(Px4Mode::Offboard)),
+                },
+            };
+            self.fail_on_floor(HoldReason::Preflight(failure), now);
+        }
+    }
+
+    fn takeoff(&mut self, obs: &Observation, state: LegState, hover_since: Option<f64>) {
+        let now = obs.now_s;
+        match (state, hover_since) {
+            (LegState::TimedOut, None) => self.leg_timeout(obs, MissionPhase::Takeoff),
+            (LegState::Done, None) => {
+                if let Stage::Takeoff { hover_since_s, .. } = &mut self.stage {
+                    *hover_since_s = Some(now);
+                }
+            }
+            (_, Some(_)) if obs.calibrated.iter().all(|&c| c) => {
+                let leg = self.leg(
+                    &obs.robots_m,
+                    self.geometry.taut_m,
+                    self.cfg.pickup_speed_m_s,
+                    now,
+                );
+                self.stage = Stage::Tension { leg };
+            }
+            (_, Some(since)) if now - since > self.cfg.calibration_timeout_s => {
+                let vehicles = (0..3).filter(|&i| !obs.calibrated[i]).collect();
+                self.fault(obs, FailsafeReason::CalibrationTimeout { vehicles });
+            }
+            _ => {}
+        }
+    }
+
+    fn lift(&mut self, obs: &Observation, state: LegState) {
+        let height = self.geometry.payload_height_m(&obs.payload);
+        let lifted = self.detected(
+            height >= self.cfg.lift_detect_m,
+            obs.now_s,
+            self.persistence_s,
+        );
+        match state {
+            LegState::Done if lifted => {
+                let leg = self.leg(
+                    &obs.robots_m,
+                    self.geometry.start_m,
+                    self.cfg.climb_speed_m_s,
+                    obs.now_s,
+                );
+                self.stage = Stage::Climb { leg };
+            }
+            LegState::Done => self.fault(
+                obs,
+                FailsafeReason::PayloadNotDetected {
+                    phase: MissionPhase::Lift,
+                    height_m: height,
+                },
+            ),
+            LegState::TimedOut => self.leg_timeout(obs, MissionPhase::Lift),
+            LegState::Moving => {}
+        }
+    }
+
+    fn set_down(&mut self, obs: &Observation, state: LegState) {
+        let height = self.geometry.payload_height_m(&obs.payload);
+        let down = self.detected(
+            height <= self.cfg.set_down_detect_m,
+            obs.now_s,
+            self.persistence_s,
+        );
+        match state {
+            LegState::Done if down => {
+                let to = shifted(&obs.robots_m, -Vec3::z() * self.cfg.pretension_drop_m);
+                let leg = self.leg(&obs.robots_m, to, self.cfg.pickup_speed_m_s, obs.now_s);
+                self.stage = Stage::Release { leg };
+            }
+            LegState::Done => self.fault(
+                obs,
+                FailsafeReason::PayloadNotDetected {
+                    phase: MissionPhase::SetDown,
+                    height_m: height,
+                },
+            ),
+            LegState::TimedOut => self.leg_timeout(obs, MissionPhase::SetDown),
+            LegState::Moving => {}
+        }
+    }
+
+    /// True once `condition` has held for `hold_s`.
+    fn detected(&mut self, condition: bool, now_s: f64, hold_s: f64) -> bool {
+        if !condition {
+            self.detected_since_s = None;
+            return false;
+        }
+        now_s - *self.detected_since_s.get_or_insert(now_s) >= hold_s
+    }
+
+    /// The configuration that puts the payload, hanging from `q` at `payload`, on the floor
+    /// where it rested: `q` lowered by the payload's height, and by `set_down_detect_m` more so
+    /// that it surely touches.
+    fn set_down_configuration(&self, q: &[Vec3; 3], payload: &Pose) -> [Vec3; 3] {
+        let height = self.geometry.payload_height_m(payload);
+        shifted(q, -Vec3::z() * (height + self.cfg.set_down_detect_m))
+    }
+
+    /// Where the descent from `q` with the payload at `payload` ends: `lift_height_m` above the
+    /// set-down configuration.
+    fn descent_configuration(&self, q: &[Vec3; 3], payload: &Pose) -> [Vec3; 3] {
+        let height = self.geometry.payload_height_m(payload);
+        shifted(q, -Vec3::z() * (height - self.cfg.lift_height_m).max(0.0))
+    }
+
+    fn start_descent(&mut self, obs: &Observation) {
+        let to = self.descent_configuration(&obs.robots_m, &obs.payload);
+        let leg = self.leg(&obs.robots_m, to, self.cfg.climb_speed_m_s, obs.now_s);
+        self.stage = Stage::Descend { leg };
+    }
+
+    fn start_set_down(&mut self, obs: &Observation) {
+        let to = self.set_down_configuration(&obs.robots_m, &obs.payload);
+        let leg = self.leg(&obs.robots_m, to, self.cfg.pickup_speed_m_s, obs.now_s);
+        self.detected_since_s = None;
+        self.stage = Stage::SetDown { leg };
+    }
+
+    /// The landing layout around the payload where it rests now; each vehicle aims below the
+    /// height it took off from.
+    fn start_landing(&mut self, obs: &Observation) {
+        let request = LandingRequest::new(&self.config, &self.payload, obs.payload);
+        let outcome = landing_layout(&self.payload, &request, &self.config.workspace);
+        let layout = match outcome {
+            Ok(LandingOutcome::Layout(l)) => l,
+            Ok(LandingOutcome::Infeasible(why)) => {
+                let reason = serde_json::to_string(&why).unwrap_or_default();
+                return self.fault(obs, FailsafeReason::NoLandingLayout { reason });
+            }
+            Err(e) => {
+                let reason = e.to_string();
+                return self.fault(obs, FailsafeReason::NoLandingLayout { reason });
+            }
+        };
+        let to = [0, 1, 2].map(|i| {
+            let spot = layout.vehicles_m[i];
+            Vec3::new(
+                spot.x,
+                spot.y,
+                self.geometry.takeoff_m[i].z - self.cfg.landing_sink_m,
+            )
+        });
+        self.land_to(obs, to);
+    }
+
+    fn land_to(&mut self, obs: &Observation, to: [Vec3; 3]) {
+        let leg = self.leg(&obs.robots_m, to, self.cfg.landing_speed_m_s, obs.now_s);
+        self.stage = Stage::Landing { leg };
+    }
+
+    /// Back down onto the spots the vehicles took off from (cables slack).
+    fn land_home(&mut self, obs: &Observation) {
+        let to = self
+            .geometry
+            .takeoff_m
+            .map(|p| p - Vec3::z() * self.cfg.landing_sink_m);
+        self.land_to(obs, to);
+    }
+
+    fn start_disarm(&mut self, now_s: f64) {
+        self.stage = Stage::Disarm {
+            since_s: now_s,
+            asked_s: [None; 3],
+        };
+    }
+
+    fn disarm(
+        &mut self,
+        obs: &Observation,
+        since_s: f64,
+        asked_s: &mut [Option<f64>; 3],
+        requests: &mut Vec<Request>,
+    ) {
+        let now = obs.now_s;
+        let vehicles = &obs.vehicles[..obs.vehicles.len().min(3)];
+        if vehicles.iter().all(|v| !v.armed) {
+            self.stage = Stage::Done(self.ending.clone());
+            return;
+        }
+        if now - since_s > self.cfg.disarm_timeout_s {
+            let reason = HoldReason::Failsafe(FailsafeReason::DisarmTimeout {
+                vehicles: indices(vehicles, |v| v.armed),
+            });
+            self.reason = Some(reason.clone());
+            self.stage = Stage::Done(Ending {
+                phase: MissionPhase::Failsafe,
+                reason: Some(reason),
+            });
+            return;
+        }
+        for (i, v) in vehicles.iter().enumerate() {
+            if v.armed && asked_s[i].is_none_or(|t| now - t >= DISARM_RETRY_S) {
+                asked_s[i] = Some(now);
+                requests.push(Request::Disarm(i));
+            }
+        }
+    }
+
+    fn check_battery(&mut self, obs: &Observation) {
+        if self.ending.reason.is_some() {
+            return;
+        }
+        let low = obs
+            .vehicles
+            .iter()
+            .take(3)
+            .enumerate()
+            .find_map(|(i, v)| low_battery(v, self.min_battery_pct).map(|l| (i, l)));
+        if let Some((vehicle, (percent, min_pct))) = low {
+            let reason = FailsafeReason::LowBattery {
+                vehicle,
+                percent,
+                min_pct,
+            };
+            self.react(
+                obs,
+                HoldReason::Failsafe(reason),
+                MissionPhase::Failsafe,
+                true,
+            );
+        }
+    }
+
+    fn leg_timeout(&mut self, obs: &Observation, phase: MissionPhase) {
+        let largest_error_m = match &self.stage {
+            Stage::Takeoff { leg, .. }
+            | Stage::Tension { leg }
+            | Stage::Lift { leg }
+            | Stage::Climb { leg }
+            | Stage::Descend { leg }
+            | Stage::SetDown { leg }
+            | Stage::Release { leg }
+            | Stage::Landing { leg } => leg.largest_error_m(&obs.robots_m),
+            _ => f64::NAN,
+        };
+        self.fault(
+            obs,
+            FailsafeReason::LegTimeout {
+                phase,
+                largest_error_m,
+            },
+        );
+    }
+
+    /// A fault of the current stage (a failsafe threshold, a timeout, a command): the stage's
+    /// reaction, ending the mission as `failsafe` once disarmed.
+    pub fn fault(&mut self, obs: &Observation, reason: FailsafeReason) {
+        self.react(
+            obs,
+            HoldReason::Failsafe(reason),
+            MissionPhase::Failsafe,
+            false,
+        );
+    }
+
+    /// The operator's abort: the stage's reaction, ending the mission as `aborted`.
+    pub fn abort(&mut self, obs: &Observation) {
+        self.react(obs, HoldReason::Aborted, MissionPhase::Aborted, false);
+    }
+
+    /// The reaction of the current stage to `reason`, the mission ending in `phase` once the
+    /// team is disarmed. `land`: set down and land even when flying (a low battery).
+    fn react(&mut self, obs: &Observation, reason: HoldReason, phase: MissionPhase, land: bool) {
+        if matches!(self.stage, Stage::Done(_)) {
+            return;
+        }
+        // On the floor before anything flew, a fault is a failed start.
+        let phase = match (&self.stage, phase) {
+            (Stage::Arming { .. }, MissionPhase::Failsafe) => MissionPhase::Failed,
+            (_, p) => p,
+        };
+        if self.ending.reason.is_none() {
+            self.ending = Ending {
+                phase,
+                reason: Some(reason.clone()),
+            };
+        }
+        self.reason = Some(reason);
+        let resume = match &self.stage {
+            Stage::Climb { .. } => Some(Resume::Climb),
+            Stage::Following => Some(Resume::Following),
+            Stage::Descend { .. } => Some(Resume::Descend),
+            _ => None,
+        };
+        match (&self.stage, resume) {
+            (Stage::Arming { .. }, _) => self.start_disarm(obs.now_s),
+            (Stage::Takeoff { .. } | Stage::Tension { .. }, _) => self.land_home(obs),
+            (Stage::Lift { .. }, _) => self.start_set_down(obs),
+            (Stage::SetDown { .. }, _) if land => {}
+            (Stage::SetDown { .. }, _) => self.hold(obs, Resume::Descend),
+            (Stage::Holding { .. }, _) if land => self.start_descent(obs),
+            (_, Some(_)) if land => self.start_descent(obs),
+            (_, Some(r)) => self.hold(obs, r),
+            // Release, landing, disarm, holding: carry on.
+            _ => {}
+        }
+    }
+
+    fn fail_on_floor(&mut self, reason: HoldReason, now_s: f64) {
+        self.ending = Ending {
+            phase: MissionPhase::Failed,
+            reason: Some(reason.clone()),
+        };
+        self.reason = Some(reason);
+        self.start_disarm(now_s);
+    }
+
+    /// The team holds where it is.
+    fn hold(&mut self, obs: &Observation, resume: Resume) {
+        let q = obs.robots_m;
+        self.stage = Stage::Holding {
+            hold: Leg::new(q, q, 1.0, obs.now_s),
+            resume,
+        };
+    }
+
+    /// The operator's resume of a hold: back to what it interrupted, from where the team is.
+    /// The mission's ending is completed again. False when not holding.
+    pub fn resume(&mut self, obs: &Observation) -> bool {
+        let Stage::Holding { resume, .. } = self.stage else {
+            return false;
+        };
+        self.ending = Ending::completed();
+        match resume {
+            Resume::Climb => {
+                let leg = self.leg(
+                    &obs.robots_m,
+                    self.geometry.start_m,
+                    self.cfg.climb_speed_m_s,
+                    obs.now_s,
+                );
+                self.stage = Stage::Climb { leg };
+            }
+            Resume::Following => self.stage = Stage::Following,
+            Resume::Descend => self.start_descent(obs),
+        }
+        true
+    }
+
+    /// The operator's choice to set the payload down where it is and land. False when not
+    /// holding.
+    pub fn land(&mut self, obs: &Observation) -> bool {
+        if !matches!(self.stage, Stage::Holding { .. }) {
+            return false;
+        }
+        self.start_descent(obs);
+        true
+    }
+
+    /// The end of the plan's following: down towards the floor below the plan's last
+    /// configuration (the executor calls it when the following completes).
+    pub fn finish_following(&mut self, obs: &Observation) {
+        if self.stage == Stage::Following {
+            self.start_descent(obs);
+        }
+    }
+}
+
+/// Team indices of the vehicles for which `pick` holds.
+fn indices(vehicles: &[VehicleState], pick: impl Fn(&VehicleState) -> bool) -> Vec<usize> {
+    vehicles
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| pick(v))
+        .map(|(i, _)| i)
+        .collect()
+}
