@@ -564,7 +564,7 @@ mod tests {
             names([LinkState::Waiting, LinkState::Connected, LinkState::Lost])
         );
         let phases = values(&s["MissionPhase"]);
-        assert_eq!(phases.len(), 10, "{phases:?}");
+        assert_eq!(phases.len(), 21, "{phases:?}");
         for p in phases {
             serde_json::from_value::<MissionPhase>(Value::String(p)).unwrap();
         }

@@ -305,6 +305,17 @@ impl Stage {
     }
 }
 
+/// What a reaction answers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Why {
+    /// A failsafe threshold, a timeout, a refused command.
+    Fault,
+    /// The operator's abort.
+    Abort,
+    /// A battery below `mission.min_battery_pct`: set down and land.
+    Battery,
+}
+
 /// A mission from the ground. See the module documentation.
 #[derive(Debug, Clone)]
 pub struct GroundFlight {
@@ -785,10 +796,11 @@ impl GroundFlight {
                 vehicles: indices(vehicles, |v| v.armed),
             });
             self.reason = Some(reason.clone());
-            self.stage = Stage::Done(Ending {
+            self.ending = Ending {
                 phase: MissionPhase::Failsafe,
                 reason: Some(reason),
-            });
+            };
+            self.stage = Stage::Done(self.ending.clone());
             return;
         }
         for (i, v) in vehicles.iter().enumerate() {
@@ -815,12 +827,7 @@ impl GroundFlight {
                 percent,
                 min_pct,
             };
-            self.react(
-                obs,
-                HoldReason::Failsafe(reason),
-                MissionPhase::Failsafe,
-                true,
-            );
+            self.react(obs, HoldReason::Failsafe(reason), Why::Battery);
         }
     }
 
@@ -848,29 +855,25 @@ impl GroundFlight {
     /// A fault of the current stage (a failsafe threshold, a timeout, a command): the stage's
     /// reaction, ending the mission as `failsafe` once disarmed.
     pub fn fault(&mut self, obs: &Observation, reason: FailsafeReason) {
-        self.react(
-            obs,
-            HoldReason::Failsafe(reason),
-            MissionPhase::Failsafe,
-            false,
-        );
+        self.react(obs, HoldReason::Failsafe(reason), Why::Fault);
     }
 
     /// The operator's abort: the stage's reaction, ending the mission as `aborted`.
     pub fn abort(&mut self, obs: &Observation) {
-        self.react(obs, HoldReason::Aborted, MissionPhase::Aborted, false);
+        self.react(obs, HoldReason::Aborted, Why::Abort);
     }
 
-    /// The reaction of the current stage to `reason`, the mission ending in `phase` once the
-    /// team is disarmed. `land`: set down and land even when flying (a low battery).
-    fn react(&mut self, obs: &Observation, reason: HoldReason, phase: MissionPhase, land: bool) {
+    /// The reaction of the current stage to `reason` (see the module documentation); the
+    /// mission ends as `why` says once the team is disarmed.
+    fn react(&mut self, obs: &Observation, reason: HoldReason, why: Why) {
         if matches!(self.stage, Stage::Done(_)) {
             return;
         }
         // On the floor before anything flew, a fault is a failed start.
-        let phase = match (&self.stage, phase) {
-            (Stage::Arming { .. }, MissionPhase::Failsafe) => MissionPhase::Failed,
-            (_, p) => p,
+        let phase = match (&self.stage, why) {
+            (_, Why::Abort) => MissionPhase::Aborted,
+            (Stage::Arming { .. }, _) => MissionPhase::Failed,
+            _ => MissionPhase::Failsafe,
         };
         if self.ending.reason.is_none() {
             self.ending = Ending {
@@ -879,22 +882,19 @@ impl GroundFlight {
             };
         }
         self.reason = Some(reason);
-        let resume = match &self.stage {
-            Stage::Climb { .. } => Some(Resume::Climb),
-            Stage::Following => Some(Resume::Following),
-            Stage::Descend { .. } => Some(Resume::Descend),
-            _ => None,
-        };
-        match (&self.stage, resume) {
+        match (&self.stage, why) {
             (Stage::Arming { .. }, _) => self.start_disarm(obs.now_s),
             (Stage::Takeoff { .. } | Stage::Tension { .. }, _) => self.land_home(obs),
             (Stage::Lift { .. }, _) => self.start_set_down(obs),
-            (Stage::SetDown { .. }, _) if land => {}
-            (Stage::SetDown { .. }, _) => self.hold(obs, Resume::Descend),
-            (Stage::Holding { .. }, _) if land => self.start_descent(obs),
-            (_, Some(_)) if land => self.start_descent(obs),
-            (_, Some(r)) => self.hold(obs, r),
-            // Release, landing, disarm, holding: carry on.
+            // A set-down that went wrong holds; an abort or a low battery carries it on.
+            (Stage::SetDown { .. }, Why::Fault) => self.hold(obs, Resume::Descend),
+            (Stage::Climb { .. } | Stage::Following | Stage::Holding { .. }, Why::Battery) => {
+                self.start_descent(obs)
+            }
+            (Stage::Climb { .. }, Why::Fault | Why::Abort) => self.hold(obs, Resume::Climb),
+            (Stage::Following, Why::Fault | Why::Abort) => self.hold(obs, Resume::Following),
+            (Stage::Descend { .. }, Why::Fault | Why::Abort) => self.hold(obs, Resume::Descend),
+            // Descend (low battery), set-down, release, landing, disarm, holding: carry on.
             _ => {}
         }
     }
@@ -967,4 +967,636 @@ fn indices(vehicles: &[VehicleState], pick: impl Fn(&VehicleState) -> bool) -> V
         .filter(|(_, v)| pick(v))
         .map(|(i, _)| i)
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gateway::registry::LinkState;
+    use nalgebra::Rotation3;
+
+    /// The team as the tests see it: synthetic vehicles, robots and payload.
+    struct Team {
+        config: Config,
+        payload: Payload,
+        vehicles: Vec<VehicleState>,
+        q: [Vec3; 3],
+        pose: Pose,
+        calibrated: [bool; 3],
+        /// The geometry of the team as it started.
+        at_rest: GroundGeometry,
+    }
+
+    fn level(x: f64, y: f64, z: f64) -> Pose {
+        Pose {
+            position_m: Vec3::new(x, y, z),
+            world_from_body: Rotation3::identity(),
+        }
+    }
+
+    impl Team {
+        /// Disarmed in HOLD on the floor around the payload resting at the origin.
+        fn on_the_floor() -> Team {
+            let config = Config::default();
+            let payload = Payload::from_config(&config.payload);
+            let floor = config.workspace.min_m[2];
+            let pose = level(0.0, 0.0, floor);
+            let p = payload.attachments_world(&pose);
+            let q = p.map(|a| {
+                let out = Vec3::new(a.x, a.y, 0.0).normalize();
+                Vec3::new(a.x, a.y, floor) + out * 0.6
+            });
+            let vehicles = (0..3)
+                .map(|i| {
+                    let mut v = VehicleState::new(i, i as u8 + 1);
+                    v.link = LinkState::Connected;
+                    v.mode = Some(Px4Mode::Hold);
+                    v.battery_percent = Some(90.0);
+                    v
+                })
+                .collect();
+            let mut team = Team {
+                at_rest: GroundGeometry::new(&payload, pose, q, q, &pose, &config.mission.ground),
+                config,
+                payload,
+                vehicles,
+                q,
+                pose,
+                calibrated: [false; 3],
+            };
+            team.at_rest = team.geometry().unwrap();
+            team
+        }
+
+        /// The plan's start: the taut configuration over a payload 1 m up, cables vertical.
+        fn plan_start(&self) -> ([Vec3; 3], Pose) {
+            let pose = level(0.0, 0.0, 1.0);
+            let p = self.payload.attachments_world(&pose);
+            let l = self.payload.cable_lengths_m();
+            ([0, 1, 2].map(|i| p[i] + Vec3::z() * l[i]), pose)
+        }
+
+        fn geometry(&self) -> Result<GroundGeometry, PreflightFailure> {
+            let (start, start_pose) = self.plan_start();
+            ground_preflight(
+                &self.config,
+                &self.payload,
+                &self.vehicles,
+                self.q,
+                self.pose,
+                start,
+                &start_pose,
+            )
+        }
+
+        fn flight(&self, now_s: f64) -> GroundFlight {
+            GroundFlight::new(&self.config, &self.payload, self.at_rest, now_s)
+        }
+
+        fn obs(&self, now_s: f64) -> Observation<'_> {
+            Observation {
+                now_s,
+                vehicles: &self.vehicles,
+                robots_m: self.q,
+                payload: self.pose,
+                calibrated: self.calibrated,
+            }
+        }
+
+        fn step(&self, f: &mut GroundFlight, now_s: f64) -> Guidance {
+            f.step(&self.obs(now_s))
+        }
+
+        fn modes(&mut self, mode: Px4Mode) {
+            self.vehicles.iter_mut().for_each(|v| v.mode = Some(mode));
+        }
+
+        fn armed(&mut self, armed: bool) {
+            self.vehicles.iter_mut().for_each(|v| v.armed = armed);
+        }
+
+        /// The robots at the end of the current stage's leg.
+        fn at_leg_end(&mut self, f: &GroundFlight) {
+            self.q = leg_of(f).to_m;
+        }
+
+        /// Steps at `t` and `t + settle_s`: a leg the robots are at the end of is done.
+        fn settle(&self, f: &mut GroundFlight) -> Guidance {
+            let t = leg_end(f);
+            self.step(f, t);
+            self.step(f, t + self.config.mission.ground.settle_s + 1e-6)
+        }
+
+        fn payload_up(&mut self, height_m: f64) {
+            self.pose.position_m.z = self.config.workspace.min_m[2] + height_m;
+        }
+    }
+
+    /// Just after the current leg's schedule ran out (s).
+    fn leg_end(f: &GroundFlight) -> f64 {
+        let leg = leg_of(f);
+        leg.start_s + leg.duration_s + 1e-6
+    }
+
+    fn leg_of(f: &GroundFlight) -> Leg {
+        match f.stage() {
+            Stage::Takeoff { leg, .. }
+            | Stage::Tension { leg }
+            | Stage::Lift { leg }
+            | Stage::Climb { leg }
+            | Stage::Descend { leg }
+            | Stage::SetDown { leg }
+            | Stage::Release { leg }
+            | Stage::Landing { leg }
+            | Stage::Holding { hold: leg, .. } => *leg,
+            s => panic!("no leg in {s:?}"),
+        }
+    }
+
+    fn reason(f: &GroundFlight) -> Option<FailsafeReason> {
+        match f.ending_reason() {
+            Some(HoldReason::Failsafe(r)) => Some(r.clone()),
+            _ => None,
+        }
+    }
+
+    /// A flight armed and taking off at t = 10 s.
+    fn taking_off(team: &mut Team) -> GroundFlight {
+        let mut f = team.flight(0.0);
+        team.step(&mut f, 2.0);
+        team.modes(Px4Mode::Offboard);
+        team.step(&mut f, 3.0);
+        team.armed(true);
+        team.step(&mut f, 4.0);
+        assert_eq!(f.phase(), MissionPhase::Takeoff);
+        f
+    }
+
+    /// A flight whose stage is `stage`, the team armed in OFFBOARD.
+    fn in_stage(team: &mut Team, stage: Stage) -> GroundFlight {
+        let mut f = team.flight(0.0);
+        team.modes(Px4Mode::Offboard);
+        team.armed(true);
+        f.stage = stage;
+        f
+    }
+
+    fn leg_to(team: &Team, to: [Vec3; 3], t: f64) -> Leg {
+        Leg::new(team.q, to, 0.2, t)
+    }
+
+    #[test]
+    fn preflight_wants_every_body_on_the_floor_disarmed_and_charged() {
+        let team = Team::on_the_floor();
+        let g = team.geometry().unwrap();
+        // Taut over the resting payload with the plan's cable directions, slack below.
+        let p = team.payload.attachments_world(&team.pose);
+        for i in 0..3 {
+            let l = team.payload.cable_lengths_m()[i];
+            assert!(((g.taut_m[i] - p[i]).norm() - l).abs() < 1e-9);
+            let drop = team.config.mission.ground.pretension_drop_m;
+            assert!((g.taut_m[i].z - g.pretension_m[i].z - drop).abs() < 1e-12);
+        }
+        let tol = team.config.mission.start_tolerance_m;
+        let mut t = Team::on_the_floor();
+        t.payload_up(tol + 0.1);
+        assert!(matches!(
+            t.geometry(),
+            Err(PreflightFailure::NotOnTheFloor { robot: None, .. })
+        ));
+        let mut t = Team::on_the_floor();
+        t.q[2].z += tol + 0.1;
+        assert!(matches!(
+            t.geometry(),
+            Err(PreflightFailure::NotOnTheFloor { robot: Some(2), .. })
+        ));
+        let mut t = Team::on_the_floor();
+        t.vehicles[1].armed = true;
+        assert_eq!(
+            t.geometry(),
+            Err(PreflightFailure::AlreadyArmed { vehicle: 1 })
+        );
+        let mut t = Team::on_the_floor();
+        t.config.mission.min_battery_pct = 30.0;
+        t.vehicles[0].battery_percent = Some(25.0);
+        assert!(matches!(
+            t.geometry(),
+            Err(PreflightFailure::LowBattery { vehicle: 0, .. })
+        ));
+        // 0 %: never judged.
+        t.config.mission.min_battery_pct = 0.0;
+        assert!(t.geometry().is_ok());
+    }
+
+    #[test]
+    fn arming_streams_then_asks_offboard_while_disarmed_then_arms_then_takes_off() {
+        let mut team = Team::on_the_floor();
+        let mut f = team.flight(0.0);
+        let stream = team.config.mission.ground.stream_before_offboard_s;
+        let g = team.step(&mut f, 0.5 * stream);
+        assert_eq!(g.motion, Motion::Idle);
+        assert_eq!(g.cables, Cables::Slack);
+        assert!(g.requests.is_empty());
+        let g = team.step(&mut f, stream);
+        assert_eq!(
+            g.requests,
+            (0..3).map(Request::Offboard).collect::<Vec<_>>()
+        );
+        assert!(matches!(
+            f.stage(),
+            Stage::Arming {
+                step: ArmingStep::EnteringOffboard { .. },
+                ..
+            }
+        ));
+        // Not every vehicle in OFFBOARD: no arming yet.
+        team.vehicles[0].mode = Some(Px4Mode::Offboard);
+        assert!(team.step(&mut f, stream + 0.5).requests.is_empty());
+        team.modes(Px4Mode::Offboard);
+        let g = team.step(&mut f, stream + 1.0);
+        assert_eq!(g.requests, (0..3).map(Request::Arm).collect::<Vec<_>>());
+        team.vehicles[2].armed = true;
+        team.step(&mut f, stream + 1.5);
+        assert_eq!(f.phase(), MissionPhase::Arming);
+        team.armed(true);
+        let g = team.step(&mut f, stream + 2.0);
+        assert_eq!(f.phase(), MissionPhase::Takeoff);
+        let Motion::Move(u) = g.motion else {
+            panic!("{:?}", g.motion)
+        };
+        assert!(u.iter().all(|v| v.z > 0.0), "up from the floor: {u:?}");
+        assert_eq!(leg_of(&f).to_m, f.geometry().pretension_m);
+    }
+
+    #[test]
+    fn arming_that_times_out_disarms_and_fails() {
+        let mut team = Team::on_the_floor();
+        let mut f = team.flight(0.0);
+        let g = &team.config.mission.ground;
+        let limit = g.stream_before_offboard_s + g.arming_timeout_s;
+        team.step(&mut f, 1.5);
+        team.vehicles[0].mode = Some(Px4Mode::Offboard);
+        team.step(&mut f, limit + 0.1);
+        assert_eq!(f.phase(), MissionPhase::Disarm);
+        assert_eq!(
+            f.ending_reason(),
+            Some(&HoldReason::Preflight(PreflightFailure::NotInOffboard {
+                vehicles: vec![1, 2]
+            }))
+        );
+        // Nobody armed: over at once, failed.
+        team.step(&mut f, limit + 0.2);
+        assert_eq!(f.phase(), MissionPhase::Failed);
+        // Armed but not all: NotArmed.
+        let mut team = Team::on_the_floor();
+        let mut f = team.flight(0.0);
+        team.step(&mut f, 1.5);
+        team.modes(Px4Mode::Offboard);
+        team.step(&mut f, 2.0);
+        team.vehicles[1].armed = true;
+        team.step(&mut f, limit + 0.1);
+        assert_eq!(
+            f.ending_reason(),
+            Some(&HoldReason::Preflight(PreflightFailure::NotArmed {
+                vehicles: vec![0, 2]
+            }))
+        );
+        let g = team.step(&mut f, limit + 0.2);
+        assert_eq!(g.requests, vec![Request::Disarm(1)]);
+    }
+
+    #[test]
+    fn takeoff_hovers_until_every_hover_thrust_is_estimated_then_tensions() {
+        let mut team = Team::on_the_floor();
+        let mut f = taking_off(&mut team);
+        team.at_leg_end(&f);
+        let g = team.settle(&mut f);
+        assert!(g.calibrate, "hovering with slack cables: calibrating");
+        assert_eq!(g.cables, Cables::Slack);
+        assert_eq!(f.phase(), MissionPhase::Takeoff);
+        team.calibrated = [true, true, false];
+        team.step(&mut f, 30.0);
+        assert_eq!(f.phase(), MissionPhase::Takeoff);
+        team.calibrated = [true; 3];
+        let g = team.step(&mut f, 31.0);
+        assert_eq!(f.phase(), MissionPhase::Tension);
+        assert_eq!(g.cables, Cables::Floor);
+        assert!(!g.calibrate);
+        assert_eq!(leg_of(&f).to_m, f.geometry().taut_m);
+    }
+
+    #[test]
+    fn a_takeoff_without_hover_estimates_lands_back_where_it_took_off() {
+        let mut team = Team::on_the_floor();
+        let mut f = taking_off(&mut team);
+        team.at_leg_end(&f);
+        team.settle(&mut f);
+        let Stage::Takeoff {
+            hover_since_s: Some(since),
+            ..
+        } = *f.stage()
+        else {
+            panic!("{:?}", f.stage())
+        };
+        team.calibrated = [true, false, true];
+        team.step(
+            &mut f,
+            since + team.config.mission.ground.calibration_timeout_s + 0.1,
+        );
+        assert_eq!(f.phase(), MissionPhase::Landing);
+        assert_eq!(
+            reason(&f),
+            Some(FailsafeReason::CalibrationTimeout { vehicles: vec![1] })
+        );
+        let sink = team.config.mission.ground.landing_sink_m;
+        let home = f.geometry().takeoff_m;
+        for (to, from) in leg_of(&f).to_m.iter().zip(&home) {
+            assert!((to - (from - Vec3::z() * sink)).norm() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn a_takeoff_leg_that_never_arrives_times_out_into_landing() {
+        let mut team = Team::on_the_floor();
+        let mut f = taking_off(&mut team);
+        let leg = leg_of(&f);
+        let late = leg.start_s + leg.duration_s + team.config.mission.ground.leg_timeout_s + 0.1;
+        team.step(&mut f, late);
+        assert_eq!(f.phase(), MissionPhase::Landing);
+        assert!(matches!(
+            reason(&f),
+            Some(FailsafeReason::LegTimeout {
+                phase: MissionPhase::Takeoff,
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn tension_then_lift_detected_in_motion_capture_then_climb_to_the_start() {
+        let mut team = Team::on_the_floor();
+        let taut = team.geometry().unwrap().taut_m;
+        let leg = leg_to(&team, taut, 0.0);
+        let mut f = in_stage(&mut team, Stage::Tension { leg });
+        team.at_leg_end(&f);
+        team.settle(&mut f);
+        assert_eq!(f.phase(), MissionPhase::Lift);
+        let h = team.config.mission.ground.lift_height_m;
+        assert!((leg_of(&f).to_m[0].z - taut[0].z - h).abs() < 1e-12);
+        team.at_leg_end(&f);
+        // The payload lifted, for the persistence.
+        team.payload_up(2.0 * team.config.mission.ground.lift_detect_m);
+        let t0 = leg_end(&f);
+        team.step(&mut f, t0);
+        team.step(&mut f, t0 + 2.0);
+        assert_eq!(f.phase(), MissionPhase::Climb);
+        assert_eq!(f.stage().cables(), Cables::Hanging);
+        let (start, _) = team.plan_start();
+        assert_eq!(leg_of(&f).to_m, start);
+        team.at_leg_end(&f);
+        let g = team.settle(&mut f);
+        assert_eq!(f.phase(), MissionPhase::Following);
+        assert_eq!(g.motion, Motion::Follow);
+        assert!(f.ending_reason().is_none());
+    }
+
+    #[test]
+    fn a_lift_that_leaves_the_payload_on_the_floor_sets_it_down_again() {
+        let mut team = Team::on_the_floor();
+        let leg = leg_to(&team, team.q, 0.0);
+        let mut f = in_stage(&mut team, Stage::Lift { leg });
+        team.settle(&mut f);
+        assert_eq!(f.phase(), MissionPhase::SetDown);
+        assert!(matches!(
+            reason(&f),
+            Some(FailsafeReason::PayloadNotDetected {
+                phase: MissionPhase::Lift,
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn the_end_of_the_plan_descends_sets_down_releases_lands_and_disarms() {
+        let mut team = Team::on_the_floor();
+        let mut f = in_stage(&mut team, Stage::Following);
+        let (start, start_pose) = team.plan_start();
+        team.q = start;
+        team.pose = start_pose;
+        f.finish_following(&team.obs(100.0));
+        assert_eq!(f.phase(), MissionPhase::Descend);
+        let g = &team.config.mission.ground;
+        let (lift_h, detect, drop) = (g.lift_height_m, g.set_down_detect_m, g.pretension_drop_m);
+        // Down to lift_height above the set-down configuration.
+        let to = leg_of(&f).to_m;
+        assert!((start[0].z - to[0].z - (1.0 - lift_h)).abs() < 1e-9);
+        team.at_leg_end(&f);
+        team.payload_up(lift_h);
+        team.settle(&mut f);
+        assert_eq!(f.phase(), MissionPhase::SetDown);
+        assert_eq!(f.stage().cables(), Cables::Floor);
+        let to = leg_of(&f).to_m;
+        assert!((start[0].z - to[0].z - (1.0 + detect)).abs() < 1e-9);
+        team.at_leg_end(&f);
+        team.payload_up(0.0);
+        let t = leg_end(&f);
+        team.step(&mut f, t);
+        team.step(&mut f, t + 2.0);
+        assert_eq!(f.phase(), MissionPhase::Release);
+        assert!((team.q[0].z - leg_of(&f).to_m[0].z - drop).abs() < 1e-9);
+        team.at_leg_end(&f);
+        team.settle(&mut f);
+        assert_eq!(f.phase(), MissionPhase::Landing);
+        assert_eq!(f.stage().cables(), Cables::Slack);
+        // Onto the floor at the landing layout: every spot off the plate, within reach.
+        let to = leg_of(&f).to_m;
+        let p = team.payload.attachments_world(&team.pose);
+        for i in 0..3 {
+            let l = team.payload.cable_lengths_m()[i];
+            let flat = Vec3::new(to[i].x - p[i].x, to[i].y - p[i].y, 0.0).norm();
+            assert!(
+                flat < l && flat > 0.1,
+                "spot {i} {flat} m from its attachment"
+            );
+        }
+        // Still above the floor: landing goes on.
+        let t = leg_end(&f);
+        team.step(&mut f, t);
+        assert_eq!(f.phase(), MissionPhase::Landing);
+        team.q = [0, 1, 2].map(|i| Vec3::new(to[i].x, to[i].y, f.geometry().takeoff_m[i].z));
+        let g = team.step(&mut f, t + 0.1);
+        assert_eq!(f.phase(), MissionPhase::Disarm);
+        assert_eq!(g.motion, Motion::Idle);
+        let g = team.step(&mut f, t + 0.2);
+        assert_eq!(g.requests, (0..3).map(Request::Disarm).collect::<Vec<_>>());
+        // Asked again only after DISARM_RETRY_S.
+        assert!(team.step(&mut f, t + 0.3).requests.is_empty());
+        team.vehicles[0].armed = false;
+        team.vehicles[2].armed = false;
+        let g = team.step(&mut f, t + 0.2 + DISARM_RETRY_S);
+        assert_eq!(g.requests, vec![Request::Disarm(1)]);
+        team.armed(false);
+        team.step(&mut f, t + 2.0);
+        assert_eq!(f.phase(), MissionPhase::Completed);
+        assert!(f.ending_reason().is_none());
+    }
+
+    #[test]
+    fn a_set_down_that_never_touches_holds_and_a_disarm_that_never_comes_is_a_failsafe() {
+        let mut team = Team::on_the_floor();
+        team.payload_up(0.5);
+        let leg = leg_to(&team, team.q, 0.0);
+        let mut f = in_stage(&mut team, Stage::SetDown { leg });
+        team.settle(&mut f);
+        assert_eq!(f.phase(), MissionPhase::Holding);
+        assert!(matches!(
+            reason(&f),
+            Some(FailsafeReason::PayloadNotDetected {
+                phase: MissionPhase::SetDown,
+                ..
+            })
+        ));
+        // Resumed: the descent again.
+        assert!(f.resume(&team.obs(10.0)));
+        assert_eq!(f.phase(), MissionPhase::Descend);
+        // Disarm refused for good.
+        let mut f = in_stage(
+            &mut team,
+            Stage::Disarm {
+                since_s: 0.0,
+                asked_s: [None; 3],
+            },
+        );
+        team.vehicles[0].armed = false;
+        team.step(&mut f, team.config.mission.ground.disarm_timeout_s + 0.1);
+        assert_eq!(f.phase(), MissionPhase::Failsafe);
+        assert_eq!(
+            reason(&f),
+            Some(FailsafeReason::DisarmTimeout {
+                vehicles: vec![1, 2]
+            })
+        );
+    }
+
+    #[test]
+    fn aborts_per_phase() {
+        let mut team = Team::on_the_floor();
+        let q = team.q;
+        let leg = leg_to(&team, q, 0.0);
+        let cases = [
+            (
+                Stage::Takeoff {
+                    leg,
+                    hover_since_s: None,
+                },
+                MissionPhase::Landing,
+            ),
+            (Stage::Tension { leg }, MissionPhase::Landing),
+            (Stage::Lift { leg }, MissionPhase::SetDown),
+            (Stage::Climb { leg }, MissionPhase::Holding),
+            (Stage::Following, MissionPhase::Holding),
+            (Stage::Descend { leg }, MissionPhase::Holding),
+            (Stage::SetDown { leg }, MissionPhase::SetDown),
+            (Stage::Release { leg }, MissionPhase::Release),
+            (Stage::Landing { leg }, MissionPhase::Landing),
+            (
+                Stage::Disarm {
+                    since_s: 0.0,
+                    asked_s: [None; 3],
+                },
+                MissionPhase::Disarm,
+            ),
+        ];
+        for (stage, then) in cases {
+            let from = stage.phase();
+            let mut f = in_stage(&mut team, stage);
+            f.abort(&team.obs(1.0));
+            assert_eq!(f.phase(), then, "abort in {from}");
+            assert_eq!(f.ending_reason(), Some(&HoldReason::Aborted), "{from}");
+            assert_eq!(f.take_reason(), Some(HoldReason::Aborted));
+        }
+        // On the floor while arming: disarm, and the mission ends aborted.
+        let mut f = team.flight(0.0);
+        team.armed(false);
+        f.abort(&team.obs(1.0));
+        assert_eq!(f.phase(), MissionPhase::Disarm);
+        team.step(&mut f, 1.1);
+        assert_eq!(f.phase(), MissionPhase::Aborted);
+        // Done: nothing more.
+        f.abort(&team.obs(2.0));
+        assert_eq!(f.phase(), MissionPhase::Aborted);
+    }
+
+    #[test]
+    fn a_hold_in_the_air_resumes_or_sets_down_and_lands_on_the_operators_word() {
+        let mut team = Team::on_the_floor();
+        let mut f = in_stage(&mut team, Stage::Following);
+        assert!(!f.resume(&team.obs(0.0)), "not holding");
+        assert!(!f.land(&team.obs(0.0)), "not holding");
+        f.fault(
+            &team.obs(1.0),
+            FailsafeReason::ConeMargin {
+                margin: Some(-0.2),
+                min_margin: -0.05,
+            },
+        );
+        assert_eq!(f.phase(), MissionPhase::Holding);
+        let g = team.step(&mut f, 2.0);
+        let Motion::Move(u) = g.motion else {
+            panic!("{:?}", g.motion)
+        };
+        assert!(u.iter().all(|v| v.norm() < 1e-12), "holds where it is");
+        assert_eq!(g.cables, Cables::Hanging);
+        assert!(f.resume(&team.obs(3.0)));
+        assert_eq!(f.phase(), MissionPhase::Following);
+        assert!(f.ending_reason().is_none(), "resumed: completes again");
+        // Held from the climb: resumes the climb; or lands.
+        let leg = leg_to(&team, team.q, 0.0);
+        let mut f = in_stage(&mut team, Stage::Climb { leg });
+        f.abort(&team.obs(1.0));
+        assert_eq!(f.phase(), MissionPhase::Holding);
+        assert!(f.land(&team.obs(2.0)));
+        assert_eq!(f.phase(), MissionPhase::Descend);
+        assert_eq!(f.ending_reason(), Some(&HoldReason::Aborted));
+    }
+
+    #[test]
+    fn a_low_battery_sets_the_payload_down_and_lands() {
+        let mut team = Team::on_the_floor();
+        team.config.mission.min_battery_pct = 20.0;
+        let mut f = in_stage(&mut team, Stage::Following);
+        team.step(&mut f, 1.0);
+        assert_eq!(f.phase(), MissionPhase::Following);
+        team.vehicles[2].battery_percent = Some(15.0);
+        team.payload_up(1.0);
+        team.step(&mut f, 2.0);
+        assert_eq!(f.phase(), MissionPhase::Descend);
+        assert_eq!(
+            reason(&f),
+            Some(FailsafeReason::LowBattery {
+                vehicle: 2,
+                percent: 15.0,
+                min_pct: 20.0
+            })
+        );
+        // Once: the descent is not restarted at every step.
+        let leg = leg_of(&f);
+        team.step(&mut f, 3.0);
+        assert_eq!(leg_of(&f), leg);
+        // Holding: set down and land rather than wait.
+        let leg = leg_to(&team, team.q, 0.0);
+        let mut f = in_stage(
+            &mut team,
+            Stage::Holding {
+                hold: leg,
+                resume: Resume::Following,
+            },
+        );
+        team.step(&mut f, 1.0);
+        assert_eq!(f.phase(), MissionPhase::Descend);
+        // Lifting: set down.
+        let mut f = in_stage(&mut team, Stage::Lift { leg });
+        team.step(&mut f, 1.0);
+        assert_eq!(f.phase(), MissionPhase::SetDown);
+    }
 }
