@@ -443,7 +443,7 @@ impl MissionExecutor {
 
     /// The operator's abort: the team holds where it is.
     pub fn abort(&mut self, now_s: f64) {
-        if self.phase.is_final() || (self.from_ground() && self.ground_abort(now_s)) {
+        if self.phase.is_final() || (self.starts_on_ground() && self.ground_abort(now_s)) {
             return;
         }
         self.hold_team(MissionPhase::Aborted, Some(HoldReason::Aborted), now_s);
@@ -451,7 +451,7 @@ impl MissionExecutor {
 
     /// The team failsafe: every vehicle holds, for `reason`.
     fn failsafe(&mut self, reason: FailsafeReason, now_s: f64) {
-        let reason = match self.from_ground() {
+        let reason = match self.starts_on_ground() {
             true => match self.ground_failsafe(reason, now_s) {
                 Some(r) => r,
                 None => return,
@@ -539,7 +539,7 @@ impl MissionExecutor {
             self.enter(MissionPhase::Preflight, now_s, None);
         }
         self.feed_estimator(mocap);
-        if self.from_ground() {
+        if self.starts_on_ground() {
             self.ground_tick(now_s, dt_s, vehicles, mocap, out);
         } else {
             self.hover_tick(now_s, dt_s, vehicles, mocap, out);
@@ -997,7 +997,7 @@ impl MissionExecutor {
                     timed_out: !within,
                 },
             );
-            if self.from_ground() {
+            if self.starts_on_ground() {
                 self.ground_finish_following(now_s);
             } else {
                 self.hold_team(MissionPhase::Completed, None, now_s);

@@ -72,7 +72,7 @@ impl GroundState {
 
 impl MissionExecutor {
     /// True when this mission starts from the ground.
-    pub(super) fn from_ground(&self) -> bool {
+    pub(super) fn starts_on_ground(&self) -> bool {
         self.ground.is_some()
     }
 
@@ -315,13 +315,23 @@ impl MissionExecutor {
                     .and_then(|g| g.floor.as_mut())
                     .and_then(|f| f.solve(q, Some(pose)).ok())
                     .and_then(|r| r.equilibrium);
-                match eq {
-                    Some(eq) => (
-                        cable_forces_on_robots_n(&eq.attachments_m, q, &eq.tensions_n),
-                        eq.tensions_n,
-                    ),
-                    None => ([Vec3::zeros(); 3], [0.0; 3]),
-                }
+                let Some(eq) = eq else {
+                    return ([Vec3::zeros(); 3], [0.0; 3]);
+                };
+                // The floor problem lets the plate tilt up to taut cables; a cable measured slack
+                // (robot closer to its attachment on the measured plate than its length by
+                // more than the failsafe's tolerance) carries nothing whatever it says.
+                let measured = self.payload.attachments_world(pose);
+                let lengths = self.payload.cable_lengths_m();
+                let tol = self.config.failsafe.slack_tolerance_m;
+                let tensions = [0, 1, 2].map(|i| {
+                    let slack = (q[i] - measured[i]).norm() < lengths[i] - tol;
+                    if slack { 0.0 } else { eq.tensions_n[i] }
+                });
+                (
+                    cable_forces_on_robots_n(&eq.attachments_m, q, &tensions),
+                    tensions,
+                )
             }
             Cables::Hanging => {
                 let attachments = self.payload.attachments_world(pose);
@@ -491,6 +501,9 @@ impl MissionExecutor {
 
     /// The end of the following: the descent.
     pub(super) fn ground_finish_following(&mut self, now_s: f64) {
-        self.with_ground(now_s, |f, obs| f.finish_following(obs));
+        let last = self.plan.waypoints[self.plan.waypoints.len() - 1]
+            .pose
+            .to_pose();
+        self.with_ground(now_s, |f, obs| f.finish_following(obs, last.position_m));
     }
 }

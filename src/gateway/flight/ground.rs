@@ -25,12 +25,14 @@
 
 use super::leg::{Leg, LegState, shifted};
 use crate::config::{Config, GroundMissionConfig};
+use crate::frames::euler_from_rotation;
 use crate::gateway::mission::MissionPhase;
 use crate::gateway::outcome::{FailsafeReason, HoldReason, PreflightFailure};
 use crate::gateway::registry::VehicleState;
 use crate::link::px4::Px4Mode;
 use crate::mechanics::{Payload, Pose, Vec3};
 use crate::planning::landing::{LandingOutcome, LandingRequest, landing_layout};
+use nalgebra::Rotation3;
 
 /// Disarm commands are sent again this often while a vehicle stays armed on the floor (s).
 pub const DISARM_RETRY_S: f64 = 1.0;
@@ -77,6 +79,20 @@ impl GroundGeometry {
             pretension_m: shifted(&taut_m, -Vec3::z() * cfg.pretension_drop_m),
             start_m,
         }
+    }
+
+    /// The taut configuration over the payload resting level at `at_m` (its x and y) with
+    /// yaw `yaw_rad`: the resting one moved and turned, cables leaning as at the plan's start.
+    pub fn taut_over(&self, payload: &Payload, at_m: Vec3, yaw_rad: f64) -> [Vec3; 3] {
+        let (_, _, rest_yaw) = euler_from_rotation(&self.rest.world_from_body);
+        let turn = Rotation3::from_axis_angle(&Vec3::z_axis(), yaw_rad - rest_yaw);
+        let pose = Pose {
+            position_m: Vec3::new(at_m.x, at_m.y, self.rest.position_m.z),
+            world_from_body: turn * self.rest.world_from_body,
+        };
+        let from = payload.attachments_world(&self.rest);
+        let to = payload.attachments_world(&pose);
+        [0, 1, 2].map(|i| to[i] + turn * (self.taut_m[i] - from[i]))
     }
 
     /// The payload's centre of mass above where it rested (m).
@@ -332,7 +348,14 @@ pub struct GroundFlight {
     reason: Option<HoldReason>,
     /// Since when the payload measures lifted (lift) or down (set-down) (s).
     detected_since_s: Option<f64>,
+    /// Where the payload is set down (W; its x and y count): the plan's last waypoint, or
+    /// where it was when a descent began early.
+    set_down_at_m: Option<Vec3>,
 }
+
+/// The largest horizontal shift of the team bringing the payload over its set-down position
+/// (m): a correction, never a move.
+pub const MAX_SET_DOWN_SHIFT_M: f64 = 0.1;
 
 /// Ground-start preflight on one measurement: every body resting on the floor, no vehicle
 /// armed, batteries above `mission.min_battery_pct`. The geometry when it passes.
@@ -411,6 +434,7 @@ impl GroundFlight {
             ending: Ending::completed(),
             reason: None,
             detected_since_s: None,
+            set_down_at_m: None,
         }
     }
 
@@ -472,11 +496,13 @@ impl GroundFlight {
             | Stage::Tension { leg }
             | Stage::Lift { leg }
             | Stage::Climb { leg }
-            | Stage::Descend { leg }
-            | Stage::SetDown { leg }
             | Stage::Release { leg }
             | Stage::Landing { leg }
             | Stage::Holding { hold: leg, .. } => Motion::Move(leg.velocity(obs.now_s, q, gain)),
+            Stage::Descend { leg } | Stage::SetDown { leg } => {
+                let shift = self.set_down_shift(&obs.payload);
+                Motion::Move(leg.velocity_offset(obs.now_s, q, gain, shift))
+            }
         };
         self.guidance(motion, requests)
     }
@@ -523,7 +549,7 @@ impl GroundFlight {
             Stage::Following | Stage::Holding { .. } | Stage::Done(_) => {}
             Stage::Descend { leg } => match leg_state(leg) {
                 LegState::Done => {
-                    let to = self.set_down_configuration(&q, &obs.payload);
+                    let to = self.set_down_configuration(&obs.payload);
                     let leg = self.leg(&q, to, self.cfg.pickup_speed_m_s, now);
                     self.detected_since_s = None;
                     self.stage = Stage::SetDown { leg };
@@ -676,8 +702,9 @@ impl GroundFlight {
             self.persistence_s,
         );
         match state {
-            LegState::Done if down => {
-                let to = shifted(&obs.robots_m, -Vec3::z() * self.cfg.pretension_drop_m);
+            // Down (a tilted plate levels out on the floor before the leg's end): release.
+            _ if down => {
+                let to = self.release_configuration(obs);
                 let leg = self.leg(&obs.robots_m, to, self.cfg.pickup_speed_m_s, obs.now_s);
                 self.stage = Stage::Release { leg };
             }
@@ -693,6 +720,17 @@ impl GroundFlight {
         }
     }
 
+    /// Where the release ends: each robot `pretension_drop_m` along its cable towards its
+    /// attachment point on the resting plate, so every cable slackens by that much at once.
+    fn release_configuration(&self, obs: &Observation) -> [Vec3; 3] {
+        let p = self.payload.attachments_world(&obs.payload);
+        let q = obs.robots_m;
+        [0, 1, 2].map(|i| {
+            let along = (p[i] - q[i]).try_normalize(1e-9).unwrap_or(-Vec3::z());
+            q[i] + along * self.cfg.pretension_drop_m
+        })
+    }
+
     /// True once `condition` has held for `hold_s`.
     fn detected(&mut self, condition: bool, now_s: f64, hold_s: f64) -> bool {
         if !condition {
@@ -702,29 +740,57 @@ impl GroundFlight {
         now_s - *self.detected_since_s.get_or_insert(now_s) >= hold_s
     }
 
-    /// The configuration that puts the payload, hanging from `q` at `payload`, on the floor
-    /// where it rested: `q` lowered by the payload's height, and by `set_down_detect_m` more so
-    /// that it surely touches.
-    fn set_down_configuration(&self, q: &[Vec3; 3], payload: &Pose) -> [Vec3; 3] {
-        let height = self.geometry.payload_height_m(payload);
-        shifted(q, -Vec3::z() * (height + self.cfg.set_down_detect_m))
+    /// Where the set-down ends: the taut configuration over the payload level at its set-down
+    /// position with its yaw now, lowered by `pretension_drop_m` so that the plate surely comes
+    /// to rest well before the end (the set-down ends once the payload measures down).
+    fn set_down_configuration(&self, payload: &Pose) -> [Vec3; 3] {
+        shifted(
+            &self.level_over_set_down(payload),
+            -Vec3::z() * self.cfg.pretension_drop_m,
+        )
     }
 
-    /// Where the descent from `q` with the payload at `payload` ends: `lift_height_m` above the
-    /// set-down configuration.
-    fn descent_configuration(&self, q: &[Vec3; 3], payload: &Pose) -> [Vec3; 3] {
-        let height = self.geometry.payload_height_m(payload);
-        shifted(q, -Vec3::z() * (height - self.cfg.lift_height_m).max(0.0))
+    /// Where the descent ends: `lift_height_m` above the taut configuration over the payload
+    /// level at its set-down position, so that it comes down level (a tilted plate touches
+    /// with one corner and slides as it settles).
+    fn descent_configuration(&self, payload: &Pose) -> [Vec3; 3] {
+        shifted(
+            &self.level_over_set_down(payload),
+            Vec3::z() * self.cfg.lift_height_m,
+        )
+    }
+
+    fn level_over_set_down(&self, payload: &Pose) -> [Vec3; 3] {
+        let at = self.set_down_at_m.unwrap_or(payload.position_m);
+        let (_, _, yaw) = euler_from_rotation(&payload.world_from_body);
+        self.geometry.taut_over(&self.payload, at, yaw)
+    }
+
+    /// The horizontal shift of the team that brings the payload measured at `payload` over
+    /// its set-down position, at most [`MAX_SET_DOWN_SHIFT_M`].
+    fn set_down_shift(&self, payload: &Pose) -> Vec3 {
+        let Some(at) = self.set_down_at_m else {
+            return Vec3::zeros();
+        };
+        let e = at - payload.position_m;
+        let e = Vec3::new(e.x, e.y, 0.0);
+        if e.norm() > MAX_SET_DOWN_SHIFT_M {
+            e * (MAX_SET_DOWN_SHIFT_M / e.norm())
+        } else {
+            e
+        }
     }
 
     fn start_descent(&mut self, obs: &Observation) {
-        let to = self.descent_configuration(&obs.robots_m, &obs.payload);
+        self.set_down_at_m.get_or_insert(obs.payload.position_m);
+        let to = self.descent_configuration(&obs.payload);
         let leg = self.leg(&obs.robots_m, to, self.cfg.climb_speed_m_s, obs.now_s);
         self.stage = Stage::Descend { leg };
     }
 
     fn start_set_down(&mut self, obs: &Observation) {
-        let to = self.set_down_configuration(&obs.robots_m, &obs.payload);
+        self.set_down_at_m.get_or_insert(obs.payload.position_m);
+        let to = self.set_down_configuration(&obs.payload);
         let leg = self.leg(&obs.robots_m, to, self.cfg.pickup_speed_m_s, obs.now_s);
         self.detected_since_s = None;
         self.stage = Stage::SetDown { leg };
@@ -950,10 +1016,12 @@ impl GroundFlight {
         true
     }
 
-    /// The end of the plan's following: down towards the floor below the plan's last
-    /// configuration (the executor calls it when the following completes).
-    pub fn finish_following(&mut self, obs: &Observation) {
+    /// The end of the plan's following: down towards the floor, the payload set down at
+    /// `last_waypoint_m` (the plan's last waypoint; its x and y count). The executor calls it
+    /// when the following completes.
+    pub fn finish_following(&mut self, obs: &Observation, last_waypoint_m: Vec3) {
         if self.stage == Stage::Following {
+            self.set_down_at_m = Some(last_waypoint_m);
             self.start_descent(obs);
         }
     }
@@ -1151,9 +1219,9 @@ mod tests {
         let g = team.geometry().unwrap();
         // Taut over the resting payload with the plan's cable directions, slack below.
         let p = team.payload.attachments_world(&team.pose);
-        for i in 0..3 {
+        for (i, p) in p.iter().enumerate() {
             let l = team.payload.cable_lengths_m()[i];
-            assert!(((g.taut_m[i] - p[i]).norm() - l).abs() < 1e-9);
+            assert!(((g.taut_m[i] - p).norm() - l).abs() < 1e-9);
             let drop = team.config.mission.ground.pretension_drop_m;
             assert!((g.taut_m[i].z - g.pretension_m[i].z - drop).abs() < 1e-12);
         }
@@ -1383,12 +1451,20 @@ mod tests {
         let (start, start_pose) = team.plan_start();
         team.q = start;
         team.pose = start_pose;
-        f.finish_following(&team.obs(100.0));
+        f.finish_following(&team.obs(100.0), start_pose.position_m);
         assert_eq!(f.phase(), MissionPhase::Descend);
         let g = &team.config.mission.ground;
         let (lift_h, detect, drop) = (g.lift_height_m, g.set_down_detect_m, g.pretension_drop_m);
-        // Down to lift_height above the set-down configuration.
+        // Down to lift_height above the taut configuration over the payload level on the
+        // floor at the last waypoint.
         let to = leg_of(&f).to_m;
+        let taut = f.geometry().taut_m;
+        for i in 0..3 {
+            assert!(
+                (to[i] - (taut[i] + Vec3::z() * lift_h)).norm() < 1e-9,
+                "{i}"
+            );
+        }
         assert!((start[0].z - to[0].z - (1.0 - lift_h)).abs() < 1e-9);
         team.at_leg_end(&f);
         team.payload_up(lift_h);
@@ -1396,14 +1472,21 @@ mod tests {
         assert_eq!(f.phase(), MissionPhase::SetDown);
         assert_eq!(f.stage().cables(), Cables::Floor);
         let to = leg_of(&f).to_m;
-        assert!((start[0].z - to[0].z - (1.0 + detect)).abs() < 1e-9);
-        team.at_leg_end(&f);
-        team.payload_up(0.0);
-        let t = leg_end(&f);
+        assert!((start[0].z - to[0].z - (1.0 + drop)).abs() < 1e-9);
+        // Down before the leg's end (for the persistence): released from where the team is.
+        team.q = shifted(&team.q, -Vec3::z() * 0.5);
+        team.payload_up(0.5 * detect);
+        let t = leg_of(&f).start_s + 0.1;
         team.step(&mut f, t);
         team.step(&mut f, t + 2.0);
         assert_eq!(f.phase(), MissionPhase::Release);
-        assert!((team.q[0].z - leg_of(&f).to_m[0].z - drop).abs() < 1e-9);
+        // Along each cable towards its attachment point by the drop.
+        let p = team.payload.attachments_world(&team.pose);
+        for (i, p) in p.iter().enumerate() {
+            let to = leg_of(&f).to_m[i];
+            let (before, after) = ((team.q[i] - p).norm(), (to - p).norm());
+            assert!((before - after - drop).abs() < 1e-9, "{i}");
+        }
         team.at_leg_end(&f);
         team.settle(&mut f);
         assert_eq!(f.phase(), MissionPhase::Landing);

@@ -75,6 +75,19 @@ impl Leg {
         })
     }
 
+    /// [`Leg::velocity`] with every scheduled point moved by `offset_m` (m): the whole team
+    /// translated, e.g. to bring the payload over its set-down position.
+    pub fn velocity_offset(
+        &self,
+        now_s: f64,
+        q: &[Vec3; 3],
+        gain_per_s: f64,
+        offset_m: Vec3,
+    ) -> [Vec3; 3] {
+        let moved = shifted(q, -offset_m);
+        self.velocity(now_s, &moved, gain_per_s)
+    }
+
     /// The largest distance of a robot from its end (m).
     pub fn largest_error_m(&self, q: &[Vec3; 3]) -> f64 {
         (0..3)
@@ -147,6 +160,12 @@ mod tests {
         assert!((v[0].z - (0.25 + 0.2)).abs() < 1e-12);
         // Past the end: only the pull.
         assert!(leg.velocity(20.0, &to, 2.0)[1].norm() < 1e-12);
+        // Every point moved: pulled towards the moved points.
+        let v = leg.velocity_offset(20.0, &to, 2.0, Vec3::new(0.1, 0.0, 0.0));
+        assert!(
+            v.iter()
+                .all(|v| (v - Vec3::new(0.2, 0.0, 0.0)).norm() < 1e-12)
+        );
     }
 
     #[test]
