@@ -8,11 +8,11 @@
 //! Ctrl-C, or exits at once with `--exit-after`.
 
 use crate::api::{self, RunError, Server};
-use crate::config::Config;
+use crate::config::{Config, MissionStart};
 use crate::gateway::mission::{
     MissionControl, MissionMetrics, MissionPhase, MissionStatus, Telemetry,
 };
-use crate::gateway::outcome::{HoldReason, option_with_text};
+use crate::gateway::outcome::{EventKind, HoldReason, option_with_text};
 use crate::gateway::registry::LinkState;
 use crate::gateway::runtime::{GatewayHandle, start_udp};
 use crate::gateway::station::StationError;
@@ -41,6 +41,18 @@ pub struct DemoOptions {
     pub sim_binary: Option<PathBuf>,
     /// Longest wait for the vehicles and motion capture to come up (s).
     pub connect_timeout_s: f64,
+    /// How the team starts: from the floor (`firmware-sim --scenario ground`, the mission from
+    /// the ground to the ground) or hovering at the plan's first configuration.
+    pub start: MissionStart,
+}
+
+/// A phase the mission entered, and when.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PhaseEntry {
+    /// The phase's name, e.g. `set_down`.
+    pub name: MissionPhase,
+    /// When it was entered: seconds since the mission started, on the gateway's clock.
+    pub t_s: f64,
 }
 
 /// Why the demo stopped.
@@ -116,10 +128,70 @@ pub struct DemoSummary {
     pub tlog: Option<String>,
     /// The dashboard's address (with the token).
     pub dashboard: String,
+    /// How the team started (`ground` or `hover`).
+    pub start: MissionStart,
+    /// The phases the mission went through, in order, from preflight at 0 s.
+    pub phases: Vec<PhaseEntry>,
+    /// True when every vehicle was disarmed at the end.
+    pub all_disarmed: bool,
+    /// Where motion capture saw the payload at the end (W, m).
+    pub payload_final_position: Option<[f64; 3]>,
+    /// Horizontal distance of the payload at the end from the plan's last waypoint (m).
+    pub payload_final_error_m: Option<f64>,
+}
+
+/// The phases `m` entered, in order, with their times since it started (its first event).
+pub fn phase_entries(m: &MissionStatus) -> Vec<PhaseEntry> {
+    let t0 = m.events.first().map_or(0.0, |e| e.t_s);
+    m.events
+        .iter()
+        .filter_map(|e| match e.event {
+            EventKind::PhaseChanged { to, .. } => Some(PhaseEntry {
+                name: to,
+                t_s: e.t_s - t0,
+            }),
+            _ => None,
+        })
+        .collect()
+}
+
+/// How the team ended: disarmed or not, and where the payload came to rest against the plan's
+/// last waypoint (horizontally).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FinalState {
+    /// Every vehicle disarmed.
+    pub all_disarmed: bool,
+    /// The payload's measured position (W, m).
+    pub payload_m: Option<[f64; 3]>,
+    /// Its horizontal distance from the last waypoint (m).
+    pub error_m: Option<f64>,
+}
+
+impl FinalState {
+    /// From the telemetry `t` at the end of a mission flying `plan`.
+    pub fn of(t: &Telemetry, plan: &Plan) -> FinalState {
+        let payload_m = t.payload.measured.map(|p| p.position);
+        let last = plan.waypoints.last().map(|w| w.pose.position);
+        let error_m = match (payload_m, last) {
+            (Some(p), Some(w)) => Some(((p[0] - w[0]).powi(2) + (p[1] - w[1]).powi(2)).sqrt()),
+            _ => None,
+        };
+        FinalState {
+            all_disarmed: !t.vehicles.is_empty() && t.vehicles.iter().all(|v| !v.armed),
+            payload_m,
+            error_m,
+        }
+    }
 }
 
 impl DemoSummary {
-    fn new(m: &MissionStatus, opts: &DemoOptions, limit: f64, dashboard: String) -> DemoSummary {
+    fn new(
+        m: &MissionStatus,
+        end: &FinalState,
+        opts: &DemoOptions,
+        limit: f64,
+        dashboard: String,
+    ) -> DemoSummary {
         let MissionMetrics {
             robot_rms_m,
             robot_along_track_rms_m,
@@ -149,6 +221,11 @@ impl DemoSummary {
             duration_s,
             tlog: m.tlog.clone(),
             dashboard,
+            start: opts.start,
+            phases: phase_entries(m),
+            all_disarmed: end.all_disarmed,
+            payload_final_position: end.payload_m,
+            payload_final_error_m: end.error_m,
         }
     }
 
@@ -197,6 +274,13 @@ impl DemoSummary {
             "  Time following the plan (s)         {:>8.1}\n",
             self.duration_s
         );
+        if let Some(e) = self.payload_final_error_m {
+            s += &format!("  Payload final error (m)             {e:>8.3}\n");
+        }
+        s += &format!(
+            "  All vehicles disarmed               {:>8}\n",
+            self.all_disarmed
+        );
         if let Some(t) = &self.tlog {
             s += &format!("  Telemetry log                       {t}\n");
         }
@@ -212,13 +296,14 @@ pub struct SimulatorProcess {
 }
 
 impl SimulatorProcess {
-    /// Starts `binary` with the lab config at `config_path`, the vehicles hovering at `robots`
-    /// (world frame, m) and, if given, the simulator settings at `sim_config`. Its stdout is
-    /// discarded; its stderr is this process's.
+    /// Starts `binary` with the lab config at `config_path` and, if given, the simulator
+    /// settings at `sim_config`: the vehicles hovering at `robots` (world frame, m), or with
+    /// `robots` `None` on the floor in the simulator's ground layout (`--scenario ground`). Its
+    /// stdout is discarded; its stderr is this process's.
     pub fn start(
         binary: &Path,
         config_path: &Path,
-        robots: &[[f64; 3]],
+        robots: Option<&[[f64; 3]]>,
         sim_config: Option<&Path>,
     ) -> Result<SimulatorProcess, DemoError> {
         let fail = |reason: String| DemoError::Simulator {
@@ -230,17 +315,22 @@ impl SimulatorProcess {
                 "not found: build it with `cargo build --release --workspace`".into(),
             ));
         }
-        let robots = robots
-            .iter()
-            .map(|p| format!("{},{},{}", p[0], p[1], p[2]))
-            .collect::<Vec<_>>()
-            .join(";");
         let mut cmd = Command::new(binary);
-        cmd.arg("--config")
-            .arg(config_path)
-            .arg("--robots")
-            .arg(robots)
-            .arg("--quiet")
+        cmd.arg("--config").arg(config_path);
+        match robots {
+            Some(robots) => {
+                let robots = robots
+                    .iter()
+                    .map(|p| format!("{},{},{}", p[0], p[1], p[2]))
+                    .collect::<Vec<_>>()
+                    .join(";");
+                cmd.arg("--robots").arg(robots);
+            }
+            None => {
+                cmd.arg("--scenario").arg("ground");
+            }
+        }
+        cmd.arg("--quiet")
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::inherit());
@@ -499,7 +589,12 @@ impl Services {
             let t = self.gateway.telemetry();
             if let Some(m) = t.mission.as_ref().filter(|m| m.id == mission_id) {
                 watch.report(&t, m, progress);
-                let released = t.vehicles.iter().all(|v| v.mode != Some(Px4Mode::Offboard));
+                // Over once no vehicle needs the station: out of OFFBOARD (holding on its own)
+                // or disarmed (on the floor).
+                let released = t
+                    .vehicles
+                    .iter()
+                    .all(|v| v.mode != Some(Px4Mode::Offboard) || !v.armed);
                 if m.phase.is_final() && released {
                     return Ok(m.clone());
                 }
@@ -565,25 +660,34 @@ pub async fn run(
     mut progress: impl FnMut(&str),
 ) -> Result<Demo, DemoError> {
     let progress: &mut dyn FnMut(&str) = &mut progress;
+    let mut config = config;
+    config.mission.start = opts.start;
     let services = Services::start(config, progress).await?;
     let (plan_id, plan) = services.plan(&opts, progress).await?;
     let binary = opts
         .sim_binary
         .clone()
         .unwrap_or_else(SimulatorProcess::default_binary);
-    let mut simulator = SimulatorProcess::start(
-        &binary,
-        config_path,
-        &plan.waypoints[0].robots,
-        opts.sim_config.as_deref(),
-    )?;
-    progress("simulator started: three vehicles hovering at the plan's first configuration");
+    let (robots, narration) = match opts.start {
+        MissionStart::Hover => (
+            Some(&plan.waypoints[0].robots[..]),
+            "simulator started: three vehicles hovering at the plan's first configuration",
+        ),
+        MissionStart::Ground => (
+            None,
+            "simulator started: three vehicles disarmed on the floor around the resting payload",
+        ),
+    };
+    let mut simulator =
+        SimulatorProcess::start(&binary, config_path, robots, opts.sim_config.as_deref())?;
+    progress(narration);
     services
         .wait_for_team(&mut simulator, opts.connect_timeout_s)
         .await?;
     progress("vehicles connected over MAVLink/UDP, motion capture streaming");
     let status = services.fly(&plan_id, &mut simulator, progress).await?;
     let limit = services.config.limits.max_tension_n;
-    let summary = DemoSummary::new(&status, &opts, limit, services.dashboard.clone());
+    let end = FinalState::of(&services.gateway.telemetry(), &plan);
+    let summary = DemoSummary::new(&status, &end, &opts, limit, services.dashboard.clone());
     Ok(services.into_demo(simulator, summary))
 }

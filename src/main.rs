@@ -92,6 +92,22 @@ impl From<MetricArg> for Metric {
     }
 }
 
+/// `--start` values of the demo.
+#[derive(Clone, Copy, ValueEnum)]
+enum StartArg {
+    Ground,
+    Hover,
+}
+
+impl From<StartArg> for skyhook::config::MissionStart {
+    fn from(s: StartArg) -> Self {
+        match s {
+            StartArg::Ground => skyhook::config::MissionStart::Ground,
+            StartArg::Hover => skyhook::config::MissionStart::Hover,
+        }
+    }
+}
+
 /// `--example` values of the demo.
 #[derive(Clone, Copy, ValueEnum)]
 enum ExampleArg {
@@ -197,6 +213,10 @@ struct DemoArgs {
     /// Planning quality measure.
     #[arg(long, value_enum, default_value = "distance")]
     metric: MetricArg,
+    /// How the team starts: on the floor (the mission from the ground to the ground) or
+    /// hovering at the plan's first configuration.
+    #[arg(long, value_enum, default_value = "ground")]
+    start: StartArg,
     /// Exit when the mission ends instead of serving the dashboard.
     #[arg(long)]
     exit_after: bool,
@@ -316,6 +336,7 @@ fn demo(args: DemoArgs) -> Result<()> {
         sim_config: Some(args.sim.clone()),
         sim_binary: None,
         connect_timeout_s: 30.0,
+        start: args.start.into(),
     };
     let json = args.json;
     let say = move |line: &str| {

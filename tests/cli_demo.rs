@@ -1,5 +1,5 @@
 //! `skyhook demo --exit-after --json`: the README's main command end to end (simulator process,
-//! gateway, API), on its own ports, flying the short 120 deg turn.
+//! gateway, API), on its own ports, flying the short 120 deg turn from the floor to the floor.
 
 #[path = "common/sim_process.rs"]
 mod sim_process;
@@ -52,6 +52,48 @@ fn the_demo_flies_and_prints_its_summary_as_json() {
         assert!(!summary[key].is_null(), "missing {key}: {summary}");
     }
     assert_eq!(summary["setpoint_hz"].as_array().unwrap().len(), 3);
+    // From the floor to the floor: the phases in order from 0 s, every vehicle disarmed, the
+    // payload set down at the last waypoint.
+    let phases: Vec<&str> = summary["phases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        phases,
+        [
+            "preflight",
+            "arming",
+            "takeoff",
+            "tension",
+            "lift",
+            "climb",
+            "following",
+            "descend",
+            "set_down",
+            "release",
+            "landing",
+            "disarm",
+            "completed"
+        ],
+        "{summary}"
+    );
+    let times: Vec<f64> = summary["phases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["t_s"].as_f64().unwrap())
+        .collect();
+    assert_eq!(times[0], 0.0);
+    assert!(times.windows(2).all(|w| w[0] <= w[1]), "{times:?}");
+    assert_eq!(summary["all_disarmed"], true, "{summary}");
+    assert_eq!(
+        summary["payload_final_position"].as_array().unwrap().len(),
+        3
+    );
+    let error = summary["payload_final_error_m"].as_f64().unwrap();
+    assert!(error < 0.1, "set down {error} m from the last waypoint");
     let tlog = summary["tlog"].as_str().unwrap();
     let records = skyhook::link::tlog::read_tlog_file(tlog, 0).expect("the demo's tlog parses");
     assert!(records.len() > 500);

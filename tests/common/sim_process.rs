@@ -65,6 +65,11 @@ pub fn write_config(config: &Config, name: &str) -> PathBuf {
 pub fn start_sim_process(config_path: &std::path::Path, robots: &[Vec3]) -> SimulatorProcess {
     let robots: Vec<[f64; 3]> = robots.iter().map(|p| [p.x, p.y, p.z]).collect();
     let sim_lab = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/sim-lab.toml"));
-    SimulatorProcess::start(&firmware_sim_binary(), config_path, &robots, Some(sim_lab))
-        .expect("firmware-sim starts")
+    SimulatorProcess::start(
+        &firmware_sim_binary(),
+        config_path,
+        Some(&robots),
+        Some(sim_lab),
+    )
+    .expect("firmware-sim starts")
 }

@@ -28,7 +28,7 @@ use crate::config::{Config, GroundMissionConfig};
 use crate::frames::euler_from_rotation;
 use crate::gateway::mission::MissionPhase;
 use crate::gateway::outcome::{FailsafeReason, HoldReason, PreflightFailure};
-use crate::gateway::registry::VehicleState;
+use crate::gateway::registry::{LandedState, VehicleState};
 use crate::link::px4::Px4Mode;
 use crate::mechanics::{Payload, Pose, Vec3};
 use crate::planning::landing::{LandingOutcome, LandingRequest, landing_layout};
@@ -870,7 +870,10 @@ impl GroundFlight {
             return;
         }
         for (i, v) in vehicles.iter().enumerate() {
-            if v.armed && asked_s[i].is_none_or(|t| now - t >= DISARM_RETRY_S) {
+            // PX4 refuses to disarm before its land detector says landed: ask once it does (or
+            // when the vehicle reports no landed state), and again while it stays armed.
+            let landed = v.landed_state.is_none_or(|s| s == LandedState::OnGround);
+            if v.armed && landed && asked_s[i].is_none_or(|t| now - t >= DISARM_RETRY_S) {
                 asked_s[i] = Some(now);
                 requests.push(Request::Disarm(i));
             }
@@ -1510,14 +1513,18 @@ mod tests {
         let g = team.step(&mut f, t + 0.1);
         assert_eq!(f.phase(), MissionPhase::Disarm);
         assert_eq!(g.motion, Motion::Idle);
+        // Vehicle 2's land detector still says landing: not asked yet.
+        team.vehicles[1].landed_state = Some(crate::gateway::registry::LandedState::Landing);
+        let g = team.step(&mut f, t + 0.15);
+        assert_eq!(g.requests, vec![Request::Disarm(0), Request::Disarm(2)]);
+        team.vehicles[1].landed_state = Some(crate::gateway::registry::LandedState::OnGround);
         let g = team.step(&mut f, t + 0.2);
-        assert_eq!(g.requests, (0..3).map(Request::Disarm).collect::<Vec<_>>());
+        assert_eq!(g.requests, vec![Request::Disarm(1)]);
         // Asked again only after DISARM_RETRY_S.
         assert!(team.step(&mut f, t + 0.3).requests.is_empty());
         team.vehicles[0].armed = false;
-        team.vehicles[2].armed = false;
-        let g = team.step(&mut f, t + 0.2 + DISARM_RETRY_S);
-        assert_eq!(g.requests, vec![Request::Disarm(1)]);
+        let g = team.step(&mut f, t + 0.15 + DISARM_RETRY_S);
+        assert_eq!(g.requests, vec![Request::Disarm(2)]);
         team.armed(false);
         team.step(&mut f, t + 2.0);
         assert_eq!(f.phase(), MissionPhase::Completed);
