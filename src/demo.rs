@@ -190,11 +190,19 @@ impl DemoSummary {
     }
 }
 
-/// A `firmware-sim` process, killed when dropped.
+/// A `firmware-sim` process, stopped and reaped when dropped (also when the demo fails, or a
+/// signal ends it), and told to die with this process even if this one is killed by SIGKILL
+/// ([`crate::cli::DIE_WITH_PARENT_ENV`]). Linux delivers that signal when the *thread* that
+/// started the child exits: start it from a thread that lives as long as the simulator should
+/// (the demo starts it from the main thread).
 #[derive(Debug)]
 pub struct SimulatorProcess {
     child: Child,
 }
+
+/// How long a stopping simulator gets to print its report and exit on SIGTERM before it is
+/// killed (s).
+const SIMULATOR_STOP_GRACE_S: f64 = 2.0;
 
 impl SimulatorProcess {
     /// Starts `binary` with the lab config at `config_path`, the vehicles hovering at `robots`
@@ -226,6 +234,10 @@ impl SimulatorProcess {
             .arg("--robots")
             .arg(robots)
             .arg("--quiet")
+            .env(
+                crate::cli::DIE_WITH_PARENT_ENV,
+                std::process::id().to_string(),
+            )
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::inherit());
@@ -248,12 +260,41 @@ impl SimulatorProcess {
     pub fn running(&mut self) -> bool {
         matches!(self.child.try_wait(), Ok(None))
     }
+
+    /// Its process id.
+    pub fn id(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Stops it: SIGTERM (its clean stop) and up to [`SIMULATOR_STOP_GRACE_S`] to exit, then
+    /// SIGKILL; reaped either way, so no zombie is left.
+    pub fn stop(&mut self) {
+        if !self.running() {
+            return;
+        }
+        #[cfg(unix)]
+        {
+            if let Ok(pid) = libc::pid_t::try_from(self.child.id()) {
+                // SAFETY: kill(2) on our own child, which has not been reaped yet (try_wait
+                // above saw it running), so the id cannot have been reused.
+                unsafe { libc::kill(pid, libc::SIGTERM) };
+                let deadline = Instant::now() + Duration::from_secs_f64(SIMULATOR_STOP_GRACE_S);
+                while Instant::now() < deadline {
+                    if !self.running() {
+                        return;
+                    }
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+            }
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
 }
 
 impl Drop for SimulatorProcess {
     fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
+        self.stop();
     }
 }
 

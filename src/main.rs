@@ -242,7 +242,16 @@ fn demo(args: DemoArgs) -> Result<()> {
     };
     let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;
     runtime.block_on(async {
-        let demo = skyhook::demo::run(config, &args.config, options, say).await?;
+        // Registered before the simulator starts: a signal at any point ends the demo through
+        // its destructors, which stop and reap the simulator (no orphan holds the ports).
+        let mut signals = skyhook::api::StopSignals::register()
+            .context("installing the SIGINT / SIGTERM / SIGHUP handlers")?;
+        let demo = tokio::select! {
+            demo = skyhook::demo::run(config, &args.config, options, say) => demo?,
+            signal = signals.wait() => {
+                anyhow::bail!("stopped by {signal} before the mission ended; the simulator was stopped")
+            }
+        };
         if json {
             println!("{}", serde_json::to_string_pretty(&demo.summary)?);
         } else {
@@ -253,7 +262,7 @@ fn demo(args: DemoArgs) -> Result<()> {
                 "serving the dashboard at {} until Ctrl-C (the vehicles hold)",
                 demo.summary.dashboard
             ));
-            skyhook::api::shutdown_signal().await;
+            signals.wait().await;
         }
         let completed = demo.summary.phase == skyhook::gateway::mission::MissionPhase::Completed;
         demo.shutdown().await?;

@@ -159,7 +159,52 @@ fn run(cli: Cli) -> Result<()> {
     Ok(())
 }
 
+/// With `FIRMWARE_SIM_DIE_WITH_PARENT` ([`skyhook_core::cli::DIE_WITH_PARENT_ENV`]) set to the parent's process id, the kernel sends this process
+/// SIGTERM (its clean stop) when the parent dies, even by SIGKILL, so that a killed `skyhook demo`
+/// leaves no simulator holding the vehicle ports. Linux only; a no-op elsewhere.
+#[cfg(target_os = "linux")]
+fn die_with_parent() -> Result<()> {
+    use skyhook_core::cli::DIE_WITH_PARENT_ENV;
+    let Some(value) = std::env::var_os(DIE_WITH_PARENT_ENV) else {
+        return Ok(());
+    };
+    let parent: libc::pid_t = value
+        .to_str()
+        .and_then(|v| v.trim().parse().ok())
+        .with_context(|| {
+            format!("environment {DIE_WITH_PARENT_ENV}: not a process id: {value:?}")
+        })?;
+    // SAFETY: PR_SET_PDEATHSIG takes a signal number and changes only this process's own
+    // parent-death signal; getppid has no preconditions.
+    let (set, now) = unsafe {
+        (
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong),
+            libc::getppid(),
+        )
+    };
+    if set != 0 {
+        bail!(
+            "prctl(PR_SET_PDEATHSIG): {}",
+            std::io::Error::last_os_error()
+        );
+    }
+    // The parent died before the prctl: this process was re-parented and no signal will come.
+    if now != parent {
+        bail!("the parent process {parent} is gone ({DIE_WITH_PARENT_ENV})");
+    }
+    Ok(())
+}
+
+#[cfg(not(target_os = "linux"))]
+fn die_with_parent() -> Result<()> {
+    Ok(())
+}
+
 fn main() -> ExitCode {
+    if let Err(e) = die_with_parent() {
+        eprintln!("firmware-sim: error: {e:#}");
+        return ExitCode::FAILURE;
+    }
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

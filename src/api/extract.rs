@@ -61,12 +61,29 @@ where
                     code::PAYLOAD_TOO_LARGE,
                     "the body is larger than the server accepts (api.max_body_bytes)",
                 )
+            } else if timed_out(&e) {
+                ApiError::bad_request(
+                    "the body did not arrive within the server's api.body_timeout_s",
+                )
             } else {
                 ApiError::bad_request(format!("cannot read the body: {}", e.body_text()))
             }
         })?;
         parse_json(&bytes).map(ApiJson)
     }
+}
+
+/// True when reading the body failed on the server's body deadline (tower-http's
+/// `TimeoutError`, somewhere in the error's source chain).
+fn timed_out(e: &(dyn std::error::Error + 'static)) -> bool {
+    let mut cause = Some(e);
+    while let Some(c) = cause {
+        if c.is::<tower_http::timeout::TimeoutError>() {
+            return true;
+        }
+        cause = c.source();
+    }
+    false
 }
 
 /// Parses `bytes` as one JSON document of type `T`, with errors as the [`ApiError`]s described above.

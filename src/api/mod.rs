@@ -3,7 +3,8 @@
 //!
 //! - [`router`] builds the axum [`Router`] from the route table ([`routes::table`]), which the
 //!   OpenAPI document ([`openapi::document`]) is generated from as well.
-//! - [`serve`] serves a router on a listener until a shutdown future completes.
+//! - [`serve`] serves a router on a listener until a shutdown future completes, with the
+//!   connection cap and the header, idle and body timeouts of [`http`].
 //! - [`start`] / [`run`] are what `skyhook serve` and `skyhook demo` call: open the store in
 //!   `api.data_dir`, resolve the token, bind `api.bind`, record missions, serve.
 //!
@@ -24,6 +25,7 @@ pub mod assets;
 pub mod auth;
 pub mod error;
 pub mod extract;
+pub mod http;
 pub mod openapi;
 pub mod routes;
 pub mod ws;
@@ -310,21 +312,22 @@ pub fn router(state: AppState) -> Router {
         .with_state(state)
 }
 
-/// Serves [`router`]`(state)` on `listener` until `shutdown` completes, then stops the
-/// telemetry streams and waits for the open requests to finish.
+/// Serves [`router`]`(state)` on `listener` with the connection limits and timeouts of
+/// `api` ([`http::ConnectionLimits`]) until `shutdown` completes, then stops the telemetry
+/// streams and waits for the open requests to finish.
 pub async fn serve(
     listener: TcpListener,
     state: AppState,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> io::Result<()> {
-    let app = router(state.clone()).into_make_service_with_connect_info::<SocketAddr>();
+    let limits = http::ConnectionLimits::from_config(&state.config().api);
+    let app = router(state.clone());
     let stopping = state.clone();
-    axum::serve(listener, app)
-        .with_graceful_shutdown(async move {
-            shutdown.await;
-            stopping.stop();
-        })
-        .await
+    http::serve_with_limits(listener, app, limits, async move {
+        shutdown.await;
+        stopping.stop();
+    })
+    .await
 }
 
 /// A running API server (see [`start`]).
@@ -432,26 +435,64 @@ pub async fn run(
     start(config, control).await?.run_until(shutdown).await
 }
 
-/// Completes on Ctrl-C or (on Unix) SIGTERM.
+/// The signals that stop `skyhook serve` and `skyhook demo`: Ctrl-C (SIGINT) and, on Unix,
+/// SIGTERM and SIGHUP. Registered when created, so a signal that arrives before anyone waits is
+/// kept (and no longer kills the process before its simulator and store are shut down).
+#[derive(Debug)]
+pub struct StopSignals {
+    #[cfg(unix)]
+    unix: [(tokio::signal::unix::Signal, &'static str); 3],
+}
+
+impl StopSignals {
+    /// Registers the handlers (inside a tokio runtime).
+    pub fn register() -> io::Result<StopSignals> {
+        #[cfg(unix)]
+        {
+            use tokio::signal::unix::{SignalKind, signal};
+            Ok(StopSignals {
+                unix: [
+                    (signal(SignalKind::interrupt())?, "SIGINT"),
+                    (signal(SignalKind::terminate())?, "SIGTERM"),
+                    (signal(SignalKind::hangup())?, "SIGHUP"),
+                ],
+            })
+        }
+        #[cfg(not(unix))]
+        Ok(StopSignals {})
+    }
+
+    /// Completes with the name of the first signal received.
+    pub async fn wait(&mut self) -> &'static str {
+        #[cfg(unix)]
+        {
+            let [(int, a), (term, b), (hup, c)] = &mut self.unix;
+            tokio::select! {
+                _ = int.recv() => a,
+                _ = term.recv() => b,
+                _ = hup.recv() => c,
+            }
+        }
+        #[cfg(not(unix))]
+        {
+            match tokio::signal::ctrl_c().await {
+                Ok(()) => "Ctrl-C",
+                Err(_) => std::future::pending().await,
+            }
+        }
+    }
+}
+
+/// Completes on Ctrl-C (SIGINT) or, on Unix, SIGTERM or SIGHUP (see [`StopSignals`]); never,
+/// if the handlers cannot be installed.
 pub async fn shutdown_signal() {
-    let ctrl_c = async {
-        if tokio::signal::ctrl_c().await.is_err() {
+    match StopSignals::register() {
+        Ok(mut signals) => {
+            signals.wait().await;
+        }
+        Err(e) => {
+            tracing::warn!("cannot install the signal handlers: {e}");
             std::future::pending::<()>().await;
         }
-    };
-    #[cfg(unix)]
-    let term = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut s) => {
-                s.recv().await;
-            }
-            Err(_) => std::future::pending::<()>().await,
-        }
-    };
-    #[cfg(not(unix))]
-    let term = std::future::pending::<()>();
-    tokio::select! {
-        () = ctrl_c => {}
-        () = term => {}
     }
 }

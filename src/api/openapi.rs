@@ -440,6 +440,7 @@ fn schemas() -> Map<String, Value> {
                 ("system_id", count()),
                 ("link", variants_of::<LinkState>()),
                 ("last_heartbeat_s", number_or_null()),
+                ("last_heard_s", number_or_null()),
                 ("armed", json!({ "type": "boolean" })),
                 ("mode", or_null(r("Px4Mode"))),
                 ("mode_name", string()),

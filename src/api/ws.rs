@@ -2,10 +2,16 @@
 //!
 //! Each client gets its own task subscribed to [`MissionControl::subscribe`], a tokio watch
 //! channel: the gateway only ever replaces the newest snapshot and never waits for anyone. The
-//! task sends the newest snapshot at most `hz` times a second (skipping the ones in between),
-//! and a client that does not take a frame within `api.telemetry_send_timeout_s` is
-//! disconnected, so a stalled client holds neither memory nor anybody else up. Frames are
-//! serialized once per snapshot and shared between clients.
+//! task sends the newest snapshot at most `hz` times a second (skipping the ones in between).
+//! Frames are serialized once per snapshot and shared between clients.
+//!
+//! A client that does not take its frames within `api.telemetry_send_timeout_s` is
+//! disconnected, measured end to end: the task pings every quarter of that time and drops a
+//! client whose pong to a ping is not back within the remaining three quarters. A send that
+//! completes proves only that the kernel took the bytes (a client that stopped reading was
+//! found out only after megabytes had filled its socket buffers, about 135 s at 20 Hz); a pong
+//! proves the client read everything sent before the ping. Browsers and websocket libraries
+//! answer pings by themselves. The send itself is bounded by the same timeout.
 //!
 //! A frame is the gateway's [`Telemetry`] JSON plus `payload_attachments_m`: the payload's
 //! attachment points in the world frame for the measured and desired poses, computed here so
@@ -25,10 +31,12 @@ use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use futures_util::{SinkExt, StreamExt};
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::{oneshot, watch};
+use tokio::time::Instant;
 
 /// Most telemetry clients connected at once; more are refused with 503.
 pub const MAX_TELEMETRY_CLIENTS: usize = 64;
@@ -194,6 +202,57 @@ pub async fn telemetry(
         .on_upgrade(move |socket| stream(socket, state, period, send_timeout, slot)))
 }
 
+/// The pings of one client that are still waiting for their pong.
+#[derive(Debug)]
+struct Pings {
+    /// The client must answer a ping within this time.
+    deadline: Duration,
+    next_id: u64,
+    /// (id, sent at), oldest first.
+    outstanding: VecDeque<(u64, Instant)>,
+    /// The highest id the client's pongs have carried back (written by the reader).
+    answered: Arc<AtomicU64>,
+}
+
+impl Pings {
+    fn new(deadline: Duration) -> Pings {
+        Pings {
+            deadline,
+            next_id: 1,
+            outstanding: VecDeque::new(),
+            answered: Arc::new(AtomicU64::new(0)),
+        }
+    }
+
+    /// True when the oldest unanswered ping is older than the deadline.
+    fn overdue(&mut self, now: Instant) -> bool {
+        let answered = self.answered.load(Ordering::Acquire);
+        while self
+            .outstanding
+            .front()
+            .is_some_and(|&(id, _)| id <= answered)
+        {
+            self.outstanding.pop_front();
+        }
+        self.outstanding
+            .front()
+            .is_some_and(|&(_, sent)| now.duration_since(sent) > self.deadline)
+    }
+
+    /// The next ping, recorded as sent at `now`.
+    fn ping(&mut self, now: Instant) -> Message {
+        let id = self.next_id;
+        self.next_id += 1;
+        self.outstanding.push_back((id, now));
+        Message::Ping(axum::body::Bytes::copy_from_slice(&id.to_be_bytes()))
+    }
+}
+
+/// The ping id a pong carries back, if it is one of ours.
+fn pong_id(payload: &[u8]) -> Option<u64> {
+    Some(u64::from_be_bytes(payload.try_into().ok()?))
+}
+
 /// Sends frames to one client until it leaves, stalls, or the server stops.
 async fn stream(
     socket: WebSocket,
@@ -203,12 +262,22 @@ async fn stream(
     _slot: ClientSlot,
 ) {
     let (mut sink, mut source) = socket.split();
-    // The reader: takes (and ignores) what the client sends, answers pings, sees it leave.
+    // A ping every quarter of the send timeout, answered within the rest: a frame is taken
+    // (or the client dropped) within the send timeout of being sent.
+    let mut pings = Pings::new(send_timeout.mul_f64(0.75));
+    let answered = pings.answered.clone();
+    // The reader: takes (and ignores) what the client sends, notes pongs, sees it leave.
     let (left_tx, mut left) = oneshot::channel::<()>();
     let reader = tokio::spawn(async move {
         while let Some(Ok(msg)) = source.next().await {
-            if matches!(msg, Message::Close(_)) {
-                break;
+            match msg {
+                Message::Close(_) => break,
+                Message::Pong(payload) => {
+                    if let Some(id) = pong_id(&payload) {
+                        answered.fetch_max(id, Ordering::AcqRel);
+                    }
+                }
+                _ => {}
             }
         }
         let _ = left_tx.send(());
@@ -218,25 +287,38 @@ async fn stream(
     let mut stop = state.hub().stop_signal();
     let mut ticker = tokio::time::interval(period);
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut pinger = tokio::time::interval((send_timeout / 4).max(Duration::from_millis(1)));
+    pinger.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    // At most one frame per period, and only a new one: `due` once the period has passed.
+    let mut due = false;
     let reason = loop {
-        // At most one frame per period...
-        tokio::select! {
-            _ = ticker.tick() => {}
+        let message = tokio::select! {
+            _ = ticker.tick(), if !due => {
+                due = true;
+                continue;
+            }
+            changed = snapshots.changed(), if due => {
+                if changed.is_err() {
+                    break "gateway stopped";
+                }
+                due = false;
+                let snapshot = snapshots.borrow_and_update().clone();
+                match state.hub().frame(state.payload(), &snapshot) {
+                    Ok(text) => Message::Text(text),
+                    Err(_) => break "frame not serializable",
+                }
+            }
+            _ = pinger.tick() => {
+                let now = Instant::now();
+                if pings.overdue(now) {
+                    break "client too slow (no pong)";
+                }
+                pings.ping(now)
+            }
             _ = &mut left => break "client left",
             _ = stop.wait_for(|s| *s) => break "server stopping",
-        }
-        // ...and only a new one.
-        tokio::select! {
-            changed = snapshots.changed() => if changed.is_err() { break "gateway stopped" },
-            _ = &mut left => break "client left",
-            _ = stop.wait_for(|s| *s) => break "server stopping",
-        }
-        let snapshot = snapshots.borrow_and_update().clone();
-        let text = match state.hub().frame(state.payload(), &snapshot) {
-            Ok(t) => t,
-            Err(_) => break "frame not serializable",
         };
-        match tokio::time::timeout(send_timeout, sink.send(Message::Text(text))).await {
+        match tokio::time::timeout(send_timeout, sink.send(message)).await {
             Ok(Ok(())) => {}
             Ok(Err(_)) => break "send failed",
             Err(_) => break "client too slow",

@@ -1,10 +1,20 @@
 //! COMMAND_LONG with acknowledgement, as MAVSDK does it: every command is retried on a timeout
 //! and matched to its COMMAND_ACK on (command, system id, component id); the caller learns
 //! whether it was accepted, denied (with the vehicle's result code) or timed out after its
-//! retries. Pure state machine: the gateway feeds it ACKs and the time, and sends what it returns.
+//! retries. Pure state machine: the gateway feeds it ACKs, heartbeats and the time, and sends
+//! what it returns.
+//!
+//! A command whose effect the vehicle's heartbeat reports (a mode change to the mode asked for,
+//! arming or disarming) is confirmed by that heartbeat even if every COMMAND_ACK was lost: at
+//! 20% loss both ways one attempt fails 36% of the time and four attempts all fail 1.7% of the
+//! time, while the vehicle has long been in the new mode. The ACK still wins when it comes
+//! first (it carries a denial's reason).
 
 pub use crate::link::command::CommandRequest;
-use mavlink::dialects::common::{COMMAND_ACK_DATA, COMMAND_LONG_DATA, MavCmd, MavResult};
+use crate::link::px4::Px4Mode;
+use mavlink::dialects::common::{
+    COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, MavCmd, MavModeFlag, MavResult,
+};
 use serde::Serialize;
 
 /// A command's identity in the tracker.
@@ -23,11 +33,57 @@ pub enum CommandOutcome {
         /// Its name, e.g. `MAV_RESULT_DENIED`.
         name: &'static str,
     },
+    /// No ACK came, but the vehicle's heartbeat reports what was asked (the mode, the armed
+    /// state): the command took effect and its acknowledgements were lost.
+    ConfirmedByHeartbeat,
     /// No final ACK after every attempt.
     TimedOut {
         /// How many times the command was sent.
         attempts: u32,
     },
+}
+
+impl CommandOutcome {
+    /// True when the command took effect (accepted, or confirmed by the heartbeat).
+    pub fn succeeded(&self) -> bool {
+        matches!(
+            self,
+            CommandOutcome::Accepted | CommandOutcome::ConfirmedByHeartbeat
+        )
+    }
+}
+
+/// What a vehicle's HEARTBEAT says about the state commands change.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct HeartbeatReport {
+    /// MAV_MODE_FLAG_SAFETY_ARMED.
+    pub armed: bool,
+    /// The PX4 mode in `custom_mode` (when MAV_MODE_FLAG_CUSTOM_MODE_ENABLED is set).
+    pub mode: Option<Px4Mode>,
+}
+
+impl HeartbeatReport {
+    /// What `heartbeat` reports.
+    pub fn from_heartbeat(heartbeat: &HEARTBEAT_DATA) -> HeartbeatReport {
+        let flags = heartbeat.base_mode;
+        HeartbeatReport {
+            armed: flags.contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
+            mode: flags
+                .contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+                .then(|| Px4Mode::from_custom_mode(heartbeat.custom_mode)),
+        }
+    }
+
+    /// True when the state this heartbeat reports is what `request` asks for: a DO_SET_MODE to
+    /// the reported mode, an arm while armed, a disarm while disarmed. Other commands have no
+    /// effect a heartbeat shows.
+    pub fn confirms(&self, request: &CommandRequest) -> bool {
+        match request.command {
+            MavCmd::MAV_CMD_DO_SET_MODE => self.mode.is_some_and(|m| request.selects_mode(m)),
+            MavCmd::MAV_CMD_COMPONENT_ARM_DISARM => (request.params[0] == 1.0) == self.armed,
+            _ => false,
+        }
+    }
 }
 
 /// Why a command could not be submitted.
@@ -170,6 +226,35 @@ impl CommandTracker {
         })
     }
 
+    /// Handles a HEARTBEAT from (`from_system`, `from_component`): finishes, as
+    /// [`CommandOutcome::ConfirmedByHeartbeat`], every pending command to that component whose
+    /// effect `report` shows (see [`HeartbeatReport::confirms`]).
+    pub fn on_heartbeat(
+        &mut self,
+        from_system: u8,
+        from_component: u8,
+        report: &HeartbeatReport,
+        now_s: f64,
+    ) -> Vec<Finished> {
+        let mut done = Vec::new();
+        self.pending.retain(|p| {
+            let r = &p.request;
+            let confirmed = r.target_system == from_system
+                && r.target_component == from_component
+                && report.confirms(r);
+            if confirmed {
+                done.push(Finished {
+                    id: p.id,
+                    request: p.request,
+                    outcome: CommandOutcome::ConfirmedByHeartbeat,
+                    at_s: now_s,
+                });
+            }
+            !confirmed
+        });
+        done
+    }
+
     /// Advances time: appends resends due to `resend` and returns the commands that timed out.
     pub fn poll(&mut self, now_s: f64, resend: &mut Vec<(u8, COMMAND_LONG_DATA)>) -> Vec<Finished> {
         let mut done = Vec::new();
@@ -288,6 +373,67 @@ mod tests {
         assert_eq!(out.len(), 2);
         assert_eq!(done[0].outcome, CommandOutcome::TimedOut { attempts: 3 });
         assert_eq!(t.pending(), 0);
+    }
+
+    #[test]
+    fn a_heartbeat_in_the_mode_asked_for_confirms_a_mode_change_whose_acks_were_lost() {
+        let mut t = CommandTracker::new(0.5, 1);
+        let offboard = CommandRequest::set_mode(Px4Mode::Offboard, 2, 1);
+        let (id, _) = t.submit(offboard, 0.0).unwrap();
+        let (arm_id, _) = t.submit(arm(2), 0.0).unwrap();
+        let in_hold = HeartbeatReport {
+            armed: false,
+            mode: Some(Px4Mode::Hold),
+        };
+        let in_offboard = HeartbeatReport {
+            armed: true,
+            mode: Some(Px4Mode::Offboard),
+        };
+        // Still in HOLD and disarmed: nothing confirmed; the wrong sender confirms nothing.
+        assert!(t.on_heartbeat(2, 1, &in_hold, 0.2).is_empty());
+        assert!(t.on_heartbeat(3, 1, &in_offboard, 0.2).is_empty());
+        assert!(t.on_heartbeat(2, 2, &in_offboard, 0.2).is_empty());
+        // Every ACK lost; the heartbeat reports OFFBOARD and armed before the retries run out.
+        let mut out = Vec::new();
+        assert!(t.poll(0.5, &mut out).is_empty());
+        let done = t.on_heartbeat(2, 1, &in_offboard, 0.7);
+        assert_eq!(done.len(), 2);
+        for (f, want) in done.iter().zip([id, arm_id]) {
+            assert_eq!(f.id, want);
+            assert_eq!(f.outcome, CommandOutcome::ConfirmedByHeartbeat);
+            assert!(f.outcome.succeeded());
+            assert_eq!(f.at_s, 0.7);
+        }
+        assert_eq!(t.pending(), 0);
+        // Nothing left to time out, and a late ACK finds nothing.
+        assert!(t.poll(5.0, &mut out).is_empty());
+        let late = ack(MavCmd::MAV_CMD_DO_SET_MODE, MavResult::MAV_RESULT_ACCEPTED);
+        assert!(t.on_ack(2, 1, &late, 5.1).is_none());
+    }
+
+    #[test]
+    fn only_the_effect_asked_for_confirms() {
+        let hold = CommandRequest::set_mode(Px4Mode::Hold, 1, 1);
+        let disarm = CommandRequest::disarm(1, 1);
+        let land = CommandRequest::land(1, 1);
+        let armed_in_hold = HeartbeatReport {
+            armed: true,
+            mode: Some(Px4Mode::Hold),
+        };
+        assert!(armed_in_hold.confirms(&hold));
+        assert!(armed_in_hold.confirms(&arm(1)));
+        assert!(!armed_in_hold.confirms(&disarm));
+        assert!(
+            !armed_in_hold.confirms(&land),
+            "only mode changes and arming"
+        );
+        let no_mode = HeartbeatReport {
+            armed: false,
+            mode: None,
+        };
+        assert!(!no_mode.confirms(&hold));
+        assert!(no_mode.confirms(&disarm));
+        assert!(!CommandOutcome::TimedOut { attempts: 4 }.succeeded());
     }
 
     #[test]

@@ -154,6 +154,7 @@ pub struct MissionExecutor {
     violations: Vec<Violation>,
     arm_requested: [bool; 3],
     offboard_requested: bool,
+    offboard_resend: [bool; 3],
     hold_requested: [bool; 3],
     hold_sent: [bool; 3],
     end_reached_s: Option<f64>,
@@ -236,6 +237,7 @@ impl MissionExecutor {
             violations: Vec::new(),
             arm_requested: [false; 3],
             offboard_requested: false,
+            offboard_resend: [false; 3],
             hold_requested: [false; 3],
             hold_sent: [false; 3],
             end_reached_s: None,
@@ -356,7 +358,17 @@ impl MissionExecutor {
             now_s,
             format!("vehicle {}: {what} -> {outcome:?}", vehicle + 1),
         );
-        if *outcome == CommandOutcome::Accepted {
+        if outcome.succeeded() {
+            return;
+        }
+        if request.selects_mode(Px4Mode::Offboard)
+            && matches!(outcome, CommandOutcome::TimedOut { .. })
+            && self.phase == MissionPhase::EnteringOffboard
+        {
+            // Unacknowledged is not refused: on a lossy link the request may have arrived and
+            // only the ACKs and heartbeats got lost. The heartbeat's mode decides, within
+            // mission.offboard_timeout_s (team_fault); until then the request is sent again.
+            self.offboard_resend[vehicle] = true;
             return;
         }
         if request.selects_mode(Px4Mode::Hold) {
@@ -526,7 +538,10 @@ impl MissionExecutor {
     ) -> Option<String> {
         for (i, v) in vehicles.iter().enumerate().take(3) {
             if v.link != LinkState::Connected {
-                return Some(format!("vehicle {} lost (no heartbeat)", i + 1));
+                return Some(format!(
+                    "vehicle {} lost (nothing heard for network.heartbeat_timeout_s)",
+                    i + 1
+                ));
             }
             let offboard_settled = matches!(self.phase, MissionPhase::Following);
             if offboard_settled && v.mode != Some(Px4Mode::Offboard) {
@@ -686,6 +701,7 @@ impl MissionExecutor {
             {
                 self.enter(MissionPhase::Following, now_s, "every vehicle in OFFBOARD");
             }
+            MissionPhase::EnteringOffboard => self.resend_offboard(vehicles, out),
             MissionPhase::Following => {
                 self.record(
                     &pose,
@@ -725,20 +741,36 @@ impl MissionExecutor {
         }
         self.offboard_requested = true;
         for (i, v) in vehicles.iter().enumerate().take(3) {
-            out.push(Action::Command {
-                vehicle: i,
-                request: CommandRequest::set_mode(
-                    Px4Mode::Offboard,
-                    v.system_id,
-                    self.config.network.vehicles[i].component_id,
-                ),
-            });
+            out.push(self.set_mode(i, v, Px4Mode::Offboard));
         }
         self.enter(
             MissionPhase::EnteringOffboard,
             now_s,
             "setpoints streaming, requesting OFFBOARD",
         );
+    }
+
+    /// Sends OFFBOARD again to the vehicles whose request went unacknowledged and that do not
+    /// report OFFBOARD yet.
+    fn resend_offboard(&mut self, vehicles: &[VehicleState], out: &mut Vec<Action>) {
+        for (i, v) in vehicles.iter().enumerate().take(3) {
+            if !std::mem::take(&mut self.offboard_resend[i]) || v.mode == Some(Px4Mode::Offboard) {
+                continue;
+            }
+            out.push(self.set_mode(i, v, Px4Mode::Offboard));
+        }
+    }
+
+    /// The command selecting `mode` on vehicle `i`.
+    fn set_mode(&self, i: usize, v: &VehicleState, mode: Px4Mode) -> Action {
+        Action::Command {
+            vehicle: i,
+            request: CommandRequest::set_mode(
+                mode,
+                v.system_id,
+                self.config.network.vehicles[i].component_id,
+            ),
+        }
     }
 
     fn request_holds(&mut self, vehicles: &[VehicleState], out: &mut Vec<Action>) {
@@ -754,14 +786,7 @@ impl MissionExecutor {
             if !self.hold_sent[i] {
                 // Sent once: the command tracker retries it.
                 self.hold_sent[i] = true;
-                out.push(Action::Command {
-                    vehicle: i,
-                    request: CommandRequest::set_mode(
-                        Px4Mode::Hold,
-                        v.system_id,
-                        self.config.network.vehicles[i].component_id,
-                    ),
-                });
+                out.push(self.set_mode(i, v, Px4Mode::Hold));
             }
         }
     }
@@ -910,6 +935,7 @@ pub fn planned_pose_at(plan: &Plan, s: f64) -> Pose {
 fn outcome_text(o: &CommandOutcome) -> String {
     match o {
         CommandOutcome::Accepted => "accepted".into(),
+        CommandOutcome::ConfirmedByHeartbeat => "confirmed by the heartbeat".into(),
         CommandOutcome::Denied { name, .. } => format!("denied ({name})"),
         CommandOutcome::TimedOut { attempts } => {
             format!("not acknowledged after {attempts} attempts")

@@ -1,12 +1,19 @@
 //! The vehicle registry: what the ground station knows about each vehicle, from its MAVLink
 //! traffic alone (link state, armed, mode, battery, attitude, local position, packet loss).
 //! Values are converted to the world frame (z up) here, at the link boundary.
+//!
+//! Liveness: a link comes up with the vehicle's first heartbeat (it carries the armed flag and
+//! the mode, which nothing may be decided without) and then stays up as long as any valid frame
+//! of the vehicle keeps arriving: it is lost after `network.heartbeat_timeout_s` of silence,
+//! not of missing heartbeats. On a lossy link the 50 Hz telemetry keeps a vehicle alive that
+//! would lose three 1 Hz heartbeats in a row every few minutes at 20% loss.
 
 use crate::frames::{world_flu_from_q_ned_frd, world_from_ned};
+use crate::gateway::commands::HeartbeatReport;
 use crate::link::px4::Px4Mode;
 use crate::mechanics::Vec3;
 use mavlink::MavHeader;
-use mavlink::dialects::common::{MavMessage, MavModeFlag};
+use mavlink::dialects::common::MavMessage;
 use serde::{Deserialize, Serialize};
 
 /// The state of a vehicle's link.
@@ -15,9 +22,9 @@ use serde::{Deserialize, Serialize};
 pub enum LinkState {
     /// No heartbeat yet.
     Waiting,
-    /// Heartbeats arriving.
+    /// Up: a heartbeat came, and frames have kept arriving since.
     Connected,
-    /// No heartbeat for longer than the timeout.
+    /// Nothing heard for longer than the timeout; the next heartbeat brings the link back.
     Lost,
 }
 
@@ -68,6 +75,8 @@ pub struct VehicleState {
     pub link: LinkState,
     /// Time of the last heartbeat (s, gateway clock).
     pub last_heartbeat_s: Option<f64>,
+    /// Time of the last valid frame of any kind (s, gateway clock): the link's liveness.
+    pub last_heard_s: Option<f64>,
     /// Armed flag from the heartbeat.
     pub armed: bool,
     /// Flight mode from the heartbeat.
@@ -100,6 +109,7 @@ impl VehicleState {
             system_id,
             link: LinkState::Waiting,
             last_heartbeat_s: None,
+            last_heard_s: None,
             armed: false,
             mode: None,
             mode_name: "UNKNOWN".into(),
@@ -117,20 +127,16 @@ impl VehicleState {
     /// Takes in one message from this vehicle (frames from other system ids are the caller's
     /// business and should not reach here).
     pub fn on_message(&mut self, header: &MavHeader, msg: &MavMessage, now_s: f64) {
+        self.last_heard_s = Some(now_s);
         self.loss.observe(header.sequence);
         self.loss_percent = self.loss.loss_percent();
         match msg {
             MavMessage::HEARTBEAT(hb) => {
                 self.last_heartbeat_s = Some(now_s);
                 self.link = LinkState::Connected;
-                self.armed = hb
-                    .base_mode
-                    .contains(MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
-                if hb
-                    .base_mode
-                    .contains(MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
-                {
-                    let mode = Px4Mode::from_custom_mode(hb.custom_mode);
+                let report = HeartbeatReport::from_heartbeat(hb);
+                self.armed = report.armed;
+                if let Some(mode) = report.mode {
                     self.mode = Some(mode);
                     self.mode_name = mode.name();
                 }
@@ -165,9 +171,10 @@ impl VehicleState {
         }
     }
 
-    /// Updates the link state for `now_s`; returns true when the vehicle has just been lost.
+    /// Updates the link state for `now_s`: lost when nothing valid was heard from the vehicle
+    /// for longer than `timeout_s` (s). Returns true when the vehicle has just been lost.
     pub fn check_link(&mut self, now_s: f64, timeout_s: f64) -> bool {
-        match (self.link, self.last_heartbeat_s) {
+        match (self.link, self.last_heard_s) {
             (LinkState::Connected, Some(t)) if now_s - t > timeout_s => {
                 self.link = LinkState::Lost;
                 true
@@ -185,7 +192,9 @@ impl VehicleState {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use mavlink::dialects::common::{HEARTBEAT_DATA, MavAutopilot, MavState, MavType};
+    use mavlink::dialects::common::{
+        ATTITUDE_QUATERNION_DATA, HEARTBEAT_DATA, MavAutopilot, MavModeFlag, MavState, MavType,
+    };
 
     fn header(seq: u8) -> MavHeader {
         MavHeader {
@@ -209,10 +218,8 @@ mod tests {
         assert!((c.loss_percent() - 100.0 * 4.0 / 13.0).abs() < 1e-9);
     }
 
-    #[test]
-    fn heartbeat_sets_mode_armed_and_link() {
-        let mut v = VehicleState::new(0, 1);
-        let hb = HEARTBEAT_DATA {
+    fn heartbeat() -> HEARTBEAT_DATA {
+        HEARTBEAT_DATA {
             custom_mode: Px4Mode::Offboard.custom_mode(),
             mavtype: MavType::MAV_TYPE_QUADROTOR,
             autopilot: MavAutopilot::MAV_AUTOPILOT_PX4,
@@ -220,8 +227,13 @@ mod tests {
                 | MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED,
             system_status: MavState::MAV_STATE_ACTIVE,
             mavlink_version: 3,
-        };
-        v.on_message(&header(0), &MavMessage::HEARTBEAT(hb), 1.0);
+        }
+    }
+
+    #[test]
+    fn heartbeat_sets_mode_armed_and_link() {
+        let mut v = VehicleState::new(0, 1);
+        v.on_message(&header(0), &MavMessage::HEARTBEAT(heartbeat()), 1.0);
         assert_eq!(v.link, LinkState::Connected);
         assert!(v.armed);
         assert!(v.is_in(Px4Mode::Offboard));
@@ -229,5 +241,50 @@ mod tests {
         assert!(v.check_link(4.1, 3.0));
         assert_eq!(v.link, LinkState::Lost);
         assert!(!v.check_link(5.0, 3.0), "reported once");
+    }
+
+    fn attitude() -> MavMessage {
+        MavMessage::ATTITUDE_QUATERNION(ATTITUDE_QUATERNION_DATA {
+            q1: 1.0,
+            ..ATTITUDE_QUATERNION_DATA::DEFAULT
+        })
+    }
+
+    #[test]
+    fn any_frame_keeps_the_link_alive_and_silence_loses_it() {
+        let mut v = VehicleState::new(0, 1);
+        // Telemetry before the first heartbeat does not bring the link up: the armed flag and
+        // the mode are still unknown.
+        v.on_message(&header(0), &attitude(), 0.5);
+        assert_eq!(v.link, LinkState::Waiting);
+        assert!(!v.check_link(10.0, 3.0));
+        v.on_message(&header(1), &MavMessage::HEARTBEAT(heartbeat()), 1.0);
+        assert_eq!(v.link, LinkState::Connected);
+        // Ten seconds without a heartbeat but with 20 Hz telemetry: still connected.
+        let mut t = 1.0;
+        let mut seq = 2u8;
+        while t < 11.0 {
+            t += 0.05;
+            seq = seq.wrapping_add(1);
+            v.on_message(&header(seq), &attitude(), t);
+            assert!(
+                !v.check_link(t, 3.0),
+                "lost at {t} s with telemetry arriving"
+            );
+        }
+        assert_eq!(v.last_heartbeat_s, Some(1.0));
+        assert_eq!(v.link, LinkState::Connected);
+        // Then silence: lost just after the timeout, counted from the last frame.
+        assert!(!v.check_link(t + 2.99, 3.0));
+        assert!(v.check_link(t + 3.01, 3.0));
+        // Telemetry alone does not bring a lost link back; the next heartbeat does.
+        v.on_message(&header(seq.wrapping_add(1)), &attitude(), t + 4.0);
+        assert_eq!(v.link, LinkState::Lost);
+        v.on_message(
+            &header(seq.wrapping_add(2)),
+            &MavMessage::HEARTBEAT(heartbeat()),
+            t + 4.1,
+        );
+        assert_eq!(v.link, LinkState::Connected);
     }
 }

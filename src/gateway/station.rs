@@ -9,7 +9,9 @@
 //! from any other system id are counted and ignored.
 
 use crate::config::{Config, VehicleLinkConfig};
-use crate::gateway::commands::{CommandId, CommandRequest, CommandTracker, Finished, SubmitError};
+use crate::gateway::commands::{
+    CommandId, CommandRequest, CommandTracker, Finished, HeartbeatReport, SubmitError,
+};
 use crate::gateway::executor::{Action, MissionExecutor};
 use crate::gateway::mission::{
     MissionError, MissionPhase, MissionStatus, PayloadTelemetry, Telemetry,
@@ -71,6 +73,14 @@ struct VehicleLink {
     counters: LinkCounters,
 }
 
+/// A setpoint's copies still to send (`network.setpoint_repeats`).
+struct SetpointRepeat {
+    message: MavMessage,
+    next_s: f64,
+    spacing_s: f64,
+    left: u32,
+}
+
 struct MocapLink {
     transport: Box<dyn Transport>,
     decoder: Decoder,
@@ -96,6 +106,7 @@ pub struct GroundStation {
     errors: Vec<crate::link::codec::DecodeError>,
     log: Vec<String>,
     outcomes: Vec<Finished>,
+    repeats: Vec<Option<SetpointRepeat>>,
 }
 
 impl std::fmt::Debug for GroundStation {
@@ -171,6 +182,7 @@ impl GroundStation {
             errors: Vec::new(),
             log: Vec::new(),
             outcomes: Vec::new(),
+            repeats: (0..want).map(|_| None).collect(),
         })
     }
 
@@ -293,6 +305,9 @@ impl GroundStation {
         if let Some(c) = self.commands.next_deadline() {
             t = t.min(c);
         }
+        for r in self.repeats.iter().flatten() {
+            t = t.min(r.next_s);
+        }
         t
     }
 
@@ -308,6 +323,7 @@ impl GroundStation {
         }
         self.check_links();
         self.poll_commands();
+        self.send_repeats();
         if self.executor.is_some() && now_s >= self.next_control_s {
             let period = 1.0 / self.config.control.rate_hz;
             // Keep the phase of the schedule; after a stall, restart from now.
@@ -368,15 +384,20 @@ impl GroundStation {
                 continue;
             }
             link.state.on_message(&f.header, &f.message, self.now_s);
-            if let MavMessage::COMMAND_ACK(ack) = &f.message
-                && let Some(done) = self.commands.on_ack(
-                    link.config.system_id,
-                    f.header.component_id,
-                    ack,
-                    self.now_s,
-                )
-            {
-                self.command_finished(done);
+            let (sys, comp) = (link.config.system_id, f.header.component_id);
+            match &f.message {
+                MavMessage::COMMAND_ACK(ack) => {
+                    if let Some(done) = self.commands.on_ack(sys, comp, ack, self.now_s) {
+                        self.command_finished(done);
+                    }
+                }
+                MavMessage::HEARTBEAT(hb) => {
+                    let report = HeartbeatReport::from_heartbeat(hb);
+                    for done in self.commands.on_heartbeat(sys, comp, &report, self.now_s) {
+                        self.command_finished(done);
+                    }
+                }
+                _ => {}
             }
         }
         self.frames = frames;
@@ -419,6 +440,25 @@ impl GroundStation {
         }
     }
 
+    /// Sends the setpoint copies that are due.
+    fn send_repeats(&mut self) {
+        for i in 0..self.repeats.len() {
+            let Some(r) = self.repeats[i].as_mut() else {
+                continue;
+            };
+            if self.now_s < r.next_s {
+                continue;
+            }
+            let message = r.message.clone();
+            r.left -= 1;
+            r.next_s += r.spacing_s;
+            if r.left == 0 {
+                self.repeats[i] = None;
+            }
+            self.send(i, &message);
+        }
+    }
+
     fn send_heartbeats(&mut self) {
         let hb = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
             custom_mode: 0,
@@ -438,7 +478,7 @@ impl GroundStation {
         for i in 0..self.vehicles.len() {
             if self.vehicles[i].state.check_link(self.now_s, timeout) {
                 self.log.push(format!(
-                    "vehicle {} lost: no heartbeat for {timeout} s",
+                    "vehicle {} lost: nothing heard for {timeout} s",
                     i + 1
                 ));
                 let sys = self.vehicles[i].config.system_id;
@@ -509,6 +549,10 @@ impl GroundStation {
             return;
         };
         let states: Vec<VehicleState> = self.vehicles.iter().map(|v| v.state.clone()).collect();
+        // A new step supersedes the last one's copies.
+        self.repeats.iter_mut().for_each(|r| *r = None);
+        let repeats = self.config.network.setpoint_repeats;
+        let spacing_s = 1.0 / (self.config.control.rate_hz * f64::from(repeats + 1));
         let before = exec.phase();
         let mut actions = Vec::new();
         exec.tick(self.now_s, &states, &self.mocap.state, &mut actions);
@@ -534,6 +578,14 @@ impl GroundStation {
                         ..SET_ATTITUDE_TARGET_DATA::DEFAULT
                     });
                     self.send(vehicle, &msg);
+                    if repeats > 0 {
+                        self.repeats[vehicle] = Some(SetpointRepeat {
+                            message: msg,
+                            next_s: self.now_s + spacing_s,
+                            spacing_s,
+                            left: repeats,
+                        });
+                    }
                 }
                 Action::Command { vehicle, request } => {
                     let _ = self.command(vehicle, request);
@@ -558,6 +610,7 @@ impl GroundStation {
             self.last_mission = Some(status);
             self.executor = None;
             self.tlog = None;
+            self.repeats.iter_mut().for_each(|r| *r = None);
         }
     }
 

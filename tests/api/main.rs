@@ -1,11 +1,12 @@
 //! The operator API, tested against a test double of the gateway's `MissionControl`
 //! (tests/support): router tests with `oneshot` for every endpoint and error class, the
-//! OpenAPI document against the real routes, restart persistence over TCP, and the telemetry
-//! websocket.
+//! OpenAPI document against the real routes, restart persistence over TCP, the HTTP server's
+//! connection limits and timeouts, and the telemetry websocket.
 
 #[path = "../support/mod.rs"]
 mod support;
 
+mod http_limits;
 mod openapi;
 mod restart;
 mod router;

@@ -1,7 +1,9 @@
 //! The telemetry websocket against the MissionControl TEST DOUBLE (not the gateway): frames at
 //! most at the configured rate with skip-ahead to the newest snapshot, the token by header or
-//! subprotocol, and a client that never reads is dropped without blocking the publisher or the
-//! other clients. (The end-to-end test against the simulator belongs to the gateway.)
+//! subprotocol, a client that never reads is dropped without blocking the publisher or the
+//! other clients, and one that stops reading small frames (which kernel buffers would hold for
+//! minutes) is dropped within `api.telemetry_send_timeout_s` by the ping deadline. (The
+//! end-to-end test against the simulator belongs to the gateway.)
 
 use crate::support::*;
 use futures_util::StreamExt;
@@ -16,10 +18,11 @@ use std::time::{Duration, Instant};
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::{self, Message};
 
-struct Served {
-    addr: SocketAddr,
-    state: AppState,
-    control: Arc<DoubleControl>,
+/// An API served over TCP on the test double.
+pub(crate) struct Served {
+    pub(crate) addr: SocketAddr,
+    pub(crate) state: AppState,
+    pub(crate) control: Arc<DoubleControl>,
     stop: Option<tokio::sync::oneshot::Sender<()>>,
     _dir: tempfile::TempDir,
 }
@@ -32,7 +35,8 @@ impl Drop for Served {
     }
 }
 
-async fn serve_double(config: Config) -> Served {
+/// Serves `config`'s API on an ephemeral loopback port (`api::serve`, the real server loop).
+pub(crate) async fn serve_double(config: Config) -> Served {
     let dir = tempfile::tempdir().unwrap();
     let store = Store::open(dir.path(), 0).unwrap();
     let control = DoubleControl::new();
@@ -234,4 +238,75 @@ async fn a_client_that_never_reads_is_dropped_and_blocks_nobody() {
     );
     drop(publisher);
     drop(stalled);
+}
+
+/// Reads one byte at a time up to the end of an HTTP head (nothing past it).
+async fn read_head(tcp: &mut tokio::net::TcpStream) -> String {
+    use tokio::io::AsyncReadExt;
+    let mut head = Vec::new();
+    while !head.ends_with(b"\r\n\r\n") {
+        let mut b = [0u8; 1];
+        let n = tokio::time::timeout(Duration::from_secs(10), tcp.read(&mut b))
+            .await
+            .expect("the handshake answer within 10 s")
+            .unwrap();
+        assert_eq!(n, 1, "closed during the handshake: {head:?}");
+        head.push(b[0]);
+    }
+    String::from_utf8_lossy(&head).into_owned()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_stops_reading_is_dropped_within_the_send_timeout() {
+    let timeout = Duration::from_secs(1);
+    let mut config = test_config();
+    config.api.telemetry_hz = 20.0;
+    config.api.telemetry_send_timeout_s = timeout.as_secs_f64();
+    let s = serve_double(config).await;
+    // Small frames (a few kB at 20 Hz): the kernel's socket buffers would take them for minutes
+    // before a send blocked.
+    let publisher = s.control.spawn_counter(50.0, 0);
+    // A raw TCP websocket client: the upgrade, the 101 head, then never another read.
+    let mut raw = tokio::net::TcpStream::connect(s.addr).await.unwrap();
+    use tokio::io::AsyncWriteExt;
+    raw.write_all(
+        format!(
+            "GET /api/v1/telemetry HTTP/1.1\r\nHost: {}\r\nUpgrade: websocket\r\n\
+             Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\
+             Sec-WebSocket-Version: 13\r\nAuthorization: Bearer {TOKEN}\r\n\r\n",
+            s.addr
+        )
+        .as_bytes(),
+    )
+    .await
+    .unwrap();
+    let head = read_head(&mut raw).await;
+    let stopped_reading = Instant::now();
+    assert!(head.starts_with("HTTP/1.1 101"), "{head}");
+    // A client that reads (tungstenite answers the pings as it reads), next to it.
+    let (mut reading, _) = tokio_tungstenite::connect_async(ws_request(s.addr, ""))
+        .await
+        .unwrap();
+    assert_eq!(s.state.telemetry_clients(), 2);
+    while s.state.telemetry_clients() > 1 {
+        assert!(
+            stopped_reading.elapsed() < Duration::from_secs(30),
+            "the client that stopped reading was not dropped"
+        );
+        next_frame(&mut reading).await;
+    }
+    let dropped_after = stopped_reading.elapsed();
+    // Within the send timeout (and a scheduling margin), not after buffers filled.
+    assert!(
+        dropped_after <= timeout + Duration::from_millis(500),
+        "dropped {dropped_after:?} after it stopped reading"
+    );
+    // The reading client stays, through several ping deadlines.
+    let kept = Instant::now();
+    while kept.elapsed() < timeout * 3 {
+        next_frame(&mut reading).await;
+    }
+    assert_eq!(s.state.telemetry_clients(), 1);
+    drop(publisher);
+    drop(raw);
 }

@@ -70,6 +70,7 @@ pub fn vehicle(index: usize) -> VehicleState {
     let mut v = VehicleState::new(index, index as u8 + 1);
     v.link = LinkState::Connected;
     v.last_heartbeat_s = Some(0.0);
+    v.last_heard_s = Some(0.0);
     v.armed = true;
     v.mode = Some(Px4Mode::Offboard);
     v.mode_name = Px4Mode::Offboard.name();

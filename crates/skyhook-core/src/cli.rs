@@ -1,4 +1,11 @@
-//! Parsing of the command line's number lists, with errors that name the argument.
+//! Parsing of the command line's number lists, with errors that name the argument, and the
+//! environment variable through which `skyhook` asks the `firmware-sim` it starts to die with it.
+
+/// Environment variable holding the process id of the process that started `firmware-sim`:
+/// when set, the simulator asks the kernel to stop it (SIGTERM, its clean stop) when that
+/// process dies, even by SIGKILL (Linux `PR_SET_PDEATHSIG`), and exits at once if it is already
+/// gone. `skyhook demo` and the tests' simulator processes set it.
+pub const DIE_WITH_PARENT_ENV: &str = "FIRMWARE_SIM_DIE_WITH_PARENT";
 
 /// Why a command-line list did not parse.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -266,12 +266,18 @@ pub struct NetworkConfig {
     pub gcs_component_id: u8,
     /// Heartbeat period in both directions (s).
     pub heartbeat_period_s: f64,
-    /// A vehicle is lost after this long without a heartbeat (s).
+    /// A vehicle is lost after this long without any valid frame from it, heartbeat or other
+    /// (s); a lost link comes back with the vehicle's next heartbeat.
     pub heartbeat_timeout_s: f64,
     /// Time to wait for a COMMAND_ACK before retrying (s).
     pub command_timeout_s: f64,
     /// Retries after the first attempt before a command is reported as timed out.
     pub command_retries: u32,
+    /// Copies of each attitude setpoint sent after the original, evenly spaced within the
+    /// control period (0..=3): on a lossy command link a lost setpoint is replaced by its copy
+    /// before the vehicle's next sample instead of the vehicle flying the previous one for a
+    /// whole period (independent losses p leave p^(1 + repeats)).
+    pub setpoint_repeats: u32,
     /// MAVLink 2 signing: path to a file holding the 32-byte secret key as 64 hex digits.
     /// `None`: signing off.
     pub signing_key_file: Option<String>,
@@ -288,6 +294,7 @@ impl Default for NetworkConfig {
             heartbeat_timeout_s: 3.0,
             command_timeout_s: 0.5,
             command_retries: 3,
+            setpoint_repeats: 1,
             signing_key_file: None,
             vehicles: (0..3u16)
                 .map(|i| VehicleLinkConfig {
@@ -506,6 +513,17 @@ pub struct ApiConfig {
     pub telemetry_send_timeout_s: f64,
     /// Largest accepted request body (bytes).
     pub max_body_bytes: usize,
+    /// A connection that has not sent a request's complete headers within this time (from its
+    /// opening, or from the first byte of its next request) is closed (s).
+    pub header_timeout_s: f64,
+    /// A kept-alive connection without a request for this long is closed, as is one whose
+    /// response makes no progress for this long (its client stopped reading) (s).
+    pub idle_timeout_s: f64,
+    /// A request body that has not fully arrived within this time of its headers fails (s).
+    pub body_timeout_s: f64,
+    /// Most HTTP connections open at once, websockets included; more wait in the listen
+    /// backlog. Keep it below the process's open-file limit (`ulimit -n`).
+    pub max_connections: usize,
     /// Serve the read-only GET endpoints without a token to clients on loopback addresses
     /// (peer and `Host` both loopback). Mutating endpoints and the telemetry websocket always
     /// need the token. `skyhook demo` turns this on.
@@ -522,6 +540,10 @@ impl Default for ApiConfig {
             telemetry_hz: 20.0,
             telemetry_send_timeout_s: 2.0,
             max_body_bytes: 1 << 20,
+            header_timeout_s: 10.0,
+            idle_timeout_s: 60.0,
+            body_timeout_s: 30.0,
+            max_connections: 512,
             open_reads_on_loopback: false,
         }
     }
@@ -842,6 +864,12 @@ impl NetworkConfig {
             ));
         }
         positive("network.command_timeout_s", self.command_timeout_s)?;
+        if self.setpoint_repeats > 3 {
+            return Err(ConfigError::invalid(
+                "network.setpoint_repeats",
+                format!("at most 3, got {}", self.setpoint_repeats),
+            ));
+        }
         if self.vehicles.len() != vehicle_count {
             return Err(ConfigError::invalid(
                 "network.vehicles",
@@ -1012,6 +1040,25 @@ impl ApiConfig {
             return Err(ConfigError::invalid(
                 "api.max_body_bytes",
                 format!("at least 1024 bytes, got {}", self.max_body_bytes),
+            ));
+        }
+        for (field, v) in [
+            ("api.header_timeout_s", self.header_timeout_s),
+            ("api.idle_timeout_s", self.idle_timeout_s),
+            ("api.body_timeout_s", self.body_timeout_s),
+        ] {
+            positive(field, v)?;
+            if v > 86_400.0 {
+                return Err(ConfigError::invalid(
+                    field,
+                    format!("at most 86400 s (a day), got {v}"),
+                ));
+            }
+        }
+        if !(1..=1_000_000).contains(&self.max_connections) {
+            return Err(ConfigError::invalid(
+                "api.max_connections",
+                format!("must be in 1..=1000000, got {}", self.max_connections),
             ));
         }
         Ok(())
