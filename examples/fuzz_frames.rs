@@ -12,7 +12,8 @@
 //! station's own counters must agree with it. Frames are valid ones (heartbeats, telemetry,
 //! ACKs, motion capture, MAVLink 1 and 2, signed with the right key or a wrong one) and their
 //! mutations: bit flips, truncations, length and flag bytes, message ids, splices, CRC-valid
-//! garbage of every known message id, and plain random bytes. A panic anywhere is caught,
+//! garbage of every known message id, and plain random bytes. Every byte comes from the seed
+//! (signatures too: see `Signer`), so a run repeats exactly. A panic anywhere is caught,
 //! reported with the datagram (hex) and its index, and makes the exit status 1; so does a
 //! disagreement between a station and its twins.
 
@@ -22,7 +23,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use skyhook::config::Config;
 use skyhook::gateway::station::{GroundStation, LinkCounters};
-use skyhook::link::codec::{DecodeStats, Decoder, Encoder, SigningOptions, link_codec};
+use skyhook::link::codec::{DecodeStats, Decoder, Encoder, link_codec};
 use skyhook::link::common::{
     ATTITUDE_QUATERNION_DATA, COMMAND_ACK_DATA, HEARTBEAT_DATA, LOCAL_POSITION_NED_DATA,
     MavAutopilot, MavCmd, MavMessage, MavModeFlag, MavResult, MavState, MavType, ODOMETRY_DATA,
@@ -68,9 +69,53 @@ struct Target {
     twin_frames: Vec<u64>,
     twin_errors: Vec<u64>,
     stats: Vec<DecodeStats>,
-    /// Encoders of the vehicles (signed on the signed station), one per link.
+    /// Encoders of the vehicles, one per link (unsigned station).
     vehicles: Vec<Encoder>,
+    /// The signed station's vehicles sign with [`KEY`] (see [`Signer`]).
+    signer: Option<Signer>,
     now_s: f64,
+}
+
+/// MAVLink 2 signing with a timestamp of its own, so that a seed gives the same bytes on every
+/// run: mavlink's `SigningData` stamps frames with the wall clock. The timestamps count up
+/// from [`SIGNING_EPOCH`], years ahead, so the station's "new stream at most a minute old" rule
+/// (which reads the wall clock) always lets a correctly signed frame in.
+struct Signer {
+    key: [u8; 32],
+    timestamp: u64,
+    sequence: u8,
+}
+
+/// 10 us units since 2015-01-01 (MAVLink's epoch): about 2097.
+const SIGNING_EPOCH: u64 = 260_000_000_000_000;
+
+impl Signer {
+    fn new(key: [u8; 32]) -> Signer {
+        Signer {
+            key,
+            timestamp: SIGNING_EPOCH,
+            sequence: 0,
+        }
+    }
+
+    fn sign(&mut self, system_id: u8, component_id: u8, link_id: u8, msg: &MavMessage) -> Vec<u8> {
+        let header = mavlink::MavHeader {
+            system_id: system_id.into(),
+            component_id,
+            sequence: self.sequence,
+        };
+        self.sequence = self.sequence.wrapping_add(1);
+        self.timestamp += 1;
+        let mut raw = mavlink::MAVLinkV2MessageRaw::new();
+        raw.serialize_message_for_signing(header, msg);
+        raw.signature_timestamp_bytes_mut()
+            .copy_from_slice(&self.timestamp.to_le_bytes()[..6]);
+        *raw.signature_link_id_mut() = link_id;
+        let mut signature = [0u8; 6];
+        raw.calculate_signature(&self.key, &mut signature);
+        raw.signature_value_mut().copy_from_slice(&signature);
+        raw.raw_bytes().to_vec()
+    }
 }
 
 impl Target {
@@ -97,8 +142,7 @@ impl Target {
         let vehicles = net
             .vehicles
             .iter()
-            .enumerate()
-            .map(|(i, v)| link_codec(v.system_id, v.component_id, signing.as_ref(), i as u8).0)
+            .map(|v| Encoder::new(v.system_id, v.component_id))
             .collect();
         Target {
             station,
@@ -110,7 +154,17 @@ impl Target {
             twin_errors: vec![0; n + 1],
             stats: vec![DecodeStats::default(); n + 1],
             vehicles,
+            signer: signing.map(|s| Signer::new(s.key)),
             now_s: 0.0,
+        }
+    }
+
+    /// A frame of vehicle `link` (signed on the signed station).
+    fn vehicle_frame(&mut self, link: usize, msg: &MavMessage) -> Vec<u8> {
+        let e = &mut self.vehicles[link];
+        match &mut self.signer {
+            Some(s) => s.sign(e.system_id(), e.component_id(), link as u8, msg),
+            None => e.encode(msg),
         }
     }
 
@@ -308,22 +362,16 @@ fn mocap_message(rng: &mut ChaCha8Rng) -> MavMessage {
 /// The generator: every candidate frame and its mutations.
 struct Generator {
     rng: ChaCha8Rng,
-    wrong_key: Encoder,
+    wrong_key: Signer,
     mocap: Vec<Encoder>,
     kinds: BTreeMap<Kind, u64>,
 }
 
 impl Generator {
     fn new(seed: u64) -> Generator {
-        let wrong = SigningOptions {
-            key: WRONG_KEY,
-            link_id: 0,
-            sign_outgoing: true,
-            allow_unsigned: false,
-        };
         Generator {
             rng: ChaCha8Rng::seed_from_u64(seed),
-            wrong_key: Encoder::new(1, 1).with_signing(&wrong),
+            wrong_key: Signer::new(WRONG_KEY),
             mocap: (1..=4).map(|c| Encoder::new(MOCAP_SYSTEM, c)).collect(),
             kinds: BTreeMap::new(),
         }
@@ -335,7 +383,7 @@ impl Generator {
         let rng = &mut self.rng;
         let valid = |rng: &mut ChaCha8Rng, target: &mut Target, mocap: &mut [Encoder]| {
             if link < n {
-                target.vehicles[link].encode(&vehicle_message(rng))
+                target.vehicle_frame(link, &vehicle_message(rng))
             } else {
                 let c = rng.random_range(0..mocap.len());
                 mocap[c].encode(&mocap_message(rng))
@@ -374,11 +422,15 @@ impl Generator {
                 let mut out = Vec::new();
                 // Ids above 255 have no MAVLink 1 form: then the frame is MAVLink 2.
                 if mavlink::write_v1_msg(&mut out, header, &msg).is_err() {
-                    out = target.vehicles[link.min(n - 1)].encode(&msg);
+                    out = target.vehicle_frame(link.min(n - 1), &msg);
                 }
                 out
             }
-            Kind::SignedWrongKey => self.wrong_key.encode(&vehicle_message(rng)),
+            Kind::SignedWrongKey => {
+                let link_id = link.min(n - 1) as u8;
+                self.wrong_key
+                    .sign(link_id + 1, 1, link_id, &vehicle_message(rng))
+            }
             Kind::CrcValidGarbage => {
                 let ids = MavMessage::all_ids();
                 let id = ids[rng.random_range(0..ids.len())];

@@ -210,11 +210,21 @@ fn signal_leaves_nothing_behind(signal: libc::c_int, base: u16, name: &str) {
     });
     let status = status.unwrap();
     if signal != libc::SIGKILL {
-        // Its own orderly stop: the simulator was stopped and reaped before it exited.
-        assert_eq!(status.code(), Some(1), "{status}");
+        // Its own orderly stop (an error: the mission did not end), the simulator stopped and
+        // reaped before it exited.
+        assert_eq!(status.code(), Some(2), "{status}");
         assert!(
             dead(sim),
             "firmware-sim {sim} still runs after the demo exited"
+        );
+        // Its last words name the signal (stderr closes once the demo and simulator are gone).
+        let mut said = Vec::new();
+        while let Ok(line) = demo.lines.recv_timeout(Duration::from_secs(5)) {
+            said.push(line);
+        }
+        assert!(
+            said.iter().any(|l| l.contains("stopped by SIG")),
+            "no word of the signal: {said:#?}"
         );
     }
     wait_until(

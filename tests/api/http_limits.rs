@@ -106,6 +106,15 @@ async fn partial_headers_are_closed_after_the_header_timeout_while_health_answer
         answered < first_close,
         "health answered only after the held connections went"
     );
+    let open_for: Vec<f64> = closes.iter().map(|&(o, c)| (c - o).as_secs_f64()).collect();
+    println!(
+        "{} partial-header connections closed {:.2} to {:.2} s after opening \
+         (api.header_timeout_s = {}); /api/v1/health answered while all were held",
+        open_for.len(),
+        open_for.iter().copied().fold(f64::INFINITY, f64::min),
+        open_for.iter().copied().fold(0.0, f64::max),
+        header.as_secs_f64()
+    );
     for (opened, closed) in closes {
         // Closed by the header timeout: not before it, and within a second or so of it.
         let after = closed - opened;
@@ -137,6 +146,7 @@ async fn an_idle_keep_alive_connection_outlives_the_header_timeout_until_the_idl
     let idle_since = Instant::now();
     let closed = closed_by_server(c, idle + Duration::from_secs(10)).await;
     let after = closed - idle_since;
+    println!("idle keep-alive connection closed after {after:?} (api.idle_timeout_s = {idle:?})");
     assert!(after >= idle.mul_f64(0.95), "closed after {after:?} idle");
     assert!(
         after <= idle + Duration::from_secs(3),
@@ -161,6 +171,7 @@ async fn a_body_that_does_not_arrive_in_time_fails() {
     .unwrap();
     let (status, text) = read_response(&mut c).await;
     let after = sent.elapsed();
+    println!("a body 996 bytes short: {status} after {after:?} (api.body_timeout_s = {body:?})");
     assert_eq!(status, 400, "{text}");
     assert!(text.contains("api.body_timeout_s"), "{text}");
     assert!(after >= body.mul_f64(0.95), "answered after {after:?}");
@@ -184,6 +195,7 @@ async fn at_most_max_connections_are_open_at_once() {
         .await
         .expect(200);
     let waited = asked.elapsed();
+    println!("with 20 connections held at api.max_connections = 20, the 21st waited {waited:?}");
     let first_opened = held.iter().map(|&(_, o)| o).min().unwrap();
     assert!(
         Instant::now() - first_opened >= header.mul_f64(0.95),

@@ -296,6 +296,10 @@ async fn a_client_that_stops_reading_is_dropped_within_the_send_timeout() {
         next_frame(&mut reading).await;
     }
     let dropped_after = stopped_reading.elapsed();
+    println!(
+        "a websocket client that stopped reading was dropped {dropped_after:?} later \
+         (api.telemetry_send_timeout_s = {timeout:?})"
+    );
     // Within the send timeout (and a scheduling margin), not after buffers filled.
     assert!(
         dropped_after <= timeout + Duration::from_millis(500),
