@@ -203,12 +203,14 @@ fn signal_leaves_nothing_behind(signal: libc::c_int, base: u16, name: &str) {
         unsafe { libc::kill(demo.child.id() as libc::pid_t, signal) },
         0
     );
+    let signalled = Instant::now();
     let mut status = None;
     wait_until("the demo exits", Duration::from_secs(30), || {
         status = demo.child.try_wait().unwrap();
         status.is_some()
     });
     let status = status.unwrap();
+    let exited = signalled.elapsed();
     if signal != libc::SIGKILL {
         // Its own orderly stop (an error: the mission did not end), the simulator stopped and
         // reaped before it exited.
@@ -232,12 +234,17 @@ fn signal_leaves_nothing_behind(signal: libc::c_int, base: u16, name: &str) {
         Duration::from_secs(10),
         || dead(sim),
     );
+    let sim_gone = signalled.elapsed();
     for port in demo.udp_ports() {
         std::net::UdpSocket::bind(("127.0.0.1", port))
             .unwrap_or_else(|e| panic!("UDP port {port} is still taken: {e}"));
     }
     let api = demo.api.expect("the demo printed its dashboard address");
     std::net::TcpListener::bind(api).unwrap_or_else(|e| panic!("API port {api} still taken: {e}"));
+    println!(
+        "{name}: the demo exited {exited:?} after the signal ({status}), its simulator was \
+         gone after {sim_gone:?}; every port free"
+    );
     std::fs::remove_file(&demo.config).ok();
 }
 

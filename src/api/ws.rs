@@ -7,7 +7,9 @@
 //!
 //! A client that does not take its frames within `api.telemetry_send_timeout_s` is
 //! disconnected, measured end to end: the task pings every quarter of that time and drops a
-//! client whose pong to a ping is not back within the remaining three quarters. A send that
+//! client whose pong is not back within half of it (looked at on every ping: a frame's next
+//! ping follows within a quarter, its deadline passes within another half, and the next look
+//! within a quarter more, so no untaken frame outlives the timeout by the schedule). A send that
 //! completes proves only that the kernel took the bytes (a client that stopped reading was
 //! found out only after megabytes had filled its socket buffers, about 135 s at 20 Hz); a pong
 //! proves the client read everything sent before the ping. Browsers and websocket libraries
@@ -262,9 +264,9 @@ async fn stream(
     _slot: ClientSlot,
 ) {
     let (mut sink, mut source) = socket.split();
-    // A ping every quarter of the send timeout, answered within the rest: a frame is taken
+    // A ping every quarter of the send timeout, answered within half of it: a frame is taken
     // (or the client dropped) within the send timeout of being sent.
-    let mut pings = Pings::new(send_timeout.mul_f64(0.75));
+    let mut pings = Pings::new(send_timeout / 2);
     let answered = pings.answered.clone();
     // The reader: takes (and ignores) what the client sends, notes pongs, sees it leave.
     let (left_tx, mut left) = oneshot::channel::<()>();

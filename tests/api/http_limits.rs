@@ -34,6 +34,15 @@ async fn partial_headers(addr: SocketAddr) -> (TcpStream, Instant) {
     (c, opened)
 }
 
+/// `count` connections holding partial headers.
+async fn hold_partial(addr: SocketAddr, count: usize) -> Vec<(TcpStream, Instant)> {
+    let mut held = Vec::with_capacity(count);
+    for _ in 0..count {
+        held.push(partial_headers(addr).await);
+    }
+    held
+}
+
 /// Reads (and discards) until the server closes the connection; when it did. Gives up (and
 /// fails) after `limit`.
 async fn closed_by_server(mut c: TcpStream, limit: Duration) -> Instant {
@@ -49,6 +58,27 @@ async fn closed_by_server(mut c: TcpStream, limit: Duration) -> Instant {
     tokio::time::timeout(limit, read_all)
         .await
         .expect("the server closed the connection")
+}
+
+/// Asserts that `elapsed` ended because `limit` ran out: not before it (5% for the clocks), and
+/// within 3 s of it (the watchdog's lateness on a loaded machine).
+fn ended_by(what: &str, elapsed: Duration, limit: Duration) {
+    assert!(
+        elapsed >= limit.mul_f64(0.95),
+        "{what} after {elapsed:?}, limit {limit:?}"
+    );
+    assert!(
+        elapsed <= limit + Duration::from_secs(3),
+        "{what} after {elapsed:?}, limit {limit:?}"
+    );
+}
+
+/// Asks for `/api/v1/health` on a kept-alive connection; the answer's status.
+async fn health_on(c: &mut TcpStream) -> u16 {
+    c.write_all(b"GET /api/v1/health HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
+        .await
+        .unwrap();
+    read_response(c).await.0
 }
 
 /// Reads one response (head and a `Content-Length` body) from `c`; its status code.
@@ -85,10 +115,7 @@ async fn read_response(c: &mut TcpStream) -> (u16, String) {
 async fn partial_headers_are_closed_after_the_header_timeout_while_health_answers() {
     let header = Duration::from_secs(2);
     let s = serve_double(limited(header.as_secs_f64(), 30.0, 5.0, 1000)).await;
-    let mut held = Vec::new();
-    for _ in 0..300 {
-        held.push(partial_headers(s.addr).await);
-    }
+    let held = hold_partial(s.addr, 300).await;
     // While all 300 are held, the API answers on a connection of its own.
     http(s.addr, Method::GET, "/api/v1/health", None, false)
         .await
@@ -116,12 +143,10 @@ async fn partial_headers_are_closed_after_the_header_timeout_while_health_answer
         header.as_secs_f64()
     );
     for (opened, closed) in closes {
-        // Closed by the header timeout: not before it, and within a second or so of it.
-        let after = closed - opened;
-        assert!(after >= header.mul_f64(0.95), "closed after {after:?}");
-        assert!(
-            after <= header + Duration::from_secs(3),
-            "closed after {after:?}"
+        ended_by(
+            "a partial-header connection closed",
+            closed - opened,
+            header,
         );
     }
 }
@@ -132,26 +157,16 @@ async fn an_idle_keep_alive_connection_outlives_the_header_timeout_until_the_idl
     let s = serve_double(limited(header.as_secs_f64(), idle.as_secs_f64(), 5.0, 100)).await;
     let mut c = TcpStream::connect(s.addr).await.unwrap();
     for _ in 0..2 {
-        c.write_all(b"GET /api/v1/health HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
-            .await
-            .unwrap();
-        assert_eq!(read_response(&mut c).await.0, 200);
+        assert_eq!(health_on(&mut c).await, 200);
         // Longer than the header timeout between requests: kept alive all the same.
         tokio::time::sleep(header * 3).await;
     }
-    c.write_all(b"GET /api/v1/health HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")
-        .await
-        .unwrap();
-    assert_eq!(read_response(&mut c).await.0, 200);
+    assert_eq!(health_on(&mut c).await, 200);
     let idle_since = Instant::now();
     let closed = closed_by_server(c, idle + Duration::from_secs(10)).await;
     let after = closed - idle_since;
     println!("idle keep-alive connection closed after {after:?} (api.idle_timeout_s = {idle:?})");
-    assert!(after >= idle.mul_f64(0.95), "closed after {after:?} idle");
-    assert!(
-        after <= idle + Duration::from_secs(3),
-        "closed after {after:?} idle"
-    );
+    ended_by("the idle connection closed", after, idle);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -174,21 +189,14 @@ async fn a_body_that_does_not_arrive_in_time_fails() {
     println!("a body 996 bytes short: {status} after {after:?} (api.body_timeout_s = {body:?})");
     assert_eq!(status, 400, "{text}");
     assert!(text.contains("api.body_timeout_s"), "{text}");
-    assert!(after >= body.mul_f64(0.95), "answered after {after:?}");
-    assert!(
-        after <= body + Duration::from_secs(3),
-        "answered after {after:?}"
-    );
+    ended_by("the short body answered", after, body);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn at_most_max_connections_are_open_at_once() {
     let header = Duration::from_secs(1);
     let s = serve_double(limited(header.as_secs_f64(), 30.0, 5.0, 20)).await;
-    let mut held = Vec::new();
-    for _ in 0..20 {
-        held.push(partial_headers(s.addr).await);
-    }
+    let held = hold_partial(s.addr, 20).await;
     // The 21st waits in the backlog until the header timeout frees the slots.
     let asked = Instant::now();
     http(s.addr, Method::GET, "/api/v1/health", None, false)
