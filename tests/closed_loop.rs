@@ -10,10 +10,11 @@
 #[path = "common/lockstep.rs"]
 mod lockstep;
 
-use lockstep::{Lockstep, lab_sim, plan_example, start_of};
+use lockstep::{Lockstep, LockstepChecks, lab_sim, plan_example, start_of};
 use skyhook::config::Config;
 use skyhook::gateway::commands::{CommandOutcome, CommandRequest};
 use skyhook::gateway::mission::MissionPhase;
+use skyhook::gateway::outcome::{FailsafeReason, HoldReason};
 use skyhook::link::common::{MavCmd, MavMessage};
 use skyhook::link::px4::Px4Mode;
 use skyhook::link::tlog::read_tlog_file;
@@ -29,8 +30,9 @@ fn flies_the_circle_end_to_end_with_the_labs_realism() {
     let lab = Config::default();
     let plan = plan_example(&lab, "circle", Metric::Distance);
     let dir = tlog_dir("circle");
-    let mut ls = Lockstep::new(lab, lab_sim(), start_of(&plan), &dir);
-    ls.connect(5.0);
+    let mut ls =
+        Lockstep::new(lab, lab_sim(), start_of(&plan), &dir).expect("the lockstep loop starts");
+    ls.connect(5.0).expect("the links come up");
     ls.station
         .start_mission("circle-1".into(), plan.clone())
         .unwrap();
@@ -50,10 +52,10 @@ fn flies_the_circle_end_to_end_with_the_labs_realism() {
     });
     let m = ls.station.mission().unwrap();
     for e in &m.events {
-        println!("{:8.3} {}", e.t_s, e.text);
+        println!("{:8.3} {}", e.t_s, e.event);
     }
     println!("{:#?}", m.metrics);
-    assert_eq!(m.phase, MissionPhase::Completed, "{:?}", m.failsafe_reason);
+    assert_eq!(m.phase, MissionPhase::Completed, "{:?}", m.hold_reason);
     assert!(
         (m.progress_s - 32.0).abs() < 1e-6,
         "progress {}",
@@ -126,8 +128,9 @@ fn a_cut_link_makes_the_whole_team_hold_and_the_payload_stays_up() {
     let lab = Config::default();
     let plan = plan_example(&lab, "circle", Metric::Distance);
     let dir = tlog_dir("cut");
-    let mut ls = Lockstep::new(lab, lab_sim(), start_of(&plan), &dir);
-    ls.connect(5.0);
+    let mut ls =
+        Lockstep::new(lab, lab_sim(), start_of(&plan), &dir).expect("the lockstep loop starts");
+    ls.connect(5.0).expect("the links come up");
     ls.station.start_mission("cut-1".into(), plan).unwrap();
     // Fly 20 s, then cut vehicle 2's link (both directions).
     ls.run(20.0, |_| true);
@@ -140,8 +143,12 @@ fn a_cut_link_makes_the_whole_team_hold_and_the_payload_stays_up() {
     });
     let m = ls.station.mission().unwrap();
     assert_eq!(m.phase, MissionPhase::Failsafe);
-    let reason = m.failsafe_reason.clone().unwrap();
-    assert!(reason.contains("vehicle 2 lost"), "{reason}");
+    assert_eq!(
+        m.hold_reason,
+        Some(HoldReason::Failsafe(FailsafeReason::VehicleLost {
+            vehicle: 1
+        }))
+    );
     let detected_at = ls.sim.time_s();
     let timeout = ls.station.config().network.heartbeat_timeout_s;
     assert!(
@@ -163,21 +170,7 @@ fn a_cut_link_makes_the_whole_team_hold_and_the_payload_stays_up() {
         );
     }
     // The payload stays up and the team stays put for the next 10 s.
-    let start: Vec<_> = (0..3).map(|i| ls.sim.vehicle(i).body.position_m).collect();
-    let mut lowest = f64::INFINITY;
-    ls.run(10.0, |l| {
-        lowest = lowest.min(l.sim.payload().unwrap().body.position_m.z);
-        true
-    });
-    assert!(lowest > 0.8, "payload dropped to {lowest} m");
-    for (i, at) in start.iter().enumerate() {
-        let moved = (ls.sim.vehicle(i).body.position_m - at).norm();
-        assert!(
-            moved < 0.15,
-            "vehicle {} drifted {moved} m while holding",
-            i + 1
-        );
-    }
+    ls.assert_team_stays_put(10.0, 0.8);
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -186,8 +179,9 @@ fn denied_and_unanswered_commands_are_reported_after_their_retries() {
     let lab = Config::default();
     let plan = plan_example(&lab, "circle", Metric::Distance);
     let dir = tlog_dir("cmd");
-    let mut ls = Lockstep::new(lab, lab_sim(), start_of(&plan), &dir);
-    ls.connect(5.0);
+    let mut ls =
+        Lockstep::new(lab, lab_sim(), start_of(&plan), &dir).expect("the lockstep loop starts");
+    ls.connect(5.0).expect("the links come up");
     // OFFBOARD without a setpoint stream: PX4 refuses it.
     let offboard = CommandRequest::set_mode(Px4Mode::Offboard, 1, 1);
     ls.station.command(0, offboard).unwrap();
@@ -235,12 +229,13 @@ fn follow_time_s(traj: &skyhook::planning::Trajectory, name: &str) -> f64 {
     let options = skyhook::planning::PlanOptions::from_config(&lab.planner, Metric::Distance);
     let plan = std::sync::Arc::new(skyhook::planning::plan(&lab, traj, &options).unwrap());
     let dir = tlog_dir(name);
-    let mut ls = Lockstep::new(lab, lab_sim(), start_of(&plan), &dir);
-    ls.connect(5.0);
+    let mut ls =
+        Lockstep::new(lab, lab_sim(), start_of(&plan), &dir).expect("the lockstep loop starts");
+    ls.connect(5.0).expect("the links come up");
     ls.station.start_mission(name.into(), plan).unwrap();
     ls.run(200.0, |l| l.station.mission_active());
     let m = ls.station.mission().unwrap();
-    assert_eq!(m.phase, MissionPhase::Completed, "{:?}", m.failsafe_reason);
+    assert_eq!(m.phase, MissionPhase::Completed, "{:?}", m.hold_reason);
     assert!(m.metrics.robot_rms_m < 0.05, "{}", m.metrics.robot_rms_m);
     std::fs::remove_dir_all(&dir).ok();
     m.metrics.duration_s

@@ -125,6 +125,18 @@ fn other_fields_are_checked_too() {
             "[planner]\nparam_min = [2.0, -1.5, -1.5]\n",
             "planner.param_max[0]",
         ),
+        (
+            "[planner]\nmax_pose_step_m = 0.0\n",
+            "planner.max_pose_step_m",
+        ),
+        (
+            "[planner]\nmax_pose_step_rad = -0.1\n",
+            "planner.max_pose_step_rad",
+        ),
+        (
+            "[planner]\nmax_robot_step_m = nan\n",
+            "planner.max_robot_step_m",
+        ),
         ("[api]\ntoken = \"short\"\n", "api.token"),
         (
             "[api]\ntoken = \"sixteen chars with spaces\"\n",
@@ -136,6 +148,14 @@ fn other_fields_are_checked_too() {
             "api.telemetry_send_timeout_s",
         ),
         ("[mocap]\nsystem_id = 1\n", "mocap.system_id"),
+        (
+            "[network]\nsetpoint_repeats = 4\n",
+            "network.setpoint_repeats",
+        ),
+        ("[api]\nheader_timeout_s = 0.0\n", "api.header_timeout_s"),
+        ("[api]\nidle_timeout_s = nan\n", "api.idle_timeout_s"),
+        ("[api]\nbody_timeout_s = 1e9\n", "api.body_timeout_s"),
+        ("[api]\nmax_connections = 0\n", "api.max_connections"),
     ];
     for (toml, field) in cases {
         let e = rejected(toml);

@@ -17,6 +17,7 @@ use lockstep::{Lockstep, lab_sim, plan_example, start_of};
 use skyhook::config::Config;
 use skyhook::gateway::commands::CommandOutcome;
 use skyhook::gateway::mission::{MissionMetrics, MissionPhase};
+use skyhook::gateway::station::StationLog;
 use skyhook::planning::{Metric, Plan};
 use std::sync::Arc;
 
@@ -39,8 +40,8 @@ struct Flight {
     metrics: MissionMetrics,
     /// Downlink loss the station measured from sequence gaps, per vehicle (%).
     measured_loss_percent: Vec<f64>,
-    /// Log lines reporting a lost vehicle.
-    lost_links: Vec<String>,
+    /// Log entries reporting a lost vehicle.
+    lost_links: Vec<StationLog>,
     /// Commands confirmed by the heartbeat after their ACKs were lost.
     confirmed_by_heartbeat: usize,
     /// Commands that timed out.
@@ -96,8 +97,9 @@ fn fly(case: Case, plan: &Arc<Plan>) -> Flight {
         case.repeats,
         std::process::id()
     ));
-    let mut ls = Lockstep::new(lab, sim, start_of(plan), &dir.display().to_string());
-    ls.connect(10.0);
+    let mut ls = Lockstep::new(lab, sim, start_of(plan), &dir.display().to_string())
+        .expect("the lockstep loop starts");
+    ls.connect(10.0).expect("the links come up");
     ls.station
         .start_mission(format!("loss-{}", case.loss), plan.clone())
         .unwrap();
@@ -115,7 +117,7 @@ fn fly(case: Case, plan: &Arc<Plan>) -> Flight {
     Flight {
         case,
         phase: m.phase,
-        reason: m.failsafe_reason,
+        reason: m.hold_reason.map(|r| r.to_string()),
         metrics: m.metrics,
         measured_loss_percent: ls
             .station
@@ -123,7 +125,10 @@ fn fly(case: Case, plan: &Arc<Plan>) -> Flight {
             .iter()
             .map(|v| v.loss_percent)
             .collect(),
-        lost_links: log.into_iter().filter(|l| l.contains(" lost")).collect(),
+        lost_links: log
+            .into_iter()
+            .filter(|l| matches!(l, StationLog::VehicleLost { .. }))
+            .collect(),
         confirmed_by_heartbeat: outcomes
             .iter()
             .filter(|f| f.outcome == CommandOutcome::ConfirmedByHeartbeat)

@@ -8,6 +8,7 @@ use super::error::code;
 use super::routes::{Content, MAX_PAGE, ParamIn, Route, table};
 use crate::config::Config;
 use crate::gateway::mission::MissionPhase;
+use crate::gateway::outcome::{EventKind, HoldReason};
 use crate::gateway::registry::LinkState;
 use crate::link::px4::Px4Mode;
 use crate::mechanics::{DirectMethod, ViolationKind};
@@ -265,6 +266,16 @@ fn schemas() -> Map<String, Value> {
         object(
             &[
                 ("index", count()),
+                (
+                    "trajectory_waypoint",
+                    json!({ "type": "integer", "minimum": 0,
+                            "description": "the trajectory waypoint the pose came from" }),
+                ),
+                (
+                    "trajectory_s",
+                    json!({ "type": "number", "minimum": 0,
+                            "description": "parameter along the trajectory (waypoint + fraction)" }),
+                ),
                 ("pose", r("EulerPose")),
                 ("params", vec3("free parameters (x1^, y1^, y2^)")),
                 ("robots", mat3("robot positions q_i in W (m)")),
@@ -286,7 +297,7 @@ fn schemas() -> Map<String, Value> {
                 ("samples_accepted", count()),
                 ("rejected", r("Rejections")),
             ],
-            &[("time_s", number())],
+            &[("time_s", number()), ("speed_m_s", number())],
         ),
     );
     add(
@@ -295,9 +306,11 @@ fn schemas() -> Map<String, Value> {
             &[
                 ("path_length", vec3("each robot's path length (m)")),
                 ("total_path_length", number()),
+                ("max_robot_step_m", number()),
                 ("min_cone_margin", number()),
                 ("min_eig_min", number()),
                 ("min_natural_frequency_hz", number()),
+                ("mean_natural_frequency_hz", number()),
                 ("max_tension", number()),
                 ("samples_tried", count()),
                 ("samples_accepted", count()),
@@ -313,6 +326,7 @@ fn schemas() -> Map<String, Value> {
                 ("metric", r("Metric")),
                 ("seed", count()),
                 ("samples_per_waypoint", count()),
+                ("trajectory_waypoints", count()),
                 ("waypoints", array(r("PlannedWaypoint"))),
                 ("totals", r("PlanTotals")),
             ],
@@ -373,6 +387,7 @@ fn schemas() -> Map<String, Value> {
         object(
             &[
                 ("robot_rms_m", number()),
+                ("robot_along_track_rms_m", number()),
                 ("payload_com_rms_m", number()),
                 ("payload_orientation_rms_deg", number()),
                 ("min_cone_margin", number_or_null()),
@@ -384,9 +399,32 @@ fn schemas() -> Map<String, Value> {
             &[],
         ),
     );
+    // Typed outcomes: a tag and `text` in every variant, the variant's own fields beside them
+    // (see `gateway::outcome`), so these objects are open.
+    let tagged = |tag: &str, names: Vec<String>, about: &str| {
+        json!({ "type": "object", "required": [tag, "text"], "description": about,
+                "properties": { tag: { "type": "string", "enum": names },
+                                "text": { "type": "string" } } })
+    };
+    add(
+        "HoldReason",
+        tagged(
+            "cause",
+            variant_names::<HoldReason>(r#"{"cause": "\u0000"}"#),
+            "why the team holds or never flew; `failsafe` and `preflight` also carry `kind`",
+        ),
+    );
+    add(
+        "MissionEventKind",
+        tagged(
+            "kind",
+            variant_names::<EventKind>(r#"{"kind": "\u0000"}"#),
+            "what happened, with the kind's own fields",
+        ),
+    );
     add(
         "MissionEvent",
-        object(&[("t_s", number()), ("text", string())], &[]),
+        object(&[("t_s", number()), ("event", r("MissionEventKind"))], &[]),
     );
     add(
         "MissionStatus",
@@ -397,8 +435,9 @@ fn schemas() -> Map<String, Value> {
                 ("progress_s", number()),
                 ("waypoints", count()),
                 ("metrics", r("MissionMetrics")),
-                ("failsafe_reason", string_or_null()),
+                ("hold_reason", or_null(r("HoldReason"))),
                 ("tlog", string_or_null()),
+                ("tlog_write_errors", count()),
                 ("events", array(r("MissionEvent"))),
             ],
             &[],
@@ -474,6 +513,7 @@ fn schemas() -> Map<String, Value> {
                 ("desired", or_null(r("EulerPose"))),
                 ("tensions_n", or_null(vec3("N"))),
                 ("cone_margin", number_or_null()),
+                ("equilibrium_cone_margin", number_or_null()),
             ],
             &[],
         ),
@@ -486,6 +526,7 @@ fn schemas() -> Map<String, Value> {
                 ("vehicles", array(r("VehicleState"))),
                 ("robots_m", array(or_null(vec3("W (m)")))),
                 ("robot_goals_m", array(or_null(vec3("W (m)")))),
+                ("robot_references_m", array(or_null(vec3("W (m)")))),
                 ("payload", r("PayloadTelemetry")),
                 ("mission", or_null(r("MissionStatus"))),
                 (

@@ -204,6 +204,26 @@ pub async fn telemetry(
         .on_upgrade(move |socket| stream(socket, state, period, send_timeout, slot)))
 }
 
+/// Why a telemetry stream ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Disconnect {
+    /// The client closed the socket or went away.
+    ClientLeft,
+    /// The server is shutting down: the client gets a close frame.
+    ServerStopping,
+    /// The gateway dropped its telemetry channel.
+    GatewayStopped,
+    /// A snapshot could not be serialized (a bug).
+    FrameNotSerializable,
+    /// Writing to the socket failed.
+    SendFailed,
+    /// A send did not complete within `api.telemetry_send_timeout_s`.
+    ClientTooSlow,
+    /// The client's pong to a ping did not come back within half of
+    /// `api.telemetry_send_timeout_s`: it stopped reading.
+    NoPong,
+}
+
 /// The pings of one client that are still waiting for their pong.
 #[derive(Debug)]
 struct Pings {
@@ -301,33 +321,33 @@ async fn stream(
             }
             changed = snapshots.changed(), if due => {
                 if changed.is_err() {
-                    break "gateway stopped";
+                    break Disconnect::GatewayStopped;
                 }
                 due = false;
                 let snapshot = snapshots.borrow_and_update().clone();
                 match state.hub().frame(state.payload(), &snapshot) {
                     Ok(text) => Message::Text(text),
-                    Err(_) => break "frame not serializable",
+                    Err(_) => break Disconnect::FrameNotSerializable,
                 }
             }
             _ = pinger.tick() => {
                 let now = Instant::now();
                 if pings.overdue(now) {
-                    break "client too slow (no pong)";
+                    break Disconnect::NoPong;
                 }
                 pings.ping(now)
             }
-            _ = &mut left => break "client left",
-            _ = stop.wait_for(|s| *s) => break "server stopping",
+            _ = &mut left => break Disconnect::ClientLeft,
+            _ = stop.wait_for(|s| *s) => break Disconnect::ServerStopping,
         };
         match tokio::time::timeout(send_timeout, sink.send(message)).await {
             Ok(Ok(())) => {}
-            Ok(Err(_)) => break "send failed",
-            Err(_) => break "client too slow",
+            Ok(Err(_)) => break Disconnect::SendFailed,
+            Err(_) => break Disconnect::ClientTooSlow,
         }
     };
-    tracing::debug!(reason, "telemetry client disconnected");
-    if reason == "server stopping" {
+    tracing::debug!(?reason, "telemetry client disconnected");
+    if reason == Disconnect::ServerStopping {
         let _ = tokio::time::timeout(send_timeout, sink.send(Message::Close(None))).await;
     }
     reader.abort();

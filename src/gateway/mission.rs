@@ -1,7 +1,9 @@
 //! What a mission looks like from outside the gateway: its phase, progress, metrics and why it
 //! stopped; the telemetry snapshot the gateway publishes; and the [`MissionControl`] interface
-//! the operator API drives. The executor that flies missions implements it.
+//! the operator API drives. The executor that flies missions implements it. Reasons and events
+//! are the typed outcomes of [`crate::gateway::outcome`].
 
+use crate::gateway::outcome::{self, EventKind, HoldReason};
 use crate::gateway::registry::VehicleState;
 use crate::mechanics::EulerPose;
 use crate::planning::Plan;
@@ -36,6 +38,22 @@ pub enum MissionPhase {
 }
 
 impl MissionPhase {
+    /// The phase's JSON name, e.g. `entering_offboard` (also its `Display`).
+    pub fn name(self) -> &'static str {
+        match self {
+            MissionPhase::Pending => "pending",
+            MissionPhase::Preflight => "preflight",
+            MissionPhase::Streaming => "streaming",
+            MissionPhase::EnteringOffboard => "entering_offboard",
+            MissionPhase::Following => "following",
+            MissionPhase::Completed => "completed",
+            MissionPhase::Failsafe => "failsafe",
+            MissionPhase::Aborted => "aborted",
+            MissionPhase::Interrupted => "interrupted",
+            MissionPhase::Failed => "failed",
+        }
+    }
+
     /// True for phases after which nothing more happens.
     pub fn is_final(self) -> bool {
         matches!(
@@ -49,16 +67,29 @@ impl MissionPhase {
     }
 }
 
+impl std::fmt::Display for MissionPhase {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// The paper's Table 1 columns and the other figures recorded while flying.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct MissionMetrics {
-    /// RMS distance of the robots from their planned positions (m).
+    /// RMS cross-track robot error (m): each robot's distance from its position on the planned
+    /// path at the closest point q(s*) of the path to the measured configuration.
     pub robot_rms_m: f64,
-    /// RMS distance of the payload's centre of mass from its planned position (m).
+    /// RMS along-track robot error (m): each robot's distance along the plan between where the
+    /// closest point puts it, q_i(s*), and where the time-indexed reference puts it,
+    /// q_i(s_ref(t)), s_ref advancing at the path speed from the start of following (the lag).
+    #[serde(default)]
+    pub robot_along_track_rms_m: f64,
+    /// RMS distance of the payload's centre of mass from its reference (m): the equilibrium of
+    /// the planned configuration q(s*) (the direct problem), at the same progress s*.
     pub payload_com_rms_m: f64,
-    /// RMS angle between the payload's attitude and the planned one (deg).
+    /// RMS angle between the payload's attitude and its reference (deg).
     pub payload_orientation_rms_deg: f64,
-    /// Smallest cone margin measured while following.
+    /// Smallest cone margin of the measured robots' equilibrium while following.
     pub min_cone_margin: Option<f64>,
     /// Largest cable tension estimated while following (N).
     pub max_tension_n: f64,
@@ -70,13 +101,15 @@ pub struct MissionMetrics {
     pub samples: u64,
 }
 
-/// One line of a mission's log.
+/// One line of a mission's log. JSON: `{"t_s": 5.05, "event": {"kind": "phase_changed", ...,
+/// "text": "following -> failsafe: vehicle 2 lost (nothing heard from it)"}}`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MissionEvent {
     /// When (s on the gateway clock).
     pub t_s: f64,
-    /// What happened.
-    pub text: String,
+    /// What happened; serialized with its sentence as `text`.
+    #[serde(serialize_with = "outcome::with_text")]
+    pub event: EventKind,
 }
 
 /// A mission's state as the API and the dashboard see it.
@@ -88,14 +121,20 @@ pub struct MissionStatus {
     pub phase: MissionPhase,
     /// Progress s along the plan, in [0, waypoints - 1].
     pub progress_s: f64,
-    /// Number of waypoints in the plan.
+    /// Number of planned poses in the plan (see `PlannedWaypoint::trajectory_s` to map the
+    /// progress back to the trajectory's waypoints).
     pub waypoints: usize,
     /// Metrics so far.
     pub metrics: MissionMetrics,
-    /// Why the team is holding, for `failsafe` and `aborted`, or why preflight failed.
-    pub failsafe_reason: Option<String>,
+    /// Why the team holds (`failsafe`, `aborted`), why preflight failed (`failed`) or why the
+    /// mission stopped (`interrupted`); `null` otherwise. Serialized with its sentence as `text`.
+    #[serde(serialize_with = "outcome::option_with_text")]
+    pub hold_reason: Option<HoldReason>,
     /// Path of the mission's tlog.
     pub tlog: Option<String>,
+    /// Frames the mission's tlog could not write (a full disk, ...): the tlog misses that many.
+    #[serde(default)]
+    pub tlog_write_errors: u64,
     /// Phase transitions and other notable events, oldest first.
     pub events: Vec<MissionEvent>,
 }
@@ -103,14 +142,19 @@ pub struct MissionStatus {
 /// Payload telemetry: measured and desired pose and what the mechanics say about them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PayloadTelemetry {
-    /// Pose from motion capture.
+    /// Pose from motion capture (instantaneous: it swings).
     pub measured: Option<EulerPose>,
-    /// Pose the plan asks for at the current progress.
+    /// The reference at the current progress s*: the equilibrium of the planned configuration
+    /// q(s*).
     pub desired: Option<EulerPose>,
     /// Cable tensions the statics predict at the measured configuration (N).
     pub tensions_n: Option<[f64; 3]>,
-    /// Cone margin at the measured configuration.
+    /// Cone margin of the measured robots about the measured (instantaneous) payload pose.
     pub cone_margin: Option<f64>,
+    /// Cone margin of the measured robots' equilibrium (the direct problem at the measured
+    /// robot positions): what the team failsafe tests. `None` without a rigid equilibrium.
+    #[serde(default)]
+    pub equilibrium_cone_margin: Option<f64>,
 }
 
 /// What the gateway publishes at the telemetry rate.
@@ -124,6 +168,9 @@ pub struct Telemetry {
     pub robots_m: Vec<Option<[f64; 3]>>,
     /// Robot goals the control law is driving to (m, world), per vehicle.
     pub robot_goals_m: Vec<Option<[f64; 3]>>,
+    /// The time-indexed reference q_i(s_ref(t)) of each robot (m, world), per vehicle.
+    #[serde(default)]
+    pub robot_references_m: Vec<Option<[f64; 3]>>,
     /// The payload.
     pub payload: PayloadTelemetry,
     /// The current (or last) mission.
@@ -161,4 +208,30 @@ pub trait MissionControl: Send + Sync {
     fn telemetry(&self) -> Arc<Telemetry>;
     /// A receiver that sees every new snapshot (slow readers skip to the newest).
     fn subscribe(&self) -> tokio::sync::watch::Receiver<Arc<Telemetry>>;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::MissionPhase;
+
+    #[test]
+    fn phase_names_are_the_json_names() {
+        use MissionPhase::*;
+        for phase in [
+            Pending,
+            Preflight,
+            Streaming,
+            EnteringOffboard,
+            Following,
+            Completed,
+            Failsafe,
+            Aborted,
+            Interrupted,
+            Failed,
+        ] {
+            let json = serde_json::to_value(phase).unwrap();
+            assert_eq!(json.as_str(), Some(phase.name()));
+            assert_eq!(phase.to_string(), phase.name());
+        }
+    }
 }
