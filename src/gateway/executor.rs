@@ -31,7 +31,6 @@ use crate::control::{
     VehicleController, VehicleState as ControllerInput, VelocityEstimator,
     pid::cable_forces_on_robots_n,
 };
-use crate::frames::rotation_angle_between;
 use crate::gateway::commands::{CommandKind, CommandOutcome, CommandRequest};
 use crate::gateway::mission::{
     MissionError, MissionEvent, MissionMetrics, MissionPhase, MissionStatus,
@@ -41,6 +40,7 @@ use crate::gateway::outcome::{
     EventKind, FailsafeReason, HoldReason, PreflightFailure, VehicleCommand, finite,
 };
 use crate::gateway::registry::{LinkState, VehicleState};
+use crate::gateway::track::{StepSample, TrackErrors};
 use crate::link::px4::Px4Mode;
 use crate::mechanics::cone::cone_report;
 use crate::mechanics::feasibility::{Limits, VehicleLimits, check_q_m};
@@ -99,6 +99,8 @@ pub struct StepView {
     pub cone_margin: Option<f64>,
     /// The equilibrium of the measured robot positions (the direct problem).
     pub equilibrium: Option<EquilibriumView>,
+    /// The whole step, as telemetry and the mission's track show it.
+    pub step: Option<StepSample>,
 }
 
 /// How the payload's reference at the current progress was obtained.
@@ -697,6 +699,7 @@ impl MissionExecutor {
         let Some((pose, q, v)) = self.measured(mocap) else {
             return;
         };
+        let phase = self.phase;
         let attachments = self.payload.attachments_world(&pose);
         let cone = cone_report(&attachments, &q);
         let tensions =
@@ -744,6 +747,7 @@ impl MissionExecutor {
             out.push(Action::Setpoint { vehicle, setpoint });
         }
 
+        let mut errors = None;
         match self.phase {
             MissionPhase::Streaming
                 if now_s - self.phase_since_s >= self.config.mission.stream_before_offboard_s =>
@@ -761,7 +765,9 @@ impl MissionExecutor {
             MissionPhase::EnteringOffboard => self.resend_offboard(vehicles, out),
             MissionPhase::Following => {
                 let margin = rigid_margin(equilibrium.as_ref());
-                self.record(&pose, &q, &tensions.tensions_n, margin, &desired, s_now);
+                let e = self.track_errors(&pose, &q, &desired, s_now);
+                self.record(&e, &tensions.tensions_n, margin);
+                errors = Some(e);
                 let slack = self.slack_cable(&attachments, &q);
                 self.check_limits(now_s, margin, slack, &tensions.tensions_n);
                 if let Some(t) = target
@@ -772,6 +778,7 @@ impl MissionExecutor {
             }
             _ => {}
         }
+        self.view.step = Some(self.step_sample(now_s, phase, &pose, &q, errors));
     }
 
     /// A control step failed for `why`: the team failsafe, and hold setpoints right away.
@@ -1098,32 +1105,26 @@ impl MissionExecutor {
         }
     }
 
-    /// Adds one control step to the metrics: the cross-track robot error at q(s), the
-    /// along-track lag between q(s) and the time-indexed reference q(s_ref), the payload's
-    /// error against its reference `desired`, the margin and the tensions.
-    fn record(
-        &mut self,
-        pose: &Pose,
-        q: &[Vec3; 3],
-        tensions_n: &[f64; 3],
-        margin: f64,
-        desired: &Pose,
-        s: f64,
-    ) {
+    /// The errors of one following step (the one mapping the telemetry, the track and the
+    /// metrics share): each robot cross-track at q(s) and along-track (the lag of q(s) behind
+    /// the time-indexed reference q(s_ref)), the payload against its reference `desired`.
+    fn track_errors(&mut self, pose: &Pose, q: &[Vec3; 3], desired: &Pose, s: f64) -> TrackErrors {
         let closest = self.follower.at(s);
         let reference = self.follower.at(self.s_ref);
-        let cross: [f64; 3] = [0, 1, 2].map(|i| (q[i] - closest[i]).norm());
-        let along: [f64; 3] = [0, 1, 2].map(|i| (reference[i] - closest[i]).norm());
-        self.view.robot_cross_track_m = Some(cross);
-        self.view.robot_along_track_m = Some(along);
+        let errors = TrackErrors::between(q, &closest, &reference, pose, desired);
+        self.view.robot_cross_track_m = Some(errors.robot_m);
+        self.view.robot_along_track_m = Some(errors.robot_along_track_m);
+        errors
+    }
+
+    /// Adds one control step to the metrics: its errors, the margin and the tensions.
+    fn record(&mut self, errors: &TrackErrors, tensions_n: &[f64; 3], margin: f64) {
         let mean_sq = |e: &[f64; 3]| e.iter().map(|x| x * x).sum::<f64>() / 3.0;
         let sums = &mut self.sums;
-        sums.robot_sq += mean_sq(&cross);
-        sums.along_sq += mean_sq(&along);
-        sums.com_sq += (pose.position_m - desired.position_m).norm_squared();
-        let angle_deg =
-            rotation_angle_between(&pose.world_from_body, &desired.world_from_body).to_degrees();
-        sums.angle_sq_deg += angle_deg * angle_deg;
+        sums.robot_sq += mean_sq(&errors.robot_m);
+        sums.along_sq += mean_sq(&errors.robot_along_track_m);
+        sums.com_sq += errors.payload_com_m * errors.payload_com_m;
+        sums.angle_sq_deg += errors.payload_orientation_deg * errors.payload_orientation_deg;
         sums.samples += 1;
         if margin.is_finite() {
             sums.min_cone_margin = Some(sums.min_cone_margin.map_or(margin, |m| m.min(margin)));
@@ -1132,6 +1133,39 @@ impl MissionExecutor {
             if t.is_finite() {
                 sums.max_tension_n = sums.max_tension_n.max(t);
             }
+        }
+    }
+
+    /// This step (flown in `phase`) as telemetry and the mission's track show it, from the
+    /// view the step filled and its `errors` (while following). The cone coordinates are those
+    /// of the measured robots' equilibrium, what the failsafe judges.
+    fn step_sample(
+        &self,
+        now_s: f64,
+        phase: MissionPhase,
+        pose: &Pose,
+        q: &[Vec3; 3],
+        errors: Option<TrackErrors>,
+    ) -> StepSample {
+        let v = &self.view;
+        let point = |p: &Vec3| [p.x, p.y, p.z];
+        let eq = v
+            .equilibrium
+            .filter(|e| e.margin.is_finite() && e.eta.iter().flatten().all(|x| x.is_finite()));
+        StepSample {
+            t_s: now_s,
+            phase,
+            progress_s: v.progress_s.unwrap_or(0.0),
+            reference_s: v.reference_s,
+            robots_m: q.each_ref().map(point),
+            goals_m: v.goals_m.map(|g| g.each_ref().map(point)),
+            payload: pose.to_euler_pose(),
+            desired: v.desired_payload,
+            tensions_n: v.tensions_n.filter(|t| t.iter().all(|x| x.is_finite())),
+            eta: eq.map(|e| e.eta),
+            cone_min: eq.map(|e| e.eta.map(|row| row[0].min(row[1]).min(row[2]))),
+            cone_margin: eq.map(|e| e.margin),
+            errors,
         }
     }
 }
@@ -1201,6 +1235,7 @@ pub fn planned_pose_at(plan: &Plan, s: f64) -> Pose {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::frames::rotation_angle_between;
 
     #[test]
     fn a_cable_is_slack_only_beyond_the_tolerance() {

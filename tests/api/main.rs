@@ -1,7 +1,8 @@
 //! The operator API, tested against a test double of the gateway's `MissionControl`
 //! (tests/support): router tests with `oneshot` for every endpoint and error class, the
 //! OpenAPI document against the real routes, restart persistence over TCP, the HTTP server's
-//! connection limits and timeouts, and the telemetry websocket.
+//! connection limits and timeouts, the telemetry websocket, and the recorded track and tlog of
+//! a mission.
 
 #[path = "../support/mod.rs"]
 mod support;
@@ -11,3 +12,4 @@ mod openapi;
 mod restart;
 mod router;
 mod telemetry_ws_double;
+mod track;

@@ -20,6 +20,7 @@ use skyhook::gateway::mission::{
 };
 use skyhook::gateway::outcome::{EventKind, HoldReason};
 use skyhook::gateway::registry::{LinkState, VehicleState};
+use skyhook::gateway::track::VehicleSetpoint;
 use skyhook::link::px4::Px4Mode;
 use skyhook::mechanics::EulerPose;
 use skyhook::planning::Plan;
@@ -111,6 +112,8 @@ fn initial_telemetry() -> Telemetry {
             equilibrium_cone_margin: Some(0.2),
         },
         mission: None,
+        step: None,
+        setpoints: vec![VehicleSetpoint::default(); 3],
     }
 }
 
