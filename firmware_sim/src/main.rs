@@ -193,9 +193,10 @@ fn run(cli: Cli) -> Result<()> {
     Ok(())
 }
 
-/// With `FIRMWARE_SIM_DIE_WITH_PARENT` ([`skyhook_core::cli::DIE_WITH_PARENT_ENV`]) set to the parent's process id, the kernel sends this process
-/// SIGTERM (its clean stop) when the parent dies, even by SIGKILL, so that a killed `skyhook demo`
-/// leaves no simulator holding the vehicle ports. Linux only; a no-op elsewhere.
+/// With `FIRMWARE_SIM_DIE_WITH_PARENT` ([`skyhook_core::cli::DIE_WITH_PARENT_ENV`]) set to the
+/// parent's process id, the kernel sends this process SIGTERM (its clean stop) when the parent
+/// dies, even by SIGKILL, so that a killed `skyhook demo` leaves no simulator holding the vehicle
+/// ports (`PR_SET_PDEATHSIG`, prctl(2)). Linux only; a no-op elsewhere.
 #[cfg(target_os = "linux")]
 fn die_with_parent() -> Result<()> {
     use skyhook_core::cli::DIE_WITH_PARENT_ENV;

@@ -602,7 +602,8 @@ mod tests {
             serde_json::to_value(&lost).unwrap(),
             json!({"cause": "failsafe", "kind": "vehicle_lost", "vehicle": 1})
         );
-        // The sentences keep the wording of the text reasons they replace.
+        // The sentences keep the wording of the text reasons they replace (a lost vehicle's
+        // says what loses it since liveness counts every frame, not only heartbeats).
         assert_eq!(lost.to_string(), "vehicle 2 lost (nothing heard from it)");
         assert_eq!(
             serde_json::to_value(HoldReason::Aborted).unwrap(),
