@@ -15,6 +15,7 @@ use crate::link::px4::Px4Mode;
 use mavlink::dialects::common::{
     COMMAND_ACK_DATA, COMMAND_LONG_DATA, HEARTBEAT_DATA, MavCmd, MavModeFlag, MavResult,
 };
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -23,7 +24,7 @@ pub type CommandId = u64;
 
 /// How a command ended. JSON: `{"outcome": "accepted"}`, `{"outcome": "denied", "result": 2}`,
 /// `{"outcome": "confirmed_by_heartbeat"}`, `{"outcome": "timed_out", "attempts": 4}`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case", tag = "outcome")]
 pub enum CommandOutcome {
     /// MAV_RESULT_ACCEPTED.
@@ -77,7 +78,7 @@ impl fmt::Display for CommandOutcome {
 /// What a command asked, as the station's reasons and logs name it. JSON: `{"command": "arm"}`,
 /// `{"command": "set_mode", "mode": "offboard"}` (the [`Px4Mode`] fields merged in),
 /// `{"command": "other", "id": 21}`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case", tag = "command")]
 pub enum CommandKind {
     /// MAV_CMD_COMPONENT_ARM_DISARM with param1 = 1.

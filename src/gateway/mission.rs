@@ -8,11 +8,12 @@ use crate::gateway::registry::VehicleState;
 use crate::gateway::track::{StepSample, VehicleSetpoint};
 use crate::mechanics::EulerPose;
 use crate::planning::Plan;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
 /// The phases of a mission, in order; the last five are final.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum MissionPhase {
     /// Accepted, not started yet.
@@ -75,7 +76,7 @@ impl std::fmt::Display for MissionPhase {
 }
 
 /// The paper's Table 1 columns and the other figures recorded while flying.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct MissionMetrics {
     /// RMS cross-track robot error (m): each robot's distance from its position on the planned
     /// path at the closest point q(s*) of the path to the measured configuration.
@@ -104,17 +105,18 @@ pub struct MissionMetrics {
 
 /// One line of a mission's log. JSON: `{"t_s": 5.05, "event": {"kind": "phase_changed", ...,
 /// "text": "following -> failsafe: vehicle 2 lost (nothing heard from it)"}}`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct MissionEvent {
     /// When (s on the gateway clock).
     pub t_s: f64,
     /// What happened; serialized with its sentence as `text`.
     #[serde(serialize_with = "outcome::with_text")]
+    #[schemars(with = "outcome::Texted<EventKind>")]
     pub event: EventKind,
 }
 
 /// A mission's state as the API and the dashboard see it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct MissionStatus {
     /// Mission id (given by whoever started it).
     pub id: String,
@@ -130,6 +132,7 @@ pub struct MissionStatus {
     /// Why the team holds (`failsafe`, `aborted`), why preflight failed (`failed`) or why the
     /// mission stopped (`interrupted`); `null` otherwise. Serialized with its sentence as `text`.
     #[serde(serialize_with = "outcome::option_with_text")]
+    #[schemars(with = "Option<outcome::Texted<HoldReason>>")]
     pub hold_reason: Option<HoldReason>,
     /// Path of the mission's tlog.
     pub tlog: Option<String>,
@@ -141,7 +144,7 @@ pub struct MissionStatus {
 }
 
 /// Payload telemetry: measured and desired pose and what the mechanics say about them.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct PayloadTelemetry {
     /// Pose from motion capture (instantaneous: it swings).
     pub measured: Option<EulerPose>,
@@ -159,7 +162,7 @@ pub struct PayloadTelemetry {
 }
 
 /// What the gateway publishes at the telemetry rate.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Telemetry {
     /// Gateway clock (s).
     pub time_s: f64,

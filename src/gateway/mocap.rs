@@ -10,7 +10,9 @@ use mavlink::dialects::common::{MavFrame, MavMessage, ODOMETRY_DATA};
 use nalgebra::Rotation3;
 
 /// Which body a motion-capture component tracks. JSON: `{"robot": 0}` or `"payload"`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Body {
     /// Robot `i` (0-based team index).

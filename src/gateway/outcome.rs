@@ -22,12 +22,16 @@ use crate::gateway::mission::MissionPhase;
 use crate::gateway::mocap::Body;
 use crate::gateway::registry::LinkState;
 use crate::link::px4::Px4Mode;
+use schemars::{JsonSchema, Schema, SchemaGenerator};
 use serde::{Deserialize, Serialize, Serializer};
+use serde_json::json;
+use serde_json::map::Entry;
+use std::borrow::Cow;
 use std::fmt;
 
 /// How a command to one vehicle ended. JSON: `vehicle` and the fields of [`CommandKind`] and
 /// [`CommandOutcome`], e.g. `{"vehicle": 0, "command": "arm", "outcome": "denied", "result": 2}`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub struct VehicleCommand {
     /// Team index (0-based).
     pub vehicle: usize,
@@ -52,7 +56,7 @@ impl fmt::Display for VehicleCommand {
 }
 
 /// Why the team failsafe made every vehicle hold while flying.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum FailsafeReason {
     /// A vehicle's heartbeats stopped.
@@ -185,7 +189,7 @@ impl fmt::Display for FailsafeReason {
 }
 
 /// Why preflight failed (nothing was flown).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum PreflightFailure {
     /// A vehicle's link did not come up in time.
@@ -249,7 +253,7 @@ impl fmt::Display for PreflightFailure {
 /// the phases `failsafe`, `aborted`, `failed` and `interrupted`.
 ///
 /// [`MissionStatus::hold_reason`]: crate::gateway::mission::MissionStatus::hold_reason
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "cause", rename_all = "snake_case")]
 pub enum HoldReason {
     /// The team failsafe fired (phase `failsafe`).
@@ -288,7 +292,7 @@ impl fmt::Display for HoldReason {
 }
 
 /// Something that happened in a mission (one line of its log).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum EventKind {
     /// The mission changed phase.
@@ -379,6 +383,44 @@ where
     S: Serializer,
 {
     value.as_ref().map(WithText::of).serialize(serializer)
+}
+
+/// The JSON Schema of what [`with_text`] writes for a `T`: `T`'s own schema with `text`, the
+/// sentence, beside its fields (for `#[schemars(with = "Texted<T>")]` on such a field).
+#[derive(Debug, Clone, Copy)]
+pub struct Texted<T>(std::marker::PhantomData<T>);
+
+impl<T: JsonSchema> JsonSchema for Texted<T> {
+    fn schema_name() -> Cow<'static, str> {
+        format!("{}WithText", T::schema_name()).into()
+    }
+
+    fn schema_id() -> Cow<'static, str> {
+        format!("Texted<{}>", T::schema_id()).into()
+    }
+
+    fn json_schema(generator: &mut SchemaGenerator) -> Schema {
+        let mut schema = T::json_schema(generator);
+        let text = json!({ "type": "string", "description": "The sentence people read." });
+        match schema.ensure_object().entry("properties") {
+            Entry::Occupied(mut p) => {
+                if let Some(p) = p.get_mut().as_object_mut() {
+                    p.insert("text".into(), text);
+                }
+            }
+            Entry::Vacant(v) => {
+                v.insert(json!({ "text": text }));
+            }
+        }
+        let required = schema
+            .ensure_object()
+            .entry("required")
+            .or_insert_with(|| json!([]));
+        if let Some(r) = required.as_array_mut() {
+            r.push(json!("text"));
+        }
+        schema
+    }
 }
 
 #[derive(Serialize)]

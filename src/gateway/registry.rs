@@ -14,10 +14,11 @@ use crate::link::px4::Px4Mode;
 use crate::mechanics::Vec3;
 use mavlink::MavHeader;
 use mavlink::dialects::common::{MavLandedState, MavMessage};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 /// The state of a vehicle's link.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum LinkState {
     /// No heartbeat yet.
@@ -39,7 +40,7 @@ impl std::fmt::Display for LinkState {
 }
 
 /// Whether a vehicle is on the ground or flying, as it reports it in EXTENDED_SYS_STATE.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum LandedState {
     /// The autopilot does not know.
@@ -68,7 +69,7 @@ impl LandedState {
 }
 
 /// Packet loss counted from MAVLink sequence numbers of one sender.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct LossCounter {
     /// Frames received.
     pub received: u64,
@@ -104,7 +105,7 @@ impl LossCounter {
 }
 
 /// Everything the ground station knows about one vehicle.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct VehicleState {
     /// Index in the team (0-based).
     pub index: usize,

@@ -20,6 +20,7 @@ use crate::control::MavAttitudeSetpoint;
 use crate::frames::{euler_from_rotation, rotation_angle_between, world_flu_from_q_ned_frd};
 use crate::gateway::mission::MissionPhase;
 use crate::mechanics::{EulerPose, Pose, Vec3};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use std::fs::{File, OpenOptions};
@@ -36,7 +37,7 @@ pub const RATE_WINDOW_S: f64 = 1.0;
 /// The team's errors against its references at one following step: the one mapping from a
 /// step to the errors the dashboard plots and the mission's RMS metrics (paper Table 1)
 /// average.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct TrackErrors {
     /// Each robot's distance from the closest point q_i(s*) of its planned path, cross-track
     /// (m).
@@ -75,7 +76,7 @@ impl TrackErrors {
 
 /// What the executor computed at one control step while flying a plan (streaming, entering
 /// OFFBOARD or following).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct StepSample {
     /// When (s, gateway clock).
     pub t_s: f64,
@@ -108,7 +109,7 @@ pub struct StepSample {
 }
 
 /// The attitude setpoint last sent to a vehicle, in the world frame.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct CommandedSetpoint {
     /// When it was sent (s, gateway clock).
     pub t_s: f64,
@@ -132,7 +133,7 @@ impl CommandedSetpoint {
 }
 
 /// What the station commands one vehicle: the last setpoint and the rate of setpoints.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct VehicleSetpoint {
     /// The last setpoint sent, if any.
     pub commanded: Option<CommandedSetpoint>,
@@ -171,7 +172,7 @@ impl RateMeter {
 }
 
 /// One line of a track file: the executor's step and what the station knew beside it.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct TrackRecord {
     /// The control step.
     #[serde(flatten)]

@@ -22,7 +22,9 @@ pub mod stability;
 pub mod statics;
 
 pub use cone::ConeReport;
-pub use direct::{DirectMethod, DirectReport, DirectSolver, DirectStatus, Equilibrium};
+pub use direct::{
+    DirectMethod, DirectReport, DirectSolver, DirectStatus, DirectStatusKind, Equilibrium,
+};
 pub use feasibility::{Violation, ViolationKind};
 pub use floor::{FloorEquilibrium, FloorMethod, FloorReport, FloorSolver};
 pub use inverse::{InverseOutcome, InverseParams, InverseSolution};

@@ -37,4 +37,6 @@ pub use planner::{
     MAX_SAMPLES, MAX_TOTAL_SAMPLES, PlanError, PlanOptions, Planner, PoseRef,
     configuration_distance, plan, sample_params,
 };
-pub use trajectory::{EXAMPLES, MAX_WAYPOINTS, Trajectory, TrajectoryError, Waypoint};
+pub use trajectory::{
+    EXAMPLES, MAX_WAYPOINTS, MIN_WAYPOINTS, Trajectory, TrajectoryError, Waypoint,
+};

@@ -4,13 +4,15 @@
 //! (`pose`, `robots`, `attachments`, `tensions`, `residual`, `cone_margin`, `eta`).
 
 use crate::mechanics::{EulerPose, ViolationKind};
+use schemars::{JsonSchema, Schema, SchemaGenerator, json_schema};
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::collections::BTreeMap;
 use std::fmt;
 
 /// The quality measure D(q^{k+1}, q^k) of paper Sect. 5.1 whose sum over the plan the planner
 /// minimizes, subject to `planner.max_robot_step_m` between consecutive configurations.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Metric {
     /// D_distance = |q^{k+1} - q^k| (m, over the stacked 9-vector of robot positions): short
@@ -49,7 +51,7 @@ impl std::str::FromStr for Metric {
 }
 
 /// Which rule chose a pose's configuration.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Selection {
     /// The first pose of a distance plan (no previous configuration): the largest cone margin
@@ -144,6 +146,26 @@ impl fmt::Display for Rejections {
     }
 }
 
+/// The JSON of [`Rejections`]: an object from violation kinds to counts, kinds without
+/// rejections left out (the map its serde `into` / `from` go through, with the keys named).
+impl JsonSchema for Rejections {
+    fn schema_name() -> Cow<'static, str> {
+        "Rejections".into()
+    }
+
+    fn json_schema(generator: &mut SchemaGenerator) -> Schema {
+        let kinds = generator.subschema_for::<ViolationKind>();
+        let counts = generator.subschema_for::<usize>();
+        json_schema!({
+            "type": "object",
+            "description": "Samples rejected per violated constraint (kinds without rejections \
+                            left out)",
+            "propertyNames": kinds,
+            "additionalProperties": counts,
+        })
+    }
+}
+
 impl From<Rejections> for BTreeMap<ViolationKind, usize> {
     fn from(r: Rejections) -> Self {
         r.iter().collect()
@@ -162,7 +184,7 @@ impl From<BTreeMap<ViolationKind, usize>> for Rejections {
 
 /// One planned pose: a trajectory waypoint or a pose the planner inserted between two
 /// (densification, see [`crate::planning::densify`]).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct PlannedWaypoint {
     /// Index of the pose in the plan (0-based); the path follower's progress counts these.
     pub index: usize,
@@ -222,7 +244,7 @@ pub struct PlannedWaypoint {
 }
 
 /// Totals over a plan.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct PlanTotals {
     /// Each robot's path length through its planned poses, on straight lines (m).
     pub path_length: [f64; 3],
@@ -317,7 +339,7 @@ impl Plan {
 }
 
 /// A motion plan: robot configurations for every waypoint of a payload trajectory.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Plan {
     /// The quality measure used.
     pub metric: Metric,

@@ -10,6 +10,7 @@
 
 use crate::check::Rule;
 use crate::{check, field_path};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::net::SocketAddr;
 use std::path::Path;
@@ -66,7 +67,7 @@ impl ConfigError {
 
 /// The whole configuration. Every section has defaults equal to the paper's lab, so an empty
 /// file is a valid configuration.
-#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
     /// The rigid payload and its cables.
@@ -97,7 +98,7 @@ pub struct Config {
 
 /// The payload plate and its cables (docs/DESIGN.md Sect. 1). Attachment points are given in the payload
 /// frame B: P1 = 0, P2 = (x2p, 0, 0), P3 = (x3p, y3p, 0).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct PayloadConfig {
     /// x of attachment point P2 in B (m). Must exceed `x3p_m`.
@@ -133,7 +134,7 @@ impl Default for PayloadConfig {
 }
 
 /// Feasibility limits: the set Q_M of the paper plus what real vehicles need (docs/DESIGN.md Sect. 8).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct LimitsConfig {
     /// Maximum cable tension lambda_max (N). Default: the Hummingbird's 0.2 kg payload capacity
@@ -174,7 +175,7 @@ impl Default for LimitsConfig {
 }
 
 /// The flight volume, an axis-aligned box in the world frame (z up).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct WorkspaceConfig {
     /// Lower corner (x, y, z) in W (m).
@@ -202,7 +203,7 @@ impl WorkspaceConfig {
 
 /// The identified quadrotor model (paper Sect. 6.1, eq. 16) with Hummingbird-class defaults.
 /// The ground station uses it to turn forces into setpoints; the simulator flies it.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct VehicleConfig {
     /// Number of vehicles in the team. The mechanics are for three.
@@ -242,7 +243,7 @@ impl Default for VehicleConfig {
 }
 
 /// One vehicle's MAVLink endpoint pair, as the ground station sees it.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct VehicleLinkConfig {
     /// MAVLink system id of the vehicle (1..=254).
@@ -261,7 +262,7 @@ fn default_autopilot_component() -> u8 {
 }
 
 /// MAVLink endpoints and link timing (docs/DESIGN.md Sect. 10).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct NetworkConfig {
     /// The ground station's MAVLink system id.
@@ -281,6 +282,7 @@ pub struct NetworkConfig {
     /// control period (0..=3): on a lossy command link a lost setpoint is replaced by its copy
     /// before the vehicle's next sample instead of the vehicle flying the previous one for a
     /// whole period (independent losses p leave p^(1 + repeats)).
+    #[schemars(range(max = MAX_SETPOINT_REPEATS))]
     pub setpoint_repeats: u32,
     /// MAVLink 2 signing: path to a file holding the 32-byte secret key as 64 hex digits.
     /// `None`: signing off.
@@ -288,6 +290,9 @@ pub struct NetworkConfig {
     /// One entry per vehicle, in vehicle order.
     pub vehicles: Vec<VehicleLinkConfig>,
 }
+
+/// Most copies `network.setpoint_repeats` may ask for of each attitude setpoint.
+const MAX_SETPOINT_REPEATS: u32 = 3;
 
 impl Default for NetworkConfig {
     fn default() -> Self {
@@ -313,7 +318,7 @@ impl Default for NetworkConfig {
 }
 
 /// Motion capture input: a MAVLink source (the simulator plays the paper's Vicon).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct MocapConfig {
     /// Address the ground station binds to receive motion capture.
@@ -344,7 +349,7 @@ impl Default for MocapConfig {
 /// Motion capture forwarded to each vehicle as its external vision (PX4 indoors has a position
 /// only from it), and the lab's geographic origin sent once per connection as the vehicle's EKF
 /// origin (PX4's HOLD needs a global position). DESIGN Sect. 10.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct VisionConfig {
     /// ODOMETRY rate per vehicle (Hz), 20..=200 and at most `mocap.rate_hz` (only new motion
@@ -387,7 +392,7 @@ impl Default for VisionConfig {
 }
 
 /// The control loop: per-robot law (eq. 15), path following (Sect. 5.2), PID (Sect. 6.1).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControlConfig {
     /// Control loop rate (Hz); the paper's link ran at 20 Hz. At most 200.
@@ -439,7 +444,7 @@ impl Default for ControlConfig {
 }
 
 /// The sampling-based planner (paper Sect. 5.1).
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlannerConfig {
     /// Samples of (x1^, y1^, y2^) drawn per waypoint.
@@ -479,7 +484,7 @@ impl Default for PlannerConfig {
 }
 
 /// How the mission executor starts, finishes and logs a mission.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct MissionConfig {
     /// Preflight: every robot must be within this distance of the plan's first configuration (m).
@@ -512,7 +517,7 @@ impl Default for MissionConfig {
 }
 
 /// Team failsafe thresholds: crossing any of them makes every vehicle hold.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct FailsafeConfig {
     /// Hold the team when the cone margin of the measured robots' equilibrium (the direct
@@ -541,7 +546,7 @@ impl Default for FailsafeConfig {
 }
 
 /// The operator HTTP + websocket API.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ApiConfig {
     /// Address to serve on.
@@ -565,14 +570,18 @@ pub struct ApiConfig {
     pub max_body_bytes: usize,
     /// A connection that has not sent a request's complete headers within this time (from its
     /// opening, or from the first byte of its next request) is closed (s).
+    #[schemars(extend("exclusiveMinimum" = 0.0), range(max = MAX_API_TIMEOUT_S))]
     pub header_timeout_s: f64,
     /// A kept-alive connection without a request for this long is closed, as is one whose
     /// response makes no progress for this long (its client stopped reading) (s).
+    #[schemars(extend("exclusiveMinimum" = 0.0), range(max = MAX_API_TIMEOUT_S))]
     pub idle_timeout_s: f64,
     /// A request body that has not fully arrived within this time of its headers fails (s).
+    #[schemars(extend("exclusiveMinimum" = 0.0), range(max = MAX_API_TIMEOUT_S))]
     pub body_timeout_s: f64,
     /// Most HTTP connections open at once, websockets included; more wait in the listen
     /// backlog. Keep it below the process's open-file limit (`ulimit -n`).
+    #[schemars(range(min = 1, max = MAX_API_CONNECTIONS))]
     pub max_connections: usize,
     /// Serve the read-only GET endpoints without a token to clients on loopback addresses
     /// (peer and `Host` both loopback). Mutating endpoints and the telemetry websocket always
@@ -582,6 +591,9 @@ pub struct ApiConfig {
 
 /// Longest of the API's connection timeouts (s): a day.
 const MAX_API_TIMEOUT_S: f64 = 86_400.0;
+
+/// Most HTTP connections `api.max_connections` may allow at once.
+const MAX_API_CONNECTIONS: usize = 1_000_000;
 
 impl Default for ApiConfig {
     fn default() -> Self {
@@ -900,8 +912,8 @@ impl Config {
         check!(c.network.command_timeout_s, Positive)?;
         check!(
             c.network.setpoint_repeats,
-            c.network.setpoint_repeats <= 3,
-            "at most 3, got {}",
+            c.network.setpoint_repeats <= MAX_SETPOINT_REPEATS,
+            "at most {MAX_SETPOINT_REPEATS}, got {}",
             c.network.setpoint_repeats
         )
     }
@@ -1153,8 +1165,8 @@ impl Config {
         }
         check!(
             c.api.max_connections,
-            (1..=1_000_000).contains(&c.api.max_connections),
-            "must be in 1..=1000000, got {}",
+            (1..=MAX_API_CONNECTIONS).contains(&c.api.max_connections),
+            "must be in 1..={MAX_API_CONNECTIONS}, got {}",
             c.api.max_connections
         )
     }

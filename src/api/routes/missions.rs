@@ -2,8 +2,11 @@
 //! the gateway's [`MissionControl`]; `GET /api/v1/missions/{id}/track` and `/tlog`: what a
 //! mission recorded, for replays and downloads.
 
-use super::{Created, Items, PageQuery};
+use super::{
+    Content, Created, ID, Items, PageQuery, Reply, Route, created, error, inline, ok, schema,
+};
 use crate::api::AppState;
+use crate::api::auth::Access;
 use crate::api::error::ApiError;
 use crate::api::extract::{ApiJson, ApiQuery, PathParam};
 use crate::api::ws::{FrameAttachments, attachments};
@@ -13,14 +16,124 @@ use crate::store::{MissionRecord, phase_name};
 use axum::Json;
 use axum::body::{Body, Bytes};
 use axum::extract::State;
-use axum::http::{HeaderValue, StatusCode, header};
+use axum::http::{HeaderValue, Method, StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use std::io::ErrorKind;
 use std::sync::Arc;
 
+/// The routes of this module.
+pub const ROUTES: &[Route] = &[
+    Route {
+        method: Method::POST,
+        path: "/api/v1/missions",
+        operation_id: "createMission",
+        tag: "missions",
+        summary: "Fly a stored plan (one mission at a time)",
+        access: Access::Operate,
+        path_params: &[],
+        query: None,
+        body: Some(schema::<MissionRequest>),
+        replies: &[
+            created(schema::<MissionView>),
+            error(404, "No plan with that plan_id"),
+            error(409, "Another mission is flying"),
+            error(422, "The plan cannot be flown with this team"),
+            error(503, "The gateway is not running"),
+        ],
+        handler: || post(create),
+    },
+    Route {
+        method: Method::GET,
+        path: "/api/v1/missions",
+        operation_id: "listMissions",
+        tag: "missions",
+        summary: "The missions, newest first (the flying one live)",
+        access: Access::Read,
+        path_params: &[],
+        query: Some(inline::<PageQuery>),
+        body: None,
+        replies: &[ok(schema::<Items<MissionView>>)],
+        handler: || get(list),
+    },
+    Route {
+        method: Method::GET,
+        path: "/api/v1/missions/{id}",
+        operation_id: "getMission",
+        tag: "missions",
+        summary: "One mission: live while it flies, else its recorded final state",
+        access: Access::Read,
+        path_params: &[ID],
+        query: None,
+        body: None,
+        replies: &[ok(schema::<MissionView>)],
+        handler: || get(get_one),
+    },
+    Route {
+        method: Method::GET,
+        path: "/api/v1/missions/{id}/track",
+        operation_id: "getMissionTrack",
+        tag: "missions",
+        summary: "The mission's recorded control steps (desired pose, goals, cone \
+                  coordinates, tensions, progress, errors, setpoints), decimated, for replays",
+        access: Access::Read,
+        path_params: &[ID],
+        query: Some(inline::<TrackQuery>),
+        body: None,
+        replies: &[
+            ok(schema::<MissionTrack>),
+            error(404, "No mission with that id, or it recorded no track"),
+        ],
+        handler: || get(track),
+    },
+    Route {
+        method: Method::GET,
+        path: "/api/v1/missions/{id}/tlog",
+        operation_id: "getMissionTlog",
+        tag: "missions",
+        summary: "The mission's tlog (every MAVLink frame sent and received, QGroundControl's \
+                  format) as a download",
+        access: Access::Read,
+        path_params: &[ID],
+        query: None,
+        body: None,
+        replies: &[
+            Reply {
+                status: 200,
+                description: "The tlog (Content-Disposition: attachment with its file name)",
+                content: Content::Binary,
+            },
+            error(404, "No mission with that id, or it has no tlog"),
+        ],
+        handler: || get(tlog),
+    },
+    Route {
+        method: Method::POST,
+        path: "/api/v1/missions/{id}/abort",
+        operation_id: "abortMission",
+        tag: "missions",
+        summary: "Abort a flying mission: the whole team holds where it is",
+        access: Access::Operate,
+        path_params: &[ID],
+        query: None,
+        body: None,
+        replies: &[
+            Reply {
+                status: 202,
+                description: "Abort sent to the gateway; the phase turns `aborted`",
+                content: Content::Json(schema::<MissionView>),
+            },
+            error(409, "The mission is not flying"),
+            error(503, "The gateway is not running"),
+        ],
+        handler: || post(abort),
+    },
+];
+
 /// The body of `POST /api/v1/missions`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MissionRequest {
     /// The stored plan to fly.
@@ -28,15 +141,18 @@ pub struct MissionRequest {
 }
 
 /// A mission as the API shows it.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, JsonSchema)]
+#[schemars(rename = "Mission")]
 pub struct MissionView {
     /// Its id.
     pub id: String,
     /// The plan it flies.
     pub plan_id: String,
     /// When it was created (RFC 3339, UTC).
+    #[schemars(extend("format" = "date-time"))]
     pub created_at: String,
     /// When its state was last recorded in the store (RFC 3339, UTC).
+    #[schemars(extend("format" = "date-time"))]
     pub updated_at: String,
     /// True when `status` comes from the gateway's live telemetry (the current mission), false
     /// when it is the recorded state.
@@ -186,19 +302,25 @@ pub async fn abort(
 
 /// Samples a track answer holds by default.
 pub const DEFAULT_TRACK_POINTS: usize = 2000;
+/// Fewest samples a track answer may be asked for: the first and the last.
+pub const MIN_TRACK_POINTS: usize = 2;
 /// Most samples a track answer holds.
 pub const MAX_TRACK_POINTS: usize = 20_000;
 
 /// `?max_points=` of `GET /api/v1/missions/{id}/track`.
-#[derive(Debug, Clone, Default, Deserialize)]
+#[derive(Debug, Clone, Default, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TrackQuery {
-    /// Most samples to return, 2..=[`MAX_TRACK_POINTS`] (default [`DEFAULT_TRACK_POINTS`]).
+    /// Most samples to return: evenly spaced, the last one always included.
+    #[schemars(
+        range(min = MIN_TRACK_POINTS, max = MAX_TRACK_POINTS),
+        extend("default" = DEFAULT_TRACK_POINTS)
+    )]
     pub max_points: Option<usize>,
 }
 
 /// One sample of a track answer: the recorded step and the payload triangle's corners.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, JsonSchema)]
 pub struct TrackPoint {
     /// The step as the station recorded it.
     #[serde(flatten)]
@@ -208,7 +330,7 @@ pub struct TrackPoint {
 }
 
 /// `GET /api/v1/missions/{id}/track`: the mission's recorded control steps, decimated.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, JsonSchema)]
 pub struct MissionTrack {
     /// The mission.
     pub mission_id: String,
@@ -239,10 +361,10 @@ pub async fn track(
     ApiQuery(q): ApiQuery<TrackQuery>,
 ) -> Result<Json<MissionTrack>, ApiError> {
     let max_points = q.max_points.unwrap_or(DEFAULT_TRACK_POINTS);
-    if !(2..=MAX_TRACK_POINTS).contains(&max_points) {
+    if !(MIN_TRACK_POINTS..=MAX_TRACK_POINTS).contains(&max_points) {
         return Err(ApiError::invalid(
             "max_points",
-            format!("must be in 2..={MAX_TRACK_POINTS}, got {max_points}"),
+            format!("must be in {MIN_TRACK_POINTS}..={MAX_TRACK_POINTS}, got {max_points}"),
         ));
     }
     find(&state, &id).await?;
