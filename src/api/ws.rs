@@ -13,7 +13,8 @@
 //! completes proves only that the kernel took the bytes (a client that stopped reading was
 //! found out only after megabytes had filled its socket buffers, about 135 s at 20 Hz); a pong
 //! proves the client read everything sent before the ping. Browsers and websocket libraries
-//! answer pings by themselves. The send itself is bounded by the same timeout.
+//! answer pings by themselves. A send is bounded by the same timeout and by the deadline of the
+//! oldest unanswered ping, so a send blocked on a full socket cannot hold that deadline off.
 //!
 //! A frame is the gateway's [`Telemetry`] JSON plus `payload_attachments_m`: the payload's
 //! attachment points in the world frame for the measured and desired poses, computed here so
@@ -274,8 +275,8 @@ impl Pings {
         }
     }
 
-    /// True when the oldest unanswered ping is older than the deadline.
-    fn overdue(&mut self, now: Instant) -> bool {
+    /// When the oldest unanswered ping's pong is due, if a ping is unanswered.
+    fn answer_due(&mut self) -> Option<Instant> {
         let answered = self.answered.load(Ordering::Acquire);
         while self
             .outstanding
@@ -286,7 +287,23 @@ impl Pings {
         }
         self.outstanding
             .front()
-            .is_some_and(|&(_, sent)| now.duration_since(sent) > self.deadline)
+            .map(|&(_, sent)| sent + self.deadline)
+    }
+
+    /// True when the oldest unanswered ping is older than the deadline.
+    fn overdue(&mut self, now: Instant) -> bool {
+        self.answer_due().is_some_and(|due| now > due)
+    }
+
+    /// Until when a send that starts at `now` may take, and why the client is dropped if it
+    /// takes longer: `send_timeout`, or the oldest unanswered ping's deadline if that comes
+    /// first (a send blocked on a full socket does not hold the ping deadline off).
+    fn send_limit(&mut self, now: Instant, send_timeout: Duration) -> (Instant, Disconnect) {
+        let send_by = now + send_timeout;
+        match self.answer_due() {
+            Some(due) if due < send_by => (due, Disconnect::NoPong),
+            _ => (send_by, Disconnect::ClientTooSlow),
+        }
     }
 
     /// The next ping, recorded as sent at `now`.
@@ -368,10 +385,11 @@ async fn stream(
             _ = &mut left => break Disconnect::ClientLeft,
             _ = stop.wait_for(|s| *s) => break Disconnect::ServerStopping,
         };
-        match tokio::time::timeout(send_timeout, sink.send(message)).await {
+        let (until, too_late) = pings.send_limit(Instant::now(), send_timeout);
+        match tokio::time::timeout_at(until, sink.send(message)).await {
             Ok(Ok(())) => {}
             Ok(Err(_)) => break Disconnect::SendFailed,
-            Err(_) => break Disconnect::ClientTooSlow,
+            Err(_) => break too_late,
         }
     };
     tracing::debug!(?reason, "telemetry client disconnected");
@@ -379,4 +397,54 @@ async fn stream(
         let _ = tokio::time::timeout(send_timeout, sink.send(Message::Close(None))).await;
     }
     reader.abort();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_send_is_bounded_by_the_oldest_unanswered_pings_deadline() {
+        let timeout = Duration::from_secs(2);
+        let mut pings = Pings::new(timeout / 2);
+        let t0 = Instant::now();
+        // No ping out: the send timeout alone.
+        assert_eq!(
+            pings.send_limit(t0, timeout),
+            (t0 + timeout, Disconnect::ClientTooSlow)
+        );
+        // A ping out: its pong is due before the send timeout would end.
+        let Message::Ping(first) = pings.ping(t0) else {
+            panic!("not a ping")
+        };
+        let later = t0 + Duration::from_millis(300);
+        pings.ping(later);
+        let start = t0 + Duration::from_millis(400);
+        assert_eq!(
+            pings.send_limit(start, timeout),
+            (t0 + timeout / 2, Disconnect::NoPong)
+        );
+        assert!(!pings.overdue(t0 + timeout / 2));
+        assert!(pings.overdue(t0 + timeout / 2 + Duration::from_millis(1)));
+        // The first pong back: the second ping's deadline.
+        pings
+            .answered
+            .store(pong_id(&first).unwrap(), Ordering::Release);
+        assert!(!pings.overdue(t0 + timeout / 2 + Duration::from_millis(1)));
+        assert_eq!(
+            pings.send_limit(start, timeout),
+            (later + timeout / 2, Disconnect::NoPong)
+        );
+        // Every pong back, or a deadline after the send timeout: the send timeout.
+        pings.answered.store(2, Ordering::Release);
+        assert_eq!(
+            pings.send_limit(start, timeout),
+            (start + timeout, Disconnect::ClientTooSlow)
+        );
+        pings.ping(start);
+        assert_eq!(
+            pings.send_limit(start, timeout / 4),
+            (start + timeout / 4, Disconnect::ClientTooSlow)
+        );
+    }
 }

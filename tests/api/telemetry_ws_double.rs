@@ -4,6 +4,11 @@
 //! other clients, and one that stops reading small frames (which kernel buffers would hold for
 //! minutes) is dropped within `api.telemetry_send_timeout_s` by the ping deadline. (The
 //! end-to-end test against the simulator belongs to the gateway.)
+//!
+//! The timing tests run on a paused tokio clock (`start_paused`): the server's rate ticker, its
+//! ping schedule and send timeout, the double's publisher and the clients all count virtual
+//! time, which moves only when every task waits, so their rates and deadlines are checked
+//! exactly, whatever the machine's speed or load. Their sockets are real loopback TCP.
 
 use crate::support::*;
 use futures_util::StreamExt;
@@ -14,7 +19,8 @@ use skyhook::config::Config;
 use skyhook::store::Store;
 use std::net::SocketAddr;
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
+use tokio::time::Instant;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::{self, Message};
 
@@ -82,7 +88,7 @@ where
     }
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[tokio::test(start_paused = true)]
 async fn frames_respect_the_rate_and_skip_to_the_newest_snapshot() {
     let mut config = test_config();
     config.api.telemetry_hz = 20.0;
@@ -116,22 +122,23 @@ async fn frames_respect_the_rate_and_skip_to_the_newest_snapshot() {
     drop(publisher);
     let frames = times.len() as f64;
     // Never faster than api.telemetry_hz (one extra for the first frame, one for a tick
-    // boundary), and alive.
+    // boundary), and at that rate (the publisher always has a newer snapshot).
     assert!(
         frames <= 20.0 * elapsed + 2.0,
         "{frames} frames in {elapsed} s"
     );
-    assert!(frames >= 5.0, "{frames} frames in {elapsed} s");
-    // Every frame is newer than the last, and most snapshots were skipped, not queued.
-    assert!(times.windows(2).all(|w| w[1] > w[0]), "{times:?}");
-    let skipped: f64 = times.windows(2).map(|w| w[1] - w[0] - 1.0).sum();
     assert!(
-        skipped > frames,
-        "skipped {skipped} of {published}: {times:?}"
+        frames >= 20.0 * elapsed - 2.0,
+        "{frames} frames in {elapsed} s"
     );
+    // On the publisher's own clock (time_s counts its 400 Hz publications): every frame is
+    // newer than the last by about a period's 20 snapshots (less at most the one a frame waits
+    // for), the ones in between skipped, not queued.
+    let gaps: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
+    assert!(gaps.iter().all(|&g| g >= 18.0), "{times:?}");
     // The last frame is a recent snapshot, not an old one from a queue.
     assert!(
-        published - times.last().unwrap() < 400.0 * 0.5,
+        published - times.last().unwrap() <= 21.0,
         "last frame {} of {published} published",
         times.last().unwrap()
     );
@@ -189,7 +196,7 @@ async fn the_token_by_subprotocol_and_the_refusals() {
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[tokio::test(start_paused = true)]
 async fn a_client_that_never_reads_is_dropped_and_blocks_nobody() {
     let mut config = test_config();
     config.api.telemetry_hz = 50.0;
@@ -223,18 +230,24 @@ async fn a_client_that_never_reads_is_dropped_and_blocks_nobody() {
         healthy_frames += 1;
     }
     let stall = start.elapsed();
+    // Dropped by the send timeout or the ping deadline (pings every quarter of the timeout,
+    // answered within half; a blocked send ends at that deadline), noticed by the next healthy
+    // frame (a period of 10 Hz).
+    let timeout = Duration::from_secs_f64(0.3);
+    assert!(
+        stall <= timeout + Duration::from_millis(100),
+        "dropped {stall:?} after it connected"
+    );
     // The healthy client kept getting frames while the other one stalled, and still does.
     assert!(healthy_frames >= 1);
     let before = next_frame(&mut healthy).await["time_s"].as_f64().unwrap();
     let after = next_frame(&mut healthy).await["time_s"].as_f64().unwrap();
     assert!(after > before);
-    // The publisher never waited for a client: it kept publishing through the stall, and no
-    // publication took anywhere near as long as the stall.
-    assert!(s.control.published() > published_at_start + 10);
+    // The publisher never waited for a client: it kept its 100 Hz through the stall.
+    let during = (s.control.published() - published_at_start) as f64;
     assert!(
-        publisher.longest_publication() < stall / 4,
-        "a publication took {:?} (stall {stall:?})",
-        publisher.longest_publication()
+        during >= 100.0 * stall.as_secs_f64() - 1.0,
+        "{during} publications in {stall:?}"
     );
     drop(publisher);
     drop(stalled);
@@ -256,7 +269,7 @@ async fn read_head(tcp: &mut tokio::net::TcpStream) -> String {
     String::from_utf8_lossy(&head).into_owned()
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[tokio::test(start_paused = true)]
 async fn a_client_that_stops_reading_is_dropped_within_the_send_timeout() {
     let timeout = Duration::from_secs(1);
     let mut config = test_config();
@@ -300,9 +313,10 @@ async fn a_client_that_stops_reading_is_dropped_within_the_send_timeout() {
         "a websocket client that stopped reading was dropped {dropped_after:?} later \
          (api.telemetry_send_timeout_s = {timeout:?})"
     );
-    // Within the send timeout (and a scheduling margin), not after buffers filled.
+    // Within the send timeout, not after buffers filled; noticed by the reading client's next
+    // frame (a 20 Hz period, and a 50 Hz publication it waits for).
     assert!(
-        dropped_after <= timeout + Duration::from_millis(500),
+        dropped_after <= timeout + Duration::from_millis(70),
         "dropped {dropped_after:?} after it stopped reading"
     );
     // The reading client stays, through several ping deadlines.

@@ -25,9 +25,9 @@ use skyhook::link::px4::Px4Mode;
 use skyhook::mechanics::EulerPose;
 use skyhook::planning::Plan;
 use skyhook::store::Store;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 use tokio::sync::watch;
 use tower::ServiceExt;
 
@@ -241,10 +241,10 @@ impl DoubleControl {
         })
     }
 
-    /// Starts a thread (as the gateway's control loop is one) publishing snapshots at `hz`
-    /// whose `time_s` counts the publications (1, 2, 3...) and whose mission carries
-    /// `event_bytes` of events (to make frames large). It records how long the longest
-    /// publication took; it stops when the returned handle is dropped.
+    /// Starts a task publishing snapshots at `hz` on the tokio clock (so a test on a paused
+    /// clock counts publications against virtual time, whatever the machine's speed), whose
+    /// `time_s` counts the publications (1, 2, 3...) and whose mission carries `event_bytes` of
+    /// events (to make frames large); it stops when the returned handle is dropped.
     pub fn spawn_counter(self: &Arc<Self>, hz: f64, event_bytes: usize) -> Counter {
         let me = self.clone();
         let events: Vec<MissionEvent> = (0..event_bytes / 100)
@@ -255,14 +255,10 @@ impl DoubleControl {
                 },
             })
             .collect();
-        let stop = Arc::new(AtomicBool::new(false));
-        let longest_us = Arc::new(AtomicU64::new(0));
-        let (stop2, longest2) = (stop.clone(), longest_us.clone());
-        let thread = std::thread::spawn(move || {
-            let period = Duration::from_secs_f64(1.0 / hz);
-            let mut n = 0u64;
-            while !stop2.load(Ordering::Relaxed) {
-                n += 1;
+        let task = tokio::spawn(async move {
+            let mut ticker = tokio::time::interval(Duration::from_secs_f64(1.0 / hz));
+            for n in 1u64.. {
+                ticker.tick().await;
                 let mission = MissionStatus {
                     id: "msn_counter".into(),
                     phase: MissionPhase::Following,
@@ -274,44 +270,24 @@ impl DoubleControl {
                     tlog_write_errors: 0,
                     events: events.clone(),
                 };
-                let t0 = Instant::now();
                 me.publish_with(|t| {
                     t.time_s = n as f64;
                     t.mission = Some(mission);
                 });
-                let took = t0.elapsed().as_micros() as u64;
-                longest2.fetch_max(took, Ordering::Relaxed);
-                std::thread::sleep(period);
             }
         });
-        Counter {
-            stop,
-            longest_us,
-            thread: Some(thread),
-        }
+        Counter { task }
     }
 }
 
-/// The publishing thread of [`DoubleControl::spawn_counter`].
+/// The publishing task of [`DoubleControl::spawn_counter`]; aborted when dropped.
 pub struct Counter {
-    stop: Arc<AtomicBool>,
-    longest_us: Arc<AtomicU64>,
-    thread: Option<std::thread::JoinHandle<()>>,
-}
-
-impl Counter {
-    /// The longest time one publication took.
-    pub fn longest_publication(&self) -> Duration {
-        Duration::from_micros(self.longest_us.load(Ordering::Relaxed))
-    }
+    task: tokio::task::JoinHandle<()>,
 }
 
 impl Drop for Counter {
     fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
+        self.task.abort();
     }
 }
 
