@@ -15,13 +15,14 @@
 //!   changes, progress (at most once a second of gateway time) and final state.
 //! - Schema versions (`PRAGMA user_version`): 1 kept a mission's reason (`failsafe_reason`) and
 //!   events (`{t_s, text}`) as text; 2 keeps them typed ([`HoldReason`], [`EventKind`]) and
-//!   counts the tlog's write errors. [`Store::open`] migrates a version-1 file in one
-//!   transaction ([`migrate_v1_status`]): the text it cannot type is kept word for word as
-//!   `legacy` reasons and events.
+//!   counts the tlog's write errors; its plans are the densified ones (a pose knows its
+//!   trajectory waypoint). [`Store::open`] migrates a version-1 file in one transaction
+//!   ([`migrate_v1_plan`], [`migrate_v1_status`]): the text it cannot type is kept word for
+//!   word as `legacy` reasons and events.
 
 use crate::gateway::mission::{MissionEvent, MissionPhase, MissionStatus, Telemetry};
 use crate::gateway::outcome::{EventKind, HoldReason};
-use crate::planning::{Metric, Plan, Trajectory};
+use crate::planning::{Metric, Plan, Selection, Trajectory};
 use rusqlite::{Connection, OptionalExtension, params};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -711,78 +712,92 @@ fn migrate(c: &mut Connection) -> Result<(), StoreError> {
     }
     tx.execute_batch(SCHEMA)?;
     if version == 1 {
-        let plans: Vec<(String, String)> = {
-            let mut stmt = tx.prepare("SELECT id, body FROM plans")?;
-            stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
-                .collect::<Result<_, _>>()?
-        };
-        for (id, text) in plans {
-            let v1: serde_json::Value = from_json("plan", &id, &text)?;
-            let plan = migrate_v1_plan(v1).map_err(|source| StoreError::Corrupt {
-                kind: "plan",
-                id: id.clone(),
-                source,
-            })?;
-            tx.execute(
-                "UPDATE plans SET body = ?2 WHERE id = ?1",
-                params![id, to_json("plan", &plan)?],
-            )?;
-        }
-        let rows: Vec<(String, String)> = {
-            let mut stmt = tx.prepare("SELECT id, status FROM missions")?;
-            stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
-                .collect::<Result<_, _>>()?
-        };
-        for (id, text) in rows {
-            let v1: serde_json::Value = from_json("mission", &id, &text)?;
-            let status = migrate_v1_status(v1).map_err(|source| StoreError::Corrupt {
-                kind: "mission",
-                id: id.clone(),
-                source,
-            })?;
-            tx.execute(
-                "UPDATE missions SET status = ?2 WHERE id = ?1",
-                params![id, to_json("mission", &status)?],
-            )?;
-        }
+        migrate_rows(&tx, "plans", "body", "plan", migrate_v1_plan)?;
+        migrate_rows(&tx, "missions", "status", "mission", migrate_v1_status)?;
     }
     tx.pragma_update(None, "user_version", SCHEMA_VERSION)?;
     tx.commit()?;
     Ok(())
 }
 
-/// A plan as schema 1 stored it, in schema 2's types. Schema 1's planner did not densify: every
-/// planned pose is a trajectory waypoint (`trajectory_waypoint` = `trajectory_s` = its index), and
-/// the totals schema 2 added (largest robot step, mean lowest natural frequency) are computed
-/// from the waypoints the row holds.
+/// Rewrites the JSON column `column` of every row of `table` (documents of `kind`) with
+/// `convert`; a row that does not convert is corrupt and fails the migration.
+fn migrate_rows<T: Serialize>(
+    tx: &Connection,
+    table: &str,
+    column: &str,
+    kind: &'static str,
+    convert: fn(serde_json::Value) -> Result<T, serde_json::Error>,
+) -> Result<(), StoreError> {
+    let rows: Vec<(String, String)> = {
+        let mut stmt = tx.prepare(&format!("SELECT id, {column} FROM {table}"))?;
+        stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
+            .collect::<Result<_, _>>()?
+    };
+    for (id, text) in rows {
+        let old: serde_json::Value = from_json(kind, &id, &text)?;
+        let new = convert(old).map_err(|source| StoreError::Corrupt {
+            kind,
+            id: id.clone(),
+            source,
+        })?;
+        tx.execute(
+            &format!("UPDATE {table} SET {column} = ?2 WHERE id = ?1"),
+            params![id, to_json(kind, &new)?],
+        )?;
+    }
+    Ok(())
+}
+
+/// A plan as schema 1 stored it, in schema 2's shape. Schema 1 planned one pose per trajectory
+/// waypoint, so pose k is trajectory waypoint k (`trajectory_waypoint` k, `trajectory_s` k) and
+/// `trajectory_waypoints` is the number of poses; the totals gain the largest robot step and the
+/// mean of the poses' lowest natural frequencies (both from the poses' own figures). A frequency
+/// plan's `max_eig_min` choice (the stiffest equilibrium, which schema 2's frequency metric
+/// measures by its lowest natural frequency) reads `max_frequency`, and its `metric_value`
+/// becomes schema 2's -f_min (Hz) from the pose's recorded frequencies.
 pub fn migrate_v1_plan(mut v1: serde_json::Value) -> Result<Plan, serde_json::Error> {
+    use serde::de::Error;
     use serde_json::{Value, json};
-    let as_f64 = |v: &Value| v.as_f64().unwrap_or(f64::NAN);
-    let mut max_step = 0.0f64;
-    let mut lowest = Vec::new();
-    if let Some(wps) = v1.get_mut("waypoints").and_then(Value::as_array_mut) {
-        let count = wps.len();
-        for (k, w) in wps.iter_mut().enumerate() {
-            if let Some(o) = w.as_object_mut() {
-                o.entry("trajectory_waypoint").or_insert(json!(k));
-                o.entry("trajectory_s").or_insert(json!(k as f64));
-                if let Some(step) = o.get("step_m").and_then(Value::as_array) {
-                    max_step = step.iter().map(as_f64).fold(max_step, f64::max);
-                }
-                if let Some(f) = o.get("natural_frequencies_hz").and_then(Value::as_array) {
-                    lowest.push(f.iter().map(as_f64).fold(f64::INFINITY, f64::min));
-                }
-            }
-        }
-        if let Some(o) = v1.as_object_mut() {
-            o.entry("trajectory_waypoints").or_insert(json!(count));
+    let Value::Object(plan) = &mut v1 else {
+        return Err(serde_json::Error::custom("a plan is a JSON object"));
+    };
+    let Some(Value::Array(poses)) = plan.get_mut("waypoints") else {
+        return Err(serde_json::Error::missing_field("waypoints"));
+    };
+    let n = poses.len();
+    let (mut max_step, mut lowest_sum) = (0.0_f64, 0.0_f64);
+    for (k, pose) in poses.iter_mut().enumerate() {
+        let Value::Object(pose) = pose else {
+            return Err(serde_json::Error::custom(
+                "a planned waypoint is a JSON object",
+            ));
+        };
+        pose.insert("trajectory_waypoint".into(), json!(k));
+        pose.insert("trajectory_s".into(), json!(k as f64));
+        let step: [f64; 3] =
+            serde_json::from_value(pose.get("step_m").cloned().unwrap_or_default())?;
+        max_step = step.iter().copied().fold(max_step, f64::max);
+        let freqs: [f64; 3] = serde_json::from_value(
+            pose.get("natural_frequencies_hz")
+                .cloned()
+                .unwrap_or_default(),
+        )?;
+        lowest_sum += freqs[0];
+        let selection: V1Selection =
+            serde_json::from_value(pose.get("selection").cloned().unwrap_or_default())?;
+        pose.insert("selection".into(), serde_json::to_value(selection.v2())?);
+        if selection == V1Selection::MaxEigMin {
+            pose.insert("metric_value".into(), json!(-freqs[0]));
         }
     }
-    if let Some(t) = v1.get_mut("totals").and_then(Value::as_object_mut) {
-        t.entry("max_robot_step_m").or_insert(json!(max_step));
-        let mean = lowest.iter().sum::<f64>() / lowest.len().max(1) as f64;
-        t.entry("mean_natural_frequency_hz").or_insert(json!(mean));
-    }
+    plan.insert("trajectory_waypoints".into(), json!(n));
+    let Some(Value::Object(totals)) = plan.get_mut("totals") else {
+        return Err(serde_json::Error::missing_field("totals"));
+    };
+    totals.insert("max_robot_step_m".into(), json!(max_step));
+    let mean = if n > 0 { lowest_sum / n as f64 } else { 0.0 };
+    totals.insert("mean_natural_frequency_hz".into(), json!(mean));
     serde_json::from_value(v1)
 }
 
@@ -824,6 +839,26 @@ pub fn migrate_v1_status(mut v1: serde_json::Value) -> Result<MissionStatus, ser
     row.insert("events".into(), serde_json::to_value(events)?);
     row.insert("tlog_write_errors".into(), json!(0));
     serde_json::from_value(v1)
+}
+
+/// How schema 1 chose a plan's configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum V1Selection {
+    MaxConeMargin,
+    MinDistance,
+    MaxEigMin,
+}
+
+impl V1Selection {
+    /// The schema-2 rule it reads as.
+    fn v2(self) -> Selection {
+        match self {
+            V1Selection::MaxConeMargin => Selection::MaxConeMargin,
+            V1Selection::MinDistance => Selection::MinDistance,
+            V1Selection::MaxEigMin => Selection::MaxFrequency,
+        }
+    }
 }
 
 /// An event as schema 1 stored it.

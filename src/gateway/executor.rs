@@ -31,6 +31,7 @@ use crate::control::{
     VehicleController, VehicleState as ControllerInput, VelocityEstimator,
     pid::cable_forces_on_robots_n,
 };
+use crate::frames::euler_from_rotation;
 use crate::gateway::commands::{CommandKind, CommandOutcome, CommandRequest};
 use crate::gateway::mission::{
     MissionError, MissionEvent, MissionMetrics, MissionPhase, MissionStatus,
@@ -154,6 +155,55 @@ impl Persistence {
     }
 }
 
+/// Where one vehicle's HOLD stands once the team was told to hold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+enum HoldState {
+    /// Nothing to do: no hold asked yet, or done (confirmed, unreachable or refused).
+    #[default]
+    Idle,
+    /// The team holds; the command is not sent yet.
+    Wanted,
+    /// The command is out; the command tracker retries it until its ACK (confirmed by a
+    /// heartbeat in HOLD alone, it is sent again: see `on_command`).
+    Sent,
+    /// The vehicle accepted it; a heartbeat in HOLD confirms it.
+    Accepted,
+}
+
+impl HoldState {
+    /// Still needs the executor: hold setpoints streamed, the command followed up.
+    fn pending(self) -> bool {
+        self != HoldState::Idle
+    }
+
+    /// The next state once vehicle `v` is seen: unreachable or confirmed ends it. A heartbeat
+    /// in HOLD counts only after the vehicle accepted the command: a vehicle in HOLD by its own
+    /// offboard-loss fallback goes back to OFFBOARD when the signal returns (PX4's mode fallback
+    /// clears with its condition), so only the commanded HOLD holds it.
+    fn seen(self, v: &VehicleState) -> HoldState {
+        match self {
+            HoldState::Idle => HoldState::Idle,
+            _ if v.link != LinkState::Connected => HoldState::Idle,
+            HoldState::Accepted if v.mode == Some(Px4Mode::Hold) => HoldState::Idle,
+            s => s,
+        }
+    }
+
+    /// The next state once the HOLD command ended with `outcome`.
+    fn answered(self, outcome: &CommandOutcome) -> HoldState {
+        match (outcome, self) {
+            (CommandOutcome::Accepted, HoldState::Sent) => HoldState::Accepted,
+            // A heartbeat in HOLD without the ACK cannot tell the commanded HOLD from PX4's
+            // own offboard-loss fallback (which clears with the signal): ask again.
+            (CommandOutcome::ConfirmedByHeartbeat, HoldState::Sent) => HoldState::Wanted,
+            (CommandOutcome::Accepted | CommandOutcome::ConfirmedByHeartbeat, other) => other,
+            // The vehicle will not (or cannot) hold on command: its own offboard-loss
+            // failsafe covers it once the hold setpoints stop.
+            _ => HoldState::Idle,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Default)]
 struct MetricSums {
     robot_sq: f64,
@@ -215,6 +265,7 @@ pub struct MissionExecutor {
     follower: PathFollower,
     laws: Vec<RobotLaw>,
     controllers: Vec<VehicleController>,
+    headings_rad: [f64; 3],
     estimator: VelocityEstimator,
     direct: DirectSolver,
     goal_pose_guess: Option<Pose>,
@@ -226,8 +277,7 @@ pub struct MissionExecutor {
     arm_requested: [bool; 3],
     offboard_requested: bool,
     offboard_resend: [bool; 3],
-    hold_requested: [bool; 3],
-    hold_sent: [bool; 3],
+    holds: [HoldState; 3],
     end_reached_s: Option<f64>,
     last_tick_s: Option<f64>,
     cone_alarm: Persistence,
@@ -307,6 +357,7 @@ impl MissionExecutor {
             follower,
             laws,
             controllers,
+            headings_rad: [0.0; 3],
             estimator,
             goal_pose_guess: None,
             reference_guess: None,
@@ -317,8 +368,7 @@ impl MissionExecutor {
             arm_requested: [false; 3],
             offboard_requested: false,
             offboard_resend: [false; 3],
-            hold_requested: [false; 3],
-            hold_sent: [false; 3],
+            holds: [HoldState::Idle; 3],
             end_reached_s: None,
             last_tick_s: None,
             cone_alarm: Persistence::default(),
@@ -352,7 +402,7 @@ impl MissionExecutor {
     /// True while the executor still needs its vehicles: not in a final phase yet, or some
     /// vehicle not yet confirmed in HOLD after one.
     pub fn active(&self) -> bool {
-        !self.phase.is_final() || self.hold_requested.iter().any(|&h| h)
+        !self.phase.is_final() || self.holds.iter().any(|h| h.pending())
     }
 
     /// The mission as the API shows it (`tlog_write_errors` is the station's to fill in: the
@@ -430,7 +480,7 @@ impl MissionExecutor {
         for c in &mut self.controllers {
             c.reset();
         }
-        self.hold_requested = [true; 3];
+        self.holds = [HoldState::Wanted; 3];
         self.enter(phase, now_s, reason);
     }
 
@@ -448,7 +498,11 @@ impl MissionExecutor {
             outcome: *outcome,
         };
         self.event(now_s, EventKind::Command(report));
-        if outcome.succeeded() {
+        let holding = request.selects_mode(Px4Mode::Hold);
+        if holding && let Some(h) = self.holds.get_mut(vehicle) {
+            *h = h.answered(outcome);
+        }
+        if outcome.succeeded() || holding {
             return;
         }
         if request.selects_mode(Px4Mode::Offboard)
@@ -459,12 +513,6 @@ impl MissionExecutor {
             // only the ACKs and heartbeats got lost. The heartbeat's mode decides, within
             // mission.offboard_timeout_s (team_fault); until then the request is sent again.
             self.offboard_resend[vehicle] = true;
-            return;
-        }
-        if request.selects_mode(Px4Mode::Hold) {
-            // The vehicle will not (or cannot) hold on command; it keeps getting hold setpoints
-            // and its own offboard-loss failsafe covers a dead link.
-            self.hold_requested[vehicle] = false;
             return;
         }
         match self.phase {
@@ -550,6 +598,14 @@ impl MissionExecutor {
         match ready {
             Ok(true) => {
                 self.follower.reset(0.0);
+                // Each vehicle keeps the heading it has now: a world yaw, which the vehicle
+                // knows as NED heading pi/2 - yaw from the ODOMETRY it is sent (README,
+                // "Frames and heading"), so no vehicle turns when the setpoints start.
+                self.headings_rad = [0, 1, 2].map(|i| {
+                    mocap
+                        .robot(i)
+                        .map_or(0.0, |s| euler_from_rotation(&s.world_from_body).2)
+                });
                 self.enter(MissionPhase::Streaming, now_s, None);
             }
             Ok(false) => {}
@@ -896,7 +952,7 @@ impl MissionExecutor {
                     velocity_m_s: v[i],
                     commanded_velocity_m_s: cmd.velocity_m_s,
                     cable_force_n: cable_forces[i],
-                    yaw_rad: 0.0,
+                    yaw_rad: self.headings_rad[i],
                 };
                 let sp = self.controllers[i].update(&state, dt_s).map_err(|e| {
                     FailsafeReason::Setpoint {
@@ -969,17 +1025,12 @@ impl MissionExecutor {
 
     fn request_holds(&mut self, vehicles: &[VehicleState], out: &mut Vec<Action>) {
         for (i, v) in vehicles.iter().enumerate().take(3) {
-            if !self.hold_requested[i] {
-                continue;
-            }
-            if v.link != LinkState::Connected || v.mode == Some(Px4Mode::Hold) {
-                // Holding already, or unreachable (its own offboard-loss failsafe holds it).
-                self.hold_requested[i] = false;
-                continue;
-            }
-            if !self.hold_sent[i] {
+            // Unreachable (its own offboard-loss failsafe holds it) or confirmed: done. A
+            // vehicle already in HOLD still gets the command, so that HOLD is what it intends.
+            self.holds[i] = self.holds[i].seen(v);
+            if self.holds[i] == HoldState::Wanted {
                 // Sent once: the command tracker retries it.
-                self.hold_sent[i] = true;
+                self.holds[i] = HoldState::Sent;
                 out.push(self.set_mode(i, v, Px4Mode::Hold));
             }
         }
@@ -997,7 +1048,7 @@ impl MissionExecutor {
         let Some((pose, q, v)) = self.measured(mocap) else {
             return;
         };
-        if !self.hold_requested.iter().any(|&h| h) {
+        if !self.holds.iter().any(|h| h.pending()) {
             return;
         }
         let attachments = self.payload.attachments_world(&pose);
@@ -1006,10 +1057,12 @@ impl MissionExecutor {
         let equilibrium = self.measured_equilibrium(&q, &pose);
         let cable_forces = self.cable_feed_forward(&q, &pose, equilibrium.as_ref(), &statics);
         for i in 0..3 {
-            let reachable = vehicles
-                .get(i)
-                .is_some_and(|s| s.link == LinkState::Connected);
-            if !self.hold_requested[i] || !reachable {
+            // Only a vehicle heard in OFFBOARD gets hold setpoints: one that fell back to HOLD on
+            // its own would return to OFFBOARD with the signal.
+            let flying_offboard = vehicles.get(i).is_some_and(|s| {
+                s.link == LinkState::Connected && s.mode == Some(Px4Mode::Offboard)
+            });
+            if !self.holds[i].pending() || !flying_offboard {
                 continue;
             }
             let state = ControllerInput {
@@ -1017,7 +1070,7 @@ impl MissionExecutor {
                 velocity_m_s: v[i],
                 commanded_velocity_m_s: Vec3::zeros(),
                 cable_force_n: cable_forces[i],
-                yaw_rad: 0.0,
+                yaw_rad: self.headings_rad[i],
             };
             if let Ok(sp) = self.controllers[i].update(&state, dt_s) {
                 out.push(Action::Setpoint {
@@ -1236,6 +1289,59 @@ pub fn planned_pose_at(plan: &Plan, s: f64) -> Pose {
 mod tests {
     use super::*;
     use crate::frames::rotation_angle_between;
+
+    fn heard(link: LinkState, mode: Px4Mode) -> VehicleState {
+        let mut v = VehicleState::new(0, 1);
+        v.link = link;
+        v.mode = Some(mode);
+        v
+    }
+
+    #[test]
+    fn a_hold_is_confirmed_only_by_a_heartbeat_after_its_accept() {
+        let in_hold = heard(LinkState::Connected, Px4Mode::Hold);
+        // In HOLD by its own fallback before the command went out: still to be sent.
+        assert_eq!(HoldState::Wanted.seen(&in_hold), HoldState::Wanted);
+        assert_eq!(HoldState::Sent.seen(&in_hold), HoldState::Sent);
+        assert_eq!(HoldState::Accepted.seen(&in_hold), HoldState::Idle);
+        // Accepted, but the heartbeat is older than the change: keep waiting.
+        let offboard = heard(LinkState::Connected, Px4Mode::Offboard);
+        assert_eq!(HoldState::Accepted.seen(&offboard), HoldState::Accepted);
+        assert_eq!(HoldState::Idle.seen(&offboard), HoldState::Idle);
+    }
+
+    #[test]
+    fn a_hold_confirmed_by_a_heartbeat_alone_is_sent_again() {
+        let sent = HoldState::Sent;
+        assert_eq!(
+            sent.answered(&CommandOutcome::Accepted),
+            HoldState::Accepted
+        );
+        assert_eq!(
+            sent.answered(&CommandOutcome::ConfirmedByHeartbeat),
+            HoldState::Wanted
+        );
+        let refused = [
+            CommandOutcome::Denied { result: 4 },
+            CommandOutcome::TimedOut { attempts: 4 },
+        ];
+        for outcome in refused {
+            assert_eq!(sent.answered(&outcome), HoldState::Idle, "{outcome:?}");
+        }
+        // An answer to an older command changes nothing in flight.
+        for state in [HoldState::Wanted, HoldState::Accepted, HoldState::Idle] {
+            assert_eq!(state.answered(&CommandOutcome::ConfirmedByHeartbeat), state);
+            assert_eq!(state.answered(&CommandOutcome::Accepted), state);
+        }
+    }
+
+    #[test]
+    fn a_hold_ends_when_its_vehicle_is_unreachable() {
+        let lost = heard(LinkState::Lost, Px4Mode::Offboard);
+        for s in [HoldState::Wanted, HoldState::Sent, HoldState::Accepted] {
+            assert_eq!(s.seen(&lost), HoldState::Idle, "{s:?}");
+        }
+    }
 
     #[test]
     fn a_cable_is_slack_only_beyond_the_tolerance() {
