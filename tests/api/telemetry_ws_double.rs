@@ -230,6 +230,10 @@ async fn a_client_that_never_reads_is_dropped_and_blocks_nobody() {
         healthy_frames += 1;
     }
     let stall = start.elapsed();
+    println!(
+        "a websocket client that never read 100 kB frames was seen dropped {stall:?} after \
+         both clients connected (api.telemetry_send_timeout_s = 0.3 s)"
+    );
     // Dropped by the send timeout or the ping deadline (pings every quarter of the timeout,
     // answered within half; a blocked send ends at that deadline), noticed by the next healthy
     // frame (a period of 10 Hz).
