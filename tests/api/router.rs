@@ -71,6 +71,17 @@ async fn dashboard_files_with_etag_and_csp() {
     get(&app.router, "/static/nope.js")
         .await
         .expect_error(404, "not_found", Some("path"));
+    // Every file the page links (stylesheets, scripts, icon) is served: a browser asks for each.
+    let linked: Vec<&str> = page
+        .text
+        .split(['"', '\''])
+        .filter(|s| s.starts_with("/static/"))
+        .collect();
+    assert!(linked.len() >= 4, "{linked:?}");
+    assert!(linked.contains(&"/static/favicon.svg"), "{linked:?}");
+    for path in linked {
+        get(&app.router, path).await.expect(200);
+    }
     // Every embedded file is served.
     for f in skyhook::api::assets::files() {
         get(&app.router, &format!("/static/{f}")).await.expect(200);
