@@ -128,7 +128,9 @@ async fn the_dashboard_flies_a_mission_in_3d_charts_it_and_replays_it() {
     page.wait_for(
         "the configuration and the examples loaded",
         "document.getElementById('team-size').textContent === '3' && \
-         !!document.querySelector('#example option[value=line]')",
+         !!document.querySelector('#example option[value=line]') && \
+         [...document.querySelectorAll('#vehicle-command-target option')].map(o => o.value) \
+           .join() === '1,2,3'",
         long,
         "document.getElementById('error').textContent",
     )
@@ -287,6 +289,24 @@ async fn the_dashboard_flies_a_mission_in_3d_charts_it_and_replays_it() {
     assert_scene_drawn(&pixels, "replaying");
     page.screenshot(&artifact("dashboard-replay.png"), WIDTH, HEIGHT, 0.75)
         .await;
+
+    // The vehicle command bar: HOLD on vehicle 2 of the team holding in the air. The operator
+    // confirms once; the interlock refuses (409, needs force) and the page asks again; the
+    // operator declines, so nothing is sent and the page says why.
+    page.eval(
+        "window.confirmed = []; window.confirm = (m) => { confirmed.push(m); return confirmed.length === 1; }; \
+         document.getElementById('vehicle-command-target').value = '2'; \
+         document.querySelector('#vehicle-command button[data-command=hold]').click()",
+    )
+    .await;
+    page.wait_for(
+        "the interlock's answer on the page",
+        "document.getElementById('vehicle-command-result').dataset.outcome === 'refused' && \
+         window.confirmed.length === 2 && /force/.test(window.confirmed[1])",
+        long,
+        "JSON.stringify([document.getElementById('vehicle-command-result').textContent, window.confirmed])",
+    )
+    .await;
     assert!(
         page.problems().is_empty(),
         "the page reported {:?}",

@@ -214,6 +214,7 @@ async function loadConfig() {
       maxTension: c.limits.max_tension_n,
     };
     $("team-size").textContent = String(state.team);
+    fillVehicleSelector(c.network.vehicles);
     scene.setTeam(state.team);
     scene.setLambdaMax(state.limits.maxTension);
     scene.setWorkspace(c.workspace.min_m, c.workspace.max_m);
@@ -480,6 +481,51 @@ async function fly() {
   }
 }
 
+/** Fills the vehicle selector of the command bar from the configuration's team. */
+function fillVehicleSelector(vehicles) {
+  const select = $("vehicle-command-target");
+  const options = vehicles.map((v, i) => {
+    const o = document.createElement("option");
+    o.value = String(v.system_id);
+    o.textContent = `${i + 1} (system ${v.system_id})`;
+    return o;
+  });
+  select.replaceChildren(...options);
+}
+
+/**
+ * Sends an operator command to the selected vehicle after a confirmation. When the interlock
+ * refuses it (409: the team is airborne and tied to its payload), asks again before forcing it.
+ */
+async function commandVehicle(command) {
+  const systemId = $("vehicle-command-target").value;
+  if (!systemId) return;
+  const result = $("vehicle-command-result");
+  if (!confirm(`Send ${command} to vehicle ${systemId}?`)) return;
+  const path = `/api/v1/vehicles/${encodeURIComponent(systemId)}/command`;
+  const send = (force) => call("POST", path, { command, force });
+  result.textContent = `${command} to vehicle ${systemId}: waiting for its acknowledgement...`;
+  try {
+    let answer;
+    try {
+      answer = await send(false);
+    } catch (e) {
+      const interlock = e.status === 409 && /force/.test(e.message);
+      if (!interlock || !confirm(`${e.message}\n\nForce ${command} on vehicle ${systemId}?`)) throw e;
+      answer = await send(true);
+    }
+    const detail = answer.outcome === "denied" ? ` (MAV_RESULT ${answer.result})`
+      : answer.outcome === "timed_out" ? ` after ${answer.attempts} attempts` : "";
+    result.textContent = `${command} to vehicle ${systemId}: ${answer.outcome.replace(/_/g, " ")}${detail}`;
+    result.dataset.outcome = answer.outcome;
+    ui.clearError();
+  } catch (e) {
+    result.textContent = `${command} to vehicle ${systemId}: not sent`;
+    result.dataset.outcome = "refused";
+    report(`Cannot send ${command}`)(e);
+  }
+}
+
 async function abort() {
   const m = state.frame && state.frame.mission;
   if (!m) return;
@@ -520,6 +566,9 @@ function init() {
   $("plan").addEventListener("click", planTrajectory);
   $("fly").addEventListener("click", fly);
   $("abort").addEventListener("click", abort);
+  for (const b of document.querySelectorAll("#vehicle-command button[data-command]")) {
+    b.addEventListener("click", () => commandVehicle(b.dataset.command));
+  }
   $("missions-refresh").addEventListener("click", refreshMissions);
   $("replay").addEventListener("input", (e) => {
     stopPlaying();

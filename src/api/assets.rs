@@ -5,7 +5,7 @@
 use super::auth::Access;
 use super::error::ApiError;
 use super::extract::PathParam;
-use super::routes::{Content, Param, Reply, Route, error};
+use super::routes::{Content, Param, ParamKind, Reply, Route, error};
 use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
@@ -45,6 +45,7 @@ pub const ROUTES: &[Route] = &[
         path_params: &[Param {
             name: "path",
             description: "file path below frontend/, may contain slashes",
+            kind: ParamKind::Text,
         }],
         query: None,
         body: None,

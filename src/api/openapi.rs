@@ -289,7 +289,7 @@ fn parameters(route: &Route, generators: &mut Generators) -> Result<Vec<Value>, 
         .iter()
         .map(|p| {
             json!({ "name": p.name, "in": "path", "required": true,
-                    "description": p.description, "schema": { "type": "string" } })
+                    "description": p.description, "schema": p.kind.schema() })
         })
         .collect();
     let Some(query) = route.query else {

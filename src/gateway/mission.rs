@@ -3,6 +3,8 @@
 //! the operator API drives. The executor that flies missions implements it. Reasons and events
 //! are the typed outcomes of [`crate::gateway::outcome`].
 
+use crate::gateway::commands::CommandOutcome;
+use crate::gateway::operator::{OperatorCommand, OperatorError};
 use crate::gateway::outcome::{self, EventKind, HoldReason};
 use crate::gateway::registry::VehicleState;
 use crate::gateway::track::{StepSample, VehicleSetpoint};
@@ -215,6 +217,17 @@ pub trait MissionControl: Send + Sync {
     fn start(&self, id: String, plan: Arc<Plan>) -> Result<(), MissionError>;
     /// Aborts mission `id`: the team holds where it is.
     fn abort(&self, id: &str) -> Result<(), MissionError>;
+    /// Sends the operator's `command` to the vehicle `system_id` after the interlock of
+    /// [`crate::gateway::operator::check`] (`force` overrides it). The receiver yields the
+    /// vehicle's outcome once it acknowledged or the retries ran out (at most
+    /// `network.command_timeout_s` x (`network.command_retries` + 1) later); it closes if the
+    /// gateway stops first.
+    fn vehicle_command(
+        &self,
+        system_id: u8,
+        command: OperatorCommand,
+        force: bool,
+    ) -> Result<tokio::sync::oneshot::Receiver<CommandOutcome>, OperatorError>;
     /// The latest telemetry snapshot.
     fn telemetry(&self) -> Arc<Telemetry>;
     /// A receiver that sees every new snapshot (slow readers skip to the newest).

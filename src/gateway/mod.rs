@@ -7,6 +7,7 @@ pub mod commands;
 pub mod executor;
 pub mod mission;
 pub mod mocap;
+pub mod operator;
 pub mod outcome;
 pub mod registry;
 pub mod runtime;

@@ -7,16 +7,19 @@
 
 use crate::config::Config;
 use crate::gateway::clock::{Clock, WallClock};
+use crate::gateway::commands::{CommandId, CommandOutcome};
 use crate::gateway::mission::{MissionControl, MissionError, Telemetry};
+use crate::gateway::operator::{OperatorCommand, OperatorError};
 use crate::gateway::station::{GroundStation, StationError};
 use crate::link::transport::{Transport, UdpTransport};
 use crate::planning::Plan;
+use std::collections::HashMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc;
 use std::thread::JoinHandle;
 use std::time::Duration;
-use tokio::sync::watch;
+use tokio::sync::{oneshot, watch};
 
 /// Longest the gateway thread sleeps between polls (s).
 pub const POLL_PERIOD_S: f64 = 0.001;
@@ -31,7 +34,16 @@ enum Request {
         id: String,
         reply: mpsc::Sender<Result<(), MissionError>>,
     },
+    Vehicle {
+        system_id: u8,
+        command: OperatorCommand,
+        force: bool,
+        reply: mpsc::Sender<Result<OutcomeReceiver, OperatorError>>,
+    },
 }
+
+/// Where the gateway thread delivers the outcome of one operator command.
+type OutcomeReceiver = oneshot::Receiver<CommandOutcome>;
 
 /// The handle the API holds: requests go to the gateway thread, telemetry comes back.
 #[derive(Clone)]
@@ -76,12 +88,62 @@ impl MissionControl for GatewayHandle {
         self.call(|reply| Request::Abort { id, reply })
     }
 
+    fn vehicle_command(
+        &self,
+        system_id: u8,
+        command: OperatorCommand,
+        force: bool,
+    ) -> Result<OutcomeReceiver, OperatorError> {
+        let (tx, rx) = mpsc::channel();
+        self.requests
+            .send(Request::Vehicle {
+                system_id,
+                command,
+                force,
+                reply: tx,
+            })
+            .map_err(|_| OperatorError::Unavailable)?;
+        rx.recv_timeout(Duration::from_secs(2))
+            .map_err(|_| OperatorError::Unavailable)?
+    }
+
     fn telemetry(&self) -> Arc<Telemetry> {
         self.telemetry.borrow().clone()
     }
 
     fn subscribe(&self) -> watch::Receiver<Arc<Telemetry>> {
         self.telemetry.clone()
+    }
+}
+
+/// Answers one request of the API on the gateway thread.
+fn serve(
+    station: &mut GroundStation,
+    waiting: &mut HashMap<CommandId, oneshot::Sender<CommandOutcome>>,
+    req: Request,
+) {
+    match req {
+        Request::Start { id, plan, reply } => {
+            let _ = reply.send(station.start_mission(id, plan));
+        }
+        Request::Abort { id, reply } => {
+            let _ = reply.send(station.abort_mission(&id));
+        }
+        Request::Vehicle {
+            system_id,
+            command,
+            force,
+            reply,
+        } => {
+            let answer = station
+                .operator_command(system_id, command, force)
+                .map(|id| {
+                    let (tx, rx) = oneshot::channel();
+                    waiting.insert(id, tx);
+                    rx
+                });
+            let _ = reply.send(answer);
+        }
     }
 }
 
@@ -116,18 +178,17 @@ pub fn spawn(
         .name("skyhook-gateway".into())
         .spawn(move || {
             let mut next_telemetry = 0.0;
+            let mut waiting: HashMap<CommandId, oneshot::Sender<CommandOutcome>> = HashMap::new();
             while !stop_thread.load(Ordering::SeqCst) {
                 let now = clock.now_s();
                 station.poll(now, clock.unix_us());
-                while let Ok(req) = req_rx.try_recv() {
-                    match req {
-                        Request::Start { id, plan, reply } => {
-                            let _ = reply.send(station.start_mission(id, plan));
-                        }
-                        Request::Abort { id, reply } => {
-                            let _ = reply.send(station.abort_mission(&id));
-                        }
+                for done in station.take_command_outcomes() {
+                    if let Some(tx) = waiting.remove(&done.id) {
+                        let _ = tx.send(done.outcome);
                     }
+                }
+                while let Ok(req) = req_rx.try_recv() {
+                    serve(&mut station, &mut waiting, req);
                 }
                 if now >= next_telemetry {
                     next_telemetry = now + telemetry_period;

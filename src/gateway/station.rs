@@ -24,6 +24,7 @@ use crate::gateway::mission::{
     MissionError, MissionPhase, MissionStatus, PayloadTelemetry, Telemetry,
 };
 use crate::gateway::mocap::MocapState;
+use crate::gateway::operator::{self, OperatorCommand, OperatorError};
 use crate::gateway::outcome::{HoldReason, VehicleCommand};
 use crate::gateway::registry::{LinkState, VehicleState};
 use crate::gateway::track::{
@@ -42,7 +43,7 @@ use crate::link::transport::{MemoryTransport, Transport, TransportError, memory_
 use crate::mechanics::Vec3;
 use crate::planning::Plan;
 use serde::{Deserialize, Serialize};
-use std::collections::VecDeque;
+use std::collections::{HashSet, VecDeque};
 use std::fmt;
 use std::sync::Arc;
 
@@ -124,6 +125,15 @@ pub enum StationLog {
         #[serde(flatten)]
         command: CommandKind,
     },
+    /// The operator sent a command to one vehicle (its outcome follows as a `Command`).
+    OperatorCommand {
+        /// Team index.
+        vehicle: usize,
+        /// The command.
+        command: OperatorCommand,
+        /// Sent past the interlock.
+        forced: bool,
+    },
     /// The flying mission changed phase.
     PhaseChanged {
         /// Mission id.
@@ -162,6 +172,7 @@ impl StationLog {
                 c.outcome != crate::gateway::commands::CommandOutcome::Accepted
             }
             StationLog::MissionEnded { phase, .. } => *phase != MissionPhase::Completed,
+            StationLog::OperatorCommand { forced, .. } => *forced,
             StationLog::Vision { event, .. } => event.is_warning(),
             StationLog::NoTlog { .. }
             | StationLog::TlogWriteFailed { .. }
@@ -215,6 +226,20 @@ impl fmt::Display for StationLog {
                 vehicle + 1
             ),
             StationLog::Vision { vehicle, event } => write!(f, "vehicle {}: {event}", vehicle + 1),
+            StationLog::OperatorCommand {
+                vehicle,
+                command,
+                forced,
+            } => write!(
+                f,
+                "vehicle {}: the operator sent {command}{}",
+                vehicle + 1,
+                if *forced {
+                    " (forced past the interlock)"
+                } else {
+                    ""
+                }
+            ),
             StationLog::PhaseChanged { mission, from, to } => {
                 write!(f, "mission {mission}: {from} -> {to}")
             }
@@ -349,6 +374,8 @@ pub struct GroundStation {
     errors: Vec<crate::link::codec::DecodeError>,
     log: Vec<StationLog>,
     outcomes: VecDeque<Finished>,
+    /// The commands the executor asked for and still waits on: only their outcomes are its.
+    executor_commands: HashSet<CommandId>,
 }
 
 impl std::fmt::Debug for GroundStation {
@@ -432,6 +459,7 @@ impl GroundStation {
             errors: Vec::new(),
             log: Vec::new(),
             outcomes: VecDeque::new(),
+            executor_commands: HashSet::new(),
         })
     }
 
@@ -790,7 +818,10 @@ impl GroundStation {
             command: CommandKind::of(&done.request),
             outcome: done.outcome,
         }));
-        if let Some(e) = &mut self.executor {
+        // An operator's command (or one of an earlier mission) is not the executor's to judge.
+        if self.executor_commands.remove(&done.id)
+            && let Some(e) = &mut self.executor
+        {
             e.on_command(i, &done.request, &done.outcome, self.now_s);
         }
         if self.outcomes.len() == KEPT_COMMAND_OUTCOMES {
@@ -818,6 +849,38 @@ impl GroundStation {
                 Err(e)
             }
         }
+    }
+
+    /// The operator's `command` to the vehicle `system_id`, judged by the interlock of
+    /// [`operator::check`] (a mission holding the team, or a vehicle not landed, counts as
+    /// airborne) and sent through the tracker. Its outcome arrives like any command's, under
+    /// the returned id; the executor never takes it for one of its own.
+    pub fn operator_command(
+        &mut self,
+        system_id: u8,
+        command: OperatorCommand,
+        force: bool,
+    ) -> Result<CommandId, OperatorError> {
+        let components: Vec<u8> = self
+            .vehicles
+            .iter()
+            .map(|v| v.config.component_id)
+            .collect();
+        let (i, request) = operator::check(
+            &self.vehicles(),
+            &components,
+            self.mission_active(),
+            system_id,
+            command,
+            force,
+        )?;
+        self.log.push(StationLog::OperatorCommand {
+            vehicle: i,
+            command,
+            forced: force,
+        });
+        self.command(i, request)
+            .map_err(|_| OperatorError::Busy { system_id, command })
     }
 
     fn control_step(&mut self) {
@@ -857,7 +920,9 @@ impl GroundStation {
                     self.setpoint_rates[vehicle].tick(self.now_s);
                 }
                 Action::Command { vehicle, request } => {
-                    let _ = self.command(vehicle, request);
+                    if let Ok(id) = self.command(vehicle, request) {
+                        self.executor_commands.insert(id);
+                    }
                 }
             }
         }

@@ -11,3 +11,4 @@ mod restart;
 mod router;
 mod telemetry_ws_double;
 mod track;
+mod vehicles;

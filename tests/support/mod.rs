@@ -14,10 +14,12 @@ use axum::http::{HeaderMap, Method, Request, StatusCode, header};
 use serde_json::Value;
 use skyhook::api::{self, AppState, Auth};
 use skyhook::config::Config;
+use skyhook::gateway::commands::CommandOutcome;
 use skyhook::gateway::mission::{
     MissionControl, MissionError, MissionEvent, MissionMetrics, MissionPhase, MissionStatus,
     PayloadTelemetry, Telemetry,
 };
+use skyhook::gateway::operator::{self, OperatorCommand, OperatorError};
 use skyhook::gateway::outcome::{EventKind, HoldReason};
 use skyhook::gateway::registry::{LinkState, VehicleState};
 use skyhook::gateway::track::VehicleSetpoint;
@@ -28,7 +30,7 @@ use skyhook::store::Store;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
-use tokio::sync::watch;
+use tokio::sync::{oneshot, watch};
 use tower::ServiceExt;
 
 /// The bearer token of the test configuration.
@@ -57,6 +59,10 @@ struct DoubleState {
     refuse_plans: Option<String>,
     /// Ids passed to `start`, in order.
     started: Vec<String>,
+    /// How the vehicles answer operator commands; `None`: never (the gateway stops first).
+    vehicle_outcome: Option<CommandOutcome>,
+    /// Operator commands sent past the interlock, in order.
+    sent: Vec<(u8, OperatorCommand, bool)>,
 }
 
 /// A test double of the gateway's mission interface (see the module doc).
@@ -124,6 +130,16 @@ impl DoubleControl {
             state: Mutex::new(DoubleState::default()),
             published: AtomicU64::new(0),
         })
+    }
+
+    /// How the vehicles answer operator commands from now on (`None`: never).
+    pub fn set_vehicle_outcome(&self, outcome: Option<CommandOutcome>) {
+        self.state.lock().unwrap().vehicle_outcome = outcome;
+    }
+
+    /// Operator commands that got past the interlock: (system id, command, forced).
+    pub fn sent_commands(&self) -> Vec<(u8, OperatorCommand, bool)> {
+        self.state.lock().unwrap().sent.clone()
     }
 
     /// Makes every call answer `Unavailable` (the gateway is down).
@@ -315,6 +331,37 @@ impl Drop for Counter {
 }
 
 impl MissionControl for DoubleControl {
+    /// The real interlock ([`operator::check`]) on the published vehicles and mission; then the
+    /// scripted outcome.
+    fn vehicle_command(
+        &self,
+        system_id: u8,
+        command: OperatorCommand,
+        force: bool,
+    ) -> Result<oneshot::Receiver<CommandOutcome>, OperatorError> {
+        let mut s = self.state.lock().unwrap();
+        if s.unavailable {
+            return Err(OperatorError::Unavailable);
+        }
+        let telemetry = self.tx.borrow().clone();
+        let active = s.current.as_ref().is_some_and(|m| !m.phase.is_final());
+        let components = vec![1; telemetry.vehicles.len()];
+        operator::check(
+            &telemetry.vehicles,
+            &components,
+            active,
+            system_id,
+            command,
+            force,
+        )?;
+        s.sent.push((system_id, command, force));
+        let (tx, rx) = oneshot::channel();
+        if let Some(o) = s.vehicle_outcome {
+            let _ = tx.send(o);
+        }
+        Ok(rx)
+    }
+
     fn start(&self, id: String, plan: Arc<Plan>) -> Result<(), MissionError> {
         let status = {
             let mut s = self.state.lock().unwrap();

@@ -185,7 +185,7 @@ impl MissionView {
 
 /// Calls the gateway on the blocking pool: the trait's methods return promptly, but an
 /// implementation may wait for its own thread (the UDP gateway waits up to 2 s for a reply).
-async fn control_call<T: Send + 'static>(
+pub(super) async fn control_call<T: Send + 'static>(
     state: &AppState,
     f: impl FnOnce(&dyn MissionControl) -> T + Send + 'static,
 ) -> Result<T, ApiError> {

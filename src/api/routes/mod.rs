@@ -10,6 +10,7 @@ pub mod plans;
 pub mod solve;
 pub mod system;
 pub mod trajectories;
+pub mod vehicles;
 
 use super::AppState;
 use super::auth::Access;
@@ -106,13 +107,41 @@ pub fn inline<T: JsonSchema>(generator: &mut SchemaGenerator) -> Schema {
     T::json_schema(generator)
 }
 
-/// A documented path parameter (`{name}` in the path; always a string).
+/// A documented path parameter (`{name}` in the path).
 #[derive(Debug, Clone, Copy)]
 pub struct Param {
     /// Its name, as in the path.
     pub name: &'static str,
     /// What it is.
     pub description: &'static str,
+    /// What the server accepts in it.
+    pub kind: ParamKind,
+}
+
+/// What a path parameter holds, as its schema says.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ParamKind {
+    /// Any non-empty text (an id or a name).
+    Text,
+    /// A whole number within the bounds (inclusive).
+    Integer {
+        /// Smallest value.
+        min: u64,
+        /// Largest value.
+        max: u64,
+    },
+}
+
+impl ParamKind {
+    /// The parameter's JSON Schema.
+    pub fn schema(self) -> serde_json::Value {
+        match self {
+            ParamKind::Text => serde_json::json!({ "type": "string" }),
+            ParamKind::Integer { min, max } => {
+                serde_json::json!({ "type": "integer", "minimum": min, "maximum": max })
+            }
+        }
+    }
 }
 
 /// What a response carries.
@@ -189,6 +218,7 @@ impl Route {
 pub const ID: Param = Param {
     name: "id",
     description: "the object's id",
+    kind: ParamKind::Text,
 };
 
 /// 200 with JSON built by `schema`.
@@ -229,6 +259,7 @@ pub fn table() -> impl Iterator<Item = &'static Route> {
         trajectories::ROUTES,
         plans::ROUTES,
         missions::ROUTES,
+        vehicles::ROUTES,
         solve::ROUTES,
         super::ws::ROUTES,
     ]

@@ -1,6 +1,8 @@
 //! `POST/GET /api/v1/trajectories`, `GET /api/v1/examples`.
 
-use super::{Created, ID, Items, PageQuery, Param, Route, created, error, inline, ok, schema};
+use super::{
+    Created, ID, Items, PageQuery, Param, ParamKind, Route, created, error, inline, ok, schema,
+};
 use crate::api::AppState;
 use crate::api::auth::Access;
 use crate::api::error::ApiError;
@@ -39,6 +41,7 @@ pub const ROUTES: &[Route] = &[
         path_params: &[Param {
             name: "name",
             description: "circle, line or rotate120",
+            kind: ParamKind::Text,
         }],
         query: None,
         body: None,
