@@ -13,3 +13,4 @@ mod restart;
 mod router;
 mod telemetry_ws_double;
 mod track;
+mod vehicles;
