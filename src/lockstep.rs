@@ -62,6 +62,9 @@ pub struct Lockstep {
     mocap_wire: MemoryTransport,
     /// While true the motion-capture network is unplugged: its datagrams are dropped.
     pub mocap_cut: bool,
+    /// Motion-capture bodies (by their component id) the cameras lose sight of: their
+    /// ODOMETRY datagrams are dropped, the other bodies' still arrive.
+    pub mocap_hidden: Vec<u8>,
     /// Every datagram from the ground station to a vehicle, once [`Lockstep::record_uplink`]
     /// turned recording on (`None`: off).
     pub uplink: Option<Vec<Uplink>>,
@@ -95,6 +98,15 @@ pub fn start_of(plan: &Plan) -> Vec<Vec3> {
         .unwrap_or_default()
 }
 
+/// Whether `datagram` is a motion-capture frame of a body in `hidden`. Each datagram is one
+/// MAVLink 2 frame (magic 0xFD), whose component id is the header's seventh byte.
+fn hides(hidden: &[u8], datagram: &[u8]) -> bool {
+    match datagram {
+        [0xFD, _, _, _, _, _, component, ..] => hidden.contains(component),
+        _ => false,
+    }
+}
+
 impl Lockstep {
     /// Both cores, the simulator (settings `sim_cfg`) hovering at `robots`; the mission's tlog
     /// goes under `tlog_dir`.
@@ -114,6 +126,7 @@ impl Lockstep {
             vehicle_wires,
             mocap_wire,
             mocap_cut: false,
+            mocap_hidden: Vec::new(),
             uplink: None,
             wire_errors: 0,
             out: Vec::new(),
@@ -131,6 +144,7 @@ impl Lockstep {
             let wire = match o.to {
                 Destination::Vehicle(i) => self.vehicle_wires.get_mut(i),
                 Destination::Mocap if self.mocap_cut => continue,
+                Destination::Mocap if hides(&self.mocap_hidden, &o.bytes) => continue,
                 Destination::Mocap => Some(&mut self.mocap_wire),
             };
             // Both ends of every wire live as long as `self`, so a send cannot find the peer
