@@ -17,31 +17,15 @@
 #[path = "common/lockstep.rs"]
 mod lockstep;
 
-use lockstep::{Lockstep, LockstepChecks, lab_sim, plan_example, start_of};
-use skyhook::config::Config;
+use lockstep::{Lockstep, LockstepChecks, following_line, lab_sim};
 use skyhook::gateway::mission::{MissionMetrics, MissionPhase};
 use skyhook::gateway::mocap::Body;
 use skyhook::gateway::outcome::{EventKind, FailsafeReason, HoldReason};
 use skyhook::link::px4::Px4Mode;
-use skyhook::planning::Metric;
 
 /// The line flown from its start with the lab's realism, following for 3 s.
 fn following(name: &str) -> Lockstep {
-    let config = Config::default();
-    let plan = plan_example(&config, "line", Metric::Distance);
-    let dir = std::env::temp_dir().join(format!("skyhook-mocap-{name}-{}", std::process::id()));
-    let mut ls = Lockstep::new(
-        config,
-        lab_sim(),
-        start_of(&plan),
-        &dir.display().to_string(),
-    )
-    .expect("the lockstep loop starts");
-    ls.connect(5.0).expect("the links come up");
-    ls.station.start_mission(name.into(), plan).unwrap();
-    ls.run(10.0, |l| {
-        l.station.mission_phase() != Some(MissionPhase::Following)
-    });
+    let mut ls = following_line(&format!("mocap-{name}"), lab_sim());
     ls.run(3.0, |_| true);
     assert_eq!(ls.station.mission_phase(), Some(MissionPhase::Following));
     ls

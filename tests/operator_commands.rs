@@ -8,33 +8,15 @@
 mod lockstep;
 
 use firmware_sim::SimConfig;
-use lockstep::{Lockstep, plan_example, start_of};
-use skyhook::config::Config;
+use lockstep::{Lockstep, following_line};
 use skyhook::gateway::commands::{CommandId, CommandOutcome, Finished};
 use skyhook::gateway::mission::MissionPhase;
 use skyhook::gateway::operator::{Airborne, OperatorCommand, OperatorError};
 use skyhook::gateway::outcome::{FailsafeReason, HoldReason};
 use skyhook::link::px4::Px4Mode;
-use skyhook::planning::Metric;
 
 fn flying(name: &str) -> Lockstep {
-    let config = Config::default();
-    let plan = plan_example(&config, "line", Metric::Distance);
-    let dir = std::env::temp_dir().join(format!("skyhook-op-{name}-{}", std::process::id()));
-    let mut ls = Lockstep::new(
-        config,
-        SimConfig::default(),
-        start_of(&plan),
-        &dir.display().to_string(),
-    )
-    .expect("the lockstep loop starts");
-    ls.connect(5.0).expect("the links come up");
-    ls.station.start_mission(name.into(), plan).unwrap();
-    ls.run(10.0, |l| {
-        l.station.mission_phase() != Some(MissionPhase::Following)
-    });
-    assert_eq!(ls.station.mission_phase(), Some(MissionPhase::Following));
-    ls
+    following_line(&format!("op-{name}"), SimConfig::default())
 }
 
 /// Runs until the command `id` ends (at most 5 s) and returns how.

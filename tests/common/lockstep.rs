@@ -49,3 +49,22 @@ pub fn lab_sim() -> SimConfig {
 pub fn plan_example(config: &Config, name: &str, metric: Metric) -> Arc<Plan> {
     skyhook::lockstep::plan_example(config, name, metric).expect("the example plans")
 }
+
+/// The `line` example (distance plan) flown from its start on the simulator `sim` with the
+/// default lab config, run until the mission follows the plan (at most 10 s). The mission's
+/// tlog goes to a temporary directory named after `name`.
+pub fn following_line(name: &str, sim: SimConfig) -> Lockstep {
+    use skyhook::gateway::mission::MissionPhase;
+    let config = Config::default();
+    let plan = plan_example(&config, "line", Metric::Distance);
+    let dir = std::env::temp_dir().join(format!("skyhook-{name}-{}", std::process::id()));
+    let mut ls = Lockstep::new(config, sim, start_of(&plan), &dir.display().to_string())
+        .expect("the lockstep loop starts");
+    ls.connect(5.0).expect("the links come up");
+    ls.station.start_mission(name.into(), plan).unwrap();
+    ls.run(10.0, |l| {
+        l.station.mission_phase() != Some(MissionPhase::Following)
+    });
+    assert_eq!(ls.station.mission_phase(), Some(MissionPhase::Following));
+    ls
+}
