@@ -2,10 +2,19 @@
 //!
 //! Each client gets its own task subscribed to [`MissionControl::subscribe`], a tokio watch
 //! channel: the gateway only ever replaces the newest snapshot and never waits for anyone. The
-//! task sends the newest snapshot at most `hz` times a second (skipping the ones in between),
-//! and a client that does not take a frame within `api.telemetry_send_timeout_s` is
-//! disconnected, so a stalled client holds neither memory nor anybody else up. Frames are
-//! serialized once per snapshot and shared between clients.
+//! task sends the newest snapshot at most `hz` times a second (skipping the ones in between).
+//! Frames are serialized once per snapshot and shared between clients.
+//!
+//! A client that does not take its frames within `api.telemetry_send_timeout_s` is
+//! disconnected, measured end to end: the task pings every quarter of that time and drops a
+//! client whose pong is not back within half of it (looked at on every ping: a frame's next
+//! ping follows within a quarter, its deadline passes within another half, and the next look
+//! within a quarter more, so no untaken frame outlives the timeout by the schedule). A send that
+//! completes proves only that the kernel took the bytes (a client that stopped reading was
+//! found out only after megabytes had filled its socket buffers, about 135 s at 20 Hz); a pong
+//! proves the client read everything sent before the ping. Browsers and websocket libraries
+//! answer pings by themselves. A send is bounded by the same timeout and by the deadline of the
+//! oldest unanswered ping, so a send blocked on a full socket cannot hold that deadline off.
 //!
 //! A frame is the gateway's [`Telemetry`] JSON plus `payload_attachments_m`: the payload's
 //! attachment points in the world frame for the measured and desired poses, computed here so
@@ -28,10 +37,12 @@ use axum::routing::get;
 use futures_util::{SinkExt, StreamExt};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::{oneshot, watch};
+use tokio::time::Instant;
 
 /// The route of the telemetry websocket.
 pub const ROUTES: &[Route] = &[Route {
@@ -235,8 +246,78 @@ enum Disconnect {
     FrameNotSerializable,
     /// Writing to the socket failed.
     SendFailed,
-    /// The client did not take a frame within `api.telemetry_send_timeout_s`.
+    /// A send did not complete within `api.telemetry_send_timeout_s`.
     ClientTooSlow,
+    /// The client's pong to a ping did not come back within half of
+    /// `api.telemetry_send_timeout_s`: it stopped reading.
+    NoPong,
+}
+
+/// The pings of one client that are still waiting for their pong.
+#[derive(Debug)]
+struct Pings {
+    /// The client must answer a ping within this time.
+    deadline: Duration,
+    next_id: u64,
+    /// (id, sent at), oldest first.
+    outstanding: VecDeque<(u64, Instant)>,
+    /// The highest id the client's pongs have carried back (written by the reader).
+    answered: Arc<AtomicU64>,
+}
+
+impl Pings {
+    fn new(deadline: Duration) -> Pings {
+        Pings {
+            deadline,
+            next_id: 1,
+            outstanding: VecDeque::new(),
+            answered: Arc::new(AtomicU64::new(0)),
+        }
+    }
+
+    /// When the oldest unanswered ping's pong is due, if a ping is unanswered.
+    fn answer_due(&mut self) -> Option<Instant> {
+        let answered = self.answered.load(Ordering::Acquire);
+        while self
+            .outstanding
+            .front()
+            .is_some_and(|&(id, _)| id <= answered)
+        {
+            self.outstanding.pop_front();
+        }
+        self.outstanding
+            .front()
+            .map(|&(_, sent)| sent + self.deadline)
+    }
+
+    /// True when the oldest unanswered ping is older than the deadline.
+    fn overdue(&mut self, now: Instant) -> bool {
+        self.answer_due().is_some_and(|due| now > due)
+    }
+
+    /// Until when a send that starts at `now` may take, and why the client is dropped if it
+    /// takes longer: `send_timeout`, or the oldest unanswered ping's deadline if that comes
+    /// first (a send blocked on a full socket does not hold the ping deadline off).
+    fn send_limit(&mut self, now: Instant, send_timeout: Duration) -> (Instant, Disconnect) {
+        let send_by = now + send_timeout;
+        match self.answer_due() {
+            Some(due) if due < send_by => (due, Disconnect::NoPong),
+            _ => (send_by, Disconnect::ClientTooSlow),
+        }
+    }
+
+    /// The next ping, recorded as sent at `now`.
+    fn ping(&mut self, now: Instant) -> Message {
+        let id = self.next_id;
+        self.next_id += 1;
+        self.outstanding.push_back((id, now));
+        Message::Ping(axum::body::Bytes::copy_from_slice(&id.to_be_bytes()))
+    }
+}
+
+/// The ping id a pong carries back, if it is one of ours.
+fn pong_id(payload: &[u8]) -> Option<u64> {
+    Some(u64::from_be_bytes(payload.try_into().ok()?))
 }
 
 /// Sends frames to one client until it leaves, stalls, or the server stops.
@@ -248,12 +329,22 @@ async fn stream(
     _slot: ClientSlot,
 ) {
     let (mut sink, mut source) = socket.split();
-    // The reader: takes (and ignores) what the client sends, answers pings, sees it leave.
+    // A ping every quarter of the send timeout, answered within half of it: a frame is taken
+    // (or the client dropped) within the send timeout of being sent.
+    let mut pings = Pings::new(send_timeout / 2);
+    let answered = pings.answered.clone();
+    // The reader: takes (and ignores) what the client sends, notes pongs, sees it leave.
     let (left_tx, mut left) = oneshot::channel::<()>();
     let reader = tokio::spawn(async move {
         while let Some(Ok(msg)) = source.next().await {
-            if matches!(msg, Message::Close(_)) {
-                break;
+            match msg {
+                Message::Close(_) => break,
+                Message::Pong(payload) => {
+                    if let Some(id) = pong_id(&payload) {
+                        answered.fetch_max(id, Ordering::AcqRel);
+                    }
+                }
+                _ => {}
             }
         }
         let _ = left_tx.send(());
@@ -263,28 +354,42 @@ async fn stream(
     let mut stop = state.hub().stop_signal();
     let mut ticker = tokio::time::interval(period);
     ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut pinger = tokio::time::interval((send_timeout / 4).max(Duration::from_millis(1)));
+    pinger.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    // At most one frame per period, and only a new one: `due` once the period has passed.
+    let mut due = false;
     let reason = loop {
-        // At most one frame per period...
-        tokio::select! {
-            _ = ticker.tick() => {}
+        let message = tokio::select! {
+            _ = ticker.tick(), if !due => {
+                due = true;
+                continue;
+            }
+            changed = snapshots.changed(), if due => {
+                if changed.is_err() {
+                    break Disconnect::GatewayStopped;
+                }
+                due = false;
+                let snapshot = snapshots.borrow_and_update().clone();
+                match state.hub().frame(state.payload(), &snapshot) {
+                    Ok(text) => Message::Text(text),
+                    Err(_) => break Disconnect::FrameNotSerializable,
+                }
+            }
+            _ = pinger.tick() => {
+                let now = Instant::now();
+                if pings.overdue(now) {
+                    break Disconnect::NoPong;
+                }
+                pings.ping(now)
+            }
             _ = &mut left => break Disconnect::ClientLeft,
             _ = stop.wait_for(|s| *s) => break Disconnect::ServerStopping,
-        }
-        // ...and only a new one.
-        tokio::select! {
-            changed = snapshots.changed() => if changed.is_err() { break Disconnect::GatewayStopped },
-            _ = &mut left => break Disconnect::ClientLeft,
-            _ = stop.wait_for(|s| *s) => break Disconnect::ServerStopping,
-        }
-        let snapshot = snapshots.borrow_and_update().clone();
-        let text = match state.hub().frame(state.payload(), &snapshot) {
-            Ok(t) => t,
-            Err(_) => break Disconnect::FrameNotSerializable,
         };
-        match tokio::time::timeout(send_timeout, sink.send(Message::Text(text))).await {
+        let (until, too_late) = pings.send_limit(Instant::now(), send_timeout);
+        match tokio::time::timeout_at(until, sink.send(message)).await {
             Ok(Ok(())) => {}
             Ok(Err(_)) => break Disconnect::SendFailed,
-            Err(_) => break Disconnect::ClientTooSlow,
+            Err(_) => break too_late,
         }
     };
     tracing::debug!(?reason, "telemetry client disconnected");
@@ -292,4 +397,54 @@ async fn stream(
         let _ = tokio::time::timeout(send_timeout, sink.send(Message::Close(None))).await;
     }
     reader.abort();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_send_is_bounded_by_the_oldest_unanswered_pings_deadline() {
+        let timeout = Duration::from_secs(2);
+        let mut pings = Pings::new(timeout / 2);
+        let t0 = Instant::now();
+        // No ping out: the send timeout alone.
+        assert_eq!(
+            pings.send_limit(t0, timeout),
+            (t0 + timeout, Disconnect::ClientTooSlow)
+        );
+        // A ping out: its pong is due before the send timeout would end.
+        let Message::Ping(first) = pings.ping(t0) else {
+            panic!("not a ping")
+        };
+        let later = t0 + Duration::from_millis(300);
+        pings.ping(later);
+        let start = t0 + Duration::from_millis(400);
+        assert_eq!(
+            pings.send_limit(start, timeout),
+            (t0 + timeout / 2, Disconnect::NoPong)
+        );
+        assert!(!pings.overdue(t0 + timeout / 2));
+        assert!(pings.overdue(t0 + timeout / 2 + Duration::from_millis(1)));
+        // The first pong back: the second ping's deadline.
+        pings
+            .answered
+            .store(pong_id(&first).unwrap(), Ordering::Release);
+        assert!(!pings.overdue(t0 + timeout / 2 + Duration::from_millis(1)));
+        assert_eq!(
+            pings.send_limit(start, timeout),
+            (later + timeout / 2, Disconnect::NoPong)
+        );
+        // Every pong back, or a deadline after the send timeout: the send timeout.
+        pings.answered.store(2, Ordering::Release);
+        assert_eq!(
+            pings.send_limit(start, timeout),
+            (start + timeout, Disconnect::ClientTooSlow)
+        );
+        pings.ping(start);
+        assert_eq!(
+            pings.send_limit(start, timeout / 4),
+            (start + timeout / 4, Disconnect::ClientTooSlow)
+        );
+    }
 }

@@ -165,7 +165,8 @@ enum HoldState {
     Idle,
     /// The team holds; the command is not sent yet.
     Wanted,
-    /// The command is out; the command tracker retries it until its ACK.
+    /// The command is out; the command tracker retries it until its ACK (confirmed by a
+    /// heartbeat in HOLD alone, it is sent again: see `on_command`).
     Sent,
     /// The vehicle accepted it; a heartbeat in HOLD confirms it.
     Accepted,
@@ -187,6 +188,20 @@ impl HoldState {
             _ if v.link != LinkState::Connected => HoldState::Idle,
             HoldState::Accepted if v.mode == Some(Px4Mode::Hold) => HoldState::Idle,
             s => s,
+        }
+    }
+
+    /// The next state once the HOLD command ended with `outcome`.
+    fn answered(self, outcome: &CommandOutcome) -> HoldState {
+        match (outcome, self) {
+            (CommandOutcome::Accepted, HoldState::Sent) => HoldState::Accepted,
+            // A heartbeat in HOLD without the ACK cannot tell the commanded HOLD from PX4's
+            // own offboard-loss fallback (which clears with the signal): ask again.
+            (CommandOutcome::ConfirmedByHeartbeat, HoldState::Sent) => HoldState::Wanted,
+            (CommandOutcome::Accepted | CommandOutcome::ConfirmedByHeartbeat, other) => other,
+            // The vehicle will not (or cannot) hold on command: its own offboard-loss
+            // failsafe covers it once the hold setpoints stop.
+            _ => HoldState::Idle,
         }
     }
 }
@@ -263,6 +278,7 @@ pub struct MissionExecutor {
     violations: Vec<Violation>,
     arm_requested: [bool; 3],
     offboard_requested: bool,
+    offboard_resend: [bool; 3],
     holds: [HoldState; 3],
     end_reached_s: Option<f64>,
     last_tick_s: Option<f64>,
@@ -360,6 +376,7 @@ impl MissionExecutor {
             violations: Vec::new(),
             arm_requested: [false; 3],
             offboard_requested: false,
+            offboard_resend: [false; 3],
             holds: [HoldState::Idle; 3],
             end_reached_s: None,
             last_tick_s: None,
@@ -499,17 +516,21 @@ impl MissionExecutor {
         self.event(now_s, EventKind::Command(report));
         let holding = request.selects_mode(Px4Mode::Hold);
         if holding && let Some(h) = self.holds.get_mut(vehicle) {
-            *h = match (*outcome, *h) {
-                (CommandOutcome::Accepted, HoldState::Sent) => HoldState::Accepted,
-                (CommandOutcome::Accepted, other) => other,
-                // The vehicle will not (or cannot) hold on command: its own offboard-loss
-                // failsafe covers it once the hold setpoints stop.
-                _ => HoldState::Idle,
-            };
+            *h = h.answered(outcome);
         }
         // A disarm refused on the floor is asked again by the disarm stage.
         let disarming = report.command == CommandKind::Disarm;
-        if *outcome == CommandOutcome::Accepted || holding || disarming {
+        if outcome.succeeded() || holding || disarming {
+            return;
+        }
+        if request.selects_mode(Px4Mode::Offboard)
+            && matches!(outcome, CommandOutcome::TimedOut { .. })
+            && self.phase == MissionPhase::EnteringOffboard
+        {
+            // Unacknowledged is not refused: on a lossy link the request may have arrived and
+            // only the ACKs and heartbeats got lost. The heartbeat's mode decides, within
+            // mission.offboard_timeout_s (team_fault); until then the request is sent again.
+            self.offboard_resend[vehicle] = true;
             return;
         }
         match self.phase {
@@ -831,6 +852,7 @@ impl MissionExecutor {
             {
                 self.enter(MissionPhase::Following, now_s, None);
             }
+            MissionPhase::EnteringOffboard => self.resend_offboard(vehicles, out),
             MissionPhase::Following => {
                 let margin = rigid_margin(equilibrium.as_ref());
                 let e = self.track_errors(&pose, &q, &desired, s_now);
@@ -1011,16 +1033,32 @@ impl MissionExecutor {
         }
         self.offboard_requested = true;
         for (i, v) in vehicles.iter().enumerate().take(3) {
-            out.push(Action::Command {
-                vehicle: i,
-                request: CommandRequest::set_mode(
-                    Px4Mode::Offboard,
-                    v.system_id,
-                    self.config.network.vehicles[i].component_id,
-                ),
-            });
+            out.push(self.set_mode(i, v, Px4Mode::Offboard));
         }
         self.enter(MissionPhase::EnteringOffboard, now_s, None);
+    }
+
+    /// Sends OFFBOARD again to the vehicles whose request went unacknowledged and that do not
+    /// report OFFBOARD yet.
+    fn resend_offboard(&mut self, vehicles: &[VehicleState], out: &mut Vec<Action>) {
+        for (i, v) in vehicles.iter().enumerate().take(3) {
+            if !std::mem::take(&mut self.offboard_resend[i]) || v.mode == Some(Px4Mode::Offboard) {
+                continue;
+            }
+            out.push(self.set_mode(i, v, Px4Mode::Offboard));
+        }
+    }
+
+    /// The command selecting `mode` on vehicle `i`.
+    fn set_mode(&self, i: usize, v: &VehicleState, mode: Px4Mode) -> Action {
+        Action::Command {
+            vehicle: i,
+            request: CommandRequest::set_mode(
+                mode,
+                v.system_id,
+                self.config.network.vehicles[i].component_id,
+            ),
+        }
     }
 
     fn request_holds(&mut self, vehicles: &[VehicleState], out: &mut Vec<Action>) {
@@ -1031,14 +1069,7 @@ impl MissionExecutor {
             if self.holds[i] == HoldState::Wanted {
                 // Sent once: the command tracker retries it.
                 self.holds[i] = HoldState::Sent;
-                out.push(Action::Command {
-                    vehicle: i,
-                    request: CommandRequest::set_mode(
-                        Px4Mode::Hold,
-                        v.system_id,
-                        self.config.network.vehicles[i].component_id,
-                    ),
-                });
+                out.push(self.set_mode(i, v, Px4Mode::Hold));
             }
         }
     }
@@ -1315,6 +1346,31 @@ mod tests {
         let offboard = heard(LinkState::Connected, Px4Mode::Offboard);
         assert_eq!(HoldState::Accepted.seen(&offboard), HoldState::Accepted);
         assert_eq!(HoldState::Idle.seen(&offboard), HoldState::Idle);
+    }
+
+    #[test]
+    fn a_hold_confirmed_by_a_heartbeat_alone_is_sent_again() {
+        let sent = HoldState::Sent;
+        assert_eq!(
+            sent.answered(&CommandOutcome::Accepted),
+            HoldState::Accepted
+        );
+        assert_eq!(
+            sent.answered(&CommandOutcome::ConfirmedByHeartbeat),
+            HoldState::Wanted
+        );
+        let refused = [
+            CommandOutcome::Denied { result: 4 },
+            CommandOutcome::TimedOut { attempts: 4 },
+        ];
+        for outcome in refused {
+            assert_eq!(sent.answered(&outcome), HoldState::Idle, "{outcome:?}");
+        }
+        // An answer to an older command changes nothing in flight.
+        for state in [HoldState::Wanted, HoldState::Accepted, HoldState::Idle] {
+            assert_eq!(state.answered(&CommandOutcome::ConfirmedByHeartbeat), state);
+            assert_eq!(state.answered(&CommandOutcome::Accepted), state);
+        }
     }
 
     #[test]

@@ -8,6 +8,7 @@ pub mod executor;
 pub mod flight;
 pub mod mission;
 pub mod mocap;
+pub mod operator;
 pub mod outcome;
 pub mod registry;
 pub mod runtime;

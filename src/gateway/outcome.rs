@@ -8,7 +8,7 @@
 //! `text`, the sentence, when it is a mission's reason or event ([`with_text`]):
 //!
 //! ```json
-//! {"cause": "failsafe", "kind": "vehicle_lost", "vehicle": 1, "text": "vehicle 2 lost (no heartbeat)"}
+//! {"cause": "failsafe", "kind": "vehicle_lost", "vehicle": 1, "text": "vehicle 2 lost (nothing heard from it)"}
 //! {"cause": "aborted", "text": "aborted by the operator"}
 //! {"kind": "phase_changed", "from": "following", "to": "failsafe", "reason": {"cause": "failsafe", ...}}
 //! ```
@@ -178,7 +178,7 @@ impl fmt::Display for FailsafeReason {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             FailsafeReason::VehicleLost { vehicle } => {
-                write!(f, "vehicle {} lost (no heartbeat)", vehicle + 1)
+                write!(f, "vehicle {} lost (nothing heard from it)", vehicle + 1)
             }
             FailsafeReason::LeftOffboard { vehicle, mode } => write!(
                 f,
@@ -799,8 +799,9 @@ mod tests {
             serde_json::to_value(&lost).unwrap(),
             json!({"cause": "failsafe", "kind": "vehicle_lost", "vehicle": 1})
         );
-        // The sentences keep the wording of the text reasons they replace.
-        assert_eq!(lost.to_string(), "vehicle 2 lost (no heartbeat)");
+        // The sentences keep the wording of the text reasons they replace (a lost vehicle's
+        // says what loses it since liveness counts every frame, not only heartbeats).
+        assert_eq!(lost.to_string(), "vehicle 2 lost (nothing heard from it)");
         assert_eq!(
             serde_json::to_value(HoldReason::Aborted).unwrap(),
             json!({"cause": "aborted"})

@@ -17,13 +17,14 @@
 
 use crate::config::{Config, VehicleLinkConfig};
 use crate::gateway::commands::{
-    CommandId, CommandKind, CommandRequest, CommandTracker, Finished, SubmitError,
+    CommandId, CommandKind, CommandRequest, CommandTracker, Finished, HeartbeatReport, SubmitError,
 };
 use crate::gateway::executor::{Action, MissionExecutor, StepView};
 use crate::gateway::mission::{
     MissionError, MissionPhase, MissionStatus, PayloadTelemetry, Telemetry,
 };
 use crate::gateway::mocap::MocapState;
+use crate::gateway::operator::{self, OperatorCommand, OperatorError};
 use crate::gateway::outcome::{HoldReason, VehicleCommand};
 use crate::gateway::registry::{LinkState, VehicleState};
 use crate::gateway::track::{
@@ -42,7 +43,7 @@ use crate::link::transport::{MemoryTransport, Transport, TransportError, memory_
 use crate::mechanics::Vec3;
 use crate::planning::Plan;
 use serde::{Deserialize, Serialize};
-use std::collections::VecDeque;
+use std::collections::{HashSet, VecDeque};
 use std::fmt;
 use std::sync::Arc;
 
@@ -107,7 +108,7 @@ pub enum StationLog {
         /// The transport's error.
         error: String,
     },
-    /// A vehicle's heartbeats stopped for `network.heartbeat_timeout_s`.
+    /// Nothing valid came from a vehicle for `network.heartbeat_timeout_s`.
     VehicleLost {
         /// Team index.
         vehicle: usize,
@@ -123,6 +124,15 @@ pub enum StationLog {
         /// The command.
         #[serde(flatten)]
         command: CommandKind,
+    },
+    /// The operator sent a command to one vehicle (its outcome follows as a `Command`).
+    OperatorCommand {
+        /// Team index.
+        vehicle: usize,
+        /// The command.
+        command: OperatorCommand,
+        /// Sent past the interlock.
+        forced: bool,
     },
     /// The flying mission changed phase.
     PhaseChanged {
@@ -162,6 +172,7 @@ impl StationLog {
                 c.outcome != crate::gateway::commands::CommandOutcome::Accepted
             }
             StationLog::MissionEnded { phase, .. } => *phase != MissionPhase::Completed,
+            StationLog::OperatorCommand { forced, .. } => *forced,
             StationLog::Vision { event, .. } => event.is_warning(),
             StationLog::NoTlog { .. }
             | StationLog::TlogWriteFailed { .. }
@@ -204,7 +215,7 @@ impl fmt::Display for StationLog {
             StationLog::MocapLinkError { error } => write!(f, "motion capture link: {error}"),
             StationLog::VehicleLost { vehicle, timeout_s } => write!(
                 f,
-                "vehicle {} lost: no heartbeat for {timeout_s} s",
+                "vehicle {} lost: nothing heard for {timeout_s} s",
                 vehicle + 1
             ),
             StationLog::Command(c) => c.fmt(f),
@@ -215,6 +226,20 @@ impl fmt::Display for StationLog {
                 vehicle + 1
             ),
             StationLog::Vision { vehicle, event } => write!(f, "vehicle {}: {event}", vehicle + 1),
+            StationLog::OperatorCommand {
+                vehicle,
+                command,
+                forced,
+            } => write!(
+                f,
+                "vehicle {}: the operator sent {command}{}",
+                vehicle + 1,
+                if *forced {
+                    " (forced past the interlock)"
+                } else {
+                    ""
+                }
+            ),
             StationLog::PhaseChanged { mission, from, to } => {
                 write!(f, "mission {mission}: {from} -> {to}")
             }
@@ -317,6 +342,14 @@ struct VehicleLink {
     counters: LinkCounters,
 }
 
+/// A setpoint's copies still to send (`network.setpoint_repeats`).
+struct SetpointRepeat {
+    message: MavMessage,
+    next_s: f64,
+    spacing_s: f64,
+    left: u32,
+}
+
 struct MocapLink {
     transport: Box<dyn Transport>,
     decoder: Decoder,
@@ -349,6 +382,9 @@ pub struct GroundStation {
     errors: Vec<crate::link::codec::DecodeError>,
     log: Vec<StationLog>,
     outcomes: VecDeque<Finished>,
+    repeats: Vec<Option<SetpointRepeat>>,
+    /// The commands the executor asked for and still waits on: only their outcomes are its.
+    executor_commands: HashSet<CommandId>,
 }
 
 impl std::fmt::Debug for GroundStation {
@@ -432,6 +468,8 @@ impl GroundStation {
             errors: Vec::new(),
             log: Vec::new(),
             outcomes: VecDeque::new(),
+            repeats: (0..want).map(|_| None).collect(),
+            executor_commands: HashSet::new(),
         })
     }
 
@@ -576,6 +614,9 @@ impl GroundStation {
         if let Some(c) = self.commands.next_deadline() {
             t = t.min(c);
         }
+        for r in self.repeats.iter().flatten() {
+            t = t.min(r.next_s);
+        }
         t
     }
 
@@ -592,6 +633,7 @@ impl GroundStation {
         self.check_links();
         self.forward_vision();
         self.poll_commands();
+        self.send_repeats();
         if self.executor.is_some() && now_s >= self.next_control_s {
             let period = 1.0 / self.config.control.rate_hz;
             // Keep the phase of the schedule; after a stall, restart from now.
@@ -660,18 +702,23 @@ impl GroundStation {
                 continue;
             }
             link.state.on_message(&f.header, &f.message, self.now_s);
+            let (sys, comp) = (link.config.system_id, f.header.component_id);
             if let Some(event) = self.vision.on_message(i, &f.message, self.now_s) {
                 self.log.push(StationLog::Vision { vehicle: i, event });
             }
-            if let MavMessage::COMMAND_ACK(ack) = &f.message
-                && let Some(done) = self.commands.on_ack(
-                    self.vehicles[i].config.system_id,
-                    f.header.component_id,
-                    ack,
-                    self.now_s,
-                )
-            {
-                self.command_finished(done);
+            match &f.message {
+                MavMessage::COMMAND_ACK(ack) => {
+                    if let Some(done) = self.commands.on_ack(sys, comp, ack, self.now_s) {
+                        self.command_finished(done);
+                    }
+                }
+                MavMessage::HEARTBEAT(hb) => {
+                    let report = HeartbeatReport::from_heartbeat(hb);
+                    for done in self.commands.on_heartbeat(sys, comp, &report, self.now_s) {
+                        self.command_finished(done);
+                    }
+                }
+                _ => {}
             }
         }
         self.frames = frames;
@@ -713,6 +760,25 @@ impl GroundStation {
             Err(_) => link.counters.send_errors += 1,
         }
         tlog_frame(&mut self.tlog, &mut self.log, self.unix_us, &bytes);
+    }
+
+    /// Sends the setpoint copies that are due.
+    fn send_repeats(&mut self) {
+        for i in 0..self.repeats.len() {
+            let Some(r) = self.repeats[i].as_mut() else {
+                continue;
+            };
+            if self.now_s < r.next_s {
+                continue;
+            }
+            let message = r.message.clone();
+            r.left -= 1;
+            r.next_s += r.spacing_s;
+            if r.left == 0 {
+                self.repeats[i] = None;
+            }
+            self.send(i, &message);
+        }
     }
 
     fn send_heartbeats(&mut self) {
@@ -790,7 +856,10 @@ impl GroundStation {
             command: CommandKind::of(&done.request),
             outcome: done.outcome,
         }));
-        if let Some(e) = &mut self.executor {
+        // An operator's command (or one of an earlier mission) is not the executor's to judge.
+        if self.executor_commands.remove(&done.id)
+            && let Some(e) = &mut self.executor
+        {
             e.on_command(i, &done.request, &done.outcome, self.now_s);
         }
         if self.outcomes.len() == KEPT_COMMAND_OUTCOMES {
@@ -820,11 +889,47 @@ impl GroundStation {
         }
     }
 
+    /// The operator's `command` to the vehicle `system_id`, judged by the interlock of
+    /// [`operator::check`] (a mission holding the team, or a vehicle not landed, counts as
+    /// airborne) and sent through the tracker. Its outcome arrives like any command's, under
+    /// the returned id; the executor never takes it for one of its own.
+    pub fn operator_command(
+        &mut self,
+        system_id: u8,
+        command: OperatorCommand,
+        force: bool,
+    ) -> Result<CommandId, OperatorError> {
+        let components: Vec<u8> = self
+            .vehicles
+            .iter()
+            .map(|v| v.config.component_id)
+            .collect();
+        let (i, request) = operator::check(
+            &self.vehicles(),
+            &components,
+            self.mission_active(),
+            system_id,
+            command,
+            force,
+        )?;
+        self.log.push(StationLog::OperatorCommand {
+            vehicle: i,
+            command,
+            forced: force,
+        });
+        self.command(i, request)
+            .map_err(|_| OperatorError::Busy { system_id, command })
+    }
+
     fn control_step(&mut self) {
         let Some(exec) = &mut self.executor else {
             return;
         };
         let states: Vec<VehicleState> = self.vehicles.iter().map(|v| v.state.clone()).collect();
+        // A new step supersedes the last one's copies.
+        self.repeats.iter_mut().for_each(|r| *r = None);
+        let repeats = self.config.network.setpoint_repeats;
+        let spacing_s = 1.0 / (self.config.control.rate_hz * f64::from(repeats + 1));
         let before = exec.phase();
         let mut actions = Vec::new();
         exec.tick(self.now_s, &states, &self.mocap.state, &mut actions);
@@ -855,9 +960,19 @@ impl GroundStation {
                     self.send(vehicle, &msg);
                     self.commanded[vehicle] = CommandedSetpoint::from_mav(self.now_s, &setpoint);
                     self.setpoint_rates[vehicle].tick(self.now_s);
+                    if repeats > 0 {
+                        self.repeats[vehicle] = Some(SetpointRepeat {
+                            message: msg,
+                            next_s: self.now_s + spacing_s,
+                            spacing_s,
+                            left: repeats,
+                        });
+                    }
                 }
                 Action::Command { vehicle, request } => {
-                    let _ = self.command(vehicle, request);
+                    if let Ok(id) = self.command(vehicle, request) {
+                        self.executor_commands.insert(id);
+                    }
                 }
             }
         }
@@ -875,6 +990,7 @@ impl GroundStation {
             self.last_mission = Some(status);
             self.executor = None;
             self.tlog = None;
+            self.repeats.iter_mut().for_each(|r| *r = None);
             self.track = None;
         }
     }

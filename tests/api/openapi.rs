@@ -281,3 +281,49 @@ async fn the_documents_bounds_are_the_servers() {
         .await
         .expect_error(422, "invalid", Some("robots[0][0]"));
 }
+
+/// The bounds of the link and connection settings in the `Config` schema are the ones
+/// `Config::validate` enforces: a value the schema refuses fails validation naming the field,
+/// and the boundary values both accept.
+#[test]
+fn the_config_schemas_bounds_are_its_validations() {
+    let schema = json!({ "$ref": "#/components/schemas/Config" });
+    let day = 86_400.0;
+    let timeouts = ["header_timeout_s", "idle_timeout_s", "body_timeout_s"];
+    let mut cases: Vec<(&str, &str, Value, bool)> = vec![
+        ("network", "setpoint_repeats", json!(0), true),
+        ("network", "setpoint_repeats", json!(3), true),
+        ("network", "setpoint_repeats", json!(4), false),
+        ("api", "max_connections", json!(1), true),
+        ("api", "max_connections", json!(1_000_000), true),
+        ("api", "max_connections", json!(0), false),
+        ("api", "max_connections", json!(1_000_001), false),
+    ];
+    for field in timeouts {
+        cases.extend([
+            ("api", field, json!(0.001), true),
+            ("api", field, json!(day), true),
+            ("api", field, json!(0.0), false),
+            ("api", field, json!(-1.0), false),
+            ("api", field, json!(day * 1.01), false),
+        ]);
+    }
+    for (section, field, value, ok) in cases {
+        let mut config = serde_json::to_value(skyhook::config::Config::default()).unwrap();
+        config[section][field] = value.clone();
+        let path = format!("{section}.{field}");
+        assert_eq!(
+            validate(&schema, &config).is_ok(),
+            ok,
+            "schema, {path} = {value}"
+        );
+        let parsed: skyhook::config::Config = serde_json::from_value(config).unwrap();
+        match parsed.validate() {
+            Ok(()) => assert!(ok, "validate accepts {path} = {value}"),
+            Err(e) => {
+                assert!(!ok, "validate refuses {path} = {value}: {e}");
+                assert_eq!(e.field(), Some(path.as_str()), "{e}");
+            }
+        }
+    }
+}

@@ -1,7 +1,14 @@
 //! The telemetry websocket against the MissionControl TEST DOUBLE (not the gateway): frames at
 //! most at the configured rate with skip-ahead to the newest snapshot, the token by header or
-//! subprotocol, and a client that never reads is dropped without blocking the publisher or the
-//! other clients. (The end-to-end test against the simulator belongs to the gateway.)
+//! subprotocol, a client that never reads is dropped without blocking the publisher or the
+//! other clients, and one that stops reading small frames (which kernel buffers would hold for
+//! minutes) is dropped within `api.telemetry_send_timeout_s` by the ping deadline. (The
+//! end-to-end test against the simulator belongs to the gateway.)
+//!
+//! The timing tests run on a paused tokio clock (`start_paused`): the server's rate ticker, its
+//! ping schedule and send timeout, the double's publisher and the clients all count virtual
+//! time, which moves only when every task waits, so their rates and deadlines are checked
+//! exactly, whatever the machine's speed or load. Their sockets are real loopback TCP.
 
 use crate::support::*;
 use futures_util::StreamExt;
@@ -12,14 +19,16 @@ use skyhook::config::Config;
 use skyhook::store::Store;
 use std::net::SocketAddr;
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
+use tokio::time::Instant;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::{self, Message};
 
-struct Served {
-    addr: SocketAddr,
-    state: AppState,
-    control: Arc<DoubleControl>,
+/// An API served over TCP on the test double.
+pub(crate) struct Served {
+    pub(crate) addr: SocketAddr,
+    pub(crate) state: AppState,
+    pub(crate) control: Arc<DoubleControl>,
     stop: Option<tokio::sync::oneshot::Sender<()>>,
     _dir: tempfile::TempDir,
 }
@@ -32,7 +41,8 @@ impl Drop for Served {
     }
 }
 
-async fn serve_double(config: Config) -> Served {
+/// Serves `config`'s API on an ephemeral loopback port (`api::serve`, the real server loop).
+pub(crate) async fn serve_double(config: Config) -> Served {
     let dir = tempfile::tempdir().unwrap();
     let store = Store::open(dir.path(), 0).unwrap();
     let control = DoubleControl::new();
@@ -78,7 +88,7 @@ where
     }
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[tokio::test(start_paused = true)]
 async fn frames_respect_the_rate_and_skip_to_the_newest_snapshot() {
     let mut config = test_config();
     config.api.telemetry_hz = 20.0;
@@ -112,22 +122,23 @@ async fn frames_respect_the_rate_and_skip_to_the_newest_snapshot() {
     drop(publisher);
     let frames = times.len() as f64;
     // Never faster than api.telemetry_hz (one extra for the first frame, one for a tick
-    // boundary), and alive.
+    // boundary), and at that rate (the publisher always has a newer snapshot).
     assert!(
         frames <= 20.0 * elapsed + 2.0,
         "{frames} frames in {elapsed} s"
     );
-    assert!(frames >= 5.0, "{frames} frames in {elapsed} s");
-    // Every frame is newer than the last, and most snapshots were skipped, not queued.
-    assert!(times.windows(2).all(|w| w[1] > w[0]), "{times:?}");
-    let skipped: f64 = times.windows(2).map(|w| w[1] - w[0] - 1.0).sum();
     assert!(
-        skipped > frames,
-        "skipped {skipped} of {published}: {times:?}"
+        frames >= 20.0 * elapsed - 2.0,
+        "{frames} frames in {elapsed} s"
     );
+    // On the publisher's own clock (time_s counts its 400 Hz publications): every frame is
+    // newer than the last by about a period's 20 snapshots (less at most the one a frame waits
+    // for), the ones in between skipped, not queued.
+    let gaps: Vec<f64> = times.windows(2).map(|w| w[1] - w[0]).collect();
+    assert!(gaps.iter().all(|&g| g >= 18.0), "{times:?}");
     // The last frame is a recent snapshot, not an old one from a queue.
     assert!(
-        published - times.last().unwrap() < 400.0 * 0.5,
+        published - times.last().unwrap() <= 21.0,
         "last frame {} of {published} published",
         times.last().unwrap()
     );
@@ -185,7 +196,7 @@ async fn the_token_by_subprotocol_and_the_refusals() {
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[tokio::test(start_paused = true)]
 async fn a_client_that_never_reads_is_dropped_and_blocks_nobody() {
     let mut config = test_config();
     config.api.telemetry_hz = 50.0;
@@ -219,19 +230,105 @@ async fn a_client_that_never_reads_is_dropped_and_blocks_nobody() {
         healthy_frames += 1;
     }
     let stall = start.elapsed();
+    println!(
+        "a websocket client that never read 100 kB frames was seen dropped {stall:?} after \
+         both clients connected (api.telemetry_send_timeout_s = 0.3 s)"
+    );
+    // Dropped by the send timeout or the ping deadline (pings every quarter of the timeout,
+    // answered within half; a blocked send ends at that deadline), noticed by the next healthy
+    // frame (a period of 10 Hz).
+    let timeout = Duration::from_secs_f64(0.3);
+    assert!(
+        stall <= timeout + Duration::from_millis(100),
+        "dropped {stall:?} after it connected"
+    );
     // The healthy client kept getting frames while the other one stalled, and still does.
     assert!(healthy_frames >= 1);
     let before = next_frame(&mut healthy).await["time_s"].as_f64().unwrap();
     let after = next_frame(&mut healthy).await["time_s"].as_f64().unwrap();
     assert!(after > before);
-    // The publisher never waited for a client: it kept publishing through the stall, and no
-    // publication took anywhere near as long as the stall.
-    assert!(s.control.published() > published_at_start + 10);
+    // The publisher never waited for a client: it kept its 100 Hz through the stall.
+    let during = (s.control.published() - published_at_start) as f64;
     assert!(
-        publisher.longest_publication() < stall / 4,
-        "a publication took {:?} (stall {stall:?})",
-        publisher.longest_publication()
+        during >= 100.0 * stall.as_secs_f64() - 1.0,
+        "{during} publications in {stall:?}"
     );
     drop(publisher);
     drop(stalled);
+}
+
+/// Reads one byte at a time up to the end of an HTTP head (nothing past it).
+async fn read_head(tcp: &mut tokio::net::TcpStream) -> String {
+    use tokio::io::AsyncReadExt;
+    let mut head = Vec::new();
+    while !head.ends_with(b"\r\n\r\n") {
+        let mut b = [0u8; 1];
+        let n = tokio::time::timeout(Duration::from_secs(10), tcp.read(&mut b))
+            .await
+            .expect("the handshake answer within 10 s")
+            .unwrap();
+        assert_eq!(n, 1, "closed during the handshake: {head:?}");
+        head.push(b[0]);
+    }
+    String::from_utf8_lossy(&head).into_owned()
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_client_that_stops_reading_is_dropped_within_the_send_timeout() {
+    let timeout = Duration::from_secs(1);
+    let mut config = test_config();
+    config.api.telemetry_hz = 20.0;
+    config.api.telemetry_send_timeout_s = timeout.as_secs_f64();
+    let s = serve_double(config).await;
+    // Small frames (a few kB at 20 Hz): the kernel's socket buffers would take them for minutes
+    // before a send blocked.
+    let publisher = s.control.spawn_counter(50.0, 0);
+    // A raw TCP websocket client: the upgrade, the 101 head, then never another read.
+    let mut raw = tokio::net::TcpStream::connect(s.addr).await.unwrap();
+    use tokio::io::AsyncWriteExt;
+    raw.write_all(
+        format!(
+            "GET /api/v1/telemetry HTTP/1.1\r\nHost: {}\r\nUpgrade: websocket\r\n\
+             Connection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n\
+             Sec-WebSocket-Version: 13\r\nAuthorization: Bearer {TOKEN}\r\n\r\n",
+            s.addr
+        )
+        .as_bytes(),
+    )
+    .await
+    .unwrap();
+    let head = read_head(&mut raw).await;
+    let stopped_reading = Instant::now();
+    assert!(head.starts_with("HTTP/1.1 101"), "{head}");
+    // A client that reads (tungstenite answers the pings as it reads), next to it.
+    let (mut reading, _) = tokio_tungstenite::connect_async(ws_request(s.addr, ""))
+        .await
+        .unwrap();
+    assert_eq!(s.state.telemetry_clients(), 2);
+    while s.state.telemetry_clients() > 1 {
+        assert!(
+            stopped_reading.elapsed() < Duration::from_secs(30),
+            "the client that stopped reading was not dropped"
+        );
+        next_frame(&mut reading).await;
+    }
+    let dropped_after = stopped_reading.elapsed();
+    println!(
+        "a websocket client that stopped reading was dropped {dropped_after:?} later \
+         (api.telemetry_send_timeout_s = {timeout:?})"
+    );
+    // Within the send timeout, not after buffers filled; noticed by the reading client's next
+    // frame (a 20 Hz period, and a 50 Hz publication it waits for).
+    assert!(
+        dropped_after <= timeout + Duration::from_millis(70),
+        "dropped {dropped_after:?} after it stopped reading"
+    );
+    // The reading client stays, through several ping deadlines.
+    let kept = Instant::now();
+    while kept.elapsed() < timeout * 3 {
+        next_frame(&mut reading).await;
+    }
+    assert_eq!(s.state.telemetry_clients(), 1);
+    drop(publisher);
+    drop(raw);
 }

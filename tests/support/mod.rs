@@ -14,10 +14,12 @@ use axum::http::{HeaderMap, Method, Request, StatusCode, header};
 use serde_json::Value;
 use skyhook::api::{self, AppState, Auth};
 use skyhook::config::Config;
+use skyhook::gateway::commands::CommandOutcome;
 use skyhook::gateway::mission::{
     MissionControl, MissionError, MissionEvent, MissionMetrics, MissionPhase, MissionStatus,
     PayloadTelemetry, Telemetry,
 };
+use skyhook::gateway::operator::{self, OperatorCommand, OperatorError};
 use skyhook::gateway::outcome::{EventKind, HoldReason};
 use skyhook::gateway::registry::{LinkState, VehicleState};
 use skyhook::gateway::track::VehicleSetpoint;
@@ -25,10 +27,10 @@ use skyhook::link::px4::Px4Mode;
 use skyhook::mechanics::EulerPose;
 use skyhook::planning::Plan;
 use skyhook::store::Store;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
-use std::time::{Duration, Instant};
-use tokio::sync::watch;
+use std::time::Duration;
+use tokio::sync::{oneshot, watch};
 use tower::ServiceExt;
 
 /// The bearer token of the test configuration.
@@ -57,6 +59,10 @@ struct DoubleState {
     refuse_plans: Option<String>,
     /// Ids passed to `start`, in order.
     started: Vec<String>,
+    /// How the vehicles answer operator commands; `None`: never (the gateway stops first).
+    vehicle_outcome: Option<CommandOutcome>,
+    /// Operator commands sent past the interlock, in order.
+    sent: Vec<(u8, OperatorCommand, bool)>,
 }
 
 /// A test double of the gateway's mission interface (see the module doc).
@@ -72,6 +78,7 @@ pub fn vehicle(index: usize) -> VehicleState {
     let mut v = VehicleState::new(index, index as u8 + 1);
     v.link = LinkState::Connected;
     v.last_heartbeat_s = Some(0.0);
+    v.last_heard_s = Some(0.0);
     v.armed = true;
     v.mode = Some(Px4Mode::Offboard);
     v.mode_name = Px4Mode::Offboard.name();
@@ -124,6 +131,16 @@ impl DoubleControl {
             state: Mutex::new(DoubleState::default()),
             published: AtomicU64::new(0),
         })
+    }
+
+    /// How the vehicles answer operator commands from now on (`None`: never).
+    pub fn set_vehicle_outcome(&self, outcome: Option<CommandOutcome>) {
+        self.state.lock().unwrap().vehicle_outcome = outcome;
+    }
+
+    /// Operator commands that got past the interlock: (system id, command, forced).
+    pub fn sent_commands(&self) -> Vec<(u8, OperatorCommand, bool)> {
+        self.state.lock().unwrap().sent.clone()
     }
 
     /// Makes every call answer `Unavailable` (the gateway is down).
@@ -240,10 +257,10 @@ impl DoubleControl {
         })
     }
 
-    /// Starts a thread (as the gateway's control loop is one) publishing snapshots at `hz`
-    /// whose `time_s` counts the publications (1, 2, 3...) and whose mission carries
-    /// `event_bytes` of events (to make frames large). It records how long the longest
-    /// publication took; it stops when the returned handle is dropped.
+    /// Starts a task publishing snapshots at `hz` on the tokio clock (so a test on a paused
+    /// clock counts publications against virtual time, whatever the machine's speed), whose
+    /// `time_s` counts the publications (1, 2, 3...) and whose mission carries `event_bytes` of
+    /// events (to make frames large); it stops when the returned handle is dropped.
     pub fn spawn_counter(self: &Arc<Self>, hz: f64, event_bytes: usize) -> Counter {
         let me = self.clone();
         let events: Vec<MissionEvent> = (0..event_bytes / 100)
@@ -254,14 +271,10 @@ impl DoubleControl {
                 },
             })
             .collect();
-        let stop = Arc::new(AtomicBool::new(false));
-        let longest_us = Arc::new(AtomicU64::new(0));
-        let (stop2, longest2) = (stop.clone(), longest_us.clone());
-        let thread = std::thread::spawn(move || {
-            let period = Duration::from_secs_f64(1.0 / hz);
-            let mut n = 0u64;
-            while !stop2.load(Ordering::Relaxed) {
-                n += 1;
+        let task = tokio::spawn(async move {
+            let mut ticker = tokio::time::interval(Duration::from_secs_f64(1.0 / hz));
+            for n in 1u64.. {
+                ticker.tick().await;
                 let mission = MissionStatus {
                     id: "msn_counter".into(),
                     phase: MissionPhase::Following,
@@ -273,48 +286,59 @@ impl DoubleControl {
                     tlog_write_errors: 0,
                     events: events.clone(),
                 };
-                let t0 = Instant::now();
                 me.publish_with(|t| {
                     t.time_s = n as f64;
                     t.mission = Some(mission);
                 });
-                let took = t0.elapsed().as_micros() as u64;
-                longest2.fetch_max(took, Ordering::Relaxed);
-                std::thread::sleep(period);
             }
         });
-        Counter {
-            stop,
-            longest_us,
-            thread: Some(thread),
-        }
+        Counter { task }
     }
 }
 
-/// The publishing thread of [`DoubleControl::spawn_counter`].
+/// The publishing task of [`DoubleControl::spawn_counter`]; aborted when dropped.
 pub struct Counter {
-    stop: Arc<AtomicBool>,
-    longest_us: Arc<AtomicU64>,
-    thread: Option<std::thread::JoinHandle<()>>,
-}
-
-impl Counter {
-    /// The longest time one publication took.
-    pub fn longest_publication(&self) -> Duration {
-        Duration::from_micros(self.longest_us.load(Ordering::Relaxed))
-    }
+    task: tokio::task::JoinHandle<()>,
 }
 
 impl Drop for Counter {
     fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
+        self.task.abort();
     }
 }
 
 impl MissionControl for DoubleControl {
+    /// The real interlock ([`operator::check`]) on the published vehicles and mission; then the
+    /// scripted outcome.
+    fn vehicle_command(
+        &self,
+        system_id: u8,
+        command: OperatorCommand,
+        force: bool,
+    ) -> Result<oneshot::Receiver<CommandOutcome>, OperatorError> {
+        let mut s = self.state.lock().unwrap();
+        if s.unavailable {
+            return Err(OperatorError::Unavailable);
+        }
+        let telemetry = self.tx.borrow().clone();
+        let active = s.current.as_ref().is_some_and(|m| !m.phase.is_final());
+        let components = vec![1; telemetry.vehicles.len()];
+        operator::check(
+            &telemetry.vehicles,
+            &components,
+            active,
+            system_id,
+            command,
+            force,
+        )?;
+        s.sent.push((system_id, command, force));
+        let (tx, rx) = oneshot::channel();
+        if let Some(o) = s.vehicle_outcome {
+            let _ = tx.send(o);
+        }
+        Ok(rx)
+    }
+
     fn start(&self, id: String, plan: Arc<Plan>) -> Result<(), MissionError> {
         let status = {
             let mut s = self.state.lock().unwrap();

@@ -271,18 +271,28 @@ pub struct NetworkConfig {
     pub gcs_component_id: u8,
     /// Heartbeat period in both directions (s).
     pub heartbeat_period_s: f64,
-    /// A vehicle is lost after this long without a heartbeat (s).
+    /// A vehicle is lost after this long without any valid frame from it, heartbeat or other
+    /// (s); a lost link comes back with the vehicle's next heartbeat.
     pub heartbeat_timeout_s: f64,
     /// Time to wait for a COMMAND_ACK before retrying (s).
     pub command_timeout_s: f64,
     /// Retries after the first attempt before a command is reported as timed out.
     pub command_retries: u32,
+    /// Copies of each attitude setpoint sent after the original, evenly spaced within the
+    /// control period (0..=3): on a lossy command link a lost setpoint is replaced by its copy
+    /// before the vehicle's next sample instead of the vehicle flying the previous one for a
+    /// whole period (independent losses p leave p^(1 + repeats)).
+    #[schemars(range(max = MAX_SETPOINT_REPEATS))]
+    pub setpoint_repeats: u32,
     /// MAVLink 2 signing: path to a file holding the 32-byte secret key as 64 hex digits.
     /// `None`: signing off.
     pub signing_key_file: Option<String>,
     /// One entry per vehicle, in vehicle order.
     pub vehicles: Vec<VehicleLinkConfig>,
 }
+
+/// Most copies `network.setpoint_repeats` may ask for of each attitude setpoint.
+const MAX_SETPOINT_REPEATS: u32 = 3;
 
 impl Default for NetworkConfig {
     fn default() -> Self {
@@ -293,6 +303,7 @@ impl Default for NetworkConfig {
             heartbeat_timeout_s: 3.0,
             command_timeout_s: 0.5,
             command_retries: 3,
+            setpoint_repeats: 1,
             signing_key_file: None,
             vehicles: (0..3u16)
                 .map(|i| VehicleLinkConfig {
@@ -665,11 +676,32 @@ pub struct ApiConfig {
     pub telemetry_send_timeout_s: f64,
     /// Largest accepted request body (bytes).
     pub max_body_bytes: usize,
+    /// A connection that has not sent a request's complete headers within this time (from its
+    /// opening, or from the first byte of its next request) is closed (s).
+    #[schemars(extend("exclusiveMinimum" = 0.0), range(max = MAX_API_TIMEOUT_S))]
+    pub header_timeout_s: f64,
+    /// A kept-alive connection without a request for this long is closed, as is one whose
+    /// response makes no progress for this long (its client stopped reading) (s).
+    #[schemars(extend("exclusiveMinimum" = 0.0), range(max = MAX_API_TIMEOUT_S))]
+    pub idle_timeout_s: f64,
+    /// A request body that has not fully arrived within this time of its headers fails (s).
+    #[schemars(extend("exclusiveMinimum" = 0.0), range(max = MAX_API_TIMEOUT_S))]
+    pub body_timeout_s: f64,
+    /// Most HTTP connections open at once, websockets included; more wait in the listen
+    /// backlog. Keep it below the process's open-file limit (`ulimit -n`).
+    #[schemars(range(min = 1, max = MAX_API_CONNECTIONS))]
+    pub max_connections: usize,
     /// Serve the read-only GET endpoints without a token to clients on loopback addresses
     /// (peer and `Host` both loopback). Mutating endpoints and the telemetry websocket always
     /// need the token. `skyhook demo` turns this on.
     pub open_reads_on_loopback: bool,
 }
+
+/// Longest of the API's connection timeouts (s): a day.
+const MAX_API_TIMEOUT_S: f64 = 86_400.0;
+
+/// Most HTTP connections `api.max_connections` may allow at once.
+const MAX_API_CONNECTIONS: usize = 1_000_000;
 
 impl Default for ApiConfig {
     fn default() -> Self {
@@ -681,6 +713,10 @@ impl Default for ApiConfig {
             telemetry_hz: 20.0,
             telemetry_send_timeout_s: 2.0,
             max_body_bytes: 1 << 20,
+            header_timeout_s: 10.0,
+            idle_timeout_s: 60.0,
+            body_timeout_s: 30.0,
+            max_connections: 512,
             open_reads_on_loopback: false,
         }
     }
@@ -963,7 +999,13 @@ impl Config {
             "must exceed {}",
             field_path!(c.network.heartbeat_period_s)
         )?;
-        check!(c.network.command_timeout_s, Positive)
+        check!(c.network.command_timeout_s, Positive)?;
+        check!(
+            c.network.setpoint_repeats,
+            c.network.setpoint_repeats <= MAX_SETPOINT_REPEATS,
+            "at most {MAX_SETPOINT_REPEATS}, got {}",
+            c.network.setpoint_repeats
+        )
     }
 
     /// One link per vehicle, each with its own system id and listen address.
@@ -1237,6 +1279,27 @@ impl Config {
             c.api.max_body_bytes >= 1024,
             "at least 1024 bytes, got {}",
             c.api.max_body_bytes
+        )?;
+        check!(c.api.header_timeout_s, Positive)?;
+        check!(c.api.idle_timeout_s, Positive)?;
+        check!(c.api.body_timeout_s, Positive)?;
+        for (timeout_s, field) in [
+            (c.api.header_timeout_s, field_path!(c.api.header_timeout_s)),
+            (c.api.idle_timeout_s, field_path!(c.api.idle_timeout_s)),
+            (c.api.body_timeout_s, field_path!(c.api.body_timeout_s)),
+        ] {
+            if timeout_s > MAX_API_TIMEOUT_S {
+                return Err(ConfigError::invalid(
+                    field,
+                    format!("at most {MAX_API_TIMEOUT_S} s (a day), got {timeout_s}"),
+                ));
+            }
+        }
+        check!(
+            c.api.max_connections,
+            (1..=MAX_API_CONNECTIONS).contains(&c.api.max_connections),
+            "must be in 1..={MAX_API_CONNECTIONS}, got {}",
+            c.api.max_connections
         )
     }
 }
