@@ -55,6 +55,29 @@ impl fmt::Display for VehicleCommand {
     }
 }
 
+/// A vehicle's battery below `mission.min_battery_pct`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct LowBattery {
+    /// Team index.
+    pub vehicle: usize,
+    /// Its remaining charge (%).
+    pub percent: f64,
+    /// `mission.min_battery_pct` (%).
+    pub min_pct: f64,
+}
+
+impl fmt::Display for LowBattery {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "vehicle {} battery {:.0} % below mission.min_battery_pct {}",
+            self.vehicle + 1,
+            self.percent,
+            self.min_pct
+        )
+    }
+}
+
 /// Why the team failsafe made every vehicle hold while flying.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "kind", rename_all = "snake_case")]
@@ -159,14 +182,7 @@ pub enum FailsafeReason {
         reason: String,
     },
     /// A vehicle's battery fell below `mission.min_battery_pct`.
-    LowBattery {
-        /// Team index.
-        vehicle: usize,
-        /// Its remaining charge (%).
-        percent: f64,
-        /// `mission.min_battery_pct` (%).
-        min_pct: f64,
-    },
+    LowBattery(LowBattery),
     /// Some vehicles did not disarm within `mission.ground.disarm_timeout_s` on the floor.
     DisarmTimeout {
         /// Team indices of the vehicles still armed.
@@ -244,15 +260,7 @@ impl fmt::Display for FailsafeReason {
             FailsafeReason::NoLandingLayout { reason } => {
                 write!(f, "no landing layout around the payload: {reason}")
             }
-            FailsafeReason::LowBattery {
-                vehicle,
-                percent,
-                min_pct,
-            } => write!(
-                f,
-                "vehicle {} battery {percent:.0} % below mission.min_battery_pct {min_pct}",
-                vehicle + 1
-            ),
+            FailsafeReason::LowBattery(b) => b.fmt(f),
             FailsafeReason::DisarmTimeout { vehicles } => write!(
                 f,
                 "vehicles {} did not disarm on the floor in time",
@@ -309,14 +317,7 @@ pub enum PreflightFailure {
         vehicle: usize,
     },
     /// Ground start: a vehicle's battery is below `mission.min_battery_pct`.
-    LowBattery {
-        /// Team index.
-        vehicle: usize,
-        /// Its remaining charge (%).
-        percent: f64,
-        /// `mission.min_battery_pct` (%).
-        min_pct: f64,
-    },
+    LowBattery(LowBattery),
     /// Ground start: some vehicles did not enter OFFBOARD while disarmed in time.
     NotInOffboard {
         /// Team indices of the vehicles not in OFFBOARD.
@@ -365,15 +366,7 @@ impl fmt::Display for PreflightFailure {
             PreflightFailure::AlreadyArmed { vehicle } => {
                 write!(f, "vehicle {} is armed before the start", vehicle + 1)
             }
-            PreflightFailure::LowBattery {
-                vehicle,
-                percent,
-                min_pct,
-            } => write!(
-                f,
-                "vehicle {} battery {percent:.0} % below mission.min_battery_pct {min_pct}",
-                vehicle + 1
-            ),
+            PreflightFailure::LowBattery(b) => b.fmt(f),
             PreflightFailure::NotInOffboard { vehicles } => write!(
                 f,
                 "vehicles {} did not enter OFFBOARD while disarmed",

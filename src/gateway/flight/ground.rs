@@ -27,7 +27,7 @@ use super::leg::{Leg, LegState, shifted};
 use crate::config::{Config, GroundMissionConfig};
 use crate::frames::euler_from_rotation;
 use crate::gateway::mission::MissionPhase;
-use crate::gateway::outcome::{FailsafeReason, HoldReason, PreflightFailure};
+use crate::gateway::outcome::{FailsafeReason, HoldReason, LowBattery, PreflightFailure};
 use crate::gateway::registry::{LandedState, VehicleState};
 use crate::link::px4::Px4Mode;
 use crate::mechanics::{Payload, Pose, Vec3};
@@ -391,12 +391,8 @@ pub fn ground_preflight(
         if v.armed {
             return Err(PreflightFailure::AlreadyArmed { vehicle });
         }
-        if let Some((percent, min_pct)) = low_battery(v, config.mission.min_battery_pct) {
-            return Err(PreflightFailure::LowBattery {
-                vehicle,
-                percent,
-                min_pct,
-            });
+        if let Some(low) = low_battery(vehicle, v, config.mission.min_battery_pct) {
+            return Err(PreflightFailure::LowBattery(low));
         }
     }
     Ok(GroundGeometry::new(
@@ -409,11 +405,15 @@ pub fn ground_preflight(
     ))
 }
 
-/// `(percent, min)` when vehicle `v` reports a battery below `min_pct` (0: never).
-fn low_battery(v: &VehicleState, min_pct: f64) -> Option<(f64, f64)> {
+/// When vehicle `vehicle` (`v`) reports a battery below `min_pct` (0: never).
+fn low_battery(vehicle: usize, v: &VehicleState, min_pct: f64) -> Option<LowBattery> {
     v.battery_percent
         .filter(|&p| min_pct > 0.0 && p >= 0.0 && p < min_pct)
-        .map(|p| (p, min_pct))
+        .map(|percent| LowBattery {
+            vehicle,
+            percent,
+            min_pct,
+        })
 }
 
 impl GroundFlight {
@@ -527,13 +527,11 @@ impl GroundFlight {
                 let hover_since = *hover_since_s;
                 self.takeoff(obs, state, hover_since);
             }
-            Stage::Tension { leg } => match leg_state(leg) {
-                LegState::Done => {
-                    let to = shifted(&self.geometry.taut_m, Vec3::z() * self.cfg.lift_height_m);
-                    let leg = self.leg(&q, to, self.cfg.pickup_speed_m_s, now);
-                    self.detected_since_s = None;
-                    self.stage = Stage::Lift { leg };
-                }
+            Stage::Tension { leg }
+            | Stage::Climb { leg }
+            | Stage::Descend { leg }
+            | Stage::Release { leg } => match leg_state(leg) {
+                LegState::Done => self.leg_done(obs),
                 LegState::TimedOut => self.leg_timeout(obs, phase),
                 LegState::Moving => {}
             },
@@ -541,31 +539,11 @@ impl GroundFlight {
                 let state = leg_state(leg);
                 self.lift(obs, state);
             }
-            Stage::Climb { leg } => match leg_state(leg) {
-                LegState::Done => self.stage = Stage::Following,
-                LegState::TimedOut => self.leg_timeout(obs, phase),
-                LegState::Moving => {}
-            },
-            Stage::Following | Stage::Holding { .. } | Stage::Done(_) => {}
-            Stage::Descend { leg } => match leg_state(leg) {
-                LegState::Done => {
-                    let to = self.set_down_configuration(&obs.payload);
-                    let leg = self.leg(&q, to, self.cfg.pickup_speed_m_s, now);
-                    self.detected_since_s = None;
-                    self.stage = Stage::SetDown { leg };
-                }
-                LegState::TimedOut => self.leg_timeout(obs, phase),
-                LegState::Moving => {}
-            },
             Stage::SetDown { leg } => {
                 let state = leg_state(leg);
                 self.set_down(obs, state);
             }
-            Stage::Release { leg } => match leg_state(leg) {
-                LegState::Done => self.start_landing(obs),
-                LegState::TimedOut => self.leg_timeout(obs, phase),
-                LegState::Moving => {}
-            },
+            Stage::Following | Stage::Holding { .. } | Stage::Done(_) => {}
             Stage::Landing { leg } => {
                 let scheduled = leg.fraction(now) >= 1.0;
                 let timed_out = leg_state(leg) == LegState::TimedOut;
@@ -584,6 +562,30 @@ impl GroundFlight {
                 }
             }
         }
+    }
+
+    /// The next stage once a plain leg (tension, climb, descend, release) is done: the lift,
+    /// the following, the set-down, the landing.
+    fn leg_done(&mut self, obs: &Observation) {
+        let (q, now) = (obs.robots_m, obs.now_s);
+        self.detected_since_s = None;
+        self.stage = match self.stage {
+            Stage::Tension { .. } => {
+                let to = shifted(&self.geometry.taut_m, Vec3::z() * self.cfg.lift_height_m);
+                Stage::Lift {
+                    leg: self.leg(&q, to, self.cfg.pickup_speed_m_s, now),
+                }
+            }
+            Stage::Climb { .. } => Stage::Following,
+            Stage::Descend { .. } => {
+                let to = self.set_down_configuration(&obs.payload);
+                Stage::SetDown {
+                    leg: self.leg(&q, to, self.cfg.pickup_speed_m_s, now),
+                }
+            }
+            Stage::Release { .. } => return self.start_landing(obs),
+            _ => return,
+        };
     }
 
     fn arming(
@@ -889,14 +891,10 @@ impl GroundFlight {
             .iter()
             .take(3)
             .enumerate()
-            .find_map(|(i, v)| low_battery(v, self.min_battery_pct).map(|l| (i, l)));
-        if let Some((vehicle, (percent, min_pct))) = low {
-            let reason = FailsafeReason::LowBattery {
-                vehicle,
-                percent,
-                min_pct,
-            };
-            self.react(obs, HoldReason::Failsafe(reason), Why::Battery);
+            .find_map(|(i, v)| low_battery(i, v, self.min_battery_pct));
+        if let Some(low) = low {
+            let reason = HoldReason::Failsafe(FailsafeReason::LowBattery(low));
+            self.react(obs, reason, Why::Battery);
         }
     }
 
@@ -1252,7 +1250,7 @@ mod tests {
         t.vehicles[0].battery_percent = Some(25.0);
         assert!(matches!(
             t.geometry(),
-            Err(PreflightFailure::LowBattery { vehicle: 0, .. })
+            Err(PreflightFailure::LowBattery(LowBattery { vehicle: 0, .. }))
         ));
         // 0 %: never judged.
         t.config.mission.min_battery_pct = 0.0;
@@ -1663,11 +1661,11 @@ mod tests {
         assert_eq!(f.phase(), MissionPhase::Descend);
         assert_eq!(
             reason(&f),
-            Some(FailsafeReason::LowBattery {
+            Some(FailsafeReason::LowBattery(LowBattery {
                 vehicle: 2,
                 percent: 15.0,
                 min_pct: 20.0
-            })
+            }))
         );
         // Once: the descent is not restarted at every step.
         let leg = leg_of(&f);
