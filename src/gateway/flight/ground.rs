@@ -527,14 +527,23 @@ impl GroundFlight {
                 let hover_since = *hover_since_s;
                 self.takeoff(obs, state, hover_since);
             }
-            Stage::Tension { leg }
-            | Stage::Climb { leg }
-            | Stage::Descend { leg }
-            | Stage::Release { leg } => match leg_state(leg) {
-                LegState::Done => self.leg_done(obs),
-                LegState::TimedOut => self.leg_timeout(obs, phase),
-                LegState::Moving => {}
-            },
+            Stage::Release { leg } => {
+                // Done once every cable measures slack after the schedule (the cables, not the
+                // robots' arrival, are the point), or at the leg's end; a release that runs out
+                // of time lands all the same: the landing layout is within cable reach.
+                let scheduled = leg.fraction(now) >= 1.0;
+                let state = leg_state(leg);
+                if state != LegState::Moving || (scheduled && self.all_slack(obs)) {
+                    self.start_landing(obs);
+                }
+            }
+            Stage::Tension { leg } | Stage::Climb { leg } | Stage::Descend { leg } => {
+                match leg_state(leg) {
+                    LegState::Done => self.leg_done(obs),
+                    LegState::TimedOut => self.leg_timeout(obs, phase),
+                    LegState::Moving => {}
+                }
+            }
             Stage::Lift { leg } => {
                 let state = leg_state(leg);
                 self.lift(obs, state);
@@ -564,8 +573,8 @@ impl GroundFlight {
         }
     }
 
-    /// The next stage once a plain leg (tension, climb, descend, release) is done: the lift,
-    /// the following, the set-down, the landing.
+    /// The next stage once a plain leg (tension, climb, descend) is done: the lift, the
+    /// following, the set-down.
     fn leg_done(&mut self, obs: &Observation) {
         let (q, now) = (obs.robots_m, obs.now_s);
         self.detected_since_s = None;
@@ -583,7 +592,6 @@ impl GroundFlight {
                     leg: self.leg(&q, to, self.cfg.pickup_speed_m_s, now),
                 }
             }
-            Stage::Release { .. } => return self.start_landing(obs),
             _ => return,
         };
     }
@@ -731,6 +739,15 @@ impl GroundFlight {
             let along = (p[i] - q[i]).try_normalize(1e-9).unwrap_or(-Vec3::z());
             q[i] + along * self.cfg.pretension_drop_m
         })
+    }
+
+    /// True when every cable measures slack: its robot closer to its attachment point on the
+    /// measured plate than its length by more than `failsafe.slack_tolerance_m`.
+    fn all_slack(&self, obs: &Observation) -> bool {
+        let p = self.payload.attachments_world(&obs.payload);
+        let lengths = self.payload.cable_lengths_m();
+        let tol = self.config.failsafe.slack_tolerance_m;
+        (0..3).all(|i| (obs.robots_m[i] - p[i]).norm() < lengths[i] - tol)
     }
 
     /// True once `condition` has held for `hold_s`.
@@ -1526,6 +1543,34 @@ mod tests {
         team.armed(false);
         team.step(&mut f, t + 2.0);
         assert_eq!(f.phase(), MissionPhase::Completed);
+        assert!(f.ending_reason().is_none());
+    }
+
+    #[test]
+    fn a_release_ends_when_every_cable_is_slack_or_its_time_ran_out() {
+        let mut team = Team::on_the_floor();
+        let p = team.payload.attachments_world(&team.pose);
+        let l = *team.payload.cable_lengths_m();
+        // Taut over the resting payload, releasing towards slack.
+        team.q = [0, 1, 2].map(|i| p[i] + Vec3::z() * l[i]);
+        let to = [0, 1, 2].map(|i| p[i] + Vec3::z() * (l[i] - 0.15));
+        let leg = leg_to(&team, to, 0.0);
+        let mut f = in_stage(&mut team, Stage::Release { leg });
+        // Still taut at the schedule's end: on.
+        let t = leg_end(&f);
+        team.step(&mut f, t);
+        assert_eq!(f.phase(), MissionPhase::Release);
+        // Slack (though short of the leg's end): landing.
+        team.q = [0, 1, 2].map(|i| p[i] + Vec3::z() * (l[i] - 0.05));
+        team.step(&mut f, t + 0.1);
+        assert_eq!(f.phase(), MissionPhase::Landing);
+        assert!(f.ending_reason().is_none());
+        // Never slack, never there: landing at the timeout, and no fault.
+        team.q = [0, 1, 2].map(|i| p[i] + Vec3::z() * l[i]);
+        let mut f = in_stage(&mut team, Stage::Release { leg });
+        let late = leg_end(&f) + team.config.mission.ground.leg_timeout_s + 0.1;
+        team.step(&mut f, late);
+        assert_eq!(f.phase(), MissionPhase::Landing);
         assert!(f.ending_reason().is_none());
     }
 
