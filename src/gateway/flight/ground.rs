@@ -304,15 +304,16 @@ impl Stage {
     /// What the cables do in this stage.
     pub fn cables(&self) -> Cables {
         match self {
+            // Release: the payload rests on the floor, the cables carry (next to) nothing and
+            // are slackening; the floor problem, which lets the plate tilt up to taut cables,
+            // would have the robots carry it and hold them up pulling on it.
             Stage::Arming { .. }
             | Stage::Takeoff { .. }
+            | Stage::Release { .. }
             | Stage::Landing { .. }
             | Stage::Disarm { .. }
             | Stage::Done(_) => Cables::Slack,
-            Stage::Tension { .. }
-            | Stage::Lift { .. }
-            | Stage::SetDown { .. }
-            | Stage::Release { .. } => Cables::Floor,
+            Stage::Tension { .. } | Stage::Lift { .. } | Stage::SetDown { .. } => Cables::Floor,
             Stage::Climb { .. }
             | Stage::Following
             | Stage::Descend { .. }
