@@ -731,3 +731,64 @@ proptest! {
         })?;
     }
 }
+
+#[tokio::test]
+async fn a_hundred_thousand_nesting_levels_are_refused_without_a_crash() {
+    // A body limit that lets the 200 kB document through to the JSON parser.
+    let mut config = test_config();
+    config.api.max_body_bytes = 1 << 20;
+    let app = app_with(config);
+    let depth = 100_000;
+    let body = format!("{}{}", "[".repeat(depth), "]".repeat(depth));
+    for uri in [
+        "/api/v1/trajectories",
+        "/api/v1/plans",
+        "/api/v1/solve/direct",
+    ] {
+        let req = request(Method::POST, uri)
+            .header(header::CONTENT_TYPE, "application/json")
+            .body(Body::from(body.clone()))
+            .unwrap();
+        let a = send(&app.router, req).await.expect(422);
+        assert_eq!(a.code(), "invalid", "{uri}: {}", a.text);
+    }
+    // The server still answers.
+    get(&app.router, "/api/v1/health").await.expect(200);
+}
+
+#[tokio::test]
+async fn a_forged_token_is_refused_by_every_guarded_operation() {
+    let app = app();
+    let doc = document();
+    let mut refused = 0;
+    for (template, ops) in doc["paths"].as_object().unwrap() {
+        for (method, op) in ops.as_object().unwrap() {
+            let guarded = op["security"]
+                .as_array()
+                .is_some_and(|s| s.iter().any(|r| r.get("bearer").is_some()));
+            if !guarded {
+                continue;
+            }
+            let path = template
+                .replace("{id}", "x_0")
+                .replace("{name}", "line")
+                .replace("{system_id}", "1");
+            let method = Method::from_bytes(method.to_uppercase().as_bytes()).unwrap();
+            for token in [format!("{TOKEN}x"), "x".repeat(TOKEN.len()), String::new()] {
+                let req = Request::builder()
+                    .method(method.clone())
+                    .uri(&path)
+                    .header(header::AUTHORIZATION, format!("Bearer {token}"))
+                    .header(header::CONTENT_TYPE, "application/json")
+                    .body(Body::from("{}"))
+                    .unwrap();
+                send(&app.router, req)
+                    .await
+                    .expect_error(401, "unauthorized", None);
+                refused += 1;
+            }
+        }
+    }
+    println!("{refused} forged-token requests, all 401");
+    assert!(refused >= 30, "only {refused} guarded operations x tokens");
+}
