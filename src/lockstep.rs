@@ -65,6 +65,9 @@ pub struct Lockstep {
     /// Motion-capture bodies (by their component id) the cameras lose sight of: their
     /// ODOMETRY datagrams are dropped, the other bodies' still arrive.
     pub mocap_hidden: Vec<u8>,
+    /// MAVLink message ids the vehicles never receive from the ground station (e.g. 48,
+    /// SET_GPS_GLOBAL_ORIGIN: a lab whose vehicles never get an EKF origin).
+    pub uplink_dropped: Vec<u32>,
     /// Every datagram from the ground station to a vehicle, once [`Lockstep::record_uplink`]
     /// turned recording on (`None`: off).
     pub uplink: Option<Vec<Uplink>>,
@@ -104,6 +107,15 @@ fn hides(hidden: &[u8], datagram: &[u8]) -> bool {
     match datagram {
         [0xFD, _, _, _, _, _, component, ..] => hidden.contains(component),
         _ => false,
+    }
+}
+
+/// The message id of a datagram holding one MAVLink 2 frame (magic 0xFD; the id is the
+/// header's bytes 7..10, little-endian).
+fn message_id(datagram: &[u8]) -> Option<u32> {
+    match datagram {
+        [0xFD, _, _, _, _, _, _, a, b, c, ..] => Some(u32::from_le_bytes([*a, *b, *c, 0])),
+        _ => None,
     }
 }
 
@@ -150,6 +162,7 @@ impl Lockstep {
             mocap_wire,
             mocap_cut: false,
             mocap_hidden: Vec::new(),
+            uplink_dropped: Vec::new(),
             uplink: None,
             wire_errors: 0,
             out: Vec::new(),
@@ -179,6 +192,9 @@ impl Lockstep {
         self.station.poll(self.clock.now_s(), self.clock.unix_us());
         for i in 0..self.vehicle_wires.len() {
             while let Ok(true) = self.vehicle_wires[i].try_recv(&mut self.buf) {
+                if message_id(&self.buf).is_some_and(|id| self.uplink_dropped.contains(&id)) {
+                    continue;
+                }
                 if let Some(u) = &mut self.uplink {
                     u.push(Uplink {
                         t_s: self.sim.time_s(),

@@ -8,8 +8,8 @@
 mod lockstep;
 
 use firmware_sim::SimConfig;
-use lockstep::{Lockstep, following_line};
-use skyhook::gateway::commands::{CommandId, CommandOutcome, Finished};
+use lockstep::{Lockstep, following_line, outcome_of};
+use skyhook::gateway::commands::CommandOutcome;
 use skyhook::gateway::mission::MissionPhase;
 use skyhook::gateway::operator::{Airborne, OperatorCommand, OperatorError};
 use skyhook::gateway::outcome::{FailsafeReason, HoldReason};
@@ -17,20 +17,6 @@ use skyhook::link::px4::Px4Mode;
 
 fn flying(name: &str) -> Lockstep {
     following_line(&format!("op-{name}"), SimConfig::default())
-}
-
-/// Runs until the command `id` ends (at most 5 s) and returns how.
-fn outcome_of(ls: &mut Lockstep, id: CommandId) -> Finished {
-    let mut found = None;
-    ls.run(5.0, |l| {
-        found = l
-            .station
-            .take_command_outcomes()
-            .into_iter()
-            .find(|f| f.id == id);
-        found.is_none()
-    });
-    found.expect("the command ended within 5 s")
 }
 
 #[test]

@@ -170,6 +170,12 @@ enum HoldState {
     Sent,
     /// The vehicle accepted it; a heartbeat in HOLD confirms it.
     Accepted,
+    /// The vehicle refused HOLD (or never answered): the gateway holds it itself, streaming
+    /// hold setpoints in OFFBOARD for as long as it is reachable, and the mission stays with
+    /// its vehicles (PX4 >= 1.14 refuses HOLD without a global position, indoors without an
+    /// EKF origin; a refused vehicle left alone would fall into its own offboard-loss action
+    /// while tied to the payload).
+    Refused,
 }
 
 impl HoldState {
@@ -199,9 +205,9 @@ impl HoldState {
             // own offboard-loss fallback (which clears with the signal): ask again.
             (CommandOutcome::ConfirmedByHeartbeat, HoldState::Sent) => HoldState::Wanted,
             (CommandOutcome::Accepted | CommandOutcome::ConfirmedByHeartbeat, other) => other,
-            // The vehicle will not (or cannot) hold on command: its own offboard-loss
-            // failsafe covers it once the hold setpoints stop.
-            _ => HoldState::Idle,
+            // The vehicle will not (or cannot) hold on command: the gateway holds it.
+            (_, HoldState::Idle) => HoldState::Idle,
+            _ => HoldState::Refused,
         }
     }
 }
@@ -1364,7 +1370,14 @@ mod tests {
             CommandOutcome::TimedOut { attempts: 4 },
         ];
         for outcome in refused {
-            assert_eq!(sent.answered(&outcome), HoldState::Idle, "{outcome:?}");
+            // Refused: the gateway holds the vehicle itself, until it is out of reach.
+            assert_eq!(sent.answered(&outcome), HoldState::Refused, "{outcome:?}");
+            assert!(HoldState::Refused.pending());
+            let lost = heard(LinkState::Lost, Px4Mode::Offboard);
+            assert_eq!(HoldState::Refused.seen(&lost), HoldState::Idle);
+            let offboard = heard(LinkState::Connected, Px4Mode::Offboard);
+            assert_eq!(HoldState::Refused.seen(&offboard), HoldState::Refused);
+            assert_eq!(HoldState::Idle.answered(&outcome), HoldState::Idle);
         }
         // An answer to an older command changes nothing in flight.
         for state in [HoldState::Wanted, HoldState::Accepted, HoldState::Idle] {

@@ -68,3 +68,20 @@ pub fn following_line(name: &str, sim: SimConfig) -> Lockstep {
     assert_eq!(ls.station.mission_phase(), Some(MissionPhase::Following));
     ls
 }
+
+/// Runs until the command `id` ends (at most 5 s) and returns how.
+pub fn outcome_of(
+    ls: &mut Lockstep,
+    id: skyhook::gateway::commands::CommandId,
+) -> skyhook::gateway::commands::Finished {
+    let mut found = None;
+    ls.run(5.0, |l| {
+        found = l
+            .station
+            .take_command_outcomes()
+            .into_iter()
+            .find(|f| f.id == id);
+        found.is_none()
+    });
+    found.expect("the command ended within 5 s")
+}
