@@ -445,6 +445,25 @@ mod tests {
         LawSettings::from_config(&c.control, &c.limits)
     }
 
+    #[test]
+    fn a_cone_band_must_be_finite_and_not_negative() {
+        for bad in [-0.01, f64::INFINITY, f64::NAN] {
+            let s = LawSettings {
+                cone_delta: bad,
+                ..settings()
+            };
+            match RobotLaw::new(0, s) {
+                Err(ControlError::Parameter { field, .. }) => assert_eq!(field, "cone_delta"),
+                other => panic!("cone_delta {bad}: {other:?}"),
+            }
+        }
+        let zero = LawSettings {
+            cone_delta: 0.0,
+            ..settings()
+        };
+        assert!(RobotLaw::new(0, zero).is_ok());
+    }
+
     fn moving_payload() -> (Payload, PayloadState) {
         let payload = Payload::from_config(&Config::default().payload);
         let pose = Pose::from_euler(Vec3::new(0.3, -0.2, 1.1), 0.15, -0.1, 0.7);
