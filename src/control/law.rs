@@ -464,6 +464,13 @@ mod tests {
         assert!(RobotLaw::new(0, zero).is_ok());
     }
 
+    #[test]
+    fn a_law_knows_its_robot() {
+        for i in 0..3 {
+            assert_eq!(RobotLaw::new(i, settings()).unwrap().robot(), i);
+        }
+    }
+
     fn moving_payload() -> (Payload, PayloadState) {
         let payload = Payload::from_config(&Config::default().payload);
         let pose = Pose::from_euler(Vec3::new(0.3, -0.2, 1.1), 0.15, -0.1, 0.7);
