@@ -8,7 +8,7 @@
 mod lockstep;
 
 use firmware_sim::SimConfig;
-use lockstep::{Lockstep, LockstepChecks, plan_example, start_of};
+use lockstep::{Lockstep, LockstepChecks, assert_all_in_mode, plan_example, start_of};
 use skyhook::config::Config;
 use skyhook::gateway::mission::{MissionPhase, MissionStatus};
 use skyhook::gateway::outcome::{EventKind, FailsafeReason, HoldReason};
@@ -78,13 +78,7 @@ const TO_FOLLOWING: [MissionPhase; 3] = [
 /// After a failsafe: within `within_s` every vehicle is in HOLD, and the team then stays put
 /// (each vehicle within 0.15 m over 3 s) with the payload up.
 fn assert_team_holds(ls: &mut Lockstep, within_s: f64) {
-    ls.run(within_s, |l| {
-        (0..3).any(|i| l.sim.autopilot(i).status().mode != Px4Mode::Hold)
-    });
-    for i in 0..3 {
-        let mode = ls.sim.autopilot(i).status().mode;
-        assert_eq!(mode, Px4Mode::Hold, "vehicle {} in {mode:?}", i + 1);
-    }
+    assert_all_in_mode(ls, Px4Mode::Hold, within_s);
     ls.assert_team_stays_put(3.0, 0.5);
     assert_eq!(ls.station.mission_phase(), Some(MissionPhase::Failsafe));
 }

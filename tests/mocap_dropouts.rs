@@ -17,7 +17,7 @@
 #[path = "common/lockstep.rs"]
 mod lockstep;
 
-use lockstep::{Lockstep, LockstepChecks, following_line, lab_sim};
+use lockstep::{Lockstep, LockstepChecks, assert_all_in_mode, following_line, lab_sim};
 use skyhook::gateway::mission::{MissionMetrics, MissionPhase};
 use skyhook::gateway::mocap::Body;
 use skyhook::gateway::outcome::{EventKind, FailsafeReason, HoldReason};
@@ -125,17 +125,7 @@ fn holds_after(name: &str, seconds: f64) {
         "failsafe {waited} s after robot 2 went missing (mocap.timeout_s {timeout} s)"
     );
     // Every vehicle holds, and stays held with the body back in sight.
-    ls.run(1.0, |l| {
-        (0..3).any(|i| l.sim.autopilot(i).status().mode != Px4Mode::Hold)
-    });
-    for i in 0..3 {
-        assert_eq!(
-            ls.sim.autopilot(i).status().mode,
-            Px4Mode::Hold,
-            "vehicle {}",
-            i + 1
-        );
-    }
+    assert_all_in_mode(&mut ls, Px4Mode::Hold, 1.0);
     ls.assert_team_stays_put(3.0, 0.5);
     assert_eq!(ls.station.mission_phase(), Some(MissionPhase::Failsafe));
 }

@@ -8,7 +8,7 @@
 mod lockstep;
 
 use firmware_sim::SimConfig;
-use lockstep::{Lockstep, following_line, outcome_of};
+use lockstep::{Lockstep, assert_all_in_mode, following_line, outcome_of};
 use skyhook::gateway::commands::CommandOutcome;
 use skyhook::gateway::mission::MissionPhase;
 use skyhook::gateway::operator::{Airborne, OperatorCommand, OperatorError};
@@ -79,17 +79,7 @@ fn a_forced_hold_reaches_the_vehicle_and_the_team_fails_safe() {
         "{:?}",
         m.hold_reason
     );
-    ls.run(1.5, |l| {
-        (0..3).any(|i| l.sim.autopilot(i).status().mode != Px4Mode::Hold)
-    });
-    for i in 0..3 {
-        assert_eq!(
-            ls.sim.autopilot(i).status().mode,
-            Px4Mode::Hold,
-            "vehicle {}",
-            i + 1
-        );
-    }
+    assert_all_in_mode(&mut ls, Px4Mode::Hold, 1.5);
 }
 
 #[test]

@@ -63,6 +63,19 @@ pub enum DirectStatus {
     NumericalTrouble(String),
 }
 
+impl DirectStatus {
+    /// How a Clarabel solve of the direct problem (or its floor-aware variant) ended.
+    pub fn of(status: SolverStatus) -> DirectStatus {
+        match status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => DirectStatus::Solved,
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                DirectStatus::Infeasible
+            }
+            other => DirectStatus::NumericalTrouble(format!("{other:?}")),
+        }
+    }
+}
+
 /// The kind of a [`DirectStatus`] without its detail, as reports write it: `solved`,
 /// `infeasible`, `numerical_trouble`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
@@ -238,13 +251,7 @@ impl DirectSolver {
             .expect("presolve and zero dropping are off, so b can be updated");
         self.solver.solve();
         let sol = &self.solver.solution;
-        let status = match sol.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => DirectStatus::Solved,
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-                DirectStatus::Infeasible
-            }
-            other => DirectStatus::NumericalTrouble(format!("{other:?}")),
-        };
+        let status = DirectStatus::of(sol.status);
         let equilibrium = (status == DirectStatus::Solved).then(|| {
             let x = &sol.x;
             let attachments_m = [0, 1, 2].map(|i| Vec3::new(x[3 * i], x[3 * i + 1], x[3 * i + 2]));

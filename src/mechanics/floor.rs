@@ -39,7 +39,7 @@ use super::statics::{cable_wrench, gravity_wrench};
 use super::{EDGES, InputError, Payload, Pose, Vec3, check_points, check_scalar};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSolver, IPSolver, SolverStatus,
+    DefaultSolver, IPSolver,
     SupportedConeT::{NonnegativeConeT, SecondOrderConeT},
 };
 use nalgebra::Vector6;
@@ -246,13 +246,7 @@ impl FloorSolver {
             .expect("presolve is off, so q can be updated");
         self.solver.solve();
         let sol = &self.solver.solution;
-        let status = match sol.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => DirectStatus::Solved,
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-                DirectStatus::Infeasible
-            }
-            other => DirectStatus::NumericalTrouble(format!("{other:?}")),
-        };
+        let status = DirectStatus::of(sol.status);
         let iterations = sol.iterations;
         let equilibrium = (status == DirectStatus::Solved).then(|| {
             let x = &sol.x;

@@ -85,3 +85,14 @@ pub fn outcome_of(
     });
     found.expect("the command ended within 5 s")
 }
+
+/// Runs until every vehicle is in `mode` (at most `within_s`), then asserts that each is.
+pub fn assert_all_in_mode(ls: &mut Lockstep, mode: skyhook::link::px4::Px4Mode, within_s: f64) {
+    let n = ls.station.config().network.vehicles.len();
+    ls.run(within_s, |l| {
+        (0..n).any(|i| l.sim.autopilot(i).status().mode != mode)
+    });
+    for i in 0..n {
+        assert_eq!(ls.sim.autopilot(i).status().mode, mode, "vehicle {}", i + 1);
+    }
+}
