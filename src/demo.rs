@@ -1,9 +1,9 @@
 //! `skyhook demo`: the whole system on one machine, as a lab would run it.
 //!
 //! The gateway binds its UDP links, the operator API and dashboard start, the example
-//! trajectory is uploaded and planned through the API (its own routes, in process), the
-//! simulator starts as a separate process hovering at the plan's first configuration and talks
-//! MAVLink over UDP on loopback, the mission is flown through the API, and the paper's Table 1
+//! trajectory is uploaded and planned through the API (its own routes, in process; the plan job
+//! polled until done), the simulator starts as a separate process hovering at the plan's first
+//! configuration and talks MAVLink over UDP on loopback, the mission is flown through the API, and the paper's Table 1
 //! is printed from the mission's metrics. Then the demo keeps serving the dashboard until
 //! Ctrl-C, or exits at once with `--exit-after`.
 
@@ -17,10 +17,11 @@ use crate::gateway::registry::LinkState;
 use crate::gateway::runtime::{GatewayHandle, start_udp};
 use crate::gateway::station::StationError;
 use crate::link::px4::Px4Mode;
+use crate::jobs::JobStatus;
 use crate::planning::{Metric, Plan};
 use axum::body::Body;
 use axum::http::{Request, StatusCode, header};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -303,6 +304,17 @@ pub struct SimulatorProcess {
 /// killed (s).
 const SIMULATOR_STOP_GRACE_S: f64 = 2.0;
 
+/// How often the demo polls its plan job.
+const PLAN_POLL_PERIOD: Duration = Duration::from_millis(100);
+
+/// The fields of a plan job's answer the demo reads.
+#[derive(Debug, Deserialize)]
+struct PolledJob {
+    status: JobStatus,
+    #[serde(default)]
+    plan: Option<Plan>,
+}
+
 impl SimulatorProcess {
     /// Starts `binary` with the lab config at `config_path` and, if given, the simulator
     /// settings at `sim_config`: the vehicles hovering at `robots` (world frame, m), or with
@@ -561,13 +573,9 @@ impl Services {
             "samples": self.config.planner.samples,
             "seed": self.config.planner.seed,
         });
-        let planned = self.call("POST", "/api/v1/plans", Some(request)).await?;
-        let plan: Plan =
-            serde_json::from_value(planned["plan"].clone()).map_err(|e| DemoError::Call {
-                what: "POST /api/v1/plans".into(),
-                status: 201,
-                body: format!("plan does not parse: {e}"),
-            })?;
+        let queued = self.call("POST", "/api/v1/plans", Some(request)).await?;
+        let plan_id = queued["id"].as_str().unwrap_or_default().to_string();
+        let plan = self.wait_for_plan(&plan_id).await?;
         progress(&format!(
             "planned `{}` ({} waypoints, {} poses, {} metric): total robot path {:.2} m, largest \
              robot step {:.3} m, min cone margin {:.3}, lowest natural frequency {:.3} Hz",
@@ -580,8 +588,35 @@ impl Services {
             plan.totals.min_cone_margin,
             plan.totals.min_natural_frequency_hz
         ));
-        let plan_id = planned["id"].as_str().unwrap_or_default().to_string();
         Ok((plan_id, plan))
+    }
+
+    /// Polls the plan job `plan_id` until it is final: its plan when `done`, its answer as the
+    /// error otherwise.
+    async fn wait_for_plan(&self, plan_id: &str) -> Result<Plan, DemoError> {
+        let path = format!("/api/v1/plans/{plan_id}");
+        loop {
+            let answer = self.call("GET", &path, None).await?;
+            let job: PolledJob =
+                serde_json::from_value(answer.clone()).map_err(|e| DemoError::Call {
+                    what: format!("GET {path}"),
+                    status: 200,
+                    body: format!("plan job does not parse: {e}"),
+                })?;
+            match (job.status, job.plan) {
+                (JobStatus::Done, Some(plan)) => return Ok(plan),
+                (JobStatus::Queued | JobStatus::Running, _) => {
+                    tokio::time::sleep(PLAN_POLL_PERIOD).await;
+                }
+                _ => {
+                    return Err(DemoError::Call {
+                        what: format!("plan job {plan_id}"),
+                        status: 200,
+                        body: answer.to_string(),
+                    });
+                }
+            }
+        }
     }
 
     /// Waits until every vehicle's link is up and motion capture sees the payload.

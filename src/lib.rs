@@ -22,7 +22,8 @@
 //! | [`cli`] | parsing of command-line point lists |
 //! | [`link`] | MAVLink 2 codec (bytes in, bytes out, signing), command frames, transports (UDP, in-memory), PX4 mode encoding and tlogs |
 //! | [`gateway`] | vehicle registry, commands with acknowledgement, motion capture, the mission executor, the ground station core and its UDP runner |
-//! | [`store`] | SQLite persistence of trajectories, plans and missions (WAL, synchronous FULL) |
+//! | [`jobs`] | plans as jobs: the state machine of a planning job (queued, running, done, failed, cancelled) and its typed error |
+//! | [`store`] | SQLite persistence of trajectories, plan jobs, plans and missions (WAL, synchronous FULL) |
 //! | [`api`] | the operator HTTP + websocket API (axum), OpenAPI document, dashboard |
 //! | [`demo`] | `skyhook demo`: simulator process + gateway + API, flies an example, prints Table 1 |
 //! | [`lockstep`] | the ground station and the simulator in one process on one virtual clock, over in-memory MAVLink |
@@ -34,6 +35,7 @@ pub mod api;
 pub mod control;
 pub mod demo;
 pub mod gateway;
+pub mod jobs;
 pub mod lockstep;
 pub mod mechanics;
 pub mod planning;

@@ -269,6 +269,32 @@ impl skyhook::report::Progress for Bar {
     }
 }
 
+/// Plans with a progress bar on stderr when stderr is a terminal (poses screened, then the
+/// search), silently otherwise.
+fn plan_with_bar(
+    config: &skyhook::config::Config,
+    trajectory: &Trajectory,
+    options: &PlanOptions,
+) -> Result<planning::Plan> {
+    use std::io::IsTerminal;
+    let planner = planning::Planner::new(config);
+    let never = std::sync::atomic::AtomicBool::new(false);
+    if !std::io::stderr().is_terminal() {
+        return Ok(planner.plan(trajectory, options)?);
+    }
+    const STEPS: u64 = 1000;
+    let bar = indicatif::ProgressBar::new(STEPS);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {percent}% planned")
+            .context("progress bar template")?
+            .progress_chars("=> "),
+    );
+    let mut progress = |fraction: f64| bar.set_position((fraction * STEPS as f64).round() as u64);
+    let planned = planner.plan_with(trajectory, options, &mut progress, &never);
+    bar.finish_and_clear();
+    Ok(planned?)
+}
+
 /// `skyhook report`: see [`skyhook::report`].
 fn report(args: ReportArgs) -> Result<()> {
     let config = load_config(&args.config)?;
@@ -433,7 +459,7 @@ fn run(cli: Cli) -> Result<()> {
                 options.samples = usize::try_from(n).context("argument `--samples`")?;
             }
             options.seed = seed.unwrap_or(options.seed);
-            print_json(&planning::plan(&config, &trajectory, &options)?)
+            print_json(&plan_with_bar(&config, &trajectory, &options)?)
         }
         Command::Serve {
             config,

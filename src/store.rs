@@ -6,7 +6,7 @@
 //! - Every blocking SQLite call runs on tokio's blocking pool ([`tokio::task::spawn_blocking`]),
 //!   never on the async runtime's threads; the connection is shared behind a mutex (SQLite has
 //!   one writer anyway, and each call is short).
-//! - Rows keep the documents as JSON text (`body` / `status` columns) next to the few columns
+//! - Rows keep the documents as JSON text (`body` / `status` / `state` columns) next to the few columns
 //!   queries need (a mission's `final` flag is [`MissionPhase::is_final`] at write time); ids are ULIDs with a kind prefix (`trj_`, `pln_`, `msn_`): unique, unguessable
 //!   enough to not collide, and sorted by creation time.
 //! - [`Store::open`] marks every mission that was not in a final phase as
@@ -18,10 +18,16 @@
 //!   counts the tlog's write errors; its plans are the densified ones (a pose knows its
 //!   trajectory waypoint). [`Store::open`] migrates a version-1 file in one transaction
 //!   ([`migrate_v1_plan`], [`migrate_v1_status`]): the text it cannot type is kept word for
-//!   word as `legacy` reasons and events.
+//!   word as `legacy` reasons and events. 3 adds plan jobs (`plan_jobs`: [`JobRecord`], the
+//!   [`JobState`] of each `POST /api/v1/plans`; a done job's plan is the `plans` row with the
+//!   job's id); [`Store::open`] migrates a version-2 file by making every stored plan a `done`
+//!   job with the request its plan records.
+//! - [`Store::open`] also fails every job that was `queued` or `running` with the reason
+//!   `interrupted` ([`JobError::interrupted`]): the process stopped before it finished.
 
 use crate::gateway::mission::{MissionEvent, MissionPhase, MissionStatus, Telemetry};
 use crate::gateway::outcome::{EventKind, HoldReason};
+use crate::jobs::{JobError, JobRequest, JobState, JobStatus};
 use crate::planning::{Metric, Plan, Selection, Trajectory};
 use rusqlite::{Connection, OptionalExtension, params};
 use schemars::JsonSchema;
@@ -35,7 +41,7 @@ use tokio::sync::watch;
 pub const DATABASE_FILE: &str = "skyhook.db";
 
 /// Schema version written to `PRAGMA user_version` (see the module documentation).
-const SCHEMA_VERSION: i64 = 2;
+const SCHEMA_VERSION: i64 = 3;
 
 /// Gateway time between two progress writes of the same mission and phase (s).
 const PROGRESS_WRITE_PERIOD_S: f64 = 1.0;
@@ -62,6 +68,16 @@ CREATE TABLE IF NOT EXISTS missions (
     phase       TEXT NOT NULL,
     final       INTEGER NOT NULL,
     status      TEXT NOT NULL
+);
+CREATE TABLE IF NOT EXISTS plan_jobs (
+    id              TEXT PRIMARY KEY,
+    trajectory_id   TEXT NOT NULL REFERENCES trajectories(id),
+    created_ms      INTEGER NOT NULL,
+    updated_ms      INTEGER NOT NULL,
+    status          TEXT NOT NULL,
+    final           INTEGER NOT NULL,
+    request         TEXT NOT NULL,
+    state           TEXT NOT NULL
 );
 ";
 
@@ -90,7 +106,7 @@ pub enum StoreError {
     /// A stored document no longer parses.
     #[error("stored {kind} `{id}` is corrupt: {source}")]
     Corrupt {
-        /// `trajectory`, `plan` or `mission`.
+        /// `trajectory`, `plan`, `plan job` or `mission`.
         kind: &'static str,
         /// Its id.
         id: String,
@@ -100,7 +116,7 @@ pub enum StoreError {
     /// A document could not be serialized (a bug, not bad input).
     #[error("cannot serialize a {kind}: {source}")]
     Serialize {
-        /// `trajectory`, `plan` or `mission`.
+        /// `trajectory`, `plan`, `plan job` or `mission`.
         kind: &'static str,
         /// The serializer's error.
         source: serde_json::Error,
@@ -224,6 +240,23 @@ pub struct PlanSummary {
     pub min_cone_margin: f64,
 }
 
+/// A stored plan job: what it plans, with which options, and where it is.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JobRecord {
+    /// Its id (`pln_...`), also the id of its plan once done.
+    pub id: String,
+    /// The trajectory it plans.
+    pub trajectory_id: String,
+    /// When it was submitted (RFC 3339, UTC).
+    pub created_at: String,
+    /// When its state was last recorded (RFC 3339, UTC).
+    pub updated_at: String,
+    /// Its options.
+    pub request: JobRequest,
+    /// Its state.
+    pub state: JobState,
+}
+
 /// A stored mission with its last recorded state.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MissionRecord {
@@ -249,6 +282,7 @@ struct Inner {
     conn: Mutex<Connection>,
     path: PathBuf,
     interrupted: Vec<String>,
+    interrupted_jobs: Vec<String>,
 }
 
 impl std::fmt::Debug for Store {
@@ -312,11 +346,16 @@ impl Store {
         if !interrupted.is_empty() {
             tracing::warn!(missions = ?interrupted, "marked missions interrupted by the last stop");
         }
+        let interrupted_jobs = fail_interrupted_jobs(&mut conn, now_unix_ms)?;
+        if !interrupted_jobs.is_empty() {
+            tracing::warn!(jobs = ?interrupted_jobs, "failed plan jobs interrupted by the last stop");
+        }
         Ok(Store {
             inner: Arc::new(Inner {
                 conn: Mutex::new(conn),
                 path,
                 interrupted,
+                interrupted_jobs,
             }),
         })
     }
@@ -329,6 +368,11 @@ impl Store {
     /// The missions [`Store::open`] found flying and marked interrupted.
     pub fn interrupted_at_open(&self) -> &[String] {
         &self.inner.interrupted
+    }
+
+    /// The plan jobs [`Store::open`] found queued or running and failed as `interrupted`.
+    pub fn jobs_interrupted_at_open(&self) -> &[String] {
+        &self.inner.interrupted_jobs
     }
 
     /// Runs `f` with the connection on the blocking pool.
@@ -486,17 +530,103 @@ impl Store {
             for row in rows {
                 let (id, trajectory_id, created, body) = row?;
                 let plan: Plan = from_json("plan", &id, &body)?;
-                out.push(PlanSummary {
+                out.push(plan_summary(id, trajectory_id, created, &plan));
+            }
+            Ok(out)
+        })
+        .await
+    }
+
+    /// Stores a new `queued` plan job of trajectory `trajectory_id` under a new id.
+    pub async fn insert_job(
+        &self,
+        trajectory_id: String,
+        request: JobRequest,
+        unix_ms: u64,
+    ) -> Result<JobRecord, StoreError> {
+        self.call(move |c| {
+            let id = new_id(IdKind::Plan, unix_ms)?;
+            let state = JobState::Queued;
+            c.execute(
+                "INSERT INTO plan_jobs (id, trajectory_id, created_ms, updated_ms, status, final, \
+                 request, state) VALUES (?1, ?2, ?3, ?3, ?4, 0, ?5, ?6)",
+                params![
                     id,
                     trajectory_id,
-                    created_at: rfc3339(ms(created)),
-                    metric: plan.metric,
-                    samples_per_waypoint: plan.samples_per_waypoint,
-                    seed: plan.seed,
-                    waypoints: plan.waypoints.len(),
-                    total_path_length: plan.totals.total_path_length,
-                    min_cone_margin: plan.totals.min_cone_margin,
-                });
+                    sql_ms(unix_ms),
+                    state.status().name(),
+                    to_json("plan job", &request)?,
+                    to_json("plan job", &state)?
+                ],
+            )?;
+            Ok(JobRecord {
+                id,
+                trajectory_id,
+                created_at: rfc3339(unix_ms),
+                updated_at: rfc3339(unix_ms),
+                request,
+                state,
+            })
+        })
+        .await
+    }
+
+    /// Records `state` for job `id`, with its `plan` (stored under the job's id) when `done`, in
+    /// one transaction. A job already in a final state takes no update (a late step cannot undo
+    /// `cancelled`). Returns whether the job was changed (false for unknown ids and final jobs).
+    pub async fn update_job(
+        &self,
+        id: &str,
+        state: JobState,
+        plan: Option<Plan>,
+        unix_ms: u64,
+    ) -> Result<bool, StoreError> {
+        let id = id.to_string();
+        self.call(move |c| {
+            let tx = c.transaction()?;
+            if !update_job(&tx, &id, &state, unix_ms)? {
+                return Ok(false);
+            }
+            if let Some(plan) = plan {
+                tx.execute(
+                    "INSERT INTO plans (id, trajectory_id, created_ms, body) \
+                     SELECT id, trajectory_id, ?2, ?3 FROM plan_jobs WHERE id = ?1",
+                    params![id, sql_ms(unix_ms), to_json("plan", &plan)?],
+                )?;
+            }
+            tx.commit()?;
+            Ok(true)
+        })
+        .await
+    }
+
+    /// The plan job `id`, if stored.
+    pub async fn job(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
+        let id = id.to_string();
+        self.call(move |c| {
+            let mut stmt = c.prepare(&format!("{JOB_SELECT} WHERE j.id = ?1"))?;
+            let mut rows = stmt.query_map([&id], job_row)?;
+            rows.next()
+                .transpose()?
+                .map(|row| parse_job(row).map(|(job, _)| job))
+                .transpose()
+        })
+        .await
+    }
+
+    /// The stored plan jobs, newest first, each with the summary of its plan once done.
+    pub async fn jobs(
+        &self,
+        page: Page,
+    ) -> Result<Vec<(JobRecord, Option<PlanSummary>)>, StoreError> {
+        self.call(move |c| {
+            let mut stmt = c.prepare(&format!(
+                "{JOB_SELECT} ORDER BY j.created_ms DESC, j.id DESC LIMIT ?1 OFFSET ?2"
+            ))?;
+            let rows = stmt.query_map(params![page.limit, page.offset], job_row)?;
+            let mut out = Vec::new();
+            for row in rows {
+                out.push(parse_job(row?)?);
             }
             Ok(out)
         })
@@ -699,8 +829,141 @@ fn update_mission(
     Ok(changed > 0)
 }
 
+/// The columns [`job_row`] reads: the job's and its plan's body (NULL unless done).
+const JOB_SELECT: &str = "SELECT j.id, j.trajectory_id, j.created_ms, j.updated_ms, j.request, \
+     j.state, p.body FROM plan_jobs j LEFT JOIN plans p ON p.id = j.id";
+
+type JobRow = (String, String, i64, i64, String, String, Option<String>);
+
+fn job_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<JobRow> {
+    Ok((
+        r.get(0)?,
+        r.get(1)?,
+        r.get(2)?,
+        r.get(3)?,
+        r.get(4)?,
+        r.get(5)?,
+        r.get(6)?,
+    ))
+}
+
+fn parse_job(
+    (id, trajectory_id, created, updated, request, state, plan): JobRow,
+) -> Result<(JobRecord, Option<PlanSummary>), StoreError> {
+    let summary = match plan {
+        Some(body) => {
+            let plan: Plan = from_json("plan", &id, &body)?;
+            Some(plan_summary(id.clone(), trajectory_id.clone(), created, &plan))
+        }
+        None => None,
+    };
+    let job = JobRecord {
+        request: from_json("plan job", &id, &request)?,
+        state: from_json("plan job", &id, &state)?,
+        id,
+        trajectory_id,
+        created_at: rfc3339(ms(created)),
+        updated_at: rfc3339(ms(updated)),
+    };
+    Ok((job, summary))
+}
+
+/// The list entry of `plan`, stored as `id` at `created_ms`.
+fn plan_summary(id: String, trajectory_id: String, created_ms: i64, plan: &Plan) -> PlanSummary {
+    PlanSummary {
+        id,
+        trajectory_id,
+        created_at: rfc3339(ms(created_ms)),
+        metric: plan.metric,
+        samples_per_waypoint: plan.samples_per_waypoint,
+        seed: plan.seed,
+        waypoints: plan.waypoints.len(),
+        total_path_length: plan.totals.total_path_length,
+        min_cone_margin: plan.totals.min_cone_margin,
+    }
+}
+
+/// Writes `state` of job `id` unless the stored job is final; returns whether it did.
+fn update_job(
+    c: &Connection,
+    id: &str,
+    state: &JobState,
+    unix_ms: u64,
+) -> Result<bool, StoreError> {
+    let status = state.status();
+    let changed = c.execute(
+        "UPDATE plan_jobs SET status = ?2, final = ?3, state = ?4, updated_ms = ?5 \
+         WHERE id = ?1 AND final = 0",
+        params![
+            id,
+            status.name(),
+            status.is_final(),
+            to_json("plan job", state)?,
+            sql_ms(unix_ms)
+        ],
+    )?;
+    Ok(changed > 0)
+}
+
+/// Schema 2 -> 3: every stored plan becomes a `done` job of its trajectory, created when the
+/// plan was, with the request its plan records (metric, samples per pose, seed).
+fn migrate_v2_jobs(tx: &Connection) -> Result<(), StoreError> {
+    let rows: Vec<(String, String, i64, String)> = {
+        let mut stmt = tx.prepare(
+            "SELECT id, trajectory_id, created_ms, body FROM plans \
+             WHERE id NOT IN (SELECT id FROM plan_jobs)",
+        )?;
+        stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)))?
+            .collect::<Result<_, _>>()?
+    };
+    for (id, trajectory_id, created, body) in rows {
+        let plan: Plan = from_json("plan", &id, &body)?;
+        let request = JobRequest {
+            metric: plan.metric,
+            samples: plan.samples_per_waypoint,
+            seed: plan.seed,
+        };
+        let state = JobState::Done;
+        tx.execute(
+            "INSERT INTO plan_jobs (id, trajectory_id, created_ms, updated_ms, status, final, \
+             request, state) VALUES (?1, ?2, ?3, ?3, ?4, 1, ?5, ?6)",
+            params![
+                id,
+                trajectory_id,
+                created,
+                state.status().name(),
+                to_json("plan job", &request)?,
+                to_json("plan job", &state)?
+            ],
+        )?;
+    }
+    Ok(())
+}
+
+/// Fails every job not in a final state as `interrupted`; returns their ids.
+fn fail_interrupted_jobs(c: &mut Connection, unix_ms: u64) -> Result<Vec<String>, StoreError> {
+    let tx = c.transaction()?;
+    let rows: Vec<(String, String)> = {
+        let mut stmt = tx.prepare("SELECT id, state FROM plan_jobs WHERE final = 0")?;
+        stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
+            .collect::<Result<_, _>>()?
+    };
+    let mut ids = Vec::with_capacity(rows.len());
+    for (id, text) in rows {
+        let mut state: JobState = from_json("plan job", &id, &text)?;
+        let status: JobStatus = state.status();
+        if state.fail(JobError::interrupted(status)).is_ok() {
+            update_job(&tx, &id, &state, unix_ms)?;
+            ids.push(id);
+        }
+    }
+    tx.commit()?;
+    Ok(ids)
+}
+
 /// Brings the database to [`SCHEMA_VERSION`] in one transaction: creates the tables of a new
-/// file, migrates the mission rows of a version-1 file, refuses a newer one.
+/// file, migrates the mission rows of a version-1 file and the plans of a version-1 or -2 file
+/// (to done jobs), refuses a newer one.
 fn migrate(c: &mut Connection) -> Result<(), StoreError> {
     let tx = c.transaction()?;
     let version: i64 = tx.query_row("PRAGMA user_version", [], |r| r.get(0))?;
@@ -714,6 +977,9 @@ fn migrate(c: &mut Connection) -> Result<(), StoreError> {
     if version == 1 {
         migrate_rows(&tx, "plans", "body", "plan", migrate_v1_plan)?;
         migrate_rows(&tx, "missions", "status", "mission", migrate_v1_status)?;
+    }
+    if version < 3 {
+        migrate_v2_jobs(&tx)?;
     }
     tx.pragma_update(None, "user_version", SCHEMA_VERSION)?;
     tx.commit()?;

@@ -156,6 +156,8 @@ fn other_fields_are_checked_too() {
         ("[api]\nidle_timeout_s = nan\n", "api.idle_timeout_s"),
         ("[api]\nbody_timeout_s = 1e9\n", "api.body_timeout_s"),
         ("[api]\nmax_connections = 0\n", "api.max_connections"),
+        ("[api]\nmax_queued_plans = 0\n", "api.max_queued_plans"),
+        ("[api]\nmax_queued_plans = 1001\n", "api.max_queued_plans"),
     ];
     for (toml, field) in cases {
         let e = rejected(toml);

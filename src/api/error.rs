@@ -3,8 +3,8 @@
 //! with an incident number that the answer repeats).
 
 use crate::gateway::mission::MissionError;
-use crate::mechanics::ViolationKind;
-use crate::planning::{PlanError, PoseRef, Rejections, TrajectoryError};
+pub use crate::jobs::InfeasibleDetails;
+use crate::planning::{PlanError, TrajectoryError};
 use crate::solve::SolveError;
 use crate::store::StoreError;
 use axum::Json;
@@ -39,6 +39,9 @@ pub enum ErrorCode {
     Infeasible,
     /// 426: the telemetry endpoint was called without a websocket upgrade.
     UpgradeRequired,
+    /// 429: `api.max_queued_plans` plans are already waiting; `Retry-After` says when to try
+    /// again (s).
+    TooManyRequests,
     /// 500: a fault on the server (details in its log).
     Internal,
     /// 503: the gateway is not running, or too many telemetry clients.
@@ -47,7 +50,7 @@ pub enum ErrorCode {
 
 impl ErrorCode {
     /// Every code, in the order of their statuses.
-    pub const ALL: [ErrorCode; 12] = [
+    pub const ALL: [ErrorCode; 13] = [
         ErrorCode::BadRequest,
         ErrorCode::Unauthorized,
         ErrorCode::NotFound,
@@ -58,6 +61,7 @@ impl ErrorCode {
         ErrorCode::Invalid,
         ErrorCode::Infeasible,
         ErrorCode::UpgradeRequired,
+        ErrorCode::TooManyRequests,
         ErrorCode::Internal,
         ErrorCode::Unavailable,
     ];
@@ -74,6 +78,7 @@ impl ErrorCode {
             ErrorCode::UnsupportedMediaType => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             ErrorCode::Invalid | ErrorCode::Infeasible => StatusCode::UNPROCESSABLE_ENTITY,
             ErrorCode::UpgradeRequired => StatusCode::UPGRADE_REQUIRED,
+            ErrorCode::TooManyRequests => StatusCode::TOO_MANY_REQUESTS,
             ErrorCode::Internal => StatusCode::INTERNAL_SERVER_ERROR,
             ErrorCode::Unavailable => StatusCode::SERVICE_UNAVAILABLE,
         }
@@ -86,52 +91,6 @@ impl std::fmt::Display for ErrorCode {
     }
 }
 
-/// The details of an `infeasible` answer: where the planner gave up and why.
-#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
-pub struct InfeasibleDetails {
-    /// The trajectory waypoint to change: the pose's own, or the one ending the segment of a
-    /// pose inserted between two (0-based).
-    pub waypoint: usize,
-    /// The pose's index in the densified trajectory (0-based).
-    pub pose: usize,
-    /// The pose's parameter along the trajectory (waypoint index + fraction of the segment).
-    pub trajectory_s: f64,
-    /// Samples drawn there.
-    pub samples: usize,
-    /// Samples feasible at the pose itself, when none was within `planner.max_robot_step_m`
-    /// of the previous pose's configurations.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub feasible: Option<usize>,
-    /// The robot step bound that no feasible sample met (m), with `feasible`.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub max_robot_step_m: Option<f64>,
-    /// The constraint that rejected the most samples (`robot_step` with `feasible`).
-    pub dominant: ViolationKind,
-    /// Samples rejected per violated constraint.
-    pub rejected: Rejections,
-}
-
-impl InfeasibleDetails {
-    /// The details of no feasible sample at `pose` out of `samples`.
-    fn at(
-        pose: &PoseRef,
-        samples: usize,
-        dominant: ViolationKind,
-        rejected: Rejections,
-    ) -> InfeasibleDetails {
-        InfeasibleDetails {
-            waypoint: pose.waypoint(),
-            pose: pose.index,
-            trajectory_s: pose.trajectory_s,
-            samples,
-            feasible: None,
-            max_robot_step_m: None,
-            dominant,
-            rejected,
-        }
-    }
-}
-
 /// An API failure: HTTP status (from its code), code, message, and the offending field when
 /// there is one.
 #[derive(Debug, Clone, PartialEq)]
@@ -141,6 +100,7 @@ pub struct ApiError {
     field: Option<String>,
     details: Option<Box<InfeasibleDetails>>,
     www_authenticate: Option<&'static str>,
+    retry_after_s: Option<u32>,
 }
 
 /// The body of every error answer: `{"error": {...}}`.
@@ -175,6 +135,7 @@ impl ApiError {
             field: None,
             details: None,
             www_authenticate: None,
+            retry_after_s: None,
         }
     }
 
@@ -216,6 +177,13 @@ impl ApiError {
     /// 422 `invalid` about `field`.
     pub fn invalid(field: impl Into<String>, message: impl Into<String>) -> ApiError {
         ApiError::new(ErrorCode::Invalid, message).with_field(field)
+    }
+
+    /// 429 `too_many_requests`, with `Retry-After: retry_after_s`.
+    pub fn too_many_requests(message: impl Into<String>, retry_after_s: u32) -> ApiError {
+        let mut e = ApiError::new(ErrorCode::TooManyRequests, message);
+        e.retry_after_s = Some(retry_after_s);
+        e
     }
 
     /// 503 `unavailable`.
@@ -293,6 +261,11 @@ impl IntoResponse for ApiError {
                 HeaderValue::from_static(challenge),
             );
         }
+        if let Some(s) = self.retry_after_s {
+            response
+                .headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from(s));
+        }
         response
     }
 }
@@ -318,41 +291,20 @@ impl From<SolveError> for ApiError {
 impl From<PlanError> for ApiError {
     fn from(e: PlanError) -> ApiError {
         let message = e.to_string();
+        if let Some(details) = InfeasibleDetails::of(&e) {
+            return ApiError::new(ErrorCode::Infeasible, message)
+                .with_field(details.field())
+                .with_details(details);
+        }
         match e {
             PlanError::Trajectory(t) => t.into(),
             PlanError::Options { field, reason } => ApiError::invalid(field, reason),
-            PlanError::NoFeasibleSample {
-                pose,
-                samples,
-                rejected,
-                dominant,
-            } => infeasible(
-                message,
-                InfeasibleDetails::at(&pose, samples, dominant, *rejected),
-            ),
-            PlanError::NoCandidateWithinStep {
-                pose,
-                samples,
-                feasible,
-                max_robot_step_m,
-                rejected,
-            } => infeasible(
-                message,
-                InfeasibleDetails {
-                    feasible: Some(feasible),
-                    max_robot_step_m: Some(max_robot_step_m),
-                    ..InfeasibleDetails::at(&pose, samples, ViolationKind::RobotStep, *rejected)
-                },
-            ),
+            PlanError::Cancelled { .. } => ApiError::conflict(message),
+            PlanError::NoFeasibleSample { .. } | PlanError::NoCandidateWithinStep { .. } => {
+                ApiError::internal(message)
+            }
         }
     }
-}
-
-/// 422 `infeasible` about the trajectory waypoint of `details`.
-fn infeasible(message: String, details: InfeasibleDetails) -> ApiError {
-    ApiError::new(ErrorCode::Infeasible, message)
-        .with_field(format!("waypoints[{}]", details.waypoint))
-        .with_details(details)
 }
 
 impl From<MissionError> for ApiError {
@@ -396,6 +348,7 @@ mod tests {
             ("invalid", 422),
             ("infeasible", 422),
             ("upgrade_required", 426),
+            ("too_many_requests", 429),
             ("internal", 500),
             ("unavailable", 503),
         ];

@@ -11,7 +11,8 @@
 //! Errors are one [`ApiError`] type answering `{"error": {"code", "message", "field"}}`;
 //! authentication is [`auth`]; the telemetry websocket is [`ws`]. Blocking work (SQLite, the
 //! planner, the direct SOCP) runs off the async threads; the planner runs on its own thread pool
-//! with one core left free, one plan at a time, so planning never starves the control loop.
+//! with one core left free, one planner step at a time, so planning never starves the control
+//! loop. Plans are [`jobs`]: queued, run in turns, cancelled, recorded.
 //!
 //! ```no_run
 //! # async fn demo(control: std::sync::Arc<dyn skyhook::gateway::mission::MissionControl>)
@@ -26,6 +27,7 @@ pub mod auth;
 pub mod error;
 pub mod extract;
 pub mod http;
+pub mod jobs;
 pub mod openapi;
 pub mod routes;
 pub mod ws;
@@ -37,7 +39,7 @@ use crate::config::Config;
 use crate::gateway::clock::{Clock, WallClock};
 use crate::gateway::mission::MissionControl;
 use crate::mechanics::Payload;
-use crate::planning::{Plan, PlanOptions, Planner, Trajectory};
+use crate::planning::Planner;
 use crate::store::{Store, StoreError};
 use axum::Router;
 use axum::body::Bytes;
@@ -52,7 +54,7 @@ use std::io;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use tokio::net::TcpListener;
-use tokio::sync::{Semaphore, oneshot};
+use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 use tower_http::catch_panic::CatchPanicLayer;
 use tower_http::trace::TraceLayer;
@@ -103,7 +105,7 @@ struct Shared {
     planner: Planner,
     payload: Payload,
     planning_pool: rayon::ThreadPool,
-    planning_permit: Semaphore,
+    jobs: jobs::Jobs,
     hub: ws::Hub,
     openapi: Bytes,
 }
@@ -143,6 +145,7 @@ impl AppState {
             .build()
             .map_err(|e| RunError::Threads(e.to_string()))?;
         let openapi = Bytes::from(openapi::document(&config)?.to_string());
+        let jobs = jobs::Jobs::new(config.api.max_queued_plans);
         Ok(AppState {
             inner: Arc::new(Shared {
                 planner: Planner::new(&config),
@@ -153,7 +156,7 @@ impl AppState {
                 auth,
                 clock,
                 planning_pool,
-                planning_permit: Semaphore::new(1),
+                jobs,
                 hub: ws::Hub::new(),
                 openapi,
             }),
@@ -209,28 +212,9 @@ impl AppState {
         self.inner.openapi.clone()
     }
 
-    /// Plans on the planning pool, one plan at a time, off the async threads.
-    pub async fn plan(
-        &self,
-        trajectory: Trajectory,
-        options: PlanOptions,
-    ) -> Result<Plan, ApiError> {
-        let _permit = self
-            .inner
-            .planning_permit
-            .acquire()
-            .await
-            .map_err(ApiError::internal)?;
-        let state = self.clone();
-        let planned = tokio::task::spawn_blocking(move || {
-            let shared = &state.inner;
-            shared
-                .planning_pool
-                .install(|| shared.planner.plan(&trajectory, &options))
-        })
-        .await
-        .map_err(ApiError::internal)?;
-        Ok(planned?)
+    /// The plan jobs queued or running.
+    pub fn jobs(&self) -> &jobs::Jobs {
+        &self.inner.jobs
     }
 
     /// Spawns the task that records the gateway's missions in the store until [`Self::stop`].

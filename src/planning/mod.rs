@@ -39,7 +39,7 @@ pub use landing::{
 };
 pub use plan::{Metric, Plan, PlanTotals, PlannedWaypoint, Rejections, Selection};
 pub use planner::{
-    MAX_SAMPLES, MAX_TOTAL_SAMPLES, PlanError, PlanOptions, Planner, PoseRef,
+    MAX_SAMPLES, MAX_TOTAL_SAMPLES, PlanError, PlanOptions, PlanRun, Planner, PoseRef, Step,
     configuration_distance, plan, sample_params,
 };
 pub use trajectory::{

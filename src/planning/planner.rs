@@ -55,6 +55,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use std::fmt;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 #[cfg(doc)]
 use crate::mechanics::feasibility::{check_configuration, check_vehicle};
@@ -66,8 +67,11 @@ pub const MAX_SAMPLES: usize = 100_000;
 /// request can ask for (about a second per 10^6 samples on one core).
 pub const MAX_TOTAL_SAMPLES: usize = 20_000_000;
 
-/// Samples checked per parallel task.
+/// Samples checked per parallel task (a cancelled plan stops between these batches).
 const CHUNK: usize = 256;
+
+/// The share of a plan's progress that screening the poses takes (the rest is the search).
+const SCREENING_SHARE: f64 = 0.9;
 
 /// How to plan.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -195,6 +199,12 @@ pub enum PlanError {
         /// error stays small).
         rejected: Box<Rejections>,
     },
+    /// The plan was cancelled (its `cancel` flag set) before it finished.
+    #[error("cancelled before planned pose {pose} was screened")]
+    Cancelled {
+        /// The pose being screened, or the number of poses once all were (the search).
+        pose: usize,
+    },
 }
 
 fn no_feasible_message(
@@ -236,6 +246,46 @@ struct Screened {
     rejected: Rejections,
 }
 
+/// A plan in progress ([`Planner::start`], then [`Planner::step`] until [`Step::Done`]): the
+/// densified poses and the candidates of those screened so far.
+#[derive(Debug)]
+pub struct PlanRun {
+    options: PlanOptions,
+    trajectory_waypoints: usize,
+    poses: Vec<DensePose>,
+    layers: Vec<Screened>,
+}
+
+impl PlanRun {
+    /// The poses to plan (the trajectory's waypoints and those inserted between them).
+    pub fn poses(&self) -> usize {
+        self.poses.len()
+    }
+
+    /// The poses screened so far.
+    pub fn screened(&self) -> usize {
+        self.layers.len()
+    }
+
+    /// The fraction of the work done (0..1): the share of screening times the fraction of
+    /// poses screened; the search that follows is the rest, up to 1 when the plan is made.
+    pub fn progress(&self) -> f64 {
+        SCREENING_SHARE * self.layers.len() as f64 / self.poses.len().max(1) as f64
+    }
+}
+
+/// What one [`Planner::step`] did.
+#[derive(Debug)]
+pub enum Step {
+    /// A pose was screened; the run's progress is now `progress` (0..1).
+    Screened {
+        /// The fraction of the work done.
+        progress: f64,
+    },
+    /// Every pose was screened and the plan is made.
+    Done(Plan),
+}
+
 impl Planner {
     /// A planner for a validated configuration.
     pub fn new(config: &Config) -> Planner {
@@ -257,29 +307,95 @@ impl Planner {
     /// sample, or without one within the step bound, are errors; the plan is deterministic
     /// for given inputs.
     pub fn plan(&self, trajectory: &Trajectory, options: &PlanOptions) -> Result<Plan, PlanError> {
+        self.plan_with(trajectory, options, &mut |_| {}, &AtomicBool::new(false))
+    }
+
+    /// [`Planner::plan`] reporting its progress to `progress` (the fraction done, 0..=1, after
+    /// every screened pose and after the search; see [`PlanRun::progress`]) and stopping with
+    /// [`PlanError::Cancelled`] once `cancel` is set (checked between poses and between sample
+    /// batches). The same plan as [`Planner::plan`] when not cancelled.
+    pub fn plan_with(
+        &self,
+        trajectory: &Trajectory,
+        options: &PlanOptions,
+        progress: &mut dyn FnMut(f64),
+        cancel: &AtomicBool,
+    ) -> Result<Plan, PlanError> {
+        let mut run = self.start(trajectory, options)?;
+        loop {
+            match self.step(&mut run, cancel)? {
+                Step::Screened { progress: p } => progress(p),
+                Step::Done(plan) => {
+                    progress(1.0);
+                    return Ok(plan);
+                }
+            }
+        }
+    }
+
+    /// Checks the input and densifies the trajectory: a plan ready to be run step by step
+    /// with [`Planner::step`] (fast: no sample is drawn yet). Bad input is an error here.
+    pub fn start(
+        &self,
+        trajectory: &Trajectory,
+        options: &PlanOptions,
+    ) -> Result<PlanRun, PlanError> {
         trajectory.validate(&self.config)?;
         check_sampling_box(&self.config.planner)?;
         let poses = densify(trajectory, &self.config)?;
         check_options(options, poses.len())?;
-        let mut layers = Vec::with_capacity(poses.len());
-        for (k, dense) in poses.iter().enumerate() {
-            let params = sample_params(&self.config.planner, options.seed, k, options.samples);
-            let screened = self.screen(&dense.pose.to_pose(), &params);
-            if screened.candidates.is_empty() {
-                let dominant = screened
-                    .rejected
-                    .dominant()
-                    .expect("samples >= 1 and none accepted, so some were rejected");
-                return Err(PlanError::NoFeasibleSample {
-                    pose: PoseRef::of(k, dense),
-                    samples: options.samples,
-                    rejected: Box::new(screened.rejected),
-                    dominant,
-                });
-            }
-            layers.push(screened);
+        Ok(PlanRun {
+            options: *options,
+            trajectory_waypoints: trajectory.waypoints.len(),
+            layers: Vec::with_capacity(poses.len()),
+            poses,
+        })
+    }
+
+    /// One step of `run`: screens its next pose, or, once every pose is screened, chooses the
+    /// configurations and reports the plan. A pose without a feasible sample, or a choice
+    /// without a path within the step bound, is an error; so is `cancel` set before or during
+    /// the step ([`PlanError::Cancelled`]). Steps of different runs may interleave (a plan's
+    /// result does not depend on it).
+    pub fn step(&self, run: &mut PlanRun, cancel: &AtomicBool) -> Result<Step, PlanError> {
+        let k = run.layers.len();
+        let cancelled = || PlanError::Cancelled { pose: k };
+        if cancel.load(Ordering::Relaxed) {
+            return Err(cancelled());
         }
-        let path = self.choose(&poses, &mut layers, options)?;
+        if k == run.poses.len() {
+            let layers = std::mem::take(&mut run.layers);
+            return self.finish(run, layers).map(Step::Done);
+        }
+        let dense = &run.poses[k];
+        let samples = run.options.samples;
+        let params = sample_params(&self.config.planner, run.options.seed, k, samples);
+        let screened = self.screen(&dense.pose.to_pose(), &params, cancel);
+        if cancel.load(Ordering::Relaxed) {
+            return Err(cancelled());
+        }
+        if screened.candidates.is_empty() {
+            let dominant = screened
+                .rejected
+                .dominant()
+                .expect("samples >= 1 and none accepted, so some were rejected");
+            return Err(PlanError::NoFeasibleSample {
+                pose: PoseRef::of(k, dense),
+                samples,
+                rejected: Box::new(screened.rejected),
+                dominant,
+            });
+        }
+        run.layers.push(screened);
+        Ok(Step::Screened {
+            progress: run.progress(),
+        })
+    }
+
+    /// The choice over the screened `layers` of `run` and the plan's report.
+    fn finish(&self, run: &PlanRun, mut layers: Vec<Screened>) -> Result<Plan, PlanError> {
+        let (poses, options) = (&run.poses, &run.options);
+        let path = self.choose(poses, &mut layers, options)?;
         let mut waypoints: Vec<PlannedWaypoint> = Vec::with_capacity(poses.len());
         let mut rejected_all = Rejections::default();
         for (k, (dense, layer)) in poses.iter().zip(&layers).enumerate() {
@@ -300,7 +416,7 @@ impl Planner {
             metric: options.metric,
             seed: options.seed,
             samples_per_waypoint: options.samples,
-            trajectory_waypoints: trajectory.waypoints.len(),
+            trajectory_waypoints: run.trajectory_waypoints,
             totals: totals(&waypoints, rejected_all),
             waypoints,
         })
@@ -308,11 +424,19 @@ impl Planner {
 
     /// Maps every sample through the inverse problem and keeps those in Q_M and stable,
     /// counting the rejections.
-    fn screen(&self, pose: &Pose, params: &[[f64; 3]]) -> Screened {
+    /// Once `cancel` is set, the batches not yet started are skipped (the result is then
+    /// incomplete and must be discarded).
+    fn screen(&self, pose: &Pose, params: &[[f64; 3]], cancel: &AtomicBool) -> Screened {
         let inverse = InverseAtPose::new(&self.payload, pose);
         let parts: Vec<Screened> = params
             .par_chunks(CHUNK)
-            .map(|chunk| self.screen_chunk(&inverse, pose, chunk))
+            .map(|chunk| {
+                if cancel.load(Ordering::Relaxed) {
+                    Screened::default()
+                } else {
+                    self.screen_chunk(&inverse, pose, chunk)
+                }
+            })
             .collect();
         let mut out = Screened {
             candidates: Vec::with_capacity(parts.iter().map(|p| p.candidates.len()).sum()),
@@ -657,6 +781,7 @@ mod tests {
                         planner.screen(
                             &p.pose.to_pose(),
                             &sample_params(&config.planner, seed, k, 2000),
+                            &AtomicBool::new(false),
                         )
                     })
                     .collect();

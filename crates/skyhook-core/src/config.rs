@@ -691,6 +691,10 @@ pub struct ApiConfig {
     /// backlog. Keep it below the process's open-file limit (`ulimit -n`).
     #[schemars(range(min = 1, max = MAX_API_CONNECTIONS))]
     pub max_connections: usize,
+    /// Most plan jobs waiting for their turn (`POST /api/v1/plans` beyond it answers 429 with
+    /// `Retry-After`); the running ones (at most two, taking turns pose by pose) do not count.
+    #[schemars(range(min = 1, max = MAX_QUEUED_PLANS))]
+    pub max_queued_plans: usize,
     /// Serve the read-only GET endpoints without a token to clients on loopback addresses
     /// (peer and `Host` both loopback). Mutating endpoints and the telemetry websocket always
     /// need the token. `skyhook demo` turns this on.
@@ -702,6 +706,9 @@ const MAX_API_TIMEOUT_S: f64 = 86_400.0;
 
 /// Most HTTP connections `api.max_connections` may allow at once.
 const MAX_API_CONNECTIONS: usize = 1_000_000;
+
+/// Largest `api.max_queued_plans` (each waiting plan holds its densified poses in memory).
+const MAX_QUEUED_PLANS: usize = 1000;
 
 impl Default for ApiConfig {
     fn default() -> Self {
@@ -717,6 +724,7 @@ impl Default for ApiConfig {
             idle_timeout_s: 60.0,
             body_timeout_s: 30.0,
             max_connections: 512,
+            max_queued_plans: 8,
             open_reads_on_loopback: false,
         }
     }
@@ -1300,6 +1308,12 @@ impl Config {
             (1..=MAX_API_CONNECTIONS).contains(&c.api.max_connections),
             "must be in 1..={MAX_API_CONNECTIONS}, got {}",
             c.api.max_connections
+        )?;
+        check!(
+            c.api.max_queued_plans,
+            (1..=MAX_QUEUED_PLANS).contains(&c.api.max_queued_plans),
+            "must be in 1..={MAX_QUEUED_PLANS}, got {}",
+            c.api.max_queued_plans
         )
     }
 }

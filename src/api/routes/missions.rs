@@ -39,7 +39,10 @@ pub const ROUTES: &[Route] = &[
         replies: &[
             created(schema::<MissionView>),
             error(404, "No plan with that plan_id"),
-            error(409, "Another mission is flying"),
+            error(
+                409,
+                "Another mission is flying, or the plan is not done (its status named)",
+            ),
             error(422, "The plan cannot be flown with this team"),
             error(503, "The gateway is not running"),
         ],
@@ -199,17 +202,14 @@ fn current(state: &AppState) -> Option<MissionStatus> {
     state.control().telemetry().mission.clone()
 }
 
-/// `POST /api/v1/missions`: records the mission, then asks the gateway to fly it; if the
+/// `POST /api/v1/missions`: takes the `done` plan job `plan_id` (409 naming the status of one
+/// that is not), records the mission, then asks the gateway to fly it; if the
 /// gateway refuses (busy 409, bad plan 422, not running 503), the record is removed again.
 pub async fn create(
     State(state): State<AppState>,
     ApiJson(req): ApiJson<MissionRequest>,
 ) -> Result<Created<MissionView>, ApiError> {
-    let plan = state
-        .store()
-        .plan(&req.plan_id)
-        .await?
-        .ok_or_else(|| ApiError::not_found("plan_id", format!("no plan `{}`", req.plan_id)))?;
+    let plan = super::plans::done_plan(&state, &req.plan_id, "plan_id").await?;
     // The previous mission's final state may not have reached the recorder yet (it skips
     // snapshots): record it before a new mission replaces it in the telemetry.
     if let Some(previous) = current(&state).filter(|m| m.phase.is_final()) {

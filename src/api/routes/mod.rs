@@ -66,26 +66,37 @@ impl PageQuery {
     }
 }
 
-/// A 201 answer with `Location: {collection}/{id}` and the stored object.
+/// A 201 (or 202) answer with `Location: {collection}/{id}` and the stored object.
 #[derive(Debug, Clone)]
 pub struct Created<T> {
+    status: StatusCode,
     location: String,
     body: T,
 }
 
 impl<T> Created<T> {
-    /// The object `body` stored as `id` in `collection` (a path such as `/api/v1/plans`).
+    /// 201: the object `body` stored as `id` in `collection` (a path such as `/api/v1/plans`).
     pub fn new(collection: &str, id: &str, body: T) -> Created<T> {
         Created {
+            status: StatusCode::CREATED,
             location: format!("{collection}/{id}"),
             body,
+        }
+    }
+
+    /// 202: the job `body` stored as `id` in `collection`, its work still to do (poll the
+    /// `Location`).
+    pub fn accepted(collection: &str, id: &str, body: T) -> Created<T> {
+        Created {
+            status: StatusCode::ACCEPTED,
+            ..Created::new(collection, id, body)
         }
     }
 }
 
 impl<T: Serialize> IntoResponse for Created<T> {
     fn into_response(self) -> Response {
-        let mut response = (StatusCode::CREATED, Json(self.body)).into_response();
+        let mut response = (self.status, Json(self.body)).into_response();
         if let Ok(v) = HeaderValue::from_str(&self.location) {
             response.headers_mut().insert(header::LOCATION, v);
         }
@@ -235,6 +246,15 @@ pub const fn created(schema: SchemaFn) -> Reply {
     Reply {
         status: 201,
         description: "Created (durably stored)",
+        content: Content::Json(schema),
+    }
+}
+
+/// 202 with the queued job, JSON built by `schema`.
+pub const fn accepted(schema: SchemaFn) -> Reply {
+    Reply {
+        status: 202,
+        description: "Accepted (the job is stored and queued; poll its Location)",
         content: Content::Json(schema),
     }
 }
