@@ -438,9 +438,11 @@ mod tests {
             interrupted.error().map(|e| e.code),
             Some(JobErrorCode::Interrupted)
         );
-        assert!(JobError::interrupted(JobStatus::Queued)
-            .message
-            .contains("while the plan was queued"));
+        assert!(
+            JobError::interrupted(JobStatus::Queued)
+                .message
+                .contains("while the plan was queued")
+        );
     }
 
     #[test]

@@ -853,7 +853,12 @@ fn parse_job(
     let summary = match plan {
         Some(body) => {
             let plan: Plan = from_json("plan", &id, &body)?;
-            Some(plan_summary(id.clone(), trajectory_id.clone(), created, &plan))
+            Some(plan_summary(
+                id.clone(),
+                trajectory_id.clone(),
+                created,
+                &plan,
+            ))
         }
         None => None,
     };

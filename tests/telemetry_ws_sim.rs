@@ -91,13 +91,18 @@ async fn telemetry_streams_while_the_team_flies() {
     // Plan the 120 deg turn (two waypoints, short) through the API.
     let example = http(addr, Method::GET, "/api/v1/examples/rotate120", None).await;
     let trajectory = http(addr, Method::POST, "/api/v1/trajectories", Some(example)).await;
-    let planned = http(
+    let queued = http(
         addr,
         Method::POST,
         "/api/v1/plans",
         Some(json!({"trajectory_id": trajectory["id"], "metric": "distance"})),
     )
     .await;
+    let id = queued["id"].as_str().unwrap();
+    let planned = support::http_poll_job(addr, id, support::is_final)
+        .await
+        .json;
+    assert_eq!(planned["status"], "done", "{planned}");
     let plan: skyhook::planning::Plan = serde_json::from_value(planned["plan"].clone()).unwrap();
 
     // The simulator in this process, hovering at the plan's start, over UDP in real time.

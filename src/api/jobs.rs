@@ -1,10 +1,13 @@
 //! Plans as jobs (issue 13 item 6): `POST /api/v1/plans` queues a job and answers at once; one
 //! runner task plans the jobs on the planning pool, pose by pose, and records them in the store.
 //!
-//! - **Turns**: at most [`RUNNING_PLANS`] jobs run at once, and they take turns one planner
-//!   step ([`Planner::step`]: one pose's samples, or the final search) at a time, so a long plan
-//!   no longer blocks a short one submitted after it; the pool still plans one step at a time
-//!   on its threads (one core left free for the control loop).
+//! - **Turns**: at most [`RUNNING_PLANS`] jobs run at once, taking turns one planner step
+//!   ([`Planner::step`]: one pose's samples, or the final search) at a time. The next step is
+//!   the running job's with the fewest samples screened (a job starts level with the least of
+//!   those already running), so running jobs share the pool equally by samples, and a short
+//!   plan submitted behind a long one finishes within about one of the long plan's steps
+//!   instead of after all of them. The pool still plans one step at a time on its threads (one
+//!   core left free for the control loop).
 //! - **Queue**: at most `api.max_queued_plans` jobs wait; one more is refused with 429 and
 //!   `Retry-After: `[`RETRY_AFTER_S`].
 //! - **Cancellation**: [`AppState::cancel_plan`] sets the job's flag; the planner checks it
@@ -17,6 +20,8 @@
 use super::AppState;
 use super::error::ApiError;
 use crate::jobs::{JobError, JobRequest, JobState};
+#[cfg(doc)]
+use crate::planning::Planner;
 use crate::planning::{Plan, PlanError, PlanOptions, PlanRun, Step, Trajectory};
 use crate::store::JobRecord;
 use std::collections::{HashMap, VecDeque};
@@ -44,8 +49,8 @@ struct Board {
     live: HashMap<String, Live>,
     /// Waiting jobs, oldest first.
     queued: VecDeque<String>,
-    /// Running jobs, the next to take a turn first.
-    running: VecDeque<String>,
+    /// Running jobs, oldest first.
+    running: Vec<String>,
     /// Queue places taken by submissions not yet stored.
     reserved: usize,
 }
@@ -56,6 +61,8 @@ struct Live {
     /// The planner's state; `None` while the runner has it for a step.
     run: Option<PlanRun>,
     cancel: Arc<AtomicBool>,
+    /// Samples its turns screened, counted from the level it started at.
+    work: u64,
 }
 
 /// A job's turn: its id, planner state and flag, taken out of the board for one step.
@@ -92,23 +99,36 @@ impl Jobs {
     }
 
     /// Promotes waiting jobs while fewer than [`RUNNING_PLANS`] run (returning those started,
-    /// to be recorded), and takes the turn of the next running job, if any.
+    /// to be recorded), and takes the turn of the running job with the least work, if any.
     fn next_turn(&self) -> (Vec<JobRecord>, Option<Turn>) {
-        let mut board = self.board();
+        let mut guard = self.board();
+        let board = &mut *guard;
         let mut started = Vec::new();
         while board.running.len() < RUNNING_PLANS {
             let Some(id) = board.queued.pop_front() else {
                 break;
             };
+            let level = board
+                .running
+                .iter()
+                .filter_map(|r| board.live.get(r).map(|l| l.work))
+                .min()
+                .unwrap_or(0);
             if let Some(live) = board.live.get_mut(&id)
                 && live.record.state.start().is_ok()
             {
+                live.work = level;
                 started.push(live.record.clone());
-                board.running.push_back(id);
+                board.running.push(id);
             }
         }
-        let turn = board.running.pop_front().and_then(|id| {
-            board.running.push_back(id.clone());
+        let next = board
+            .running
+            .iter()
+            .filter_map(|id| board.live.get(id).map(|l| (l.work, id)))
+            .min_by_key(|(work, _)| *work)
+            .map(|(_, id)| id.clone());
+        let turn = next.and_then(|id| {
             let live = board.live.get_mut(&id)?;
             Some(Turn {
                 run: live.run.take()?,
@@ -119,13 +139,14 @@ impl Jobs {
         (started, turn)
     }
 
-    /// Takes back `turn`'s planner state after a step that made `progress`; false if the job
-    /// left the board meanwhile (cancelled).
+    /// Takes back `turn`'s planner state after a step that made `progress`, counting its
+    /// samples as the job's work; false if the job left the board meanwhile (cancelled).
     fn resume(&self, turn: Turn, progress: f64) -> bool {
         let mut board = self.board();
         match board.live.get_mut(&turn.id) {
             Some(live) if !turn.cancel.load(Ordering::Relaxed) => {
                 let _ = live.record.state.advance(progress);
+                live.work += turn.run.samples() as u64;
                 live.run = Some(turn.run);
                 true
             }
@@ -190,6 +211,7 @@ impl AppState {
                 record: record.clone(),
                 run: Some(run),
                 cancel: Arc::new(AtomicBool::new(false)),
+                work: 0,
             },
         );
         drop(board);
@@ -299,9 +321,10 @@ impl AppState {
             Ok((run, result)) => Some((Turn { id, run, cancel }, result)),
             Err(e) => {
                 let error = ApiError::internal(format!("planning step panicked: {e}"));
-                let failed = self.inner.jobs.conclude(&id, |s| {
-                    s.fail(JobError::internal(error.message())).is_ok()
-                });
+                let failed = self
+                    .inner
+                    .jobs
+                    .conclude(&id, |s| s.fail(JobError::internal(error.message())).is_ok());
                 if let Some(record) = failed
                     && let Err(e) = self.record_final(&record, None).await
                 {

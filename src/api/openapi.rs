@@ -893,7 +893,9 @@ mod tests {
             create["requestBody"]["content"]["application/json"]["schema"]["$ref"],
             "#/components/schemas/PlanRequest"
         );
-        for status in ["201", "400", "401", "404", "413", "415", "422", "500"] {
+        for status in [
+            "202", "400", "401", "404", "413", "415", "422", "429", "500",
+        ] {
             assert!(create["responses"].get(status).is_some(), "{status}");
         }
         let health = operation(&doc, "/api/v1/health", "get");

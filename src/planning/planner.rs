@@ -262,6 +262,11 @@ impl PlanRun {
         self.poses.len()
     }
 
+    /// Samples drawn per pose (the work of one screening step).
+    pub fn samples(&self) -> usize {
+        self.options.samples
+    }
+
     /// The poses screened so far.
     pub fn screened(&self) -> usize {
         self.layers.len()

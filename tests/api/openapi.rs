@@ -172,7 +172,7 @@ async fn request_schemas_agree_with_the_server() {
     let plan =
         json!({"trajectory_id": a.json["id"], "metric": "frequency", "samples": 200, "seed": 3});
     validate(&schema("PlanRequest"), &plan).unwrap();
-    post(&app.router, "/api/v1/plans", &plan).await.expect(201);
+    post(&app.router, "/api/v1/plans", &plan).await.expect(202);
     // What the server refuses for its shape, the schema refuses too.
     for (name, bad) in [
         ("TrajectoryUpload", json!({"waypoints": [], "colour": 1})),
@@ -298,6 +298,10 @@ fn the_config_schemas_bounds_are_its_validations() {
         ("api", "max_connections", json!(1_000_000), true),
         ("api", "max_connections", json!(0), false),
         ("api", "max_connections", json!(1_000_001), false),
+        ("api", "max_queued_plans", json!(1), true),
+        ("api", "max_queued_plans", json!(1000), true),
+        ("api", "max_queued_plans", json!(0), false),
+        ("api", "max_queued_plans", json!(1001), false),
     ];
     for field in timeouts {
         cases.extend([

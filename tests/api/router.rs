@@ -19,10 +19,10 @@ async fn upload(app: &TestApp, name: &str) -> String {
     a.json["id"].as_str().unwrap().to_string()
 }
 
+/// Plans `trajectory_id` (300 samples, seed 1) as a job; its final answer.
 async fn make_plan(app: &TestApp, trajectory_id: &str) -> Answer {
-    post(
+    plan_job(
         &app.router,
-        "/api/v1/plans",
         &json!({"trajectory_id": trajectory_id, "metric": "distance", "samples": 300, "seed": 1}),
     )
     .await
@@ -329,36 +329,53 @@ async fn bad_queries_and_paths() {
 }
 
 #[tokio::test]
-async fn plans_create_get_list_and_errors() {
+async fn plans_are_jobs_polled_to_done_and_listed() {
     let app = app();
     let tid = upload(&app, "rotate120").await;
-    let a = make_plan(&app, &tid).await.expect(201);
+    let a = make_plan(&app, &tid).await.expect(200);
     let pid = a.json["id"].as_str().unwrap().to_string();
     assert!(pid.starts_with("pln_"));
     assert_eq!(a.json["trajectory_id"], tid);
+    assert_eq!(a.json["status"], "done", "{}", a.text);
+    assert_eq!(a.json["progress"], 1.0);
+    assert_eq!(a.json["error"], Value::Null);
+    assert_eq!(
+        (a.json["samples"].clone(), a.json["seed"].clone()),
+        (json!(300), json!(1))
+    );
     let plan = &a.json["plan"];
     // Two waypoints 120 deg apart, densified into 21 turns of at most 0.1 rad.
     assert_eq!(plan["trajectory_waypoints"], 2);
     assert_eq!(plan["waypoints"].as_array().unwrap().len(), 22);
     assert_eq!(plan["samples_per_waypoint"], 300);
     assert!(plan["totals"]["min_cone_margin"].as_f64().unwrap() >= 0.05);
-    let one = get(&app.router, &format!("/api/v1/plans/{pid}"))
-        .await
-        .expect(200);
-    assert_eq!(one.json, a.json);
+    // The same plan as the planner makes directly (the job's turns change nothing).
+    let direct = skyhook::planning::plan(
+        &test_config(),
+        &skyhook::planning::Trajectory::example("rotate120").unwrap(),
+        &skyhook::planning::PlanOptions {
+            metric: skyhook::planning::Metric::Distance,
+            samples: 300,
+            seed: 1,
+        },
+    )
+    .unwrap();
+    assert_eq!(plan, &serde_json::to_value(&direct).unwrap());
     let list = get(&app.router, "/api/v1/plans").await.expect(200);
-    assert_eq!(list.json["items"][0]["id"], pid);
-    assert_eq!(list.json["items"][0]["metric"], "distance");
+    let item = &list.json["items"][0];
+    assert_eq!(item["id"], pid);
+    assert_eq!(item["metric"], "distance");
+    assert_eq!(item["status"], "done");
+    assert_eq!(item["totals"]["waypoints"], 22);
     // Defaults from the config (planner.samples = 300 in the test config).
-    let d = post(
+    let d = plan_job(
         &app.router,
-        "/api/v1/plans",
         &json!({"trajectory_id": tid, "metric": "frequency"}),
     )
-    .await
-    .expect(201);
+    .await;
     assert_eq!(d.json["plan"]["samples_per_waypoint"], 300);
     assert_eq!(d.json["plan"]["metric"], "frequency");
+    assert_eq!(d.json["samples"], 300);
 
     let base = json!({"trajectory_id": tid, "metric": "distance"});
     for (patch, field) in [
@@ -392,10 +409,13 @@ async fn plans_create_get_list_and_errors() {
     get(&app.router, "/api/v1/plans/pln_nope")
         .await
         .expect_error(404, "not_found", Some("id"));
+    delete(&app.router, "/api/v1/plans/pln_nope")
+        .await
+        .expect_error(404, "not_found", Some("id"));
 }
 
 #[tokio::test]
-async fn an_infeasible_waypoint_is_a_422_naming_it_and_the_constraint() {
+async fn an_infeasible_waypoint_fails_the_job_naming_it_and_the_constraint() {
     let app = app();
     // Level at 2.6 m under the 2.75 m ceiling: the payload fits, robots on 1 m cables do not.
     let mut body = example_upload("line");
@@ -404,10 +424,19 @@ async fn an_infeasible_waypoint_is_a_422_naming_it_and_the_constraint() {
         .await
         .expect(201);
     let tid = a.json["id"].as_str().unwrap();
-    let e = make_plan(&app, tid)
-        .await
-        .expect_error(422, "infeasible", Some("waypoints[3]"));
-    let d = &e.json["error"]["details"];
+    // The job fails with the planner's typed answer (the error a synchronous 422 gave).
+    let e = make_plan(&app, tid).await.expect(200);
+    assert_eq!(e.json["status"], "failed", "{}", e.text);
+    assert!(e.json.get("plan").is_none(), "{}", e.text);
+    let error = &e.json["error"];
+    assert_eq!(error["code"], "infeasible", "{}", e.text);
+    assert_eq!(error["field"], "waypoints[3]");
+    let progress = e.json["progress"].as_f64().unwrap();
+    assert!(
+        progress > 0.0 && progress < 0.9,
+        "failed while screening: {progress}"
+    );
+    let d = &error["details"];
     // The first pose the ceiling excludes lies on the way up from waypoint 2 (densified), and
     // the error names waypoint 3, the end of that segment.
     assert_eq!(d["waypoint"], 3);
@@ -419,19 +448,23 @@ async fn an_infeasible_waypoint_is_a_422_naming_it_and_the_constraint() {
     assert_eq!(d["dominant"], "workspace");
     let by_workspace = d["rejected"]["workspace"].as_u64().unwrap();
     assert!(by_workspace > 150 && by_workspace <= 300, "{d}");
-    assert!(
-        e.json["error"]["message"]
-            .as_str()
-            .unwrap()
-            .contains("workspace")
-    );
+    assert!(error["message"].as_str().unwrap().contains("workspace"));
+    // A failed plan cannot be flown: 409 naming its status.
+    let m = post(
+        &app.router,
+        "/api/v1/missions",
+        &json!({"plan_id": e.json["id"]}),
+    )
+    .await
+    .expect_error(409, "conflict", Some("plan_id"));
+    assert!(m.text.contains("is failed"), "{}", m.text);
 }
 
 #[tokio::test]
 async fn missions_start_one_at_a_time_abort_and_record() {
     let app = app();
     let tid = upload(&app, "rotate120").await;
-    let pid = make_plan(&app, &tid).await.expect(201).json["id"]
+    let pid = make_plan(&app, &tid).await.expect(200).json["id"]
         .as_str()
         .unwrap()
         .to_string();
@@ -509,7 +542,7 @@ async fn missions_start_one_at_a_time_abort_and_record() {
 async fn mission_errors_from_the_gateway() {
     let app = app();
     let tid = upload(&app, "rotate120").await;
-    let pid = make_plan(&app, &tid).await.expect(201).json["id"]
+    let pid = make_plan(&app, &tid).await.expect(200).json["id"]
         .as_str()
         .unwrap()
         .to_string();

@@ -83,13 +83,11 @@ async fn start_mission(app: &TestApp) -> String {
     )
     .await
     .expect(201);
-    let p = post(
+    let p = plan_job(
         &app.router,
-        "/api/v1/plans",
         &json!({"trajectory_id": t.json["id"], "metric": "distance", "samples": 300, "seed": 1}),
     )
-    .await
-    .expect(201);
+    .await;
     let m = post(
         &app.router,
         "/api/v1/missions",

@@ -23,6 +23,7 @@ use skyhook::gateway::operator::{self, OperatorCommand, OperatorError};
 use skyhook::gateway::outcome::{EventKind, HoldReason};
 use skyhook::gateway::registry::{LinkState, VehicleState};
 use skyhook::gateway::track::VehicleSetpoint;
+use skyhook::jobs::JobStatus;
 use skyhook::link::px4::Px4Mode;
 use skyhook::mechanics::EulerPose;
 use skyhook::planning::Plan;
@@ -541,6 +542,60 @@ pub async fn post(router: &Router, uri: &str, body: &Value) -> Answer {
     send(router, json_request(Method::POST, uri, body)).await
 }
 
+/// `DELETE uri` with the token.
+pub async fn delete(router: &Router, uri: &str) -> Answer {
+    send(
+        router,
+        request(Method::DELETE, uri).body(Body::empty()).unwrap(),
+    )
+    .await
+}
+
+/// Polls between two GETs of a plan job (the job runs on the planning pool in real time).
+pub const JOB_POLL: Duration = Duration::from_millis(10);
+
+/// Polls allowed before a job counts as stuck (a test's bound, not a timing check).
+pub const JOB_POLLS: usize = 60_000;
+
+/// Polls `GET /api/v1/plans/{id}` until `until` holds for its answer; the answer. Checks on the
+/// way that the progress stays in 0..=1 and never goes backwards.
+pub async fn poll_job(router: &Router, id: &str, until: impl Fn(&Value) -> bool) -> Answer {
+    let uri = format!("/api/v1/plans/{id}");
+    let mut last = 0.0;
+    for _ in 0..JOB_POLLS {
+        let a = get(router, &uri).await.expect(200);
+        let progress = a.json["progress"].as_f64().unwrap();
+        assert!(
+            (0.0..=1.0).contains(&progress) && progress >= last,
+            "{progress} after {last}"
+        );
+        last = progress;
+        if until(&a.json) {
+            return a;
+        }
+        tokio::time::sleep(JOB_POLL).await;
+    }
+    panic!("plan job {id} never reached the awaited state");
+}
+
+/// True once a job's answer is final (`done`, `failed` or `cancelled`).
+pub fn is_final(job: &Value) -> bool {
+    serde_json::from_value::<JobStatus>(job["status"].clone()).is_ok_and(JobStatus::is_final)
+}
+
+/// Submits the plan `body` (202 expected, with its `Location`) and polls the job until it is
+/// final; the final answer.
+pub async fn plan_job(router: &Router, body: &Value) -> Answer {
+    let a = post(router, "/api/v1/plans", body).await.expect(202);
+    let id = a.json["id"].as_str().unwrap().to_string();
+    assert_eq!(a.json["status"], "queued", "{}", a.text);
+    assert_eq!(
+        a.headers[header::LOCATION].to_str().unwrap(),
+        format!("/api/v1/plans/{id}")
+    );
+    poll_job(router, &id, is_final).await
+}
+
 /// The server's OpenAPI document (built once).
 pub fn document() -> &'static Value {
     static DOC: OnceLock<Value> = OnceLock::new();
@@ -680,6 +735,23 @@ pub async fn http(
     Answer::checked(&method, path, status, headers, &bytes)
 }
 
+/// [`poll_job`] over TCP.
+pub async fn http_poll_job(
+    addr: std::net::SocketAddr,
+    id: &str,
+    until: impl Fn(&Value) -> bool,
+) -> Answer {
+    let uri = format!("/api/v1/plans/{id}");
+    for _ in 0..JOB_POLLS {
+        let a = http(addr, Method::GET, &uri, None, true).await.expect(200);
+        if until(&a.json) {
+            return a;
+        }
+        tokio::time::sleep(JOB_POLL).await;
+    }
+    panic!("plan job {id} never reached the awaited state");
+}
+
 /// Uploads the example `name`, plans it and starts a mission of it over TCP; returns the
 /// (trajectory, plan, mission) answers.
 pub async fn fly_example(addr: std::net::SocketAddr, name: &str) -> (Answer, Answer, Answer) {
@@ -692,7 +764,7 @@ pub async fn fly_example(addr: std::net::SocketAddr, name: &str) -> (Answer, Ans
     )
     .await
     .expect(201);
-    let p = http(
+    let queued = http(
         addr,
         Method::POST,
         "/api/v1/plans",
@@ -700,7 +772,10 @@ pub async fn fly_example(addr: std::net::SocketAddr, name: &str) -> (Answer, Ans
         true,
     )
     .await
-    .expect(201);
+    .expect(202);
+    let id = queued.json["id"].as_str().unwrap().to_string();
+    let p = http_poll_job(addr, &id, is_final).await;
+    assert_eq!(p.json["status"], "done", "{}", p.text);
     let m = http(
         addr,
         Method::POST,
