@@ -1304,6 +1304,112 @@ mod tests {
         assert_eq!(d.status.phase, MissionPhase::Completed);
     }
 
+    #[tokio::test]
+    async fn jobs_record_their_states_and_an_unfinished_one_is_interrupted_on_open() {
+        use crate::jobs::JobErrorCode;
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path(), 1_000).unwrap();
+        let t = Trajectory::example("rotate120").unwrap();
+        let tr = store
+            .insert_trajectory(None, t.clone(), 1_000)
+            .await
+            .unwrap();
+        let request = JobRequest {
+            metric: Metric::Distance,
+            samples: 300,
+            seed: 1,
+        };
+        let done = store
+            .insert_job(tr.id.clone(), request, 2_000)
+            .await
+            .unwrap();
+        let running = store
+            .insert_job(tr.id.clone(), request, 3_000)
+            .await
+            .unwrap();
+        let queued = store
+            .insert_job(tr.id.clone(), request, 4_000)
+            .await
+            .unwrap();
+        assert!(
+            store
+                .insert_job("trj_nope".into(), request, 1)
+                .await
+                .is_err()
+        );
+        assert_eq!(store.job(&queued.id).await.unwrap().unwrap(), queued);
+        assert!(store.job("pln_nope").await.unwrap().is_none());
+
+        let planner = crate::planning::Planner::new(&crate::config::Config::default());
+        let opts = crate::planning::PlanOptions {
+            metric: Metric::Distance,
+            samples: 300,
+            seed: 1,
+        };
+        let plan = planner.plan(&t, &opts).unwrap();
+        let mut state = JobState::Queued;
+        state.start().unwrap();
+        assert!(
+            store
+                .update_job(&done.id, state.clone(), None, 5_000)
+                .await
+                .unwrap()
+        );
+        assert!(
+            store
+                .update_job(&running.id, state.clone(), None, 5_000)
+                .await
+                .unwrap()
+        );
+        state.finish().unwrap();
+        assert!(
+            store
+                .update_job(&done.id, state.clone(), Some(plan.clone()), 6_000)
+                .await
+                .unwrap()
+        );
+        // Final: a late update is refused and stores no plan.
+        let late = JobState::Cancelled { progress: 0.5 };
+        assert!(!store.update_job(&done.id, late, None, 7_000).await.unwrap());
+        assert!(
+            !store
+                .update_job("pln_nope", JobState::Done, Some(plan.clone()), 1)
+                .await
+                .unwrap()
+        );
+        assert!(store.plan("pln_nope").await.unwrap().is_none());
+        assert_eq!(store.plan(&done.id).await.unwrap().unwrap().plan, plan);
+        let page = Page {
+            limit: 10,
+            offset: 0,
+        };
+        let listed = store.jobs(page).await.unwrap();
+        let ids: Vec<&str> = listed.iter().map(|(j, _)| j.id.as_str()).collect();
+        assert_eq!(ids, [&queued.id, &running.id, &done.id], "newest first");
+        assert!(listed[2].1.is_some() && listed[0].1.is_none());
+        drop(store);
+
+        let reopened = Store::open(dir.path(), 9_000).unwrap();
+        let mut failed = reopened.jobs_interrupted_at_open().to_vec();
+        failed.sort();
+        assert_eq!(failed, [running.id.clone(), queued.id.clone()]);
+        for (id, was) in [
+            (&running.id, JobStatus::Running),
+            (&queued.id, JobStatus::Queued),
+        ] {
+            let j = reopened.job(id).await.unwrap().unwrap();
+            assert_eq!(j.state.status(), JobStatus::Failed);
+            let error = j.state.error().unwrap();
+            assert_eq!(error.code, JobErrorCode::Interrupted);
+            assert_eq!(error, &JobError::interrupted(was));
+            assert_eq!(j.updated_at, rfc3339(9_000));
+        }
+        assert_eq!(
+            reopened.job(&done.id).await.unwrap().unwrap().state,
+            JobState::Done
+        );
+    }
+
     #[test]
     fn recorder_writes_phase_changes_and_throttles_progress() {
         let mut r = Recorder::default();

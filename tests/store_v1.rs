@@ -5,6 +5,7 @@
 
 use skyhook::gateway::mission::MissionPhase;
 use skyhook::gateway::outcome::{EventKind, HoldReason};
+use skyhook::jobs::JobState;
 use skyhook::planning::{Metric, Selection};
 use skyhook::store::{DATABASE_FILE, Page, Store, migrate_v1_plan};
 
@@ -128,6 +129,13 @@ async fn a_schema_1_database_opens_migrated() {
     assert_eq!(plans.len(), 1);
     let p = store.plan(&plans[0].id).await.unwrap().unwrap();
     assert_eq!(p.trajectory_id, t.id);
+    // Through schema 2 to 3: the plan is a done job with the request it records.
+    let job = store.job(&p.id).await.unwrap().unwrap();
+    assert_eq!(job.state, JobState::Done);
+    assert_eq!(
+        (job.request.metric, job.request.samples, job.request.seed),
+        (p.plan.metric, p.plan.samples_per_waypoint, p.plan.seed)
+    );
     // Schema 1 planned one pose per trajectory waypoint.
     let plan = &p.plan;
     assert_eq!(plan.waypoints.len(), 2);
@@ -165,7 +173,7 @@ fn a_newer_database_is_refused() {
             err,
             skyhook::store::StoreError::Schema {
                 found: 99,
-                known: 2
+                known: 3
             }
         ),
         "{err}"

@@ -761,6 +761,51 @@ mod tests {
     }
 
     #[test]
+    fn progress_rises_to_one_and_a_cancelled_plan_stops() {
+        let config = Config::default();
+        let planner = Planner::new(&config);
+        let t = Trajectory::example("rotate120").unwrap();
+        let options = PlanOptions {
+            metric: Metric::Distance,
+            samples: 300,
+            seed: 1,
+        };
+        let never = AtomicBool::new(false);
+        let mut seen = Vec::new();
+        let plan = planner
+            .plan_with(&t, &options, &mut |p| seen.push(p), &never)
+            .unwrap();
+        assert_eq!(plan, planner.plan(&t, &options).unwrap());
+        // One report per screened pose, then 1 once the search made the plan.
+        assert_eq!(seen.len(), plan.waypoints.len() + 1);
+        assert!(seen.windows(2).all(|w| w[0] < w[1]), "{seen:?}");
+        assert!((seen[seen.len() - 2] - SCREENING_SHARE).abs() < 1e-12);
+        assert_eq!(seen.last(), Some(&1.0));
+
+        let cancel = AtomicBool::new(false);
+        let mut reports = 0;
+        let stop_after_three = &mut |_| {
+            reports += 1;
+            if reports == 3 {
+                cancel.store(true, Ordering::Relaxed);
+            }
+        };
+        let e = planner
+            .plan_with(&t, &options, stop_after_three, &cancel)
+            .unwrap_err();
+        assert_eq!(e, PlanError::Cancelled { pose: 3 });
+        assert_eq!(reports, 3);
+
+        // Set during a pose's screening, the flag skips the batches not yet started.
+        let pose = densify(&t, &config).unwrap()[0].pose.to_pose();
+        let params = sample_params(&config.planner, 1, 0, 2000);
+        let skipped = planner.screen(&pose, &params, &AtomicBool::new(true));
+        assert!(skipped.candidates.is_empty());
+        assert_eq!(skipped.rejected, Rejections::default());
+        assert!(!planner.screen(&pose, &params, &never).candidates.is_empty());
+    }
+
+    #[test]
     fn the_search_is_never_worse_than_greedy_which_can_dead_end() {
         // Measured with 2000 samples, seeds 1-20: greedy dead-ends on the circle's distance
         // plan for 2 seeds, and where it does not, its sum of D is larger for every seed and
