@@ -244,8 +244,8 @@ pub enum JobState {
     Failed {
         /// Fraction done when it failed.
         progress: f64,
-        /// Why.
-        error: JobError,
+        /// Why (boxed: the state stays small).
+        error: Box<JobError>,
     },
     /// Cancelled at `progress`.
     Cancelled {
@@ -290,7 +290,7 @@ impl JobState {
     /// The error of a failed job.
     pub fn error(&self) -> Option<&JobError> {
         match self {
-            JobState::Failed { error, .. } => Some(error),
+            JobState::Failed { error, .. } => Some(error.as_ref()),
             _ => None,
         }
     }
@@ -343,7 +343,7 @@ impl JobState {
             JobState::Queued | JobState::Running { .. } => {
                 *self = JobState::Failed {
                     progress: self.progress(),
-                    error,
+                    error: Box::new(error),
                 };
                 Ok(())
             }
@@ -395,7 +395,7 @@ mod tests {
             JobState::Done,
             JobState::Failed {
                 progress: 0.3,
-                error: error.clone(),
+                error: Box::new(error.clone()),
             },
             JobState::Cancelled { progress: 0.6 },
         ];
@@ -453,7 +453,7 @@ mod tests {
             JobState::Done,
             JobState::Failed {
                 progress: 0.5,
-                error: JobError::interrupted(JobStatus::Running),
+                error: Box::new(JobError::interrupted(JobStatus::Running)),
             },
             JobState::Cancelled { progress: 0.75 },
         ];

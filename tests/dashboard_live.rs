@@ -165,6 +165,21 @@ async fn the_dashboard_flies_a_mission_in_3d_charts_it_and_replays_it() {
     let plan_id = page
         .eval("document.getElementById('plan-id').textContent")
         .await;
+    // The plan ran as a job; its progress bar ended full, its status `done`.
+    let job = page
+        .eval(
+            "[document.getElementById('plan-progress').value, \
+              document.getElementById('plan-job-text').textContent, \
+              document.getElementById('plan-cancel').hidden]",
+        )
+        .await;
+    assert_eq!(job[0], 1.0, "{job}");
+    let text = job[1].as_str().unwrap();
+    assert!(
+        text.contains(plan_id.as_str().unwrap()) && text.contains("done"),
+        "{job}"
+    );
+    assert_eq!(job[2], true, "{job}");
 
     // Fly with the page's button; watch it live.
     page.eval("document.getElementById('fly').click()").await;

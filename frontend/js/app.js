@@ -20,6 +20,8 @@ const REPLAY_POINTS = 3000;
 const PLAY_PERIOD_MS = 50;
 /** While a mission flies, the missions table is refreshed this often (ms). */
 const MISSIONS_REFRESH_MS = 5000;
+/** Period of polling a plan job until it is done (ms). */
+const PLAN_POLL_MS = 200;
 
 const state = {
   config: null,
@@ -27,7 +29,8 @@ const state = {
   limits: { coneDelta: 0.05, coneFailsafe: -0.05, maxTension: 0.2 * 9.80665 },
   frame: null,
   frames: 0,
-  plan: null, // the PlanRecord shown (just planned, or the flying mission's)
+  plan: null, // the done plan job shown (just planned, or the flying mission's)
+  planJob: null, // id of the plan job being waited for
   planOfMission: null, // mission id whose plan was fetched
   live: { missionId: null, phase: null, t0: null, lastStepT: null, final: false, samples: [] },
   replay: null, // { mission, track, plan, index, t0, timer }
@@ -456,14 +459,45 @@ async function planTrajectory() {
     if (seed !== undefined) request.seed = seed;
     const trajectory = await call("POST", "/api/v1/trajectories", text);
     request.trajectory_id = trajectory.id;
-    showPlan(await call("POST", "/api/v1/plans", request));
-    ui.clearError();
-    $("fly").disabled = false;
+    const job = await waitForPlan(await call("POST", "/api/v1/plans", request));
+    if (job.status === "done") {
+      showPlan(job);
+      ui.clearError();
+      $("fly").disabled = false;
+    } else if (job.status === "failed") {
+      report(job.error.code === "infeasible" ? "No feasible plan" : "Planning failed")(job.error);
+    } else {
+      ui.showError("Plan cancelled", new Error(`plan ${job.id} was cancelled`));
+    }
   } catch (e) {
-    report(e.code === "infeasible" ? "No feasible plan" : "Cannot plan")(e);
+    report("Cannot plan")(e);
   } finally {
+    state.planJob = null;
+    $("plan-cancel").hidden = true;
     button.disabled = false;
     button.textContent = "Upload & plan";
+  }
+}
+
+/** Polls a plan job (queued or running) until it is final, showing its progress; the final job. */
+async function waitForPlan(job) {
+  state.planJob = job.id;
+  $("plan-cancel").hidden = false;
+  for (;;) {
+    ui.renderPlanJob(job);
+    if (job.status !== "queued" && job.status !== "running") return job;
+    await new Promise((resolve) => setTimeout(resolve, PLAN_POLL_MS));
+    job = await call("GET", `/api/v1/plans/${encodeURIComponent(job.id)}`);
+  }
+}
+
+/** Cancels the plan job being waited for (the poll then sees it cancelled). */
+async function cancelPlan() {
+  if (!state.planJob) return;
+  try {
+    await call("DELETE", `/api/v1/plans/${encodeURIComponent(state.planJob)}`);
+  } catch (e) {
+    if (e.status !== 409) report("Cannot cancel the plan")(e);
   }
 }
 
@@ -564,6 +598,7 @@ function init() {
   $("example-load").addEventListener("click", loadExample);
   $("file").addEventListener("change", loadFile);
   $("plan").addEventListener("click", planTrajectory);
+  $("plan-cancel").addEventListener("click", cancelPlan);
   $("fly").addEventListener("click", fly);
   $("abort").addEventListener("click", abort);
   for (const b of document.querySelectorAll("#vehicle-command button[data-command]")) {

@@ -163,6 +163,14 @@ export function renderPlan(record) {
   $("plan-tension").textContent = `${fmt(t.max_tension, 2)} N`;
 }
 
+/** A plan job's status and progress bar (GET /api/v1/plans/{id}). */
+export function renderPlanJob(job) {
+  $("plan-job").hidden = false;
+  $("plan-progress").value = job.progress;
+  const percent = `${Math.round(job.progress * 100)} %`;
+  $("plan-job-text").textContent = `plan ${job.id}: ${job.status} (${percent})`;
+}
+
 function shortTime(iso) {
   const d = new Date(iso);
   return Number.isNaN(d.getTime()) ? iso : d.toLocaleString();

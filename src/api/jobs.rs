@@ -285,7 +285,7 @@ impl AppState {
                 }
                 Ok(Step::Done(plan)) => jobs
                     .conclude(&turn.id, |s| s.finish().is_ok())
-                    .map(|r| (r, Some(plan))),
+                    .map(|r| (r, Some(*plan))),
                 Err(PlanError::Cancelled { .. }) => jobs
                     .conclude(&turn.id, |s| s.cancel().is_ok())
                     .map(|r| (r, None)),

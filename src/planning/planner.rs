@@ -287,8 +287,8 @@ pub enum Step {
         /// The fraction of the work done.
         progress: f64,
     },
-    /// Every pose was screened and the plan is made.
-    Done(Plan),
+    /// Every pose was screened and the plan is made (boxed: the step stays small).
+    Done(Box<Plan>),
 }
 
 impl Planner {
@@ -332,7 +332,7 @@ impl Planner {
                 Step::Screened { progress: p } => progress(p),
                 Step::Done(plan) => {
                     progress(1.0);
-                    return Ok(plan);
+                    return Ok(*plan);
                 }
             }
         }
@@ -370,7 +370,7 @@ impl Planner {
         }
         if k == run.poses.len() {
             let layers = std::mem::take(&mut run.layers);
-            return self.finish(run, layers).map(Step::Done);
+            return self.finish(run, layers).map(|p| Step::Done(Box::new(p)));
         }
         let dense = &run.poses[k];
         let samples = run.options.samples;
