@@ -27,7 +27,7 @@
 
 use crate::gateway::mission::{MissionEvent, MissionPhase, MissionStatus, Telemetry};
 use crate::gateway::outcome::{EventKind, HoldReason};
-use crate::jobs::{JobError, JobRequest, JobState, JobStatus};
+use crate::jobs::{JobError, JobRequest, JobState};
 use crate::planning::{Metric, Plan, Selection, Trajectory};
 use rusqlite::{Connection, OptionalExtension, params};
 use schemars::JsonSchema;
@@ -947,18 +947,37 @@ fn migrate_v2_jobs(tx: &Connection) -> Result<(), StoreError> {
 
 /// Fails every job not in a final state as `interrupted`; returns their ids.
 fn fail_interrupted_jobs(c: &mut Connection, unix_ms: u64) -> Result<Vec<String>, StoreError> {
+    interrupt_rows(
+        c,
+        "SELECT id, state FROM plan_jobs WHERE final = 0",
+        "plan job",
+        |tx, id, mut state: JobState| {
+            let status = state.status();
+            Ok(state.fail(JobError::interrupted(status)).is_ok()
+                && update_job(tx, id, &state, unix_ms)?)
+        },
+    )
+}
+
+/// In one transaction, parses the JSON document (of `kind`) of every `(id, document)` row that
+/// `select` returns and hands it to `interrupt`, which records it interrupted and says whether
+/// it did; returns the ids it did.
+fn interrupt_rows<T: serde::de::DeserializeOwned>(
+    c: &mut Connection,
+    select: &str,
+    kind: &'static str,
+    mut interrupt: impl FnMut(&Connection, &str, T) -> Result<bool, StoreError>,
+) -> Result<Vec<String>, StoreError> {
     let tx = c.transaction()?;
     let rows: Vec<(String, String)> = {
-        let mut stmt = tx.prepare("SELECT id, state FROM plan_jobs WHERE final = 0")?;
+        let mut stmt = tx.prepare(select)?;
         stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
             .collect::<Result<_, _>>()?
     };
     let mut ids = Vec::with_capacity(rows.len());
     for (id, text) in rows {
-        let mut state: JobState = from_json("plan job", &id, &text)?;
-        let status: JobStatus = state.status();
-        if state.fail(JobError::interrupted(status)).is_ok() {
-            update_job(&tx, &id, &state, unix_ms)?;
+        let document: T = from_json(kind, &id, &text)?;
+        if interrupt(&tx, &id, document)? {
             ids.push(id);
         }
     }
@@ -1141,34 +1160,29 @@ struct V1Event {
 
 /// Marks every mission not in a final phase as interrupted; returns their ids.
 fn mark_interrupted(c: &mut Connection, unix_ms: u64) -> Result<Vec<String>, StoreError> {
-    let tx = c.transaction()?;
-    let rows: Vec<(String, String)> = {
-        let mut stmt = tx.prepare("SELECT id, status FROM missions WHERE final = 0")?;
-        stmt.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?
-            .collect::<Result<_, _>>()?
-    };
-    let mut ids = Vec::with_capacity(rows.len());
-    for (id, text) in rows {
-        let mut status: MissionStatus = from_json("mission", &id, &text)?;
-        let reason = HoldReason::Interrupted {
-            phase: status.phase,
-        };
-        let t_s = status.events.last().map_or(0.0, |e| e.t_s);
-        status.events.push(MissionEvent {
-            t_s,
-            event: EventKind::PhaseChanged {
-                from: status.phase,
-                to: MissionPhase::Interrupted,
-                reason: Some(reason.clone()),
-            },
-        });
-        status.phase = MissionPhase::Interrupted;
-        status.hold_reason.get_or_insert(reason);
-        update_mission(&tx, &status, unix_ms)?;
-        ids.push(id);
-    }
-    tx.commit()?;
-    Ok(ids)
+    interrupt_rows(
+        c,
+        "SELECT id, status FROM missions WHERE final = 0",
+        "mission",
+        |tx, _, mut status: MissionStatus| {
+            let reason = HoldReason::Interrupted {
+                phase: status.phase,
+            };
+            let t_s = status.events.last().map_or(0.0, |e| e.t_s);
+            status.events.push(MissionEvent {
+                t_s,
+                event: EventKind::PhaseChanged {
+                    from: status.phase,
+                    to: MissionPhase::Interrupted,
+                    reason: Some(reason.clone()),
+                },
+            });
+            status.phase = MissionPhase::Interrupted;
+            status.hold_reason.get_or_insert(reason);
+            update_mission(tx, &status, unix_ms)?;
+            Ok(true)
+        },
+    )
 }
 
 #[cfg(test)]
@@ -1306,7 +1320,7 @@ mod tests {
 
     #[tokio::test]
     async fn jobs_record_their_states_and_an_unfinished_one_is_interrupted_on_open() {
-        use crate::jobs::JobErrorCode;
+        use crate::jobs::{JobErrorCode, JobStatus};
         let dir = tempfile::tempdir().unwrap();
         let store = Store::open(dir.path(), 1_000).unwrap();
         let t = Trajectory::example("rotate120").unwrap();

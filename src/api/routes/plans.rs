@@ -102,9 +102,9 @@ pub struct PlanRequest {
     pub seed: Option<u64>,
 }
 
-/// A plan job: what it plans, where it is, its error when failed and its plan when done.
+/// What every answer about a plan job says: what it plans, with which options, where it is.
 #[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
-pub struct PlanJob {
+pub struct JobView {
     /// Its id (`pln_...`), the `plan_id` of a mission once done.
     pub id: String,
     /// The trajectory it plans.
@@ -128,15 +128,11 @@ pub struct PlanJob {
     pub progress: f64,
     /// Why it failed (`failed` only): `infeasible` naming the waypoint, or `interrupted`.
     pub error: Option<JobError>,
-    /// The plan (`done` only).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub plan: Option<Plan>,
 }
 
-impl PlanJob {
-    /// The answer for `job` with its `plan` (when done).
-    pub fn new(job: JobRecord, plan: Option<Plan>) -> PlanJob {
-        PlanJob {
+impl From<JobRecord> for JobView {
+    fn from(job: JobRecord) -> JobView {
+        JobView {
             status: job.state.status(),
             progress: job.state.progress(),
             error: job.state.error().cloned(),
@@ -147,34 +143,27 @@ impl PlanJob {
             metric: job.request.metric,
             samples: job.request.samples,
             seed: job.request.seed,
-            plan,
         }
     }
 }
 
-/// A plan job in a list: its status and request, and its plan's totals once done.
+/// A plan job with its plan when done (`GET /api/v1/plans/{id}`, and the 202 of a submission).
+#[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
+pub struct PlanJob {
+    /// The job.
+    #[serde(flatten)]
+    pub job: JobView,
+    /// The plan (`done` only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plan: Option<Plan>,
+}
+
+/// A plan job in a list, with its plan's totals once done.
 #[derive(Debug, Clone, PartialEq, Serialize, JsonSchema)]
 pub struct PlanJobSummary {
-    /// Its id.
-    pub id: String,
-    /// The trajectory it plans.
-    pub trajectory_id: String,
-    /// When it was submitted (RFC 3339, UTC).
-    #[schemars(extend("format" = "date-time"))]
-    pub created_at: String,
-    /// The quality measure.
-    pub metric: Metric,
-    /// Samples per planned pose.
-    pub samples: usize,
-    /// The sampler's seed.
-    pub seed: u64,
-    /// Where it is.
-    pub status: JobStatus,
-    /// The fraction of the planner's work done (0..1).
-    #[schemars(range(min = 0.0, max = 1.0))]
-    pub progress: f64,
-    /// Why it failed (`failed` only).
-    pub error: Option<JobError>,
+    /// The job.
+    #[serde(flatten)]
+    pub job: JobView,
     /// The plan's totals (`done` only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub totals: Option<PlanListTotals>,
@@ -191,18 +180,20 @@ pub struct PlanListTotals {
     pub min_cone_margin: f64,
 }
 
+impl PlanJob {
+    /// The answer for `job` with its `plan` (when done).
+    pub fn new(job: JobRecord, plan: Option<Plan>) -> PlanJob {
+        PlanJob {
+            job: job.into(),
+            plan,
+        }
+    }
+}
+
 impl PlanJobSummary {
     fn new(job: JobRecord, plan: Option<PlanSummary>) -> PlanJobSummary {
         PlanJobSummary {
-            status: job.state.status(),
-            progress: job.state.progress(),
-            error: job.state.error().cloned(),
-            id: job.id,
-            trajectory_id: job.trajectory_id,
-            created_at: job.created_at,
-            metric: job.request.metric,
-            samples: job.request.samples,
-            seed: job.request.seed,
+            job: job.into(),
             totals: plan.map(|p| PlanListTotals {
                 waypoints: p.waypoints,
                 total_path_length: p.total_path_length,
