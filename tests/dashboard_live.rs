@@ -307,6 +307,38 @@ async fn the_dashboard_flies_a_mission_in_3d_charts_it_and_replays_it() {
         "JSON.stringify([document.getElementById('vehicle-command-result').textContent, window.confirmed])",
     )
     .await;
+
+    // The team bar: resume and land only answer a hold in the air (this mission has ended);
+    // the emergency stop asks twice and sends nothing unless the word is typed, then reaches
+    // every armed vehicle of the team hovering in HOLD.
+    let disabled = page
+        .eval("[document.getElementById('team-resume').disabled, document.getElementById('team-land').disabled]")
+        .await;
+    assert_eq!(disabled, serde_json::json!([true, true]));
+    page.eval(
+        "window.confirm = () => true; window.prompt = () => 'no'; \
+         document.getElementById('team-terminate').click()",
+    )
+    .await;
+    page.wait_for(
+        "the declined emergency stop",
+        "document.getElementById('team-command-result').textContent === 'emergency stop: not sent'",
+        long,
+        "document.getElementById('team-command-result').textContent",
+    )
+    .await;
+    page.eval(
+        "window.prompt = () => 'TERMINATE'; document.getElementById('team-terminate').click()",
+    )
+    .await;
+    page.wait_for(
+        "every vehicle's answer to the emergency stop",
+        "document.getElementById('team-command-result').textContent === \
+         'emergency stop: 1: accepted, 2: accepted, 3: accepted'",
+        long,
+        "document.getElementById('team-command-result').textContent",
+    )
+    .await;
     assert!(
         page.problems().is_empty(),
         "the page reported {:?}",

@@ -132,6 +132,9 @@ function onFrame(frame) {
   ui.renderPayload(frame.payload, state.limits, state.team);
   const m = frame.mission;
   $("abort").disabled = !m || frame.mission_final === true;
+  const holding = !!m && m.phase === "holding";
+  $("team-resume").disabled = !holding;
+  $("team-land").disabled = !holding;
   if ((m ? m.id : null) !== state.live.missionId) onMissionChange(m);
   if (m && m.phase !== state.live.phase) {
     state.live.phase = m.phase;
@@ -526,6 +529,49 @@ async function commandVehicle(command) {
   }
 }
 
+/** Resume or land a team the mission holds in the air, after a confirmation. */
+async function commandTeam(command) {
+  const m = state.frame && state.frame.mission;
+  const result = $("team-command-result");
+  const what = command === "land" ? "set the payload down where it is and land" : "resume the mission";
+  if (!m || !confirm(`Holding: ${what}?`)) return;
+  try {
+    const answer = await call("POST", `/api/v1/team/${command}`);
+    result.textContent = `${command}: taken by mission ${answer.mission}`;
+    result.dataset.outcome = "accepted";
+    ui.clearError();
+  } catch (e) {
+    result.textContent = `${command}: refused`;
+    result.dataset.outcome = "refused";
+    report(`Cannot ${command}`)(e);
+  }
+}
+
+/**
+ * The emergency stop: flight termination to every armed vehicle. Asks twice, the second time
+ * for the word itself, since the team falls.
+ */
+async function terminateTeam() {
+  const result = $("team-command-result");
+  if (!confirm("EMERGENCY STOP: every motor stops and the team falls. Continue?")) return;
+  const typed = prompt("Type TERMINATE to send flight termination to every armed vehicle");
+  if (typed !== "TERMINATE") {
+    result.textContent = "emergency stop: not sent";
+    return;
+  }
+  try {
+    const answer = await call("POST", "/api/v1/team/terminate", { confirm: true });
+    const parts = answer.vehicles.map((v) =>
+      `${v.system_id}: ${v.status === "sent" ? v.outcome.replace(/_/g, " ") : v.status.replace(/_/g, " ")}`);
+    result.textContent = `emergency stop: ${parts.join(", ")}`;
+    result.dataset.outcome = "terminated";
+    ui.clearError();
+  } catch (e) {
+    result.textContent = "emergency stop: not sent";
+    report("Cannot terminate")(e);
+  }
+}
+
 async function abort() {
   const m = state.frame && state.frame.mission;
   if (!m) return;
@@ -566,6 +612,9 @@ function init() {
   $("plan").addEventListener("click", planTrajectory);
   $("fly").addEventListener("click", fly);
   $("abort").addEventListener("click", abort);
+  $("team-resume").addEventListener("click", () => commandTeam("resume"));
+  $("team-land").addEventListener("click", () => commandTeam("land"));
+  $("team-terminate").addEventListener("click", terminateTeam);
   for (const b of document.querySelectorAll("#vehicle-command button[data-command]")) {
     b.addEventListener("click", () => commandVehicle(b.dataset.command));
   }

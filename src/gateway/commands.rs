@@ -89,6 +89,8 @@ pub enum CommandKind {
     SetMode(Px4Mode),
     /// MAV_CMD_NAV_LAND.
     Land,
+    /// MAV_CMD_DO_FLIGHTTERMINATION with param1 > 0.5 (motors off for good).
+    FlightTermination,
     /// Any other MAV_CMD.
     Other {
         /// The MAV_CMD number.
@@ -110,6 +112,7 @@ impl CommandKind {
                 },
             },
             MavCmd::MAV_CMD_NAV_LAND => CommandKind::Land,
+            MavCmd::MAV_CMD_DO_FLIGHTTERMINATION if p1 > 0.5 => CommandKind::FlightTermination,
             other => CommandKind::Other { id: other as u32 },
         }
     }
@@ -122,6 +125,7 @@ impl fmt::Display for CommandKind {
             CommandKind::Disarm => write!(f, "disarm"),
             CommandKind::SetMode(mode) => write!(f, "set mode {}", mode.name()),
             CommandKind::Land => write!(f, "land"),
+            CommandKind::FlightTermination => write!(f, "flight termination"),
             CommandKind::Other { id } => write!(f, "command {id}"),
         }
     }
@@ -156,7 +160,7 @@ impl HeartbeatReport {
             CommandKind::SetMode(mode) => self.mode == Some(mode),
             CommandKind::Arm => self.armed,
             CommandKind::Disarm => !self.armed,
-            CommandKind::Land | CommandKind::Other { .. } => false,
+            CommandKind::Land | CommandKind::FlightTermination | CommandKind::Other { .. } => false,
         }
     }
 }

@@ -286,6 +286,8 @@ pub struct MissionExecutor {
     offboard_requested: bool,
     offboard_resend: [bool; 3],
     holds: [HoldState; 3],
+    /// The operator's emergency stop was sent: nothing is streamed or commanded any more.
+    terminated: bool,
     end_reached_s: Option<f64>,
     last_tick_s: Option<f64>,
     cone_alarm: Persistence,
@@ -384,6 +386,7 @@ impl MissionExecutor {
             offboard_requested: false,
             offboard_resend: [false; 3],
             holds: [HoldState::Idle; 3],
+            terminated: false,
             end_reached_s: None,
             last_tick_s: None,
             cone_alarm: Persistence::default(),
@@ -470,6 +473,19 @@ impl MissionExecutor {
             return;
         }
         self.hold_team(MissionPhase::Aborted, Some(HoldReason::Aborted), now_s);
+    }
+
+    /// The operator's emergency stop (flight termination, which the station sends): the
+    /// mission ends `aborted` for [`HoldReason::Terminated`] unless it had ended already, and
+    /// from now on the executor streams and commands nothing (a HOLD or a setpoint after
+    /// termination would only contradict it).
+    pub fn terminate(&mut self, now_s: f64) {
+        self.terminated = true;
+        self.holds = [HoldState::Idle; 3];
+        if !self.phase.is_final() {
+            self.reason = Some(HoldReason::Terminated);
+            self.enter(MissionPhase::Aborted, now_s, Some(HoldReason::Terminated));
+        }
     }
 
     /// The team failsafe: every vehicle holds, for `reason`.
@@ -562,6 +578,9 @@ impl MissionExecutor {
             None => nominal,
         };
         self.last_tick_s = Some(now_s);
+        if self.terminated {
+            return;
+        }
         if self.phase == MissionPhase::Pending {
             self.enter(MissionPhase::Preflight, now_s, None);
         }
@@ -1417,11 +1436,7 @@ mod tests {
         assert!((d - 0.95).abs() < 1e-12);
     }
 
-    #[test]
-    fn the_reference_is_the_equilibrium_of_the_planned_configuration() {
-        // Between two waypoints the robots are on the straight line in R^9; the payload's
-        // reference is where that configuration hangs it, which is the plan's pose at the
-        // waypoints and the direct problem's answer in between.
+    fn line_executor() -> MissionExecutor {
         let config = Arc::new(Config::default());
         let traj = crate::planning::Trajectory::example("line").unwrap();
         let options = crate::planning::PlanOptions {
@@ -1432,7 +1447,61 @@ mod tests {
             )
         };
         let plan = Arc::new(crate::planning::plan(&config, &traj, &options).unwrap());
-        let mut exec = MissionExecutor::new("t".into(), plan.clone(), config).unwrap();
+        MissionExecutor::new("t".into(), plan, config).unwrap()
+    }
+
+    #[test]
+    fn an_emergency_stop_ends_the_mission_and_silences_the_executor() {
+        let mut exec = line_executor();
+        let vehicles: Vec<VehicleState> = (0..3)
+            .map(|i| {
+                let mut v = heard(LinkState::Connected, Px4Mode::Offboard);
+                v.index = i;
+                v
+            })
+            .collect();
+        let config = Config::default();
+        let mocap = MocapState::new(&config.mocap, &config.network);
+        let mut out = Vec::new();
+        exec.tick(0.0, &vehicles, &mocap, &mut out);
+        assert_eq!(exec.phase(), MissionPhase::Preflight);
+        exec.terminate(0.5);
+        assert_eq!(exec.phase(), MissionPhase::Aborted);
+        assert_eq!(exec.status().hold_reason, Some(HoldReason::Terminated));
+        assert!(
+            !exec.active(),
+            "nothing left to hold: the station retires it"
+        );
+        // No HOLD and no setpoint after the stop, whatever the vehicles say.
+        out.clear();
+        exec.tick(0.52, &vehicles, &mocap, &mut out);
+        assert!(out.is_empty(), "{out:?}");
+        // A later abort or stop keeps the reason.
+        exec.abort(0.6);
+        exec.terminate(0.7);
+        assert_eq!(exec.status().hold_reason, Some(HoldReason::Terminated));
+        // Stopped after it ended: the ending stays, the holds are dropped.
+        let mut ended = line_executor();
+        ended.hold_team(MissionPhase::Aborted, Some(HoldReason::Aborted), 1.0);
+        assert!(ended.active(), "HOLD still to be confirmed");
+        out.clear();
+        ended.tick(1.0, &vehicles, &mocap, &mut out);
+        assert!(!out.is_empty(), "an ended mission asks for HOLD");
+        ended.terminate(1.5);
+        assert!(!ended.active());
+        out.clear();
+        ended.tick(1.52, &vehicles, &mocap, &mut out);
+        assert!(out.is_empty(), "{out:?}");
+        assert_eq!(ended.status().hold_reason, Some(HoldReason::Aborted));
+    }
+
+    #[test]
+    fn the_reference_is_the_equilibrium_of_the_planned_configuration() {
+        // Between two waypoints the robots are on the straight line in R^9; the payload's
+        // reference is where that configuration hangs it, which is the plan's pose at the
+        // waypoints and the direct problem's answer in between.
+        let mut exec = line_executor();
+        let plan = exec.plan.clone();
         for k in [0usize, 3] {
             let (pose, kind) = exec.reference_at(k as f64);
             assert_eq!(kind, ReferenceKind::Equilibrium);

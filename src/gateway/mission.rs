@@ -7,6 +7,7 @@ use crate::gateway::commands::CommandOutcome;
 use crate::gateway::operator::{OperatorCommand, OperatorError};
 use crate::gateway::outcome::{self, EventKind, HoldReason};
 use crate::gateway::registry::VehicleState;
+use crate::gateway::team::{TeamCommand, TeamError, TerminationStatus};
 use crate::gateway::track::{StepSample, VehicleSetpoint};
 use crate::mechanics::EulerPose;
 use crate::planning::Plan;
@@ -246,9 +247,22 @@ pub enum MissionError {
     Unavailable,
 }
 
+/// An emergency stop on its way: the mission it ended and, per vehicle (system id), where its
+/// command's outcome arrives, or why it was not sent.
+#[derive(Debug)]
+pub struct PendingTermination {
+    /// The mission the stop ended, if one was flying.
+    pub mission: Option<String>,
+    /// Per vehicle, in the config's order.
+    pub vehicles: Vec<(
+        u8,
+        Result<tokio::sync::oneshot::Receiver<CommandOutcome>, TerminationStatus>,
+    )>,
+}
+
 /// The interface the operator API uses to fly missions. Implemented by the gateway's handle
 /// ([`crate::gateway::runtime::GatewayHandle`]); the flying happens on the gateway's own thread.
-/// `telemetry` and `subscribe` return at once; `start` and `abort` wait for the gateway thread's
+/// `telemetry` and `subscribe` return at once; the other calls wait for the gateway thread's
 /// answer (a millisecond normally, at most 2 s), so async callers should run them on a blocking
 /// pool.
 pub trait MissionControl: Send + Sync {
@@ -267,6 +281,14 @@ pub trait MissionControl: Send + Sync {
         command: OperatorCommand,
         force: bool,
     ) -> Result<tokio::sync::oneshot::Receiver<CommandOutcome>, OperatorError>;
+    /// The operator's `command` to a team the mission holds in the air (land: set the payload
+    /// down and land; resume): the mission's id when it was taken.
+    fn team_command(&self, command: TeamCommand) -> Result<String, TeamError>;
+    /// The operator's emergency stop: flight termination to every connected, armed vehicle;
+    /// the flying mission ends `aborted` (reason `terminated`) and nothing is streamed after
+    /// it. Each sent command's outcome arrives on its receiver like
+    /// [`MissionControl::vehicle_command`]'s.
+    fn terminate(&self) -> Result<PendingTermination, TeamError>;
     /// The latest telemetry snapshot.
     fn telemetry(&self) -> Arc<Telemetry>;
     /// A receiver that sees every new snapshot (slow readers skip to the newest).

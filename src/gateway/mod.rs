@@ -13,5 +13,6 @@ pub mod outcome;
 pub mod registry;
 pub mod runtime;
 pub mod station;
+pub mod team;
 pub mod track;
 pub mod vision;

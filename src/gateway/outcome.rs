@@ -389,6 +389,9 @@ pub enum HoldReason {
     Preflight(PreflightFailure),
     /// The operator aborted (phase `aborted`).
     Aborted,
+    /// The operator's emergency stop: flight termination sent to every armed vehicle, nothing
+    /// streamed or commanded after it (phase `aborted`).
+    Terminated,
     /// The ground station stopped while the mission was in `phase` (phase `interrupted`, set by
     /// the store when it opens).
     Interrupted {
@@ -409,6 +412,7 @@ impl fmt::Display for HoldReason {
             HoldReason::Failsafe(r) => r.fmt(f),
             HoldReason::Preflight(r) => r.fmt(f),
             HoldReason::Aborted => write!(f, "aborted by the operator"),
+            HoldReason::Terminated => write!(f, "flight terminated by the operator"),
             HoldReason::Interrupted { phase } => write!(
                 f,
                 "the ground station stopped while the mission was {phase}"
@@ -716,6 +720,7 @@ mod tests {
             .chain(preflight.into_iter().map(HoldReason::Preflight))
             .chain([
                 HoldReason::Aborted,
+                HoldReason::Terminated,
                 HoldReason::Interrupted {
                     phase: MissionPhase::Following,
                 },

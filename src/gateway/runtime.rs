@@ -8,9 +8,10 @@
 use crate::config::Config;
 use crate::gateway::clock::{Clock, WallClock};
 use crate::gateway::commands::{CommandId, CommandOutcome};
-use crate::gateway::mission::{MissionControl, MissionError, Telemetry};
+use crate::gateway::mission::{MissionControl, MissionError, PendingTermination, Telemetry};
 use crate::gateway::operator::{OperatorCommand, OperatorError};
 use crate::gateway::station::{GroundStation, StationError};
+use crate::gateway::team::{TeamCommand, TeamError};
 use crate::link::transport::{Transport, UdpTransport};
 use crate::planning::Plan;
 use std::collections::HashMap;
@@ -39,6 +40,13 @@ enum Request {
         command: OperatorCommand,
         force: bool,
         reply: mpsc::Sender<Result<OutcomeReceiver, OperatorError>>,
+    },
+    Team {
+        command: TeamCommand,
+        reply: mpsc::Sender<Result<String, TeamError>>,
+    },
+    Terminate {
+        reply: mpsc::Sender<PendingTermination>,
     },
 }
 
@@ -107,6 +115,24 @@ impl MissionControl for GatewayHandle {
             .map_err(|_| OperatorError::Unavailable)?
     }
 
+    fn team_command(&self, command: TeamCommand) -> Result<String, TeamError> {
+        let (tx, rx) = mpsc::channel();
+        self.requests
+            .send(Request::Team { command, reply: tx })
+            .map_err(|_| TeamError::Unavailable)?;
+        rx.recv_timeout(Duration::from_secs(2))
+            .map_err(|_| TeamError::Unavailable)?
+    }
+
+    fn terminate(&self) -> Result<PendingTermination, TeamError> {
+        let (tx, rx) = mpsc::channel();
+        self.requests
+            .send(Request::Terminate { reply: tx })
+            .map_err(|_| TeamError::Unavailable)?;
+        rx.recv_timeout(Duration::from_secs(2))
+            .map_err(|_| TeamError::Unavailable)
+    }
+
     fn telemetry(&self) -> Arc<Telemetry> {
         self.telemetry.borrow().clone()
     }
@@ -143,6 +169,26 @@ fn serve(
                     rx
                 });
             let _ = reply.send(answer);
+        }
+        Request::Team { command, reply } => {
+            let _ = reply.send(station.team_command(command));
+        }
+        Request::Terminate { reply } => {
+            let sent = station.terminate();
+            let mission = sent.mission;
+            let vehicles = sent
+                .vehicles
+                .into_iter()
+                .map(|(system_id, id)| {
+                    let receiver = id.map(|id| {
+                        let (tx, rx) = oneshot::channel();
+                        waiting.insert(id, tx);
+                        rx
+                    });
+                    (system_id, receiver)
+                })
+                .collect();
+            let _ = reply.send(PendingTermination { mission, vehicles });
         }
     }
 }

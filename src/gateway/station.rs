@@ -27,6 +27,7 @@ use crate::gateway::mocap::MocapState;
 use crate::gateway::operator::{self, OperatorCommand, OperatorError};
 use crate::gateway::outcome::{HoldReason, VehicleCommand};
 use crate::gateway::registry::{LinkState, VehicleState};
+use crate::gateway::team::{self, TeamCommand, TeamError, TerminationStatus};
 use crate::gateway::track::{
     CommandedSetpoint, MissionFiles, RateMeter, TrackRecord, TrackWriter, VehicleSetpoint,
 };
@@ -134,6 +135,18 @@ pub enum StationLog {
         /// Sent past the interlock.
         forced: bool,
     },
+    /// The operator's command to the whole team was taken by the mission.
+    TeamCommand {
+        /// Mission id.
+        mission: String,
+        /// The command.
+        command: TeamCommand,
+    },
+    /// The operator's emergency stop: flight termination sent to these team indices.
+    Terminated {
+        /// Team indices the termination went to.
+        vehicles: Vec<usize>,
+    },
     /// The flying mission changed phase.
     PhaseChanged {
         /// Mission id.
@@ -173,6 +186,8 @@ impl StationLog {
             }
             StationLog::MissionEnded { phase, .. } => *phase != MissionPhase::Completed,
             StationLog::OperatorCommand { forced, .. } => *forced,
+            StationLog::TeamCommand { .. } => false,
+            StationLog::Terminated { .. } => true,
             StationLog::Vision { event, .. } => event.is_warning(),
             StationLog::NoTlog { .. }
             | StationLog::TlogWriteFailed { .. }
@@ -226,6 +241,17 @@ impl fmt::Display for StationLog {
                 vehicle + 1
             ),
             StationLog::Vision { vehicle, event } => write!(f, "vehicle {}: {event}", vehicle + 1),
+            StationLog::TeamCommand { mission, command } => {
+                write!(
+                    f,
+                    "mission {mission}: the operator asked the team to {command}"
+                )
+            }
+            StationLog::Terminated { vehicles } => write!(
+                f,
+                "EMERGENCY STOP: flight termination sent to vehicles {:?}",
+                vehicles.iter().map(|i| i + 1).collect::<Vec<_>>()
+            ),
             StationLog::OperatorCommand {
                 vehicle,
                 command,
@@ -284,6 +310,16 @@ fn tlog_frame(
             });
         }
     }
+}
+
+/// The emergency stop as the station sent it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TerminationSent {
+    /// The mission it ended, if one was flying.
+    pub mission: Option<String>,
+    /// Per vehicle (system id, in the config's order): the id of its command, whose outcome
+    /// arrives like any command's, or why it was not sent.
+    pub vehicles: Vec<(u8, Result<CommandId, TerminationStatus>)>,
 }
 
 /// Why the ground station could not start.
@@ -919,6 +955,69 @@ impl GroundStation {
         });
         self.command(i, request)
             .map_err(|_| OperatorError::Busy { system_id, command })
+    }
+
+    /// The operator's `command` to a team the mission holds in the air (see
+    /// [`crate::gateway::team`]): the mission's id when its executor took it.
+    pub fn team_command(&mut self, command: TeamCommand) -> Result<String, TeamError> {
+        let now_s = self.now_s;
+        let Some(exec) = self.executor.as_mut() else {
+            return Err(TeamError::NoMission);
+        };
+        let mission = exec.id().to_string();
+        let taken = exec.phase() == MissionPhase::Holding
+            && match command {
+                TeamCommand::Land => exec.land(now_s),
+                TeamCommand::Resume => exec.resume(now_s),
+            };
+        if !taken {
+            return Err(TeamError::NotHolding {
+                mission,
+                phase: exec.phase(),
+                command,
+            });
+        }
+        self.log.push(StationLog::TeamCommand {
+            mission: mission.clone(),
+            command,
+        });
+        Ok(mission)
+    }
+
+    /// The operator's emergency stop: MAV_CMD_DO_FLIGHTTERMINATION to every connected, armed
+    /// vehicle, and the mission (if one flies) ends `aborted` for
+    /// [`HoldReason::Terminated`], streaming and commanding nothing after it. Per vehicle, the
+    /// id of its command (whose outcome arrives like any command's) or why it was not sent.
+    pub fn terminate(&mut self) -> TerminationSent {
+        let mission = self.executor.as_mut().map(|exec| {
+            exec.terminate(self.now_s);
+            exec.id().to_string()
+        });
+        self.repeats.iter_mut().for_each(|r| *r = None);
+        let components: Vec<u8> = self
+            .vehicles
+            .iter()
+            .map(|v| v.config.component_id)
+            .collect();
+        let targets = team::termination_targets(&self.vehicles(), &components);
+        let mut sent = Vec::new();
+        let mut answer = Vec::new();
+        for (i, target) in targets {
+            let system_id = self.vehicles[i].config.system_id;
+            let id = target.and_then(|request| {
+                self.command(i, request)
+                    .map_err(|_| TerminationStatus::Busy)
+            });
+            if id.is_ok() {
+                sent.push(i);
+            }
+            answer.push((system_id, id));
+        }
+        self.log.push(StationLog::Terminated { vehicles: sent });
+        TerminationSent {
+            mission,
+            vehicles: answer,
+        }
     }
 
     fn control_step(&mut self) {

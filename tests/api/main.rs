@@ -11,6 +11,7 @@ mod http_limits;
 mod openapi;
 mod restart;
 mod router;
+mod team;
 mod telemetry_ws_double;
 mod track;
 mod vehicles;

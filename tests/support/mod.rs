@@ -17,11 +17,12 @@ use skyhook::config::Config;
 use skyhook::gateway::commands::CommandOutcome;
 use skyhook::gateway::mission::{
     MissionControl, MissionError, MissionEvent, MissionMetrics, MissionPhase, MissionStatus,
-    PayloadTelemetry, Telemetry,
+    PayloadTelemetry, PendingTermination, Telemetry,
 };
 use skyhook::gateway::operator::{self, OperatorCommand, OperatorError};
 use skyhook::gateway::outcome::{EventKind, HoldReason};
 use skyhook::gateway::registry::{LinkState, VehicleState};
+use skyhook::gateway::team::{self, TeamCommand, TeamError};
 use skyhook::gateway::track::VehicleSetpoint;
 use skyhook::link::px4::Px4Mode;
 use skyhook::mechanics::EulerPose;
@@ -63,6 +64,10 @@ struct DoubleState {
     vehicle_outcome: Option<CommandOutcome>,
     /// Operator commands sent past the interlock, in order.
     sent: Vec<(u8, OperatorCommand, bool)>,
+    /// Team commands the mission took, in order.
+    team: Vec<TeamCommand>,
+    /// Emergency stops asked for.
+    terminations: u32,
 }
 
 /// A test double of the gateway's mission interface (see the module doc).
@@ -141,6 +146,16 @@ impl DoubleControl {
     /// Operator commands that got past the interlock: (system id, command, forced).
     pub fn sent_commands(&self) -> Vec<(u8, OperatorCommand, bool)> {
         self.state.lock().unwrap().sent.clone()
+    }
+
+    /// Team commands the mission took, in order.
+    pub fn team_commands(&self) -> Vec<TeamCommand> {
+        self.state.lock().unwrap().team.clone()
+    }
+
+    /// Emergency stops asked for so far.
+    pub fn terminations(&self) -> u32 {
+        self.state.lock().unwrap().terminations
     }
 
     /// Makes every call answer `Unavailable` (the gateway is down).
@@ -393,6 +408,77 @@ impl MissionControl for DoubleControl {
         };
         self.publish_mission(&status, None);
         Ok(())
+    }
+
+    /// As the station: only a mission in `holding` takes it; land turns it `descend`, resume
+    /// `following` (the double's holds all come from following).
+    fn team_command(&self, command: TeamCommand) -> Result<String, TeamError> {
+        let status = {
+            let mut s = self.state.lock().unwrap();
+            if s.unavailable {
+                return Err(TeamError::Unavailable);
+            }
+            let Some(m) = s.current.as_mut().filter(|m| !m.phase.is_final()) else {
+                return Err(TeamError::NoMission);
+            };
+            if m.phase != MissionPhase::Holding {
+                return Err(TeamError::NotHolding {
+                    mission: m.id.clone(),
+                    phase: m.phase,
+                    command,
+                });
+            }
+            m.phase = match command {
+                TeamCommand::Land => MissionPhase::Descend,
+                TeamCommand::Resume => MissionPhase::Following,
+            };
+            let m = m.clone();
+            s.team.push(command);
+            m
+        };
+        self.publish_mission(&status, None);
+        Ok(status.id)
+    }
+
+    /// The real choice of targets ([`team::termination_targets`]) on the published vehicles,
+    /// each answered with the scripted outcome; the flying mission ends `aborted`.
+    fn terminate(&self) -> Result<PendingTermination, TeamError> {
+        let telemetry = self.tx.borrow().clone();
+        let (mission, vehicles) = {
+            let mut s = self.state.lock().unwrap();
+            if s.unavailable {
+                return Err(TeamError::Unavailable);
+            }
+            s.terminations += 1;
+            let outcome = s.vehicle_outcome;
+            let components = vec![1; telemetry.vehicles.len()];
+            let vehicles = team::termination_targets(&telemetry.vehicles, &components)
+                .into_iter()
+                .map(|(i, target)| {
+                    let sent = target.map(|_| {
+                        let (tx, rx) = oneshot::channel();
+                        if let Some(o) = outcome {
+                            let _ = tx.send(o);
+                        }
+                        rx
+                    });
+                    (telemetry.vehicles[i].system_id, sent)
+                })
+                .collect();
+            let mission = s.current.as_mut().filter(|m| !m.phase.is_final()).map(|m| {
+                m.phase = MissionPhase::Aborted;
+                m.hold_reason = Some(HoldReason::Terminated);
+                m.clone()
+            });
+            (mission, vehicles)
+        };
+        if let Some(m) = &mission {
+            self.publish_mission(m, None);
+        }
+        Ok(PendingTermination {
+            mission: mission.map(|m| m.id),
+            vehicles,
+        })
     }
 
     fn telemetry(&self) -> Arc<Telemetry> {

@@ -9,6 +9,7 @@ pub mod missions;
 pub mod plans;
 pub mod solve;
 pub mod system;
+pub mod team;
 pub mod trajectories;
 pub mod vehicles;
 
@@ -260,6 +261,7 @@ pub fn table() -> impl Iterator<Item = &'static Route> {
         plans::ROUTES,
         missions::ROUTES,
         vehicles::ROUTES,
+        team::ROUTES,
         solve::ROUTES,
         super::ws::ROUTES,
     ]

@@ -1,5 +1,6 @@
 //! Command frames: COMMAND_LONG requests both ends of a vehicle link build (the ground station
-//! sends them, the simulator's tests forge them): arm, disarm, set a PX4 mode, land.
+//! sends them, the simulator's tests forge them): arm, disarm, set a PX4 mode, land, flight
+//! termination.
 
 use super::common::{COMMAND_LONG_DATA, MavCmd};
 use super::px4::Px4Mode;
@@ -66,6 +67,18 @@ impl CommandRequest {
     pub fn land(target_system: u8, target_component: u8) -> CommandRequest {
         let p = [0.0, 0.0, 0.0, f32::NAN, f32::NAN, f32::NAN, f32::NAN];
         Self::new(MavCmd::MAV_CMD_NAV_LAND, p, target_system, target_component)
+    }
+
+    /// MAV_CMD_DO_FLIGHTTERMINATION with param1 = 1: every motor stops for good (PX4 accepts it
+    /// from an armed vehicle only: commander/Commander.cpp, `VEHICLE_CMD_DO_FLIGHTTERMINATION`).
+    pub fn flight_termination(target_system: u8, target_component: u8) -> CommandRequest {
+        let p = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        Self::new(
+            MavCmd::MAV_CMD_DO_FLIGHTTERMINATION,
+            p,
+            target_system,
+            target_component,
+        )
     }
 
     /// True when this is a DO_SET_MODE selecting `mode`.
