@@ -12,6 +12,7 @@ mod openapi;
 mod plan_jobs;
 mod restart;
 mod router;
+mod team;
 mod telemetry_ws_double;
 mod track;
 mod vehicles;
