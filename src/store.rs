@@ -465,30 +465,6 @@ impl Store {
         .await
     }
 
-    /// Stores a plan of trajectory `trajectory_id` under a new id.
-    pub async fn insert_plan(
-        &self,
-        trajectory_id: String,
-        plan: Plan,
-        unix_ms: u64,
-    ) -> Result<PlanRecord, StoreError> {
-        self.call(move |c| {
-            let id = new_id(IdKind::Plan, unix_ms)?;
-            let body = to_json("plan", &plan)?;
-            c.execute(
-                "INSERT INTO plans (id, trajectory_id, created_ms, body) VALUES (?1, ?2, ?3, ?4)",
-                params![id, trajectory_id, sql_ms(unix_ms), body],
-            )?;
-            Ok(PlanRecord {
-                id,
-                trajectory_id,
-                created_at: rfc3339(unix_ms),
-                plan,
-            })
-        })
-        .await
-    }
-
     /// The plan `id`, if stored.
     pub async fn plan(&self, id: &str) -> Result<Option<PlanRecord>, StoreError> {
         let id = id.to_string();
@@ -547,18 +523,7 @@ impl Store {
         self.call(move |c| {
             let id = new_id(IdKind::Plan, unix_ms)?;
             let state = JobState::Queued;
-            c.execute(
-                "INSERT INTO plan_jobs (id, trajectory_id, created_ms, updated_ms, status, final, \
-                 request, state) VALUES (?1, ?2, ?3, ?3, ?4, 0, ?5, ?6)",
-                params![
-                    id,
-                    trajectory_id,
-                    sql_ms(unix_ms),
-                    state.status().name(),
-                    to_json("plan job", &request)?,
-                    to_json("plan job", &state)?
-                ],
-            )?;
+            insert_job(c, &id, &trajectory_id, sql_ms(unix_ms), &request, &state)?;
             Ok(JobRecord {
                 id,
                 trajectory_id,
@@ -928,20 +893,34 @@ fn migrate_v2_jobs(tx: &Connection) -> Result<(), StoreError> {
             samples: plan.samples_per_waypoint,
             seed: plan.seed,
         };
-        let state = JobState::Done;
-        tx.execute(
-            "INSERT INTO plan_jobs (id, trajectory_id, created_ms, updated_ms, status, final, \
-             request, state) VALUES (?1, ?2, ?3, ?3, ?4, 1, ?5, ?6)",
-            params![
-                id,
-                trajectory_id,
-                created,
-                state.status().name(),
-                to_json("plan job", &request)?,
-                to_json("plan job", &state)?
-            ],
-        )?;
+        insert_job(tx, &id, &trajectory_id, created, &request, &JobState::Done)?;
     }
+    Ok(())
+}
+
+/// Inserts the row of job `id` in `state`, created (and updated) at `created_ms`.
+fn insert_job(
+    c: &Connection,
+    id: &str,
+    trajectory_id: &str,
+    created_ms: i64,
+    request: &JobRequest,
+    state: &JobState,
+) -> Result<(), StoreError> {
+    let status = state.status();
+    c.execute(
+        "INSERT INTO plan_jobs (id, trajectory_id, created_ms, updated_ms, status, final, \
+         request, state) VALUES (?1, ?2, ?3, ?3, ?4, ?5, ?6, ?7)",
+        params![
+            id,
+            trajectory_id,
+            created_ms,
+            status.name(),
+            status.is_final(),
+            to_json("plan job", request)?,
+            to_json("plan job", state)?
+        ],
+    )?;
     Ok(())
 }
 
@@ -1253,9 +1232,14 @@ mod tests {
         };
         let plan = planner.plan(&t, &opts).unwrap();
         let pr = store
-            .insert_plan(tr.id.clone(), plan.clone(), 2_000)
+            .insert_job(tr.id.clone(), opts.into(), 2_000)
             .await
             .unwrap();
+        let mut state = pr.state.clone();
+        state.start().unwrap();
+        state.finish().unwrap();
+        let stored = store.update_job(&pr.id, state, Some(plan.clone()), 2_000);
+        assert!(stored.await.unwrap());
         assert_eq!(store.plan(&pr.id).await.unwrap().unwrap().plan, plan);
         assert_eq!(
             store.plans(page).await.unwrap()[0].waypoints,
