@@ -20,6 +20,7 @@ use crate::gateway::commands::{
     CommandId, CommandKind, CommandRequest, CommandTracker, Finished, HeartbeatReport, SubmitError,
 };
 use crate::gateway::executor::{Action, MissionExecutor, StepView};
+use crate::gateway::flight::HoldRefusal;
 use crate::gateway::mission::{
     MissionError, MissionPhase, MissionStatus, PayloadTelemetry, Telemetry,
 };
@@ -602,6 +603,24 @@ impl GroundStation {
                 Ok(())
             }
             _ => Err(MissionError::NotActive(id.to_string())),
+        }
+    }
+
+    /// The operator's resume of mission `id` while it holds (a mission from the ground):
+    /// refused while a vehicle is lost or motion capture is stale, or when it does not hold.
+    pub fn resume_mission(&mut self, id: &str) -> Result<(), HoldRefusal> {
+        match &mut self.executor {
+            Some(e) if e.id() == id => e.resume(self.now_s),
+            _ => Err(HoldRefusal::NotHolding),
+        }
+    }
+
+    /// The operator's choice to set the payload down and land mission `id` while it holds (a
+    /// mission from the ground): refused as [`GroundStation::resume_mission`] is.
+    pub fn land_mission(&mut self, id: &str) -> Result<(), HoldRefusal> {
+        match &mut self.executor {
+            Some(e) if e.id() == id => e.land(self.now_s),
+            _ => Err(HoldRefusal::NotHolding),
         }
     }
 

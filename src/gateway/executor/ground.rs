@@ -14,22 +14,27 @@ use crate::control::{
 use crate::frames::euler_from_rotation;
 use crate::gateway::commands::CommandRequest;
 use crate::gateway::flight::{
-    Cables, GroundFlight, Guidance, Motion, Observation, Request, ground_preflight,
+    Cables, GroundFlight, Guidance, HoldRefusal, Motion, Observation, Request, ground_preflight,
 };
 use crate::gateway::mission::{MissionError, MissionPhase};
-use crate::gateway::mocap::MocapState;
+use crate::gateway::mocap::{Body, MocapState};
 use crate::gateway::outcome::{EventKind, FailsafeReason};
-use crate::gateway::registry::{LinkState, VehicleState};
+use crate::gateway::registry::VehicleState;
 use crate::link::px4::Px4Mode;
 use crate::mechanics::floor::FloorSolver;
 use crate::mechanics::statics::equilibrium_tensions;
 use crate::mechanics::{Pose, Vec3};
 
-/// The measured team at the last ground step: what faults and aborts react from.
-#[derive(Debug, Clone, Copy)]
+/// The measured team at the last ground step: what faults, aborts and the operator's
+/// choices react from.
+#[derive(Debug, Clone)]
 pub(super) struct LastMeasured {
     pub payload: Pose,
     pub robots_m: [Vec3; 3],
+    /// The vehicles as the registry knew them.
+    pub vehicles: Vec<VehicleState>,
+    /// The motion-capture bodies that were stale.
+    pub stale_bodies: Vec<Body>,
 }
 
 /// The executor's state of a mission from the ground.
@@ -88,14 +93,9 @@ impl MissionExecutor {
         match self.phase {
             MissionPhase::Preflight => self.ground_preflight(now_s, vehicles, mocap),
             p if p.is_final() => self.stream_hold(dt_s, mocap, vehicles, out),
-            _ => {
-                if let Some(why) = self.ground_fault(now_s, vehicles, mocap) {
-                    self.failsafe(why, now_s);
-                    self.stream_hold(dt_s, mocap, vehicles, out);
-                } else {
-                    self.ground_step(now_s, dt_s, vehicles, mocap, out);
-                }
-            }
+            // The state machine reacts to a vehicle lost or out of OFFBOARD and to stale motion
+            // capture itself, per stage (flight::ground's table).
+            _ => self.ground_step(now_s, dt_s, vehicles, mocap, out),
         }
     }
 
@@ -144,40 +144,11 @@ impl MissionExecutor {
             g.last = Some(LastMeasured {
                 payload: pose,
                 robots_m: q,
+                vehicles: vehicles.to_vec(),
+                stale_bodies: Vec::new(),
             });
         }
         self.sync_ground(now_s);
-    }
-
-    /// The faults no stage can fly through: a vehicle lost, out of OFFBOARD while airborne,
-    /// motion capture stale. The team holds (PX4's HOLD, as the hover start does).
-    fn ground_fault(
-        &self,
-        now_s: f64,
-        vehicles: &[VehicleState],
-        mocap: &MocapState,
-    ) -> Option<FailsafeReason> {
-        let offboard_needed = !matches!(
-            self.phase,
-            MissionPhase::Arming | MissionPhase::Disarm | MissionPhase::Preflight
-        );
-        for (vehicle, v) in vehicles.iter().enumerate().take(3) {
-            if v.link != LinkState::Connected {
-                return Some(FailsafeReason::VehicleLost { vehicle });
-            }
-            if offboard_needed && v.mode != Some(Px4Mode::Offboard) {
-                return Some(FailsafeReason::LeftOffboard {
-                    vehicle,
-                    mode: v.mode,
-                });
-            }
-        }
-        let timeout = self.config.mocap.timeout_s;
-        if !mocap.fresh(now_s, timeout) {
-            let bodies = mocap.stale_bodies(now_s, timeout);
-            return Some(FailsafeReason::MotionCaptureLost { bodies });
-        }
-        None
     }
 
     /// The state machine's step on the measured team, and what it asks flown.
@@ -195,20 +166,24 @@ impl MissionExecutor {
         let Some(g) = self.ground.as_mut() else {
             return;
         };
-        g.last = Some(LastMeasured {
-            payload: pose,
-            robots_m: q,
-        });
+        let stale_bodies = mocap.stale_bodies(now_s, self.config.mocap.timeout_s);
         let obs = Observation {
             now_s,
             vehicles,
             robots_m: q,
             payload: pose,
             calibrated: g.calibrated,
+            stale_bodies: &stale_bodies,
         };
         let Some(guidance) = g.flight.as_mut().map(|f| f.step(&obs)) else {
             return;
         };
+        g.last = Some(LastMeasured {
+            payload: pose,
+            robots_m: q,
+            vehicles: vehicles.to_vec(),
+            stale_bodies,
+        });
         self.sync_ground(now_s);
         self.send_requests(&guidance, vehicles, out);
         match guidance.motion {
@@ -226,6 +201,8 @@ impl MissionExecutor {
                 }
                 Request::Arm(i) => (i, CommandRequest::arm),
                 Request::Disarm(i) => (i, CommandRequest::disarm),
+                Request::Hold(i) => (i, |s, c| CommandRequest::set_mode(Px4Mode::Hold, s, c)),
+                Request::Land(i) => (i, CommandRequest::land),
             };
             let Some(v) = vehicles.get(vehicle) else {
                 continue;
@@ -290,10 +267,12 @@ impl MissionExecutor {
             if guidance.calibrate {
                 self.calibrate(i, sp.hover_sample(now_s, v[i].z, 0.0), now_s);
             }
-            out.push(Action::Setpoint {
-                vehicle: i,
-                setpoint: sp.mav,
-            });
+            if guidance.streams[i] {
+                out.push(Action::Setpoint {
+                    vehicle: i,
+                    setpoint: sp.mav,
+                });
+            }
         }
         self.view.time_s = Some(now_s);
         self.view.tensions_n = Some(tensions);
@@ -405,15 +384,16 @@ impl MissionExecutor {
         let Some(g) = self.ground.as_mut() else {
             return;
         };
-        let (Some(last), Some(flight)) = (g.last, g.flight.as_mut()) else {
+        let (Some(last), Some(flight)) = (g.last.as_ref(), g.flight.as_mut()) else {
             return;
         };
         let obs = Observation {
             now_s,
-            vehicles: &[],
+            vehicles: &last.vehicles,
             robots_m: last.robots_m,
             payload: last.payload,
             calibrated: g.calibrated,
+            stale_bodies: &last.stale_bodies,
         };
         f(flight, &obs);
         self.sync_ground(now_s);
@@ -450,39 +430,35 @@ impl MissionExecutor {
         self.enter(phase, now_s, reason);
     }
 
-    /// The operator's resume of a hold (ground start). False when not holding.
-    pub fn resume(&mut self, now_s: f64) -> bool {
-        let mut resumed = false;
-        self.with_ground(now_s, |f, obs| resumed = f.resume(obs));
-        if resumed {
+    /// The operator's resume of a hold (ground start), on the team as last measured: refused
+    /// while a vehicle is lost or motion capture is stale, or when not holding.
+    pub fn resume(&mut self, now_s: f64) -> Result<(), HoldRefusal> {
+        let mut answer = Err(HoldRefusal::NotHolding);
+        self.with_ground(now_s, |f, obs| answer = f.resume(obs));
+        if answer.is_ok() {
             self.reason = None;
         }
-        resumed
+        answer
     }
 
     /// The operator's choice, while holding, to set the payload down and land (ground
-    /// start). False when not holding.
-    pub fn land(&mut self, now_s: f64) -> bool {
-        let mut landing = false;
-        self.with_ground(now_s, |f, obs| landing = f.land(obs));
-        landing
+    /// start): refused while a vehicle is lost or motion capture is stale, or when not
+    /// holding.
+    pub fn land(&mut self, now_s: f64) -> Result<(), HoldRefusal> {
+        let mut answer = Err(HoldRefusal::NotHolding);
+        self.with_ground(now_s, |f, obs| answer = f.land(obs));
+        answer
     }
 
-    /// A fault of a mission from the ground: the stage's own reaction, unless the team cannot
-    /// be flown (a vehicle lost or out of OFFBOARD, motion capture stale), or the state
-    /// machine is not flying: then `None` back and the team holds as the hover start does.
+    /// A fault of a mission from the ground (a failsafe threshold, a failed step, a refused
+    /// command): the stage's own reaction. `None` back, unless the state machine is not
+    /// flying: then the team holds as the hover start does.
     pub(super) fn ground_failsafe(
         &mut self,
         reason: FailsafeReason,
         now_s: f64,
     ) -> Option<FailsafeReason> {
-        let unflyable = matches!(
-            reason,
-            FailsafeReason::VehicleLost { .. }
-                | FailsafeReason::LeftOffboard { .. }
-                | FailsafeReason::MotionCaptureLost { .. }
-        );
-        if unflyable || !self.ground_flying() {
+        if !self.ground_flying() {
             return Some(reason);
         }
         self.with_ground(now_s, |f, obs| f.fault(obs, reason));

@@ -21,14 +21,54 @@
 //! release and landing carry on to the floor. A battery below `mission.min_battery_pct`
 //! sets the payload down and lands.
 //!
+//! ## Faults no stage flies through
+//!
+//! A vehicle lost (no heartbeat for `network.heartbeat_timeout_s`), a vehicle out of OFFBOARD
+//! in the air, motion capture stale (a body older than `mocap.timeout_s`): checked at every
+//! step ([`GroundFlight::unflyable`]), the first one found reacted to as the stage says, at
+//! every step while it stands (a reaction that carries on changes nothing). The mission ends
+//! as `failsafe` with that reason once the team is disarmed, unless an abort came first.
+//!
+//! | stage | vehicle lost | vehicle out of OFFBOARD | motion capture stale |
+//! |---|---|---|---|
+//! | arming (on the floor) | disarm the rest, `failed` | (not judged: OFFBOARD comes in arming) | disarm, `failed` |
+//! | takeoff, tension (payload resting, cables slack or going taut) | the rest land home | the rest land home, it is told to LAND | `holding` (resume: takeoff; land: home) |
+//! | lift | `holding` (resume: lift; land: set down first) | same | same |
+//! | climb, following, descend | `holding` | `holding` | `holding` |
+//! | set_down | `holding` (resume and land: descend and set down) | same | same |
+//! | release, landing (payload resting, cables slack) | the rest carry on to the floor | the rest carry on, it is told to LAND | `holding` (resume and land: the landing layout) |
+//! | disarm (on the floor) | carry on (it counts in `disarm_timeout_s`) | (not judged) | carry on |
+//! | holding | hold on | hold on | hold on |
+//!
+//! What the gateway can and cannot do: a lost vehicle hears nothing, so its own failsafes
+//! fly it (PX4: its offboard-loss action after COM_OF_LOSS_T, on an estimator that also lost
+//! the vision the gateway forwarded on that link, so dead reckoning for EKF2_NOAID_TOUT, then
+//! LAND or its fallback chain); the rest are held in OFFBOARD by the gateway. A vehicle out of
+//! OFFBOARD (its own offboard-loss fallback, an operator's HOLD) gets no more setpoints (a
+//! fresh signal would pull a fallback back into OFFBOARD) and is told to HOLD once per hold,
+//! so that HOLD is its own intention. With motion capture stale the vehicles' estimators lose
+//! vision too (the gateway forwards only fresh samples): the gateway cannot close any loop,
+//! so it holds on the last measured pose (the setpoints of the hold point at the last
+//! samples: level flight at the thrust that held the team), each vehicle staying in OFFBOARD
+//! (attitude setpoints need no position), and the operator can do nothing but wait.
+//!
+//! A fault that clears (link back, motion capture fresh, a vehicle back in OFFBOARD) leaves
+//! the team holding: no automatic resume. The operator's resume and land are refused
+//! ([`HoldRefusal`]) while a vehicle is lost or motion capture is stale; with a vehicle out of
+//! OFFBOARD they are taken, and the gateway first brings it back ([`Rejoin`]: setpoints to
+//! every connected vehicle for `stream_before_offboard_s`, then OFFBOARD asked every
+//! [`REJOIN_RETRY_S`] until all are back, the choice dropped after `arming_timeout_s`). A low
+//! battery while holding is the land choice, taken as soon as the team can be flown.
+//!
 //! Pure: no I/O, no clock; the time comes in the observation.
 
 use super::leg::{Leg, LegState, shifted};
 use crate::config::{Config, GroundMissionConfig};
 use crate::frames::euler_from_rotation;
 use crate::gateway::mission::MissionPhase;
+use crate::gateway::mocap::Body;
 use crate::gateway::outcome::{FailsafeReason, HoldReason, LowBattery, PreflightFailure};
-use crate::gateway::registry::{LandedState, VehicleState};
+use crate::gateway::registry::{LandedState, LinkState, VehicleState};
 use crate::link::px4::Px4Mode;
 use crate::mechanics::{Payload, Pose, Vec3};
 use crate::planning::landing::{LandingOutcome, LandingRequest, landing_layout};
@@ -36,6 +76,10 @@ use nalgebra::Rotation3;
 
 /// Disarm commands are sent again this often while a vehicle stays armed on the floor (s).
 pub const DISARM_RETRY_S: f64 = 1.0;
+
+/// While a hold waits for vehicles to come back to OFFBOARD on the operator's word, OFFBOARD
+/// is asked again this often (s).
+pub const REJOIN_RETRY_S: f64 = 1.0;
 
 /// The configurations of a mission from the ground, fixed when preflight passes.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -114,6 +158,8 @@ pub struct Observation<'a> {
     pub payload: Pose,
     /// Which vehicles have a hover-thrust estimate.
     pub calibrated: [bool; 3],
+    /// The motion-capture bodies whose newest sample is older than `mocap.timeout_s`.
+    pub stale_bodies: &'a [Body],
 }
 
 /// What the vehicles fly at a step.
@@ -148,6 +194,12 @@ pub enum Request {
     Arm(usize),
     /// Disarm.
     Disarm(usize),
+    /// Switch to HOLD (a vehicle that left OFFBOARD while the team holds: HOLD becomes its
+    /// own intention, so it stays put rather than fall back to its offboard-loss action).
+    Hold(usize),
+    /// Switch to LAND (a vehicle that left OFFBOARD while the cables are slack: it lands on
+    /// its own estimator, nothing ties it).
+    Land(usize),
 }
 
 /// The answer of a step.
@@ -161,6 +213,11 @@ pub struct Guidance {
     pub calibrate: bool,
     /// Commands to send.
     pub requests: Vec<Request>,
+    /// Which vehicles get the setpoints of a `Motion::Move`: the vehicles heard in OFFBOARD
+    /// (a vehicle out of OFFBOARD by its own fallback would return to OFFBOARD on a fresh
+    /// signal, and one that was told to hold or land must not be pulled back), every
+    /// connected vehicle while a hold brings vehicles back on the operator's word.
+    pub streams: [bool; 3],
 }
 
 /// Where arming stands.
@@ -180,15 +237,54 @@ pub enum ArmingStep {
     },
 }
 
-/// What the operator's hold returns to when resumed.
+/// What the operator's hold returns to when resumed, and where its landing goes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Resume {
+    /// Held in takeoff or tension (payload on the floor): resumed, the takeoff again from
+    /// where the team is; landed, back to where the vehicles took off.
+    Takeoff,
+    /// Held lifting: resumed, the lift again; landed, the payload set down first.
+    Lift,
     /// The climb to the plan's first configuration, again from where the team is.
     Climb,
     /// The path following, from the closest point.
     Following,
     /// The descent, again from where the team is.
     Descend,
+    /// Held in release or landing (payload on the floor, cables slack): resumed or landed,
+    /// to the landing layout around the payload where it rests.
+    Landing,
+}
+
+/// The operator's choice while the team holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Choice {
+    /// Back to what the hold interrupted ([`Resume`]).
+    Resume,
+    /// Set the payload down (if it hangs) and land.
+    Land,
+}
+
+/// The operator's choice, waiting for vehicles that left OFFBOARD to come back to it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rejoin {
+    /// What to do once every vehicle is in OFFBOARD.
+    pub choice: Choice,
+    /// When the operator chose (s): setpoints stream to every connected vehicle from then.
+    pub since_s: f64,
+    /// When OFFBOARD was last asked (s).
+    pub asked_s: Option<f64>,
+}
+
+/// Why the operator's resume or land of a hold is refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum HoldRefusal {
+    /// The mission is not holding (or not a mission from the ground).
+    #[error("the mission is not holding")]
+    NotHolding,
+    /// The team cannot be flown: a vehicle is lost or motion capture is stale.
+    #[error("the team cannot be flown: {0}")]
+    FaultStands(FailsafeReason),
 }
 
 /// How a mission from the ground ends once the team is disarmed.
@@ -276,6 +372,10 @@ pub enum Stage {
         hold: Leg,
         /// What resuming returns to.
         resume: Resume,
+        /// The vehicles out of OFFBOARD that were told to HOLD during this hold.
+        told_hold: [bool; 3],
+        /// The operator's choice, waiting for vehicles to come back to OFFBOARD.
+        rejoin: Option<Rejoin>,
     },
     /// The team is disarmed (or arming failed): the mission is over.
     Done(Ending),
@@ -352,6 +452,10 @@ pub struct GroundFlight {
     /// Where the payload is set down (W; its x and y count): the plan's last waypoint, or
     /// where it was when a descent began early.
     set_down_at_m: Option<Vec3>,
+    /// The vehicles told to LAND on their own (out of OFFBOARD with slack cables).
+    told_land: [bool; 3],
+    /// A low battery was reacted to.
+    battery_handled: bool,
 }
 
 /// The largest horizontal shift of the team bringing the payload over its set-down position
@@ -436,6 +540,8 @@ impl GroundFlight {
             reason: None,
             detected_since_s: None,
             set_down_at_m: None,
+            told_land: [false; 3],
+            battery_handled: false,
         }
     }
 
@@ -468,7 +574,7 @@ impl GroundFlight {
         Leg::new(*q, to, speed_m_s, now_s)
     }
 
-    fn guidance(&self, motion: Motion, requests: Vec<Request>) -> Guidance {
+    fn guidance(&self, obs: &Observation, motion: Motion, requests: Vec<Request>) -> Guidance {
         Guidance {
             motion,
             cables: self.stage.cables(),
@@ -480,12 +586,76 @@ impl GroundFlight {
                 }
             ),
             requests,
+            streams: self.streams(obs),
         }
     }
 
-    /// One step: the stage's transition on `obs`, then what to fly in the stage it is in.
+    /// Which vehicles get the team's setpoints (see [`Guidance::streams`]).
+    fn streams(&self, obs: &Observation) -> [bool; 3] {
+        let heard = |i: usize, offboard_only: bool| {
+            obs.vehicles.get(i).is_some_and(|v| {
+                v.link == LinkState::Connected
+                    && (!offboard_only || v.mode == Some(Px4Mode::Offboard))
+            })
+        };
+        match &self.stage {
+            Stage::Arming { .. } | Stage::Disarm { .. } | Stage::Done(_) => [true; 3],
+            Stage::Holding {
+                rejoin: Some(_), ..
+            } => [0, 1, 2].map(|i| heard(i, false)),
+            _ => [0, 1, 2].map(|i| heard(i, true)),
+        }
+    }
+
+    /// The first fault that no stage can fly through, on `obs`: a vehicle lost, out of
+    /// OFFBOARD in the air (`offboard` true), motion capture stale.
+    fn team_fault(obs: &Observation, offboard: bool) -> Option<FailsafeReason> {
+        for (vehicle, v) in obs.vehicles.iter().enumerate().take(3) {
+            if v.link != LinkState::Connected {
+                return Some(FailsafeReason::VehicleLost { vehicle });
+            }
+            if offboard && v.mode != Some(Px4Mode::Offboard) {
+                return Some(FailsafeReason::LeftOffboard {
+                    vehicle,
+                    mode: v.mode,
+                });
+            }
+        }
+        if obs.vehicles.len() < 3 {
+            let vehicle = obs.vehicles.len();
+            return Some(FailsafeReason::VehicleLost { vehicle });
+        }
+        if !obs.stale_bodies.is_empty() {
+            return Some(FailsafeReason::MotionCaptureLost {
+                bodies: obs.stale_bodies.to_vec(),
+            });
+        }
+        None
+    }
+
+    /// The fault that keeps the gateway from flying the team now (see [`Self::team_fault`]):
+    /// OFFBOARD counts in the air, not on the floor.
+    pub fn unflyable(&self, obs: &Observation) -> Option<FailsafeReason> {
+        let offboard = !matches!(
+            self.stage,
+            Stage::Arming { .. } | Stage::Disarm { .. } | Stage::Done(_)
+        );
+        Self::team_fault(obs, offboard)
+    }
+
+    /// What stops the operator's choice while holding: a vehicle lost or motion capture
+    /// stale. A vehicle out of OFFBOARD does not: the gateway asks it back.
+    pub fn blocking_fault(obs: &Observation) -> Option<FailsafeReason> {
+        Self::team_fault(obs, false)
+    }
+
+    /// One step: the reaction to a fault no stage flies through, the stage's transition on
+    /// `obs`, then what to fly in the stage it is in.
     pub fn step(&mut self, obs: &Observation) -> Guidance {
         let mut requests = Vec::new();
+        if let Some(reason) = self.unflyable(obs) {
+            self.react_unflyable(obs, reason, &mut requests);
+        }
         self.check_battery(obs);
         self.transition(obs, &mut requests);
         let q = &obs.robots_m;
@@ -505,7 +675,7 @@ impl GroundFlight {
                 Motion::Move(leg.velocity_offset(obs.now_s, q, gain, shift))
             }
         };
-        self.guidance(motion, requests)
+        self.guidance(obs, motion, requests)
     }
 
     fn transition(&mut self, obs: &Observation, requests: &mut Vec<Request>) {
@@ -553,7 +723,8 @@ impl GroundFlight {
                 let state = leg_state(leg);
                 self.set_down(obs, state);
             }
-            Stage::Following | Stage::Holding { .. } | Stage::Done(_) => {}
+            Stage::Holding { .. } => self.holding(obs, requests),
+            Stage::Following | Stage::Done(_) => {}
             Stage::Landing { leg } => {
                 let scheduled = leg.fraction(now) >= 1.0;
                 let timed_out = leg_state(leg) == LegState::TimedOut;
@@ -900,8 +1071,10 @@ impl GroundFlight {
         }
     }
 
+    /// A battery below `mission.min_battery_pct`: set down and land, once. While holding, as
+    /// the operator's land choice, taken as soon as the team can be flown.
     fn check_battery(&mut self, obs: &Observation) {
-        if self.ending.reason.is_some() {
+        if self.battery_handled || matches!(self.stage, Stage::Done(_)) {
             return;
         }
         let low = obs
@@ -910,9 +1083,16 @@ impl GroundFlight {
             .take(3)
             .enumerate()
             .find_map(|(i, v)| low_battery(i, v, self.min_battery_pct));
-        if let Some(low) = low {
-            let reason = HoldReason::Failsafe(FailsafeReason::LowBattery(low));
+        let Some(low) = low else {
+            return;
+        };
+        let reason = HoldReason::Failsafe(FailsafeReason::LowBattery(low));
+        if matches!(self.stage, Stage::Holding { .. }) {
+            self.record(reason, Why::Battery);
+            self.battery_handled = self.choose(obs, Choice::Land).is_ok();
+        } else {
             self.react(obs, reason, Why::Battery);
+            self.battery_handled = true;
         }
     }
 
@@ -948,12 +1128,9 @@ impl GroundFlight {
         self.react(obs, HoldReason::Aborted, Why::Abort);
     }
 
-    /// The reaction of the current stage to `reason` (see the module documentation); the
-    /// mission ends as `why` says once the team is disarmed.
-    fn react(&mut self, obs: &Observation, reason: HoldReason, why: Why) {
-        if matches!(self.stage, Stage::Done(_)) {
-            return;
-        }
+    /// Records `reason` as the mission's ending (the first one counts: `why` says how it
+    /// ends once the team is disarmed) and as the reason of the transition it causes.
+    fn record(&mut self, reason: HoldReason, why: Why) {
         // On the floor before anything flew, a fault is a failed start.
         let phase = match (&self.stage, why) {
             (_, Why::Abort) => MissionPhase::Aborted,
@@ -967,20 +1144,92 @@ impl GroundFlight {
             };
         }
         self.reason = Some(reason);
+    }
+
+    /// The reaction of the current stage to `reason` (see the module documentation); the
+    /// mission ends as `why` says once the team is disarmed.
+    fn react(&mut self, obs: &Observation, reason: HoldReason, why: Why) {
+        if matches!(self.stage, Stage::Done(_)) {
+            return;
+        }
+        self.record(reason, why);
         match (&self.stage, why) {
             (Stage::Arming { .. }, _) => self.start_disarm(obs.now_s),
             (Stage::Takeoff { .. } | Stage::Tension { .. }, _) => self.land_home(obs),
             (Stage::Lift { .. }, _) => self.start_set_down(obs),
             // A set-down that went wrong holds; an abort or a low battery carries it on.
             (Stage::SetDown { .. }, Why::Fault) => self.hold(obs, Resume::Descend),
-            (Stage::Climb { .. } | Stage::Following | Stage::Holding { .. }, Why::Battery) => {
-                self.start_descent(obs)
-            }
+            (Stage::Climb { .. } | Stage::Following, Why::Battery) => self.start_descent(obs),
             (Stage::Climb { .. }, Why::Fault | Why::Abort) => self.hold(obs, Resume::Climb),
             (Stage::Following, Why::Fault | Why::Abort) => self.hold(obs, Resume::Following),
             (Stage::Descend { .. }, Why::Fault | Why::Abort) => self.hold(obs, Resume::Descend),
             // Descend (low battery), set-down, release, landing, disarm, holding: carry on.
             _ => {}
+        }
+    }
+
+    /// The reaction of the current stage to a fault no stage flies through (a vehicle lost or
+    /// out of OFFBOARD, motion capture stale; see the module documentation's table). Called
+    /// at every step the fault stands: a reaction that carries on changes nothing.
+    fn react_unflyable(
+        &mut self,
+        obs: &Observation,
+        reason: FailsafeReason,
+        requests: &mut Vec<Request>,
+    ) {
+        let mocap = matches!(reason, FailsafeReason::MotionCaptureLost { .. });
+        let left = match reason {
+            FailsafeReason::LeftOffboard { vehicle, .. } => Some(vehicle),
+            _ => None,
+        };
+        let before = self.phase();
+        let resume = match (&self.stage, mocap) {
+            (Stage::Done(_), _) => return,
+            // On the floor: the arming fails (the rest disarm), the disarm carries on.
+            (Stage::Arming { .. }, _) => {
+                return self.react(obs, HoldReason::Failsafe(reason), Why::Fault);
+            }
+            (Stage::Disarm { .. }, _) => return,
+            // Held already: the hold goes on; the operator's choice waits for a lost vehicle or
+            // motion capture no longer (it is refused until they are back).
+            (Stage::Holding { rejoin, .. }, _) => {
+                if rejoin.is_some() && left.is_none() {
+                    if let Stage::Holding { rejoin, .. } = &mut self.stage {
+                        *rejoin = None;
+                    }
+                }
+                return;
+            }
+            // Blind: nobody can be flown anywhere; hold on the last measured pose.
+            (Stage::Takeoff { .. } | Stage::Tension { .. }, true) => Some(Resume::Takeoff),
+            (Stage::Release { .. } | Stage::Landing { .. }, true) => Some(Resume::Landing),
+            // Slack cables: the rest land, the one out of OFFBOARD lands on its own.
+            (Stage::Takeoff { .. } | Stage::Tension { .. }, false) => {
+                self.land_home(obs);
+                None
+            }
+            (Stage::Release { .. } | Stage::Landing { .. }, false) => None,
+            // Tied to a payload off the floor (or about to be): the team holds.
+            (Stage::Lift { .. }, _) => Some(Resume::Lift),
+            (Stage::Climb { .. }, _) => Some(Resume::Climb),
+            (Stage::Following, _) => Some(Resume::Following),
+            (Stage::Descend { .. } | Stage::SetDown { .. }, _) => Some(Resume::Descend),
+        };
+        if let Some(resume) = resume {
+            self.hold(obs, resume);
+        }
+        if let Some(k) = left.filter(|_| resume.is_none())
+            && !std::mem::replace(&mut self.told_land[k], true)
+        {
+            requests.push(Request::Land(k));
+        }
+        let reason = HoldReason::Failsafe(reason);
+        if self.phase() != before {
+            self.record(reason, Why::Fault);
+        } else if self.ending.reason.is_none() {
+            // Carried on: the mission still ends as a failsafe, without a transition of its own.
+            self.record(reason, Why::Fault);
+            self.reason = None;
         }
     }
 
@@ -999,18 +1248,109 @@ impl GroundFlight {
         self.stage = Stage::Holding {
             hold: Leg::new(q, q, 1.0, obs.now_s),
             resume,
+            told_hold: [false; 3],
+            rejoin: None,
         };
     }
 
-    /// The operator's resume of a hold: back to what it interrupted, from where the team is.
-    /// The mission's ending is completed again. False when not holding.
-    pub fn resume(&mut self, obs: &Observation) -> bool {
-        let Stage::Holding { resume, .. } = self.stage else {
-            return false;
+    /// One step of a hold: a vehicle out of OFFBOARD is told to HOLD (once per hold) until
+    /// the operator chooses; then every vehicle out of OFFBOARD is asked back to it (after
+    /// `stream_before_offboard_s` of setpoints, again every [`REJOIN_RETRY_S`]), and the
+    /// choice is carried out once all are back. A choice still waiting after
+    /// `arming_timeout_s` is dropped: the team goes on holding.
+    fn holding(&mut self, obs: &Observation, requests: &mut Vec<Request>) {
+        let now = obs.now_s;
+        let out: Vec<usize> = (0..3)
+            .filter(|&i| {
+                obs.vehicles.get(i).is_some_and(|v| {
+                    v.link == LinkState::Connected && v.mode != Some(Px4Mode::Offboard)
+                })
+            })
+            .collect();
+        let (stream, timeout) = (self.cfg.stream_before_offboard_s, self.cfg.arming_timeout_s);
+        let Stage::Holding {
+            told_hold, rejoin, ..
+        } = &mut self.stage
+        else {
+            return;
         };
-        self.ending = Ending::completed();
-        match resume {
-            Resume::Climb => {
+        let Some(r) = rejoin else {
+            for &i in &out {
+                if !std::mem::replace(&mut told_hold[i], true) {
+                    requests.push(Request::Hold(i));
+                }
+            }
+            return;
+        };
+        let choice = r.choice;
+        if out.is_empty() {
+            *rejoin = None;
+            return self.carry_out(obs, choice);
+        }
+        if now - r.since_s > stream + timeout {
+            *rejoin = None;
+            *told_hold = [false; 3];
+            return;
+        }
+        if now - r.since_s >= stream && r.asked_s.is_none_or(|t| now - t >= REJOIN_RETRY_S) {
+            r.asked_s = Some(now);
+            requests.extend(out.iter().map(|&i| Request::Offboard(i)));
+        }
+    }
+
+    /// The operator's `choice` while holding: refused while a vehicle is lost or motion
+    /// capture is stale; carried out at once when every vehicle is in OFFBOARD, else once the
+    /// vehicles out of it are back (see [`Self::holding`]).
+    fn choose(&mut self, obs: &Observation, choice: Choice) -> Result<(), HoldRefusal> {
+        let Stage::Holding { rejoin, .. } = &mut self.stage else {
+            return Err(HoldRefusal::NotHolding);
+        };
+        if let Some(reason) = Self::blocking_fault(obs) {
+            return Err(HoldRefusal::FaultStands(reason));
+        }
+        let all_offboard = obs
+            .vehicles
+            .iter()
+            .take(3)
+            .all(|v| v.mode == Some(Px4Mode::Offboard));
+        if all_offboard {
+            self.carry_out(obs, choice);
+        } else {
+            *rejoin = Some(Rejoin {
+                choice,
+                since_s: obs.now_s,
+                asked_s: None,
+            });
+        }
+        Ok(())
+    }
+
+    /// The operator's choice out of a hold, every vehicle in OFFBOARD.
+    fn carry_out(&mut self, obs: &Observation, choice: Choice) {
+        let Stage::Holding { resume, .. } = self.stage else {
+            return;
+        };
+        self.told_land = [false; 3];
+        match (choice, resume) {
+            (Choice::Resume, Resume::Takeoff) => {
+                let leg = self.leg(
+                    &obs.robots_m,
+                    self.geometry.pretension_m,
+                    self.cfg.takeoff_speed_m_s,
+                    obs.now_s,
+                );
+                self.stage = Stage::Takeoff {
+                    leg,
+                    hover_since_s: None,
+                };
+            }
+            (Choice::Resume, Resume::Lift) => {
+                let to = shifted(&self.geometry.taut_m, Vec3::z() * self.cfg.lift_height_m);
+                let leg = self.leg(&obs.robots_m, to, self.cfg.pickup_speed_m_s, obs.now_s);
+                self.detected_since_s = None;
+                self.stage = Stage::Lift { leg };
+            }
+            (Choice::Resume, Resume::Climb) => {
                 let leg = self.leg(
                     &obs.robots_m,
                     self.geometry.start_m,
@@ -1019,20 +1359,28 @@ impl GroundFlight {
                 );
                 self.stage = Stage::Climb { leg };
             }
-            Resume::Following => self.stage = Stage::Following,
-            Resume::Descend => self.start_descent(obs),
+            (Choice::Resume, Resume::Following) => self.stage = Stage::Following,
+            (Choice::Land, Resume::Takeoff) => self.land_home(obs),
+            (Choice::Land, Resume::Lift) => self.start_set_down(obs),
+            (_, Resume::Descend) | (Choice::Land, Resume::Climb | Resume::Following) => {
+                self.start_descent(obs)
+            }
+            (_, Resume::Landing) => self.start_landing(obs),
         }
-        true
     }
 
-    /// The operator's choice to set the payload down where it is and land. False when not
-    /// holding.
-    pub fn land(&mut self, obs: &Observation) -> bool {
-        if !matches!(self.stage, Stage::Holding { .. }) {
-            return false;
-        }
-        self.start_descent(obs);
-        true
+    /// The operator's resume of a hold: back to what it interrupted, from where the team is
+    /// (see [`Self::choose`]). The mission's ending is completed again.
+    pub fn resume(&mut self, obs: &Observation) -> Result<(), HoldRefusal> {
+        self.choose(obs, Choice::Resume)?;
+        self.ending = Ending::completed();
+        Ok(())
+    }
+
+    /// The operator's choice, while holding, to land: the payload set down first where it
+    /// hangs (see [`Resume`] and [`Self::choose`]).
+    pub fn land(&mut self, obs: &Observation) -> Result<(), HoldRefusal> {
+        self.choose(obs, Choice::Land)
     }
 
     /// The end of the plan's following: down towards the floor, the payload set down at
@@ -1070,6 +1418,8 @@ mod tests {
         q: [Vec3; 3],
         pose: Pose,
         calibrated: [bool; 3],
+        /// The motion-capture bodies out of date.
+        stale: Vec<Body>,
         /// The geometry of the team as it started.
         at_rest: GroundGeometry,
     }
@@ -1110,6 +1460,7 @@ mod tests {
                 q,
                 pose,
                 calibrated: [false; 3],
+                stale: Vec::new(),
             };
             team.at_rest = team.geometry().unwrap();
             team
@@ -1147,6 +1498,7 @@ mod tests {
                 robots_m: self.q,
                 payload: self.pose,
                 calibrated: self.calibrated,
+                stale_bodies: &self.stale,
             }
         }
 
@@ -1591,7 +1943,7 @@ mod tests {
             })
         ));
         // Resumed: the descent again.
-        assert!(f.resume(&team.obs(10.0)));
+        assert_eq!(f.resume(&team.obs(10.0)), Ok(()));
         assert_eq!(f.phase(), MissionPhase::Descend);
         // Disarm refused for good.
         let mut f = in_stage(
@@ -1665,8 +2017,8 @@ mod tests {
     fn a_hold_in_the_air_resumes_or_sets_down_and_lands_on_the_operators_word() {
         let mut team = Team::on_the_floor();
         let mut f = in_stage(&mut team, Stage::Following);
-        assert!(!f.resume(&team.obs(0.0)), "not holding");
-        assert!(!f.land(&team.obs(0.0)), "not holding");
+        assert_eq!(f.resume(&team.obs(0.0)), Err(HoldRefusal::NotHolding));
+        assert_eq!(f.land(&team.obs(0.0)), Err(HoldRefusal::NotHolding));
         f.fault(
             &team.obs(1.0),
             FailsafeReason::ConeMargin {
@@ -1681,7 +2033,7 @@ mod tests {
         };
         assert!(u.iter().all(|v| v.norm() < 1e-12), "holds where it is");
         assert_eq!(g.cables, Cables::Hanging);
-        assert!(f.resume(&team.obs(3.0)));
+        assert_eq!(f.resume(&team.obs(3.0)), Ok(()));
         assert_eq!(f.phase(), MissionPhase::Following);
         assert!(f.ending_reason().is_none(), "resumed: completes again");
         // Held from the climb: resumes the climb; or lands.
@@ -1689,7 +2041,7 @@ mod tests {
         let mut f = in_stage(&mut team, Stage::Climb { leg });
         f.abort(&team.obs(1.0));
         assert_eq!(f.phase(), MissionPhase::Holding);
-        assert!(f.land(&team.obs(2.0)));
+        assert_eq!(f.land(&team.obs(2.0)), Ok(()));
         assert_eq!(f.phase(), MissionPhase::Descend);
         assert_eq!(f.ending_reason(), Some(&HoldReason::Aborted));
     }
@@ -1724,6 +2076,8 @@ mod tests {
             Stage::Holding {
                 hold: leg,
                 resume: Resume::Following,
+                told_hold: [false; 3],
+                rejoin: None,
             },
         );
         team.step(&mut f, 1.0);
@@ -1732,5 +2086,309 @@ mod tests {
         let mut f = in_stage(&mut team, Stage::Lift { leg });
         team.step(&mut f, 1.0);
         assert_eq!(f.phase(), MissionPhase::SetDown);
+    }
+
+    /// The three faults no stage flies through, on vehicle 2 (team index 1) or its body.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    enum Unflyable {
+        Lost,
+        LeftOffboard,
+        Stale,
+    }
+
+    impl Team {
+        /// Vehicle 2 lost, out of OFFBOARD (in HOLD), or its body unseen.
+        fn break_(&mut self, fault: Unflyable) {
+            match fault {
+                Unflyable::Lost => self.vehicles[1].link = LinkState::Lost,
+                Unflyable::LeftOffboard => self.vehicles[1].mode = Some(Px4Mode::Hold),
+                Unflyable::Stale => self.stale = vec![Body::Robot(1)],
+            }
+        }
+
+        /// Every fault cleared: vehicle 2 back in OFFBOARD, its body seen.
+        fn mend(&mut self) {
+            self.vehicles[1].link = LinkState::Connected;
+            self.vehicles[1].mode = Some(Px4Mode::Offboard);
+            self.stale.clear();
+        }
+    }
+
+    fn expected_reason(fault: Unflyable) -> FailsafeReason {
+        match fault {
+            Unflyable::Lost => FailsafeReason::VehicleLost { vehicle: 1 },
+            Unflyable::LeftOffboard => FailsafeReason::LeftOffboard {
+                vehicle: 1,
+                mode: Some(Px4Mode::Hold),
+            },
+            Unflyable::Stale => FailsafeReason::MotionCaptureLost {
+                bodies: vec![Body::Robot(1)],
+            },
+        }
+    }
+
+    fn resume_of(f: &GroundFlight) -> Resume {
+        match f.stage() {
+            Stage::Holding { resume, .. } => *resume,
+            s => panic!("not holding: {s:?}"),
+        }
+    }
+
+    #[test]
+    fn faults_no_stage_flies_through_per_stage() {
+        use MissionPhase as P;
+        use Unflyable::*;
+        let team = Team::on_the_floor();
+        // A leg still under way at the steps below (5 s long).
+        let leg = leg_to(&team, shifted(&team.q, Vec3::z()), 0.0);
+        // (stage, fault, phase after, resume when holding, vehicle 2 told to LAND)
+        let hold = |r| (P::Holding, Some(r), false);
+        let cases: Vec<(Stage, Unflyable, (P, Option<Resume>, bool))> = vec![
+            (
+                Stage::Takeoff {
+                    leg,
+                    hover_since_s: None,
+                },
+                Lost,
+                (P::Landing, None, false),
+            ),
+            (
+                Stage::Takeoff {
+                    leg,
+                    hover_since_s: None,
+                },
+                LeftOffboard,
+                (P::Landing, None, true),
+            ),
+            (
+                Stage::Takeoff {
+                    leg,
+                    hover_since_s: None,
+                },
+                Stale,
+                hold(Resume::Takeoff),
+            ),
+            (Stage::Tension { leg }, Lost, (P::Landing, None, false)),
+            (
+                Stage::Tension { leg },
+                LeftOffboard,
+                (P::Landing, None, true),
+            ),
+            (Stage::Tension { leg }, Stale, hold(Resume::Takeoff)),
+            (Stage::Lift { leg }, Lost, hold(Resume::Lift)),
+            (Stage::Lift { leg }, LeftOffboard, hold(Resume::Lift)),
+            (Stage::Lift { leg }, Stale, hold(Resume::Lift)),
+            (Stage::Climb { leg }, Lost, hold(Resume::Climb)),
+            (Stage::Following, LeftOffboard, hold(Resume::Following)),
+            (Stage::Following, Stale, hold(Resume::Following)),
+            (Stage::Descend { leg }, Lost, hold(Resume::Descend)),
+            (Stage::SetDown { leg }, LeftOffboard, hold(Resume::Descend)),
+            (Stage::Release { leg }, Lost, (P::Release, None, false)),
+            (Stage::Release { leg }, Stale, hold(Resume::Landing)),
+            (
+                Stage::Landing { leg },
+                LeftOffboard,
+                (P::Landing, None, true),
+            ),
+            (Stage::Landing { leg }, Stale, hold(Resume::Landing)),
+        ];
+        for (stage, fault, (phase, resume, told_land)) in cases {
+            let from = stage.phase();
+            let mut team = Team::on_the_floor();
+            let mut f = in_stage(&mut team, stage);
+            team.break_(fault);
+            let g = team.step(&mut f, 1.0);
+            assert_eq!(f.phase(), phase, "{fault:?} in {from}");
+            if let Some(r) = resume {
+                assert_eq!(resume_of(&f), r, "{fault:?} in {from}");
+            }
+            assert_eq!(
+                g.requests.contains(&Request::Land(1)),
+                told_land,
+                "{fault:?} in {from}: {:?}",
+                g.requests
+            );
+            assert_eq!(
+                reason(&f),
+                Some(expected_reason(fault)),
+                "{fault:?} in {from}"
+            );
+            // While the fault stands nothing more happens, and LAND is asked once.
+            let g = team.step(&mut f, 1.05);
+            assert_eq!(f.phase(), phase, "{fault:?} in {from}, next step");
+            assert!(
+                !g.requests.contains(&Request::Land(1)),
+                "{fault:?} in {from}"
+            );
+        }
+    }
+
+    #[test]
+    fn on_the_floor_a_lost_vehicle_or_stale_motion_capture_fails_the_arming() {
+        for fault in [Unflyable::Lost, Unflyable::Stale] {
+            let mut team = Team::on_the_floor();
+            let mut f = team.flight(0.0);
+            team.step(&mut f, 0.5);
+            team.vehicles[0].armed = true;
+            team.break_(fault);
+            team.step(&mut f, 1.0);
+            assert_eq!(f.phase(), MissionPhase::Disarm, "{fault:?}");
+            team.step(&mut f, 1.05);
+            assert_eq!(
+                f.phase(),
+                MissionPhase::Disarm,
+                "{fault:?}: vehicle 1 armed"
+            );
+            team.armed(false);
+            team.step(&mut f, 1.1);
+            assert_eq!(f.phase(), MissionPhase::Failed, "{fault:?}");
+            assert_eq!(reason(&f), Some(expected_reason(fault)));
+        }
+        // Out of OFFBOARD on the floor is not a fault: arming asks for it.
+        let mut team = Team::on_the_floor();
+        let mut f = team.flight(0.0);
+        team.step(&mut f, 0.5);
+        assert_eq!(f.phase(), MissionPhase::Arming);
+        // Disarming on the floor carries on with a vehicle lost.
+        let mut f = in_stage(
+            &mut team,
+            Stage::Disarm {
+                since_s: 0.0,
+                asked_s: [None; 3],
+            },
+        );
+        team.break_(Unflyable::Lost);
+        team.armed(false);
+        team.step(&mut f, 0.5);
+        assert_eq!(f.phase(), MissionPhase::Completed);
+    }
+
+    #[test]
+    fn a_hold_on_a_lost_vehicle_or_stale_motion_capture_refuses_the_operator_until_it_clears() {
+        for fault in [Unflyable::Lost, Unflyable::Stale] {
+            let mut team = Team::on_the_floor();
+            let mut f = in_stage(&mut team, Stage::Following);
+            team.break_(fault);
+            let g = team.step(&mut f, 1.0);
+            assert_eq!(f.phase(), MissionPhase::Holding, "{fault:?}");
+            // Held on the last measured pose: zero velocity at the hold point.
+            let Motion::Move(u) = g.motion else {
+                panic!("{:?}", g.motion)
+            };
+            assert!(u.iter().all(|v| v.norm() < 1e-12), "{u:?}");
+            let refused = Err(HoldRefusal::FaultStands(expected_reason(fault)));
+            assert_eq!(f.resume(&team.obs(2.0)), refused, "{fault:?}");
+            assert_eq!(f.land(&team.obs(2.0)), refused, "{fault:?}");
+            // Cleared: no automatic resume.
+            team.mend();
+            team.step(&mut f, 3.0);
+            assert_eq!(f.phase(), MissionPhase::Holding, "{fault:?} cleared");
+            assert_eq!(f.resume(&team.obs(4.0)), Ok(()), "{fault:?}");
+            assert_eq!(f.phase(), MissionPhase::Following);
+            assert!(f.ending_reason().is_none(), "resumed: completes again");
+            // Or landed: set down first.
+            let leg = leg_to(&team, team.q, 0.0);
+            let mut f = in_stage(&mut team, Stage::Climb { leg });
+            team.break_(fault);
+            team.step(&mut f, 1.0);
+            team.mend();
+            assert_eq!(f.land(&team.obs(2.0)), Ok(()), "{fault:?}");
+            assert_eq!(f.phase(), MissionPhase::Descend);
+            assert_eq!(reason(&f), Some(expected_reason(fault)), "ends a failsafe");
+        }
+    }
+
+    #[test]
+    fn a_low_battery_while_held_on_a_lost_vehicle_lands_once_the_team_can_be_flown() {
+        let mut team = Team::on_the_floor();
+        team.config.mission.min_battery_pct = 20.0;
+        let mut f = in_stage(&mut team, Stage::Following);
+        team.break_(Unflyable::Lost);
+        team.step(&mut f, 1.0);
+        assert_eq!(f.phase(), MissionPhase::Holding);
+        team.vehicles[2].battery_percent = Some(15.0);
+        team.step(&mut f, 2.0);
+        assert_eq!(f.phase(), MissionPhase::Holding, "cannot be flown yet");
+        team.mend();
+        team.step(&mut f, 3.0);
+        assert_eq!(
+            f.phase(),
+            MissionPhase::Descend,
+            "the land choice, taken now"
+        );
+        assert_eq!(
+            reason(&f),
+            Some(expected_reason(Unflyable::Lost)),
+            "the first reason ends the mission"
+        );
+        // A low battery after an abort's hold: set down and land rather than wait.
+        let mut team = Team::on_the_floor();
+        team.config.mission.min_battery_pct = 20.0;
+        let mut f = in_stage(&mut team, Stage::Following);
+        f.abort(&team.obs(1.0));
+        assert_eq!(f.phase(), MissionPhase::Holding);
+        team.vehicles[0].battery_percent = Some(10.0);
+        team.step(&mut f, 2.0);
+        assert_eq!(f.phase(), MissionPhase::Descend);
+        assert_eq!(f.ending_reason(), Some(&HoldReason::Aborted));
+    }
+
+    #[test]
+    fn a_vehicle_out_of_offboard_is_told_to_hold_then_brought_back_on_the_operators_word() {
+        let mut team = Team::on_the_floor();
+        let mut f = in_stage(&mut team, Stage::Following);
+        team.break_(Unflyable::LeftOffboard);
+        let g = team.step(&mut f, 1.0);
+        assert_eq!(f.phase(), MissionPhase::Holding);
+        assert_eq!(g.requests, vec![Request::Hold(1)]);
+        assert_eq!(g.streams, [true, false, true], "no setpoints to vehicle 2");
+        // Once per hold.
+        assert!(team.step(&mut f, 1.05).requests.is_empty());
+        // The operator lands: setpoints to every vehicle, OFFBOARD asked after the stream.
+        assert_eq!(f.land(&team.obs(2.0)), Ok(()));
+        assert_eq!(f.phase(), MissionPhase::Holding, "waits for vehicle 2");
+        let stream = team.config.mission.ground.stream_before_offboard_s;
+        let g = team.step(&mut f, 2.0 + 0.5 * stream);
+        assert!(g.requests.is_empty(), "{:?}", g.requests);
+        assert_eq!(g.streams, [true; 3]);
+        let g = team.step(&mut f, 2.0 + stream);
+        assert_eq!(g.requests, vec![Request::Offboard(1)]);
+        assert!(team.step(&mut f, 2.0 + stream + 0.5).requests.is_empty());
+        let g = team.step(&mut f, 2.0 + stream + REJOIN_RETRY_S);
+        assert_eq!(g.requests, vec![Request::Offboard(1)]);
+        // Back: the choice is carried out.
+        team.mend();
+        team.step(&mut f, 2.0 + stream + 1.5);
+        assert_eq!(f.phase(), MissionPhase::Descend);
+        assert_eq!(
+            reason(&f),
+            Some(expected_reason(Unflyable::LeftOffboard)),
+            "ends a failsafe"
+        );
+
+        // A vehicle that never comes back: the choice is dropped, the team holds on.
+        let mut f = in_stage(&mut team, Stage::Following);
+        team.break_(Unflyable::LeftOffboard);
+        team.step(&mut f, 1.0);
+        assert_eq!(f.resume(&team.obs(2.0)), Ok(()));
+        let late = 2.0 + stream + team.config.mission.ground.arming_timeout_s + 0.1;
+        team.step(&mut f, late);
+        assert!(matches!(f.stage(), Stage::Holding { rejoin: None, .. }));
+        let g = team.step(&mut f, late + 0.05);
+        assert_eq!(g.requests, vec![Request::Hold(1)], "told to hold again");
+        assert_eq!(g.streams, [true, false, true]);
+
+        // A vehicle lost while waiting: the choice is dropped.
+        let mut f = in_stage(&mut team, Stage::Following);
+        team.break_(Unflyable::LeftOffboard);
+        team.step(&mut f, 1.0);
+        assert_eq!(f.phase(), MissionPhase::Holding);
+        assert_eq!(f.land(&team.obs(2.0)), Ok(()));
+        team.vehicles[1].link = LinkState::Lost;
+        team.step(&mut f, 2.1);
+        assert!(matches!(f.stage(), Stage::Holding { rejoin: None, .. }));
+        team.mend();
+        team.step(&mut f, 2.2);
+        assert_eq!(f.phase(), MissionPhase::Holding, "no automatic landing");
     }
 }

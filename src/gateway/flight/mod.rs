@@ -5,7 +5,7 @@ pub mod ground;
 pub mod leg;
 
 pub use ground::{
-    Cables, GroundFlight, GroundGeometry, Guidance, Motion, Observation, Request, Stage,
-    ground_preflight,
+    Cables, Choice, GroundFlight, GroundGeometry, Guidance, HoldRefusal, Motion, Observation,
+    Rejoin, Request, Resume, Stage, ground_preflight,
 };
 pub use leg::{Leg, LegState};
