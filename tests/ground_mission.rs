@@ -10,7 +10,7 @@
 #[path = "common/lockstep.rs"]
 mod lockstep;
 
-use lockstep::{Lockstep, lab_sim, plan_example, start_of};
+use lockstep::{Lockstep, lab_sim, phases, plan_example, start_of};
 use skyhook::config::Config;
 use skyhook::gateway::mission::{MissionMetrics, MissionPhase, MissionStatus};
 use skyhook::gateway::outcome::EventKind;
@@ -48,17 +48,6 @@ fn fly(mut ls: Lockstep, plan: Arc<Plan>, seconds: f64) -> (Lockstep, MissionSta
     }
     println!("{:#?}", m.metrics);
     (ls, m)
-}
-
-/// The phases the mission entered, in order.
-fn phases(m: &MissionStatus) -> Vec<MissionPhase> {
-    m.events
-        .iter()
-        .filter_map(|e| match e.event {
-            EventKind::PhaseChanged { to, .. } => Some(to),
-            _ => None,
-        })
-        .collect()
 }
 
 fn assert_within_1_5x(ground: &MissionMetrics, hover: &MissionMetrics) {

@@ -86,6 +86,20 @@ pub fn outcome_of(
     found.expect("the command ended within 5 s")
 }
 
+/// The phases mission `m` entered, in order.
+pub fn phases(
+    m: &skyhook::gateway::mission::MissionStatus,
+) -> Vec<skyhook::gateway::mission::MissionPhase> {
+    use skyhook::gateway::outcome::EventKind;
+    m.events
+        .iter()
+        .filter_map(|e| match e.event {
+            EventKind::PhaseChanged { to, .. } => Some(to),
+            _ => None,
+        })
+        .collect()
+}
+
 /// Runs until every vehicle is in `mode` (at most `within_s`), then asserts that each is.
 pub fn assert_all_in_mode(ls: &mut Lockstep, mode: skyhook::link::px4::Px4Mode, within_s: f64) {
     let n = ls.station.config().network.vehicles.len();
