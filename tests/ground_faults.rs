@@ -12,7 +12,7 @@
 #[path = "common/lockstep.rs"]
 mod lockstep;
 
-use lockstep::{Lockstep, lab_sim, phases, plan_example};
+use lockstep::{Lockstep, lab_sim, left_offboard, phases, plan_example};
 use skyhook::config::Config;
 use skyhook::gateway::flight::HoldRefusal;
 use skyhook::gateway::mission::{MissionPhase, MissionStatus};
@@ -60,9 +60,36 @@ fn run_to_end(ls: &mut Lockstep) -> MissionStatus {
     ls.station.mission().unwrap()
 }
 
-/// `head`, then `tail`, as one phase sequence.
-fn sequence(head: &[MissionPhase], tail: &[MissionPhase]) -> Vec<MissionPhase> {
-    head.iter().chain(tail).copied().collect()
+/// The phases of a mission from the ground: up to the following (`TO_FOLLOWING[..upto]`),
+/// then `middle`, then set down and landed, ending in `last`.
+fn flown(upto: usize, middle: &[MissionPhase], last: MissionPhase) -> Vec<MissionPhase> {
+    let tail = SET_DOWN_AND_LAND.iter().chain([&last]);
+    TO_FOLLOWING[..upto]
+        .iter()
+        .chain(middle)
+        .chain(tail)
+        .copied()
+        .collect()
+}
+
+/// Runs the mission to its end and asserts that it ended in `last` with `reason`, through
+/// `want`, with every vehicle disarmed on the floor and the payload on it.
+fn assert_ended(
+    ls: &mut Lockstep,
+    last: MissionPhase,
+    reason: impl Fn(&Option<HoldReason>) -> bool,
+    want: Vec<MissionPhase>,
+) {
+    let m = run_to_end(ls);
+    assert_eq!(m.phase, last, "{:?}", m.hold_reason);
+    assert!(reason(&m.hold_reason), "{:?}", m.hold_reason);
+    assert_eq!(phases(&m), want);
+    assert_all_down(ls);
+}
+
+/// The mission's reason is the operator's abort.
+fn aborted(reason: &Option<HoldReason>) -> bool {
+    reason == &Some(HoldReason::Aborted)
 }
 
 /// Every vehicle disarmed on the floor, and the payload resting on it (simulator truth).
@@ -119,17 +146,7 @@ fn an_abort_while_lifting_sets_the_payload_down_then_lands_and_disarms() {
     ls.station.abort_mission(ID).unwrap();
     ls.run(0.1, |_| true);
     assert_eq!(ls.station.mission_phase(), Some(SetDown));
-    let m = run_to_end(&mut ls);
-    assert_eq!(m.phase, Aborted);
-    assert_eq!(m.hold_reason, Some(HoldReason::Aborted));
-    assert_eq!(
-        phases(&m),
-        sequence(
-            &TO_FOLLOWING[..5],
-            &sequence(&SET_DOWN_AND_LAND, &[Aborted])
-        )
-    );
-    assert_all_down(&ls);
+    assert_ended(&mut ls, Aborted, aborted, flown(5, &[], Aborted));
 }
 
 /// A mission from the ground following `example`, aborted 3 s into the following and held for
@@ -152,46 +169,22 @@ fn aborted_while_following(name: &str, example: &str) -> (Lockstep, Arc<Plan>) {
 fn an_abort_while_following_holds_then_the_operators_land_sets_down_and_lands() {
     let (mut ls, _) = aborted_while_following("abort-land", "line");
     assert_eq!(ls.station.land_mission(ID), Ok(()));
-    let m = run_to_end(&mut ls);
-    assert_eq!(m.phase, Aborted);
-    assert_eq!(m.hold_reason, Some(HoldReason::Aborted));
-    assert_eq!(
-        phases(&m),
-        sequence(
-            &TO_FOLLOWING,
-            &sequence(
-                &[Holding, Descend],
-                &sequence(&SET_DOWN_AND_LAND, &[Aborted])
-            )
-        )
-    );
-    assert_all_down(&ls);
+    let want = flown(7, &[Holding, Descend], Aborted);
+    assert_ended(&mut ls, Aborted, aborted, want);
 }
 
 #[test]
 fn an_abort_while_following_holds_then_the_operators_resume_completes_the_circle() {
     let (mut ls, plan) = aborted_while_following("abort-resume", "circle");
     assert_eq!(ls.station.resume_mission(ID), Ok(()));
-    let m = run_to_end(&mut ls);
-    assert_eq!(m.phase, Completed, "{:?}", m.hold_reason);
-    assert_eq!(m.hold_reason, None);
-    assert_eq!(
-        phases(&m),
-        sequence(
-            &TO_FOLLOWING,
-            &sequence(
-                &[Holding, Following, Descend],
-                &sequence(&SET_DOWN_AND_LAND, &[Completed])
-            )
-        )
-    );
+    let want = flown(7, &[Holding, Following, Descend], Completed);
+    assert_ended(&mut ls, Completed, Option::is_none, want);
     // The whole circle: set down at its last waypoint.
     let last = plan.waypoints.last().unwrap().pose.to_pose().position_m;
     let at = ls.sim.payload().unwrap().body.position_m;
     let error = ((at.x - last.x).powi(2) + (at.y - last.y).powi(2)).sqrt();
     println!("set down {error:.3} m from the last waypoint");
     assert!(error < 0.1, "set down {error} m from the last waypoint");
-    assert_all_down(&ls);
 }
 
 #[test]
@@ -208,17 +201,7 @@ fn an_uplink_cut_while_following_holds_the_team_tied_until_the_operator_lands_it
     ls.run(3.0, |l| l.station.mission_phase() == Some(Following));
     let m = ls.station.mission().unwrap();
     assert_eq!(m.phase, Holding, "not the final failsafe: {m:#?}");
-    assert!(
-        matches!(
-            m.hold_reason,
-            Some(HoldReason::Failsafe(FailsafeReason::LeftOffboard {
-                vehicle: 1,
-                ..
-            }))
-        ),
-        "{:?}",
-        m.hold_reason
-    );
+    assert!(left_offboard(&m.hold_reason, 1), "{:?}", m.hold_reason);
     let held_at = ls.sim.time_s();
     println!("holding {:.2} s after the cut", held_at - cut);
     assert!(
@@ -236,30 +219,8 @@ fn an_uplink_cut_while_following_holds_the_team_tied_until_the_operator_lands_it
     ls.run(1.0, |_| true);
     assert_eq!(ls.station.mission_phase(), Some(Holding));
     assert_eq!(ls.station.land_mission(ID), Ok(()));
-    let m = run_to_end(&mut ls);
-    assert_eq!(m.phase, Failsafe);
-    assert!(
-        matches!(
-            m.hold_reason,
-            Some(HoldReason::Failsafe(FailsafeReason::LeftOffboard {
-                vehicle: 1,
-                ..
-            }))
-        ),
-        "{:?}",
-        m.hold_reason
-    );
-    assert_eq!(
-        phases(&m),
-        sequence(
-            &TO_FOLLOWING,
-            &sequence(
-                &[Holding, Descend],
-                &sequence(&SET_DOWN_AND_LAND, &[Failsafe])
-            )
-        )
-    );
-    assert_all_down(&ls);
+    let want = flown(7, &[Holding, Descend], Failsafe);
+    assert_ended(&mut ls, Failsafe, |r| left_offboard(r, 1), want);
 }
 
 #[test]
@@ -292,17 +253,6 @@ fn a_robot_unseen_while_following_holds_and_the_resume_waits_for_motion_capture(
     ls.mocap_hidden.clear();
     assert_held_tied(&mut ls, 2.0, &[0, 1, 2], 0.5);
     assert_eq!(ls.station.resume_mission(ID), Ok(()));
-    let m = run_to_end(&mut ls);
-    assert_eq!(m.phase, Completed, "{:?}", m.hold_reason);
-    assert_eq!(
-        phases(&m),
-        sequence(
-            &TO_FOLLOWING,
-            &sequence(
-                &[Holding, Following, Descend],
-                &sequence(&SET_DOWN_AND_LAND, &[Completed])
-            )
-        )
-    );
-    assert_all_down(&ls);
+    let want = flown(7, &[Holding, Following, Descend], Completed);
+    assert_ended(&mut ls, Completed, Option::is_none, want);
 }

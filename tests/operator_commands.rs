@@ -8,11 +8,10 @@
 mod lockstep;
 
 use firmware_sim::SimConfig;
-use lockstep::{Lockstep, assert_all_in_mode, following_line, outcome_of};
+use lockstep::{Lockstep, assert_all_in_mode, following_line, left_offboard, outcome_of};
 use skyhook::gateway::commands::CommandOutcome;
 use skyhook::gateway::mission::MissionPhase;
 use skyhook::gateway::operator::{Airborne, OperatorCommand, OperatorError};
-use skyhook::gateway::outcome::{FailsafeReason, HoldReason};
 use skyhook::link::px4::Px4Mode;
 
 fn flying(name: &str) -> Lockstep {
@@ -68,17 +67,7 @@ fn a_forced_hold_reaches_the_vehicle_and_the_team_fails_safe() {
     });
     let m = ls.station.mission().unwrap();
     assert_eq!(m.phase, MissionPhase::Failsafe, "{m:#?}");
-    assert!(
-        matches!(
-            m.hold_reason,
-            Some(HoldReason::Failsafe(FailsafeReason::LeftOffboard {
-                vehicle: 1,
-                ..
-            }))
-        ),
-        "{:?}",
-        m.hold_reason
-    );
+    assert!(left_offboard(&m.hold_reason, 1), "{:?}", m.hold_reason);
     assert_all_in_mode(&mut ls, Px4Mode::Hold, 1.5);
 }
 

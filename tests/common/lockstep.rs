@@ -100,6 +100,18 @@ pub fn phases(
         .collect()
 }
 
+/// Whether a mission's hold reason is vehicle `vehicle` (team index) having left OFFBOARD.
+pub fn left_offboard(
+    reason: &Option<skyhook::gateway::outcome::HoldReason>,
+    vehicle: usize,
+) -> bool {
+    use skyhook::gateway::outcome::{FailsafeReason, HoldReason};
+    matches!(
+        reason,
+        Some(HoldReason::Failsafe(FailsafeReason::LeftOffboard { vehicle: v, .. })) if *v == vehicle
+    )
+}
+
 /// Runs until every vehicle is in `mode` (at most `within_s`), then asserts that each is.
 pub fn assert_all_in_mode(ls: &mut Lockstep, mode: skyhook::link::px4::Px4Mode, within_s: f64) {
     let n = ls.station.config().network.vehicles.len();

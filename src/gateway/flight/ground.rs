@@ -57,7 +57,8 @@
 //! ([`HoldRefusal`]) while a vehicle is lost or motion capture is stale; with a vehicle out of
 //! OFFBOARD they are taken, and the gateway first brings it back ([`Rejoin`]: setpoints to
 //! every connected vehicle for `stream_before_offboard_s`, then OFFBOARD asked every
-//! [`REJOIN_RETRY_S`] until all are back, the choice dropped after `arming_timeout_s`). A low
+//! [`REJOIN_RETRY_S`] until all are back, the choice dropped after `arming_timeout_s` or when
+//! a vehicle is lost or motion capture goes stale meanwhile). A low
 //! battery while holding is the land choice, taken as soon as the team can be flown.
 //!
 //! Pure: no I/O, no clock; the time comes in the observation.
@@ -572,6 +573,11 @@ impl GroundFlight {
 
     fn leg(&self, q: &[Vec3; 3], to: [Vec3; 3], speed_m_s: f64, now_s: f64) -> Leg {
         Leg::new(*q, to, speed_m_s, now_s)
+    }
+
+    /// A leg from the measured robots of `obs`, now, to `to` at `speed_m_s`.
+    fn leg_from(&self, obs: &Observation, to: [Vec3; 3], speed_m_s: f64) -> Leg {
+        self.leg(&obs.robots_m, to, speed_m_s, obs.now_s)
     }
 
     fn guidance(&self, obs: &Observation, motion: Motion, requests: Vec<Request>) -> Guidance {
@@ -1190,16 +1196,9 @@ impl GroundFlight {
                 return self.react(obs, HoldReason::Failsafe(reason), Why::Fault);
             }
             (Stage::Disarm { .. }, _) => return,
-            // Held already: the hold goes on; the operator's choice waits for a lost vehicle or
-            // motion capture no longer (it is refused until they are back).
-            (Stage::Holding { rejoin, .. }, _) => {
-                if rejoin.is_some() && left.is_none() {
-                    if let Stage::Holding { rejoin, .. } = &mut self.stage {
-                        *rejoin = None;
-                    }
-                }
-                return;
-            }
+            // Held already: the hold goes on (a choice waiting for vehicles to come back is
+            // dropped in `holding` when a vehicle is lost or motion capture goes stale).
+            (Stage::Holding { .. }, _) => return,
             // Blind: nobody can be flown anywhere; hold on the last measured pose.
             (Stage::Takeoff { .. } | Stage::Tension { .. }, true) => Some(Resume::Takeoff),
             (Stage::Release { .. } | Stage::Landing { .. }, true) => Some(Resume::Landing),
@@ -1257,7 +1256,8 @@ impl GroundFlight {
     /// the operator chooses; then every vehicle out of OFFBOARD is asked back to it (after
     /// `stream_before_offboard_s` of setpoints, again every [`REJOIN_RETRY_S`]), and the
     /// choice is carried out once all are back. A choice still waiting after
-    /// `arming_timeout_s` is dropped: the team goes on holding.
+    /// `arming_timeout_s`, or when a vehicle is lost or motion capture goes stale, is dropped:
+    /// the team goes on holding.
     fn holding(&mut self, obs: &Observation, requests: &mut Vec<Request>) {
         let now = obs.now_s;
         let out: Vec<usize> = (0..3)
@@ -1283,6 +1283,11 @@ impl GroundFlight {
             return;
         };
         let choice = r.choice;
+        if Self::blocking_fault(obs).is_some() {
+            // Refused now, so dropped: the operator chooses again once the team can be flown.
+            *rejoin = None;
+            return;
+        }
         if out.is_empty() {
             *rejoin = None;
             return self.carry_out(obs, choice);
@@ -1333,12 +1338,8 @@ impl GroundFlight {
         self.told_land = [false; 3];
         match (choice, resume) {
             (Choice::Resume, Resume::Takeoff) => {
-                let leg = self.leg(
-                    &obs.robots_m,
-                    self.geometry.pretension_m,
-                    self.cfg.takeoff_speed_m_s,
-                    obs.now_s,
-                );
+                let leg =
+                    self.leg_from(obs, self.geometry.pretension_m, self.cfg.takeoff_speed_m_s);
                 self.stage = Stage::Takeoff {
                     leg,
                     hover_since_s: None,
@@ -1346,17 +1347,12 @@ impl GroundFlight {
             }
             (Choice::Resume, Resume::Lift) => {
                 let to = shifted(&self.geometry.taut_m, Vec3::z() * self.cfg.lift_height_m);
-                let leg = self.leg(&obs.robots_m, to, self.cfg.pickup_speed_m_s, obs.now_s);
+                let leg = self.leg_from(obs, to, self.cfg.pickup_speed_m_s);
                 self.detected_since_s = None;
                 self.stage = Stage::Lift { leg };
             }
             (Choice::Resume, Resume::Climb) => {
-                let leg = self.leg(
-                    &obs.robots_m,
-                    self.geometry.start_m,
-                    self.cfg.climb_speed_m_s,
-                    obs.now_s,
-                );
+                let leg = self.leg_from(obs, self.geometry.start_m, self.cfg.climb_speed_m_s);
                 self.stage = Stage::Climb { leg };
             }
             (Choice::Resume, Resume::Following) => self.stage = Stage::Following,
@@ -1578,6 +1574,14 @@ mod tests {
         team.armed(true);
         f.stage = stage;
         f
+    }
+
+    /// The disarm stage from t = 0, nobody asked yet.
+    fn disarming() -> Stage {
+        Stage::Disarm {
+            since_s: 0.0,
+            asked_s: [None; 3],
+        }
     }
 
     fn leg_to(team: &Team, to: [Vec3; 3], t: f64) -> Leg {
@@ -1946,13 +1950,7 @@ mod tests {
         assert_eq!(f.resume(&team.obs(10.0)), Ok(()));
         assert_eq!(f.phase(), MissionPhase::Descend);
         // Disarm refused for good.
-        let mut f = in_stage(
-            &mut team,
-            Stage::Disarm {
-                since_s: 0.0,
-                asked_s: [None; 3],
-            },
-        );
+        let mut f = in_stage(&mut team, disarming());
         team.vehicles[0].armed = false;
         team.step(&mut f, team.config.mission.ground.disarm_timeout_s + 0.1);
         assert_eq!(f.phase(), MissionPhase::Failsafe);
@@ -1985,13 +1983,7 @@ mod tests {
             (Stage::SetDown { leg }, MissionPhase::SetDown),
             (Stage::Release { leg }, MissionPhase::Release),
             (Stage::Landing { leg }, MissionPhase::Landing),
-            (
-                Stage::Disarm {
-                    since_s: 0.0,
-                    asked_s: [None; 3],
-                },
-                MissionPhase::Disarm,
-            ),
+            (disarming(), MissionPhase::Disarm),
         ];
         for (stage, then) in cases {
             let from = stage.phase();
@@ -2127,6 +2119,10 @@ mod tests {
         }
     }
 
+    /// A reaction as the table test states it: the phase after, the resume when holding, and
+    /// whether vehicle 2 is told to LAND.
+    type Reaction = (MissionPhase, Option<Resume>, bool);
+
     fn resume_of(f: &GroundFlight) -> Resume {
         match f.stage() {
             Stage::Holding { resume, .. } => *resume,
@@ -2141,9 +2137,9 @@ mod tests {
         let team = Team::on_the_floor();
         // A leg still under way at the steps below (5 s long).
         let leg = leg_to(&team, shifted(&team.q, Vec3::z()), 0.0);
-        // (stage, fault, phase after, resume when holding, vehicle 2 told to LAND)
+        // (stage, fault, (phase after, resume when holding, vehicle 2 told to LAND))
         let hold = |r| (P::Holding, Some(r), false);
-        let cases: Vec<(Stage, Unflyable, (P, Option<Resume>, bool))> = vec![
+        let cases: Vec<(Stage, Unflyable, Reaction)> = vec![
             (
                 Stage::Takeoff {
                     leg,
@@ -2250,13 +2246,7 @@ mod tests {
         team.step(&mut f, 0.5);
         assert_eq!(f.phase(), MissionPhase::Arming);
         // Disarming on the floor carries on with a vehicle lost.
-        let mut f = in_stage(
-            &mut team,
-            Stage::Disarm {
-                since_s: 0.0,
-                asked_s: [None; 3],
-            },
-        );
+        let mut f = in_stage(&mut team, disarming());
         team.break_(Unflyable::Lost);
         team.armed(false);
         team.step(&mut f, 0.5);
@@ -2378,17 +2368,21 @@ mod tests {
         assert_eq!(g.requests, vec![Request::Hold(1)], "told to hold again");
         assert_eq!(g.streams, [true, false, true]);
 
-        // A vehicle lost while waiting: the choice is dropped.
+        // Another vehicle lost while waiting (vehicle 2 still out of OFFBOARD, the first
+        // fault found): the choice is dropped, and not taken when vehicle 2 comes back.
         let mut f = in_stage(&mut team, Stage::Following);
         team.break_(Unflyable::LeftOffboard);
         team.step(&mut f, 1.0);
         assert_eq!(f.phase(), MissionPhase::Holding);
         assert_eq!(f.land(&team.obs(2.0)), Ok(()));
-        team.vehicles[1].link = LinkState::Lost;
+        team.vehicles[2].link = LinkState::Lost;
         team.step(&mut f, 2.1);
         assert!(matches!(f.stage(), Stage::Holding { rejoin: None, .. }));
         team.mend();
         team.step(&mut f, 2.2);
+        assert_eq!(f.phase(), MissionPhase::Holding, "no automatic landing");
+        team.vehicles[2].link = LinkState::Connected;
+        team.step(&mut f, 2.3);
         assert_eq!(f.phase(), MissionPhase::Holding, "no automatic landing");
     }
 }
