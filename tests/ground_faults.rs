@@ -14,10 +14,11 @@ mod lockstep;
 
 use lockstep::{Lockstep, lab_sim, left_offboard, phases, plan_example};
 use skyhook::config::Config;
-use skyhook::gateway::flight::HoldRefusal;
 use skyhook::gateway::mission::{MissionPhase, MissionStatus};
 use skyhook::gateway::mocap::Body;
 use skyhook::gateway::outcome::{FailsafeReason, HoldReason};
+use skyhook::gateway::team::TeamCommand::{Land, Resume};
+use skyhook::gateway::team::TeamError;
 use skyhook::link::px4::Px4Mode;
 use skyhook::planning::{Metric, Plan};
 use std::sync::Arc;
@@ -168,7 +169,7 @@ fn aborted_while_following(name: &str, example: &str) -> (Lockstep, Arc<Plan>) {
 #[test]
 fn an_abort_while_following_holds_then_the_operators_land_sets_down_and_lands() {
     let (mut ls, _) = aborted_while_following("abort-land", "line");
-    assert_eq!(ls.station.land_mission(ID), Ok(()));
+    assert_eq!(ls.station.team_command(Land), Ok(ID.to_string()));
     let want = flown(7, &[Holding, Descend], Aborted);
     assert_ended(&mut ls, Aborted, aborted, want);
 }
@@ -176,7 +177,7 @@ fn an_abort_while_following_holds_then_the_operators_land_sets_down_and_lands() 
 #[test]
 fn an_abort_while_following_holds_then_the_operators_resume_completes_the_circle() {
     let (mut ls, plan) = aborted_while_following("abort-resume", "circle");
-    assert_eq!(ls.station.resume_mission(ID), Ok(()));
+    assert_eq!(ls.station.team_command(Resume), Ok(ID.to_string()));
     let want = flown(7, &[Holding, Following, Descend], Completed);
     assert_ended(&mut ls, Completed, Option::is_none, want);
     // The whole circle: set down at its last waypoint.
@@ -218,7 +219,7 @@ fn an_uplink_cut_while_following_holds_the_team_tied_until_the_operator_lands_it
     ls.sim.set_uplink_cut(1, false);
     ls.run(1.0, |_| true);
     assert_eq!(ls.station.mission_phase(), Some(Holding));
-    assert_eq!(ls.station.land_mission(ID), Ok(()));
+    assert_eq!(ls.station.team_command(Land), Ok(ID.to_string()));
     let want = flown(7, &[Holding, Descend], Failsafe);
     assert_ended(&mut ls, Failsafe, |r| left_offboard(r, 1), want);
 }
@@ -240,19 +241,19 @@ fn a_robot_unseen_while_following_holds_and_the_resume_waits_for_motion_capture(
     };
     assert_eq!(m.hold_reason, Some(HoldReason::Failsafe(lost.clone())));
     ls.run(0.2, |_| true);
-    assert_eq!(
-        ls.station.resume_mission(ID),
-        Err(HoldRefusal::FaultStands(lost.clone()))
-    );
-    assert_eq!(
-        ls.station.land_mission(ID),
-        Err(HoldRefusal::FaultStands(lost))
-    );
+    for command in [Resume, Land] {
+        let refused = TeamError::CannotFly {
+            mission: ID.into(),
+            command,
+            reason: lost.clone(),
+        };
+        assert_eq!(ls.station.team_command(command), Err(refused));
+    }
     ls.run(0.5, |_| true);
     // Back in sight: still holding until the operator resumes.
     ls.mocap_hidden.clear();
     assert_held_tied(&mut ls, 2.0, &[0, 1, 2], 0.5);
-    assert_eq!(ls.station.resume_mission(ID), Ok(()));
+    assert_eq!(ls.station.team_command(Resume), Ok(ID.to_string()));
     let want = flown(7, &[Holding, Following, Descend], Completed);
     assert_ended(&mut ls, Completed, Option::is_none, want);
 }
