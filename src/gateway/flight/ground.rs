@@ -369,6 +369,8 @@ pub enum Stage {
     },
     /// The team holds in the air at `hold` (a zero-length leg), waiting for the operator.
     Holding {
+        /// Why: the operator's abort or the fault that caused the hold.
+        reason: HoldReason,
         /// Where the team holds.
         hold: Leg,
         /// What resuming returns to.
@@ -1158,17 +1160,18 @@ impl GroundFlight {
         if matches!(self.stage, Stage::Done(_)) {
             return;
         }
-        self.record(reason, why);
+        self.record(reason.clone(), why);
+        let hold = |f: &mut Self, resume| f.hold(obs, resume, reason.clone());
         match (&self.stage, why) {
             (Stage::Arming { .. }, _) => self.start_disarm(obs.now_s),
             (Stage::Takeoff { .. } | Stage::Tension { .. }, _) => self.land_home(obs),
             (Stage::Lift { .. }, _) => self.start_set_down(obs),
             // A set-down that went wrong holds; an abort or a low battery carries it on.
-            (Stage::SetDown { .. }, Why::Fault) => self.hold(obs, Resume::Descend),
+            (Stage::SetDown { .. }, Why::Fault) => hold(self, Resume::Descend),
             (Stage::Climb { .. } | Stage::Following, Why::Battery) => self.start_descent(obs),
-            (Stage::Climb { .. }, Why::Fault | Why::Abort) => self.hold(obs, Resume::Climb),
-            (Stage::Following, Why::Fault | Why::Abort) => self.hold(obs, Resume::Following),
-            (Stage::Descend { .. }, Why::Fault | Why::Abort) => self.hold(obs, Resume::Descend),
+            (Stage::Climb { .. }, Why::Fault | Why::Abort) => hold(self, Resume::Climb),
+            (Stage::Following, Why::Fault | Why::Abort) => hold(self, Resume::Following),
+            (Stage::Descend { .. }, Why::Fault | Why::Abort) => hold(self, Resume::Descend),
             // Descend (low battery), set-down, release, landing, disarm, holding: carry on.
             _ => {}
         }
@@ -1214,15 +1217,15 @@ impl GroundFlight {
             (Stage::Following, _) => Some(Resume::Following),
             (Stage::Descend { .. } | Stage::SetDown { .. }, _) => Some(Resume::Descend),
         };
+        let reason = HoldReason::Failsafe(reason);
         if let Some(resume) = resume {
-            self.hold(obs, resume);
+            self.hold(obs, resume, reason.clone());
         }
         if let Some(k) = left.filter(|_| resume.is_none())
             && !std::mem::replace(&mut self.told_land[k], true)
         {
             requests.push(Request::Land(k));
         }
-        let reason = HoldReason::Failsafe(reason);
         if self.phase() != before {
             self.record(reason, Why::Fault);
         } else if self.ending.reason.is_none() {
@@ -1242,9 +1245,10 @@ impl GroundFlight {
     }
 
     /// The team holds where it is.
-    fn hold(&mut self, obs: &Observation, resume: Resume) {
+    fn hold(&mut self, obs: &Observation, resume: Resume, reason: HoldReason) {
         let q = obs.robots_m;
         self.stage = Stage::Holding {
+            reason,
             hold: Leg::new(q, q, 1.0, obs.now_s),
             resume,
             told_hold: [false; 3],
@@ -1332,9 +1336,10 @@ impl GroundFlight {
 
     /// The operator's choice out of a hold, every vehicle in OFFBOARD.
     fn carry_out(&mut self, obs: &Observation, choice: Choice) {
-        let Stage::Holding { resume, .. } = self.stage else {
+        let Stage::Holding { resume, .. } = &self.stage else {
             return;
         };
+        let resume = *resume;
         self.told_land = [false; 3];
         match (choice, resume) {
             (Choice::Resume, Resume::Takeoff) => {
@@ -2066,6 +2071,7 @@ mod tests {
         let mut f = in_stage(
             &mut team,
             Stage::Holding {
+                reason: HoldReason::Aborted,
                 hold: leg,
                 resume: Resume::Following,
                 told_hold: [false; 3],
@@ -2123,9 +2129,10 @@ mod tests {
     /// whether vehicle 2 is told to LAND.
     type Reaction = (MissionPhase, Option<Resume>, bool);
 
-    fn resume_of(f: &GroundFlight) -> Resume {
+    /// What a hold resumes to, and why it holds.
+    fn resume_of(f: &GroundFlight) -> (Resume, HoldReason) {
         match f.stage() {
-            Stage::Holding { resume, .. } => *resume,
+            Stage::Holding { resume, reason, .. } => (*resume, reason.clone()),
             s => panic!("not holding: {s:?}"),
         }
     }
@@ -2196,7 +2203,8 @@ mod tests {
             let g = team.step(&mut f, 1.0);
             assert_eq!(f.phase(), phase, "{fault:?} in {from}");
             if let Some(r) = resume {
-                assert_eq!(resume_of(&f), r, "{fault:?} in {from}");
+                let why = HoldReason::Failsafe(expected_reason(fault));
+                assert_eq!(resume_of(&f), (r, why), "{fault:?} in {from}");
             }
             assert_eq!(
                 g.requests.contains(&Request::Land(1)),
