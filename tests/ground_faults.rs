@@ -215,10 +215,12 @@ fn an_uplink_cut_while_following_holds_the_team_tied_until_the_operator_lands_it
     // The other two are held in OFFBOARD by the gateway's setpoints, tied, the payload up.
     let lowest = assert_held_tied(&mut ls, 2.5, &[0, 2], 0.5);
     println!("payload at {lowest:.3} m or more while held");
-    // The uplink back: still holding, no automatic resume.
+    // The uplink back: still holding, no automatic resume, and vehicle 2 stays out of
+    // OFFBOARD (the gateway streams it nothing that would pull its fallback back into it).
     ls.sim.set_uplink_cut(1, false);
-    ls.run(1.0, |_| true);
+    ls.run(2.0, |_| true);
     assert_eq!(ls.station.mission_phase(), Some(Holding));
+    assert_ne!(ls.sim.autopilot(1).status().mode, Px4Mode::Offboard);
     assert_eq!(ls.station.team_command(Land), Ok(ID.to_string()));
     let want = flown(7, &[Holding, Descend], Failsafe);
     assert_ended(&mut ls, Failsafe, |r| left_offboard(r, 1), want);
