@@ -70,10 +70,47 @@ pub struct DirectRequest {
 #[serde(deny_unknown_fields)]
 pub struct InverseRequest {
     /// The desired payload pose.
+    #[schemars(with = "SolvePose")]
     pub pose: EulerPose,
     /// The free parameters (x1^, y1^, y2^).
     #[schemars(inner(range(min = -MAX_ABS_INPUT, max = MAX_ABS_INPUT)))]
     pub params: [f64; 3],
+}
+
+/// The JSON Schema of the inverse problem's pose: [`EulerPose`] with every number within
+/// +-[`MAX_ABS_INPUT`] (the solver answers any such pose, feasible or not).
+pub struct SolvePose;
+
+impl JsonSchema for SolvePose {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "SolvePose".into()
+    }
+
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        let number = serde_json::json!({
+            "type": "number",
+            "minimum": -MAX_ABS_INPUT,
+            "maximum": MAX_ABS_INPUT,
+        });
+        schemars::json_schema!({
+            "description": "A payload pose: centre of mass (x, y, z) in W (m) and Z-Y-X Euler \
+                            angles (rad)",
+            "type": "object",
+            "additionalProperties": false,
+            "required": ["position", "roll", "pitch", "yaw"],
+            "properties": {
+                "position": {
+                    "type": "array",
+                    "items": number,
+                    "minItems": 3,
+                    "maxItems": 3,
+                },
+                "roll": number,
+                "pitch": number,
+                "yaw": number,
+            },
+        })
+    }
 }
 
 /// The direct problem's answer.

@@ -90,6 +90,36 @@ fn outside_the_workspace() {
     let e = invalid(&t);
     assert_eq!(e.field(), "waypoints[2].pose");
     assert!(e.reason().contains("attachment point"), "{e}");
+    // Every number is within its bound: no payload can take the pose, which is infeasible,
+    // not a value out of range.
+    assert!(e.is_infeasible());
+    let mut t = three();
+    t.waypoints[0].pose.position = [10.0, 0.0, 1.0];
+    assert!(!invalid(&t).is_infeasible());
+}
+
+#[test]
+fn yaw_time_and_speed_have_physical_bounds() {
+    let cfg = Config::default();
+    let mut t = three();
+    t.waypoints[1].pose.yaw = 4.0 * std::f64::consts::PI + 1e-9;
+    assert_eq!(invalid(&t).field(), "waypoints[1].pose.yaw");
+    t.waypoints[1].pose.yaw = -4.0 * std::f64::consts::PI;
+    t.validate(&cfg).unwrap();
+    let mut t = three();
+    t.waypoints[2].time_s = Some(86_400.5);
+    assert_eq!(invalid(&t).field(), "waypoints[2].time_s");
+    for (speed, ok) in [
+        (5e-324, false),
+        (9e-4, false),
+        (1e-3, true),
+        (cfg.control.max_speed_m_s, true),
+        (cfg.control.max_speed_m_s * 1.01, false),
+    ] {
+        let mut t = three();
+        t.waypoints[1].speed_m_s = Some(speed);
+        assert_eq!(t.validate(&cfg).is_ok(), ok, "{speed}");
+    }
 }
 
 #[test]

@@ -305,7 +305,10 @@ impl From<StoreError> for ApiError {
 
 impl From<TrajectoryError> for ApiError {
     fn from(e: TrajectoryError) -> ApiError {
-        ApiError::invalid(e.field(), e.reason())
+        match e.is_infeasible() {
+            true => ApiError::new(ErrorCode::Infeasible, e.reason()).with_field(e.field()),
+            false => ApiError::invalid(e.field(), e.reason()),
+        }
     }
 }
 

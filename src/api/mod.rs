@@ -28,6 +28,7 @@ pub mod extract;
 pub mod http;
 pub mod openapi;
 pub mod routes;
+pub mod whole;
 pub mod ws;
 
 pub use auth::{Access, Auth, AuthError, generate_token};

@@ -430,7 +430,11 @@ fn config_number(config: &Value, field: &str) -> Option<f64> {
         Some(rest) => (-1.0, rest),
         None => (1.0, field),
     };
-    let value = path.split('.').try_fold(config, |v, key| v.get(key))?;
+    // A segment indexes an object by name, an array by position (`workspace.min_m.0`).
+    let value = path.split('.').try_fold(config, |v, key| match v {
+        Value::Array(items) => items.get(key.parse::<usize>().ok()?),
+        _ => v.get(key),
+    })?;
     Some(sign * value.as_f64()?)
 }
 

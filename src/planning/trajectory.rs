@@ -25,6 +25,17 @@ pub const MAX_WAYPOINTS: usize = 10_000;
 /// Fewest waypoints a trajectory may have: a start and an end.
 pub const MIN_WAYPOINTS: usize = 2;
 
+/// Largest |yaw| of a waypoint (rad): two turns either way, room for a trajectory that keeps
+/// its yaw unwrapped over a few turns; beyond it a number is a mistake, not a heading.
+pub const MAX_ABS_YAW_RAD: f64 = 4.0 * PI;
+
+/// Latest `time_s` of a waypoint (s): a day.
+pub const MAX_TIME_S: f64 = 86_400.0;
+
+/// Slowest `speed_m_s` of a waypoint (m/s): below a millimetre per second the payload does not
+/// move; the fastest is the robots' own limit, `control.max_speed_m_s`.
+pub const MIN_SPEED_M_S: f64 = 1e-3;
+
 /// A payload trajectory: the payload poses to pass through, in order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -39,19 +50,77 @@ pub struct Trajectory {
 #[serde(deny_unknown_fields)]
 pub struct Waypoint {
     /// The payload pose: centre of mass in W (m) and Z-Y-X Euler angles (rad).
+    #[schemars(with = "TrajectoryPose")]
     pub pose: EulerPose,
     /// When to reach this waypoint, from the trajectory's start (s). Optional; where given, the
-    /// times must be non-negative and strictly increasing. Between two timed waypoints the
-    /// mission's path following advances at 1 / (t_{k+1} - t_k) waypoints per second.
+    /// times must be in 0..=[`MAX_TIME_S`] and strictly increasing. Between two timed
+    /// waypoints the mission's path following advances at 1 / (t_{k+1} - t_k) waypoints per
+    /// second.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(range(min = 0.0))]
+    #[schemars(range(min = 0.0, max = MAX_TIME_S))]
     pub time_s: Option<f64>,
-    /// Payload speed on the way to this waypoint (m/s), instead of a time. Optional, positive;
-    /// the mission's path following then advances along that segment at this speed. Segments
-    /// with neither use `control.path_speed_wp_s`.
+    /// Payload speed on the way to this waypoint (m/s), instead of a time. Optional, in
+    /// [`MIN_SPEED_M_S`]..=`control.max_speed_m_s` (the robots cannot carry it faster than
+    /// they fly); the mission's path following then advances along that segment at this
+    /// speed. Segments with neither use `control.path_speed_wp_s`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(extend("exclusiveMinimum" = 0.0))]
+    #[schemars(extend(
+        "minimum" = MIN_SPEED_M_S,
+        "x-maximum-from-config" = "control.max_speed_m_s"
+    ))]
     pub speed_m_s: Option<f64>,
+}
+
+/// The JSON Schema of a waypoint's pose ([`EulerPose`] with the bounds a trajectory is held
+/// to): the centre of mass inside `workspace.min_m..workspace.max_m` per axis, |roll| and
+/// |pitch| within `limits.max_tilt_rad` (marks the API document resolves from the loaded
+/// configuration), |yaw| within [`MAX_ABS_YAW_RAD`]. The attachment points inside the workspace
+/// too is a check no schema can state: a pose that fails it is answered as infeasible.
+pub struct TrajectoryPose;
+
+impl JsonSchema for TrajectoryPose {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "TrajectoryPose".into()
+    }
+
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        let axis = |k: usize| {
+            serde_json::json!({
+                "type": "number",
+                "x-minimum-from-config": format!("workspace.min_m.{k}"),
+                "x-maximum-from-config": format!("workspace.max_m.{k}"),
+            })
+        };
+        let tilt = serde_json::json!({
+            "type": "number",
+            "x-minimum-from-config": "-limits.max_tilt_rad",
+            "x-maximum-from-config": "limits.max_tilt_rad",
+        });
+        schemars::json_schema!({
+            "description": "A payload pose: centre of mass (x, y, z) in W (m) and Z-Y-X Euler \
+                            angles (rad), within the workspace and the tilt limit",
+            "type": "object",
+            "additionalProperties": false,
+            "required": ["position", "roll", "pitch", "yaw"],
+            "properties": {
+                "position": {
+                    "description": "Centre of mass (x, y, z) in W (m).",
+                    "type": "array",
+                    "prefixItems": [axis(0), axis(1), axis(2)],
+                    "items": false,
+                    "minItems": 3,
+                    "maxItems": 3,
+                },
+                "roll": tilt,
+                "pitch": tilt,
+                "yaw": {
+                    "type": "number",
+                    "minimum": -MAX_ABS_YAW_RAD,
+                    "maximum": MAX_ABS_YAW_RAD,
+                },
+            },
+        })
+    }
 }
 
 impl Waypoint {
@@ -71,12 +140,15 @@ impl Waypoint {
     }
 }
 
-/// Why a trajectory was rejected: the field, as a path into the JSON, and the reason.
+/// Why a trajectory was rejected: the field, as a path into the JSON, and the reason; and
+/// whether the values are well-formed but no payload can take the pose (an attachment point
+/// outside the workspace: [`TrajectoryError::is_infeasible`]) rather than out of their bounds.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("trajectory field `{field}`: {reason}")]
 pub struct TrajectoryError {
     field: String,
     reason: String,
+    infeasible: bool,
 }
 
 impl TrajectoryError {
@@ -85,7 +157,21 @@ impl TrajectoryError {
         TrajectoryError {
             field: field.into(),
             reason: reason.into(),
+            infeasible: false,
         }
+    }
+
+    /// A pose of `field` within every bound the payload cannot take (see the type's doc).
+    pub fn infeasible(field: impl Into<String>, reason: impl Into<String>) -> TrajectoryError {
+        TrajectoryError {
+            infeasible: true,
+            ..TrajectoryError::new(field, reason)
+        }
+    }
+
+    /// True when the values are within their bounds but the payload cannot take the pose.
+    pub fn is_infeasible(&self) -> bool {
+        self.infeasible
     }
 
     /// The offending field's path into the JSON, e.g. `waypoints[3].pose.roll`; `.` for the
@@ -184,10 +270,10 @@ impl Trajectory {
                 ));
             }
             if let Some(t) = wp.time_s {
-                if !t.is_finite() || t < 0.0 {
+                if !(0.0..=MAX_TIME_S).contains(&t) {
                     return Err(TrajectoryError::new(
                         at("time_s"),
-                        format!("must be a finite number >= 0, got {t}"),
+                        format!("must be a number in 0..={MAX_TIME_S} s, got {t}"),
                     ));
                 }
                 if let Some((j, tj)) = last_time
@@ -200,12 +286,16 @@ impl Trajectory {
                 }
                 last_time = Some((k, t));
             }
+            let max_speed = config.control.max_speed_m_s;
             if let Some(v) = wp.speed_m_s
-                && (!v.is_finite() || v <= 0.0)
+                && !(MIN_SPEED_M_S..=max_speed).contains(&v)
             {
                 return Err(TrajectoryError::new(
                     at("speed_m_s"),
-                    format!("must be a finite number > 0, got {v}"),
+                    format!(
+                        "must be a number in {MIN_SPEED_M_S}..={max_speed} m/s \
+                         (control.max_speed_m_s), got {v}"
+                    ),
                 ));
             }
         }
@@ -240,6 +330,15 @@ pub(crate) fn check_pose(
             ));
         }
     }
+    if pose.yaw.abs() > MAX_ABS_YAW_RAD {
+        return Err(TrajectoryError::new(
+            at("yaw"),
+            format!(
+                "|yaw| = {:.4} rad exceeds {MAX_ABS_YAW_RAD:.4} rad (two turns)",
+                pose.yaw.abs()
+            ),
+        ));
+    }
     let ws = &config.workspace;
     if !ws.contains(pose.position) {
         return Err(TrajectoryError::new(
@@ -256,7 +355,7 @@ pub(crate) fn check_pose(
         .enumerate()
     {
         if !ws.contains([p.x, p.y, p.z]) {
-            return Err(TrajectoryError::new(
+            return Err(TrajectoryError::infeasible(
                 prefix,
                 format!(
                     "attachment point P{} at ({:.3}, {:.3}, {:.3}) m is outside the workspace \

@@ -327,3 +327,110 @@ fn the_config_schemas_bounds_are_its_validations() {
         }
     }
 }
+
+/// The trajectory's bounds (workspace and tilt from the loaded config, yaw, time, speed), the
+/// name's pattern, whole numbers written as floats and the terminate confirmation: what the
+/// document refuses the server refuses naming the field, what it allows the server takes (or,
+/// for a pose whose attachment points leave the room, answers `infeasible`).
+#[tokio::test]
+async fn every_bound_the_server_enforces_is_in_the_document() {
+    let app = app();
+    let schema = |name: &str| json!({ "$ref": format!("#/components/schemas/{name}") });
+    let config = app.state.config().clone();
+    let upload = |edit: &dyn Fn(&mut Value)| {
+        let mut body = example_upload("line");
+        edit(&mut body);
+        body
+    };
+    let tilt = config.limits.max_tilt_rad;
+    let ws = config.workspace.clone();
+    let max_speed = config.control.max_speed_m_s;
+    let refused: Vec<(Value, &str)> = vec![
+        (upload(&|b| b["name"] = json!("bell\u{7}")), "name"),
+        (upload(&|b| b["name"] = json!("c1\u{9b}")), "name"),
+        (
+            upload(&|b| b["waypoints"][0]["pose"]["roll"] = json!(tilt + 0.01)),
+            "waypoints[0].pose.roll",
+        ),
+        (
+            upload(&|b| b["waypoints"][1]["pose"]["yaw"] = json!(13.0)),
+            "waypoints[1].pose.yaw",
+        ),
+        (
+            upload(&|b| b["waypoints"][2]["pose"]["position"][1] = json!(ws.max_m[1] + 0.1)),
+            "waypoints[2].pose.position",
+        ),
+        (
+            upload(&|b| b["waypoints"][1]["speed_m_s"] = json!(max_speed + 0.01)),
+            "waypoints[1].speed_m_s",
+        ),
+        (
+            upload(&|b| b["waypoints"][1]["speed_m_s"] = json!(1e-4)),
+            "waypoints[1].speed_m_s",
+        ),
+        (
+            upload(&|b| b["waypoints"][1]["time_s"] = json!(1e5)),
+            "waypoints[1].time_s",
+        ),
+    ];
+    for (body, field) in refused {
+        assert!(
+            validate(&schema("TrajectoryUpload"), &body).is_err(),
+            "{field}: {body}"
+        );
+        post(&app.router, "/api/v1/trajectories", &body)
+            .await
+            .expect_error(422, "invalid", Some(field));
+    }
+    let accepted = [
+        upload(&|b| b["name"] = json!("Ünïcødé ✓ line")),
+        upload(&|b| b["waypoints"][0]["pose"]["roll"] = json!(tilt)),
+        upload(&|b| b["waypoints"][1]["pose"]["yaw"] = json!(12.5)),
+        upload(&|b| b["waypoints"][1]["speed_m_s"] = json!(max_speed)),
+        upload(&|b| b["waypoints"][1]["time_s"] = json!(86_400.0)),
+    ];
+    for body in accepted {
+        validate(&schema("TrajectoryUpload"), &body).unwrap();
+        post(&app.router, "/api/v1/trajectories", &body)
+            .await
+            .expect(201);
+    }
+    // Within every stated bound, but the plate reaches out of the room: an answer, not a
+    // refusal of the values.
+    let edge = upload(&|b| b["waypoints"][0]["pose"]["position"][0] = json!(ws.max_m[0] - 0.05));
+    validate(&schema("TrajectoryUpload"), &edge).unwrap();
+    post(&app.router, "/api/v1/trajectories", &edge)
+        .await
+        .expect_error(422, "infeasible", Some("waypoints[0].pose"));
+
+    // Whole numbers: 10.0 is the integer 10 (JSON Schema counts it so), 10.5 is not.
+    let limit = query_param("/api/v1/trajectories", "limit");
+    assert!(validate(&limit["schema"], &json!(10.0)).is_ok());
+    get(&app.router, "/api/v1/trajectories?limit=10.0")
+        .await
+        .expect(200);
+    assert!(validate(&limit["schema"], &json!(10.5)).is_err());
+    get(&app.router, "/api/v1/trajectories?limit=10.5")
+        .await
+        .expect_error(422, "invalid", Some("limit"));
+    let offset = query_param("/api/v1/trajectories", "offset");
+    for (value, ok) in [
+        (u64::from(u32::MAX), true),
+        (u64::from(u32::MAX) + 1, false),
+    ] {
+        assert_eq!(validate(&offset["schema"], &json!(value)).is_ok(), ok);
+        let a = get(&app.router, &format!("/api/v1/trajectories?offset={value}")).await;
+        assert_eq!(a.status.is_success(), ok, "offset={value}: {}", a.text);
+    }
+
+    // The inverse problem's pose: every number within the solver's input range.
+    let far = json!({"pose": {"position": [0.0, 0.0, 1.0], "roll": 0.0, "pitch": 0.0, "yaw": 2e6},
+                     "params": [0.0, 0.0, 0.0]});
+    assert!(validate(&schema("InverseRequest"), &far).is_err());
+    post(&app.router, "/api/v1/solve/inverse", &far)
+        .await
+        .expect_error(422, "invalid", Some("pose.yaw"));
+    // The emergency stop's confirmation is part of the contract.
+    assert!(validate(&schema("TerminateRequest"), &json!({"confirm": false})).is_err());
+    validate(&schema("TerminateRequest"), &json!({"confirm": true})).unwrap();
+}

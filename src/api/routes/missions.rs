@@ -316,6 +316,7 @@ pub struct TrackQuery {
         range(min = MIN_TRACK_POINTS, max = MAX_TRACK_POINTS),
         extend("default" = DEFAULT_TRACK_POINTS)
     )]
+    #[serde(default, deserialize_with = "crate::api::whole::query")]
     pub max_points: Option<usize>,
 }
 

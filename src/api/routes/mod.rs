@@ -44,9 +44,11 @@ pub const DEFAULT_PAGE: u32 = 100;
 pub struct PageQuery {
     /// Most items to return.
     #[schemars(range(min = 1, max = MAX_PAGE), extend("default" = DEFAULT_PAGE))]
+    #[serde(default, deserialize_with = "crate::api::whole::query")]
     pub limit: Option<u32>,
-    /// Items to skip.
-    #[schemars(extend("default" = 0))]
+    /// Items to skip (beyond the last item: an empty page).
+    #[schemars(range(min = 0, max = u32::MAX), extend("default" = 0))]
+    #[serde(default, deserialize_with = "crate::api::whole::query")]
     pub offset: Option<u32>,
 }
 

@@ -109,6 +109,7 @@ pub struct TeamAccepted {
 #[serde(deny_unknown_fields)]
 pub struct TerminateRequest {
     /// Must be `true`: the operator confirms that every motor stops and the team falls.
+    #[schemars(extend("const" = true))]
     pub confirm: bool,
 }
 

@@ -95,6 +95,10 @@ pub const ROUTES: &[Route] = &[
 /// Longest trajectory name (characters).
 pub const MAX_NAME_CHARS: usize = 200;
 
+/// A name as a JSON Schema pattern: no control character (Unicode category Cc, what
+/// `char::is_control` refuses: U+0000..U+001F and U+007F..U+009F).
+pub const NAME_PATTERN: &str = r"^[^\u0000-\u001F\u007F-\u009F]*$";
+
 /// The body of `POST /api/v1/trajectories`: a trajectory (paper Sect. 5.1 waypoints) with an
 /// optional name.
 #[derive(Debug, Clone, Deserialize, JsonSchema)]
@@ -102,7 +106,7 @@ pub const MAX_NAME_CHARS: usize = 200;
 pub struct TrajectoryUpload {
     /// The operator's name for it: no control characters.
     #[serde(default)]
-    #[schemars(length(max = MAX_NAME_CHARS))]
+    #[schemars(length(max = MAX_NAME_CHARS), regex(pattern = NAME_PATTERN))]
     pub name: Option<String>,
     /// The waypoints (see [`Trajectory`]).
     #[schemars(length(min = MIN_WAYPOINTS, max = MAX_WAYPOINTS))]
