@@ -30,6 +30,7 @@ pub mod http;
 pub mod jobs;
 pub mod openapi;
 pub mod routes;
+pub mod whole;
 pub mod ws;
 
 pub use auth::{Access, Auth, AuthError, generate_token};

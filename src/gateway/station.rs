@@ -20,6 +20,7 @@ use crate::gateway::commands::{
     CommandId, CommandKind, CommandRequest, CommandTracker, Finished, HeartbeatReport, SubmitError,
 };
 use crate::gateway::executor::{Action, MissionExecutor, StepView};
+use crate::gateway::flight::HoldRefusal;
 use crate::gateway::mission::{
     MissionError, MissionPhase, MissionStatus, PayloadTelemetry, Telemetry,
 };
@@ -965,17 +966,27 @@ impl GroundStation {
             return Err(TeamError::NoMission);
         };
         let mission = exec.id().to_string();
-        let taken = exec.phase() == MissionPhase::Holding
-            && match command {
-                TeamCommand::Land => exec.land(now_s),
-                TeamCommand::Resume => exec.resume(now_s),
-            };
-        if !taken {
-            return Err(TeamError::NotHolding {
-                mission,
-                phase: exec.phase(),
-                command,
-            });
+        let answer = match command {
+            _ if exec.phase() != MissionPhase::Holding => Err(HoldRefusal::NotHolding),
+            TeamCommand::Land => exec.land(now_s),
+            TeamCommand::Resume => exec.resume(now_s),
+        };
+        match answer {
+            Ok(()) => {}
+            Err(HoldRefusal::NotHolding) => {
+                return Err(TeamError::NotHolding {
+                    mission,
+                    phase: exec.phase(),
+                    command,
+                });
+            }
+            Err(HoldRefusal::FaultStands(reason)) => {
+                return Err(TeamError::CannotFly {
+                    mission,
+                    command,
+                    reason,
+                });
+            }
         }
         self.log.push(StationLog::TeamCommand {
             mission: mission.clone(),

@@ -8,6 +8,7 @@
 
 use crate::gateway::commands::{CommandOutcome, CommandRequest};
 use crate::gateway::mission::MissionPhase;
+use crate::gateway::outcome::FailsafeReason;
 use crate::gateway::registry::{LinkState, VehicleState};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -19,8 +20,8 @@ use std::fmt;
 pub enum TeamCommand {
     /// Set the payload down where the team is, then land and disarm.
     Land,
-    /// Go back to what the hold interrupted (climb, following or descent), from where the team
-    /// is.
+    /// Go back to what the hold interrupted (takeoff, lift, climb, following, descent or
+    /// landing: [`crate::gateway::flight::Resume`]), from where the team is.
     Resume,
 }
 
@@ -34,7 +35,7 @@ impl fmt::Display for TeamCommand {
 }
 
 /// Why a team command was not taken.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TeamError {
     /// No mission drives the vehicles: nothing holds the team.
     #[error("no mission is flying the team")]
@@ -49,6 +50,17 @@ pub enum TeamError {
         phase: MissionPhase,
         /// The command refused.
         command: TeamCommand,
+    },
+    /// The mission holds the team, but it cannot be flown while `reason` stands (a vehicle
+    /// lost, motion capture stale): the team holds on.
+    #[error("mission `{mission}` cannot {command} the team while this stands: {reason}")]
+    CannotFly {
+        /// The mission's id.
+        mission: String,
+        /// The command refused.
+        command: TeamCommand,
+        /// The fault that stands.
+        reason: FailsafeReason,
     },
     /// The gateway is not running.
     #[error("the gateway is not running")]

@@ -109,6 +109,7 @@ pub struct TeamAccepted {
 #[serde(deny_unknown_fields)]
 pub struct TerminateRequest {
     /// Must be `true`: the operator confirms that every motor stops and the team falls.
+    #[schemars(extend("const" = true))]
     pub confirm: bool,
 }
 
@@ -186,7 +187,9 @@ pub async fn terminate(
 fn team_error(e: TeamError) -> ApiError {
     let message = e.to_string();
     match e {
-        TeamError::NoMission | TeamError::NotHolding { .. } => ApiError::conflict(message),
+        TeamError::NoMission | TeamError::NotHolding { .. } | TeamError::CannotFly { .. } => {
+            ApiError::conflict(message)
+        }
         TeamError::Unavailable => ApiError::unavailable(message),
     }
 }
