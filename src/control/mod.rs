@@ -53,7 +53,9 @@ pub use qp::{ActiveSet, Qp3, QpError, QpOutcome, QpSolution};
 pub use setpoint::{
     AttitudeThrust, ClampFlags, ControlInputs, InputMapping, MavAttitudeSetpoint, force_to_attitude,
 };
-pub use thrust::{HoverCalibration, HoverSample, HoverThrustEstimator, ThrustCurve, ThrustMap};
+pub use thrust::{
+    HoverCalibration, HoverSample, HoverThrustEstimator, ThrustCurve, ThrustMap, seen_curve_factor,
+};
 
 use crate::mechanics::InputError;
 

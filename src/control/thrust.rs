@@ -107,6 +107,40 @@ impl ThrustCurve {
     }
 }
 
+/// The curve factor the station sees (force against the normalized thrust it sends) for
+/// motors of curve factor `motor_factor` behind PX4's compensation `THR_MDL_FAC` =
+/// `model_factor` (both dimensionless, [0, 1]; clamped).
+///
+/// PX4 turns the normalized thrust t into the motor command u with
+/// `model_factor u^2 + (1 - model_factor) u = t` and the motors give
+/// `F ~ motor_factor u^2 + (1 - motor_factor) u`: exactly [`ThrustCurve`]'s family when
+/// `model_factor` is 0 (factor `motor_factor`) or equals `motor_factor` (linear, 0). Between,
+/// the composition is not in the family; the factor returned is the one that agrees with it at
+/// t = 1/2 (both curves already agree at 0 and 1), clamped to [0, 1] (an over-compensation,
+/// `model_factor > motor_factor`, makes the curve concave, outside PX4's family: linear is
+/// the nearest member).
+pub fn seen_curve_factor(motor_factor: f64, model_factor: f64) -> f64 {
+    let k = if motor_factor.is_finite() {
+        motor_factor.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let c = if model_factor.is_finite() {
+        model_factor.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let half = 0.5;
+    let u = ThrustCurve {
+        factor: c,
+        full_thrust_n: 1.0,
+    }
+    .normalized(half);
+    let g = k * u * u + (1.0 - k) * u;
+    // The family's r t^2 + (1 - r) t = g at t = 1/2: r = (g - t) / (t^2 - t).
+    ((g - half) / (half * half - half)).clamp(0.0, 1.0)
+}
+
 /// The normalized thrust <-> force map a setpoint uses. See the module documentation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case", tag = "state")]
@@ -472,6 +506,27 @@ mod tests {
         assert!(ThrustCurve::new(0.5, 0.0).is_err());
         assert!(ThrustCurve::through(0.5, 0.0, 4.9).is_err());
         assert!(ThrustMap::from_hover_parameter(0.5, 0.0, -1.0).is_err());
+    }
+
+    #[test]
+    fn the_seen_curve_is_the_motors_behind_px4s_compensation() {
+        // No compensation: the motors' own curve; full compensation: linear.
+        for k in [0.0, 0.3, 0.7, 1.0] {
+            assert!((seen_curve_factor(k, 0.0) - k).abs() < 1e-12, "{k}");
+            assert!(seen_curve_factor(k, k).abs() < 1e-12, "{k}");
+        }
+        // Part compensation: in between, and the composition agrees at t = 1/2.
+        let (k, c) = (0.6, 0.3);
+        let r = seen_curve_factor(k, c);
+        assert!(r > 0.0 && r < k, "{r}");
+        let u = ThrustCurve::new(c, 1.0).unwrap().normalized(0.5);
+        let composed = k * u * u + (1.0 - k) * u;
+        assert!((ThrustCurve::new(r, 1.0).unwrap().force_n(0.5) - composed).abs() < 1e-12);
+        // Over-compensation is concave: the nearest of the family is linear.
+        assert_eq!(seen_curve_factor(0.2, 0.6), 0.0);
+        // Out of range or not finite: clamped.
+        assert!((seen_curve_factor(1.5, -1.0) - 1.0).abs() < 1e-12);
+        assert_eq!(seen_curve_factor(f64::NAN, f64::NAN), 0.0);
     }
 
     /// A vehicle with its own (true) curve, hovering on a PI loop on vertical velocity and

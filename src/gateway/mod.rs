@@ -1,15 +1,17 @@
 //! The ground station proper: vehicle registry, commands with acknowledgement, clocks, motion
-//! capture in and out (to the vehicles as external vision), and the mission interface the
-//! operator API drives.
+//! capture in and out (to the vehicles as external vision), the PX4 parameters and estimator
+//! health preflight judges, and the mission interface the operator API drives.
 
 pub mod clock;
 pub mod commands;
 pub mod executor;
 pub mod flight;
+pub mod health;
 pub mod mission;
 pub mod mocap;
 pub mod operator;
 pub mod outcome;
+pub mod params;
 pub mod registry;
 pub mod runtime;
 pub mod station;

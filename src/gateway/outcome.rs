@@ -18,8 +18,10 @@
 //! JSON that do not know a kind still have its `text`.
 
 use crate::gateway::commands::{CommandKind, CommandOutcome};
+pub use crate::gateway::health::EstimatorFlag;
 use crate::gateway::mission::MissionPhase;
 use crate::gateway::mocap::Body;
+pub use crate::gateway::params::{Expectation, LabParam, ParamValue, WrongParameter};
 use crate::gateway::registry::LinkState;
 use crate::link::px4::Px4Mode;
 use schemars::{JsonSchema, Schema, SchemaGenerator};
@@ -323,6 +325,32 @@ pub enum PreflightFailure {
         /// Team indices of the vehicles not in OFFBOARD.
         vehicles: Vec<usize>,
     },
+    /// Ground start: a PX4 parameter the lab checks has a value it must not fly with.
+    ParameterWrong(WrongParameter),
+    /// Ground start: a vehicle did not answer for some of the parameters the lab checks
+    /// within preflight's timeout.
+    ParameterUnread {
+        /// Team index.
+        vehicle: usize,
+        /// The parameters not answered.
+        params: Vec<LabParam>,
+    },
+    /// Ground start: a vehicle sent no ESTIMATOR_STATUS recently enough (within
+    /// `network.heartbeat_timeout_s`) by preflight's timeout.
+    NoEstimatorStatus {
+        /// Team index.
+        vehicle: usize,
+    },
+    /// Ground start: a vehicle's estimator lacked a solution preflight needs, or reported a
+    /// fault, at preflight's timeout.
+    EstimatorUnhealthy {
+        /// Team index.
+        vehicle: usize,
+        /// Required flags not set.
+        missing: Vec<EstimatorFlag>,
+        /// Fault flags set.
+        faults: Vec<EstimatorFlag>,
+    },
 }
 
 impl fmt::Display for PreflightFailure {
@@ -372,6 +400,36 @@ impl fmt::Display for PreflightFailure {
                 "vehicles {} did not enter OFFBOARD while disarmed",
                 Counted(vehicles)
             ),
+            PreflightFailure::ParameterWrong(w) => w.fmt(f),
+            PreflightFailure::ParameterUnread { vehicle, params } => {
+                let names: Vec<&str> = params.iter().map(|p| p.name()).collect();
+                write!(
+                    f,
+                    "vehicle {} did not answer for {}",
+                    vehicle + 1,
+                    names.join(", ")
+                )
+            }
+            PreflightFailure::NoEstimatorStatus { vehicle } => {
+                write!(f, "vehicle {} sent no ESTIMATOR_STATUS", vehicle + 1)
+            }
+            PreflightFailure::EstimatorUnhealthy {
+                vehicle,
+                missing,
+                faults,
+            } => {
+                write!(f, "vehicle {} estimator unhealthy:", vehicle + 1)?;
+                if !missing.is_empty() {
+                    let names: Vec<&str> = missing.iter().map(|m| m.mavlink_name()).collect();
+                    write!(f, " missing {}", names.join(", "))?;
+                }
+                if !faults.is_empty() {
+                    let names: Vec<&str> = faults.iter().map(|m| m.mavlink_name()).collect();
+                    let sep = if missing.is_empty() { "" } else { ";" };
+                    write!(f, "{sep} reporting {}", names.join(", "))?;
+                }
+                Ok(())
+            }
         }
     }
 }
@@ -457,6 +515,16 @@ pub enum EventKind {
         /// Settled windows the estimate used.
         windows: usize,
     },
+    /// A vehicle's thrust map before its hover calibration, from its own parameters as read
+    /// in preflight: the curve through `MPC_THR_HOVER` with the shape its `THR_MDL_FAC` leaves.
+    ThrustPrior {
+        /// Team index.
+        vehicle: usize,
+        /// `MPC_THR_HOVER` (normalized).
+        hover_thrust: f64,
+        /// The curve factor assumed (dimensionless, [0, 1]).
+        curve_factor: f64,
+    },
     /// An event recorded as text by store schema 1, before events were typed (only the
     /// store's migration makes these).
     Legacy {
@@ -506,6 +574,16 @@ impl fmt::Display for EventKind {
             } => write!(
                 f,
                 "vehicle {}: hover thrust {hover_thrust:.3} estimated over {windows} windows",
+                vehicle + 1
+            ),
+            EventKind::ThrustPrior {
+                vehicle,
+                hover_thrust,
+                curve_factor,
+            } => write!(
+                f,
+                "vehicle {}: thrust curve from its parameters, hover thrust {hover_thrust:.3} \
+                 (MPC_THR_HOVER), curve factor {curve_factor:.2}",
                 vehicle + 1
             ),
             EventKind::Legacy { message } => f.write_str(message),
@@ -709,6 +787,33 @@ mod tests {
                 command: CommandKind::Arm,
                 outcome: CommandOutcome::Denied { result: 2 },
             }),
+            PreflightFailure::ParameterWrong(WrongParameter {
+                vehicle: 1,
+                param: LabParam::Ekf2HgtRef,
+                value: ParamValue::Int(1),
+                expected: Expectation::OneOf { values: vec![3] },
+            }),
+            PreflightFailure::ParameterWrong(WrongParameter {
+                vehicle: 0,
+                param: LabParam::ComOfLossT,
+                value: ParamValue::NotFinite,
+                expected: Expectation::Interval {
+                    min: 0.0,
+                    max: 1.0,
+                    min_open: true,
+                    max_open: false,
+                },
+            }),
+            PreflightFailure::ParameterUnread {
+                vehicle: 2,
+                params: vec![LabParam::MpcThrHover, LabParam::ThrMdlFac],
+            },
+            PreflightFailure::NoEstimatorStatus { vehicle: 1 },
+            PreflightFailure::EstimatorUnhealthy {
+                vehicle: 0,
+                missing: vec![EstimatorFlag::PosHorizRel],
+                faults: vec![EstimatorFlag::AccelError],
+            },
         ];
         failsafes
             .into_iter()
@@ -754,6 +859,11 @@ mod tests {
                 timed_out: true,
             },
             EventKind::Arming { vehicle: 2 },
+            EventKind::ThrustPrior {
+                vehicle: 1,
+                hover_thrust: 0.46,
+                curve_factor: 0.3,
+            },
             EventKind::Command(command()),
             EventKind::Legacy {
                 message: "Pending -> Preflight".into(),

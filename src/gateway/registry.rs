@@ -1,6 +1,8 @@
 //! The vehicle registry: what the ground station knows about each vehicle, from its MAVLink
 //! traffic alone (link state, armed, mode, battery, attitude, local position, packet loss).
-//! Values are converted to the world frame (z up) here, at the link boundary.
+//! Values are converted to the world frame (z up) here, at the link boundary. The PX4
+//! parameters a lab checks ([`crate::gateway::params`]) and the estimator's last
+//! ESTIMATOR_STATUS ([`crate::gateway::health`]) are kept here too, as the vehicle reported them.
 //!
 //! Liveness: a link comes up with the vehicle's first heartbeat (it carries the armed flag and
 //! the mode, which nothing may be decided without) and then stays up as long as any valid frame
@@ -10,6 +12,8 @@
 
 use crate::frames::{world_flu_from_q_ned_frd, world_from_ned};
 use crate::gateway::commands::HeartbeatReport;
+use crate::gateway::health::EstimatorReport;
+use crate::gateway::params::VehicleParams;
 use crate::link::px4::Px4Mode;
 use crate::mechanics::Vec3;
 use mavlink::MavHeader;
@@ -141,6 +145,10 @@ pub struct VehicleState {
     pub loss: LossCounter,
     /// Packet loss (%).
     pub loss_percent: f64,
+    /// The PX4 parameters the lab checks, as far as the vehicle answered (PARAM_VALUE).
+    pub params: VehicleParams,
+    /// The last ESTIMATOR_STATUS, when the vehicle sent one.
+    pub estimator: Option<EstimatorReport>,
 }
 
 impl VehicleState {
@@ -164,6 +172,8 @@ impl VehicleState {
             landed_state: None,
             loss: LossCounter::default(),
             loss_percent: 0.0,
+            params: VehicleParams::default(),
+            estimator: None,
         }
     }
 
@@ -212,6 +222,16 @@ impl VehicleState {
             MavMessage::STATUSTEXT(t) => {
                 let text = String::from_utf8_lossy(&t.text[..]);
                 self.status_text = Some(text.trim_end_matches('\0').to_string());
+            }
+            MavMessage::PARAM_VALUE(p) => {
+                self.params
+                    .on_value(&p.param_id, p.param_value, p.param_type, now_s);
+            }
+            MavMessage::ESTIMATOR_STATUS(e) => {
+                self.estimator = Some(EstimatorReport {
+                    flags: e.flags.bits(),
+                    at_s: now_s,
+                });
             }
             _ => {}
         }

@@ -8,7 +8,11 @@
 //! Every frame to a vehicle is addressed to that vehicle's own link; frames on a vehicle's link
 //! from any other system id are counted and ignored. From the moment a vehicle connects it is
 //! sent its own motion-capture pose and the lab's origin ([`crate::gateway::vision`]); like every
-//! frame sent, they are in the mission's tlog.
+//! frame sent, they are in the mission's tlog. It also reads the PX4 parameters a lab checks
+//! from each connected vehicle ([`crate::gateway::params`]: PARAM_REQUEST_READ by name, a few
+//! in flight, retried every `network.command_timeout_s` until answered), again from scratch
+//! when a mission starts (so its tlog holds the values its preflight judged) and after a lost
+//! link.
 //!
 //! What it has to tell comes out as typed [`StationLog`] entries ([`GroundStation::take_log`]),
 //! command outcomes as [`Finished`] ([`GroundStation::take_command_outcomes`], the newest
@@ -26,6 +30,7 @@ use crate::gateway::mission::{
 use crate::gateway::mocap::MocapState;
 use crate::gateway::operator::{self, OperatorCommand, OperatorError};
 use crate::gateway::outcome::{HoldReason, VehicleCommand};
+use crate::gateway::params::{LabParam, ParamRequests, encode_param_id};
 use crate::gateway::registry::{LinkState, VehicleState};
 use crate::gateway::track::{
     CommandedSetpoint, MissionFiles, RateMeter, TrackRecord, TrackWriter, VehicleSetpoint,
@@ -36,7 +41,7 @@ use crate::link::codec::{
 };
 use crate::link::common::{
     AttitudeTargetTypemask, HEARTBEAT_DATA, MavAutopilot, MavMessage, MavModeFlag, MavState,
-    MavType, SET_ATTITUDE_TARGET_DATA,
+    MavType, PARAM_REQUEST_READ_DATA, SET_ATTITUDE_TARGET_DATA,
 };
 use crate::link::tlog::TlogWriter;
 use crate::link::transport::{MemoryTransport, Transport, TransportError, memory_pair};
@@ -385,6 +390,10 @@ pub struct GroundStation {
     repeats: Vec<Option<SetpointRepeat>>,
     /// The commands the executor asked for and still waits on: only their outcomes are its.
     executor_commands: HashSet<CommandId>,
+    /// Per vehicle, when each lab parameter was last asked for.
+    param_requests: Vec<ParamRequests>,
+    /// Scratch: the parameters to ask for now.
+    params_due: Vec<LabParam>,
 }
 
 impl std::fmt::Debug for GroundStation {
@@ -470,6 +479,8 @@ impl GroundStation {
             outcomes: VecDeque::new(),
             repeats: (0..want).map(|_| None).collect(),
             executor_commands: HashSet::new(),
+            param_requests: vec![ParamRequests::default(); want],
+            params_due: Vec::new(),
         })
     }
 
@@ -589,6 +600,7 @@ impl GroundStation {
             }
         };
         self.log.push(StationLog::MissionStarted { mission: id });
+        self.forget_params(None);
         self.executor = Some(exec);
         self.next_control_s = self.now_s;
         Ok(())
@@ -632,6 +644,7 @@ impl GroundStation {
         }
         self.check_links();
         self.forward_vision();
+        self.request_params();
         self.poll_commands();
         self.send_repeats();
         if self.executor.is_some() && now_s >= self.next_control_s {
@@ -800,8 +813,47 @@ impl GroundStation {
                 for done in self.commands.abandon(sys, self.now_s) {
                     self.command_finished(done);
                 }
+                // It may come back rebooted, with other parameters.
+                self.forget_params(Some(i));
             }
         }
+    }
+
+    /// Forgets the lab parameters read from vehicle `only` (every vehicle for `None`): they
+    /// are asked for again.
+    fn forget_params(&mut self, only: Option<usize>) {
+        for (i, v) in self.vehicles.iter_mut().enumerate() {
+            if only.is_none_or(|o| o == i) {
+                v.state.params.clear();
+                self.param_requests[i].reset();
+            }
+        }
+    }
+
+    /// Asks each connected vehicle for the lab parameters it has not answered yet (a few in
+    /// flight, again after `network.command_timeout_s`): PARAM_REQUEST_READ by name.
+    fn request_params(&mut self) {
+        let timeout_s = self.config.network.command_timeout_s;
+        let mut due = std::mem::take(&mut self.params_due);
+        for i in 0..self.vehicles.len() {
+            let v = &self.vehicles[i];
+            if v.state.link != LinkState::Connected {
+                continue;
+            }
+            due.clear();
+            self.param_requests[i].due(self.now_s, &v.state.params, timeout_s, &mut due);
+            let (system, component) = (v.config.system_id, v.config.component_id);
+            for p in &due {
+                let msg = MavMessage::PARAM_REQUEST_READ(PARAM_REQUEST_READ_DATA {
+                    param_index: -1,
+                    target_system: system,
+                    target_component: component,
+                    param_id: encode_param_id(p.name()).into(),
+                });
+                self.send(i, &msg);
+            }
+        }
+        self.params_due = due;
     }
 
     /// Each connected vehicle's own pose and the lab's origin, on its own link.

@@ -571,9 +571,18 @@ pub struct GroundMissionConfig {
     pub calibration_timeout_s: f64,
     /// Disarm: every vehicle disarmed within this, else the mission fails (s).
     pub disarm_timeout_s: f64,
-    /// The thrust curve's shape assumed by the hover-thrust estimate while it knows one
-    /// operating point: PX4's `THR_MDL_FAC` of the airframes (dimensionless, [0, 1]).
+    /// The motors' own thrust curve factor k (`F ~ k u^2 + (1 - k) u` in the motor command u,
+    /// PX4's `THR_MDL_FAC` model; dimensionless, [0, 1]), as a thrust stand measures it. The
+    /// vehicles report no such thing: each one's own `THR_MDL_FAC` (read in preflight) says how
+    /// much of it PX4 compensates, so the curve the station sees per vehicle is these motors
+    /// behind that compensation (`thrust::seen_curve_factor`: k when `THR_MDL_FAC` = 0, linear
+    /// when it is k), through that vehicle's own `MPC_THR_HOVER`. That is the hover-thrust
+    /// estimate's shape while it knows one operating point.
     pub thrust_curve_prior: f64,
+    /// Preflight: every vehicle's `COM_OF_LOSS_T` (its offboard signal loss timeout) must be
+    /// positive and at most this (s): a vehicle waiting longer on a dead setpoint stream flies
+    /// its last setpoint, tied to the others.
+    pub max_offboard_loss_s: f64,
     /// Length of one settled window of the hover-thrust estimate (s).
     pub calibration_window_s: f64,
     /// The last three one-window hover thrusts must agree within this relative spread.
@@ -602,6 +611,7 @@ impl Default for GroundMissionConfig {
             calibration_timeout_s: 30.0,
             disarm_timeout_s: 10.0,
             thrust_curve_prior: 0.3,
+            max_offboard_loss_s: 1.0,
             calibration_window_s: 1.0,
             calibration_agreement: 0.02,
         }
@@ -1240,8 +1250,9 @@ impl Config {
         check!(
             c.mission.ground.thrust_curve_prior,
             (0.0..=1.0).contains(&c.mission.ground.thrust_curve_prior),
-            "must be within [0, 1] (PX4's THR_MDL_FAC)"
+            "must be within [0, 1] (PX4's THR_MDL_FAC model)"
         )?;
+        check!(c.mission.ground.max_offboard_loss_s, Positive)?;
         check!(c.mission.ground.calibration_window_s, Positive)?;
         check!(c.mission.ground.calibration_agreement, Positive)
     }

@@ -2,23 +2,26 @@
 //! on the floor, then each control step the state machine of [`crate::gateway::flight`] on
 //! the measured team, its guidance turned into setpoints (idle, team moves with the cable
 //! loads of the stage, or the path following of the hover start), its requests into
-//! commands, the hover-thrust estimates of the takeoff into each vehicle's thrust map, and the
-//! failsafes judged per stage (a payload on the floor is not a violation; slack cables are
+//! commands, each vehicle's own `MPC_THR_HOVER` and `THR_MDL_FAC` (read in preflight) into
+//! its thrust map and estimator prior, the hover-thrust estimates of the takeoff into each
+//! vehicle's thrust map, and the failsafes judged per stage (a payload on the floor is not a violation; slack cables are
 //! expected in takeoff, release and landing).
 
 use super::{Action, MissionExecutor, slack_cable};
 use crate::control::{
     AttitudeThrust, ClampFlags, HoverCalibration, HoverThrustEstimator, MavAttitudeSetpoint,
-    VehicleState as ControllerInput, pid::cable_forces_on_robots_n,
+    ThrustMap, VehicleState as ControllerInput, pid::cable_forces_on_robots_n, seen_curve_factor,
 };
 use crate::frames::euler_from_rotation;
 use crate::gateway::commands::CommandRequest;
 use crate::gateway::flight::{
-    Cables, GroundFlight, Guidance, Motion, Observation, Request, ground_preflight,
+    Cables, GroundFlight, Guidance, Motion, Observation, Readiness, Request, ground_preflight,
+    vehicles_ready,
 };
 use crate::gateway::mission::{MissionError, MissionPhase};
 use crate::gateway::mocap::MocapState;
-use crate::gateway::outcome::{EventKind, FailsafeReason};
+use crate::gateway::outcome::{EventKind, FailsafeReason, PreflightFailure};
+use crate::gateway::params::{Expectation, LabParam, ParamValue, ThrustParams, WrongParameter};
 use crate::gateway::registry::{LinkState, VehicleState};
 use crate::link::px4::Px4Mode;
 use crate::mechanics::floor::FloorSolver;
@@ -47,15 +50,23 @@ pub(super) struct GroundState {
     pub last: Option<LastMeasured>,
 }
 
+/// The hover calibration's settings of a validated `config` for a curve prior
+/// `prior_factor`.
+fn calibration(config: &crate::config::Config, prior_factor: f64) -> HoverCalibration {
+    let g = &config.mission.ground;
+    HoverCalibration {
+        window_s: g.calibration_window_s,
+        agreement: g.calibration_agreement,
+        ..HoverCalibration::new(config.vehicle.mass_kg, prior_factor)
+    }
+}
+
 impl GroundState {
-    /// The state of a validated `config`.
+    /// The state of a validated `config`. Its estimators start with the configured motors'
+    /// curve; preflight replaces them with each vehicle's own ([`MissionExecutor`]'s
+    /// `prime_thrust`).
     pub fn new(config: &crate::config::Config) -> Result<GroundState, MissionError> {
-        let g = &config.mission.ground;
-        let settings = HoverCalibration {
-            window_s: g.calibration_window_s,
-            agreement: g.calibration_agreement,
-            ..HoverCalibration::new(config.vehicle.mass_kg, g.thrust_curve_prior)
-        };
+        let settings = calibration(config, config.mission.ground.thrust_curve_prior);
         let hover = (0..3)
             .map(|_| HoverThrustEstimator::new(settings))
             .collect::<Result<Vec<_>, _>>()
@@ -99,8 +110,11 @@ impl MissionExecutor {
         }
     }
 
-    /// Preflight on the floor: links and motion capture (as the hover start), then every body
-    /// resting on the floor, nobody armed, batteries; then arming.
+    /// Preflight on the floor: links and motion capture (as the hover start), the PX4
+    /// parameters a lab checks (a wrong one fails at once), every body resting on the floor,
+    /// nobody armed, batteries, then (waiting for them until the timeout) every parameter read
+    /// and every estimator healthy; then each vehicle's thrust map from its parameters, and
+    /// arming.
     fn ground_preflight(&mut self, now_s: f64, vehicles: &[VehicleState], mocap: &MocapState) {
         let timeout_s = self.config.network.heartbeat_timeout_s + 2.0;
         let timed_out = now_s - self.phase_since_s > timeout_s;
@@ -108,6 +122,10 @@ impl MissionExecutor {
             Ok(()) => {}
             Err(Some(failure)) => return self.fail_preflight(failure, now_s),
             Err(None) => return,
+        }
+        let readiness = vehicles_ready(&self.config, vehicles, now_s);
+        if let Readiness::Failed(failure) = readiness {
+            return self.fail_preflight(failure, now_s);
         }
         let Some((pose, q, _)) = self.measured(mocap) else {
             return;
@@ -126,6 +144,18 @@ impl MissionExecutor {
             Ok(g) => g,
             Err(failure) => return self.fail_preflight(failure, now_s),
         };
+        let thrust = match readiness {
+            Readiness::Ready(thrust) => thrust,
+            Readiness::Waiting(failure) | Readiness::Failed(failure) => {
+                if timed_out {
+                    self.fail_preflight(failure, now_s);
+                }
+                return;
+            }
+        };
+        if let Err(e) = self.prime_thrust(&thrust, now_s) {
+            return self.fail_preflight(e, now_s);
+        }
         let floor_m = self
             .payload
             .attachments_world(&pose)
@@ -147,6 +177,53 @@ impl MissionExecutor {
             });
         }
         self.sync_ground(now_s);
+    }
+
+    /// Each vehicle's thrust map and hover-calibration prior from its own parameters: the
+    /// curve through its `MPC_THR_HOVER` with the shape the configured motors
+    /// (`mission.ground.thrust_curve_prior`) take behind its `THR_MDL_FAC`. A vehicle whose
+    /// values make no curve (judged in (0, 1) and [0, 1] before, so only a configuration
+    /// without mass could) fails preflight naming the parameter.
+    fn prime_thrust(
+        &mut self,
+        thrust: &[ThrustParams; 3],
+        now_s: f64,
+    ) -> Result<(), PreflightFailure> {
+        let motors = self.config.mission.ground.thrust_curve_prior;
+        let mass_kg = self.config.vehicle.mass_kg;
+        for (i, t) in thrust.iter().enumerate() {
+            let curve_factor = seen_curve_factor(motors, t.model_factor);
+            let unusable = |_| {
+                PreflightFailure::ParameterWrong(WrongParameter {
+                    vehicle: i,
+                    param: LabParam::MpcThrHover,
+                    value: ParamValue::Real(t.hover_thrust as f32),
+                    expected: Expectation::Interval {
+                        min: 0.0,
+                        max: 1.0,
+                        min_open: true,
+                        max_open: true,
+                    },
+                })
+            };
+            let map = ThrustMap::from_hover_parameter(t.hover_thrust, curve_factor, mass_kg)
+                .map_err(unusable)?;
+            let estimator = HoverThrustEstimator::new(calibration(&self.config, curve_factor))
+                .map_err(unusable)?;
+            self.controllers[i].set_thrust_map(map);
+            if let Some(g) = self.ground.as_mut() {
+                g.hover[i] = estimator;
+            }
+            self.event(
+                now_s,
+                EventKind::ThrustPrior {
+                    vehicle: i,
+                    hover_thrust: t.hover_thrust,
+                    curve_factor,
+                },
+            );
+        }
+        Ok(())
     }
 
     /// The faults no stage can fly through: a vehicle lost, out of OFFBOARD while airborne,

@@ -1,11 +1,14 @@
-//! The mission from the ground to the ground: team moves ([`leg`]) and the state machine of
-//! its phases ([`ground`]), pure (the executor feeds them measurements and the time).
+//! The mission from the ground to the ground: team moves ([`leg`]), the state machine of its
+//! phases ([`ground`]) and the vehicles' readiness in preflight ([`ready`]), pure (the
+//! executor feeds them measurements and the time).
 
 pub mod ground;
 pub mod leg;
+pub mod ready;
 
 pub use ground::{
     Cables, GroundFlight, GroundGeometry, Guidance, Motion, Observation, Request, Stage,
     ground_preflight,
 };
 pub use leg::{Leg, LegState};
+pub use ready::{Readiness, vehicles_ready};
