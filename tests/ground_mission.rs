@@ -104,6 +104,26 @@ fn flies_the_circle_from_the_floor_to_the_floor() {
             Landing, Disarm, Completed
         ]
     );
+    // Every vehicle's thrust map before calibration from its own parameters: the simulator's
+    // MPC_THR_HOVER, and the motors' curve (THR_MDL_FAC = 0: nothing compensated).
+    let priors: Vec<(f64, f64)> = m
+        .events
+        .iter()
+        .filter_map(|e| match e.event {
+            EventKind::ThrustPrior {
+                hover_thrust,
+                curve_factor,
+                ..
+            } => Some((hover_thrust, curve_factor)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(priors.len(), 3, "{priors:?}");
+    for (i, (h, k)) in priors.iter().enumerate() {
+        let truth = firmware_sim::scenario::GROUND_HOVER_THRUST[i];
+        assert!((h - truth).abs() < 1e-6, "vehicle {i}: {h} vs {truth}");
+        assert!((k - firmware_sim::scenario::GROUND_THRUST_CURVE).abs() < 1e-12);
+    }
     // Every vehicle's hover thrust estimated in takeoff, near the simulator's own.
     let hover_thrusts: Vec<f64> = m
         .events
