@@ -8,6 +8,7 @@
 #[path = "common/lockstep.rs"]
 mod lockstep;
 
+use firmware_sim::autopilot::params::Param;
 use lockstep::{Lockstep, lab_sim, plan_example};
 use mavlink::dialects::common::{MavMessage, MavParamType, PARAM_SET_DATA};
 use skyhook::config::Config;
@@ -82,13 +83,28 @@ fn a_vehicle_with_gnss_height_fails_preflight_naming_it() {
     assert_eq!(w.expected, Expectation::OneOf { values: vec![3] });
     // A wrong value fails at once: it will not change by waiting.
     let failed_s = m.events.last().unwrap().t_s;
-    assert!(failed_s - started_s < 1.0, "failed {failed_s} s, started {started_s} s");
+    assert!(
+        failed_s - started_s < 1.0,
+        "failed {failed_s} s, started {started_s} s"
+    );
     // The other vehicles' parameters as the lab sets them, read again for this mission.
     let vehicles = ls.station.vehicles();
     for i in [0, 2] {
-        assert_eq!(vehicles[i].params.get(LabParam::Ekf2HgtRef), Some(ParamValue::Int(3)));
-        assert_eq!(vehicles[i].params.get(LabParam::ComRcInMode), Some(ParamValue::Int(4)));
-        assert!(vehicles[i].params.read.iter().all(|r| r.read_s >= started_s));
+        assert_eq!(
+            vehicles[i].params.get(LabParam::Ekf2HgtRef),
+            Some(ParamValue::Int(3))
+        );
+        assert_eq!(
+            vehicles[i].params.get(LabParam::ComRcInMode),
+            Some(ParamValue::Int(4))
+        );
+        assert!(
+            vehicles[i]
+                .params
+                .read
+                .iter()
+                .all(|r| r.read_s >= started_s)
+        );
     }
     // The reads are in the mission's tlog: requests by name to the vehicle, its answer.
     let records = read_tlog_file(m.tlog.expect("a tlog"), 0).expect("the tlog parses");
@@ -142,4 +158,55 @@ fn vehicles_that_never_hear_the_reads_fail_preflight_with_the_unread_parameters(
             params: LabParam::ALL.to_vec(),
         }))
     );
+}
+
+#[test]
+fn each_vehicles_thrust_prior_comes_from_its_own_parameters() {
+    let mut ls = ground("thrust-prior");
+    ls.connect(5.0).expect("the links come up");
+    // Vehicle 3's PX4 compensates the motors' whole curve (THR_MDL_FAC = k): the station must
+    // see its thrust as linear; the others keep THR_MDL_FAC = 0 and the motors' curve.
+    let motors = Config::default().mission.ground.thrust_curve_prior;
+    let mut qgc = Encoder::new(255, 190);
+    let set = MavMessage::PARAM_SET(PARAM_SET_DATA {
+        param_value: motors as f32,
+        target_system: 3,
+        target_component: 1,
+        param_id: "THR_MDL_FAC".into(),
+        param_type: MavParamType::MAV_PARAM_TYPE_REAL32,
+    });
+    ls.sim.handle_datagram(2, &qgc.encode(&set));
+    let plan = plan_example(&Config::default(), "circle", Metric::Distance);
+    ls.station.start_mission("prior".into(), plan).unwrap();
+    ls.run(5.0, |l| {
+        l.station.mission_phase() == Some(MissionPhase::Preflight)
+    });
+    let m = ls.station.mission().unwrap();
+    assert_eq!(m.phase, MissionPhase::Arming, "{:?}", m.hold_reason);
+    let priors: Vec<(usize, f64, f64)> = m
+        .events
+        .iter()
+        .filter_map(|e| match e.event {
+            EventKind::ThrustPrior {
+                vehicle,
+                hover_thrust,
+                curve_factor,
+            } => Some((vehicle, hover_thrust, curve_factor)),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(priors.len(), 3, "{priors:?}");
+    for (vehicle, hover, factor) in priors {
+        let reported = ls
+            .sim
+            .autopilot(vehicle)
+            .params()
+            .stored(Param::MpcThrHover);
+        assert!(
+            (hover - reported).abs() < 1e-6,
+            "vehicle {vehicle}: {hover} vs {reported}"
+        );
+        let want = if vehicle == 2 { 0.0 } else { motors };
+        assert!((factor - want).abs() < 1e-12, "vehicle {vehicle}: {factor}");
+    }
 }
