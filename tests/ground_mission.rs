@@ -10,7 +10,7 @@
 #[path = "common/lockstep.rs"]
 mod lockstep;
 
-use lockstep::{Lockstep, lab_sim, plan_example, start_of};
+use lockstep::{Lockstep, lab_sim, phases, plan_example, start_of, thrust_priors};
 use skyhook::config::Config;
 use skyhook::gateway::mission::{MissionMetrics, MissionPhase, MissionStatus};
 use skyhook::gateway::outcome::EventKind;
@@ -48,17 +48,6 @@ fn fly(mut ls: Lockstep, plan: Arc<Plan>, seconds: f64) -> (Lockstep, MissionSta
     }
     println!("{:#?}", m.metrics);
     (ls, m)
-}
-
-/// The phases the mission entered, in order.
-fn phases(m: &MissionStatus) -> Vec<MissionPhase> {
-    m.events
-        .iter()
-        .filter_map(|e| match e.event {
-            EventKind::PhaseChanged { to, .. } => Some(to),
-            _ => None,
-        })
-        .collect()
 }
 
 fn assert_within_1_5x(ground: &MissionMetrics, hover: &MissionMetrics) {
@@ -106,20 +95,9 @@ fn flies_the_circle_from_the_floor_to_the_floor() {
     );
     // Every vehicle's thrust map before calibration from its own parameters: the simulator's
     // MPC_THR_HOVER, and the motors' curve (THR_MDL_FAC = 0: nothing compensated).
-    let priors: Vec<(f64, f64)> = m
-        .events
-        .iter()
-        .filter_map(|e| match e.event {
-            EventKind::ThrustPrior {
-                hover_thrust,
-                curve_factor,
-                ..
-            } => Some((hover_thrust, curve_factor)),
-            _ => None,
-        })
-        .collect();
+    let priors = thrust_priors(&m);
     assert_eq!(priors.len(), 3, "{priors:?}");
-    for (i, (h, k)) in priors.iter().enumerate() {
+    for &(i, h, k) in &priors {
         let truth = firmware_sim::scenario::GROUND_HOVER_THRUST[i];
         assert!((h - truth).abs() < 1e-6, "vehicle {i}: {h} vs {truth}");
         assert!((k - firmware_sim::scenario::GROUND_THRUST_CURVE).abs() < 1e-12);

@@ -9,12 +9,12 @@
 mod lockstep;
 
 use firmware_sim::autopilot::params::Param;
-use lockstep::{Lockstep, lab_sim, plan_example};
+use lockstep::{Lockstep, lab_sim, phases, plan_example, thrust_priors};
 use mavlink::dialects::common::{MavMessage, MavParamType, PARAM_SET_DATA};
 use skyhook::config::Config;
 use skyhook::gateway::health::EstimatorFlag;
 use skyhook::gateway::mission::{MissionPhase, MissionStatus};
-use skyhook::gateway::outcome::{EventKind, HoldReason, PreflightFailure};
+use skyhook::gateway::outcome::{HoldReason, PreflightFailure};
 use skyhook::gateway::params::{Expectation, LabParam, ParamValue, decode_param_id};
 use skyhook::link::codec::Encoder;
 use skyhook::link::tlog::read_tlog_file;
@@ -44,15 +44,7 @@ fn fails_in_preflight(ls: &mut Lockstep) -> MissionStatus {
     let m = ls.station.mission().expect("a mission");
     assert_eq!(m.phase, MissionPhase::Failed, "{m:#?}");
     assert!(!armed, "a vehicle armed");
-    let phases: Vec<MissionPhase> = m
-        .events
-        .iter()
-        .filter_map(|e| match e.event {
-            EventKind::PhaseChanged { to, .. } => Some(to),
-            _ => None,
-        })
-        .collect();
-    assert_eq!(phases, [MissionPhase::Preflight, MissionPhase::Failed]);
+    assert_eq!(phases(&m), [MissionPhase::Preflight, MissionPhase::Failed]);
     println!("{}", m.hold_reason.as_ref().unwrap());
     m
 }
@@ -183,18 +175,7 @@ fn each_vehicles_thrust_prior_comes_from_its_own_parameters() {
     });
     let m = ls.station.mission().unwrap();
     assert_eq!(m.phase, MissionPhase::Arming, "{:?}", m.hold_reason);
-    let priors: Vec<(usize, f64, f64)> = m
-        .events
-        .iter()
-        .filter_map(|e| match e.event {
-            EventKind::ThrustPrior {
-                vehicle,
-                hover_thrust,
-                curve_factor,
-            } => Some((vehicle, hover_thrust, curve_factor)),
-            _ => None,
-        })
-        .collect();
+    let priors = thrust_priors(&m);
     assert_eq!(priors.len(), 3, "{priors:?}");
     for (vehicle, hover, factor) in priors {
         let reported = ls

@@ -96,3 +96,31 @@ pub fn assert_all_in_mode(ls: &mut Lockstep, mode: skyhook::link::px4::Px4Mode, 
         assert_eq!(ls.sim.autopilot(i).status().mode, mode, "vehicle {}", i + 1);
     }
 }
+
+/// The phases mission `m` entered, in order.
+pub fn phases(
+    m: &skyhook::gateway::mission::MissionStatus,
+) -> Vec<skyhook::gateway::mission::MissionPhase> {
+    m.events
+        .iter()
+        .filter_map(|e| match e.event {
+            skyhook::gateway::outcome::EventKind::PhaseChanged { to, .. } => Some(to),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Each vehicle's thrust prior in mission `m`: (team index, hover thrust, curve factor).
+pub fn thrust_priors(m: &skyhook::gateway::mission::MissionStatus) -> Vec<(usize, f64, f64)> {
+    m.events
+        .iter()
+        .filter_map(|e| match e.event {
+            skyhook::gateway::outcome::EventKind::ThrustPrior {
+                vehicle,
+                hover_thrust,
+                curve_factor,
+            } => Some((vehicle, hover_thrust, curve_factor)),
+            _ => None,
+        })
+        .collect()
+}
