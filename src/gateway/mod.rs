@@ -15,5 +15,6 @@ pub mod params;
 pub mod registry;
 pub mod runtime;
 pub mod station;
+pub mod team;
 pub mod track;
 pub mod vision;
