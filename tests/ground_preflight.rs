@@ -25,10 +25,15 @@ const ODOMETRY: u32 = 331;
 /// PARAM_REQUEST_READ's message id.
 const PARAM_REQUEST_READ: u32 = 20;
 
-fn ground(name: &str) -> Lockstep {
+/// The lab on the floor in lockstep, the vehicles never receiving the message ids `dropped`
+/// from the station, connected.
+fn ground(name: &str, dropped: &[u32]) -> Lockstep {
     let dir = std::env::temp_dir().join(format!("skyhook-{name}-{}", std::process::id()));
-    Lockstep::from_ground(Config::default(), lab_sim(), &dir.display().to_string())
-        .expect("the lockstep loop starts")
+    let mut ls = Lockstep::from_ground(Config::default(), lab_sim(), &dir.display().to_string())
+        .expect("the lockstep loop starts");
+    ls.uplink_dropped = dropped.to_vec();
+    ls.connect(5.0).expect("the links come up");
+    ls
 }
 
 /// Starts the circle and runs until the mission is over (at most 20 s): it must fail in
@@ -51,8 +56,7 @@ fn fails_in_preflight(ls: &mut Lockstep) -> MissionStatus {
 
 #[test]
 fn a_vehicle_with_gnss_height_fails_preflight_naming_it() {
-    let mut ls = ground("hgt-ref");
-    ls.connect(5.0).expect("the links come up");
+    let mut ls = ground("hgt-ref", &[]);
     // An operator sets vehicle 2's EKF2_HGT_REF to GNSS (1), as QGroundControl would:
     // PARAM_SET from a ground station, INT32 byte-wise.
     let mut qgc = Encoder::new(255, 190);
@@ -119,9 +123,7 @@ fn a_vehicle_with_gnss_height_fails_preflight_naming_it() {
 
 #[test]
 fn vehicles_without_vision_have_no_position_and_fail_preflight() {
-    let mut ls = ground("no-vision");
-    ls.uplink_dropped = vec![ODOMETRY];
-    ls.connect(5.0).expect("the links come up");
+    let mut ls = ground("no-vision", &[ODOMETRY]);
     let m = fails_in_preflight(&mut ls);
     let Some(HoldReason::Preflight(PreflightFailure::EstimatorUnhealthy {
         vehicle, missing, ..
@@ -139,9 +141,7 @@ fn vehicles_without_vision_have_no_position_and_fail_preflight() {
 
 #[test]
 fn vehicles_that_never_hear_the_reads_fail_preflight_with_the_unread_parameters() {
-    let mut ls = ground("params-unheard");
-    ls.uplink_dropped = vec![PARAM_REQUEST_READ];
-    ls.connect(5.0).expect("the links come up");
+    let mut ls = ground("params-unheard", &[PARAM_REQUEST_READ]);
     let m = fails_in_preflight(&mut ls);
     assert_eq!(
         m.hold_reason,
@@ -154,8 +154,7 @@ fn vehicles_that_never_hear_the_reads_fail_preflight_with_the_unread_parameters(
 
 #[test]
 fn each_vehicles_thrust_prior_comes_from_its_own_parameters() {
-    let mut ls = ground("thrust-prior");
-    ls.connect(5.0).expect("the links come up");
+    let mut ls = ground("thrust-prior", &[]);
     // Vehicle 3's PX4 compensates the motors' whole curve (THR_MDL_FAC = k): the station must
     // see its thrust as linear; the others keep THR_MDL_FAC = 0 and the motors' curve.
     let motors = Config::default().mission.ground.thrust_curve_prior;
