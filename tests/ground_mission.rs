@@ -10,7 +10,7 @@
 #[path = "common/lockstep.rs"]
 mod lockstep;
 
-use lockstep::{Lockstep, lab_sim, phases, plan_example, start_of};
+use lockstep::{Lockstep, lab_sim, phases, plan_example, start_of, thrust_priors};
 use skyhook::config::Config;
 use skyhook::gateway::mission::{MissionMetrics, MissionPhase, MissionStatus};
 use skyhook::gateway::outcome::EventKind;
@@ -93,6 +93,15 @@ fn flies_the_circle_from_the_floor_to_the_floor() {
             Landing, Disarm, Completed
         ]
     );
+    // Every vehicle's thrust map before calibration from its own parameters: the simulator's
+    // MPC_THR_HOVER, and the motors' curve (THR_MDL_FAC = 0: nothing compensated).
+    let priors = thrust_priors(&m);
+    assert_eq!(priors.len(), 3, "{priors:?}");
+    for &(i, h, k) in &priors {
+        let truth = firmware_sim::scenario::GROUND_HOVER_THRUST[i];
+        assert!((h - truth).abs() < 1e-6, "vehicle {i}: {h} vs {truth}");
+        assert!((k - firmware_sim::scenario::GROUND_THRUST_CURVE).abs() < 1e-12);
+    }
     // Every vehicle's hover thrust estimated in takeoff, near the simulator's own.
     let hover_thrusts: Vec<f64> = m
         .events
