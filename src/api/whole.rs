@@ -14,8 +14,8 @@ use serde::de::{self, Visitor};
 use std::fmt;
 use std::marker::PhantomData;
 
-/// Largest whole number an `f64` holds exactly (2^53): a float beyond it has lost its units.
-const MAX_EXACT_F64: f64 = 9_007_199_254_740_992.0;
+/// 2^64: every integral `f64` below it is a `u64` exactly.
+const TWO_POW_64: f64 = 18_446_744_073_709_551_616.0;
 
 /// The visitor; `TEXT`: numbers written as text are read too (query strings).
 struct Whole<T, const TEXT: bool>(PhantomData<T>);
@@ -33,7 +33,7 @@ impl<T: TryFrom<u64>, const TEXT: bool> Whole<T, TEXT> {
         if v < 0.0 {
             return Err(E::custom(format!("must be >= 0, got {v}")));
         }
-        if v > MAX_EXACT_F64 {
+        if v >= TWO_POW_64 {
             return Err(E::custom(format!(
                 "number too large to fit in target type: {v}"
             )));
@@ -145,6 +145,9 @@ mod tests {
             }
         );
         assert_eq!(body(json!({"n": 7})).unwrap(), Body { n: 7, m: None });
+        // An integral float below 2^64 is that integer exactly.
+        let big = body(json!({"n": 1, "m": 1.844_674_407_370_955e19})).unwrap();
+        assert_eq!(big.m, Some(18_446_744_073_709_549_568));
         assert_eq!(body(json!({"n": 7, "m": null})).unwrap().m, None);
         for (bad, says) in [
             (json!(106.5), "whole number"),
@@ -152,6 +155,7 @@ mod tests {
             (json!(-1.0), ">= 0"),
             (json!(5e9), "too large"),
             (json!(1e300), "too large"),
+            (json!(1.8446744073709552e19), "too large"),
             (json!("7"), "whole number"),
         ] {
             let e = body(json!({ "n": bad })).unwrap_err();

@@ -54,8 +54,9 @@ impl DensePose {
 
 /// The densified poses of a validated `trajectory` under `config.planner`'s step bounds.
 ///
-/// Errors (bad input): more than [`MAX_POSES`] poses (field `waypoints`), or an inserted pose
-/// outside the tilt limit or the workspace (field of the waypoint ending its segment).
+/// Errors: more than [`MAX_POSES`] poses (bad input, field `waypoints`), or an inserted pose
+/// outside the tilt limit or the workspace (infeasible, [`TrajectoryError::is_infeasible`]:
+/// field of the waypoint ending its segment).
 pub fn densify(
     trajectory: &Trajectory,
     config: &Config,
@@ -100,8 +101,10 @@ pub fn densify(
                 &payload,
                 &format!("waypoints[{}].pose", k + 1),
             )
+            // The waypoints passed these checks: a pose between them that fails one is a path
+            // no payload can follow within the limits, not a value out of range.
             .map_err(|e| {
-                TrajectoryError::new(
+                TrajectoryError::infeasible(
                     e.field(),
                     format!(
                         "the pose the planner inserts {:.0} % of the way from \
@@ -283,13 +286,14 @@ mod tests {
     }
 
     #[test]
-    fn too_many_poses_and_inserted_poses_out_of_bounds_are_input_errors() {
+    fn too_many_poses_is_an_input_error_and_inserted_poses_out_of_bounds_infeasible() {
         let mut cfg = Config::default();
         cfg.planner.max_pose_step_m = 1e-6;
         let t = Trajectory::example("line").unwrap();
         let e = densify(&t, &cfg).unwrap_err();
         assert_eq!(e.field(), "waypoints");
         assert!(e.reason().contains("planner.max_pose_step_m"), "{e}");
+        assert!(!e.is_infeasible());
         // Two admissible attitudes whose shortest arc tilts the payload beyond the limit on
         // the way (|roll| or |pitch| up to 0.87 rad): the error names the segment's end.
         let cfg = Config::default();
@@ -306,5 +310,8 @@ mod tests {
             "{e}"
         );
         assert!(e.reason().contains("exceeds limits.max_tilt_rad"), "{e}");
+        // Each waypoint is within its bounds: the path between them is what no payload can
+        // follow.
+        assert!(e.is_infeasible());
     }
 }

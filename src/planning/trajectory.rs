@@ -45,9 +45,15 @@ pub struct Trajectory {
     pub waypoints: Vec<Waypoint>,
 }
 
-/// One payload waypoint.
+/// One payload waypoint. Its schema states what it can of the checks: not both a time and a
+/// speed; that the times increase from waypoint to waypoint relates two waypoints, which no
+/// JSON Schema can say (the server answers 422 naming the later `time_s`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
+#[schemars(extend("not" = {
+    "required": ["time_s", "speed_m_s"],
+    "properties": { "time_s": { "type": "number" }, "speed_m_s": { "type": "number" } }
+}))]
 pub struct Waypoint {
     /// The payload pose: centre of mass in W (m) and Z-Y-X Euler angles (rad).
     #[schemars(with = "TrajectoryPose")]

@@ -376,6 +376,13 @@ async fn every_bound_the_server_enforces_is_in_the_document() {
             upload(&|b| b["waypoints"][1]["time_s"] = json!(1e5)),
             "waypoints[1].time_s",
         ),
+        (
+            upload(&|b| {
+                b["waypoints"][1]["time_s"] = json!(2.0);
+                b["waypoints"][1]["speed_m_s"] = json!(0.1);
+            }),
+            "waypoints[1].speed_m_s",
+        ),
     ];
     for (body, field) in refused {
         assert!(
@@ -434,6 +441,49 @@ async fn every_bound_the_server_enforces_is_in_the_document() {
     post(&app.router, "/api/v1/solve/inverse", &far)
         .await
         .expect_error(422, "invalid", Some("pose.yaw"));
+    // A plan's whole numbers may be written as floats; a fraction is refused by both.
+    let id = post(&app.router, "/api/v1/trajectories", &example_upload("line"))
+        .await
+        .expect(201)
+        .json["id"]
+        .clone();
+    // (JSON Schema counts 200.0 an integer; the `jsonschema` crate does for `"type": "integer"`
+    // but not for `["integer", "null"]`, so the document is judged on the integers here.)
+    let plan = json!({"trajectory_id": id, "metric": "distance", "samples": 200, "seed": 7});
+    validate(&schema("PlanRequest"), &plan).unwrap();
+    let plan = json!({"trajectory_id": id, "metric": "distance", "samples": 200.0, "seed": 7.0});
+    post(&app.router, "/api/v1/plans", &plan).await.expect(202);
+    let half = json!({"trajectory_id": id, "metric": "distance", "seed": 7.5});
+    assert!(validate(&schema("PlanRequest"), &half).is_err());
+    post(&app.router, "/api/v1/plans", &half)
+        .await
+        .expect_error(422, "invalid", Some("seed"));
+    // Two admissible waypoints whose shortest arc tilts the payload beyond the limit on the
+    // way: the upload is taken, the plan answers that no payload can follow the path.
+    let tilted = json!({"waypoints": [
+        {"pose": {"position": [0.45, 0.0, 1.0], "roll": -0.5, "pitch": 0.5, "yaw": 0.0}},
+        {"pose": {"position": [0.45, 0.0, 1.0], "roll": 0.5, "pitch": 0.5, "yaw": 3.0}},
+    ]});
+    validate(&schema("TrajectoryUpload"), &tilted).unwrap();
+    let id = post(&app.router, "/api/v1/trajectories", &tilted)
+        .await
+        .expect(201)
+        .json["id"]
+        .clone();
+    let a = post(
+        &app.router,
+        "/api/v1/plans",
+        &json!({"trajectory_id": id, "metric": "distance"}),
+    )
+    .await
+    .expect(422);
+    assert_eq!(a.code(), "infeasible", "{}", a.text);
+    assert!(
+        a.field()
+            .is_some_and(|f| f.starts_with("waypoints[1].pose.")),
+        "{}",
+        a.text
+    );
     // The emergency stop's confirmation is part of the contract.
     assert!(validate(&schema("TerminateRequest"), &json!({"confirm": false})).is_err());
     validate(&schema("TerminateRequest"), &json!({"confirm": true})).unwrap();

@@ -94,11 +94,12 @@ pub struct PlanRequest {
     /// `distance` or `frequency`.
     pub metric: Metric,
     /// Samples per waypoint (default `planner.samples`).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "crate::api::whole::optional")]
     #[schemars(range(min = 1, max = MAX_SAMPLES))]
     pub samples: Option<usize>,
     /// Sampler seed (default `planner.seed`).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "crate::api::whole::optional")]
+    #[schemars(range(min = 0, max = u64::MAX))]
     pub seed: Option<u64>,
 }
 
