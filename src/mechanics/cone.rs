@@ -95,6 +95,22 @@ pub fn cone_report(attachments: &[Vec3; 3], robots: &[Vec3; 3]) -> ConeReport {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn uniqueness_needs_every_cone_coordinate_strictly_positive() {
+        // Proposition 1 holds inside the cones: a robot on a cone's boundary plane (a margin
+        // of exactly 0) guarantees nothing, nor does a singular A_i (NaN).
+        let at = |margin: f64| ConeReport {
+            eta: [[margin, 1.0, 1.0], [1.0; 3], [1.0; 3]],
+            margin,
+        };
+        assert!(!at(0.0).unique());
+        assert!(!at(-0.0).unique());
+        assert!(!at(-1e-12).unique());
+        assert!(!at(f64::NAN).unique());
+        assert!(at(1e-12).unique());
+    }
+
     use super::*;
 
     #[test]
