@@ -10,7 +10,7 @@ mod lockstep;
 
 use firmware_sim::SimConfig;
 use firmware_sim::autopilot::NavState;
-use lockstep::{Lockstep, following_line, lab_sim, plan_example};
+use lockstep::{Lockstep, following_line, lab_sim, outcomes_of, plan_example};
 use skyhook::config::Config;
 use skyhook::gateway::commands::CommandOutcome;
 use skyhook::gateway::mission::MissionPhase;
@@ -51,12 +51,7 @@ fn an_emergency_stop_terminates_every_vehicle_and_nothing_is_streamed_after_it()
     let m = ls.station.mission().unwrap();
     assert_eq!(m.phase, MissionPhase::Aborted);
     assert_eq!(m.hold_reason, Some(HoldReason::Terminated));
-    let mut outcomes = Vec::new();
-    ls.run(5.0, |l| {
-        let done = l.station.take_command_outcomes();
-        outcomes.extend(done.into_iter().filter(|f| ids.contains(&f.id)));
-        outcomes.len() < ids.len()
-    });
+    let outcomes = outcomes_of(&mut ls, &ids);
     assert_eq!(outcomes.len(), 3, "{outcomes:?}");
     for f in &outcomes {
         assert_eq!(f.outcome, CommandOutcome::Accepted, "{f:?}");

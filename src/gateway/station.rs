@@ -978,6 +978,14 @@ impl GroundStation {
         }
     }
 
+    /// Each vehicle's autopilot component id, in the config's order.
+    fn component_ids(&self) -> Vec<u8> {
+        self.vehicles
+            .iter()
+            .map(|v| v.config.component_id)
+            .collect()
+    }
+
     /// The operator's `command` to the vehicle `system_id`, judged by the interlock of
     /// [`operator::check`] (a mission holding the team, or a vehicle not landed, counts as
     /// airborne) and sent through the tracker. Its outcome arrives like any command's, under
@@ -988,11 +996,7 @@ impl GroundStation {
         command: OperatorCommand,
         force: bool,
     ) -> Result<CommandId, OperatorError> {
-        let components: Vec<u8> = self
-            .vehicles
-            .iter()
-            .map(|v| v.config.component_id)
-            .collect();
+        let components = self.component_ids();
         let (i, request) = operator::check(
             &self.vehicles(),
             &components,
@@ -1057,11 +1061,7 @@ impl GroundStation {
             exec.id().to_string()
         });
         self.repeats.iter_mut().for_each(|r| *r = None);
-        let components: Vec<u8> = self
-            .vehicles
-            .iter()
-            .map(|v| v.config.component_id)
-            .collect();
+        let components = self.component_ids();
         let targets = team::termination_targets(&self.vehicles(), &components);
         let mut sent = Vec::new();
         let mut answer = Vec::new();

@@ -74,16 +74,27 @@ pub fn outcome_of(
     ls: &mut Lockstep,
     id: skyhook::gateway::commands::CommandId,
 ) -> skyhook::gateway::commands::Finished {
-    let mut found = None;
+    outcomes_of(ls, &[id]).remove(0)
+}
+
+/// Runs until every command of `ids` ended (at most 5 s) and returns how, in the order they
+/// ended (the station hands each outcome out once, so they are taken together).
+pub fn outcomes_of(
+    ls: &mut Lockstep,
+    ids: &[skyhook::gateway::commands::CommandId],
+) -> Vec<skyhook::gateway::commands::Finished> {
+    let mut found = Vec::new();
     ls.run(5.0, |l| {
-        found = l
-            .station
-            .take_command_outcomes()
-            .into_iter()
-            .find(|f| f.id == id);
-        found.is_none()
+        let done = l.station.take_command_outcomes();
+        found.extend(done.into_iter().filter(|f| ids.contains(&f.id)));
+        found.len() < ids.len()
     });
-    found.expect("the command ended within 5 s")
+    assert_eq!(
+        found.len(),
+        ids.len(),
+        "the commands ended within 5 s: {found:?}"
+    );
+    found
 }
 
 /// The phases mission `m` entered, in order.

@@ -3,6 +3,7 @@
 //! ground in `holding`); terminate is the emergency stop, sent only with `{"confirm": true}`.
 
 use super::missions::control_call;
+use super::vehicles::outcome_wait;
 use super::{Content, Reply, Route, error, ok, schema};
 use crate::api::AppState;
 use crate::api::auth::Access;
@@ -19,7 +20,6 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::post;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
-use std::time::Duration;
 
 const HOLDING_ONLY: &str = "No mission is flying, or it is not holding the team in the air \
                             (only a hold of a mission from the ground can be landed or resumed)";
@@ -131,9 +131,6 @@ async fn team(state: AppState, command: TeamCommand) -> Result<Response, ApiErro
     Ok((StatusCode::ACCEPTED, Json(body)).into_response())
 }
 
-/// Longest the handler waits for the vehicles' outcomes beyond the tracker's own retries (s).
-const OUTCOME_SLACK_S: f64 = 1.0;
-
 /// `POST /api/v1/team/terminate`: 200 with every vehicle's part once each sent command ended
 /// (a vehicle that did not answer in time reads `timed_out`).
 pub async fn terminate(
@@ -149,10 +146,7 @@ pub async fn terminate(
     let pending = control_call(&state, |c| c.terminate())
         .await?
         .map_err(team_error)?;
-    let net = &state.config().network;
-    let attempts = net.command_retries.saturating_add(1);
-    let wait =
-        Duration::from_secs_f64(net.command_timeout_s * f64::from(attempts) + OUTCOME_SLACK_S);
+    let (wait, attempts) = outcome_wait(&state.config().network);
     let waits = pending
         .vehicles
         .into_iter()

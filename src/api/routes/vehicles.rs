@@ -60,9 +60,18 @@ pub struct VehicleCommandRequest {
     pub force: bool,
 }
 
-/// Longest the handler waits for the vehicle's outcome beyond the tracker's own retries (s):
-/// the gateway thread's poll and the reply's trip.
+/// Longest a handler waits for a vehicle's outcome beyond the tracker's own retries (s): the
+/// gateway thread's poll and the reply's trip.
 const OUTCOME_SLACK_S: f64 = 1.0;
+
+/// How long a handler waits for the outcome of a command it had sent: every attempt the
+/// tracker makes (`network.command_retries` + 1, each `network.command_timeout_s`) plus
+/// [`OUTCOME_SLACK_S`]. Also the attempts, which a reply that never came reports.
+pub(super) fn outcome_wait(net: &crate::config::NetworkConfig) -> (Duration, u32) {
+    let attempts = net.command_retries.saturating_add(1);
+    let wait_s = net.command_timeout_s * f64::from(attempts) + OUTCOME_SLACK_S;
+    (Duration::from_secs_f64(wait_s), attempts)
+}
 
 /// `POST /api/v1/vehicles/{system_id}/command`: 200 with the vehicle's outcome (a denial is an
 /// answer, not an error), 404 for a system id not in the team, 409 when refused before sending.
@@ -78,10 +87,8 @@ pub async fn command(
     })
     .await?;
     let receiver = submitted.map_err(operator_error)?;
-    let net = &state.config().network;
-    let wait_s =
-        net.command_timeout_s * f64::from(net.command_retries.saturating_add(1)) + OUTCOME_SLACK_S;
-    let outcome = tokio::time::timeout(Duration::from_secs_f64(wait_s), receiver)
+    let (wait, _) = outcome_wait(&state.config().network);
+    let outcome = tokio::time::timeout(wait, receiver)
         .await
         .map_err(|_| ApiError::unavailable("the gateway did not report the command's outcome"))?
         .map_err(|_| ApiError::unavailable("the gateway stopped before the command ended"))?;
