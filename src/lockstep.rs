@@ -71,6 +71,9 @@ pub struct Lockstep {
     /// Every datagram from the ground station to a vehicle, once [`Lockstep::record_uplink`]
     /// turned recording on (`None`: off).
     pub uplink: Option<Vec<Uplink>>,
+    /// The ground station's process is dead ([`Lockstep::kill_station`]): it is not polled,
+    /// and what the simulator sends it is lost, until [`Lockstep::restart_station`].
+    station_dead: bool,
     wire_errors: u64,
     out: Vec<Outbound>,
     buf: Vec<u8>,
@@ -164,6 +167,7 @@ impl Lockstep {
             mocap_hidden: Vec::new(),
             uplink_dropped: Vec::new(),
             uplink: None,
+            station_dead: false,
             wire_errors: 0,
             out: Vec::new(),
             buf: Vec::new(),
@@ -176,6 +180,11 @@ impl Lockstep {
         self.sim.step(STEP_S);
         self.clock.set(self.sim.time_s());
         self.sim.poll_outbound(&mut self.out);
+        if self.station_dead {
+            // Nobody listens on the station's sockets: the datagrams are lost.
+            self.out.clear();
+            return;
+        }
         for o in self.out.drain(..) {
             let wire = match o.to {
                 Destination::Vehicle(i) => self.vehicle_wires.get_mut(i),
@@ -227,6 +236,26 @@ impl Lockstep {
         } else {
             Err(LockstepError::NotConnected { timeout_s })
         }
+    }
+
+    /// Kills the ground station's process (kill -9): from now on it sends nothing and hears
+    /// nothing, its mission and registry gone with it; the simulator goes on (its vehicles
+    /// fly their own failsafes). [`Lockstep::restart_station`] starts a new one.
+    pub fn kill_station(&mut self) {
+        self.station_dead = true;
+    }
+
+    /// A new ground station process on the same simulator (a restart after
+    /// [`Lockstep::kill_station`], or of a living one): a fresh core with the same
+    /// configuration, new links and an empty registry, no mission; the old one is dropped.
+    pub fn restart_station(&mut self) -> Result<(), LockstepError> {
+        let config = Arc::new(self.station.config().clone());
+        let (station, vehicle_wires, mocap_wire) = GroundStation::in_memory(config)?;
+        self.station = station;
+        self.vehicle_wires = vehicle_wires;
+        self.mocap_wire = mocap_wire;
+        self.station_dead = false;
+        Ok(())
     }
 
     /// Records every datagram the ground station sends to a vehicle from now on, in

@@ -287,6 +287,14 @@ impl Sim {
         self.vision
     }
 
+    /// Switches where the vehicles' vision comes from, from the next motion-capture frame on
+    /// (a vision bridge taking over from the ground station, or the other way round). The
+    /// estimators keep what they have (an EKF origin set over the link stays set); vision
+    /// already captured for `--vision self` is still delivered after its latency.
+    pub fn set_vision_source(&mut self, source: VisionSource) {
+        self.vision = source;
+    }
+
     /// The physical world (true state).
     pub fn world(&self) -> &World {
         &self.world

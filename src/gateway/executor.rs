@@ -258,12 +258,50 @@ impl MetricSums {
     }
 }
 
-/// Flies one plan. See the module documentation.
+/// What a mission flies: a plan, or (a recovery) the team as it was found.
+#[derive(Debug, Clone)]
+enum Route {
+    /// The plan of `POST /api/v1/missions`.
+    Plan(Arc<Plan>),
+    /// A recovery ([`MissionExecutor::adopt`]): no plan; the team as found, its payload's pose
+    /// then.
+    Adopted {
+        /// The payload's pose when the team was adopted.
+        payload: Pose,
+    },
+}
+
+impl Route {
+    /// The plan, if the mission has one.
+    fn plan(&self) -> Option<&Plan> {
+        match self {
+            Route::Plan(p) => Some(p),
+            Route::Adopted { .. } => None,
+        }
+    }
+
+    /// Planned poses (0 without a plan).
+    fn waypoints(&self) -> usize {
+        self.plan().map_or(0, |p| p.waypoints.len())
+    }
+
+    /// The payload's planned pose at progress `s` (see [`planned_pose_at`]); the pose as found
+    /// without a plan.
+    fn pose_at(&self, s: f64) -> Pose {
+        match self {
+            Route::Plan(p) => planned_pose_at(p, s),
+            Route::Adopted { payload } => *payload,
+        }
+    }
+}
+
+/// Flies one plan, or lands a team found airborne (a recovery). See the module
+/// documentation.
 #[derive(Debug)]
 pub struct MissionExecutor {
     id: String,
     config: Arc<Config>,
-    plan: Arc<Plan>,
+    route: Route,
     payload: Payload,
     phase: MissionPhase,
     phase_since_s: f64,
@@ -339,6 +377,18 @@ impl MissionExecutor {
         if let Some(speeds) = plan.segment_speeds_wp_s(config.control.path_speed_wp_s) {
             follower = follower.with_segment_speeds(speeds).map_err(bad)?;
         }
+        MissionExecutor::build(id, Route::Plan(plan), follower, config)
+    }
+
+    /// The executor of mission `id` flying `route` with `follower` (its path), before its
+    /// first tick.
+    fn build(
+        id: String,
+        route: Route,
+        follower: PathFollower,
+        config: Arc<Config>,
+    ) -> Result<MissionExecutor, MissionError> {
+        let bad = |e: crate::control::ControlError| MissionError::BadPlan(e.to_string());
         let settings = LawSettings::from_config(&config.control, &config.limits);
         let laws = (0..3)
             .map(|i| RobotLaw::new(i, settings))
@@ -365,7 +415,7 @@ impl MissionExecutor {
             direct: DirectSolver::new(&payload),
             payload,
             config,
-            plan,
+            route,
             phase: MissionPhase::Pending,
             phase_since_s: 0.0,
             reason: None,
@@ -430,7 +480,7 @@ impl MissionExecutor {
             id: self.id.clone(),
             phase: self.phase,
             progress_s: self.follower.progress(),
-            waypoints: self.plan.waypoints.len(),
+            waypoints: self.route.waypoints(),
             metrics: self.sums.metrics(self.last_tick_s),
             hold_reason: self.reason.clone(),
             tlog: self.tlog.clone(),
@@ -953,13 +1003,13 @@ impl MissionExecutor {
         let q_s = self.follower.at(s);
         let guess = self
             .reference_guess
-            .unwrap_or_else(|| planned_pose_at(&self.plan, s));
+            .unwrap_or_else(|| self.route.pose_at(s));
         match unique_equilibrium(&mut self.direct, &q_s, Some(&guess)).and_then(|eq| eq.pose) {
             Some(pose) => {
                 self.reference_guess = Some(pose);
                 (pose, ReferenceKind::Equilibrium)
             }
-            None => (planned_pose_at(&self.plan, s), ReferenceKind::Interpolated),
+            None => (self.route.pose_at(s), ReferenceKind::Interpolated),
         }
     }
 
@@ -1501,7 +1551,7 @@ mod tests {
         // reference is where that configuration hangs it, which is the plan's pose at the
         // waypoints and the direct problem's answer in between.
         let mut exec = line_executor();
-        let plan = exec.plan.clone();
+        let plan = exec.route.plan().unwrap().clone();
         for k in [0usize, 3] {
             let (pose, kind) = exec.reference_at(k as f64);
             assert_eq!(kind, ReferenceKind::Equilibrium);

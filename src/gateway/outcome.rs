@@ -435,7 +435,8 @@ impl fmt::Display for PreflightFailure {
 }
 
 /// Why a mission holds the team or never flew: what [`MissionStatus::hold_reason`] carries for
-/// the phases `failsafe`, `aborted`, `failed` and `interrupted`.
+/// the phases `failsafe`, `aborted`, `failed` and `interrupted` (and [`HoldReason::Recovery`]
+/// for a recovery mission, also once `completed`).
 ///
 /// [`MissionStatus::hold_reason`]: crate::gateway::mission::MissionStatus::hold_reason
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -456,6 +457,10 @@ pub enum HoldReason {
         /// The phase the mission was in.
         phase: MissionPhase,
     },
+    /// A recovery: the team was found airborne with no mission (the station restarted while
+    /// it flew) and the operator had it landed (`POST /api/v1/team/land`). The reason of the
+    /// recovery mission's first hold and of its end (`completed` once landed and disarmed).
+    Recovery,
     /// A reason recorded as text by store schema 1, before reasons were typed (only the
     /// store's migration makes these).
     Legacy {
@@ -474,6 +479,11 @@ impl fmt::Display for HoldReason {
             HoldReason::Interrupted { phase } => write!(
                 f,
                 "the ground station stopped while the mission was {phase}"
+            ),
+            HoldReason::Recovery => write!(
+                f,
+                "recovery: the team was found airborne with no mission and landed on the \
+                 operator's word"
             ),
             HoldReason::Legacy { message } => f.write_str(message),
         }

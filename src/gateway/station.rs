@@ -607,7 +607,15 @@ impl GroundStation {
         if let Some(e) = &self.executor {
             return Err(MissionError::Busy(e.id().to_string()));
         }
-        let mut exec = MissionExecutor::new(id.clone(), plan, self.config.clone())?;
+        let exec = MissionExecutor::new(id, plan, self.config.clone())?;
+        self.begin_mission(exec);
+        Ok(())
+    }
+
+    /// Flies `exec` from now: its tlog and track opened (it flies without them, logged, if
+    /// they cannot be), the lab parameters read again.
+    fn begin_mission(&mut self, mut exec: MissionExecutor) {
+        let id = exec.id().to_string();
         let files = MissionFiles::of(&self.config, &id);
         self.tlog = match TlogWriter::create(&files.tlog) {
             Ok(writer) => {
@@ -637,10 +645,13 @@ impl GroundStation {
             }
         };
         self.log.push(StationLog::MissionStarted { mission: id });
-        self.forget_params(None);
+        // A recovery flies on the parameters its adoption judged; a new mission reads them
+        // again for its tlog and preflight.
+        if !exec.is_recovery() {
+            self.forget_params(None);
+        }
         self.executor = Some(exec);
         self.next_control_s = self.now_s;
-        Ok(())
     }
 
     /// Aborts mission `id`: the team holds.
@@ -1049,6 +1060,32 @@ impl GroundStation {
             command,
         });
         Ok(mission)
+    }
+
+    /// The operator's land with no mission flying (after [`GroundStation::team_command`]
+    /// answered [`TeamError::NoMission`]): the team found airborne is adopted as the recovery
+    /// mission `id` ([`MissionExecutor::adopt`]) and landed, with its own tlog and track like
+    /// any mission. Refused with the reason when the team is not airborne (nothing to land),
+    /// a vehicle is lost or motion capture is stale, or a vehicle's parameters are not read
+    /// yet; [`TeamError::NoRecovery`] with [`MissionError::Busy`] while a mission flies.
+    pub fn recover(&mut self, id: String) -> Result<(), TeamError> {
+        if let Some(e) = &self.executor {
+            return Err(TeamError::NoRecovery(MissionError::Busy(e.id().to_string())));
+        }
+        let states = self.vehicles();
+        let exec = MissionExecutor::adopt(
+            id.clone(),
+            self.config.clone(),
+            self.now_s,
+            &states,
+            &self.mocap.state,
+        )?;
+        self.begin_mission(exec);
+        self.log.push(StationLog::TeamCommand {
+            mission: id,
+            command: TeamCommand::Land,
+        });
+        Ok(())
     }
 
     /// The operator's emergency stop: MAV_CMD_DO_FLIGHTTERMINATION to every connected, armed

@@ -7,8 +7,9 @@
 //! other command.
 
 use crate::gateway::commands::{CommandOutcome, CommandRequest};
-use crate::gateway::mission::MissionPhase;
-use crate::gateway::outcome::FailsafeReason;
+use crate::gateway::flight::NotAirborne;
+use crate::gateway::mission::{MissionError, MissionPhase};
+use crate::gateway::outcome::{FailsafeReason, PreflightFailure};
 use crate::gateway::registry::{LinkState, VehicleState};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -62,6 +63,29 @@ pub enum TeamError {
         /// The fault that stands.
         reason: FailsafeReason,
     },
+    /// No mission flies and the team is not airborne carrying the payload: nothing to land
+    /// (a land with no mission starts a recovery only for a team found airborne).
+    #[error("no mission is flying the team and it is not airborne: nothing to land ({0})")]
+    NotAirborne(NotAirborne),
+    /// No mission flies; the team found airborne cannot be flown while `reason` stands (a
+    /// vehicle lost, motion capture stale): no recovery starts, as a hold would refuse.
+    #[error(
+        "no mission is flying the team, and the team found airborne cannot be landed while \
+         this stands: {reason}"
+    )]
+    AirborneCannotFly {
+        /// The fault that stands.
+        reason: FailsafeReason,
+    },
+    /// No mission flies; the team found airborne cannot be flown yet: a vehicle's lab
+    /// parameters unread or wrong, or its estimator unhealthy (as a preflight judges them;
+    /// the thrust parameters make each vehicle's thrust map).
+    #[error("no mission is flying the team, and the team found airborne cannot be landed yet: {0}")]
+    AirborneNotReady(PreflightFailure),
+    /// No mission flies; a recovery mission could not be made (never with a validated
+    /// configuration of three vehicles).
+    #[error("no recovery mission: {0}")]
+    NoRecovery(MissionError),
     /// The gateway is not running.
     #[error("the gateway is not running")]
     Unavailable,

@@ -181,9 +181,13 @@ pub async fn terminate(
 fn team_error(e: TeamError) -> ApiError {
     let message = e.to_string();
     match e {
-        TeamError::NoMission | TeamError::NotHolding { .. } | TeamError::CannotFly { .. } => {
-            ApiError::conflict(message)
-        }
+        TeamError::NoMission
+        | TeamError::NotHolding { .. }
+        | TeamError::CannotFly { .. }
+        | TeamError::NotAirborne(_)
+        | TeamError::AirborneCannotFly { .. }
+        | TeamError::AirborneNotReady(_) => ApiError::conflict(message),
+        TeamError::NoRecovery(e) => ApiError::internal(e),
         TeamError::Unavailable => ApiError::unavailable(message),
     }
 }

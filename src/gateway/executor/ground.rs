@@ -14,19 +14,23 @@ use crate::control::{
 };
 use crate::frames::euler_from_rotation;
 use crate::gateway::commands::CommandRequest;
+use crate::config::Config;
+use crate::control::PathFollower;
 use crate::gateway::flight::{
-    Cables, GroundFlight, Guidance, HoldRefusal, Motion, Observation, Readiness, Request,
-    ground_preflight, vehicles_ready,
+    AdoptRefusal, Cables, GroundFlight, Guidance, HoldRefusal, Motion, Observation, Readiness,
+    Request, Stage, airborne_geometry, ground_preflight, vehicles_ready,
 };
 use crate::gateway::mission::{MissionError, MissionPhase};
 use crate::gateway::mocap::{Body, MocapState};
 use crate::gateway::outcome::{EventKind, FailsafeReason, PreflightFailure};
 use crate::gateway::params::{Expectation, LabParam, ParamValue, ThrustParams, WrongParameter};
 use crate::gateway::registry::VehicleState;
+use crate::gateway::team::TeamError;
 use crate::link::px4::Px4Mode;
 use crate::mechanics::floor::FloorSolver;
 use crate::mechanics::statics::equilibrium_tensions;
-use crate::mechanics::{Pose, Vec3};
+use crate::mechanics::{Payload, Pose, Vec3};
+use std::sync::Arc;
 
 /// The measured team at the last ground step: what faults, aborts and the operator's
 /// choices react from.
@@ -87,6 +91,87 @@ impl GroundState {
 }
 
 impl MissionExecutor {
+    /// A recovery mission `id` at `now_s`: no mission flies, and the team found airborne
+    /// (every vehicle connected and armed, motion capture fresh, the payload off the floor:
+    /// [`airborne_geometry`]) is adopted as measured and landed with the machinery of a
+    /// mission from the ground ([`GroundFlight::adopted`]: back to OFFBOARD, descend,
+    /// set_down, release, landing, disarm), whatever `mission.start` says. It has no plan
+    /// (its status shows 0 waypoints); each vehicle's thrust map comes from its own
+    /// `MPC_THR_HOVER` and `THR_MDL_FAC`, read since it connected, as a preflight's. Refused
+    /// with the reason: not airborne (nothing to land), a vehicle lost or motion capture stale,
+    /// a vehicle's parameters or estimator not fit yet.
+    pub fn adopt(
+        id: String,
+        config: Arc<Config>,
+        now_s: f64,
+        vehicles: &[VehicleState],
+        mocap: &MocapState,
+    ) -> Result<MissionExecutor, TeamError> {
+        let payload = Payload::from_config(&config.payload);
+        let stale_bodies = mocap.stale_bodies(now_s, config.mocap.timeout_s);
+        let (pose, q) = match measured_team(mocap) {
+            Some(m) => m,
+            None => {
+                let reason = FailsafeReason::MotionCaptureLost {
+                    bodies: stale_bodies,
+                };
+                return Err(TeamError::AirborneCannotFly { reason });
+            }
+        };
+        let obs = Observation {
+            now_s,
+            vehicles,
+            robots_m: q,
+            payload: pose,
+            calibrated: [false; 3],
+            stale_bodies: &stale_bodies,
+        };
+        let geometry = airborne_geometry(&config, &payload, &obs).map_err(|e| match e {
+            AdoptRefusal::NotAirborne(why) => TeamError::NotAirborne(why),
+            AdoptRefusal::FaultStands(reason) => TeamError::AirborneCannotFly { reason },
+        })?;
+        let thrust = match vehicles_ready(&config, vehicles, now_s) {
+            Readiness::Ready(thrust) => thrust,
+            Readiness::Waiting(f) | Readiness::Failed(f) => {
+                return Err(TeamError::AirborneNotReady(f));
+            }
+        };
+        let follower = PathFollower::from_config(vec![q], &config.control)
+            .map_err(|e| TeamError::NoRecovery(MissionError::BadPlan(e.to_string())))?;
+        let route = super::Route::Adopted { payload: pose };
+        let mut exec = MissionExecutor::build(id, route, follower, config.clone())
+            .map_err(TeamError::NoRecovery)?;
+        if exec.ground.is_none() {
+            exec.ground = Some(GroundState::new(&config).map_err(TeamError::NoRecovery)?);
+        }
+        exec.prime_thrust(&thrust, now_s)
+            .map_err(TeamError::AirborneNotReady)?;
+        exec.headings_rad = [0, 1, 2].map(|i| {
+            mocap
+                .robot(i)
+                .map_or(0.0, |s| euler_from_rotation(&s.world_from_body).2)
+        });
+        let floor_m = geometry.rest.position_m.z;
+        let flight = GroundFlight::adopted(&config, &payload, geometry, &obs);
+        if let Some(g) = exec.ground.as_mut() {
+            g.floor = FloorSolver::new(&payload, floor_m).ok();
+            g.flight = Some(flight);
+            g.last = Some(LastMeasured {
+                payload: pose,
+                robots_m: q,
+                vehicles: vehicles.to_vec(),
+                stale_bodies,
+            });
+        }
+        exec.sync_ground(now_s);
+        Ok(exec)
+    }
+
+    /// True for a recovery mission ([`MissionExecutor::adopt`]).
+    pub fn is_recovery(&self) -> bool {
+        matches!(self.route, super::Route::Adopted { .. })
+    }
+
     /// True when this mission starts from the ground.
     pub(super) fn starts_on_ground(&self) -> bool {
         self.ground.is_some()
@@ -131,7 +216,7 @@ impl MissionExecutor {
             return;
         };
         let start = self.follower.at(0.0);
-        let start_pose = self.plan.waypoints[0].pose.to_pose();
+        let start_pose = self.route.pose_at(0.0);
         let geometry = match ground_preflight(
             &self.config,
             &self.payload,
@@ -491,7 +576,10 @@ impl MissionExecutor {
         };
         let phase = flight.phase();
         let reason = flight.take_reason();
-        let ending = flight.ending_reason().cloned();
+        let ending = match flight.stage() {
+            Stage::Done(e) => e.reason.clone(),
+            _ => flight.ending_reason().cloned(),
+        };
         if phase == self.phase {
             return;
         }
@@ -554,9 +642,17 @@ impl MissionExecutor {
 
     /// The end of the following: the descent.
     pub(super) fn ground_finish_following(&mut self, now_s: f64) {
-        let last = self.plan.waypoints[self.plan.waypoints.len() - 1]
-            .pose
-            .to_pose();
+        let last = self.route.pose_at(self.follower.end_s());
         self.with_ground(now_s, |f, obs| f.finish_following(obs, last.position_m));
     }
+}
+
+/// The payload's pose and the robots' positions from motion capture, if every body was seen.
+fn measured_team(mocap: &MocapState) -> Option<(Pose, [Vec3; 3])> {
+    let pose = mocap.payload()?.pose();
+    let mut q = [Vec3::zeros(); 3];
+    for (i, qi) in q.iter_mut().enumerate() {
+        *qi = mocap.robot(i)?.position_m;
+    }
+    Some((pose, q))
 }

@@ -74,6 +74,8 @@ use crate::link::px4::Px4Mode;
 use crate::mechanics::{Payload, Pose, Vec3};
 use crate::planning::landing::{LandingOutcome, LandingRequest, landing_layout};
 use nalgebra::Rotation3;
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
 
 /// Disarm commands are sent again this often while a vehicle stays armed on the floor (s).
 pub const DISARM_RETRY_S: f64 = 1.0;
@@ -459,6 +461,9 @@ pub struct GroundFlight {
     told_land: [bool; 3],
     /// A low battery was reacted to.
     battery_handled: bool,
+    /// A recovery ([`GroundFlight::adopted`]): a team found airborne, landed on the
+    /// operator's word; it completes with [`HoldReason::Recovery`].
+    recovery: bool,
 }
 
 /// The largest horizontal shift of the team bringing the payload over its set-down position
@@ -513,6 +518,106 @@ pub fn ground_preflight(
     ))
 }
 
+/// Why a team with no mission is not one to adopt and land ([`airborne_geometry`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum NotAirborne {
+    /// These vehicles (team indices) are disarmed: a team on the floor, nothing to land.
+    Disarmed {
+        /// The disarmed vehicles.
+        vehicles: Vec<usize>,
+    },
+    /// Every vehicle armed, but the payload's centre of mass measures `height_m` above the
+    /// floor, less than `lift_detect_m` (`mission.ground.lift_detect_m`): it rests on the
+    /// floor, nobody carries it.
+    PayloadOnFloor {
+        /// Its height above the workspace floor (m).
+        height_m: f64,
+        /// Off the floor from this height (m).
+        lift_detect_m: f64,
+    },
+}
+
+impl std::fmt::Display for NotAirborne {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            NotAirborne::Disarmed { vehicles } => write!(
+                f,
+                "vehicles {:?} are disarmed",
+                vehicles.iter().map(|i| i + 1).collect::<Vec<_>>()
+            ),
+            NotAirborne::PayloadOnFloor {
+                height_m,
+                lift_detect_m,
+            } => write!(
+                f,
+                "the payload rests on the floor (its centre of mass {height_m:.3} m above it, \
+                 off it from {lift_detect_m} m)"
+            ),
+        }
+    }
+}
+
+/// Why the team found with no mission is not adopted ([`airborne_geometry`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum AdoptRefusal {
+    /// Not an airborne team carrying the payload: nothing to land.
+    NotAirborne(NotAirborne),
+    /// Airborne, but it cannot be flown while this stands (a vehicle lost, motion capture
+    /// stale), as for a hold.
+    FaultStands(FailsafeReason),
+}
+
+/// The team found with no mission (a station restarted while it flew), measured in `obs`:
+/// airborne when every vehicle is connected and armed, motion capture fresh and the payload
+/// off the floor (its centre of mass at least `mission.ground.lift_detect_m` above the
+/// workspace floor). Then the geometry a recovery ([`GroundFlight::adopted`]) lands it with,
+/// rebuilt from the measurement and the config (nothing of the interrupted mission is known):
+/// - the payload rests level on the workspace floor below where it hangs, at its measured yaw,
+///   its centre of mass at the floor's height: the payload model puts the centre of mass in
+///   the plane of the attachment points (`payload.centre_of_mass_m`), which is where the floor
+///   problem ([`crate::mechanics::floor`]) rests the plate on a floor at the attachment points'
+///   lowest height;
+/// - each vehicle's floor height is the workspace floor (what [`ground_preflight`] accepts as
+///   standing on it, within `mission.start_tolerance_m`), below where it hovers;
+/// - the cables lean as measured (the team as found stands in for the plan's start).
+pub fn airborne_geometry(
+    config: &Config,
+    payload: &Payload,
+    obs: &Observation,
+) -> Result<GroundGeometry, AdoptRefusal> {
+    if let Some(reason) = GroundFlight::blocking_fault(obs) {
+        return Err(AdoptRefusal::FaultStands(reason));
+    }
+    let disarmed = indices(&obs.vehicles[..3], |v| !v.armed);
+    if !disarmed.is_empty() {
+        return Err(AdoptRefusal::NotAirborne(NotAirborne::Disarmed {
+            vehicles: disarmed,
+        }));
+    }
+    let floor = config.workspace.min_m[2];
+    let lift_detect_m = config.mission.ground.lift_detect_m;
+    let height_m = obs.payload.position_m.z - floor;
+    if height_m < lift_detect_m {
+        return Err(AdoptRefusal::NotAirborne(NotAirborne::PayloadOnFloor {
+            height_m,
+            lift_detect_m,
+        }));
+    }
+    let (_, _, yaw) = euler_from_rotation(&obs.payload.world_from_body);
+    let c = obs.payload.position_m;
+    let rest = Pose::from_euler(Vec3::new(c.x, c.y, floor), 0.0, 0.0, yaw);
+    let takeoff_m = obs.robots_m.map(|q| Vec3::new(q.x, q.y, floor));
+    Ok(GroundGeometry::new(
+        payload,
+        rest,
+        takeoff_m,
+        obs.robots_m,
+        &obs.payload,
+        &config.mission.ground,
+    ))
+}
+
 /// When vehicle `vehicle` (`v`) reports a battery below `min_pct` (0: never).
 fn low_battery(vehicle: usize, v: &VehicleState, min_pct: f64) -> Option<LowBattery> {
     v.battery_percent
@@ -545,6 +650,59 @@ impl GroundFlight {
             set_down_at_m: None,
             told_land: [false; 3],
             battery_handled: false,
+            recovery: false,
+        }
+    }
+
+    /// A recovery: the team found airborne with no mission (see [`airborne_geometry`]),
+    /// adopted as measured in `obs` and landed with the machinery of a mission from the
+    /// ground. It starts holding where it is (`holding`, reason [`HoldReason::Recovery`],
+    /// what it interrupted the descent) with the operator's land already chosen, so the team
+    /// is first brought back to OFFBOARD ([`Rejoin`]: setpoints to every connected vehicle,
+    /// then OFFBOARD asked), then descends, sets the payload down below where it hangs,
+    /// releases, lands around it and disarms; it ends `completed` with the reason
+    /// [`HoldReason::Recovery`] (a fault on the way ends it `failsafe` as any mission's).
+    /// A choice dropped (a vehicle lost, motion capture stale, OFFBOARD not regained within
+    /// `arming_timeout_s`) leaves the team holding for the operator's next land.
+    pub fn adopted(
+        config: &Config,
+        payload: &Payload,
+        geometry: GroundGeometry,
+        obs: &Observation,
+    ) -> Self {
+        let mut flight = GroundFlight::new(config, payload, geometry, obs.now_s);
+        flight.recovery = true;
+        flight.hold(obs, Resume::Descend, HoldReason::Recovery);
+        flight.reason = Some(HoldReason::Recovery);
+        if let Stage::Holding { rejoin, .. } = &mut flight.stage {
+            *rejoin = Some(Rejoin {
+                choice: Choice::Land,
+                since_s: obs.now_s,
+                asked_s: None,
+            });
+        }
+        flight
+    }
+
+    /// True for a recovery ([`GroundFlight::adopted`]).
+    pub fn is_recovery(&self) -> bool {
+        self.recovery
+    }
+
+    /// How the mission ends now that the team is disarmed: a recovery that completes says so.
+    fn final_ending(&self) -> Ending {
+        match (&self.ending, self.recovery) {
+            (
+                Ending {
+                    phase: MissionPhase::Completed,
+                    reason: None,
+                },
+                true,
+            ) => Ending {
+                phase: MissionPhase::Completed,
+                reason: Some(HoldReason::Recovery),
+            },
+            (e, _) => e.clone(),
         }
     }
 
@@ -1053,7 +1211,7 @@ impl GroundFlight {
         let now = obs.now_s;
         let vehicles = &obs.vehicles[..obs.vehicles.len().min(3)];
         if vehicles.iter().all(|v| !v.armed) {
-            self.stage = Stage::Done(self.ending.clone());
+            self.stage = Stage::Done(self.final_ending());
             return;
         }
         if now - since_s > self.cfg.disarm_timeout_s {
@@ -1172,6 +1330,13 @@ impl GroundFlight {
             (Stage::Climb { .. }, Why::Fault | Why::Abort) => hold(self, Resume::Climb),
             (Stage::Following, Why::Fault | Why::Abort) => hold(self, Resume::Following),
             (Stage::Descend { .. }, Why::Fault | Why::Abort) => hold(self, Resume::Descend),
+            // Holding with the operator's choice waiting for vehicles to rejoin OFFBOARD (a
+            // recovery's land): the abort drops it, the team holds on.
+            (Stage::Holding { .. }, Why::Abort) => {
+                if let Stage::Holding { rejoin, .. } = &mut self.stage {
+                    *rejoin = None;
+                }
+            }
             // Descend (low battery), set-down, release, landing, disarm, holding: carry on.
             _ => {}
         }
