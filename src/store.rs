@@ -21,7 +21,9 @@
 //!   word as `legacy` reasons and events. 3 adds plan jobs (`plan_jobs`: [`JobRecord`], the
 //!   [`JobState`] of each `POST /api/v1/plans`; a done job's plan is the `plans` row with the
 //!   job's id); [`Store::open`] migrates a version-2 file by making every stored plan a `done`
-//!   job with the request its plan records.
+//!   job with the request its plan records. 4 lets a mission have no plan (`plan_id` NULL: a
+//!   recovery, the team found airborne after a restart and landed, [`Store::insert_recovery`]);
+//!   [`Store::open`] rebuilds the `missions` table of an older file with its rows unchanged.
 //! - [`Store::open`] also fails every job that was `queued` or `running` with the reason
 //!   `interrupted` ([`JobError::interrupted`]): the process stopped before it finished.
 
@@ -41,7 +43,7 @@ use tokio::sync::watch;
 pub const DATABASE_FILE: &str = "skyhook.db";
 
 /// Schema version written to `PRAGMA user_version` (see the module documentation).
-const SCHEMA_VERSION: i64 = 3;
+const SCHEMA_VERSION: i64 = 4;
 
 /// Gateway time between two progress writes of the same mission and phase (s).
 const PROGRESS_WRITE_PERIOD_S: f64 = 1.0;
@@ -62,7 +64,7 @@ CREATE TABLE IF NOT EXISTS plans (
 );
 CREATE TABLE IF NOT EXISTS missions (
     id          TEXT PRIMARY KEY,
-    plan_id     TEXT NOT NULL REFERENCES plans(id),
+    plan_id     TEXT REFERENCES plans(id),
     created_ms  INTEGER NOT NULL,
     updated_ms  INTEGER NOT NULL,
     phase       TEXT NOT NULL,
@@ -262,8 +264,9 @@ pub struct JobRecord {
 pub struct MissionRecord {
     /// Its id (`msn_...`).
     pub id: String,
-    /// The plan it flies.
-    pub plan_id: String,
+    /// The plan it flies; `None` for a recovery (a team found airborne with no mission and
+    /// landed: no plan).
+    pub plan_id: Option<String>,
     /// When it was created (RFC 3339, UTC).
     pub created_at: String,
     /// When its state was last recorded (RFC 3339, UTC).
@@ -606,40 +609,14 @@ impl Store {
         waypoints: usize,
         unix_ms: u64,
     ) -> Result<MissionRecord, StoreError> {
-        self.call(move |c| {
-            let id = new_id(IdKind::Mission, unix_ms)?;
-            let status = MissionStatus {
-                id: id.clone(),
-                phase: MissionPhase::Pending,
-                progress_s: 0.0,
-                waypoints,
-                metrics: Default::default(),
-                hold_reason: None,
-                tlog: None,
-                tlog_write_errors: 0,
-                events: Vec::new(),
-            };
-            c.execute(
-                "INSERT INTO missions (id, plan_id, created_ms, updated_ms, phase, final, status) \
-                 VALUES (?1, ?2, ?3, ?3, ?4, ?5, ?6)",
-                params![
-                    id,
-                    plan_id,
-                    sql_ms(unix_ms),
-                    phase_name(status.phase),
-                    status.phase.is_final(),
-                    to_json("mission", &status)?
-                ],
-            )?;
-            Ok(MissionRecord {
-                id,
-                plan_id,
-                created_at: rfc3339(unix_ms),
-                updated_at: rfc3339(unix_ms),
-                status,
-            })
-        })
-        .await
+        self.call(move |c| insert_mission(c, Some(plan_id), waypoints, unix_ms))
+            .await
+    }
+
+    /// Creates a recovery mission (no plan: the team found airborne with no mission, landed
+    /// on the operator's word) under a new id, in phase `pending`.
+    pub async fn insert_recovery(&self, unix_ms: u64) -> Result<MissionRecord, StoreError> {
+        self.call(move |c| insert_mission(c, None, 0, unix_ms)).await
     }
 
     /// Deletes mission `id` (one the gateway refused to start). Returns whether it existed.
@@ -757,7 +734,7 @@ fn row_by_id<A: rusqlite::types::FromSql>(
     )
 }
 
-type MissionRow = (String, String, i64, i64, String);
+type MissionRow = (String, Option<String>, i64, i64, String);
 
 fn mission_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<MissionRow> {
     Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?))
@@ -772,6 +749,46 @@ fn parse_mission(
         plan_id,
         created_at: rfc3339(ms(created)),
         updated_at: rfc3339(ms(updated)),
+    })
+}
+
+/// Inserts a new mission (of plan `plan_id`, none for a recovery) in phase `pending`.
+fn insert_mission(
+    c: &Connection,
+    plan_id: Option<String>,
+    waypoints: usize,
+    unix_ms: u64,
+) -> Result<MissionRecord, StoreError> {
+    let id = new_id(IdKind::Mission, unix_ms)?;
+    let status = MissionStatus {
+        id: id.clone(),
+        phase: MissionPhase::Pending,
+        progress_s: 0.0,
+        waypoints,
+        metrics: Default::default(),
+        hold_reason: None,
+        tlog: None,
+        tlog_write_errors: 0,
+        events: Vec::new(),
+    };
+    c.execute(
+        "INSERT INTO missions (id, plan_id, created_ms, updated_ms, phase, final, status) \
+         VALUES (?1, ?2, ?3, ?3, ?4, ?5, ?6)",
+        params![
+            id,
+            plan_id,
+            sql_ms(unix_ms),
+            phase_name(status.phase),
+            status.phase.is_final(),
+            to_json("mission", &status)?
+        ],
+    )?;
+    Ok(MissionRecord {
+        id,
+        plan_id,
+        created_at: rfc3339(unix_ms),
+        updated_at: rfc3339(unix_ms),
+        status,
     })
 }
 
@@ -984,8 +1001,32 @@ fn migrate(c: &mut Connection) -> Result<(), StoreError> {
     if version < 3 {
         migrate_v2_jobs(&tx)?;
     }
+    if (1..4).contains(&version) {
+        migrate_v3_missions(&tx)?;
+    }
     tx.pragma_update(None, "user_version", SCHEMA_VERSION)?;
     tx.commit()?;
+    Ok(())
+}
+
+/// Schema 4's `missions` table (a NULL `plan_id` for a recovery) in place of an older one,
+/// its rows unchanged: SQLite cannot drop a column's NOT NULL, so the table is rebuilt.
+fn migrate_v3_missions(tx: &Connection) -> Result<(), StoreError> {
+    tx.execute_batch(
+        "CREATE TABLE missions_v4 (
+            id          TEXT PRIMARY KEY,
+            plan_id     TEXT REFERENCES plans(id),
+            created_ms  INTEGER NOT NULL,
+            updated_ms  INTEGER NOT NULL,
+            phase       TEXT NOT NULL,
+            final       INTEGER NOT NULL,
+            status      TEXT NOT NULL
+        );
+        INSERT INTO missions_v4 (id, plan_id, created_ms, updated_ms, phase, final, status)
+            SELECT id, plan_id, created_ms, updated_ms, phase, final, status FROM missions;
+        DROP TABLE missions;
+        ALTER TABLE missions_v4 RENAME TO missions;",
+    )?;
     Ok(())
 }
 

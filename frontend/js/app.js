@@ -185,6 +185,8 @@ function onSocketState(s, detail) {
 async function showPlanOfMission(missionId) {
   try {
     const mission = await call("GET", `/api/v1/missions/${encodeURIComponent(missionId)}`);
+    // A recovery (the team found airborne and landed) flies no plan.
+    if (mission.plan_id === null) return;
     if (!state.plan || state.plan.id !== mission.plan_id) {
       showPlan(await call("GET", `/api/v1/plans/${encodeURIComponent(mission.plan_id)}`));
     }
@@ -288,7 +290,9 @@ async function openReplay(mission) {
   try {
     const [track, plan] = await Promise.all([
       call("GET", `/api/v1/missions/${encodeURIComponent(mission.id)}/track?max_points=${REPLAY_POINTS}`),
-      call("GET", `/api/v1/plans/${encodeURIComponent(mission.plan_id)}`).catch(() => null),
+      mission.plan_id === null
+        ? Promise.resolve(null)
+        : call("GET", `/api/v1/plans/${encodeURIComponent(mission.plan_id)}`).catch(() => null),
     ]);
     stopPlaying();
     const samples = track.samples;

@@ -167,7 +167,7 @@ pub struct MissionStatus {
     /// Progress s along the plan, in [0, waypoints - 1].
     pub progress_s: f64,
     /// Number of planned poses in the plan (see `PlannedWaypoint::trajectory_s` to map the
-    /// progress back to the trajectory's waypoints).
+    /// progress back to the trajectory's waypoints); 0 for a recovery, which has no plan.
     pub waypoints: usize,
     /// Metrics so far.
     pub metrics: MissionMetrics,
@@ -284,6 +284,14 @@ pub trait MissionControl: Send + Sync {
     /// The operator's `command` to a team the mission holds in the air (land: set the payload
     /// down and land; resume): the mission's id when it was taken.
     fn team_command(&self, command: TeamCommand) -> Result<String, TeamError>;
+    /// The operator's land with no mission flying ([`TeamError::NoMission`] from
+    /// [`MissionControl::team_command`]): the team found airborne (every vehicle connected
+    /// and armed, motion capture fresh, the payload off the floor) is adopted as the recovery
+    /// mission `id` (no plan) and landed (see
+    /// [`crate::gateway::station::GroundStation::recover`]). Refused with the reason: not
+    /// airborne ([`TeamError::NotAirborne`]: nothing to land), a vehicle lost or motion
+    /// capture stale, parameters not read yet.
+    fn recover(&self, id: String) -> Result<(), TeamError>;
     /// The operator's emergency stop: flight termination to every connected, armed vehicle;
     /// the flying mission ends `aborted` (reason `terminated`) and nothing is streamed after
     /// it. Each sent command's outcome arrives on its receiver like

@@ -45,6 +45,10 @@ enum Request {
         command: TeamCommand,
         reply: mpsc::Sender<Result<String, TeamError>>,
     },
+    Recover {
+        id: String,
+        reply: mpsc::Sender<Result<(), TeamError>>,
+    },
     Terminate {
         reply: mpsc::Sender<PendingTermination>,
     },
@@ -124,6 +128,15 @@ impl MissionControl for GatewayHandle {
             .map_err(|_| TeamError::Unavailable)?
     }
 
+    fn recover(&self, id: String) -> Result<(), TeamError> {
+        let (tx, rx) = mpsc::channel();
+        self.requests
+            .send(Request::Recover { id, reply: tx })
+            .map_err(|_| TeamError::Unavailable)?;
+        rx.recv_timeout(Duration::from_secs(2))
+            .map_err(|_| TeamError::Unavailable)?
+    }
+
     fn terminate(&self) -> Result<PendingTermination, TeamError> {
         let (tx, rx) = mpsc::channel();
         self.requests
@@ -172,6 +185,9 @@ fn serve(
         }
         Request::Team { command, reply } => {
             let _ = reply.send(station.team_command(command));
+        }
+        Request::Recover { id, reply } => {
+            let _ = reply.send(station.recover(id));
         }
         Request::Terminate { reply } => {
             let sent = station.terminate();

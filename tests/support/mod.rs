@@ -20,13 +20,15 @@ use skyhook::gateway::mission::{
     PayloadTelemetry, PendingTermination, Telemetry,
 };
 use skyhook::gateway::operator::{self, OperatorCommand, OperatorError};
-use skyhook::gateway::outcome::{EventKind, HoldReason};
+use skyhook::gateway::flight::{AdoptRefusal, Observation, airborne_geometry};
+use skyhook::gateway::mocap::Body as MocapBody;
+use skyhook::gateway::outcome::{EventKind, FailsafeReason, HoldReason};
 use skyhook::gateway::registry::{LinkState, VehicleState};
 use skyhook::gateway::team::{self, TeamCommand, TeamError};
 use skyhook::gateway::track::VehicleSetpoint;
 use skyhook::jobs::JobStatus;
 use skyhook::link::px4::Px4Mode;
-use skyhook::mechanics::EulerPose;
+use skyhook::mechanics::{EulerPose, Payload, Vec3};
 use skyhook::planning::Plan;
 use skyhook::store::Store;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -439,6 +441,71 @@ impl MissionControl for DoubleControl {
         };
         self.publish_mission(&status, None);
         Ok(status.id)
+    }
+
+    /// As the station: with no mission flying, the team as the double publishes it judged by
+    /// the real [`airborne_geometry`] (every body fresh: the double has no clock); taken, the
+    /// recovery mission `id` holds (no plan) until the double advances it.
+    fn recover(&self, id: String) -> Result<(), TeamError> {
+        let telemetry = self.tx.borrow().clone();
+        let status = {
+            let mut s = self.state.lock().unwrap();
+            if s.unavailable {
+                return Err(TeamError::Unavailable);
+            }
+            if let Some(m) = s.current.as_ref().filter(|m| !m.phase.is_final()) {
+                return Err(TeamError::NoRecovery(MissionError::Busy(m.id.clone())));
+            }
+            let config = test_config();
+            let payload = Payload::from_config(&config.payload);
+            let robot = |i: usize| {
+                telemetry.robots_m.get(i).copied().flatten().map(Vec3::from)
+            };
+            let (Some(measured), Some(a), Some(b), Some(c)) =
+                (telemetry.payload.measured, robot(0), robot(1), robot(2))
+            else {
+                let reason = FailsafeReason::MotionCaptureLost {
+                    bodies: vec![MocapBody::Payload],
+                };
+                return Err(TeamError::AirborneCannotFly { reason });
+            };
+            let obs = Observation {
+                now_s: telemetry.time_s,
+                vehicles: &telemetry.vehicles,
+                robots_m: [a, b, c],
+                payload: measured.to_pose(),
+                calibrated: [false; 3],
+                stale_bodies: &[],
+            };
+            airborne_geometry(&config, &payload, &obs).map_err(|e| match e {
+                AdoptRefusal::NotAirborne(why) => TeamError::NotAirborne(why),
+                AdoptRefusal::FaultStands(reason) => TeamError::AirborneCannotFly { reason },
+            })?;
+            let status = MissionStatus {
+                id,
+                phase: MissionPhase::Holding,
+                progress_s: 0.0,
+                waypoints: 0,
+                metrics: MissionMetrics::default(),
+                hold_reason: Some(HoldReason::Recovery),
+                tlog: Some("/tmp/skyhook-double.tlog".into()),
+                tlog_write_errors: 0,
+                events: vec![MissionEvent {
+                    t_s: telemetry.time_s,
+                    event: EventKind::PhaseChanged {
+                        from: MissionPhase::Pending,
+                        to: MissionPhase::Holding,
+                        reason: Some(HoldReason::Recovery),
+                    },
+                }],
+            };
+            s.current = Some(status.clone());
+            s.plan = None;
+            s.team.push(TeamCommand::Land);
+            status
+        };
+        self.publish_mission(&status, None);
+        Ok(())
     }
 
     /// The real choice of targets ([`team::termination_targets`]) on the published vehicles,

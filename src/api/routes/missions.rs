@@ -149,8 +149,9 @@ pub struct MissionRequest {
 pub struct MissionView {
     /// Its id.
     pub id: String,
-    /// The plan it flies.
-    pub plan_id: String,
+    /// The plan it flies; `null` for a recovery (the team found airborne with no mission,
+    /// landed on the operator's word by `POST /api/v1/team/land`: no plan).
+    pub plan_id: Option<String>,
     /// When it was created (RFC 3339, UTC).
     #[schemars(extend("format" = "date-time"))]
     pub created_at: String,
@@ -198,6 +199,18 @@ pub(super) async fn control_call<T: Send + 'static>(
         .map_err(ApiError::internal)
 }
 
+/// Records the previous mission's final state before a new mission replaces it in the
+/// telemetry: it may not have reached the recorder yet (it skips snapshots).
+pub(super) async fn record_previous(state: &AppState) -> Result<(), ApiError> {
+    if let Some(previous) = current(state).filter(|m| m.phase.is_final()) {
+        state
+            .store()
+            .update_mission(previous, state.now_unix_ms())
+            .await?;
+    }
+    Ok(())
+}
+
 fn current(state: &AppState) -> Option<MissionStatus> {
     state.control().telemetry().mission.clone()
 }
@@ -210,14 +223,7 @@ pub async fn create(
     ApiJson(req): ApiJson<MissionRequest>,
 ) -> Result<Created<MissionView>, ApiError> {
     let plan = super::plans::done_plan(&state, &req.plan_id, "plan_id").await?;
-    // The previous mission's final state may not have reached the recorder yet (it skips
-    // snapshots): record it before a new mission replaces it in the telemetry.
-    if let Some(previous) = current(&state).filter(|m| m.phase.is_final()) {
-        state
-            .store()
-            .update_mission(previous, state.now_unix_ms())
-            .await?;
-    }
+    record_previous(&state).await?;
     let record = state
         .store()
         .insert_mission(

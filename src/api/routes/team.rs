@@ -1,8 +1,11 @@
 //! `POST /api/v1/team/land`, `/team/resume`, `/team/terminate`: the operator's choices for the
 //! whole team. Land and resume answer a team the mission holds in the air (a mission from the
-//! ground in `holding`); terminate is the emergency stop, sent only with `{"confirm": true}`.
+//! ground in `holding`); with no mission, land starts a recovery for a team found airborne
+//! (after a restart of the station: a new mission, recorded in the store with no plan, that
+//! adopts the team as measured and lands it); terminate is the emergency stop, sent only with
+//! `{"confirm": true}`.
 
-use super::missions::control_call;
+use super::missions::{control_call, record_previous};
 use super::vehicles::outcome_wait;
 use super::{Content, Reply, Route, error, ok, schema};
 use crate::api::AppState;
@@ -10,6 +13,7 @@ use crate::api::auth::Access;
 use crate::api::error::ApiError;
 use crate::api::extract::ApiJson;
 use crate::gateway::commands::CommandOutcome;
+use crate::gateway::mission::MissionError;
 use crate::gateway::team::{
     TeamCommand, TeamError, TerminationReport, TerminationStatus, VehicleTermination,
 };
@@ -21,8 +25,11 @@ use axum::routing::post;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
-const HOLDING_ONLY: &str = "No mission is flying, or it is not holding the team in the air \
-                            (only a hold of a mission from the ground can be landed or resumed)";
+const LAND_REFUSED: &str = "The mission is not holding the team in the air (only a hold of a \
+                            mission from the ground can be landed), or what made it hold still \
+                            stands; with no mission: the team is not airborne (nothing to land: \
+                            a vehicle disarmed, the payload on the floor), a vehicle is lost or \
+                            motion capture is stale, or a vehicle's parameters are not read yet";
 
 /// The routes of this module.
 pub const ROUTES: &[Route] = &[
@@ -32,7 +39,10 @@ pub const ROUTES: &[Route] = &[
         operation_id: "landTeam",
         tag: "team",
         summary: "While the mission holds the team in the air: set the payload down where it \
-                  is, then land and disarm (the mission ends with its hold's reason)",
+                  is, then land and disarm (the mission ends with its hold's reason). With no \
+                  mission and the team found airborne (a restarted station): a recovery \
+                  mission adopts it as measured and lands it the same way (back to OFFBOARD, \
+                  descend, set_down, release, landing, disarm; `completed` for `recovery`)",
         access: Access::Operate,
         path_params: &[],
         query: None,
@@ -40,10 +50,12 @@ pub const ROUTES: &[Route] = &[
         replies: &[
             Reply {
                 status: 202,
-                description: "Taken by the mission; the phase turns `descend`",
+                description: "Taken by the holding mission (the phase turns `descend`), or a \
+                              recovery mission started (its id; `holding` until every vehicle \
+                              is back in OFFBOARD, then `descend`)",
                 content: Content::Json(schema::<TeamAccepted>),
             },
-            error(409, HOLDING_ONLY),
+            error(409, LAND_REFUSED),
             error(503, "The gateway is not running"),
         ],
         handler: || post(land),
@@ -98,7 +110,7 @@ pub const ROUTES: &[Route] = &[
 /// The answer of a land or resume the mission took.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub struct TeamAccepted {
-    /// The mission that took it.
+    /// The mission that took it (a land with no mission: the recovery mission it started).
     pub mission: String,
     /// What it took.
     pub command: TeamCommand,
@@ -113,9 +125,30 @@ pub struct TerminateRequest {
     pub confirm: bool,
 }
 
-/// `POST /api/v1/team/land`: 202 when the holding mission took it.
+/// `POST /api/v1/team/land`: 202 when the holding mission took it, or with no mission when a
+/// recovery of the team found airborne started (recorded first, removed again if refused).
 pub async fn land(State(state): State<AppState>) -> Result<Response, ApiError> {
-    team(state, TeamCommand::Land).await
+    let command = TeamCommand::Land;
+    match control_call(&state, move |c| c.team_command(command)).await? {
+        Err(TeamError::NoMission) => recover(state).await,
+        answer => accepted(answer.map_err(team_error)?, command),
+    }
+}
+
+/// A recovery mission recorded (no plan), then started by the gateway.
+async fn recover(state: AppState) -> Result<Response, ApiError> {
+    record_previous(&state).await?;
+    let record = state.store().insert_recovery(state.now_unix_ms()).await?;
+    let started = control_call(&state, {
+        let id = record.id.clone();
+        move |c| c.recover(id)
+    })
+    .await?;
+    if let Err(e) = started {
+        state.store().delete_mission(&record.id).await?;
+        return Err(team_error(e));
+    }
+    accepted(record.id, TeamCommand::Land)
 }
 
 /// `POST /api/v1/team/resume`: 202 when the holding mission took it.
@@ -127,6 +160,11 @@ async fn team(state: AppState, command: TeamCommand) -> Result<Response, ApiErro
     let mission = control_call(&state, move |c| c.team_command(command))
         .await?
         .map_err(team_error)?;
+    accepted(mission, command)
+}
+
+/// 202 with the mission that took `command`.
+fn accepted(mission: String, command: TeamCommand) -> Result<Response, ApiError> {
     let body = TeamAccepted { mission, command };
     Ok((StatusCode::ACCEPTED, Json(body)).into_response())
 }
@@ -187,6 +225,8 @@ fn team_error(e: TeamError) -> ApiError {
         | TeamError::NotAirborne(_)
         | TeamError::AirborneCannotFly { .. }
         | TeamError::AirborneNotReady(_) => ApiError::conflict(message),
+        // A mission started between the land and the recovery: it flies the team.
+        TeamError::NoRecovery(MissionError::Busy(_)) => ApiError::conflict(message),
         TeamError::NoRecovery(e) => ApiError::internal(e),
         TeamError::Unavailable => ApiError::unavailable(message),
     }

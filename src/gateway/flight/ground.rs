@@ -1758,6 +1758,203 @@ mod tests {
         Leg::new(team.q, to, 0.2, t)
     }
 
+    /// The team found airborne with no mission: armed in HOLD (PX4's offboard-loss
+    /// failsafe), hanging the payload level 1 m up at (0.4, -0.2) yawed 0.3 rad, every cable
+    /// leaning out by 0.1 m.
+    fn found_airborne() -> Team {
+        let mut team = Team::on_the_floor();
+        team.pose = Pose::from_euler(Vec3::new(0.4, -0.2, 1.0), 0.0, 0.0, 0.3);
+        let p = team.payload.attachments_world(&team.pose);
+        let l = team.payload.cable_lengths_m();
+        team.q = [0, 1, 2].map(|i| {
+            let out = Vec3::new(p[i].x - 0.4, p[i].y + 0.2, 0.0).normalize() * 0.1;
+            let up = (l[i] * l[i] - 0.01).sqrt();
+            p[i] + out + Vec3::z() * up
+        });
+        team.armed(true);
+        team
+    }
+
+    fn adopt(team: &Team, now_s: f64) -> Result<GroundGeometry, AdoptRefusal> {
+        airborne_geometry(&team.config, &team.payload, &team.obs(now_s))
+    }
+
+    #[test]
+    fn a_team_found_airborne_is_adopted_with_its_payload_resting_below_it() {
+        let team = found_airborne();
+        let g = adopt(&team, 5.0).unwrap();
+        let floor = team.config.workspace.min_m[2];
+        // The payload rests level on the floor below where it hangs, at its yaw.
+        assert!((g.rest.position_m - Vec3::new(0.4, -0.2, floor)).norm() < 1e-12);
+        let (roll, pitch, yaw) = euler_from_rotation(&g.rest.world_from_body);
+        assert!(roll.abs() < 1e-12 && pitch.abs() < 1e-12 && (yaw - 0.3).abs() < 1e-12);
+        // Each vehicle's floor below it; the team as found is the configuration it left.
+        for i in 0..3 {
+            let below = Vec3::new(team.q[i].x, team.q[i].y, floor);
+            assert!((g.takeoff_m[i] - below).norm() < 1e-12, "{i}");
+        }
+        assert_eq!(g.start_m, team.q);
+        // Taut over the resting payload, each cable leaning as measured.
+        let (at_rest, hanging) = (
+            team.payload.attachments_world(&g.rest),
+            team.payload.attachments_world(&team.pose),
+        );
+        for i in 0..3 {
+            let l = team.payload.cable_lengths_m()[i];
+            assert!(((g.taut_m[i] - at_rest[i]).norm() - l).abs() < 1e-9, "{i}");
+            let (a, b) = (g.taut_m[i] - at_rest[i], team.q[i] - hanging[i]);
+            assert!(a.normalize().dot(&b.normalize()) > 1.0 - 1e-9, "{i}");
+        }
+    }
+
+    #[test]
+    fn a_team_not_airborne_or_unflyable_is_not_adopted() {
+        let mut team = found_airborne();
+        team.vehicles[1].armed = false;
+        let disarmed = NotAirborne::Disarmed { vehicles: vec![1] };
+        assert_eq!(adopt(&team, 5.0), Err(AdoptRefusal::NotAirborne(disarmed)));
+        // On the floor, disarmed: nothing to land.
+        let floor = Team::on_the_floor();
+        let all = NotAirborne::Disarmed {
+            vehicles: vec![0, 1, 2],
+        };
+        assert_eq!(
+            adopt(&floor, 5.0),
+            Err(AdoptRefusal::NotAirborne(all.clone()))
+        );
+        assert_eq!(all.to_string(), "vehicles [1, 2, 3] are disarmed");
+        // Armed, the payload below the lift detection: nobody carries it.
+        team.armed(true);
+        let detect = team.config.mission.ground.lift_detect_m;
+        team.payload_up(0.5 * detect);
+        match adopt(&team, 5.0) {
+            Err(AdoptRefusal::NotAirborne(NotAirborne::PayloadOnFloor {
+                height_m,
+                lift_detect_m,
+            })) => {
+                assert!((height_m - 0.5 * detect).abs() < 1e-12);
+                assert_eq!(lift_detect_m, detect);
+            }
+            other => panic!("{other:?}"),
+        }
+        // Airborne, but a vehicle lost or motion capture stale: as a hold refuses.
+        let mut team = found_airborne();
+        team.vehicles[2].link = LinkState::Lost;
+        assert_eq!(
+            adopt(&team, 5.0),
+            Err(AdoptRefusal::FaultStands(FailsafeReason::VehicleLost {
+                vehicle: 2
+            }))
+        );
+        let mut team = found_airborne();
+        team.stale = vec![Body::Payload];
+        assert_eq!(
+            adopt(&team, 5.0),
+            Err(AdoptRefusal::FaultStands(
+                FailsafeReason::MotionCaptureLost {
+                    bodies: vec![Body::Payload]
+                }
+            ))
+        );
+    }
+
+    #[test]
+    fn a_recovery_rejoins_offboard_then_descends_sets_down_lands_and_completes_as_a_recovery() {
+        let mut team = found_airborne();
+        let g = adopt(&team, 10.0).unwrap();
+        let mut f = GroundFlight::adopted(&team.config, &team.payload, g, &team.obs(10.0));
+        assert!(f.is_recovery());
+        assert_eq!(f.phase(), MissionPhase::Holding);
+        assert_eq!(f.take_reason(), Some(HoldReason::Recovery));
+        match f.stage() {
+            Stage::Holding {
+                reason,
+                resume,
+                rejoin: Some(r),
+                ..
+            } => {
+                assert_eq!(reason, &HoldReason::Recovery);
+                assert_eq!(*resume, Resume::Descend);
+                assert_eq!((r.choice, r.since_s, r.asked_s), (Choice::Land, 10.0, None));
+            }
+            s => panic!("{s:?}"),
+        }
+        // Setpoints to every connected vehicle, none told to HOLD; OFFBOARD asked after
+        // stream_before_offboard_s.
+        let guidance = team.step(&mut f, 10.05);
+        assert_eq!(guidance.streams, [true; 3]);
+        assert!(guidance.requests.is_empty(), "{:?}", guidance.requests);
+        let stream = team.config.mission.ground.stream_before_offboard_s;
+        let guidance = team.step(&mut f, 10.0 + stream);
+        assert_eq!(
+            guidance.requests,
+            vec![Request::Offboard(0), Request::Offboard(1), Request::Offboard(2)]
+        );
+        team.modes(Px4Mode::Offboard);
+        team.step(&mut f, 11.5);
+        assert_eq!(f.phase(), MissionPhase::Descend);
+        // Down towards the payload level on the floor below where it hangs.
+        let lift_h = team.config.mission.ground.lift_height_m;
+        let to = leg_of(&f).to_m;
+        let taut = f.geometry().taut_m;
+        for i in 0..3 {
+            assert!((to[i] - (taut[i] + Vec3::z() * lift_h)).norm() < 1e-9, "{i}");
+        }
+        team.at_leg_end(&f);
+        team.payload_up(lift_h);
+        team.settle(&mut f);
+        assert_eq!(f.phase(), MissionPhase::SetDown);
+        team.payload_up(0.0);
+        let t = leg_of(&f).start_s + 0.1;
+        team.step(&mut f, t);
+        team.step(&mut f, t + 2.0);
+        assert_eq!(f.phase(), MissionPhase::Release);
+        team.at_leg_end(&f);
+        team.settle(&mut f);
+        assert_eq!(f.phase(), MissionPhase::Landing);
+        // Onto each vehicle's floor (the workspace's).
+        let to = leg_of(&f).to_m;
+        let floor = team.config.workspace.min_m[2];
+        let sink = team.config.mission.ground.landing_sink_m;
+        assert!(to.iter().all(|p| (p.z - (floor - sink)).abs() < 1e-12));
+        let t = leg_end(&f);
+        team.q = to.map(|p| Vec3::new(p.x, p.y, floor));
+        team.step(&mut f, t);
+        assert_eq!(f.phase(), MissionPhase::Disarm);
+        team.armed(false);
+        team.step(&mut f, t + 0.1);
+        assert_eq!(f.phase(), MissionPhase::Completed);
+        assert_eq!(
+            f.stage(),
+            &Stage::Done(Ending {
+                phase: MissionPhase::Completed,
+                reason: Some(HoldReason::Recovery),
+            })
+        );
+    }
+
+    #[test]
+    fn an_abort_of_a_recovery_drops_its_land_and_holds() {
+        let mut team = found_airborne();
+        let g = adopt(&team, 10.0).unwrap();
+        let mut f = GroundFlight::adopted(&team.config, &team.payload, g, &team.obs(10.0));
+        f.abort(&team.obs(10.5));
+        assert!(matches!(f.stage(), Stage::Holding { rejoin: None, .. }));
+        assert_eq!(f.ending_reason(), Some(&HoldReason::Aborted));
+        // Nothing asked back to OFFBOARD; the vehicles out of it are told to HOLD.
+        let stream = team.config.mission.ground.stream_before_offboard_s;
+        let g = team.step(&mut f, 11.0 + stream);
+        assert_eq!(
+            g.requests,
+            vec![Request::Hold(0), Request::Hold(1), Request::Hold(2)]
+        );
+        // The operator's land again: taken, and once landed the mission ends aborted.
+        team.modes(Px4Mode::Offboard);
+        f.land(&team.obs(13.0)).unwrap();
+        assert_eq!(f.phase(), MissionPhase::Descend);
+        assert_eq!(f.final_ending().phase, MissionPhase::Aborted);
+    }
+
     #[test]
     fn preflight_wants_every_body_on_the_floor_disarmed_and_charged() {
         let team = Team::on_the_floor();
