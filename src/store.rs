@@ -1343,6 +1343,65 @@ mod tests {
         assert_eq!(d.status.phase, MissionPhase::Completed);
     }
 
+    /// A schema-3 file: every mission had a plan (`plan_id` NOT NULL); one plan stored.
+    fn schema_3_file(path: &Path) -> Connection {
+        let conn = Connection::open(path).unwrap();
+        let v3 = SCHEMA.replace(
+            "plan_id     TEXT REFERENCES plans(id)",
+            "plan_id     TEXT NOT NULL REFERENCES plans(id)",
+        );
+        assert_ne!(v3, SCHEMA);
+        conn.execute_batch(&v3).unwrap();
+        conn.execute_batch(
+            "INSERT INTO trajectories VALUES ('trj_old', NULL, 1, 2, '{}');
+             INSERT INTO plans VALUES ('pln_old', 'trj_old', 1, '{}');
+             PRAGMA user_version = 3;",
+        )
+        .unwrap();
+        conn
+    }
+
+    #[tokio::test]
+    async fn a_recovery_is_a_mission_without_a_plan_also_in_a_schema_3_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let conn = schema_3_file(&dir.path().join(DATABASE_FILE));
+        let old = status("msn_old", MissionPhase::Following, 0.4);
+        conn.execute(
+            "INSERT INTO missions VALUES ('msn_old', 'pln_old', 1, 1, 'following', 0, ?1)",
+            [serde_json::to_string(&old).unwrap()],
+        )
+        .unwrap();
+        drop(conn);
+        // Opened after the station died: the old mission interrupted, its row kept.
+        let store = Store::open(dir.path(), 2_000).unwrap();
+        assert_eq!(store.interrupted_at_open(), ["msn_old".to_string()]);
+        let kept = store.mission("msn_old").await.unwrap().unwrap();
+        assert_eq!(kept.plan_id.as_deref(), Some("pln_old"));
+        assert_eq!(kept.status.phase, MissionPhase::Interrupted);
+        // The recovery that lands the team found airborne: no plan.
+        let recovery = store.insert_recovery(3_000).await.unwrap();
+        assert_eq!(recovery.plan_id, None);
+        assert_eq!(recovery.status.waypoints, 0);
+        let mut holding = status(&recovery.id, MissionPhase::Holding, 0.0);
+        holding.hold_reason = Some(HoldReason::Recovery);
+        assert!(store.update_mission(holding, 3_500).await.unwrap());
+        let page = Page {
+            limit: 10,
+            offset: 0,
+        };
+        let listed = store.missions(page).await.unwrap();
+        assert_eq!(listed[0].id, recovery.id, "newest first");
+        assert_eq!(listed[0].plan_id, None);
+        assert_eq!(listed[0].status.hold_reason, Some(HoldReason::Recovery));
+        assert!(store.delete_mission(&recovery.id).await.unwrap());
+        drop(store);
+        let conn = Connection::open(dir.path().join(DATABASE_FILE)).unwrap();
+        let version: i64 = conn
+            .query_row("PRAGMA user_version", [], |r| r.get(0))
+            .unwrap();
+        assert_eq!(version, SCHEMA_VERSION);
+    }
+
     #[tokio::test]
     async fn jobs_record_their_states_and_an_unfinished_one_is_interrupted_on_open() {
         use crate::jobs::{JobErrorCode, JobStatus};

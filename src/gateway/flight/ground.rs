@@ -1885,7 +1885,7 @@ mod tests {
         assert_eq!(guidance.streams, [true; 3]);
         assert!(guidance.requests.is_empty(), "{:?}", guidance.requests);
         let stream = team.config.mission.ground.stream_before_offboard_s;
-        let guidance = team.step(&mut f, 10.0 + stream);
+        let guidance = team.step(&mut f, 10.0 + stream + 1e-6);
         assert_eq!(
             guidance.requests,
             vec![Request::Offboard(0), Request::Offboard(1), Request::Offboard(2)]
