@@ -616,7 +616,8 @@ impl Store {
     /// Creates a recovery mission (no plan: the team found airborne with no mission, landed
     /// on the operator's word) under a new id, in phase `pending`.
     pub async fn insert_recovery(&self, unix_ms: u64) -> Result<MissionRecord, StoreError> {
-        self.call(move |c| insert_mission(c, None, 0, unix_ms)).await
+        self.call(move |c| insert_mission(c, None, 0, unix_ms))
+            .await
     }
 
     /// Deletes mission `id` (one the gateway refused to start). Returns whether it existed.

@@ -24,7 +24,9 @@ use skyhook::link::px4::Px4Mode;
 use skyhook::planning::Metric;
 
 /// The recovery's phases, in order.
-const RECOVERY: [MissionPhase; 7] = [Holding, Descend, SetDown, Release, Landing, Disarm, Completed];
+const RECOVERY: [MissionPhase; 7] = [
+    Holding, Descend, SetDown, Release, Landing, Disarm, Completed,
+];
 
 /// A mission from the ground following the line, then its station killed and `hover_s` of
 /// the vehicles on their own; returns the loop (no station polled yet) and the mission as the
@@ -127,7 +129,10 @@ fn a_restarted_station_adopts_the_airborne_team_and_lands_it() {
     let down = ls.sim.payload().unwrap().body.position_m;
     assert!(down.z < 0.01, "payload at {} m", down.z);
     let shift = ((down.x - hung.x).powi(2) + (down.y - hung.y).powi(2)).sqrt();
-    assert!(shift < 0.05, "payload set down {shift} m from where it hung");
+    assert!(
+        shift < 0.05,
+        "payload set down {shift} m from where it hung"
+    );
     assert!(dragged < 0.05, "payload dragged {dragged} m sideways");
     let limit = ls.station.config().limits.max_tension_n;
     eprintln!(

@@ -1,7 +1,7 @@
 //! A database written by store schema 2 (`tests/data/store_v2.sql`: a trajectory and two plans
 //! of it made through `skyhook serve`'s API before plans were jobs) opens with today's store
-//! (schema 3): every plan is a `done` job with the request its plan records, the plans read
-//! back unchanged, and the file says schema 3.
+//! (schema 3, then 4: a recovery mission may have no plan): every plan is a `done` job with
+//! the request its plan records, the plans read back unchanged, and the file says schema 4.
 
 use skyhook::jobs::{JobState, JobStatus};
 use skyhook::planning::{Metric, Plan};

@@ -12,7 +12,8 @@
 //! from each connected vehicle ([`crate::gateway::params`]: PARAM_REQUEST_READ by name, a few
 //! in flight, retried every `network.command_timeout_s` until answered), again from scratch
 //! when a mission starts (so its tlog holds the values its preflight judged) and after a lost
-//! link.
+//! link. With no mission, the operator's land of a team found airborne (a station restarted
+//! while it flew) starts a recovery mission ([`GroundStation::recover`]).
 //!
 //! What it has to tell comes out as typed [`StationLog`] entries ([`GroundStation::take_log`]),
 //! command outcomes as [`Finished`] ([`GroundStation::take_command_outcomes`], the newest
@@ -1070,7 +1071,9 @@ impl GroundStation {
     /// yet; [`TeamError::NoRecovery`] with [`MissionError::Busy`] while a mission flies.
     pub fn recover(&mut self, id: String) -> Result<(), TeamError> {
         if let Some(e) = &self.executor {
-            return Err(TeamError::NoRecovery(MissionError::Busy(e.id().to_string())));
+            return Err(TeamError::NoRecovery(MissionError::Busy(
+                e.id().to_string(),
+            )));
         }
         let states = self.vehicles();
         let exec = MissionExecutor::adopt(

@@ -66,10 +66,12 @@ async fn land_and_resume_need_a_mission_holding_the_team() {
         "{}",
         a.text
     );
-    assert!(get(&app.router, "/api/v1/missions").await.expect(200).json["items"]
-        .as_array()
-        .unwrap()
-        .is_empty());
+    assert!(
+        get(&app.router, "/api/v1/missions").await.expect(200).json["items"]
+            .as_array()
+            .unwrap()
+            .is_empty()
+    );
     flying(&app, MissionPhase::Following);
     let a = team(&app, "resume", json!({}))
         .await
@@ -197,7 +199,10 @@ async fn land_with_no_mission_starts_a_recovery_of_the_team_found_airborne() {
     assert!(id.starts_with("msn_"), "{id}");
     assert_eq!(a.json["command"], "land");
     let m = app.control.current().unwrap();
-    assert_eq!((m.id.as_str(), m.phase), (id.as_str(), MissionPhase::Holding));
+    assert_eq!(
+        (m.id.as_str(), m.phase),
+        (id.as_str(), MissionPhase::Holding)
+    );
     assert_eq!(m.hold_reason, Some(HoldReason::Recovery));
     assert_eq!(app.control.team_commands(), vec![TeamCommand::Land]);
     let path = format!("/api/v1/missions/{id}");

@@ -15,13 +15,13 @@ use serde_json::Value;
 use skyhook::api::{self, AppState, Auth};
 use skyhook::config::Config;
 use skyhook::gateway::commands::CommandOutcome;
+use skyhook::gateway::flight::{AdoptRefusal, Observation, airborne_geometry};
 use skyhook::gateway::mission::{
     MissionControl, MissionError, MissionEvent, MissionMetrics, MissionPhase, MissionStatus,
     PayloadTelemetry, PendingTermination, Telemetry,
 };
-use skyhook::gateway::operator::{self, OperatorCommand, OperatorError};
-use skyhook::gateway::flight::{AdoptRefusal, Observation, airborne_geometry};
 use skyhook::gateway::mocap::Body as MocapBody;
+use skyhook::gateway::operator::{self, OperatorCommand, OperatorError};
 use skyhook::gateway::outcome::{EventKind, FailsafeReason, HoldReason};
 use skyhook::gateway::registry::{LinkState, VehicleState};
 use skyhook::gateway::team::{self, TeamCommand, TeamError};
@@ -458,9 +458,7 @@ impl MissionControl for DoubleControl {
             }
             let config = test_config();
             let payload = Payload::from_config(&config.payload);
-            let robot = |i: usize| {
-                telemetry.robots_m.get(i).copied().flatten().map(Vec3::from)
-            };
+            let robot = |i: usize| telemetry.robots_m.get(i).copied().flatten().map(Vec3::from);
             let (Some(measured), Some(a), Some(b), Some(c)) =
                 (telemetry.payload.measured, robot(0), robot(1), robot(2))
             else {

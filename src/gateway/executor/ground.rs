@@ -5,17 +5,19 @@
 //! commands, each vehicle's own `MPC_THR_HOVER` and `THR_MDL_FAC` (read in preflight) into
 //! its thrust map and estimator prior, the hover-thrust estimates of the takeoff into each
 //! vehicle's thrust map, and the failsafes judged per stage (a payload on the floor is not a violation; slack cables are
-//! expected in takeoff, release and landing).
+//! expected in takeoff, release and landing). A recovery ([`MissionExecutor::adopt`]) skips
+//! the preflight: the team found airborne is adopted as measured, with no plan, and the same
+//! state machine lands it.
 
 use super::{Action, MissionExecutor, slack_cable};
+use crate::config::Config;
+use crate::control::PathFollower;
 use crate::control::{
     AttitudeThrust, ClampFlags, HoverCalibration, HoverThrustEstimator, MavAttitudeSetpoint,
     ThrustMap, VehicleState as ControllerInput, pid::cable_forces_on_robots_n, seen_curve_factor,
 };
 use crate::frames::euler_from_rotation;
 use crate::gateway::commands::CommandRequest;
-use crate::config::Config;
-use crate::control::PathFollower;
 use crate::gateway::flight::{
     AdoptRefusal, Cables, GroundFlight, Guidance, HoldRefusal, Motion, Observation, Readiness,
     Request, Stage, airborne_geometry, ground_preflight, vehicles_ready,

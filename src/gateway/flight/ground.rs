@@ -61,6 +61,18 @@
 //! a vehicle is lost or motion capture goes stale meanwhile). A low
 //! battery while holding is the land choice, taken as soon as the team can be flown.
 //!
+//! ## A recovery
+//!
+//! A team found airborne with no mission (the station process died mid-flight and was started
+//! again; the vehicles kept their vision and fly PX4's offboard-loss failsafe, hovering with
+//! the payload hanging) is adopted on the operator's land ([`airborne_geometry`],
+//! [`GroundFlight::adopted`]): the machine starts in `holding` (reason
+//! [`HoldReason::Recovery`], resuming the descent) with the land already chosen, so the
+//! vehicles are brought back to OFFBOARD ([`Rejoin`]) and the team descends, sets the payload
+//! down below where it hangs, releases, lands around it and disarms, then completes for
+//! [`HoldReason::Recovery`]. Faults and aborts on the way are those of each stage; an abort
+//! while the land waits for OFFBOARD drops it (the team holds).
+//!
 //! Pure: no I/O, no clock; the time comes in the observation.
 
 use super::leg::{Leg, LegState, shifted};
@@ -1888,7 +1900,11 @@ mod tests {
         let guidance = team.step(&mut f, 10.0 + stream + 1e-6);
         assert_eq!(
             guidance.requests,
-            vec![Request::Offboard(0), Request::Offboard(1), Request::Offboard(2)]
+            vec![
+                Request::Offboard(0),
+                Request::Offboard(1),
+                Request::Offboard(2)
+            ]
         );
         team.modes(Px4Mode::Offboard);
         team.step(&mut f, 11.5);
@@ -1898,7 +1914,10 @@ mod tests {
         let to = leg_of(&f).to_m;
         let taut = f.geometry().taut_m;
         for i in 0..3 {
-            assert!((to[i] - (taut[i] + Vec3::z() * lift_h)).norm() < 1e-9, "{i}");
+            assert!(
+                (to[i] - (taut[i] + Vec3::z() * lift_h)).norm() < 1e-9,
+                "{i}"
+            );
         }
         team.at_leg_end(&f);
         team.payload_up(lift_h);

@@ -7,8 +7,8 @@ pub mod leg;
 pub mod ready;
 
 pub use ground::{
-    AdoptRefusal, Cables, Choice, GroundFlight, GroundGeometry, Guidance, HoldRefusal, Motion, NotAirborne,
-    Observation, Rejoin, Request, Resume, Stage, airborne_geometry, ground_preflight,
+    AdoptRefusal, Cables, Choice, GroundFlight, GroundGeometry, Guidance, HoldRefusal, Motion,
+    NotAirborne, Observation, Rejoin, Request, Resume, Stage, airborne_geometry, ground_preflight,
 };
 pub use leg::{Leg, LegState};
 pub use ready::{Readiness, vehicles_ready};
