@@ -45,6 +45,18 @@ pub const DATABASE_FILE: &str = "skyhook.db";
 /// Schema version written to `PRAGMA user_version` (see the module documentation).
 const SCHEMA_VERSION: i64 = 4;
 
+/// The columns of the `missions` table (schema 4: `plan_id` NULL for a recovery), for its
+/// `CREATE TABLE` in [`SCHEMA`]'s file and in [`migrate_v3_missions`]'s rebuild.
+const MISSIONS_COLUMNS: &str = "(
+    id          TEXT PRIMARY KEY,
+    plan_id     TEXT REFERENCES plans(id),
+    created_ms  INTEGER NOT NULL,
+    updated_ms  INTEGER NOT NULL,
+    phase       TEXT NOT NULL,
+    final       INTEGER NOT NULL,
+    status      TEXT NOT NULL
+)";
+
 /// Gateway time between two progress writes of the same mission and phase (s).
 const PROGRESS_WRITE_PERIOD_S: f64 = 1.0;
 
@@ -61,15 +73,6 @@ CREATE TABLE IF NOT EXISTS plans (
     trajectory_id   TEXT NOT NULL REFERENCES trajectories(id),
     created_ms      INTEGER NOT NULL,
     body            TEXT NOT NULL
-);
-CREATE TABLE IF NOT EXISTS missions (
-    id          TEXT PRIMARY KEY,
-    plan_id     TEXT REFERENCES plans(id),
-    created_ms  INTEGER NOT NULL,
-    updated_ms  INTEGER NOT NULL,
-    phase       TEXT NOT NULL,
-    final       INTEGER NOT NULL,
-    status      TEXT NOT NULL
 );
 CREATE TABLE IF NOT EXISTS plan_jobs (
     id              TEXT PRIMARY KEY,
@@ -995,6 +998,9 @@ fn migrate(c: &mut Connection) -> Result<(), StoreError> {
         });
     }
     tx.execute_batch(SCHEMA)?;
+    tx.execute_batch(&format!(
+        "CREATE TABLE IF NOT EXISTS missions {MISSIONS_COLUMNS};"
+    ))?;
     if version == 1 {
         migrate_rows(&tx, "plans", "body", "plan", migrate_v1_plan)?;
         migrate_rows(&tx, "missions", "status", "mission", migrate_v1_status)?;
@@ -1013,21 +1019,13 @@ fn migrate(c: &mut Connection) -> Result<(), StoreError> {
 /// Schema 4's `missions` table (a NULL `plan_id` for a recovery) in place of an older one,
 /// its rows unchanged: SQLite cannot drop a column's NOT NULL, so the table is rebuilt.
 fn migrate_v3_missions(tx: &Connection) -> Result<(), StoreError> {
-    tx.execute_batch(
-        "CREATE TABLE missions_v4 (
-            id          TEXT PRIMARY KEY,
-            plan_id     TEXT REFERENCES plans(id),
-            created_ms  INTEGER NOT NULL,
-            updated_ms  INTEGER NOT NULL,
-            phase       TEXT NOT NULL,
-            final       INTEGER NOT NULL,
-            status      TEXT NOT NULL
-        );
+    tx.execute_batch(&format!(
+        "CREATE TABLE missions_v4 {MISSIONS_COLUMNS};
         INSERT INTO missions_v4 (id, plan_id, created_ms, updated_ms, phase, final, status)
             SELECT id, plan_id, created_ms, updated_ms, phase, final, status FROM missions;
         DROP TABLE missions;
-        ALTER TABLE missions_v4 RENAME TO missions;",
-    )?;
+        ALTER TABLE missions_v4 RENAME TO missions;"
+    ))?;
     Ok(())
 }
 
@@ -1347,12 +1345,13 @@ mod tests {
     /// A schema-3 file: every mission had a plan (`plan_id` NOT NULL); one plan stored.
     fn schema_3_file(path: &Path) -> Connection {
         let conn = Connection::open(path).unwrap();
-        let v3 = SCHEMA.replace(
+        let v3 = MISSIONS_COLUMNS.replace(
             "plan_id     TEXT REFERENCES plans(id)",
             "plan_id     TEXT NOT NULL REFERENCES plans(id)",
         );
-        assert_ne!(v3, SCHEMA);
-        conn.execute_batch(&v3).unwrap();
+        assert_ne!(v3, MISSIONS_COLUMNS);
+        conn.execute_batch(&format!("{SCHEMA} CREATE TABLE missions {v3};"))
+            .unwrap();
         conn.execute_batch(
             "INSERT INTO trajectories VALUES ('trj_old', NULL, 1, 2, '{}');
              INSERT INTO plans VALUES ('pln_old', 'trj_old', 1, '{}');

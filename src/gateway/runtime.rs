@@ -72,16 +72,19 @@ impl std::fmt::Debug for GatewayHandle {
 }
 
 impl GatewayHandle {
-    fn call(
+    /// Sends the request `make` builds and waits (at most 2 s) for the gateway thread's
+    /// answer; `unavailable` when it is not running.
+    fn call<T, E: Clone>(
         &self,
-        make: impl FnOnce(mpsc::Sender<Result<(), MissionError>>) -> Request,
-    ) -> Result<(), MissionError> {
+        unavailable: E,
+        make: impl FnOnce(mpsc::Sender<Result<T, E>>) -> Request,
+    ) -> Result<T, E> {
         let (tx, rx) = mpsc::channel();
         self.requests
             .send(make(tx))
-            .map_err(|_| MissionError::Unavailable)?;
+            .map_err(|_| unavailable.clone())?;
         rx.recv_timeout(Duration::from_secs(2))
-            .map_err(|_| MissionError::Unavailable)?
+            .map_err(|_| unavailable)?
     }
 
     /// Asks the gateway thread to stop (it finishes its current poll).
@@ -92,12 +95,19 @@ impl GatewayHandle {
 
 impl MissionControl for GatewayHandle {
     fn start(&self, id: String, plan: Arc<Plan>) -> Result<(), MissionError> {
-        self.call(|reply| Request::Start { id, plan, reply })
+        self.call(MissionError::Unavailable, |reply| Request::Start {
+            id,
+            plan,
+            reply,
+        })
     }
 
     fn abort(&self, id: &str) -> Result<(), MissionError> {
         let id = id.to_string();
-        self.call(|reply| Request::Abort { id, reply })
+        self.call(MissionError::Unavailable, |reply| Request::Abort {
+            id,
+            reply,
+        })
     }
 
     fn vehicle_command(
@@ -106,35 +116,26 @@ impl MissionControl for GatewayHandle {
         command: OperatorCommand,
         force: bool,
     ) -> Result<OutcomeReceiver, OperatorError> {
-        let (tx, rx) = mpsc::channel();
-        self.requests
-            .send(Request::Vehicle {
-                system_id,
-                command,
-                force,
-                reply: tx,
-            })
-            .map_err(|_| OperatorError::Unavailable)?;
-        rx.recv_timeout(Duration::from_secs(2))
-            .map_err(|_| OperatorError::Unavailable)?
+        self.call(OperatorError::Unavailable, |reply| Request::Vehicle {
+            system_id,
+            command,
+            force,
+            reply,
+        })
     }
 
     fn team_command(&self, command: TeamCommand) -> Result<String, TeamError> {
-        let (tx, rx) = mpsc::channel();
-        self.requests
-            .send(Request::Team { command, reply: tx })
-            .map_err(|_| TeamError::Unavailable)?;
-        rx.recv_timeout(Duration::from_secs(2))
-            .map_err(|_| TeamError::Unavailable)?
+        self.call(TeamError::Unavailable, |reply| Request::Team {
+            command,
+            reply,
+        })
     }
 
     fn recover(&self, id: String) -> Result<(), TeamError> {
-        let (tx, rx) = mpsc::channel();
-        self.requests
-            .send(Request::Recover { id, reply: tx })
-            .map_err(|_| TeamError::Unavailable)?;
-        rx.recv_timeout(Duration::from_secs(2))
-            .map_err(|_| TeamError::Unavailable)?
+        self.call(TeamError::Unavailable, |reply| Request::Recover {
+            id,
+            reply,
+        })
     }
 
     fn terminate(&self) -> Result<PendingTermination, TeamError> {

@@ -24,6 +24,13 @@ async fn team(app: &TestApp, what: &str, body: Value) -> Answer {
     answer
 }
 
+/// `POST /api/v1/team/{what}` with no body, refused: 409 `conflict`.
+async fn refused(app: &TestApp, what: &str) -> Answer {
+    team(app, what, json!({}))
+        .await
+        .expect_error(409, "conflict", None)
+}
+
 /// The double flying a mission (started directly: plans are not this file's subject).
 fn flying(app: &TestApp, phase: MissionPhase) -> String {
     let plan = skyhook::lockstep::plan_example(&test_config(), "line", Metric::Distance).unwrap();
@@ -51,16 +58,12 @@ async fn land_and_resume_need_a_mission_holding_the_team() {
     let app = app();
     on_the_floor(&app);
     for what in ["land", "resume"] {
-        let a = team(&app, what, json!({}))
-            .await
-            .expect_error(409, "conflict", None);
+        let a = refused(&app, what).await;
         assert!(a.text.contains("no mission"), "{}", a.text);
     }
     // Land with no mission: a team on the floor is nothing to land, and no mission is
     // recorded for it.
-    let a = team(&app, "land", json!({}))
-        .await
-        .expect_error(409, "conflict", None);
+    let a = refused(&app, "land").await;
     assert!(
         a.text.contains("not airborne") && a.text.contains("disarmed"),
         "{}",
@@ -73,9 +76,7 @@ async fn land_and_resume_need_a_mission_holding_the_team() {
             .is_empty()
     );
     flying(&app, MissionPhase::Following);
-    let a = team(&app, "resume", json!({}))
-        .await
-        .expect_error(409, "conflict", None);
+    let a = refused(&app, "resume").await;
     assert!(
         a.text.contains("msn_team") && a.text.contains("following"),
         "{}",
@@ -177,18 +178,14 @@ async fn land_with_no_mission_starts_a_recovery_of_the_team_found_airborne() {
     // not seen the payload: refused, nothing recorded.
     let hanging = app.control.telemetry().payload.measured;
     app.control.publish_with(|t| t.payload.measured = None);
-    let a = team(&app, "land", json!({}))
-        .await
-        .expect_error(409, "conflict", None);
+    let a = refused(&app, "land").await;
     assert!(a.text.contains("motion capture"), "{}", a.text);
     // One vehicle disarmed: not a team carrying the payload.
     app.control.publish_with(|t| {
         t.payload.measured = hanging;
         t.vehicles[2].armed = false;
     });
-    let a = team(&app, "land", json!({}))
-        .await
-        .expect_error(409, "conflict", None);
+    let a = refused(&app, "land").await;
     assert!(a.text.contains("vehicles [3] are disarmed"), "{}", a.text);
     let missions = get(&app.router, "/api/v1/missions").await.expect(200);
     assert_eq!(missions.json["items"], json!([]));

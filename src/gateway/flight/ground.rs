@@ -1766,6 +1766,19 @@ mod tests {
         }
     }
 
+    /// The descent's leg ends `lift_h` above the taut configuration; returns its end.
+    fn assert_descends_over_taut(f: &GroundFlight, lift_h: f64) -> [Vec3; 3] {
+        let to = leg_of(f).to_m;
+        let taut = f.geometry().taut_m;
+        for i in 0..3 {
+            assert!(
+                (to[i] - (taut[i] + Vec3::z() * lift_h)).norm() < 1e-9,
+                "{i}"
+            );
+        }
+        to
+    }
+
     fn leg_to(team: &Team, to: [Vec3; 3], t: f64) -> Leg {
         Leg::new(team.q, to, 0.2, t)
     }
@@ -1911,14 +1924,7 @@ mod tests {
         assert_eq!(f.phase(), MissionPhase::Descend);
         // Down towards the payload level on the floor below where it hangs.
         let lift_h = team.config.mission.ground.lift_height_m;
-        let to = leg_of(&f).to_m;
-        let taut = f.geometry().taut_m;
-        for i in 0..3 {
-            assert!(
-                (to[i] - (taut[i] + Vec3::z() * lift_h)).norm() < 1e-9,
-                "{i}"
-            );
-        }
+        let to = assert_descends_over_taut(&f, lift_h);
         team.at_leg_end(&f);
         team.payload_up(lift_h);
         team.settle(&mut f);
@@ -2218,14 +2224,7 @@ mod tests {
         let (lift_h, detect, drop) = (g.lift_height_m, g.set_down_detect_m, g.pretension_drop_m);
         // Down to lift_height above the taut configuration over the payload level on the
         // floor at the last waypoint.
-        let to = leg_of(&f).to_m;
-        let taut = f.geometry().taut_m;
-        for i in 0..3 {
-            assert!(
-                (to[i] - (taut[i] + Vec3::z() * lift_h)).norm() < 1e-9,
-                "{i}"
-            );
-        }
+        assert_descends_over_taut(&f, lift_h);
         assert!((start[0].z - to[0].z - (1.0 - lift_h)).abs() < 1e-9);
         team.at_leg_end(&f);
         team.payload_up(lift_h);
