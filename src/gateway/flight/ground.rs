@@ -1924,7 +1924,7 @@ mod tests {
         assert_eq!(f.phase(), MissionPhase::Descend);
         // Down towards the payload level on the floor below where it hangs.
         let lift_h = team.config.mission.ground.lift_height_m;
-        let to = assert_descends_over_taut(&f, lift_h);
+        assert_descends_over_taut(&f, lift_h);
         team.at_leg_end(&f);
         team.payload_up(lift_h);
         team.settle(&mut f);
@@ -2224,7 +2224,7 @@ mod tests {
         let (lift_h, detect, drop) = (g.lift_height_m, g.set_down_detect_m, g.pretension_drop_m);
         // Down to lift_height above the taut configuration over the payload level on the
         // floor at the last waypoint.
-        assert_descends_over_taut(&f, lift_h);
+        let to = assert_descends_over_taut(&f, lift_h);
         assert!((start[0].z - to[0].z - (1.0 - lift_h)).abs() < 1e-9);
         team.at_leg_end(&f);
         team.payload_up(lift_h);
