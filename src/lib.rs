@@ -24,6 +24,7 @@
 //! | [`gateway`] | vehicle registry, commands with acknowledgement, motion capture, the mission executor, the ground station core and its UDP runner |
 //! | [`jobs`] | plans as jobs: the state machine of a planning job (queued, running, done, failed, cancelled) and its typed error |
 //! | [`store`] | SQLite persistence of trajectories, plan jobs, plans and missions (WAL, synchronous FULL) |
+//! | [`bridge`] | the vision bridge (`skyhook bridge`): motion capture to the vehicles from a process of its own, relayed to the station; its lock and process for `serve` |
 //! | [`api`] | the operator HTTP + websocket API (axum), OpenAPI document, dashboard |
 //! | [`demo`] | `skyhook demo`: simulator process + gateway + API, flies an example, prints Table 1 |
 //! | [`lockstep`] | the ground station and the simulator in one process on one virtual clock, over in-memory MAVLink |
@@ -32,6 +33,7 @@
 pub use skyhook_core::{cli, config, frames, link};
 
 pub mod api;
+pub mod bridge;
 pub mod control;
 pub mod demo;
 pub mod gateway;

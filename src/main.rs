@@ -12,6 +12,7 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
+use std::time::Duration;
 
 #[derive(Parser)]
 #[command(
@@ -71,6 +72,18 @@ enum Command {
         #[arg(long)]
         bind: Option<SocketAddr>,
         /// Directory of the persistent store (default: api.data_dir of the config).
+        #[arg(long)]
+        data_dir: Option<PathBuf>,
+    },
+    /// The vision bridge: motion capture to the vehicles as their external vision, from a
+    /// process of its own (`[bridge]` of the config), until SIGINT, SIGTERM or SIGHUP.
+    /// `skyhook serve` starts it when `bridge.enabled`; run it yourself under a service manager
+    /// to keep it apart from the station's life entirely.
+    Bridge {
+        /// Configuration file (TOML).
+        #[arg(long, default_value = "config/default.toml")]
+        config: PathBuf,
+        /// Directory of its lock file, bridge.lock (default: api.data_dir of the config).
         #[arg(long)]
         data_dir: Option<PathBuf>,
     },
@@ -171,8 +184,8 @@ fn init_tracing(default_level: &str) {
 }
 
 /// `skyhook serve`: the gateway on its own thread, the API on tokio, until a signal.
-fn serve(config: PathBuf, bind: Option<SocketAddr>, data_dir: Option<PathBuf>) -> Result<()> {
-    let mut config = load_config(&config)?;
+fn serve(config_path: PathBuf, bind: Option<SocketAddr>, data_dir: Option<PathBuf>) -> Result<()> {
+    let mut config = load_config(&config_path)?;
     if let Some(bind) = bind {
         config.api.bind = bind;
     }
@@ -183,19 +196,105 @@ fn serve(config: PathBuf, bind: Option<SocketAddr>, data_dir: Option<PathBuf>) -
         .validate()
         .context("arguments `--bind` / `--data-dir`")?;
     init_tracing("info");
+    let bridge = match config.bridge.enabled {
+        true => Some(ensure_bridge(&config_path, &config)?),
+        false => None,
+    };
     let config = Arc::new(config);
     let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;
-    let (gateway, thread) = skyhook::gateway::runtime::start_udp(config.clone())
-        .context("starting the gateway (network.vehicles[].listen, mocap.listen)")?;
+    let (gateway, thread) = skyhook::gateway::runtime::start_udp(config.clone()).context(
+        "starting the gateway (network.vehicles[].listen, mocap.listen or bridge.station_mocap)",
+    )?;
     let control: Arc<dyn MissionControl> = Arc::new(gateway.clone());
     let served = runtime.block_on(async {
-        let server = skyhook::api::start(config, control).await?;
+        let server = skyhook::api::start(config, control.clone()).await?;
         println!("serving on http://{}/", server.local_addr());
         server.run_until(skyhook::api::shutdown_signal()).await
     });
+    let armed = control.telemetry().vehicles.iter().any(|v| v.armed);
     gateway.stop();
     let _ = thread.join();
+    if let Some(bridge) = bridge {
+        stop_bridge(bridge, armed);
+    }
     Ok(served?)
+}
+
+/// The vision bridge for `serve`: the one already running for the data directory, or a new
+/// one in a process group of its own.
+fn ensure_bridge(
+    config_path: &std::path::Path,
+    config: &skyhook::config::Config,
+) -> Result<skyhook::bridge::process::BridgeProcess> {
+    use skyhook::bridge::process::{Attach, ensure};
+    let program = std::env::current_exe().context("finding the skyhook executable")?;
+    let data_dir = PathBuf::from(&config.api.data_dir);
+    let (bridge, how) = ensure(&program, config_path, &data_dir, Duration::from_secs(10))
+        .context("bridge.enabled")?;
+    match how {
+        Attach::Started => tracing::info!(pid = bridge.pid(), "started the vision bridge"),
+        Attach::Attached => {
+            tracing::warn!(
+                pid = bridge.pid(),
+                "re-attached to the running vision bridge"
+            )
+        }
+    }
+    Ok(bridge)
+}
+
+/// At the station's stop: the bridge stops too unless a vehicle is armed (it may be flying on
+/// the bridge's vision).
+fn stop_bridge(bridge: skyhook::bridge::process::BridgeProcess, armed: bool) {
+    let pid = bridge.pid();
+    if armed {
+        tracing::warn!(pid, "a vehicle is armed: the vision bridge keeps running");
+        return;
+    }
+    match bridge.stop(Duration::from_secs(5)) {
+        Ok(()) => tracing::info!(pid, "stopped the vision bridge"),
+        Err(e) => tracing::warn!(pid, "the vision bridge: {e}"),
+    }
+}
+
+/// `skyhook bridge`: the vision bridge on the wall clock until a signal, holding its lock.
+fn bridge(config_path: PathBuf, data_dir: Option<PathBuf>) -> Result<()> {
+    let mut config = load_config(&config_path)?;
+    if let Some(dir) = data_dir {
+        config.api.data_dir = dir.display().to_string();
+    }
+    config.validate().context("argument `--data-dir`")?;
+    init_tracing("info");
+    let lock =
+        skyhook::bridge::process::BridgeLock::acquire(std::path::Path::new(&config.api.data_dir))?;
+    let mut bridge = skyhook::bridge::Bridge::bind_udp(&config)?;
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let on_signal = Arc::clone(&stop);
+    ctrlc::set_handler(move || on_signal.store(true, std::sync::atomic::Ordering::Relaxed))
+        .context("installing the SIGINT / SIGTERM / SIGHUP handler")?;
+    tracing::info!(
+        pid = std::process::id(),
+        lock = %lock.path().display(),
+        mocap = %config.mocap.listen,
+        relay = %config.bridge.station_mocap,
+        "vision bridge running"
+    );
+    let clock: Arc<dyn skyhook::gateway::clock::Clock> =
+        Arc::new(skyhook::gateway::clock::WallClock::new());
+    skyhook::bridge::run(
+        &mut bridge,
+        clock,
+        &stop,
+        10.0,
+        |line| tracing::info!("{line}"),
+        |vehicle, event| match event.is_warning() {
+            true => tracing::warn!(vehicle = vehicle + 1, "{event}"),
+            false => tracing::info!(vehicle = vehicle + 1, "{event}"),
+        },
+    );
+    tracing::info!("{}; stopped", bridge.status_line());
+    drop(lock);
+    Ok(())
 }
 
 /// Options of `skyhook demo`.
@@ -466,6 +565,7 @@ fn run(cli: Cli) -> Result<()> {
             bind,
             data_dir,
         } => serve(config, bind, data_dir),
+        Command::Bridge { config, data_dir } => bridge(config, data_dir),
         Command::Demo(args) => demo(args),
         Command::Report(args) => report(args),
     }

@@ -179,10 +179,21 @@ impl RunningDemo {
     }
 
     /// The ports the demo and its simulator bind: the ground station's vehicle links and motion
-    /// capture, the simulated vehicles' links (see `lab_on_ports`).
+    /// capture, the simulated vehicles' links and vision instances (see `lab_on_ports`).
     fn udp_ports(&self) -> Vec<u16> {
         let b = self.base;
-        vec![b, b + 1, b + 2, b + 40, b + 41, b + 42, b + 60]
+        vec![
+            b,
+            b + 1,
+            b + 2,
+            b + 40,
+            b + 41,
+            b + 42,
+            b + 50,
+            b + 51,
+            b + 52,
+            b + 60,
+        ]
     }
 }
 

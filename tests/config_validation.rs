@@ -158,6 +158,18 @@ fn other_fields_are_checked_too() {
         ("[api]\nmax_connections = 0\n", "api.max_connections"),
         ("[api]\nmax_queued_plans = 0\n", "api.max_queued_plans"),
         ("[api]\nmax_queued_plans = 1001\n", "api.max_queued_plans"),
+        (
+            "[bridge]\nstation_mocap = \"127.0.0.1:14600\"\n",
+            "bridge.station_mocap",
+        ),
+        (
+            "[bridge]\nstation_mocap = \"127.0.0.1:14541\"\n",
+            "bridge.station_mocap",
+        ),
+        (
+            "[[network.vehicles]]\nsystem_id = 1\nlisten = \"127.0.0.1:14540\"\nremote = \"127.0.0.1:14580\"\nvision_remote = \"127.0.0.1:14600\"\n[[network.vehicles]]\nsystem_id = 2\nlisten = \"127.0.0.1:14541\"\nremote = \"127.0.0.1:14581\"\n[[network.vehicles]]\nsystem_id = 3\nlisten = \"127.0.0.1:14542\"\nremote = \"127.0.0.1:14582\"\n",
+            "network.vehicles[0].vision_remote",
+        ),
     ];
     for (toml, field) in cases {
         let e = rejected(toml);

@@ -3,8 +3,13 @@
 //! Vehicle i binds `network.vehicles[i].remote` (PX4 SITL: 127.0.0.1:14580+i) and sends only
 //! to the ground station's `network.vehicles[i].listen` (14540+i), plus the optional GCS
 //! address (e.g. QGroundControl on 14550): explicit addressing, never "whoever sent last".
-//! Datagrams arriving on vehicle i's socket from anyone are vehicle i's input. The motion-capture
-//! source has its own socket and sends to `mocap.listen` (14600).
+//! Datagrams arriving on vehicle i's socket from anyone are vehicle i's input. A vehicle with a
+//! `network.vehicles[i].vision_remote` also binds that address: its second MAVLink instance, for
+//! the vision bridge (PX4: `mavlink start -u 14590 -m minimal`), whose datagrams are vehicle i's
+//! input too; like PX4's, it answers on its own instance and never moves the ground station's
+//! link (this one sends nothing: a minimal instance's heartbeat is all PX4 would stream there, and
+//! the bridge does not listen). The motion-capture source has its own socket and sends to
+//! `mocap.listen` (14600).
 //!
 //! The loop ticks every millisecond: it drains the sockets (non-blocking), advances the
 //! simulation to the elapsed wall time, sends what came out, prints a status line once per
@@ -24,6 +29,8 @@ use std::time::{Duration, Instant};
 pub struct Endpoints {
     /// Per vehicle: the address it binds and the ground-station address it sends to.
     pub vehicles: Vec<(SocketAddr, SocketAddr)>,
+    /// Per vehicle: the address of its MAVLink instance for the vision bridge, if it has one.
+    pub vision_inputs: Vec<Option<SocketAddr>>,
     /// Also send every vehicle's output here (a stock GCS), if set.
     pub gcs: Option<SocketAddr>,
     /// The motion-capture source binds this.
@@ -48,8 +55,12 @@ impl Endpoints {
                 }
             })
             .collect();
+        let vision_inputs = (0..n)
+            .map(|i| lab.network.vehicles.get(i).and_then(|v| v.vision_remote))
+            .collect();
         Endpoints {
             vehicles,
+            vision_inputs,
             gcs: cfg.link.gcs_address,
             mocap_bind: cfg.mocap.bind,
             mocap_to: lab.mocap.listen,
@@ -144,6 +155,13 @@ pub fn run_realtime(
         .enumerate()
         .map(|(i, (b, _))| bind(format!("vehicle {i} (system id {})", sim.system_id(i)), *b))
         .collect::<Result<Vec<_>, _>>()?;
+    let vision_inputs = endpoints
+        .vision_inputs
+        .iter()
+        .enumerate()
+        .filter_map(|(i, a)| a.map(|a| (i, a)))
+        .map(|(i, a)| Ok((i, bind(format!("vehicle {i}'s vision instance"), a)?)))
+        .collect::<Result<Vec<_>, RunError>>()?;
     let mocap = bind("the motion-capture source".into(), endpoints.mocap_bind)?;
     let mut report = RunReport::default();
     let mut buf = vec![0u8; 65_536];
@@ -156,7 +174,11 @@ pub fn run_realtime(
         if stop.load(Ordering::Relaxed) || options.duration_s.is_some_and(|d| elapsed >= d) {
             break;
         }
-        for (i, s) in sockets.iter().enumerate() {
+        let inputs = sockets
+            .iter()
+            .enumerate()
+            .chain(vision_inputs.iter().map(|(i, s)| (*i, s)));
+        for (i, s) in inputs {
             loop {
                 match s.recv_from(&mut buf) {
                     Ok((len, _from)) => {

@@ -194,7 +194,8 @@ fn serve(
 }
 
 /// Binds one UDP socket per vehicle (`network.vehicles[i].listen`, sending to `.remote`) and
-/// the motion-capture socket, and starts the gateway thread on the wall clock.
+/// the motion-capture socket (`mocap.listen`, or `bridge.station_mocap` with the bridge on), and
+/// starts the gateway thread on the wall clock.
 pub fn start_udp(config: Arc<Config>) -> Result<(GatewayHandle, JoinHandle<()>), StationError> {
     let mut vehicles: Vec<Box<dyn Transport>> = Vec::new();
     for v in &config.network.vehicles {
@@ -202,8 +203,9 @@ pub fn start_udp(config: Arc<Config>) -> Result<(GatewayHandle, JoinHandle<()>),
     }
     // Motion capture comes from one source whose address we do not pick: accept any sender on
     // the mocap port, but only frames from the motion-capture system id (checked per frame).
+    // With the vision bridge on, the bridge relays it here.
     let mocap = Box::new(crate::link::transport::UdpListener::bind(
-        config.mocap.listen,
+        config.station_mocap_address(),
     )?);
     let station = GroundStation::new(config.clone(), vehicles, mocap)?;
     Ok(spawn(station, config, Arc::new(WallClock::new())))

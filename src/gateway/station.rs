@@ -37,7 +37,7 @@ use crate::gateway::team::{self, TeamCommand, TeamError, TerminationStatus};
 use crate::gateway::track::{
     CommandedSetpoint, MissionFiles, RateMeter, TrackRecord, TrackWriter, VehicleSetpoint,
 };
-use crate::gateway::vision::{Outgoing, VisionEvent, VisionForwarder};
+use crate::gateway::vision::{Outgoing, VisionEvent, VisionForwarder, VisionRole};
 use crate::link::codec::{
     Decoder, Encoder, Frame, SigningKeyFileError, link_codec, signing_options,
 };
@@ -491,7 +491,15 @@ impl GroundStation {
         };
         let system_ids: Vec<u8> = net.vehicles.iter().map(|v| v.system_id).collect();
         Ok(GroundStation {
-            vision: VisionForwarder::new(&config.vision, &config.mocap, &system_ids),
+            // With the vision bridge on, it sends the ODOMETRY; the origin stays here, where the
+            // vehicles' answers arrive.
+            vision: VisionForwarder::new(&config.vision, &config.mocap, &system_ids).with_role(
+                if config.bridge.enabled {
+                    VisionRole::OriginOnly
+                } else {
+                    VisionRole::Station
+                },
+            ),
             vision_out: Vec::new(),
             vision_events: Vec::new(),
             link_states: Vec::with_capacity(want),

@@ -236,9 +236,33 @@ struct VehicleVision {
     last_forwarded_us: Option<u64>,
 }
 
+/// Which part of the vision feed a forwarder sends (`bridge.enabled` splits it in two).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VisionRole {
+    /// ODOMETRY and the EKF origin: the ground station forwarding vision itself.
+    Station,
+    /// The EKF origin only: the ground station while the vision bridge sends ODOMETRY (the
+    /// origin needs the vehicle's answer, which only the station's link hears).
+    OriginOnly,
+    /// ODOMETRY only: the vision bridge, which hears none of the vehicles and so treats each as
+    /// connected from the start (a vehicle that is not there drops the frames).
+    Bridge,
+}
+
+impl VisionRole {
+    fn sends_odometry(self) -> bool {
+        matches!(self, VisionRole::Station | VisionRole::Bridge)
+    }
+
+    fn sends_origin(self) -> bool {
+        matches!(self, VisionRole::Station | VisionRole::OriginOnly)
+    }
+}
+
 /// Motion capture to the vehicles. See the module documentation.
 #[derive(Debug, Clone)]
 pub struct VisionForwarder {
+    role: VisionRole,
     config: VisionConfig,
     stale_after_s: f64,
     vehicles: Vec<VehicleVision>,
@@ -267,6 +291,7 @@ impl VisionForwarder {
         let a = (vision.attitude_std_rad * vision.attitude_std_rad) as f32;
         let v = (vision.velocity_std_m_s * vision.velocity_std_m_s) as f32;
         VisionForwarder {
+            role: VisionRole::Station,
             config: vision.clone(),
             stale_after_s: mocap.timeout_s,
             vehicles: system_ids
@@ -285,6 +310,17 @@ impl VisionForwarder {
         }
     }
 
+    /// The same forwarder sending only its part of the feed (see [`VisionRole`]).
+    pub fn with_role(mut self, role: VisionRole) -> VisionForwarder {
+        self.role = role;
+        self
+    }
+
+    /// What this forwarder sends.
+    pub fn role(&self) -> VisionRole {
+        self.role
+    }
+
     /// What was done for vehicle `i`.
     pub fn status(&self, i: usize) -> Option<&VisionStatus> {
         self.vehicles.get(i).map(|v| &v.status)
@@ -297,8 +333,12 @@ impl VisionForwarder {
 
     /// The earliest time (s) [`VisionForwarder::poll`] has something to send.
     pub fn next_deadline(&self) -> f64 {
-        let mut t = self.next_send_s;
-        for v in &self.vehicles {
+        let mut t = if self.role.sends_odometry() {
+            self.next_send_s
+        } else {
+            f64::INFINITY
+        };
+        for v in self.vehicles.iter().filter(|_| self.role.sends_origin()) {
             if let OriginState::Sending { last_sent_s, .. } = v.status.origin
                 && v.link == LinkState::Connected
             {
@@ -375,11 +415,13 @@ impl VisionForwarder {
             if let Some(e) = self.update_link(i, link) {
                 events.push((i, e));
             }
-            if let Some(e) = self.origin_step(i, now_s, out) {
+            if self.role.sends_origin()
+                && let Some(e) = self.origin_step(i, now_s, out)
+            {
                 events.push((i, e));
             }
         }
-        if now_s < self.next_send_s {
+        if !self.role.sends_odometry() || now_s < self.next_send_s {
             return;
         }
         let period = 1.0 / self.config.rate_hz;
@@ -405,10 +447,12 @@ impl VisionForwarder {
             return None;
         }
         v.status.connections += 1;
-        v.status.origin = OriginState::Sending {
-            sends: 0,
-            last_sent_s: None,
-        };
+        if self.role.sends_origin() {
+            v.status.origin = OriginState::Sending {
+                sends: 0,
+                last_sent_s: None,
+            };
+        }
         if v.status.forwarding == Forwarding::NotConnected {
             v.status.forwarding = Forwarding::NoSample;
         }
@@ -618,6 +662,40 @@ mod tests {
     }
 
     use LinkState::{Connected, Lost, Waiting};
+
+    #[test]
+    fn each_role_sends_only_its_part_of_the_feed() {
+        let kinds = |role: VisionRole| {
+            let mut rig = Rig::new();
+            rig.fwd = rig.fwd.clone().with_role(role);
+            let mut odometry = 0;
+            let mut origins = 0;
+            for k in 0..200 {
+                let t = k as f64 * 0.01;
+                rig.capture(0, Vec3::new(0.1, 0.2, 1.0), t);
+                rig.poll(t, [Connected, Waiting, Waiting]);
+                for o in rig.sent() {
+                    match o.message {
+                        MavMessage::ODOMETRY(_) => odometry += 1,
+                        MavMessage::SET_GPS_GLOBAL_ORIGIN(_) => origins += 1,
+                        m => panic!("{role:?} sent {m:?}"),
+                    }
+                }
+            }
+            let deadline = rig.fwd.next_deadline();
+            (odometry, origins, deadline)
+        };
+        let (odometry, origins, _) = kinds(VisionRole::Station);
+        assert!(odometry >= 55 && origins >= 2, "{odometry} {origins}");
+        let (odometry, origins, deadline) = kinds(VisionRole::OriginOnly);
+        assert_eq!(odometry, 0);
+        assert!(origins >= 2);
+        assert!(deadline.is_finite(), "the origin's resend is its deadline");
+        let (odometry, origins, deadline) = kinds(VisionRole::Bridge);
+        assert!(odometry >= 55, "{odometry}");
+        assert_eq!(origins, 0);
+        assert!(deadline > 1.9, "no origin resend due: {deadline}");
+    }
 
     #[test]
     fn nothing_before_connection_then_odometry_at_the_rate_in_ned_frd_vision() {

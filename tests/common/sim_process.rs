@@ -37,15 +37,18 @@ pub fn firmware_sim_binary() -> PathBuf {
 }
 
 /// The default lab on its own loopback ports (`base` + 0..2 for the ground station's vehicle
-/// links, `base` + 40..42 for the vehicles, `base` + 60 for motion capture), so that tests and
-/// a running demo do not collide.
+/// links, `base` + 40..42 for the vehicles, `base` + 50..52 for their vision-bridge instances,
+/// `base` + 60 for motion capture, `base` + 61 for the bridge's relay to the station), so that
+/// tests and a running demo do not collide.
 pub fn lab_on_ports(base: u16) -> Config {
     let mut c = Config::default();
     for (i, v) in c.network.vehicles.iter_mut().enumerate() {
         v.listen = ([127, 0, 0, 1], base + i as u16).into();
         v.remote = ([127, 0, 0, 1], base + 40 + i as u16).into();
+        v.vision_remote = Some(([127, 0, 0, 1], base + 50 + i as u16).into());
     }
     c.mocap.listen = ([127, 0, 0, 1], base + 60).into();
+    c.bridge.station_mocap = ([127, 0, 0, 1], base + 61).into();
     c
 }
 

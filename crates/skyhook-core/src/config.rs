@@ -84,6 +84,8 @@ pub struct Config {
     pub mocap: MocapConfig,
     /// Motion capture forwarded to the vehicles as external vision, and the lab's EKF origin.
     pub vision: VisionConfig,
+    /// The vision bridge: external vision from a process of its own (`skyhook bridge`).
+    pub bridge: BridgeConfig,
     /// The control loop (paper Sects. 4, 5.2, 6.1).
     pub control: ControlConfig,
     /// The sampling-based planner (paper Sect. 5.1).
@@ -255,6 +257,19 @@ pub struct VehicleLinkConfig {
     pub listen: SocketAddr,
     /// The vehicle's address the ground station sends to (PX4 SITL: 14580+i).
     pub remote: SocketAddr,
+    /// The vehicle's MAVLink port for the vision bridge (`bridge.enabled`), which sends it its
+    /// external vision from a process of its own: on PX4 a second MAVLink instance (e.g.
+    /// `mavlink start -u 14590 -m minimal`), so that the bridge's frames never become the
+    /// address PX4 answers the ground station's link on. Omitted: `remote`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vision_remote: Option<SocketAddr>,
+}
+
+impl VehicleLinkConfig {
+    /// Where the vision bridge sends this vehicle's external vision.
+    pub fn vision_address(&self) -> SocketAddr {
+        self.vision_remote.unwrap_or(self.remote)
+    }
 }
 
 fn default_autopilot_component() -> u8 {
@@ -311,6 +326,7 @@ impl Default for NetworkConfig {
                     component_id: 1,
                     listen: SocketAddr::from(([127, 0, 0, 1], 14540 + i)),
                     remote: SocketAddr::from(([127, 0, 0, 1], 14580 + i)),
+                    vision_remote: Some(SocketAddr::from(([127, 0, 0, 1], 14590 + i))),
                 })
                 .collect(),
         }
@@ -387,6 +403,45 @@ impl Default for VisionConfig {
             origin_alt_m: 22.0,
             origin_resend_s: 1.0,
             origin_max_sends: 10,
+        }
+    }
+}
+
+/// The vision bridge (`skyhook bridge`): the vehicles' external vision sent by a process of its
+/// own, so that a ground station that stops (or dies) in flight does not blind them: each vehicle
+/// keeps fusing motion capture and its offboard-loss failsafe holds position on it. The bridge
+/// receives motion capture on `mocap.listen`, relays every datagram to `station_mocap` (the
+/// ground station's motion-capture input while the bridge is on) and sends each vehicle its
+/// own pose as ODOMETRY at `vision.rate_hz` to its `network.vehicles[i].vision_remote`. The
+/// ground station then sends only the EKF origin (it hears the vehicles' answers); `skyhook
+/// serve` starts the bridge, or re-attaches to the one already running.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct BridgeConfig {
+    /// Run the bridge (`false`: the ground station forwards vision on each vehicle's link).
+    pub enabled: bool,
+    /// Where the bridge relays motion capture: the ground station binds it instead of
+    /// `mocap.listen` while the bridge is on.
+    pub station_mocap: SocketAddr,
+}
+
+impl Default for BridgeConfig {
+    fn default() -> Self {
+        BridgeConfig {
+            enabled: false,
+            station_mocap: SocketAddr::from(([127, 0, 0, 1], 14601)),
+        }
+    }
+}
+
+impl Config {
+    /// Where the ground station receives motion capture: from the bridge while it is on,
+    /// else from the motion-capture system itself.
+    pub fn station_mocap_address(&self) -> SocketAddr {
+        if self.bridge.enabled {
+            self.bridge.station_mocap
+        } else {
+            self.mocap.listen
         }
     }
 }
@@ -837,6 +892,7 @@ impl Config {
         self.check_vehicle_links()?;
         self.check_mocap()?;
         self.check_vision()?;
+        self.check_bridge()?;
         self.check_control()?;
         self.check_planner()?;
         self.check_failsafe()?;
@@ -1098,6 +1154,35 @@ impl Config {
             links.iter().all(|v| v.listen != c.mocap.listen),
             "equals a vehicle link's listen address"
         )
+    }
+
+    /// The vision bridge's addresses: the relay is neither the motion-capture port nor a vehicle
+    /// link's, and no vehicle's vision port is a ground-station address.
+    fn check_bridge(&self) -> Result<(), ConfigError> {
+        let c = self;
+        let links = &c.network.vehicles;
+        check!(
+            c.bridge.station_mocap,
+            c.bridge.station_mocap != c.mocap.listen,
+            "equals {}: the bridge would relay motion capture to itself",
+            field_path!(c.mocap.listen)
+        )?;
+        check!(
+            c.bridge.station_mocap,
+            links.iter().all(|v| v.listen != c.bridge.station_mocap),
+            "equals a vehicle link's listen address"
+        )?;
+        for i in 0..links.len() {
+            let to = links[i].vision_address();
+            check!(
+                c.network.vehicles[i].vision_remote,
+                to != c.mocap.listen
+                    && to != c.bridge.station_mocap
+                    && links.iter().all(|v| v.listen != to),
+                "{to} is a ground-station or motion-capture address"
+            )?;
+        }
+        Ok(())
     }
 
     /// Motion capture to the vehicles: a rate PX4 fuses, covariances, an origin on the Earth.
