@@ -272,6 +272,19 @@ mod tests {
     }
 
     #[test]
+    fn a_gap_of_exactly_max_gap_s_is_still_differenced() {
+        // 500 ms in microseconds is exactly 0.5 s as the estimator computes it.
+        assert_eq!(500_000u64 as f64 * 1e-6, 0.5);
+        let mut est = VelocityEstimator::new(0.0, 0.5).unwrap();
+        est.push(0, &pose_at(0.0));
+        assert_eq!(est.push(500_000, &pose_at(0.5)), SampleOutcome::Accepted);
+        let v = est.twist().unwrap().velocity_m_s;
+        assert!((v - Vec3::new(0.2, -0.1, 0.05)).norm() < 1e-9, "{v:?}");
+        // One microsecond more is a gap.
+        assert_eq!(est.push(1_000_001, &pose_at(1.000001)), SampleOutcome::GapReset);
+    }
+
+    #[test]
     fn the_filter_smooths_noise() {
         // Alternating +-1 mm noise on a still payload at 100 Hz: raw differences are 0.2 m/s.
         let mut raw = VelocityEstimator::new(0.0, 0.25).unwrap();
