@@ -334,3 +334,40 @@ async fn without_the_bridge_the_stations_death_takes_the_vehicles_vision_with_it
     );
     f.sim.stop();
 }
+
+/// A clean stop (SIGTERM) with nothing armed stops the bridge too: its lock released, its ports
+/// free. (With a vehicle armed it would keep running: the flight above.)
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_clean_stop_with_nothing_armed_stops_the_bridge() {
+    // The ports of the control flight's slot: one at a time.
+    let _one = ONE_AT_A_TIME.lock().await;
+    let base = 20_000 + ((std::process::id() % 75) as u16 * 2 + 1) * 64;
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let _guard = BridgeGuard(data.clone());
+    let mut lab = lab_on_ports(base);
+    lab.bridge.enabled = true;
+    lab.api.token = Some(TOKEN.into());
+    lab.api.bind = ([127, 0, 0, 1], 0).into();
+    lab.api.data_dir = data.display().to_string();
+    let config = write_config(&lab, "bridge-stop");
+    let mut serve = Serve::start(&config);
+    let Probe::Running { pid: Some(_) } = probe(&data).unwrap() else {
+        panic!("no bridge running beside serve");
+    };
+    // SAFETY: kill(2) with a process id and a signal number.
+    unsafe {
+        libc::kill(serve.child.id() as libc::pid_t, libc::SIGTERM);
+    }
+    let status = serve.child.wait().unwrap();
+    assert!(status.success(), "{status}: {:#?}", serve.stderr());
+    assert_eq!(
+        probe(&data).unwrap(),
+        Probe::NotRunning,
+        "{:#?}",
+        serve.stderr()
+    );
+    std::net::UdpSocket::bind(lab.mocap.listen).expect("mocap.listen is free again");
+    let log = std::fs::read_to_string(data.join("bridge.log")).unwrap();
+    assert!(log.contains("stopped"), "{log}");
+}

@@ -281,7 +281,10 @@ mod tests {
         let v = est.twist().unwrap().velocity_m_s;
         assert!((v - Vec3::new(0.2, -0.1, 0.05)).norm() < 1e-9, "{v:?}");
         // One microsecond more is a gap.
-        assert_eq!(est.push(1_000_001, &pose_at(1.000001)), SampleOutcome::GapReset);
+        assert_eq!(
+            est.push(1_000_001, &pose_at(1.000001)),
+            SampleOutcome::GapReset
+        );
     }
 
     #[test]
