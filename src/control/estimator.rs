@@ -274,7 +274,8 @@ mod tests {
     #[test]
     fn a_gap_of_exactly_max_gap_s_is_still_differenced() {
         // 500 ms in microseconds is exactly 0.5 s as the estimator computes it.
-        assert_eq!(500_000u64 as f64 * 1e-6, 0.5);
+        let gap_us: u64 = 500_000;
+        assert_eq!(gap_us as f64 * 1e-6, 0.5);
         let mut est = VelocityEstimator::new(0.0, 0.5).unwrap();
         est.push(0, &pose_at(0.0));
         assert_eq!(est.push(500_000, &pose_at(0.5)), SampleOutcome::Accepted);
