@@ -289,6 +289,19 @@ mod tests {
     }
 
     #[test]
+    fn reset_forgets_every_sample() {
+        let mut est = VelocityEstimator::new(0.05, 0.25).unwrap();
+        est.push(0, &pose_at(0.0));
+        est.push(10_000, &pose_at(0.01));
+        assert!(est.twist().is_some());
+        est.reset();
+        assert!(est.twist().is_none());
+        assert!(est.last_sample().is_none());
+        // An earlier time is no longer out of order: the next sample starts afresh.
+        assert_eq!(est.push(5_000, &pose_at(0.005)), SampleOutcome::First);
+    }
+
+    #[test]
     fn the_filter_smooths_noise() {
         // Alternating +-1 mm noise on a still payload at 100 Hz: raw differences are 0.2 m/s.
         let mut raw = VelocityEstimator::new(0.0, 0.25).unwrap();
