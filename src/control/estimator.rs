@@ -272,6 +272,36 @@ mod tests {
     }
 
     #[test]
+    fn a_gap_of_exactly_max_gap_s_is_still_differenced() {
+        // 500 ms in microseconds is exactly 0.5 s as the estimator computes it.
+        let gap_us: u64 = 500_000;
+        assert_eq!(gap_us as f64 * 1e-6, 0.5);
+        let mut est = VelocityEstimator::new(0.0, 0.5).unwrap();
+        est.push(0, &pose_at(0.0));
+        assert_eq!(est.push(500_000, &pose_at(0.5)), SampleOutcome::Accepted);
+        let v = est.twist().unwrap().velocity_m_s;
+        assert!((v - Vec3::new(0.2, -0.1, 0.05)).norm() < 1e-9, "{v:?}");
+        // One microsecond more is a gap.
+        assert_eq!(
+            est.push(1_000_001, &pose_at(1.000001)),
+            SampleOutcome::GapReset
+        );
+    }
+
+    #[test]
+    fn reset_forgets_every_sample() {
+        let mut est = VelocityEstimator::new(0.05, 0.25).unwrap();
+        est.push(0, &pose_at(0.0));
+        est.push(10_000, &pose_at(0.01));
+        assert!(est.twist().is_some());
+        est.reset();
+        assert!(est.twist().is_none());
+        assert!(est.last_sample().is_none());
+        // An earlier time is no longer out of order: the next sample starts afresh.
+        assert_eq!(est.push(5_000, &pose_at(0.005)), SampleOutcome::First);
+    }
+
+    #[test]
     fn the_filter_smooths_noise() {
         // Alternating +-1 mm noise on a still payload at 100 Hz: raw differences are 0.2 m/s.
         let mut raw = VelocityEstimator::new(0.0, 0.25).unwrap();
