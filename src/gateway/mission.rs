@@ -172,7 +172,8 @@ pub struct MissionStatus {
     /// Metrics so far.
     pub metrics: MissionMetrics,
     /// Why the team holds (`failsafe`, `aborted`), why preflight failed (`failed`) or why the
-    /// mission stopped (`interrupted`); `null` otherwise. Serialized with its sentence as `text`.
+    /// mission stopped (`interrupted`); `recovery` throughout a recovery mission (a team found
+    /// airborne and landed, also once `completed`); `null` otherwise. Serialized with its sentence as `text`.
     #[serde(serialize_with = "outcome::option_with_text")]
     #[schemars(with = "Option<outcome::Texted<HoldReason>>")]
     pub hold_reason: Option<HoldReason>,

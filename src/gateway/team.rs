@@ -19,7 +19,8 @@ use std::fmt;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum TeamCommand {
-    /// Set the payload down where the team is, then land and disarm.
+    /// Set the payload down where the team is, then land and disarm. With no mission, a
+    /// recovery of the team found airborne ([`crate::gateway::station::GroundStation::recover`]).
     Land,
     /// Go back to what the hold interrupted (takeoff, lift, climb, following, descent or
     /// landing: [`crate::gateway::flight::Resume`]), from where the team is.
