@@ -305,6 +305,74 @@ async fn the_station_dies_following_the_team_holds_on_the_bridges_vision_and_is_
         stderr.contains("re-attached to the running vision bridge"),
         "{stderr}"
     );
+
+    // The operator lands the team through the API with no mission: a recovery mission adopts
+    // the team as measured, brings it back to OFFBOARD and lands it.
+    let landed = call(addr, Method::POST, "/api/v1/team/land", None).await;
+    assert_eq!(landed["command"], "land", "{landed}");
+    let recovery = landed["mission"].as_str().unwrap().to_string();
+    assert_ne!(recovery, f.mission);
+    let path = format!("/api/v1/missions/{recovery}");
+    let done = poll(
+        addr,
+        &path,
+        Duration::from_secs(120),
+        "the recovery ends",
+        |m| m["final"] == true,
+    )
+    .await;
+    let status = &done["status"];
+    assert_eq!(status["phase"], "completed", "{done}");
+    let phases: Vec<&str> = status["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["event"]["kind"] == "phase_changed")
+        .map(|e| e["event"]["to"].as_str().unwrap())
+        .collect();
+    let order = [
+        "descend",
+        "set_down",
+        "release",
+        "landing",
+        "disarm",
+        "completed",
+    ];
+    let mut at = 0;
+    for p in &phases {
+        if order.get(at) == Some(p) {
+            at += 1;
+        }
+    }
+    assert_eq!(at, order.len(), "phases {phases:?}");
+    let times: Vec<String> = status["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|e| e["event"]["kind"] == "phase_changed")
+        .map(|e| {
+            format!(
+                "{} {:.1}",
+                e["event"]["to"],
+                e["t_s"].as_f64().unwrap_or(f64::NAN)
+            )
+        })
+        .collect();
+    eprintln!("recovery: {}", times.join(", "));
+    let vehicles = call(addr, Method::GET, "/api/v1/vehicles", None).await;
+    for v in vehicles["items"].as_array().unwrap() {
+        assert_eq!(v["armed"], false, "{v}");
+        assert_eq!(v["landed_state"], "on_ground", "{v}");
+    }
+    // The first mission stays interrupted; the recovery is listed beside it.
+    let first = call(
+        addr,
+        Method::GET,
+        &format!("/api/v1/missions/{}", f.mission),
+        None,
+    )
+    .await;
+    assert_eq!(first["status"]["phase"], "interrupted", "{first}");
     f.sim.stop();
 }
 
