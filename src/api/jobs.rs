@@ -156,11 +156,22 @@ impl Jobs {
 
     /// The record of job `id` in the final `state` (its event applied to the record in memory,
     /// so `GET` answers it at once); `None` if the job is not live or its state refuses it.
-    fn conclude(&self, id: &str, event: impl FnOnce(&mut JobState) -> bool) -> Option<JobRecord> {
+    fn conclude(
+        &self,
+        id: &str,
+        unix_ms: u64,
+        event: impl FnOnce(&mut JobState) -> bool,
+    ) -> Option<JobRecord> {
         let mut board = self.board();
         let live = board.live.get_mut(id)?;
         live.cancel.store(true, Ordering::Relaxed);
-        event(&mut live.record.state).then(|| live.record.clone())
+        if !event(&mut live.record.state) {
+            return None;
+        }
+        // The time the store will record: a client reading the final state from memory
+        // before it is stored reads what the store will answer after.
+        live.record.updated_at = crate::store::rfc3339(unix_ms);
+        Some(live.record.clone())
     }
 
     /// Forgets job `id` (recorded final in the store).
@@ -225,20 +236,27 @@ impl AppState {
     /// Cancels job `id` if it is queued or running (recorded `cancelled` at once; a running
     /// step stops at its next sample batch). `None` if it is not live (finished or unknown).
     pub async fn cancel_plan(&self, id: &str) -> Result<Option<JobRecord>, ApiError> {
-        match self.inner.jobs.conclude(id, |s| s.cancel().is_ok()) {
+        let now = self.now_unix_ms();
+        match self.inner.jobs.conclude(id, now, |s| s.cancel().is_ok()) {
             Some(record) => {
-                self.record_final(&record, None).await?;
+                self.record_final(&record, None, now).await?;
                 Ok(Some(record))
             }
             None => Ok(None),
         }
     }
 
-    /// Records the final `record` (with its `plan` when done), then forgets it.
-    async fn record_final(&self, record: &JobRecord, plan: Option<Plan>) -> Result<(), ApiError> {
+    /// Records the final `record` (with its `plan` when done) as of `unix_ms`, the time
+    /// [`Jobs::conclude`] gave it, then forgets it.
+    async fn record_final(
+        &self,
+        record: &JobRecord,
+        plan: Option<Plan>,
+        unix_ms: u64,
+    ) -> Result<(), ApiError> {
         let stored = self
             .store()
-            .update_job(&record.id, record.state.clone(), plan, self.now_unix_ms())
+            .update_job(&record.id, record.state.clone(), plan, unix_ms)
             .await;
         self.inner.jobs.remove(&record.id);
         stored?;
@@ -276,6 +294,7 @@ impl AppState {
             if *stop.borrow() {
                 return;
             }
+            let now = self.now_unix_ms();
             let finished = match result {
                 Ok(Step::Screened { progress }) => {
                     if jobs.resume(turn, progress) {
@@ -284,17 +303,17 @@ impl AppState {
                     None
                 }
                 Ok(Step::Done(plan)) => jobs
-                    .conclude(&turn.id, |s| s.finish().is_ok())
+                    .conclude(&turn.id, now, |s| s.finish().is_ok())
                     .map(|r| (r, Some(*plan))),
                 Err(PlanError::Cancelled { .. }) => jobs
-                    .conclude(&turn.id, |s| s.cancel().is_ok())
+                    .conclude(&turn.id, now, |s| s.cancel().is_ok())
                     .map(|r| (r, None)),
                 Err(e) => jobs
-                    .conclude(&turn.id, |s| s.fail(JobError::of_plan(&e)).is_ok())
+                    .conclude(&turn.id, now, |s| s.fail(JobError::of_plan(&e)).is_ok())
                     .map(|r| (r, None)),
             };
             if let Some((record, plan)) = finished
-                && let Err(e) = self.record_final(&record, plan).await
+                && let Err(e) = self.record_final(&record, plan, now).await
             {
                 tracing::error!(job = %record.id, error = %e, "cannot record a finished plan");
             }
@@ -321,12 +340,12 @@ impl AppState {
             Ok((run, result)) => Some((Turn { id, run, cancel }, result)),
             Err(e) => {
                 let error = ApiError::internal(format!("planning step panicked: {e}"));
-                let failed = self
-                    .inner
-                    .jobs
-                    .conclude(&id, |s| s.fail(JobError::internal(error.message())).is_ok());
+                let now = self.now_unix_ms();
+                let failed = self.inner.jobs.conclude(&id, now, |s| {
+                    s.fail(JobError::internal(error.message())).is_ok()
+                });
                 if let Some(record) = failed
-                    && let Err(e) = self.record_final(&record, None).await
+                    && let Err(e) = self.record_final(&record, None, now).await
                 {
                     tracing::error!(job = %id, error = %e, "cannot record a failed plan");
                 }
