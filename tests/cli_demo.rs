@@ -8,7 +8,6 @@ mod sim_process;
 
 use serde_json::Value;
 use sim_process::{firmware_sim_binary, lab_on_ports, write_config};
-use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
@@ -136,15 +135,7 @@ impl RunningDemo {
             .stderr(Stdio::piped())
             .spawn()
             .expect("skyhook runs");
-        let stderr = child.stderr.take().unwrap();
-        let (tx, lines) = mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                if tx.send(line).is_err() {
-                    break;
-                }
-            }
-        });
+        let lines = sim_process::stderr_lines(&mut child);
         RunningDemo {
             child,
             lines,

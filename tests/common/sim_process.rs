@@ -76,3 +76,18 @@ pub fn start_sim_process(config_path: &std::path::Path, robots: &[Vec3]) -> Simu
     )
     .expect("firmware-sim starts")
 }
+
+/// The lines `child` writes on its piped stderr, as they come (read on a thread of their own).
+pub fn stderr_lines(child: &mut std::process::Child) -> std::sync::mpsc::Receiver<String> {
+    use std::io::{BufRead, BufReader};
+    let stderr = child.stderr.take().expect("stderr is piped");
+    let (tx, lines) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    lines
+}
