@@ -332,6 +332,75 @@ mod tests {
     use crate::mechanics::{Payload, Pose};
 
     #[test]
+    fn a_negative_or_infinite_gain_is_refused_naming_it() {
+        let good = PidGains {
+            kp_n_m: 1.0,
+            ki_n_m_s: 0.5,
+            kd_n_s_m: 0.5,
+            integral_limit_n: 1.0,
+        };
+        assert!(PositionPid::new(good).is_ok());
+        for (bad, field) in [
+            (
+                PidGains {
+                    kp_n_m: -1.0,
+                    ..good
+                },
+                "pid_kp",
+            ),
+            (
+                PidGains {
+                    ki_n_m_s: f64::INFINITY,
+                    ..good
+                },
+                "pid_ki",
+            ),
+            (
+                PidGains {
+                    kd_n_s_m: f64::NAN,
+                    ..good
+                },
+                "pid_kd",
+            ),
+        ] {
+            let err = PositionPid::new(bad).unwrap_err();
+            assert!(err.to_string().contains(field), "{err}");
+        }
+    }
+
+    #[test]
+    fn reset_clears_the_integral() {
+        let gains = PidGains {
+            kp_n_m: 0.0,
+            ki_n_m_s: 1.0,
+            kd_n_s_m: 0.0,
+            integral_limit_n: 10.0,
+        };
+        let mut pid = PositionPid::new(gains).unwrap();
+        let e = Vec3::new(0.5, 0.0, 0.0);
+        let f = pid.update(&e, &Vec3::zeros(), 1.0, false).unwrap();
+        assert!((f.x - 0.5).abs() < 1e-12, "{f:?}");
+        pid.reset();
+        let f = pid
+            .update(&Vec3::zeros(), &Vec3::zeros(), 1.0, false)
+            .unwrap();
+        assert_eq!(f, Vec3::zeros());
+    }
+
+    #[test]
+    fn slack_cables_and_a_robot_on_its_attachment_point_pull_nothing() {
+        let p = [Vec3::zeros(), Vec3::x(), Vec3::y()];
+        let q = [Vec3::z(), Vec3::x(), Vec3::y() + Vec3::z()];
+        let f = cable_forces_on_robots_n(&p, &q, &[2.0, 2.0, -1.0]);
+        // Robot 0: pulled down along its cable by its tension.
+        assert!((f[0] - Vec3::new(0.0, 0.0, -2.0)).norm() < 1e-12, "{f:?}");
+        // Robot 1 sits on its attachment point: no direction, no force (not NaN).
+        assert_eq!(f[1], Vec3::zeros());
+        // Robot 2: a cable that would have to push is slack.
+        assert_eq!(f[2], Vec3::zeros());
+    }
+
+    #[test]
     fn the_integral_is_bounded_and_frozen() {
         let gains = PidGains {
             kp_n_m: 2.0,
