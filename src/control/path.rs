@@ -535,6 +535,44 @@ mod tests {
     }
 
     #[test]
+    fn the_closest_point_stays_within_its_window() {
+        let f = PathFollower::new(vec![config(0.0), config(1.0), config(2.0)], 0.5).unwrap();
+        // The robots at x = 1.9 (s = 1.9), searched over [1.0, 1.5] only: the window's end.
+        let (s, d2) = f.closest(&config(1.9), 1.0, 1.5);
+        assert!((s - 1.5).abs() < 1e-12, "{s}");
+        assert!((d2 - 3.0 * 0.16).abs() < 1e-12, "{d2}");
+    }
+
+    #[test]
+    fn the_sweep_samples_forward_from_the_goal_in_at_most_max_sweep_steps() {
+        // A slow path (ds = 0.001 wp per step): the sweep's step is (stop - s0) / 32.
+        let mut f = PathFollower::new(vec![config(0.0), config(1.0), config(2.0)], 0.01).unwrap();
+        let mut seen = Vec::new();
+        let t = f
+            .update(&config(0.1), 0.1, |q| {
+                seen.push(q[0].x);
+                false
+            })
+            .unwrap();
+        let s0 = seen[0];
+        assert!((s0 - 0.101).abs() < 1e-9, "the goal first: {s0}");
+        assert!(
+            seen.iter().all(|&x| x >= s0 - 1e-12),
+            "never behind: {seen:?}"
+        );
+        let step = (1.0 - s0) / MAX_SWEEP_STEPS as f64;
+        assert!((seen[1] - s0 - step).abs() < 1e-9, "{seen:?}");
+        // The goal, up to 32 samples before the next waypoint, and the waypoint itself.
+        assert!(
+            (MAX_SWEEP_STEPS + 1..=MAX_SWEEP_STEPS + 2).contains(&seen.len()),
+            "{} samples",
+            seen.len()
+        );
+        assert_eq!(t.s_goal, 1.0);
+        assert!(t.swept && !t.goal_feasible);
+    }
+
+    #[test]
     fn bad_input_is_an_error() {
         assert_eq!(
             PathFollower::new(vec![], 1.0).unwrap_err(),
