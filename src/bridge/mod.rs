@@ -408,6 +408,7 @@ mod tests {
         assert_eq!(relayed, sent, "every datagram relayed unchanged, in order");
         let c = r.bridge.counters();
         assert_eq!((c.mocap_datagrams, c.relayed, c.mocap_samples), (4, 4, 3));
+        assert_eq!((c.odometry_sent, c.send_errors, c.relay_errors), (3, 0, 0));
         assert!(c.mocap_rejected >= 1);
         for (i, v) in r.vehicles.iter_mut().enumerate() {
             let frames = received(v);
