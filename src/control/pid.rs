@@ -390,9 +390,9 @@ mod tests {
     #[test]
     fn slack_cables_and_a_robot_on_its_attachment_point_pull_nothing() {
         let p = [Vec3::zeros(), Vec3::x(), Vec3::y()];
-        let q = [Vec3::z(), Vec3::x(), Vec3::y() + Vec3::z()];
+        let q = [Vec3::z() * 2.0, Vec3::x(), Vec3::y() + Vec3::z()];
         let f = cable_forces_on_robots_n(&p, &q, &[2.0, 2.0, -1.0]);
-        // Robot 0: pulled down along its cable by its tension.
+        // Robot 0, 2 m above its attachment point: pulled down along its cable by its tension.
         assert!((f[0] - Vec3::new(0.0, 0.0, -2.0)).norm() < 1e-12, "{f:?}");
         // Robot 1 sits on its attachment point: no direction, no force (not NaN).
         assert_eq!(f[1], Vec3::zeros());
