@@ -196,8 +196,19 @@ pub fn ensure(
         data_dir: data_dir.to_path_buf(),
         child: None,
     };
-    if let Some(pid) = wait_for_pid(data_dir, None, Duration::ZERO)? {
-        return Ok((attached(pid), Attach::Attached));
+    match probe(data_dir)? {
+        Probe::Running { pid: Some(pid) } => return Ok((attached(pid), Attach::Attached)),
+        // Locked but its pid not written yet: a bridge that is starting, not one to start.
+        Probe::Running { pid: None } => {
+            return match wait_for_pid(data_dir, None, timeout)? {
+                Some(pid) => Ok((attached(pid), Attach::Attached)),
+                None => Err(ProcessError::Timeout {
+                    what: "write its process id",
+                    timeout_s: timeout.as_secs_f64(),
+                }),
+            };
+        }
+        Probe::NotRunning => {}
     }
     std::fs::create_dir_all(data_dir).map_err(io_error(data_dir))?;
     let log = data_dir.join(LOG_FILE);

@@ -338,7 +338,10 @@ impl VisionForwarder {
         } else {
             f64::INFINITY
         };
-        for v in self.vehicles.iter().filter(|_| self.role.sends_origin()) {
+        if !self.role.sends_origin() {
+            return t;
+        }
+        for v in &self.vehicles {
             if let OriginState::Sending { last_sent_s, .. } = v.status.origin
                 && v.link == LinkState::Connected
             {
