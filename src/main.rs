@@ -185,6 +185,7 @@ fn init_tracing(default_level: &str) {
 
 /// `skyhook serve`: the gateway on its own thread, the API on tokio, until a signal.
 fn serve(config_path: PathBuf, bind: Option<SocketAddr>, data_dir: Option<PathBuf>) -> Result<()> {
+    use skyhook::bridge::process::Attach;
     let mut config = load_config(&config_path)?;
     if let Some(bind) = bind {
         config.api.bind = bind;
@@ -196,25 +197,48 @@ fn serve(config_path: PathBuf, bind: Option<SocketAddr>, data_dir: Option<PathBu
         .validate()
         .context("arguments `--bind` / `--data-dir`")?;
     init_tracing("info");
+    let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;
+    // Registered before anything is started: a signal during the start-up (the bridge, the
+    // gateway, the store) is kept and ends the station through the clean stop below, instead
+    // of killing it with the bridge left behind.
+    let mut signals = {
+        let _runtime = runtime.enter();
+        skyhook::api::StopSignals::register()
+            .context("installing the SIGINT / SIGTERM / SIGHUP handlers")?
+    };
     let bridge = match config.bridge.enabled {
         true => Some(ensure_bridge(&config_path, &config)?),
         false => None,
     };
     let config = Arc::new(config);
-    let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;
-    let (gateway, thread) = skyhook::gateway::runtime::start_udp(config.clone()).context(
-        "starting the gateway (network.vehicles[].listen, mocap.listen or bridge.station_mocap)",
-    )?;
+    let (gateway, thread) = match skyhook::gateway::runtime::start_udp(config.clone()) {
+        Ok(started) => started,
+        Err(e) => {
+            // Nothing flies on a bridge this station started just now; one it found running
+            // may be holding a flying team, so it is left alone.
+            if let Some((bridge, Attach::Started)) = bridge {
+                stop_bridge(bridge, false);
+            }
+            return Err(anyhow::Error::new(e).context(
+                "starting the gateway (network.vehicles[].listen, mocap.listen or bridge.station_mocap)",
+            ));
+        }
+    };
     let control: Arc<dyn MissionControl> = Arc::new(gateway.clone());
     let served = runtime.block_on(async {
         let server = skyhook::api::start(config, control.clone()).await?;
         println!("serving on http://{}/", server.local_addr());
-        server.run_until(skyhook::api::shutdown_signal()).await
+        server
+            .run_until(async move {
+                let signal = signals.wait().await;
+                tracing::info!("{signal}: stopping");
+            })
+            .await
     });
     let armed = control.telemetry().vehicles.iter().any(|v| v.armed);
     gateway.stop();
     let _ = thread.join();
-    if let Some(bridge) = bridge {
+    if let Some((bridge, _)) = bridge {
         stop_bridge(bridge, armed);
     }
     Ok(served?)
@@ -225,7 +249,10 @@ fn serve(config_path: PathBuf, bind: Option<SocketAddr>, data_dir: Option<PathBu
 fn ensure_bridge(
     config_path: &std::path::Path,
     config: &skyhook::config::Config,
-) -> Result<skyhook::bridge::process::BridgeProcess> {
+) -> Result<(
+    skyhook::bridge::process::BridgeProcess,
+    skyhook::bridge::process::Attach,
+)> {
     use skyhook::bridge::process::{Attach, ensure};
     let program = std::env::current_exe().context("finding the skyhook executable")?;
     let data_dir = PathBuf::from(&config.api.data_dir);
@@ -240,7 +267,7 @@ fn ensure_bridge(
             )
         }
     }
-    Ok(bridge)
+    Ok((bridge, how))
 }
 
 /// At the station's stop: the bridge stops too unless a vehicle is armed (it may be flying on
