@@ -524,6 +524,36 @@ mod tests {
     }
 
     #[test]
+    fn reset_makes_the_controller_as_new() {
+        let cfg = Config::default();
+        let fresh = VehicleController::from_config(&cfg.control, &cfg.vehicle).unwrap();
+        let mut ctl = fresh.clone();
+        let away = VehicleState {
+            position_m: Vec3::new(0.0, 0.0, 1.0),
+            velocity_m_s: Vec3::new(0.1, 0.0, 0.0),
+            commanded_velocity_m_s: Vec3::new(0.5, 0.2, 0.0),
+            cable_force_n: Vec3::zeros(),
+            yaw_rad: 0.0,
+        };
+        // A reference ahead of the vehicle, an integral wound up, maybe saturated.
+        for _ in 0..50 {
+            ctl.update(&away, 0.05).unwrap();
+        }
+        assert_ne!(ctl, fresh);
+        ctl.reset();
+        assert_eq!(ctl, fresh);
+        let here = VehicleState {
+            position_m: Vec3::new(1.0, -1.0, 0.5),
+            commanded_velocity_m_s: Vec3::zeros(),
+            ..away
+        };
+        assert_eq!(
+            ctl.update(&here, 0.05).unwrap(),
+            fresh.clone().update(&here, 0.05).unwrap()
+        );
+    }
+
+    #[test]
     fn the_reference_follows_the_command_on_a_leash() {
         let cfg = Config::default();
         let mut ctl = VehicleController::from_config(&cfg.control, &cfg.vehicle).unwrap();
@@ -543,7 +573,10 @@ mod tests {
             ctl.update(&st, 0.05).unwrap();
         }
         let sp = ctl.update(&st, 0.05).unwrap();
-        assert!((sp.reference_m - st.position_m).norm() <= cfg.control.reference_leash_m + 1e-12);
+        // On the leash, not inside it: the clamp scales the offset to exactly its length.
+        let leash = cfg.control.reference_leash_m;
+        let distance = (sp.reference_m - st.position_m).norm();
+        assert!((distance - leash).abs() < 1e-12, "{distance} vs {leash}");
         st.yaw_rad = f64::NAN;
         let err = ctl.update(&st, 0.05).unwrap_err();
         assert!(err.to_string().contains("vehicle.yaw_rad"), "{err}");

@@ -446,6 +446,17 @@ mod tests {
     }
 
     #[test]
+    fn an_active_set_keeps_only_the_bits_of_its_constraints() {
+        let set = ActiveSet::from_bits(0xFF);
+        assert_eq!(set.bits(), 0x0F);
+        assert_eq!(set.len(), MAX_CONSTRAINTS);
+        assert!(!set.contains(MAX_CONSTRAINTS));
+        assert_eq!(ActiveSet::from_bits(0b1_0101).bits(), 0b0101);
+        assert_eq!(ActiveSet::from_bits(0).bits(), 0);
+        assert_eq!(set.iter().collect::<Vec<_>>(), [0, 1, 2, 3]);
+    }
+
+    #[test]
     fn unconstrained_returns_the_target() {
         let mut qp = Qp3::new(v(1.0, 2.0, 3.0)).unwrap();
         qp.push(v(1.0, 0.0, 0.0), 0.0).unwrap();
