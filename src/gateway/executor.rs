@@ -1546,6 +1546,84 @@ mod tests {
     }
 
     #[test]
+    fn the_metrics_are_rms_over_samples_and_rates_over_the_following_time() {
+        let sums = MetricSums {
+            robot_sq: 8.0,
+            along_sq: 2.0,
+            com_sq: 0.5,
+            angle_sq_deg: 18.0,
+            samples: 2,
+            setpoints: [100, 50, 0],
+            following_since_s: Some(10.0),
+            following_until_s: Some(12.0),
+            ..MetricSums::default()
+        };
+        let m = sums.metrics(Some(30.0));
+        assert_eq!(m.robot_rms_m, 2.0);
+        assert_eq!(m.robot_along_track_rms_m, 1.0);
+        assert_eq!(m.payload_com_rms_m, 0.5);
+        assert_eq!(m.payload_orientation_rms_deg, 3.0);
+        // Following ended at 12 s: the later tick does not count.
+        assert_eq!(m.duration_s, 2.0);
+        assert_eq!(m.setpoint_hz, [50.0, 25.0, 0.0]);
+        // Still following: up to now.
+        let live = MetricSums {
+            following_until_s: None,
+            ..sums.clone()
+        };
+        assert_eq!(live.metrics(Some(14.0)).duration_s, 4.0);
+        assert_eq!(live.metrics(Some(14.0)).setpoint_hz, [25.0, 12.5, 0.0]);
+        // Not following yet, or no time passed: no rate (not an infinite one).
+        let never = MetricSums {
+            following_since_s: None,
+            following_until_s: None,
+            ..sums.clone()
+        };
+        assert_eq!(never.metrics(Some(14.0)).duration_s, 0.0);
+        assert_eq!(never.metrics(Some(14.0)).setpoint_hz, [0.0; 3]);
+        let instant = MetricSums {
+            following_until_s: Some(10.0),
+            ..sums
+        };
+        assert_eq!(instant.metrics(None).setpoint_hz, [0.0; 3]);
+        // No sample: zeros, not NaN.
+        assert_eq!(MetricSums::default().metrics(None).robot_rms_m, 0.0);
+    }
+
+    #[test]
+    fn the_following_time_runs_from_entering_following_to_leaving_it() {
+        let mut exec = line_executor();
+        exec.enter(MissionPhase::Preflight, 0.5, None);
+        assert_eq!(exec.sums.metrics(Some(0.8)).duration_s, 0.0);
+        exec.enter(MissionPhase::Following, 1.0, None);
+        assert_eq!(exec.sums.metrics(Some(3.0)).duration_s, 2.0);
+        exec.enter(MissionPhase::Completed, 5.0, None);
+        assert_eq!(exec.sums.metrics(Some(9.0)).duration_s, 4.0);
+        let changes: Vec<_> = exec
+            .events
+            .iter()
+            .map(|e| (e.t_s, e.event.clone()))
+            .collect();
+        assert_eq!(changes.len(), 3, "{changes:?}");
+        // Entering the phase it is in changes nothing.
+        exec.enter(MissionPhase::Completed, 6.0, None);
+        assert_eq!(exec.events.len(), 3);
+        assert_eq!(exec.phase_since_s, 5.0);
+    }
+
+    #[test]
+    fn the_status_counts_the_plans_waypoints() {
+        let exec = line_executor();
+        let n = exec.route.plan().unwrap().waypoints.len();
+        assert!(n > 1, "{n}");
+        assert_eq!(exec.status().waypoints, n);
+        let adopted = Route::Adopted {
+            payload: exec.route.pose_at(0.0),
+        };
+        assert_eq!(adopted.waypoints(), 0);
+    }
+
+    #[test]
     fn the_reference_is_the_equilibrium_of_the_planned_configuration() {
         // Between two waypoints the robots are on the straight line in R^9; the payload's
         // reference is where that configuration hangs it, which is the plan's pose at the
