@@ -1611,6 +1611,98 @@ mod tests {
         assert_eq!(exec.phase_since_s, 5.0);
     }
 
+    /// The line mission's executor, put in `phase` at 1 s.
+    fn in_phase(phase: MissionPhase) -> MissionExecutor {
+        let mut exec = line_executor();
+        exec.enter(phase, 1.0, None);
+        exec
+    }
+
+    #[test]
+    fn a_command_that_took_effect_changes_nothing() {
+        let arm = CommandRequest::arm(1, 1);
+        for outcome in [
+            CommandOutcome::Accepted,
+            CommandOutcome::ConfirmedByHeartbeat,
+        ] {
+            let mut exec = in_phase(MissionPhase::Preflight);
+            exec.on_command(0, &arm, &outcome, 2.0);
+            assert_eq!(exec.phase(), MissionPhase::Preflight, "{outcome:?}");
+            assert_eq!(exec.reason, None);
+            // Recorded all the same.
+            assert!(matches!(
+                exec.events.last().unwrap().event,
+                EventKind::Command(VehicleCommand { vehicle: 0, .. })
+            ));
+        }
+    }
+
+    #[test]
+    fn a_refused_arm_fails_the_preflight_and_a_refused_command_in_flight_holds_the_team() {
+        let arm = CommandRequest::arm(1, 1);
+        let denied = CommandOutcome::Denied { result: 1 };
+        let report = VehicleCommand {
+            vehicle: 2,
+            command: CommandKind::of(&arm),
+            outcome: denied,
+        };
+        let mut exec = in_phase(MissionPhase::Preflight);
+        exec.on_command(2, &arm, &denied, 2.0);
+        assert_eq!(exec.phase(), MissionPhase::Failed);
+        assert_eq!(
+            exec.reason,
+            Some(HoldReason::Preflight(PreflightFailure::Command(report)))
+        );
+        for phase in [MissionPhase::EnteringOffboard, MissionPhase::Following] {
+            let mut exec = in_phase(phase);
+            exec.on_command(2, &arm, &denied, 2.0);
+            assert_eq!(exec.phase(), MissionPhase::Failsafe, "{phase:?}");
+            assert_eq!(
+                exec.reason,
+                Some(HoldReason::Failsafe(FailsafeReason::Command(report)))
+            );
+        }
+        // After the end, a late refusal changes nothing.
+        let mut exec = in_phase(MissionPhase::Completed);
+        exec.on_command(2, &arm, &denied, 2.0);
+        assert_eq!(exec.phase(), MissionPhase::Completed);
+        assert_eq!(exec.reason, None);
+    }
+
+    #[test]
+    fn a_refused_disarm_is_left_to_the_disarm_stage() {
+        let disarm = CommandRequest::disarm(1, 1);
+        let mut exec = in_phase(MissionPhase::Following);
+        exec.on_command(0, &disarm, &CommandOutcome::Denied { result: 1 }, 2.0);
+        assert_eq!(exec.phase(), MissionPhase::Following);
+        assert_eq!(exec.reason, None);
+    }
+
+    #[test]
+    fn an_unanswered_offboard_request_is_sent_again_only_while_entering_offboard() {
+        let offboard = CommandRequest::set_mode(Px4Mode::Offboard, 1, 1);
+        let timed_out = CommandOutcome::TimedOut { attempts: 4 };
+        let mut exec = in_phase(MissionPhase::EnteringOffboard);
+        exec.on_command(1, &offboard, &timed_out, 2.0);
+        assert_eq!(exec.phase(), MissionPhase::EnteringOffboard);
+        assert_eq!(exec.offboard_resend, [false, true, false]);
+        // Refused is not unanswered: the team holds.
+        let mut exec = in_phase(MissionPhase::EnteringOffboard);
+        exec.on_command(1, &offboard, &CommandOutcome::Denied { result: 4 }, 2.0);
+        assert_eq!(exec.phase(), MissionPhase::Failsafe);
+        assert_eq!(exec.offboard_resend, [false; 3]);
+        // Another command unanswered while entering OFFBOARD: the team holds.
+        let mut exec = in_phase(MissionPhase::EnteringOffboard);
+        exec.on_command(1, &CommandRequest::arm(1, 1), &timed_out, 2.0);
+        assert_eq!(exec.phase(), MissionPhase::Failsafe);
+        assert_eq!(exec.offboard_resend, [false; 3]);
+        // OFFBOARD unanswered once following (e.g. asked again after a fallback): it holds.
+        let mut exec = in_phase(MissionPhase::Following);
+        exec.on_command(1, &offboard, &timed_out, 2.0);
+        assert_eq!(exec.phase(), MissionPhase::Failsafe);
+        assert_eq!(exec.offboard_resend, [false; 3]);
+    }
+
     #[test]
     fn the_status_counts_the_plans_waypoints() {
         let exec = line_executor();
