@@ -622,11 +622,7 @@ impl MissionExecutor {
         mocap: &MocapState,
         out: &mut Vec<Action>,
     ) {
-        let nominal = 1.0 / self.config.control.rate_hz;
-        let dt_s = match self.last_tick_s {
-            Some(t) => (now_s - t).clamp(0.25 * nominal, 4.0 * nominal),
-            None => nominal,
-        };
+        let dt_s = tick_dt_s(self.last_tick_s, now_s, 1.0 / self.config.control.rate_hz);
         self.last_tick_s = Some(now_s);
         if self.terminated {
             return;
@@ -1398,6 +1394,17 @@ pub fn planned_pose_at(plan: &Plan, s: f64) -> Pose {
     }
 }
 
+/// The control step of a tick at `now_s` (s) after one at `last_tick_s`: the time between them,
+/// kept within a quarter and four times the nominal period `nominal_s` (s), so that a late tick
+/// does not jump the reference ahead and a doubled one does not stall it; the nominal period at
+/// the first tick.
+fn tick_dt_s(last_tick_s: Option<f64>, now_s: f64, nominal_s: f64) -> f64 {
+    match last_tick_s {
+        Some(t) => (now_s - t).clamp(0.25 * nominal_s, 4.0 * nominal_s),
+        None => nominal_s,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1701,6 +1708,15 @@ mod tests {
         exec.on_command(1, &offboard, &timed_out, 2.0);
         assert_eq!(exec.phase(), MissionPhase::Failsafe);
         assert_eq!(exec.offboard_resend, [false; 3]);
+    }
+
+    #[test]
+    fn a_tick_steps_by_the_time_since_the_last_within_a_quarter_and_four_periods() {
+        let nominal = 0.02;
+        assert_eq!(tick_dt_s(None, 5.0, nominal), nominal);
+        assert!((tick_dt_s(Some(1.0), 1.03, nominal) - 0.03).abs() < 1e-12);
+        assert_eq!(tick_dt_s(Some(1.0), 2.0, nominal), 4.0 * nominal);
+        assert_eq!(tick_dt_s(Some(1.0), 1.0, nominal), 0.25 * nominal);
     }
 
     #[test]
