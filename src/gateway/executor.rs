@@ -1720,6 +1720,43 @@ mod tests {
     }
 
     #[test]
+    fn every_tick_feeds_the_payloads_motion_capture_to_its_velocity_estimate() {
+        use crate::gateway::mocap::BodySample;
+        use mavlink::MavHeader;
+        use mavlink::dialects::common::MavMessage;
+        let config = Config::default();
+        let mut mocap = MocapState::new(&config.mocap, &config.network);
+        let header = MavHeader {
+            system_id: config.mocap.system_id.into(),
+            component_id: config.mocap.payload_component_id.into(),
+            sequence: 0,
+        };
+        let mut exec = line_executor();
+        let mut out = Vec::new();
+        // The payload moving at 0.2 m/s along x, sampled at 100 Hz.
+        for k in 0..50u32 {
+            let t_s = 0.01 * f64::from(k);
+            let sample = BodySample {
+                time_us: (t_s * 1e6).round() as u64,
+                received_s: t_s,
+                position_m: Vec3::new(0.2 * t_s, 0.0, 1.0),
+                velocity_m_s: Vec3::zeros(),
+                world_from_body: nalgebra::Rotation3::identity(),
+            };
+            let frame = crate::gateway::vision::odometry(&sample, 0, &[0.0; 21], &[0.0; 21]);
+            mocap
+                .on_message(&header, &MavMessage::ODOMETRY(frame), t_s)
+                .unwrap();
+            exec.tick(t_s, &[], &mocap, &mut out);
+        }
+        let twist = exec.estimator.twist().expect("an estimate");
+        assert!(
+            (twist.velocity_m_s - Vec3::new(0.2, 0.0, 0.0)).norm() < 0.02,
+            "{twist:?}"
+        );
+    }
+
+    #[test]
     fn the_status_counts_the_plans_waypoints() {
         let exec = line_executor();
         let n = exec.route.plan().unwrap().waypoints.len();
