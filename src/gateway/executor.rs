@@ -1728,7 +1728,7 @@ mod tests {
         let mut mocap = MocapState::new(&config.mocap, &config.network);
         let header = MavHeader {
             system_id: config.mocap.system_id.into(),
-            component_id: config.mocap.payload_component_id.into(),
+            component_id: config.mocap.payload_component_id,
             sequence: 0,
         };
         let mut exec = line_executor();
