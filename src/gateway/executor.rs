@@ -1719,40 +1719,187 @@ mod tests {
         assert_eq!(tick_dt_s(Some(1.0), 1.0, nominal), 0.25 * nominal);
     }
 
-    #[test]
-    fn every_tick_feeds_the_payloads_motion_capture_to_its_velocity_estimate() {
+    /// Motion capture of the payload at `payload` and the robots at `robots`, captured and
+    /// received at `t_s`.
+    fn capture(mocap: &mut MocapState, t_s: f64, payload: &Pose, robots: &[Vec3; 3]) {
         use crate::gateway::mocap::BodySample;
         use mavlink::MavHeader;
         use mavlink::dialects::common::MavMessage;
         let config = Config::default();
-        let mut mocap = MocapState::new(&config.mocap, &config.network);
-        let header = MavHeader {
-            system_id: config.mocap.system_id.into(),
-            component_id: config.mocap.payload_component_id,
-            sequence: 0,
-        };
-        let mut exec = line_executor();
-        let mut out = Vec::new();
-        // The payload moving at 0.2 m/s along x, sampled at 100 Hz.
-        for k in 0..50u32 {
-            let t_s = 0.01 * f64::from(k);
+        let bodies = std::iter::once((config.mocap.payload_component_id, *payload)).chain(
+            robots.iter().enumerate().map(|(i, &p)| {
+                let pose = Pose {
+                    position_m: p,
+                    world_from_body: nalgebra::Rotation3::identity(),
+                };
+                (config.network.vehicles[i].system_id, pose)
+            }),
+        );
+        for (component_id, pose) in bodies {
             let sample = BodySample {
                 time_us: (t_s * 1e6).round() as u64,
                 received_s: t_s,
-                position_m: Vec3::new(0.2 * t_s, 0.0, 1.0),
+                position_m: pose.position_m,
                 velocity_m_s: Vec3::zeros(),
-                world_from_body: nalgebra::Rotation3::identity(),
+                world_from_body: pose.world_from_body,
+            };
+            let header = MavHeader {
+                system_id: config.mocap.system_id.into(),
+                component_id,
+                sequence: 0,
             };
             let frame = crate::gateway::vision::odometry(&sample, 0, &[0.0; 21], &[0.0; 21]);
             mocap
                 .on_message(&header, &MavMessage::ODOMETRY(frame), t_s)
                 .unwrap();
+        }
+    }
+
+    #[test]
+    fn every_tick_feeds_the_payloads_motion_capture_to_its_velocity_estimate() {
+        let config = Config::default();
+        let mut mocap = MocapState::new(&config.mocap, &config.network);
+        let mut exec = line_executor();
+        let robots = exec.follower.at(0.0);
+        let mut out = Vec::new();
+        // The payload moving at 0.2 m/s along x, sampled at 100 Hz.
+        for k in 0..50u32 {
+            let t_s = 0.01 * f64::from(k);
+            let payload = Pose {
+                position_m: Vec3::new(0.2 * t_s, 0.0, 1.0),
+                world_from_body: nalgebra::Rotation3::identity(),
+            };
+            capture(&mut mocap, t_s, &payload, &robots);
             exec.tick(t_s, &[], &mocap, &mut out);
         }
         let twist = exec.estimator.twist().expect("an estimate");
         assert!(
             (twist.velocity_m_s - Vec3::new(0.2, 0.0, 0.0)).norm() < 0.02,
             "{twist:?}"
+        );
+    }
+
+    /// The three vehicles, connected, in `mode`, `armed` or not.
+    fn team(mode: Px4Mode, armed: bool) -> Vec<VehicleState> {
+        (0..3)
+            .map(|i| {
+                let mut v = heard(LinkState::Connected, mode);
+                v.index = i;
+                v.system_id = (i + 1) as u8;
+                v.armed = armed;
+                v
+            })
+            .collect()
+    }
+
+    /// The line executor ticked at `t_s` with the team seen at `robots` (the payload at the
+    /// plan's start); the actions it asked for.
+    fn preflight_tick(
+        exec: &mut MissionExecutor,
+        t_s: f64,
+        vehicles: &[VehicleState],
+        robots: &[Vec3; 3],
+    ) -> Vec<Action> {
+        let config = Config::default();
+        let mut mocap = MocapState::new(&config.mocap, &config.network);
+        let start = exec.route.pose_at(0.0);
+        capture(&mut mocap, t_s, &start, robots);
+        let mut out = Vec::new();
+        exec.tick(t_s, vehicles, &mocap, &mut out);
+        out
+    }
+
+    #[test]
+    fn preflight_arms_a_team_at_its_start_then_streams() {
+        let mut exec = line_executor();
+        let start = exec.follower.at(0.0);
+        let out = preflight_tick(&mut exec, 10.0, &team(Px4Mode::Position, false), &start);
+        assert_eq!(exec.phase(), MissionPhase::Preflight);
+        let armed: Vec<usize> = out
+            .iter()
+            .filter_map(|a| match a {
+                Action::Command { vehicle, request }
+                    if request.command == CommandRequest::arm(1, 1).command =>
+                {
+                    Some(*vehicle)
+                }
+                _ => None,
+            })
+            .collect();
+        assert_eq!(armed, [0, 1, 2], "{out:?}");
+        // Asked once: not again on the next tick.
+        let again = preflight_tick(&mut exec, 10.1, &team(Px4Mode::Position, false), &start);
+        assert!(
+            !again.iter().any(|a| matches!(a, Action::Command { .. })),
+            "{again:?}"
+        );
+        preflight_tick(&mut exec, 10.2, &team(Px4Mode::Position, true), &start);
+        assert_eq!(exec.phase(), MissionPhase::Streaming);
+    }
+
+    #[test]
+    fn preflight_fails_a_robot_away_from_its_start() {
+        let mut exec = line_executor();
+        let mut robots = exec.follower.at(0.0);
+        robots[1].x += 0.5;
+        preflight_tick(&mut exec, 10.0, &team(Px4Mode::Position, true), &robots);
+        assert_eq!(exec.phase(), MissionPhase::Failed);
+        let Some(HoldReason::Preflight(PreflightFailure::AwayFromStart {
+            robot,
+            distance_m,
+            tolerance_m,
+        })) = exec.reason.clone()
+        else {
+            panic!("{:?}", exec.reason);
+        };
+        assert_eq!(robot, 1);
+        assert!((distance_m - 0.5).abs() < 1e-6, "{distance_m}");
+        assert_eq!(tolerance_m, Config::default().mission.start_tolerance_m);
+        // Within the tolerance: it goes on.
+        let mut exec = line_executor();
+        let mut robots = exec.follower.at(0.0);
+        robots[1].x += 0.2;
+        preflight_tick(&mut exec, 10.0, &team(Px4Mode::Position, true), &robots);
+        assert_eq!(exec.phase(), MissionPhase::Streaming);
+    }
+
+    #[test]
+    fn preflight_gives_up_on_links_after_its_timeout_and_on_arming_five_seconds_later() {
+        let config = Config::default();
+        // heartbeat_timeout_s + 2 s: 5 s.
+        let links_s = config.network.heartbeat_timeout_s + 2.0;
+        assert_eq!(links_s, 5.0);
+        let mut exec = line_executor();
+        let start = exec.follower.at(0.0);
+        let mut waiting = team(Px4Mode::Position, false);
+        waiting[2].link = LinkState::Waiting;
+        // Preflight starts at the first tick, 10 s; exactly at the timeout it still waits.
+        for t_s in [10.0, 14.0, 10.0 + links_s] {
+            preflight_tick(&mut exec, t_s, &waiting, &start);
+            assert_eq!(exec.phase(), MissionPhase::Preflight, "at {t_s} s");
+        }
+        preflight_tick(&mut exec, 15.01, &waiting, &start);
+        assert_eq!(exec.phase(), MissionPhase::Failed);
+        assert!(matches!(
+            exec.reason,
+            Some(HoldReason::Preflight(PreflightFailure::NotConnected {
+                vehicle: 2,
+                ..
+            }))
+        ));
+        // Connected but never armed: it gives up 5 s after the link timeout, 10 s in.
+        let mut exec = line_executor();
+        let unarmed = team(Px4Mode::Position, false);
+        for t_s in [10.0, 15.5, 19.9] {
+            preflight_tick(&mut exec, t_s, &unarmed, &start);
+            assert_eq!(exec.phase(), MissionPhase::Preflight, "at {t_s} s");
+        }
+        preflight_tick(&mut exec, 20.1, &unarmed, &start);
+        assert_eq!(
+            exec.reason,
+            Some(HoldReason::Preflight(PreflightFailure::NotArmed {
+                vehicles: vec![0, 1, 2]
+            }))
         );
     }
 
