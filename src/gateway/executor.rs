@@ -1887,10 +1887,11 @@ mod tests {
                 ..
             }))
         ));
-        // Connected but never armed: it gives up 5 s after the link timeout, 10 s in.
+        // Connected but never armed: it gives up 5 s after the link timeout, after 10 s (at
+        // exactly 10 s it still waits).
         let mut exec = line_executor();
         let unarmed = team(Px4Mode::Position, false);
-        for t_s in [10.0, 15.5, 19.9] {
+        for t_s in [10.0, 15.5, 19.9, 20.0] {
             preflight_tick(&mut exec, t_s, &unarmed, &start);
             assert_eq!(exec.phase(), MissionPhase::Preflight, "at {t_s} s");
         }
