@@ -1905,6 +1905,60 @@ mod tests {
     }
 
     #[test]
+    fn following_advances_the_reference_at_the_planned_speed_and_resends_an_unanswered_offboard() {
+        let mut exec = line_executor();
+        let start = exec.follower.at(0.0);
+        let dt_s = 1.0 / Config::default().control.rate_hz;
+        let armed = team(Px4Mode::Position, true);
+        let mut t_s = 10.0;
+        preflight_tick(&mut exec, t_s, &armed, &start);
+        assert_eq!(exec.phase(), MissionPhase::Streaming);
+        while exec.phase() == MissionPhase::Streaming && t_s < 20.0 {
+            t_s += dt_s;
+            preflight_tick(&mut exec, t_s, &armed, &start);
+        }
+        assert_eq!(exec.phase(), MissionPhase::EnteringOffboard);
+        // Vehicle 1's request went unanswered: it is sent again at the next tick, to it alone.
+        let offboard = CommandRequest::set_mode(Px4Mode::Offboard, 2, 1);
+        let timed_out = CommandOutcome::TimedOut { attempts: 4 };
+        exec.on_command(1, &offboard, &timed_out, t_s);
+        t_s += dt_s;
+        let out = preflight_tick(&mut exec, t_s, &armed, &start);
+        let resent: Vec<usize> = out
+            .iter()
+            .filter_map(|a| match a {
+                Action::Command { vehicle, request } if request.selects_mode(Px4Mode::Offboard) => {
+                    Some(*vehicle)
+                }
+                _ => None,
+            })
+            .collect();
+        assert_eq!(resent, [1], "{out:?}");
+        // Every vehicle in OFFBOARD: following, the reference moving at the planned speed.
+        let offboard_team = team(Px4Mode::Offboard, true);
+        t_s += dt_s;
+        preflight_tick(&mut exec, t_s, &offboard_team, &start);
+        assert_eq!(exec.phase(), MissionPhase::Following);
+        let mut s_ref = 0.0;
+        for _ in 0..10 {
+            t_s += dt_s;
+            preflight_tick(&mut exec, t_s, &offboard_team, &start);
+            s_ref = (s_ref + exec.follower.speed_at(s_ref) * dt_s).min(exec.follower.end_s());
+        }
+        assert_eq!(exec.phase(), MissionPhase::Following, "{:?}", exec.reason);
+        assert!(s_ref > 0.0);
+        let reference_s = exec.view.reference_s.unwrap();
+        assert!(
+            (reference_s - s_ref).abs() < 1e-12,
+            "{reference_s} vs {s_ref}"
+        );
+        let references = exec.view.robot_references_m.unwrap();
+        for (at, want) in references.iter().zip(exec.follower.at(s_ref)) {
+            assert!((at - want).norm() < 1e-9, "{at} vs {want}");
+        }
+    }
+
+    #[test]
     fn the_status_counts_the_plans_waypoints() {
         let exec = line_executor();
         let n = exec.route.plan().unwrap().waypoints.len();
