@@ -1918,6 +1918,13 @@ mod tests {
             preflight_tick(&mut exec, t_s, &armed, &start);
         }
         assert_eq!(exec.phase(), MissionPhase::EnteringOffboard);
+        // OFFBOARD is asked once setpoints have streamed for mission.stream_before_offboard_s.
+        let streamed_s = t_s - 10.0;
+        let before_s = Config::default().mission.stream_before_offboard_s;
+        assert!(
+            streamed_s >= before_s && streamed_s < before_s + 1.5 * dt_s,
+            "{streamed_s} s"
+        );
         // Vehicle 1's request went unanswered: it is sent again at the next tick, to it alone.
         let offboard = CommandRequest::set_mode(Px4Mode::Offboard, 2, 1);
         let timed_out = CommandOutcome::TimedOut { attempts: 4 };
