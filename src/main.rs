@@ -185,7 +185,7 @@ fn init_tracing(default_level: &str) {
 
 /// `skyhook serve`: the gateway on its own thread, the API on tokio, until a signal.
 fn serve(config_path: PathBuf, bind: Option<SocketAddr>, data_dir: Option<PathBuf>) -> Result<()> {
-    use skyhook::bridge::process::Attach;
+    use skyhook::bridge::process::keep_running;
     let mut config = load_config(&config_path)?;
     if let Some(bind) = bind {
         config.api.bind = bind;
@@ -214,10 +214,8 @@ fn serve(config_path: PathBuf, bind: Option<SocketAddr>, data_dir: Option<PathBu
     let (gateway, thread) = match skyhook::gateway::runtime::start_udp(config.clone()) {
         Ok(started) => started,
         Err(e) => {
-            // Nothing flies on a bridge this station started just now; one it found running
-            // may be holding a flying team, so it is left alone.
-            if let Some((bridge, Attach::Started)) = bridge {
-                stop_bridge(bridge, false);
+            if let Some((bridge, how)) = bridge {
+                stop_bridge(bridge, keep_running(how, None));
             }
             return Err(anyhow::Error::new(e).context(
                 "starting the gateway (network.vehicles[].listen, mocap.listen or bridge.station_mocap)",
@@ -235,11 +233,11 @@ fn serve(config_path: PathBuf, bind: Option<SocketAddr>, data_dir: Option<PathBu
             })
             .await
     });
-    let armed = control.telemetry().vehicles.iter().any(|v| v.armed);
+    let telemetry = control.telemetry();
     gateway.stop();
     let _ = thread.join();
-    if let Some((bridge, _)) = bridge {
-        stop_bridge(bridge, armed);
+    if let Some((bridge, how)) = bridge {
+        stop_bridge(bridge, keep_running(how, Some(&telemetry.vehicles)));
     }
     Ok(served?)
 }
@@ -270,12 +268,15 @@ fn ensure_bridge(
     Ok((bridge, how))
 }
 
-/// At the station's stop: the bridge stops too unless a vehicle is armed (it may be flying on
-/// the bridge's vision).
-fn stop_bridge(bridge: skyhook::bridge::process::BridgeProcess, armed: bool) {
+/// At the station's stop: the bridge stops too unless it is to `keep` running (a vehicle may
+/// be flying on its vision: [`skyhook::bridge::process::keep_running`]).
+fn stop_bridge(bridge: skyhook::bridge::process::BridgeProcess, keep: bool) {
     let pid = bridge.pid();
-    if armed {
-        tracing::warn!(pid, "a vehicle is armed: the vision bridge keeps running");
+    if keep {
+        tracing::warn!(
+            pid,
+            "a vehicle may be flying on its vision: the bridge keeps running"
+        );
         return;
     }
     match bridge.stop(Duration::from_secs(5)) {

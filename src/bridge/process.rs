@@ -9,6 +9,7 @@
 //! re-attaches to it or starts one and waits until it holds the lock; [`BridgeProcess::stop`]
 //! sends it SIGTERM and waits for the lock to be released.
 
+use crate::gateway::registry::{LinkState, VehicleState};
 use std::fs::{File, OpenOptions, TryLockError};
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::os::unix::process::CommandExt;
@@ -173,6 +174,20 @@ pub enum Attach {
     Attached,
 }
 
+/// Whether a station that stops leaves the vision bridge running: some vehicle may be flying
+/// on its vision. `vehicles` is what the station knew of them (`None`: it stopped before it
+/// listened to them). A bridge found running ([`Attach::Attached`]) may hold up a team the
+/// station has not heard from yet; one started now holds up only vehicles it saw armed.
+pub fn keep_running(how: Attach, vehicles: Option<&[VehicleState]>) -> bool {
+    let found = how == Attach::Attached;
+    match vehicles {
+        None => found,
+        Some(vehicles) => vehicles
+            .iter()
+            .any(|v| v.armed || (found && v.link == LinkState::Waiting)),
+    }
+}
+
 /// The bridge process a station runs beside.
 #[derive(Debug)]
 pub struct BridgeProcess {
@@ -329,6 +344,34 @@ impl BridgeProcess {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_bridge_keeps_running_while_a_vehicle_may_fly_on_it() {
+        let vehicle = |link, armed| {
+            let mut v = VehicleState::new(0, 1);
+            v.link = link;
+            v.armed = armed;
+            v
+        };
+        let disarmed = [vehicle(LinkState::Connected, false)];
+        let armed = [
+            vehicle(LinkState::Connected, false),
+            vehicle(LinkState::Lost, true),
+        ];
+        let unheard = [
+            vehicle(LinkState::Connected, false),
+            vehicle(LinkState::Waiting, false),
+        ];
+        for how in [Attach::Started, Attach::Attached] {
+            assert!(!keep_running(how, Some(&disarmed)), "{how:?}");
+            assert!(keep_running(how, Some(&armed)), "{how:?}");
+        }
+        // Not heard from: only a bridge found running may be holding it up.
+        assert!(!keep_running(Attach::Started, Some(&unheard)));
+        assert!(keep_running(Attach::Attached, Some(&unheard)));
+        assert!(!keep_running(Attach::Started, None));
+        assert!(keep_running(Attach::Attached, None));
+    }
 
     #[test]
     fn the_lock_tells_a_running_bridge_and_frees_itself_when_dropped() {

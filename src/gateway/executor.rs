@@ -1606,12 +1606,7 @@ mod tests {
         assert_eq!(exec.sums.metrics(Some(3.0)).duration_s, 2.0);
         exec.enter(MissionPhase::Completed, 5.0, None);
         assert_eq!(exec.sums.metrics(Some(9.0)).duration_s, 4.0);
-        let changes: Vec<_> = exec
-            .events
-            .iter()
-            .map(|e| (e.t_s, e.event.clone()))
-            .collect();
-        assert_eq!(changes.len(), 3, "{changes:?}");
+        assert_eq!(exec.events.len(), 3, "{:?}", exec.events);
         // Entering the phase it is in changes nothing.
         exec.enter(MissionPhase::Completed, 6.0, None);
         assert_eq!(exec.events.len(), 3);
@@ -1792,6 +1787,18 @@ mod tests {
             .collect()
     }
 
+    /// The vehicles `out` sends a `kind` command to, in order.
+    fn commanded(out: &[Action], kind: CommandKind) -> Vec<usize> {
+        out.iter()
+            .filter_map(|a| match a {
+                Action::Command { vehicle, request } if CommandKind::of(request) == kind => {
+                    Some(*vehicle)
+                }
+                _ => None,
+            })
+            .collect()
+    }
+
     /// The line executor ticked at `t_s` with the team seen at `robots` (the payload at the
     /// plan's start); the actions it asked for.
     fn preflight_tick(
@@ -1815,18 +1822,7 @@ mod tests {
         let start = exec.follower.at(0.0);
         let out = preflight_tick(&mut exec, 10.0, &team(Px4Mode::Position, false), &start);
         assert_eq!(exec.phase(), MissionPhase::Preflight);
-        let armed: Vec<usize> = out
-            .iter()
-            .filter_map(|a| match a {
-                Action::Command { vehicle, request }
-                    if request.command == CommandRequest::arm(1, 1).command =>
-                {
-                    Some(*vehicle)
-                }
-                _ => None,
-            })
-            .collect();
-        assert_eq!(armed, [0, 1, 2], "{out:?}");
+        assert_eq!(commanded(&out, CommandKind::Arm), [0, 1, 2], "{out:?}");
         // Asked once: not again on the next tick.
         let again = preflight_tick(&mut exec, 10.1, &team(Px4Mode::Position, false), &start);
         assert!(
@@ -1931,15 +1927,7 @@ mod tests {
         exec.on_command(1, &offboard, &timed_out, t_s);
         t_s += dt_s;
         let out = preflight_tick(&mut exec, t_s, &armed, &start);
-        let resent: Vec<usize> = out
-            .iter()
-            .filter_map(|a| match a {
-                Action::Command { vehicle, request } if request.selects_mode(Px4Mode::Offboard) => {
-                    Some(*vehicle)
-                }
-                _ => None,
-            })
-            .collect();
+        let resent = commanded(&out, CommandKind::SetMode(Px4Mode::Offboard));
         assert_eq!(resent, [1], "{out:?}");
         // Every vehicle in OFFBOARD: following, the reference moving at the planned speed.
         let offboard_team = team(Px4Mode::Offboard, true);
