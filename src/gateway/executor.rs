@@ -1717,36 +1717,21 @@ mod tests {
     /// Motion capture of the payload at `payload` and the robots at `robots`, captured and
     /// received at `t_s`.
     fn capture(mocap: &mut MocapState, t_s: f64, payload: &Pose, robots: &[Vec3; 3]) {
-        use crate::gateway::mocap::BodySample;
-        use mavlink::MavHeader;
-        use mavlink::dialects::common::MavMessage;
-        let config = Config::default();
-        let bodies = std::iter::once((config.mocap.payload_component_id, *payload)).chain(
-            robots.iter().enumerate().map(|(i, &p)| {
-                let pose = Pose {
-                    position_m: p,
-                    world_from_body: nalgebra::Rotation3::identity(),
-                };
-                (config.network.vehicles[i].system_id, pose)
-            }),
-        );
-        for (component_id, pose) in bodies {
-            let sample = BodySample {
-                time_us: (t_s * 1e6).round() as u64,
-                received_s: t_s,
-                position_m: pose.position_m,
-                velocity_m_s: Vec3::zeros(),
-                world_from_body: pose.world_from_body,
+        use crate::gateway::mocap::{Body, BodySample};
+        let sample = |pose: &Pose| BodySample {
+            time_us: (t_s * 1e6).round() as u64,
+            received_s: t_s,
+            position_m: pose.position_m,
+            velocity_m_s: Vec3::zeros(),
+            world_from_body: pose.world_from_body,
+        };
+        mocap.observe(Body::Payload, &sample(payload)).unwrap();
+        for (i, &p) in robots.iter().enumerate() {
+            let pose = Pose {
+                position_m: p,
+                world_from_body: nalgebra::Rotation3::identity(),
             };
-            let header = MavHeader {
-                system_id: config.mocap.system_id.into(),
-                component_id,
-                sequence: 0,
-            };
-            let frame = crate::gateway::vision::odometry(&sample, 0, &[0.0; 21], &[0.0; 21]);
-            mocap
-                .on_message(&header, &MavMessage::ODOMETRY(frame), t_s)
-                .unwrap();
+            mocap.observe(Body::Robot(i), &sample(&pose)).unwrap();
         }
     }
 

@@ -187,6 +187,27 @@ impl MocapState {
     }
 }
 
+#[cfg(test)]
+impl MocapState {
+    /// Test helper: `sample` of `body` sent as the motion-capture system sends it (an ODOMETRY
+    /// frame from its system id and the body's component, stamped `sample.time_us`), taken in
+    /// through [`MocapState::on_message`] at `sample.received_s`.
+    pub(crate) fn observe(&mut self, body: Body, sample: &BodySample) -> Result<Body, MocapReject> {
+        let component_id = match body {
+            Body::Payload => self.payload_component,
+            Body::Robot(i) => self.robot_components[i],
+        };
+        let header = MavHeader {
+            system_id: self.system_id.into(),
+            component_id,
+            sequence: 0,
+        };
+        let mut frame = crate::gateway::vision::odometry(sample, 0, &[0.0; 21], &[0.0; 21]);
+        frame.time_usec = sample.time_us;
+        self.on_message(&header, &MavMessage::ODOMETRY(frame), sample.received_s)
+    }
+}
+
 /// ODOMETRY (frame LOCAL_NED, child BODY_FRD) to a world-frame sample.
 pub fn sample_from_odometry(
     odo: &ODOMETRY_DATA,

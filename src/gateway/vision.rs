@@ -601,10 +601,9 @@ pub fn odometry(
 mod tests {
     use super::*;
     use crate::config::Config;
-    use crate::frames::{ned_from_world, q_ned_frd, rotation_from_euler};
-    use crate::gateway::mocap::sample_from_odometry;
+    use crate::frames::rotation_from_euler;
+    use crate::gateway::mocap::{Body, sample_from_odometry};
     use crate::mechanics::Vec3;
-    use mavlink::MavHeader;
 
     struct Rig {
         cfg: Config,
@@ -629,29 +628,17 @@ mod tests {
             }
         }
 
-        /// Motion capture of robot `i` (component = its system id) at `p`, received at `now_s`.
+        /// Motion capture of robot `i` at `p`, received at `now_s`.
         fn capture(&mut self, i: usize, p: Vec3, now_s: f64) {
             self.t_us += 10_000;
-            let r = rotation_from_euler(0.05, -0.02, 0.7);
-            let n = ned_from_world(&p);
-            let odo = ODOMETRY_DATA {
-                time_usec: self.t_us,
-                x: n.x as f32,
-                y: n.y as f32,
-                z: n.z as f32,
-                q: q_ned_frd(&r),
-                frame_id: MavFrame::MAV_FRAME_LOCAL_NED,
-                child_frame_id: MavFrame::MAV_FRAME_BODY_FRD,
-                ..ODOMETRY_DATA::DEFAULT
+            let sample = BodySample {
+                time_us: self.t_us,
+                received_s: now_s,
+                position_m: p,
+                velocity_m_s: Vec3::zeros(),
+                world_from_body: rotation_from_euler(0.05, -0.02, 0.7),
             };
-            let h = MavHeader {
-                system_id: 250,
-                component_id: self.cfg.network.vehicles[i].system_id,
-                sequence: 0,
-            };
-            self.mocap
-                .on_message(&h, &MavMessage::ODOMETRY(odo), now_s)
-                .unwrap();
+            self.mocap.observe(Body::Robot(i), &sample).unwrap();
         }
 
         fn poll(&mut self, now_s: f64, links: [LinkState; 3]) {
