@@ -1938,6 +1938,91 @@ mod tests {
         }
     }
 
+    /// The largest error and the time-out of the last `EndReached` event.
+    fn end_reached(exec: &MissionExecutor) -> (f64, bool) {
+        exec.events
+            .iter()
+            .rev()
+            .find_map(|e| match e.event {
+                EventKind::EndReached {
+                    largest_error_m,
+                    timed_out,
+                } => Some((largest_error_m, timed_out)),
+                _ => None,
+            })
+            .expect("an EndReached event")
+    }
+
+    #[test]
+    fn following_ends_with_the_robots_at_the_end_or_once_the_finish_timeout_ran_out() {
+        let mission = Config::default().mission;
+        let (tolerance_m, timeout_s) = (mission.finish_tolerance_m, mission.finish_timeout_s);
+        // Every robot within the tolerance: completed at once, in time.
+        let mut exec = in_phase(MissionPhase::Following);
+        let mut q = exec.follower.at(exec.follower.end_s());
+        q[2].x += 0.5 * tolerance_m;
+        exec.finish_at_end(100.0, &q);
+        assert_eq!(exec.phase(), MissionPhase::Completed);
+        assert_eq!(exec.sums.following_until_s, Some(100.0));
+        let (largest_error_m, timed_out) = end_reached(&exec);
+        assert!((largest_error_m - 0.5 * tolerance_m).abs() < 1e-12);
+        assert!(!timed_out);
+        // A robot twice the tolerance away: it waits finish_timeout_s from the first step at
+        // the end, then completes, timed out.
+        let mut exec = in_phase(MissionPhase::Following);
+        q[1].y += 2.0 * tolerance_m;
+        for t_s in [100.0, 100.0 + timeout_s - 0.01] {
+            exec.finish_at_end(t_s, &q);
+            assert_eq!(exec.phase(), MissionPhase::Following, "at {t_s} s");
+        }
+        exec.finish_at_end(100.0 + timeout_s, &q);
+        assert_eq!(exec.phase(), MissionPhase::Completed);
+        let (largest_error_m, timed_out) = end_reached(&exec);
+        assert!((largest_error_m - 2.0 * tolerance_m).abs() < 1e-12);
+        assert!(timed_out);
+        // Outside following (held, say), the end is not judged.
+        let mut exec = in_phase(MissionPhase::Holding);
+        exec.finish_at_end(100.0, &exec.follower.at(exec.follower.end_s()));
+        assert_eq!(exec.phase(), MissionPhase::Holding);
+    }
+
+    #[test]
+    fn hold_setpoints_go_to_the_vehicles_heard_in_offboard_whose_hold_is_pending() {
+        let config = Config::default();
+        let dt_s = 1.0 / config.control.rate_hz;
+        let mut exec = in_phase(MissionPhase::Following);
+        exec.hold_team(MissionPhase::Holding, None, 2.0);
+        let mut mocap = MocapState::new(&config.mocap, &config.network);
+        capture(
+            &mut mocap,
+            2.0,
+            &exec.route.pose_at(0.0),
+            &exec.follower.at(0.0),
+        );
+        // Vehicle 0 in OFFBOARD; 1 fell back to HOLD on its own; 2 is lost.
+        let mut vehicles = team(Px4Mode::Offboard, true);
+        vehicles[1].mode = Some(Px4Mode::Hold);
+        vehicles[2].link = LinkState::Lost;
+        let streamed = |exec: &mut MissionExecutor, vehicles: &[VehicleState]| {
+            let mut out = Vec::new();
+            exec.stream_hold(dt_s, &mocap, vehicles, &mut out);
+            out.iter()
+                .map(|a| match a {
+                    Action::Setpoint { vehicle, .. } => *vehicle,
+                    other => panic!("{other:?}"),
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(streamed(&mut exec, &vehicles), [0]);
+        // Every vehicle in OFFBOARD, vehicle 0's hold done: the other two.
+        let offboard = team(Px4Mode::Offboard, true);
+        exec.holds[0] = HoldState::Idle;
+        assert_eq!(streamed(&mut exec, &offboard), [1, 2]);
+        // No hold pending: nothing.
+        exec.holds = [HoldState::Idle; 3];
+        assert_eq!(streamed(&mut exec, &offboard), Vec::<usize>::new());
+    }
+
     #[test]
     fn the_status_counts_the_plans_waypoints() {
         let exec = line_executor();
