@@ -1409,6 +1409,7 @@ fn tick_dt_s(last_tick_s: Option<f64>, now_s: f64, nominal_s: f64) -> f64 {
 mod tests {
     use super::*;
     use crate::frames::rotation_angle_between;
+    use crate::gateway::track::TrackErrors;
 
     fn heard(link: LinkState, mode: Px4Mode) -> VehicleState {
         let mut v = VehicleState::new(0, 1);
@@ -1491,6 +1492,11 @@ mod tests {
         let (i, d) = slack_cable(&p, &q, &l, 0.02).unwrap();
         assert_eq!(i, 1);
         assert!((d - 0.95).abs() < 1e-12);
+        // Exactly the tolerance short (0.75 m of 1 m with 0.25 m, all exact in binary): not
+        // slack yet.
+        let mut q = taut;
+        q[1].z = 0.75;
+        assert_eq!(slack_cable(&p, &q, &l, 0.25), None);
     }
 
     fn line_executor() -> MissionExecutor {
@@ -2021,6 +2027,162 @@ mod tests {
         // No hold pending: nothing.
         exec.holds = [HoldState::Idle; 3];
         assert_eq!(streamed(&mut exec, &offboard), Vec::<usize>::new());
+    }
+
+    #[test]
+    fn each_following_step_adds_its_errors_margin_and_tensions_to_the_metrics() {
+        let mut exec = line_executor();
+        let a = TrackErrors {
+            robot_m: [1.0, 2.0, 3.0],
+            robot_along_track_m: [0.0, 0.0, 3.0],
+            payload_com_m: 0.5,
+            payload_orientation_deg: 2.0,
+        };
+        let b = TrackErrors {
+            robot_m: [3.0, 0.0, 0.0],
+            robot_along_track_m: [3.0, 0.0, 0.0],
+            payload_com_m: 1.5,
+            payload_orientation_deg: 4.0,
+        };
+        exec.record(&a, &[1.0, 2.0, f64::NAN], 0.3);
+        exec.record(&b, &[0.5, 4.0, 1.0], f64::NAN);
+        let sums = &exec.sums;
+        assert_eq!(sums.samples, 2);
+        // Per step the mean over the robots of the squared errors: 14/3, then 9/3.
+        assert!(
+            (sums.robot_sq - 23.0 / 3.0).abs() < 1e-12,
+            "{}",
+            sums.robot_sq
+        );
+        assert!((sums.along_sq - 6.0).abs() < 1e-12, "{}", sums.along_sq);
+        assert_eq!(sums.com_sq, 0.25 + 2.25);
+        assert_eq!(sums.angle_sq_deg, 4.0 + 16.0);
+        // A NaN margin (no rigid equilibrium) or tension is not a value.
+        assert_eq!(sums.min_cone_margin, Some(0.3));
+        assert_eq!(sums.max_tension_n, 4.0);
+        exec.record(&a, &[0.0; 3], 0.1);
+        exec.record(&a, &[0.0; 3], 0.5);
+        assert_eq!(exec.sums.min_cone_margin, Some(0.1));
+        assert_eq!(exec.sums.max_tension_n, 4.0);
+    }
+
+    #[test]
+    fn the_track_errors_are_cross_track_at_the_closest_point_and_along_track_to_the_reference() {
+        let mut exec = line_executor();
+        let (s_closest, s_ref) = (0.5, 0.8);
+        exec.s_ref = s_ref;
+        let closest = exec.follower.at(s_closest);
+        let reference = exec.follower.at(s_ref);
+        let mut q = closest;
+        q[0].z += 0.1;
+        let pose = exec.route.pose_at(s_closest);
+        let mut desired = pose;
+        desired.position_m.x += 0.2;
+        let e = exec.track_errors(&pose, &q, &desired, s_closest);
+        assert!((e.robot_m[0] - 0.1).abs() < 1e-12, "{:?}", e.robot_m);
+        assert_eq!(&e.robot_m[1..], &[0.0, 0.0]);
+        for i in 0..3 {
+            let lag = (reference[i] - closest[i]).norm();
+            assert!(lag > 0.0);
+            assert!((e.robot_along_track_m[i] - lag).abs() < 1e-12);
+        }
+        assert!((e.payload_com_m - 0.2).abs() < 1e-12);
+        assert_eq!(e.payload_orientation_deg, 0.0);
+        // The telemetry shows the same step.
+        assert_eq!(exec.view.robot_cross_track_m, Some(e.robot_m));
+        assert_eq!(exec.view.robot_along_track_m, Some(e.robot_along_track_m));
+    }
+
+    /// The line executor flown from 10 s through preflight, streaming and OFFBOARD to
+    /// following, the team held at its start; the time of the last tick.
+    fn fly_to_following(exec: &mut MissionExecutor) -> f64 {
+        let start = exec.follower.at(0.0);
+        let dt_s = 1.0 / Config::default().control.rate_hz;
+        let mut t_s = 10.0;
+        let armed = team(Px4Mode::Position, true);
+        let offboard = team(Px4Mode::Offboard, true);
+        while exec.phase() != MissionPhase::Following && t_s < 20.0 {
+            let vehicles = match exec.phase() {
+                MissionPhase::EnteringOffboard => &offboard,
+                _ => &armed,
+            };
+            preflight_tick(exec, t_s, vehicles, &start);
+            t_s += dt_s;
+        }
+        assert_eq!(exec.phase(), MissionPhase::Following, "{:?}", exec.reason);
+        t_s - dt_s
+    }
+
+    #[test]
+    fn a_cable_measured_slack_for_the_persistence_holds_the_team() {
+        let config = Config::default();
+        let dt_s = 1.0 / config.control.rate_hz;
+        let persistence_s = config.failsafe.persistence_s;
+        let mut exec = line_executor();
+        let mut t_s = fly_to_following(&mut exec);
+        // The payload measured 0.1 m above its start, the robots where they were: every cable
+        // is shorter than its length, the first one named.
+        let robots = exec.follower.at(0.0);
+        let mut raised = exec.route.pose_at(0.0);
+        raised.position_m.z += 0.1;
+        let offboard = team(Px4Mode::Offboard, true);
+        let tick = |exec: &mut MissionExecutor, t_s: f64| {
+            let mut mocap = MocapState::new(&config.mocap, &config.network);
+            capture(&mut mocap, t_s, &raised, &robots);
+            exec.tick(t_s, &offboard, &mocap, &mut Vec::new());
+        };
+        t_s += dt_s;
+        let first_s = t_s;
+        while t_s < first_s + persistence_s - 0.5 * dt_s {
+            tick(&mut exec, t_s);
+            assert_eq!(exec.phase(), MissionPhase::Following, "at {t_s} s");
+            t_s += dt_s;
+        }
+        tick(&mut exec, first_s + persistence_s);
+        assert_eq!(exec.phase(), MissionPhase::Failsafe);
+        let Some(HoldReason::Failsafe(FailsafeReason::CableSlack {
+            cable,
+            distance_m,
+            length_m,
+            tolerance_m,
+        })) = exec.reason.clone()
+        else {
+            panic!("{:?}", exec.reason);
+        };
+        assert_eq!(cable, 0);
+        let attachment = exec.payload.attachments_world(&raised)[0];
+        assert!((distance_m - (robots[0] - attachment).norm()).abs() < 1e-6);
+        assert!(distance_m < length_m - tolerance_m);
+        assert_eq!(length_m, exec.payload.cable_lengths_m()[0]);
+        assert_eq!(tolerance_m, config.failsafe.slack_tolerance_m);
+    }
+
+    #[test]
+    fn a_step_shows_the_cones_only_of_an_equilibrium_with_a_margin_and_finite_coordinates() {
+        let mut exec = line_executor();
+        let pose = exec.route.pose_at(0.0);
+        let q = exec.follower.at(0.0);
+        let finite = EquilibriumView {
+            pose: Some(pose),
+            eta: [[0.3, 0.4, 0.5]; 3],
+            margin: 0.3,
+            tensions_n: [1.0; 3],
+        };
+        let shown = |exec: &mut MissionExecutor, eq: EquilibriumView| {
+            exec.view.equilibrium = Some(eq);
+            let sample = exec.step_sample(1.0, MissionPhase::Following, &pose, &q, None);
+            (sample.cone_margin, sample.cone_min)
+        };
+        assert_eq!(shown(&mut exec, finite), (Some(0.3), Some([0.3; 3])));
+        // Not rigid (NaN margin), or a coordinate not finite: no cones shown (JSON has no NaN).
+        let no_margin = EquilibriumView {
+            margin: f64::NAN,
+            ..finite
+        };
+        assert_eq!(shown(&mut exec, no_margin), (None, None));
+        let mut no_eta = finite;
+        no_eta.eta[1][2] = f64::INFINITY;
+        assert_eq!(shown(&mut exec, no_eta), (None, None));
     }
 
     #[test]
