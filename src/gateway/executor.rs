@@ -1378,7 +1378,7 @@ pub fn planned_pose_at(plan: &Plan, s: f64) -> Pose {
     } else {
         0.0
     };
-    let k = (s.floor() as usize).min(n - 1);
+    let k = s.floor() as usize;
     let a = plan.waypoints[k].pose.to_pose();
     if k + 1 >= n {
         return a;
@@ -2183,6 +2183,30 @@ mod tests {
         let mut no_eta = finite;
         no_eta.eta[1][2] = f64::INFINITY;
         assert_eq!(shown(&mut exec, no_eta), (None, None));
+    }
+
+    #[test]
+    fn the_planned_pose_interpolates_between_waypoints_and_holds_at_the_ends() {
+        let exec = line_executor();
+        let plan = exec.route.plan().unwrap();
+        let n = plan.waypoints.len();
+        let pose = |k: usize| plan.waypoints[k].pose.to_pose();
+        let close = |a: &Pose, b: &Pose| {
+            (a.position_m - b.position_m).norm() < 1e-12
+                && rotation_angle_between(&a.world_from_body, &b.world_from_body) < 1e-9
+        };
+        // Halfway between waypoints 1 and 2: the mean position, the attitude halfway.
+        let mid = planned_pose_at(plan, 1.5);
+        let want = (pose(1).position_m + pose(2).position_m) * 0.5;
+        assert!((mid.position_m - want).norm() < 1e-12);
+        let (ra, rb) = (pose(1).world_from_body, pose(2).world_from_body);
+        let half = rotation_angle_between(&ra, &rb) / 2.0;
+        assert!((rotation_angle_between(&ra, &mid.world_from_body) - half).abs() < 1e-9);
+        // At and past the ends (and for a progress that is not a number): the end waypoints.
+        assert!(close(&planned_pose_at(plan, (n - 1) as f64), &pose(n - 1)));
+        assert!(close(&planned_pose_at(plan, 1e9), &pose(n - 1)));
+        assert!(close(&planned_pose_at(plan, -3.0), &pose(0)));
+        assert!(close(&planned_pose_at(plan, f64::NAN), &pose(0)));
     }
 
     #[test]
