@@ -806,6 +806,81 @@ mod tests {
     }
 
     #[test]
+    fn a_run_counts_its_poses_samples_and_screened_poses() {
+        let config = Config::default();
+        let planner = Planner::new(&config);
+        let t = Trajectory::example("rotate120").unwrap();
+        let options = PlanOptions {
+            metric: Metric::Distance,
+            samples: 300,
+            seed: 1,
+        };
+        let mut run = planner.start(&t, &options).unwrap();
+        let poses = densify(&t, &config).unwrap().len();
+        assert!(poses > 1, "{poses}");
+        assert_eq!(run.poses(), poses);
+        assert_eq!(run.samples(), 300);
+        let never = AtomicBool::new(false);
+        for k in 0..poses {
+            assert_eq!(run.screened(), k);
+            planner.step(&mut run, &never).unwrap();
+        }
+        assert_eq!(run.screened(), poses);
+        assert!(matches!(planner.step(&mut run, &never), Ok(Step::Done(_))));
+        // The planner keeps the configuration it was made for.
+        let mut other = Config::default();
+        other.planner.samples = 123;
+        assert_eq!(Planner::new(&other).config(), &other);
+    }
+
+    #[test]
+    fn the_total_sample_bound_is_inclusive_and_the_sampling_box_must_have_a_finite_width() {
+        let options = |samples| PlanOptions {
+            metric: Metric::Distance,
+            samples,
+            seed: 1,
+        };
+        // MAX_SAMPLES x 200 poses is exactly MAX_TOTAL_SAMPLES: allowed; one pose more is not.
+        assert_eq!(MAX_SAMPLES * 200, MAX_TOTAL_SAMPLES);
+        assert_eq!(check_options(&options(MAX_SAMPLES), 200), Ok(()));
+        assert!(check_options(&options(MAX_SAMPLES), 201).is_err());
+        // Both bounds finite but the width overflows to infinity: refused.
+        let mut cfg = Config::default().planner;
+        assert_eq!(check_sampling_box(&cfg), Ok(()));
+        (cfg.param_min[2], cfg.param_max[2]) = (-1e308, 1e308);
+        let e = check_sampling_box(&cfg).unwrap_err();
+        assert!(e.to_string().contains("parameter 2"), "{e}");
+    }
+
+    #[test]
+    fn a_waypoints_accepted_samples_are_its_feasible_ones_within_the_step_bound() {
+        // rotate120 with 300 samples: some feasible samples of most poses are out of reach
+        // of every path (robot_step).
+        let config = Config::default();
+        let planner = Planner::new(&config);
+        let t = Trajectory::example("rotate120").unwrap();
+        let options = PlanOptions {
+            metric: Metric::Distance,
+            samples: 300,
+            seed: 7,
+        };
+        let plan = planner.plan(&t, &options).unwrap();
+        let never = AtomicBool::new(false);
+        let mut out_of_reach = 0;
+        for (k, w) in plan.waypoints.iter().enumerate() {
+            let params = sample_params(&config.planner, options.seed, k, options.samples);
+            let feasible = planner
+                .screen(&w.pose.to_pose(), &params, &never)
+                .candidates
+                .len();
+            let step = w.rejected.count(ViolationKind::RobotStep);
+            assert_eq!(w.samples_accepted + step, feasible, "waypoint {k}");
+            out_of_reach += step;
+        }
+        assert!(out_of_reach > 0);
+    }
+
+    #[test]
     fn the_search_is_never_worse_than_greedy_which_can_dead_end() {
         // Measured with 2000 samples, seeds 1-20: greedy dead-ends on the circle's distance
         // plan for 2 seeds, and where it does not, its sum of D is larger for every seed and
