@@ -2219,6 +2219,11 @@ mod tests {
             payload: exec.route.pose_at(0.0),
         };
         assert_eq!(adopted.waypoints(), 0);
+        // A planned mission is no recovery; one flying an adopted team is.
+        let mut exec = exec;
+        assert!(!exec.is_recovery());
+        exec.route = adopted;
+        assert!(exec.is_recovery());
     }
 
     #[test]

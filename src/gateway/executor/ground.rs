@@ -658,3 +658,28 @@ fn measured_team(mocap: &MocapState) -> Option<(Pose, [Vec3; 3])> {
     }
     Some((pose, q))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_hover_calibration_takes_its_window_and_agreement_from_the_config() {
+        let mut config = Config::default();
+        config.mission.ground.calibration_window_s = 2.5;
+        config.mission.ground.calibration_agreement = 0.07;
+        let c = calibration(&config, 0.4);
+        assert_eq!(c.window_s, 2.5);
+        assert_eq!(c.agreement, 0.07);
+        // The rest is the vehicle's own.
+        let own = HoverCalibration::new(config.vehicle.mass_kg, 0.4);
+        assert_eq!(
+            HoverCalibration {
+                window_s: own.window_s,
+                agreement: own.agreement,
+                ..c
+            },
+            own
+        );
+    }
+}
