@@ -760,16 +760,23 @@ mod tests {
         Some(total)
     }
 
-    #[test]
-    fn progress_rises_to_one_and_a_cancelled_plan_stops() {
+    /// The default lab's planner, the `rotate120` example and 300 samples a pose for the
+    /// distance metric, drawn with `seed`.
+    fn rotate120(seed: u64) -> (Config, Planner, Trajectory, PlanOptions) {
         let config = Config::default();
         let planner = Planner::new(&config);
         let t = Trajectory::example("rotate120").unwrap();
         let options = PlanOptions {
             metric: Metric::Distance,
             samples: 300,
-            seed: 1,
+            seed,
         };
+        (config, planner, t, options)
+    }
+
+    #[test]
+    fn progress_rises_to_one_and_a_cancelled_plan_stops() {
+        let (config, planner, t, options) = rotate120(1);
         let never = AtomicBool::new(false);
         let mut seen = Vec::new();
         let plan = planner
@@ -807,14 +814,7 @@ mod tests {
 
     #[test]
     fn a_run_counts_its_poses_samples_and_screened_poses() {
-        let config = Config::default();
-        let planner = Planner::new(&config);
-        let t = Trajectory::example("rotate120").unwrap();
-        let options = PlanOptions {
-            metric: Metric::Distance,
-            samples: 300,
-            seed: 1,
-        };
+        let (config, planner, t, options) = rotate120(1);
         let mut run = planner.start(&t, &options).unwrap();
         let poses = densify(&t, &config).unwrap().len();
         assert!(poses > 1, "{poses}");
@@ -856,14 +856,7 @@ mod tests {
     fn a_waypoints_accepted_samples_are_its_feasible_ones_within_the_step_bound() {
         // rotate120 with 300 samples: some feasible samples of most poses are out of reach
         // of every path (robot_step).
-        let config = Config::default();
-        let planner = Planner::new(&config);
-        let t = Trajectory::example("rotate120").unwrap();
-        let options = PlanOptions {
-            metric: Metric::Distance,
-            samples: 300,
-            seed: 7,
-        };
+        let (config, planner, t, options) = rotate120(7);
         let plan = planner.plan(&t, &options).unwrap();
         let never = AtomicBool::new(false);
         let mut out_of_reach = 0;
