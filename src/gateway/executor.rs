@@ -2210,6 +2210,48 @@ mod tests {
     }
 
     #[test]
+    fn a_ground_mission_held_before_its_flight_streams_hold_setpoints_to_vehicles_in_offboard() {
+        // The executor's own failsafe holds a ground mission whose state machine is not flying
+        // yet (still in preflight here) as the hover start does: the mission is final with
+        // its holds pending, and each tick streams hold setpoints to the vehicles heard in
+        // OFFBOARD instead of stepping the state machine.
+        let mut config = Config::default();
+        config.mission.start = crate::config::MissionStart::Ground;
+        let traj = crate::planning::Trajectory::example("line").unwrap();
+        let options = crate::planning::PlanOptions {
+            samples: 400,
+            ..crate::planning::PlanOptions::from_config(
+                &config.planner,
+                crate::planning::Metric::Distance,
+            )
+        };
+        let plan = Arc::new(crate::planning::plan(&config, &traj, &options).unwrap());
+        let mut exec = MissionExecutor::new("g".into(), plan, Arc::new(config.clone())).unwrap();
+        assert!(exec.starts_on_ground());
+        let reason = FailsafeReason::MotionCaptureLost { bodies: vec![] };
+        exec.failsafe(reason, 1.0);
+        assert_eq!(exec.phase(), MissionPhase::Failsafe);
+        let mut mocap = MocapState::new(&config.mocap, &config.network);
+        capture(
+            &mut mocap,
+            2.0,
+            &exec.route.pose_at(0.0),
+            &exec.follower.at(0.0),
+        );
+        let mut out = Vec::new();
+        exec.tick(2.0, &team(Px4Mode::Offboard, true), &mocap, &mut out);
+        let setpoints: Vec<usize> = out
+            .iter()
+            .filter_map(|a| match a {
+                Action::Setpoint { vehicle, .. } => Some(*vehicle),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(setpoints, [0, 1, 2], "{out:?}");
+        assert_eq!(exec.phase(), MissionPhase::Failsafe);
+    }
+
+    #[test]
     fn the_status_counts_the_plans_waypoints() {
         let exec = line_executor();
         let n = exec.route.plan().unwrap().waypoints.len();
