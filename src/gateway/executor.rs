@@ -1500,7 +1500,12 @@ mod tests {
     }
 
     fn line_executor() -> MissionExecutor {
-        let config = Arc::new(Config::default());
+        line_executor_with(Config::default())
+    }
+
+    /// The executor of the `line` example planned and flown with `config`.
+    fn line_executor_with(config: Config) -> MissionExecutor {
+        let config = Arc::new(config);
         let traj = crate::planning::Trajectory::example("line").unwrap();
         let options = crate::planning::PlanOptions {
             samples: 400,
@@ -2217,16 +2222,7 @@ mod tests {
         // OFFBOARD instead of stepping the state machine.
         let mut config = Config::default();
         config.mission.start = crate::config::MissionStart::Ground;
-        let traj = crate::planning::Trajectory::example("line").unwrap();
-        let options = crate::planning::PlanOptions {
-            samples: 400,
-            ..crate::planning::PlanOptions::from_config(
-                &config.planner,
-                crate::planning::Metric::Distance,
-            )
-        };
-        let plan = Arc::new(crate::planning::plan(&config, &traj, &options).unwrap());
-        let mut exec = MissionExecutor::new("g".into(), plan, Arc::new(config.clone())).unwrap();
+        let mut exec = line_executor_with(config.clone());
         assert!(exec.starts_on_ground());
         let reason = FailsafeReason::MotionCaptureLost { bodies: vec![] };
         exec.failsafe(reason, 1.0);
