@@ -1795,6 +1795,16 @@ mod tests {
             .collect()
     }
 
+    /// The vehicles `out` sends a setpoint to, in order.
+    fn setpointed(out: &[Action]) -> Vec<usize> {
+        out.iter()
+            .filter_map(|a| match a {
+                Action::Setpoint { vehicle, .. } => Some(*vehicle),
+                _ => None,
+            })
+            .collect()
+    }
+
     /// The line executor ticked at `t_s` with the team seen at `robots` (the payload at the
     /// plan's start); the actions it asked for.
     fn preflight_tick(
@@ -2017,12 +2027,9 @@ mod tests {
         let streamed = |exec: &mut MissionExecutor, vehicles: &[VehicleState]| {
             let mut out = Vec::new();
             exec.stream_hold(dt_s, &mocap, vehicles, &mut out);
-            out.iter()
-                .map(|a| match a {
-                    Action::Setpoint { vehicle, .. } => *vehicle,
-                    other => panic!("{other:?}"),
-                })
-                .collect::<Vec<_>>()
+            let to = setpointed(&out);
+            assert_eq!(to.len(), out.len(), "only setpoints: {out:?}");
+            to
         };
         assert_eq!(streamed(&mut exec, &vehicles), [0]);
         // Every vehicle in OFFBOARD, vehicle 0's hold done: the other two.
@@ -2236,14 +2243,7 @@ mod tests {
         );
         let mut out = Vec::new();
         exec.tick(2.0, &team(Px4Mode::Offboard, true), &mocap, &mut out);
-        let setpoints: Vec<usize> = out
-            .iter()
-            .filter_map(|a| match a {
-                Action::Setpoint { vehicle, .. } => Some(*vehicle),
-                _ => None,
-            })
-            .collect();
-        assert_eq!(setpoints, [0, 1, 2], "{out:?}");
+        assert_eq!(setpointed(&out), [0, 1, 2], "{out:?}");
         assert_eq!(exec.phase(), MissionPhase::Failsafe);
     }
 
