@@ -152,10 +152,15 @@ fn an_abort_while_lifting_sets_the_payload_down_then_lands_and_disarms() {
 
 /// A mission from the ground following `example`, aborted 3 s into the following and held for
 /// 3 s (the payload hanging, every vehicle in OFFBOARD on the gateway's setpoints).
-fn aborted_while_following(name: &str, example: &str) -> (Lockstep, Arc<Plan>) {
+/// A mission from the ground flying `example`, aborted once it has followed for 3 s and its
+/// progress is `past_wp` waypoints or more, and held tied.
+fn aborted_while_following(name: &str, example: &str, past_wp: f64) -> (Lockstep, Arc<Plan>) {
     let (mut ls, plan) = from_ground(name, example);
     run_to(&mut ls, Following, 90.0);
     ls.run(3.0, |_| true);
+    ls.run(60.0, |l| l.station.mission().unwrap().progress_s < past_wp);
+    let progress_wp = ls.station.mission().unwrap().progress_s;
+    assert!(progress_wp >= past_wp, "at {progress_wp} waypoints");
     ls.station.abort_mission(ID).unwrap();
     ls.run(0.1, |_| true);
     let m = ls.station.mission().unwrap();
@@ -168,7 +173,7 @@ fn aborted_while_following(name: &str, example: &str) -> (Lockstep, Arc<Plan>) {
 
 #[test]
 fn an_abort_while_following_holds_then_the_operators_land_sets_down_and_lands() {
-    let (mut ls, _) = aborted_while_following("abort-land", "line");
+    let (mut ls, _) = aborted_while_following("abort-land", "line", 0.0);
     assert_eq!(ls.station.team_command(Land), Ok(ID.to_string()));
     let want = flown(7, &[Holding, Descend], Aborted);
     assert_ended(&mut ls, Aborted, aborted, want);
@@ -176,8 +181,24 @@ fn an_abort_while_following_holds_then_the_operators_land_sets_down_and_lands() 
 
 #[test]
 fn an_abort_while_following_holds_then_the_operators_resume_completes_the_circle() {
-    let (mut ls, plan) = aborted_while_following("abort-resume", "circle");
+    // Held well into the circle: the resume goes on from there ("the path following, from
+    // the closest point"), and the progress never goes back to the start.
+    let (mut ls, plan) = aborted_while_following("abort-resume", "circle", 3.0);
+    let held_wp = ls.station.mission().unwrap().progress_s;
     assert_eq!(ls.station.team_command(Resume), Ok(ID.to_string()));
+    let mut least_wp = f64::INFINITY;
+    ls.run(2.0, |l| {
+        let m = l.station.mission().unwrap();
+        if m.phase == Following {
+            least_wp = least_wp.min(m.progress_s);
+        }
+        true
+    });
+    println!("held at {held_wp:.2} waypoints, following again from {least_wp:.2}");
+    assert!(
+        least_wp >= held_wp - 0.05,
+        "held at {held_wp} waypoints, resumed from {least_wp}"
+    );
     let want = flown(7, &[Holding, Following, Descend], Completed);
     assert_ended(&mut ls, Completed, Option::is_none, want);
     // The whole circle: set down at its last waypoint.

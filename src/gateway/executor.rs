@@ -1504,7 +1504,7 @@ mod tests {
     }
 
     /// The executor of the `line` example planned and flown with `config`.
-    fn line_executor_with(config: Config) -> MissionExecutor {
+    pub(super) fn line_executor_with(config: Config) -> MissionExecutor {
         let config = Arc::new(config);
         let traj = crate::planning::Trajectory::example("line").unwrap();
         let options = crate::planning::PlanOptions {
@@ -1867,28 +1867,41 @@ mod tests {
 
     #[test]
     fn preflight_gives_up_on_links_after_its_timeout_and_on_arming_five_seconds_later() {
-        let config = Config::default();
-        // heartbeat_timeout_s + 2 s: 5 s.
-        let links_s = config.network.heartbeat_timeout_s + 2.0;
+        // heartbeat_timeout_s + 2 s: 5 s, from the hover start and from the ground alike.
+        let links_s = Config::default().network.heartbeat_timeout_s + 2.0;
         assert_eq!(links_s, 5.0);
-        let mut exec = line_executor();
-        let start = exec.follower.at(0.0);
         let mut waiting = team(Px4Mode::Position, false);
         waiting[2].link = LinkState::Waiting;
-        // Preflight starts at the first tick, 10 s; exactly at the timeout it still waits.
-        for t_s in [10.0, 14.0, 10.0 + links_s] {
-            preflight_tick(&mut exec, t_s, &waiting, &start);
-            assert_eq!(exec.phase(), MissionPhase::Preflight, "at {t_s} s");
+        for start_kind in [MissionStart::Hover, MissionStart::Ground] {
+            let mut config = Config::default();
+            config.mission.start = start_kind;
+            let mut exec = line_executor_with(config);
+            assert_eq!(exec.starts_on_ground(), start_kind == MissionStart::Ground);
+            let start = exec.follower.at(0.0);
+            // Preflight starts at the first tick, 10 s; exactly at the timeout it still waits.
+            for t_s in [10.0, 14.0, 10.0 + links_s] {
+                preflight_tick(&mut exec, t_s, &waiting, &start);
+                assert_eq!(
+                    exec.phase(),
+                    MissionPhase::Preflight,
+                    "{start_kind:?} at {t_s} s"
+                );
+            }
+            preflight_tick(&mut exec, 15.01, &waiting, &start);
+            assert_eq!(exec.phase(), MissionPhase::Failed, "{start_kind:?}");
+            assert!(
+                matches!(
+                    exec.reason,
+                    Some(HoldReason::Preflight(PreflightFailure::NotConnected {
+                        vehicle: 2,
+                        ..
+                    }))
+                ),
+                "{start_kind:?}: {:?}",
+                exec.reason
+            );
         }
-        preflight_tick(&mut exec, 15.01, &waiting, &start);
-        assert_eq!(exec.phase(), MissionPhase::Failed);
-        assert!(matches!(
-            exec.reason,
-            Some(HoldReason::Preflight(PreflightFailure::NotConnected {
-                vehicle: 2,
-                ..
-            }))
-        ));
+        let start = line_executor().follower.at(0.0);
         // Connected but never armed: it gives up 5 s after the link timeout, after 10 s (at
         // exactly 10 s it still waits).
         let mut exec = line_executor();

@@ -591,8 +591,12 @@ impl MissionExecutor {
         if phase.is_final() {
             self.reason = ending;
         }
+        // Into the following: from the climb its progress is 0; resumed from a hold it goes on
+        // where the hold stopped it (the closest point is searched forward of the progress
+        // only, so a restart at 0 would fly the team back to the path's start). The goal
+        // restarts at the closest point either way.
         if phase == MissionPhase::Following {
-            self.follower.reset(0.0);
+            self.follower.reset(self.follower.progress());
         }
         self.enter(phase, now_s, reason);
     }
@@ -662,6 +666,121 @@ fn measured_team(mocap: &MocapState) -> Option<(Pose, [Vec3; 3])> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::MissionStart;
+    use crate::gateway::executor::tests::line_executor_with;
+    use crate::gateway::outcome::HoldReason;
+    use nalgebra::Rotation3;
+
+    /// The executor of the line example from the ground, with `config`'s changes.
+    fn ground_executor(change: impl FnOnce(&mut Config)) -> MissionExecutor {
+        let mut config = Config::default();
+        config.mission.start = MissionStart::Ground;
+        change(&mut config);
+        let exec = line_executor_with(config);
+        assert!(exec.starts_on_ground());
+        exec
+    }
+
+    /// The payload level with its centre of mass at `(0, 0, z_m)`.
+    fn level_at(z_m: f64) -> Pose {
+        Pose {
+            position_m: Vec3::new(0.0, 0.0, z_m),
+            world_from_body: Rotation3::identity(),
+        }
+    }
+
+    #[test]
+    fn on_the_floor_a_cable_measured_slack_beyond_the_tolerance_carries_nothing() {
+        // Robots 1.125 m straight above the attachments of the plate resting at z = 0: the
+        // floor problem hangs it 0.125 m up with every cable taut (1 m). The measured plate
+        // decides which cables carry: measured at 0.125 m the cables are exactly taut, at
+        // 0.375 m exactly the tolerance (0.25 m) short, which is not slack yet, at 0.5 m
+        // slack. All of it is exact in binary.
+        let mut exec = ground_executor(|c| c.failsafe.slack_tolerance_m = 0.25);
+        assert_eq!(exec.payload.cable_lengths_m(), &[1.0; 3]);
+        exec.ground.as_mut().unwrap().floor = Some(FloorSolver::new(&exec.payload, 0.0).unwrap());
+        let q = exec
+            .payload
+            .attachments_world(&level_at(0.0))
+            .map(|p| p + Vec3::new(0.0, 0.0, 1.125));
+        let hanging = exec.payload.weight_n() / 3.0;
+        for z_m in [0.125, 0.375] {
+            let (forces, tensions) = exec.stage_loads(Cables::Floor, &level_at(z_m), &q);
+            for i in 0..3 {
+                assert!(
+                    (tensions[i] - hanging).abs() < 1e-3 * hanging,
+                    "{z_m}: {tensions:?}"
+                );
+                // Each robot is pulled straight down by its cable (to the solver's accuracy:
+                // its attachments are an interior-point answer).
+                let want = Vec3::new(0.0, 0.0, -tensions[i]);
+                assert!((forces[i] - want).norm() < 1e-4, "{z_m}: {forces:?}");
+            }
+        }
+        let (forces, tensions) = exec.stage_loads(Cables::Floor, &level_at(0.5), &q);
+        assert_eq!(tensions, [0.0; 3]);
+        assert_eq!(forces, [Vec3::zeros(); 3]);
+        // Slack cables carry nothing whatever the robots do.
+        assert_eq!(
+            exec.stage_loads(Cables::Slack, &level_at(0.125), &q),
+            ([Vec3::zeros(); 3], [0.0; 3])
+        );
+    }
+
+    #[test]
+    fn a_stage_is_judged_by_its_cables_the_tension_on_the_floor_and_everything_hanging() {
+        let limit_n = {
+            let c = Config::default();
+            c.limits.max_tension_n * c.failsafe.tension_factor
+        };
+        let persistence_s = Config::default().failsafe.persistence_s;
+        let pose = level_at(0.0);
+        let too_much = [0.0, 2.0 * limit_n, 0.0];
+        // Slack cables: nothing is judged, whatever the tensions.
+        let mut exec = ground_executor(|_| {});
+        let q = exec.follower.at(0.0);
+        for t_s in [1.0, 1.0 + persistence_s, 1.0 + 4.0 * persistence_s] {
+            exec.judge(t_s, Cables::Slack, &pose, &q, &too_much);
+        }
+        assert_eq!(exec.phase(), MissionPhase::Pending);
+        assert_eq!(exec.reason, None);
+        // On the floor: the tension only (no cone margin, no slack cable).
+        let mut exec = ground_executor(|_| {});
+        exec.judge(1.0, Cables::Floor, &pose, &q, &too_much);
+        assert_eq!(exec.phase(), MissionPhase::Pending);
+        exec.judge(1.0 + persistence_s, Cables::Floor, &pose, &q, &too_much);
+        assert_eq!(exec.phase(), MissionPhase::Failsafe);
+        assert_eq!(
+            exec.reason,
+            Some(HoldReason::Failsafe(FailsafeReason::Tension {
+                tension_n: Some(2.0 * limit_n),
+                limit_n,
+            }))
+        );
+        let mut exec = ground_executor(|_| {});
+        for t_s in [1.0, 1.0 + 4.0 * persistence_s] {
+            exec.judge(t_s, Cables::Floor, &pose, &q, &[0.5 * limit_n; 3]);
+        }
+        assert_eq!(exec.phase(), MissionPhase::Pending);
+        // Hanging: the cone margin too, here unknown (no equilibrium in view), which holds.
+        let mut exec = ground_executor(|_| {});
+        assert!(exec.view.equilibrium.is_none());
+        for t_s in [1.0, 1.0 + persistence_s] {
+            exec.judge(t_s, Cables::Hanging, &pose, &q, &[0.5 * limit_n; 3]);
+        }
+        assert_eq!(exec.phase(), MissionPhase::Failsafe);
+        assert!(
+            matches!(
+                exec.reason,
+                Some(HoldReason::Failsafe(FailsafeReason::ConeMargin {
+                    margin: None,
+                    ..
+                }))
+            ),
+            "{:?}",
+            exec.reason
+        );
+    }
 
     #[test]
     fn the_hover_calibration_takes_its_window_and_agreement_from_the_config() {
