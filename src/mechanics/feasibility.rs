@@ -539,6 +539,174 @@ mod tests {
         }
     }
 
+    /// Kinds of the violations, in order.
+    fn kinds(out: &[Violation]) -> Vec<ViolationKind> {
+        out.iter().map(Violation::kind).collect()
+    }
+
+    /// A cone report whose robots all have the cone coordinates `eta` (margin = their least).
+    fn cone_with(eta: [[f64; 3]; 3]) -> ConeReport {
+        let margin = eta.iter().flatten().copied().fold(f64::INFINITY, |a, b| {
+            if a.is_nan() || b.is_nan() {
+                f64::NAN
+            } else {
+                a.min(b)
+            }
+        });
+        ConeReport { eta, margin }
+    }
+
+    #[test]
+    fn each_configuration_limit_holds_at_its_boundary_and_trips_past_it() {
+        // Limits and positions exact in binary, so that "at the limit" is exactly at it.
+        let lc = LimitsConfig {
+            max_tension_n: 2.0,
+            cone_delta: 0.125,
+            min_separation_m: 1.0,
+            ..LimitsConfig::default()
+        };
+        let ws = WorkspaceConfig {
+            min_m: [0.0, 0.0, 0.0],
+            max_m: [1.0, 1.0, 1.0],
+        };
+        let limits = Limits {
+            limits: &lc,
+            workspace: &ws,
+        };
+        // Robots on the workspace's corners, 1 m (the least separation) apart.
+        let robots = [
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(1.0, 0.0, 1.0),
+            Vec3::new(0.0, 1.0, 1.0),
+        ];
+        let at_delta = cone_with([[0.125, 0.5, 0.5], [0.5, 0.25, 0.5], [0.5, 0.5, 0.25]]);
+        let mut out = Vec::new();
+        // Zero tension, the limit's tension, the cone margin at delta, separation at its least,
+        // robots on the workspace's faces: all allowed.
+        check_configuration(&robots, &[0.0, 2.0, 1.0], &at_delta, limits, &mut out);
+        assert!(out.is_empty(), "{out:?}");
+        // Negative, NaN and just-above-the-limit tensions, each named for its robot.
+        let above = f64::from_bits(2.0f64.to_bits() + 1);
+        check_configuration(
+            &robots,
+            &[-1.0, f64::NAN, above],
+            &at_delta,
+            limits,
+            &mut out,
+        );
+        assert_eq!(
+            kinds(&out),
+            [
+                ViolationKind::TensionNegative,
+                ViolationKind::TensionNegative,
+                ViolationKind::TensionLimit
+            ],
+            "{out:?}"
+        );
+        assert!(matches!(
+            out[1],
+            Violation::TensionNegative { robot: 1, .. }
+        ));
+        assert!(matches!(out[2], Violation::TensionLimit { robot: 2, .. }));
+        // A cone margin just under delta is a margin violation; a zero or NaN coordinate is a
+        // cone violation of its robot (and then the margin is not reported again).
+        let tensions = [1.0; 3];
+        let under = cone_with([[0.0625, 0.5, 0.5], [0.5; 3], [0.5; 3]]);
+        check_configuration(&robots, &tensions, &under, limits, &mut out);
+        assert_eq!(kinds(&out), [ViolationKind::ConeMargin], "{out:?}");
+        let on_face = cone_with([[0.5; 3], [0.5, 0.0, 0.5], [0.5; 3]]);
+        check_configuration(&robots, &tensions, &on_face, limits, &mut out);
+        assert_eq!(kinds(&out), [ViolationKind::Cone], "{out:?}");
+        assert!(matches!(out[0], Violation::Cone { robot: 1, .. }));
+        let singular = cone_with([[0.5; 3], [0.5; 3], [f64::NAN, 0.5, 0.5]]);
+        check_configuration(&robots, &tensions, &singular, limits, &mut out);
+        assert_eq!(kinds(&out), [ViolationKind::Cone], "{out:?}");
+        assert!(matches!(out[0], Violation::Cone { robot: 2, .. }));
+        // Robots a hair closer than the least separation, and one a hair out of the box.
+        let closer = [
+            robots[0],
+            Vec3::new(f64::from_bits(1.0f64.to_bits() - 1), 0.0, 1.0),
+            Vec3::new(0.0, 1.0, f64::from_bits(1.0f64.to_bits() + 1)),
+        ];
+        check_configuration(&closer, &tensions, &at_delta, limits, &mut out);
+        assert_eq!(
+            kinds(&out),
+            [ViolationKind::Separation, ViolationKind::Workspace],
+            "{out:?}"
+        );
+        assert!(matches!(out[0], Violation::Separation { a: 0, b: 1, .. }));
+        assert!(matches!(out[1], Violation::Workspace { robot: 2, .. }));
+    }
+
+    /// The robots named by the vehicle violations of one kind, in order.
+    fn vehicle_robots(out: &[Violation], kind: ViolationKind) -> Vec<usize> {
+        out.iter()
+            .filter(|v| v.kind() == kind)
+            .filter_map(|v| match v {
+                Violation::PayloadClearance { robot, .. }
+                | Violation::HoverThrust { robot, .. }
+                | Violation::HoverTilt { robot, .. } => Some(*robot),
+                _ => None,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn each_vehicle_limit_holds_at_its_boundary_and_trips_past_it() {
+        // Robots 1 m straight above their attachment points: the cable pulls straight down,
+        // so the hover thrust is weight + tension, with no tilt.
+        let attachments = [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        ];
+        let robots = attachments.map(|p| p + Vec3::z());
+        let vl = VehicleLimits {
+            min_payload_clearance_m: 1.0,
+            robot_weight_n: 1.0,
+            max_hover_thrust_n: 2.0,
+            max_hover_tilt_rad: 0.25,
+        };
+        let mut out = Vec::new();
+        // Clearance exactly the least one, thrust exactly the largest one: allowed.
+        check_vehicle(&robots, &attachments, &[1.0; 3], &vl, &mut out);
+        assert!(out.is_empty(), "{out:?}");
+        // A hair more tension (the least step that still shows in weight + tension): too
+        // much thrust; a NaN tension: a NaN thrust is refused too.
+        let above = 1.0 + 2.0 * f64::EPSILON;
+        check_vehicle(
+            &robots,
+            &attachments,
+            &[above, f64::NAN, 1.0],
+            &vl,
+            &mut out,
+        );
+        assert_eq!(
+            vehicle_robots(&out, ViolationKind::HoverThrust),
+            [0, 1],
+            "{out:?}"
+        );
+        // A robot a hair low, and one whose height is unknown, are not clear of the payload.
+        out.clear();
+        let mut low = robots;
+        low[0].z = f64::from_bits(1.0f64.to_bits() - 1);
+        low[2].z = f64::NAN;
+        check_vehicle(&low, &attachments, &[1.0; 3], &vl, &mut out);
+        assert_eq!(
+            vehicle_robots(&out, ViolationKind::PayloadClearance),
+            [0, 2],
+            "{out:?}"
+        );
+        // No thrust at all (a weightless robot on a slack cable) points nowhere: not a hover.
+        out.clear();
+        let weightless = VehicleLimits {
+            robot_weight_n: 0.0,
+            ..vl
+        };
+        check_vehicle(&robots, &attachments, &[0.0; 3], &weightless, &mut out);
+        assert_eq!(kinds(&out), [ViolationKind::HoverTilt; 3], "{out:?}");
+    }
+
     #[test]
     fn names_each_vehicle_violation() {
         let cfg = Config::default();
