@@ -571,6 +571,7 @@ mod tests {
     use super::*;
     use crate::config::PayloadConfig;
     use crate::mechanics::inverse::{InverseParams, solve_inverse};
+    use crate::mechanics::test_fixtures::solved;
 
     #[test]
     fn recovers_an_inverse_solution() {
@@ -595,6 +596,46 @@ mod tests {
         }
         assert!(eq.rigid() && eq.unique());
         assert!(eq.residual < 1e-4);
+    }
+
+    #[test]
+    fn unique_needs_both_a_rigid_triangle_and_every_robot_inside_its_cone() {
+        let payload = Payload::from_config(&PayloadConfig::default());
+        let pose = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.1, -0.05, 0.3);
+        let inv = solved(&payload, &pose, [-0.4, -0.3, -0.3]);
+        let mut solver = DirectSolver::new(&payload);
+        assert!(format!("{solver:?}").starts_with("DirectSolver"));
+        let eq = solver.solve(&inv.robots_m).unwrap().equilibrium.unwrap();
+        assert!(eq.rigid() && eq.cone.unique() && eq.unique());
+        let stretched = Equilibrium {
+            rigidity_error_m: 1e-3,
+            ..eq
+        };
+        assert!(stretched.cone.unique() && !stretched.unique());
+        let outside = Equilibrium {
+            cone: ConeReport {
+                margin: -0.1,
+                ..eq.cone
+            },
+            ..eq
+        };
+        assert!(outside.rigid() && !outside.unique());
+    }
+
+    #[test]
+    fn cables_of_other_lengths_start_newton_from_the_payload_hanging_below_them() {
+        let payload = Payload::from_config(&PayloadConfig {
+            cable_lengths_m: [0.8, 1.0, 1.3],
+            ..PayloadConfig::default()
+        });
+        let pose = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.1, -0.05, 0.3);
+        let inv = solved(&payload, &pose, [-0.4, -0.3, -0.3]);
+        let rep = DirectSolver::new(&payload).solve(&inv.robots_m).unwrap();
+        assert_eq!(rep.method, DirectMethod::CertifiedNewton, "{rep:?}");
+        let eq = rep.equilibrium.unwrap();
+        for i in 0..3 {
+            assert!((eq.attachments_m[i] - inv.attachments_m[i]).norm() < 1e-9);
+        }
     }
 
     #[test]

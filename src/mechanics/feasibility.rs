@@ -708,6 +708,33 @@ mod tests {
     }
 
     #[test]
+    fn vehicle_limits_are_the_configs_in_newtons() {
+        let mut cfg = Config::default();
+        cfg.limits.max_hover_thrust_fraction = 0.5;
+        cfg.vehicle.f_max_n = 8.0;
+        cfg.vehicle.mass_kg = 0.5;
+        let vl = VehicleLimits::from_config(&cfg.limits, &cfg.vehicle);
+        assert_eq!(vl.max_hover_thrust_n, 4.0);
+        assert_eq!(vl.robot_weight_n, 0.5 * GRAVITY_M_S2);
+        assert_eq!(
+            vl.min_payload_clearance_m,
+            cfg.limits.min_payload_clearance_m
+        );
+        assert_eq!(vl.max_hover_tilt_rad, cfg.limits.max_hover_tilt_rad);
+    }
+
+    #[test]
+    fn hover_thrust_adds_the_pull_along_the_unit_cable_and_straight_up_on_a_zero_length_one() {
+        let p = Vec3::new(1.0, 2.0, 0.5);
+        // A 2 m cable leaving P along (0.6, 0, 0.8): the pull is T along that unit direction.
+        let q = p + Vec3::new(1.2, 0.0, 1.6);
+        let f = hover_thrust(3.0, &p, &q, 2.0);
+        assert!((f - Vec3::new(1.2, 0.0, 3.0 + 1.6)).norm() < 1e-12, "{f}");
+        // A robot on its attachment point has no cable direction: its pull is taken as down.
+        assert_eq!(hover_thrust(3.0, &p, &p, 2.0), Vec3::new(0.0, 0.0, 5.0));
+    }
+
+    #[test]
     fn names_each_vehicle_violation() {
         let cfg = Config::default();
         let payload = Payload::from_config(&cfg.payload);

@@ -228,6 +228,52 @@ mod tests {
     }
 
     #[test]
+    fn a_scalene_payload_off_its_centroid_balances_on_cables_of_their_own_lengths() {
+        // No side of length 1, the centre of mass off the centroid, cables of three lengths
+        // and a tilted pose: every term of the closed form counts.
+        let payload = Payload::from_config(&PayloadConfig {
+            x2p_m: 1.3,
+            x3p_m: 0.4,
+            y3p_m: 0.9,
+            mass_kg: 0.3,
+            centre_of_mass_m: Some([0.5, 0.35]),
+            cable_lengths_m: [0.8, 1.0, 1.3],
+            ..PayloadConfig::default()
+        });
+        let pose = Pose::from_euler(Vec3::new(0.2, -0.1, 1.1), 0.15, -0.1, 0.4);
+        let params = InverseParams::from_array([-0.35, -0.25, 0.3]);
+        let sol = *solve_inverse(&payload, &pose, &params)
+            .unwrap()
+            .solution()
+            .unwrap();
+        assert!(sol.residual(&payload, &pose) < 1e-12, "{sol:?}");
+        for i in 0..3 {
+            let l = (sol.robots_m[i] - sol.attachments_m[i]).norm();
+            assert!(
+                (l - payload.cable_lengths_m()[i]).abs() < 1e-12,
+                "cable {i}: {l}"
+            );
+            assert!(sol.tensions_n[i] > 0.0);
+        }
+        // The residual is |W (lambda' - lambda)| for wrong tensions lambda': with cable 2
+        // pulling 0.1 N more, at least 0.1 N (its wrench's force part is a unit vector).
+        let mut wrong = sol;
+        wrong.tensions_n[1] += 0.1;
+        let r = wrong.residual(&payload, &pose);
+        assert!((0.1 - 1e-12..0.2).contains(&r), "{r}");
+        // The free parameters are robot 1's direction and robot 2's y, as given.
+        let d = sol.directions_body;
+        assert_eq!((d[0].x, d[0].y, d[1].y), (-0.35, -0.25, 0.3));
+    }
+
+    #[test]
+    fn the_params_array_is_x1_y1_y2() {
+        let params = InverseParams::from_array([-0.4, 0.25, 1.5]);
+        assert_eq!((params.x1, params.y1, params.y2), (-0.4, 0.25, 1.5));
+        assert_eq!(params.to_array(), [-0.4, 0.25, 1.5]);
+    }
+
+    #[test]
     fn upside_down_is_an_answer_and_nan_an_error() {
         let payload = Payload::from_config(&PayloadConfig::default());
         let params = InverseParams::from_array([0.0, 0.0, 0.0]);

@@ -13,13 +13,6 @@ pub struct Tensions {
     pub residual: f64,
 }
 
-impl Tensions {
-    /// True when every tension is non-negative (within `tol_n`).
-    pub fn all_pulling(&self, tol_n: f64) -> bool {
-        self.tensions_n.iter().all(|&t| t >= -tol_n)
-    }
-}
-
 /// Unit wrench of cable i on the payload: `[u_i ; p_i x u_i]` with `u_i` the unit vector from
 /// the attachment point `p` toward the robot `q`. (The paper divides by the free length l_i;
 /// for a taut cable that is the same vector, and for a slack one this stays a unit line.)
@@ -122,7 +115,53 @@ mod tests {
             assert!((ti - 1.0).abs() < 1e-12, "{t:?}");
         }
         assert!(t.residual < 1e-12);
-        assert!(t.all_pulling(0.0));
+    }
+
+    #[test]
+    fn collinear_vertical_cables_get_the_least_norm_tensions_of_the_pseudo_inverse() {
+        // Attachment points on a line, cables vertical: W has rank 2 (W^T W = [1 + x_i x_j] is
+        // singular, Cholesky's last pivot is 0), so the tensions come from the SVD. With the
+        // centre of mass on the line the weight is balanced by many tensions; the
+        // pseudo-inverse gives the least-norm ones, lambda_i = a + b x_i with
+        // sum lambda_i = 3 N and sum lambda_i x_i = 3 N * 0.5 m: (1.75, 1, 0.25) N.
+        let p = [
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(1.0, 0.0, 1.0),
+            Vec3::new(2.0, 0.0, 1.0),
+        ];
+        let q = p.map(|pi| pi + Vec3::z());
+        let t = equilibrium_tensions(&p, &q, &Vec3::new(0.5, 0.0, 1.0), 3.0);
+        for (ti, want) in t.tensions_n.iter().zip([1.75, 1.0, 0.25]) {
+            assert!((ti - want).abs() < 1e-9, "{t:?}");
+        }
+        assert!(t.residual < 1e-9, "{t:?}");
+    }
+
+    #[test]
+    fn nearly_collinear_cables_are_solved_as_accurately_as_the_svd_allows() {
+        // The third attachment point 1e-7 m off the line of the other two: W has full rank,
+        // barely. The centre of mass on the line of the first two: no moment about that line,
+        // so the third cable carries nothing and the first two 1.5 N each (not the least-norm
+        // tensions of the collinear case above: the answer jumps at the degenerate pose).
+        let p = [
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(1.0, 0.0, 1.0),
+            Vec3::new(2.0, 1e-7, 1.0),
+        ];
+        let q = p.map(|pi| pi + Vec3::z());
+        let t = equilibrium_tensions(&p, &q, &Vec3::new(0.5, 0.0, 1.0), 3.0);
+        for (ti, want) in t.tensions_n.iter().zip([1.5, 1.5, 0.0]) {
+            assert!((ti - want).abs() < 1e-6, "{t:?}");
+        }
+        assert!(t.residual < 1e-9, "{t:?}");
+    }
+
+    #[test]
+    fn a_cable_of_zero_length_pulls_straight_up() {
+        let p = Vec3::new(1.0, 2.0, 0.5);
+        let w = cable_wrench(&p, &p);
+        let m = p.cross(&Vec3::z());
+        assert_eq!(w, Vector6::new(0.0, 0.0, 1.0, m.x, m.y, m.z));
     }
 
     #[test]
