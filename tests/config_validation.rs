@@ -268,3 +268,53 @@ fn vision_rate_covariance_and_origin_are_checked() {
     assert_eq!(ok.vision.rate_hz, 200.0);
     assert_eq!(Config::default().vision.rate_hz, 30.0);
 }
+
+/// One of the repository's `cargo mutants` configurations, parsed.
+fn mutants_config(name: &str) -> toml::Table {
+    let path = format!("{}/.cargo/{name}", env!("CARGO_MANIFEST_DIR"));
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    text.parse().unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
+/// The `--test` targets of a configuration's `additional_cargo_args`.
+fn mutants_targets(cfg: &toml::Table) -> Vec<String> {
+    let args: Vec<&str> = cfg["additional_cargo_args"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a.as_str().unwrap())
+        .collect();
+    args.windows(2)
+        .filter(|w| w[0] == "--test")
+        .map(|w| w[1].to_string())
+        .collect()
+}
+
+#[test]
+fn the_quick_mutation_pass_mutates_what_the_full_one_does_with_fewer_of_its_tests() {
+    // docs/TESTING.md, "Two passes": the second pass retests the first's missed mutants, so
+    // both must name the same mutants (and build alike), the quick one judging them with a
+    // part of the full one's tests. Every target named must exist.
+    let full = mutants_config("mutants.toml");
+    let quick = mutants_config("mutants-math.toml");
+    for key in [
+        "exclude_globs",
+        "profile",
+        "copy_target",
+        "timeout_multiplier",
+    ] {
+        assert_eq!(full.get(key), quick.get(key), "{key}");
+    }
+    let (full_targets, quick_targets) = (mutants_targets(&full), mutants_targets(&quick));
+    assert!(quick_targets.len() < full_targets.len());
+    for t in &full_targets {
+        let path = format!("{}/tests/{t}.rs", env!("CARGO_MANIFEST_DIR"));
+        assert!(std::path::Path::new(&path).exists(), "no test target {t}");
+    }
+    for t in &quick_targets {
+        assert!(
+            full_targets.contains(t),
+            "{t} is not judged in the full pass"
+        );
+    }
+}

@@ -150,10 +150,9 @@ fn an_abort_while_lifting_sets_the_payload_down_then_lands_and_disarms() {
     assert_ended(&mut ls, Aborted, aborted, flown(5, &[], Aborted));
 }
 
-/// A mission from the ground following `example`, aborted 3 s into the following and held for
-/// 3 s (the payload hanging, every vehicle in OFFBOARD on the gateway's setpoints).
 /// A mission from the ground flying `example`, aborted once it has followed for 3 s and its
-/// progress is `past_wp` waypoints or more, and held tied.
+/// progress is `past_wp` waypoints or more, then held for 3 s (the payload hanging, every
+/// vehicle in OFFBOARD on the gateway's setpoints).
 fn aborted_while_following(name: &str, example: &str, past_wp: f64) -> (Lockstep, Arc<Plan>) {
     let (mut ls, plan) = from_ground(name, example);
     run_to(&mut ls, Following, 90.0);
@@ -194,6 +193,10 @@ fn an_abort_while_following_holds_then_the_operators_resume_completes_the_circle
         }
         true
     });
+    assert!(
+        least_wp.is_finite(),
+        "not following again 2 s after the resume"
+    );
     println!("held at {held_wp:.2} waypoints, following again from {least_wp:.2}");
     assert!(
         least_wp >= held_wp - 0.05,

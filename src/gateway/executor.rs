@@ -1727,6 +1727,19 @@ mod tests {
 
     /// Motion capture of the payload at `payload` and the robots at `robots`, captured and
     /// received at `t_s`.
+    /// Motion capture that saw, at `t_s`, the payload at the plan's start and the robots at
+    /// the path's start.
+    fn seen_at_start(exec: &MissionExecutor, config: &Config, t_s: f64) -> MocapState {
+        let mut mocap = MocapState::new(&config.mocap, &config.network);
+        capture(
+            &mut mocap,
+            t_s,
+            &exec.route.pose_at(0.0),
+            &exec.follower.at(0.0),
+        );
+        mocap
+    }
+
     fn capture(mocap: &mut MocapState, t_s: f64, payload: &Pose, robots: &[Vec3; 3]) {
         use crate::gateway::mocap::{Body, BodySample};
         let sample = |pose: &Pose| BodySample {
@@ -1901,10 +1914,10 @@ mod tests {
                 exec.reason
             );
         }
-        let start = line_executor().follower.at(0.0);
         // Connected but never armed: it gives up 5 s after the link timeout, after 10 s (at
         // exactly 10 s it still waits).
         let mut exec = line_executor();
+        let start = exec.follower.at(0.0);
         let unarmed = team(Px4Mode::Position, false);
         for t_s in [10.0, 15.5, 19.9, 20.0] {
             preflight_tick(&mut exec, t_s, &unarmed, &start);
@@ -2026,13 +2039,7 @@ mod tests {
         let dt_s = 1.0 / config.control.rate_hz;
         let mut exec = in_phase(MissionPhase::Following);
         exec.hold_team(MissionPhase::Holding, None, 2.0);
-        let mut mocap = MocapState::new(&config.mocap, &config.network);
-        capture(
-            &mut mocap,
-            2.0,
-            &exec.route.pose_at(0.0),
-            &exec.follower.at(0.0),
-        );
+        let mocap = seen_at_start(&exec, &config, 2.0);
         // Vehicle 0 in OFFBOARD; 1 fell back to HOLD on its own; 2 is lost.
         let mut vehicles = team(Px4Mode::Offboard, true);
         vehicles[1].mode = Some(Px4Mode::Hold);
@@ -2247,13 +2254,7 @@ mod tests {
         let reason = FailsafeReason::MotionCaptureLost { bodies: vec![] };
         exec.failsafe(reason, 1.0);
         assert_eq!(exec.phase(), MissionPhase::Failsafe);
-        let mut mocap = MocapState::new(&config.mocap, &config.network);
-        capture(
-            &mut mocap,
-            2.0,
-            &exec.route.pose_at(0.0),
-            &exec.follower.at(0.0),
-        );
+        let mocap = seen_at_start(&exec, &config, 2.0);
         let mut out = Vec::new();
         exec.tick(2.0, &team(Px4Mode::Offboard, true), &mocap, &mut out);
         assert_eq!(setpointed(&out), [0, 1, 2], "{out:?}");

@@ -544,15 +544,15 @@ mod tests {
         out.iter().map(Violation::kind).collect()
     }
 
-    /// A cone report whose robots all have the cone coordinates `eta` (margin = their least).
+    /// A cone report of the cone coordinates `eta`: the margin is their least, NaN when one
+    /// is NaN (as [`super::super::cone::ConeFrame::report`] makes it).
     fn cone_with(eta: [[f64; 3]; 3]) -> ConeReport {
-        let margin = eta.iter().flatten().copied().fold(f64::INFINITY, |a, b| {
-            if a.is_nan() || b.is_nan() {
-                f64::NAN
-            } else {
-                a.min(b)
-            }
-        });
+        let all = eta.iter().flatten();
+        let margin = if all.clone().any(|x| x.is_nan()) {
+            f64::NAN
+        } else {
+            all.copied().fold(f64::INFINITY, f64::min)
+        };
         ConeReport { eta, margin }
     }
 

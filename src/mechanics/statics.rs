@@ -117,6 +117,23 @@ mod tests {
         assert!(t.residual < 1e-12);
     }
 
+    /// 3 N hanging at (0.5, 0, 1) m on vertical cables from (0, 0, 1), (1, 0, 1) and
+    /// (2, `y3_m`, 1) m; the tensions found, checked to be `want_n` within `tol_n` with a
+    /// balanced wrench.
+    fn three_vertical_cables(y3_m: f64, want_n: [f64; 3], tol_n: f64) {
+        let p = [
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(1.0, 0.0, 1.0),
+            Vec3::new(2.0, y3_m, 1.0),
+        ];
+        let q = p.map(|pi| pi + Vec3::z());
+        let t = equilibrium_tensions(&p, &q, &Vec3::new(0.5, 0.0, 1.0), 3.0);
+        for (ti, want) in t.tensions_n.iter().zip(want_n) {
+            assert!((ti - want).abs() < tol_n, "{t:?}");
+        }
+        assert!(t.residual < 1e-9, "{t:?}");
+    }
+
     #[test]
     fn collinear_vertical_cables_get_the_least_norm_tensions_of_the_pseudo_inverse() {
         // Attachment points on a line, cables vertical: W has rank 2 (W^T W = [1 + x_i x_j] is
@@ -124,17 +141,7 @@ mod tests {
         // centre of mass on the line the weight is balanced by many tensions; the
         // pseudo-inverse gives the least-norm ones, lambda_i = a + b x_i with
         // sum lambda_i = 3 N and sum lambda_i x_i = 3 N * 0.5 m: (1.75, 1, 0.25) N.
-        let p = [
-            Vec3::new(0.0, 0.0, 1.0),
-            Vec3::new(1.0, 0.0, 1.0),
-            Vec3::new(2.0, 0.0, 1.0),
-        ];
-        let q = p.map(|pi| pi + Vec3::z());
-        let t = equilibrium_tensions(&p, &q, &Vec3::new(0.5, 0.0, 1.0), 3.0);
-        for (ti, want) in t.tensions_n.iter().zip([1.75, 1.0, 0.25]) {
-            assert!((ti - want).abs() < 1e-9, "{t:?}");
-        }
-        assert!(t.residual < 1e-9, "{t:?}");
+        three_vertical_cables(0.0, [1.75, 1.0, 0.25], 1e-9);
     }
 
     #[test]
@@ -143,17 +150,7 @@ mod tests {
         // barely. The centre of mass on the line of the first two: no moment about that line,
         // so the third cable carries nothing and the first two 1.5 N each (not the least-norm
         // tensions of the collinear case above: the answer jumps at the degenerate pose).
-        let p = [
-            Vec3::new(0.0, 0.0, 1.0),
-            Vec3::new(1.0, 0.0, 1.0),
-            Vec3::new(2.0, 1e-7, 1.0),
-        ];
-        let q = p.map(|pi| pi + Vec3::z());
-        let t = equilibrium_tensions(&p, &q, &Vec3::new(0.5, 0.0, 1.0), 3.0);
-        for (ti, want) in t.tensions_n.iter().zip([1.5, 1.5, 0.0]) {
-            assert!((ti - want).abs() < 1e-6, "{t:?}");
-        }
-        assert!(t.residual < 1e-9, "{t:?}");
+        three_vertical_cables(1e-7, [1.5, 1.5, 0.0], 1e-6);
     }
 
     #[test]

@@ -729,11 +729,9 @@ mod tests {
 
     #[test]
     fn a_stage_is_judged_by_its_cables_the_tension_on_the_floor_and_everything_hanging() {
-        let limit_n = {
-            let c = Config::default();
-            c.limits.max_tension_n * c.failsafe.tension_factor
-        };
-        let persistence_s = Config::default().failsafe.persistence_s;
+        let defaults = Config::default();
+        let limit_n = defaults.limits.max_tension_n * defaults.failsafe.tension_factor;
+        let persistence_s = defaults.failsafe.persistence_s;
         let pose = level_at(0.0);
         let too_much = [0.0, 2.0 * limit_n, 0.0];
         // Slack cables: nothing is judged, whatever the tensions.
