@@ -623,6 +623,111 @@ mod tests {
     }
 
     #[test]
+    fn the_certificate_needs_each_of_its_inequalities_strictly() {
+        // At equality a cable or a cone coordinate may be inactive, so the rigid Newton point
+        // need not be the SOCP's optimum; and a KKT residual at the tolerance has not converged.
+        let payload = Payload::from_config(&PayloadConfig::default());
+        let pose = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.1, -0.05, 0.3);
+        let inv = solved(&payload, &pose, [-0.4, -0.3, -0.3]);
+        let eq = DirectSolver::new(&payload)
+            .solve(&inv.robots_m)
+            .unwrap()
+            .equilibrium
+            .unwrap();
+        assert!(certified(0.0, &eq));
+        assert!(!certified(WARM_KKT_TOL, &eq));
+        assert!(!certified(f64::NAN, &eq));
+        let slack = Equilibrium {
+            tensions_n: [eq.tensions_n[0], POLISH_MIN_TENSION_N, eq.tensions_n[2]],
+            ..eq
+        };
+        assert!(!certified(0.0, &slack));
+        let on_the_boundary = Equilibrium {
+            cone: ConeReport {
+                margin: WARM_MIN_MARGIN,
+                ..eq.cone
+            },
+            ..eq
+        };
+        assert!(!certified(0.0, &on_the_boundary));
+    }
+
+    #[test]
+    fn a_polish_must_lower_the_residual_stay_within_its_step_and_keep_every_cable_pulling() {
+        let payload = Payload::from_config(&PayloadConfig::default());
+        let exact = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.1, -0.05, 0.3);
+        let inv = solved(&payload, &exact, [-0.4, -0.3, -0.3]);
+        let mu = mu_from_tensions(&payload, &inv.tensions_n);
+        // The start: 0.5 mm off the exact pose, so its KKT residual is about 1e-3.
+        let start = Pose {
+            position_m: exact.position_m + Vec3::new(5e-4, 0.0, 0.0),
+            ..exact
+        };
+        let start_kkt = kkt_residual(&payload, &start, &inv.robots_m, &mu).norm();
+        assert!(start_kkt > 1e-5, "{start_kkt}");
+        let good = RigidNewton {
+            pose: exact,
+            tensions_n: inv.tensions_n,
+            kkt_residual: 0.0,
+        };
+        let improves = |n: &RigidNewton, max_step: f64| {
+            n.improves_on(&payload, &start, &inv.robots_m, mu, max_step)
+        };
+        assert!(improves(&good, 1e-3));
+        // Each condition at its boundary: no better than the start, a step of exactly the
+        // bound in position and in angle, a cable that does not pull.
+        let no_better = RigidNewton {
+            kkt_residual: start_kkt,
+            ..good
+        };
+        assert!(!improves(&no_better, 1e-3));
+        let far = RigidNewton {
+            pose: Pose {
+                position_m: start.position_m + Vec3::new(0.0, 2e-3, 0.0),
+                ..start
+            },
+            ..good
+        };
+        let moved = (far.pose.position_m - start.position_m).norm();
+        assert!(!improves(&far, moved) && improves(&far, 1.01 * moved));
+        let turned = RigidNewton {
+            pose: perturb(&start, &Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, 2e-3)),
+            ..good
+        };
+        let angle = crate::frames::rotation_angle_between(
+            &turned.pose.world_from_body,
+            &start.world_from_body,
+        );
+        assert!(!improves(&turned, angle) && improves(&turned, 1.01 * angle));
+        let slack = RigidNewton {
+            tensions_n: [inv.tensions_n[0], 0.0, inv.tensions_n[2]],
+            ..good
+        };
+        assert!(!improves(&slack, 1e-3));
+    }
+
+    #[test]
+    fn the_multipliers_of_an_exact_equilibrium_are_its_tensions_over_the_cable_lengths() {
+        // The rigid problem's constraint is (|q - p|^2 - l^2) / 2 = 0, whose gradient has the
+        // cable's length: T = mu l. Three cables shorter than their tensions in newtons, so that
+        // T / l, T * l and T % l all differ.
+        let payload = Payload::from_config(&PayloadConfig {
+            cable_lengths_m: [0.6, 0.7, 0.5],
+            ..PayloadConfig::default()
+        });
+        let pose = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.1, -0.05, 0.3);
+        let inv = solved(&payload, &pose, [-0.4, -0.3, -0.3]);
+        for (t, l) in inv.tensions_n.iter().zip(payload.cable_lengths_m()) {
+            assert!(t > l, "{:?}", inv.tensions_n);
+        }
+        let mu = mu_from_tensions(&payload, &inv.tensions_n);
+        let r = kkt_residual(&payload, &pose, &inv.robots_m, &mu).norm();
+        assert!(r < 1e-9, "{r}");
+        let wrong = Vec3::new(inv.tensions_n[0], inv.tensions_n[1], inv.tensions_n[2]);
+        assert!(kkt_residual(&payload, &pose, &inv.robots_m, &wrong).norm() > 1e-2);
+    }
+
+    #[test]
     fn cables_of_other_lengths_start_newton_from_the_payload_hanging_below_them() {
         let payload = Payload::from_config(&PayloadConfig {
             cable_lengths_m: [0.8, 1.0, 1.3],
@@ -635,6 +740,10 @@ mod tests {
         let eq = rep.equilibrium.unwrap();
         for i in 0..3 {
             assert!((eq.attachments_m[i] - inv.attachments_m[i]).norm() < 1e-9);
+            assert!(
+                (eq.tensions_n[i] - inv.tensions_n[i]).abs() < 1e-9,
+                "{eq:?}"
+            );
         }
     }
 
@@ -669,6 +778,40 @@ mod tests {
         let rep = solver.solve_warm(&[c, c, c], &guess).unwrap();
         assert_eq!(rep.method, DirectMethod::Socp);
         assert!(!rep.equilibrium.unwrap().rigid());
+    }
+
+    #[test]
+    fn a_triangle_slack_just_outside_the_cones_is_not_polished_to_the_rigid_pose() {
+        // The round trip's boundary case moved just outside a cone (margin -0.00023): the rigid
+        // equilibrium of these robots exists (the inverse problem built it) but pushes one edge,
+        // so the SOCP's triangle folds by 0.17 mm. Newton would converge to the rigid pose; the
+        // polish must refuse it, as it carries no certificate (a cone coordinate is negative).
+        let payload = Payload::from_config(&PayloadConfig::default());
+        let pose = Pose::from_euler(
+            Vec3::new(0.0, 0.0, 0.5),
+            -0.20215130430887734,
+            -0.17100481781800922,
+            0.0,
+        );
+        let inv = solved(
+            &payload,
+            &pose,
+            [-1.0503645021258459, -0.2047349090048195, -0.806158057679567],
+        );
+        assert!((-3e-4..-2e-4).contains(&inv.cone.margin), "{:?}", inv.cone);
+        let rep = DirectSolver::new(&payload)
+            .solve_socp(&inv.robots_m)
+            .unwrap();
+        assert_eq!(rep.status, DirectStatus::Solved);
+        let eq = rep.equilibrium.unwrap();
+        assert!(!eq.polished, "{eq:?}");
+        assert!(
+            (1e-4..POLISH_REACH_M).contains(&eq.rigidity_error_m),
+            "{}",
+            eq.rigidity_error_m
+        );
+        assert!(!eq.rigid() && !eq.unique());
+        assert!((eq.attachments_m[0] - inv.attachments_m[0]).norm() > 1e-5);
     }
 
     #[test]

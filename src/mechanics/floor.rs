@@ -441,6 +441,28 @@ mod tests {
         assert!((eq.lift_fraction() - w[0]).abs() < 1e-4);
         let (f, m) = independent_residual(&p, &eq, &robots);
         assert!(f < 1e-4 && m < 1e-4, "{f} {m}");
+        // The reported residual weighs the pulling cable too, and grows with a wrong reaction.
+        assert!(eq.residual < 1e-4, "{eq:?}");
+        let mut wrong = eq.floor_reactions_n;
+        wrong[1] += 0.1;
+        let r = statics_residual(&p, &eq.attachments_m, &robots, &eq.tensions_n, &wrong);
+        assert!(r > 0.09, "{r}");
+        // Contact: a reaction above CONTACT_SHARE of the weight, not at it or below.
+        let share = CONTACT_SHARE * eq.weight_n;
+        for (reaction, touching) in [
+            (0.0, false),
+            (0.5 * share, false),
+            (share, false),
+            (2.0 * share, true),
+        ] {
+            let rep = s.report(
+                eq.attachments_m,
+                eq.tensions_n,
+                [0.0, reaction, 0.0],
+                &robots,
+            );
+            assert_eq!(rep.on_floor, touching, "{reaction}");
+        }
     }
 
     #[test]
@@ -488,15 +510,13 @@ mod tests {
             .iter()
             .map(|a| a.z)
             .fold(f64::INFINITY, f64::min);
-        let mut below = FloorSolver::new(&p, lowest - 1e-3).unwrap();
-        assert!(
-            !below
-                .solve(&held.robots_m, None)
-                .unwrap()
-                .equilibrium
-                .unwrap()
-                .on_floor
-        );
+        for floor_m in [lowest - 1e-3, lowest] {
+            // A floor touched by the lowest corner carries nothing: still the airborne answer.
+            let mut below = FloorSolver::new(&p, floor_m).unwrap();
+            let rep = below.solve(&held.robots_m, None).unwrap();
+            assert!(matches!(rep.method, FloorMethod::Airborne(_)), "{rep:?}");
+            assert!(!rep.equilibrium.unwrap().on_floor);
+        }
         let mut above = FloorSolver::new(&p, lowest + 0.05).unwrap();
         let up = above.solve(&held.robots_m, None).unwrap();
         assert_eq!(up.method, FloorMethod::FloorSocp);
@@ -513,19 +533,75 @@ mod tests {
             Vec3::new(10.0, 0.0, 2.0),
             Vec3::new(5.0, 8.0, 2.0),
         ];
-        assert_eq!(
-            s.solve(&far, None).unwrap().status,
-            DirectStatus::Infeasible
-        );
+        // Infeasible in the air is infeasible with a floor: the airborne solve answers alone.
+        let rep = s.solve(&far, None).unwrap();
+        assert_eq!(rep.status, DirectStatus::Infeasible);
+        assert_eq!(rep.method, FloorMethod::Airborne(DirectMethod::Socp));
+        assert!(rep.equilibrium.is_none() && rep.airborne.is_none());
         let err = s
             .solve(&[far[0], far[1], Vec3::new(f64::INFINITY, 0.0, 0.0)], None)
             .unwrap_err();
         assert!(err.to_string().contains("robots[2].x"), "{err}");
         // Robots sunk below the floor further than the cables reach: no placement above it.
         let sunk = [0, 1, 2].map(|i| p.attachments_world(&resting())[i] - Vec3::z() * 1.5);
-        assert_eq!(
-            s.solve(&sunk, None).unwrap().status,
-            DirectStatus::Infeasible
+        let rep = s.solve(&sunk, None).unwrap();
+        assert_eq!(rep.status, DirectStatus::Infeasible);
+        assert_eq!(rep.method, FloorMethod::FloorSocp);
+    }
+
+    #[test]
+    fn on_a_raised_floor_the_plate_rests_at_its_height_oriented_like_the_hanging_payload() {
+        // Cables of three lengths, a floor 0.3 m up, no reference: the resting plate takes the
+        // orientation of the payload hanging straight below the robots (the documented default).
+        let p = Payload::from_config(&PayloadConfig {
+            cable_lengths_m: [0.8, 1.0, 1.3],
+            ..PayloadConfig::default()
+        });
+        let floor_m = 0.3;
+        let rest = Pose::from_euler(Vec3::new(0.3, 0.2, floor_m), 0.0, 0.0, 0.4);
+        let att = p.attachments_world(&rest);
+        let robots = [0, 1, 2].map(|i| att[i] + Vec3::new(0.1, -0.05, 0.5));
+        let mut s = FloorSolver::new(&p, floor_m).unwrap();
+        assert_eq!(s.floor_height_m(), floor_m);
+        let rep = s.solve(&robots, None).unwrap();
+        assert_eq!(rep.method, FloorMethod::FloorSocp);
+        let eq = rep.equilibrium.unwrap();
+        let w = p.weights();
+        for i in 0..3 {
+            assert!((eq.attachments_m[i].z - floor_m).abs() < 1e-6, "{eq:?}");
+            assert!(eq.tensions_n[i] < 1e-6, "slack cable {i}: {eq:?}");
+            assert!(
+                (eq.floor_reactions_n[i] - w[i] * p.weight_n()).abs() < 1e-4 * p.weight_n(),
+                "{eq:?} {w:?}"
+            );
+        }
+        assert!(eq.rigid(), "rigidity {}", eq.rigidity_error_m);
+        let l = p.cable_lengths_m();
+        let hanging = p
+            .pose_from_attachments(&[0, 1, 2].map(|i| robots[i] - Vec3::z() * l[i]))
+            .unwrap();
+        let explicit = s
+            .solve(&robots, Some(&hanging))
+            .unwrap()
+            .equilibrium
+            .unwrap();
+        for i in 0..3 {
+            assert!((eq.attachments_m[i] - explicit.attachments_m[i]).norm() < 1e-9);
+        }
+        // The interior point's accuracy here: reactions within 1.8e-4 N of w_i m g, a residual
+        // of 1.7e-4 (measured).
+        let (f, m) = independent_residual(&p, &eq, &robots);
+        assert!(f < 5e-4 && m < 5e-4, "{f} {m}");
+        // A stretched plate is not rigid.
+        let stretched = FloorEquilibrium {
+            rigidity_error_m: 1e-3,
+            ..eq
+        };
+        assert!(!stretched.rigid());
+        let text = format!("{s:?}");
+        assert!(
+            text.starts_with("FloorSolver") && text.contains("0.3"),
+            "{text}"
         );
     }
 }

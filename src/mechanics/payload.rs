@@ -253,6 +253,37 @@ mod tests {
     }
 
     #[test]
+    fn degenerate_triangles_are_judged_at_their_bounds() {
+        // A baseline p2 - p1 shorter than 1 nm has no direction, however far p3 is; exactly
+        // 1 nm has one.
+        let pl = payload();
+        let far = Vec3::new(0.0, 10.0, 0.0);
+        assert!(
+            pl.pose_from_attachments(&[Vec3::zeros(), Vec3::new(5e-10, 0.0, 0.0), far])
+                .is_none()
+        );
+        assert!(
+            pl.pose_from_attachments(&[Vec3::zeros(), Vec3::new(1e-9, 0.0, 0.0), far])
+                .is_some()
+        );
+        // The normal's length against 1e-9 times the baseline (at least 1 m): p3 5e-10 m off a
+        // 10 m baseline is collinear, 1e-9 m off a 1 m baseline is not.
+        let long = Vec3::new(10.0, 0.0, 0.0);
+        assert!(
+            pl.pose_from_attachments(&[Vec3::zeros(), long, Vec3::new(0.0, 5e-10, 0.0)])
+                .is_none()
+        );
+        assert!(
+            pl.pose_from_attachments(&[Vec3::zeros(), long, Vec3::new(0.0, 2e-9, 0.0)])
+                .is_some()
+        );
+        assert!(
+            pl.pose_from_attachments(&[Vec3::zeros(), Vec3::x(), Vec3::new(0.0, 1e-9, 0.0)])
+                .is_some()
+        );
+    }
+
+    #[test]
     fn plate_inertia_of_the_paper_payload() {
         let pl = payload();
         let j = pl.inertia_body();

@@ -270,6 +270,44 @@ mod tests {
     use crate::mechanics::test_fixtures::solved;
 
     #[test]
+    fn a_level_plate_on_three_vertical_cables_swings_as_a_pendulum_and_a_trifilar() {
+        // Closed forms, independent of the Hessian's construction: on parallel vertical cables
+        // of length l with T_i = w_i m g0, a translation is a simple pendulum (w^2 = g0 / l, twice)
+        // and the yaw about the centre of mass a trifilar pendulum,
+        // w^2 = m g0 sum_i w_i r_i^2 / (l Izz), r_i the distance of P_i from C.
+        let l = 0.7;
+        let payload = Payload::from_config(&PayloadConfig {
+            cable_lengths_m: [l; 3],
+            ..PayloadConfig::default()
+        });
+        let pose = Pose::from_euler(Vec3::new(0.2, -0.1, 1.0), 0.0, 0.0, 0.3);
+        let p = payload.attachments_world(&pose);
+        let robots = p.map(|pi| pi + Vec3::z() * l);
+        let w = payload.weights();
+        let tensions = w.map(|wi| wi * payload.weight_n());
+        let s = stability(&payload, &pose, &robots, &tensions);
+        let g0 = crate::config::GRAVITY_M_S2;
+        let pendulum = (g0 / l).sqrt() / std::f64::consts::TAU;
+        let izz = payload.inertia_world(&pose)[(2, 2)];
+        let spin: f64 = (0..3)
+            .map(|i| w[i] * (p[i] - pose.position_m).norm_squared())
+            .sum();
+        let trifilar = (payload.weight_n() * spin / (l * izz)).sqrt() / std::f64::consts::TAU;
+        let mut expected = [pendulum, pendulum, trifilar];
+        expected.sort_by(f64::total_cmp);
+        for k in 0..3 {
+            let f = s.natural_frequencies_hz[k];
+            assert!(
+                (f - expected[k]).abs() < 1e-9,
+                "{:?} vs {expected:?}",
+                s.natural_frequencies_hz
+            );
+        }
+        let low = lowest_mode(&payload, &pose, &robots, &tensions);
+        assert!((low.frequency_hz - expected[0]).abs() < 1e-9);
+    }
+
+    #[test]
     fn tangent_basis_is_orthonormal_and_tangent() {
         let payload = Payload::from_config(&PayloadConfig::default());
         let pose = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.2, 0.1, 0.0);
