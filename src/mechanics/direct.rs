@@ -228,9 +228,7 @@ impl DirectSolver {
     /// optimality (see [`DirectSolver::solve_warm`]), else the SOCP with Clarabel.
     pub fn solve(&mut self, robots: &[Vec3; 3]) -> Result<DirectReport, InputError> {
         check_points("robots", robots)?;
-        let l = self.payload.cable_lengths_m();
-        let hanging = [0, 1, 2].map(|i| robots[i] - Vec3::z() * l[i]);
-        if let Some(guess) = self.payload.pose_from_attachments(&hanging)
+        if let Some(guess) = self.payload.hanging_below(robots)
             && let Some(rep) = self.try_certified(robots, &guess)
         {
             return Ok(rep);
@@ -570,8 +568,21 @@ pub(super) fn cone_triplets() -> (Vec<usize>, Vec<usize>, Vec<f64>) {
 mod tests {
     use super::*;
     use crate::config::PayloadConfig;
+    use crate::mechanics::InverseSolution;
     use crate::mechanics::inverse::{InverseParams, solve_inverse};
     use crate::mechanics::test_fixtures::solved;
+
+    /// The payload with cables of `cable_lengths_m`, held by the inverse problem's robots at a
+    /// tilted pose well inside the cones: (payload, pose, configuration).
+    fn held(cable_lengths_m: [f64; 3]) -> (Payload, Pose, InverseSolution) {
+        let payload = Payload::from_config(&PayloadConfig {
+            cable_lengths_m,
+            ..PayloadConfig::default()
+        });
+        let pose = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.1, -0.05, 0.3);
+        let inv = solved(&payload, &pose, [-0.4, -0.3, -0.3]);
+        (payload, pose, inv)
+    }
 
     #[test]
     fn recovers_an_inverse_solution() {
@@ -600,9 +611,7 @@ mod tests {
 
     #[test]
     fn unique_needs_both_a_rigid_triangle_and_every_robot_inside_its_cone() {
-        let payload = Payload::from_config(&PayloadConfig::default());
-        let pose = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.1, -0.05, 0.3);
-        let inv = solved(&payload, &pose, [-0.4, -0.3, -0.3]);
+        let (payload, _, inv) = held([1.0; 3]);
         let mut solver = DirectSolver::new(&payload);
         assert!(format!("{solver:?}").starts_with("DirectSolver"));
         let eq = solver.solve(&inv.robots_m).unwrap().equilibrium.unwrap();
@@ -626,9 +635,7 @@ mod tests {
     fn the_certificate_needs_each_of_its_inequalities_strictly() {
         // At equality a cable or a cone coordinate may be inactive, so the rigid Newton point
         // need not be the SOCP's optimum; and a KKT residual at the tolerance has not converged.
-        let payload = Payload::from_config(&PayloadConfig::default());
-        let pose = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.1, -0.05, 0.3);
-        let inv = solved(&payload, &pose, [-0.4, -0.3, -0.3]);
+        let (payload, _, inv) = held([1.0; 3]);
         let eq = DirectSolver::new(&payload)
             .solve(&inv.robots_m)
             .unwrap()
@@ -654,9 +661,7 @@ mod tests {
 
     #[test]
     fn a_polish_must_lower_the_residual_stay_within_its_step_and_keep_every_cable_pulling() {
-        let payload = Payload::from_config(&PayloadConfig::default());
-        let exact = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.1, -0.05, 0.3);
-        let inv = solved(&payload, &exact, [-0.4, -0.3, -0.3]);
+        let (payload, exact, inv) = held([1.0; 3]);
         let mu = mu_from_tensions(&payload, &inv.tensions_n);
         // The start: 0.5 mm off the exact pose, so its KKT residual is about 1e-3.
         let start = Pose {
@@ -711,30 +716,20 @@ mod tests {
         // The rigid problem's constraint is (|q - p|^2 - l^2) / 2 = 0, whose gradient has the
         // cable's length: T = mu l. Three cables shorter than their tensions in newtons, so that
         // T / l, T * l and T % l all differ.
-        let payload = Payload::from_config(&PayloadConfig {
-            cable_lengths_m: [0.6, 0.7, 0.5],
-            ..PayloadConfig::default()
-        });
-        let pose = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.1, -0.05, 0.3);
-        let inv = solved(&payload, &pose, [-0.4, -0.3, -0.3]);
+        let (payload, pose, inv) = held([0.6, 0.7, 0.5]);
         for (t, l) in inv.tensions_n.iter().zip(payload.cable_lengths_m()) {
             assert!(t > l, "{:?}", inv.tensions_n);
         }
         let mu = mu_from_tensions(&payload, &inv.tensions_n);
         let r = kkt_residual(&payload, &pose, &inv.robots_m, &mu).norm();
         assert!(r < 1e-9, "{r}");
-        let wrong = Vec3::new(inv.tensions_n[0], inv.tensions_n[1], inv.tensions_n[2]);
+        let wrong = Vec3::from(inv.tensions_n);
         assert!(kkt_residual(&payload, &pose, &inv.robots_m, &wrong).norm() > 1e-2);
     }
 
     #[test]
     fn cables_of_other_lengths_start_newton_from_the_payload_hanging_below_them() {
-        let payload = Payload::from_config(&PayloadConfig {
-            cable_lengths_m: [0.8, 1.0, 1.3],
-            ..PayloadConfig::default()
-        });
-        let pose = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.1, -0.05, 0.3);
-        let inv = solved(&payload, &pose, [-0.4, -0.3, -0.3]);
+        let (payload, _, inv) = held([0.8, 1.0, 1.3]);
         let rep = DirectSolver::new(&payload).solve(&inv.robots_m).unwrap();
         assert_eq!(rep.method, DirectMethod::CertifiedNewton, "{rep:?}");
         let eq = rep.equilibrium.unwrap();

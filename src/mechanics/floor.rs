@@ -230,10 +230,7 @@ impl FloorSolver {
         let reference = match reference {
             Some(r) => Some(r),
             None => {
-                let l = self.payload.cable_lengths_m();
-                hanging = self
-                    .payload
-                    .pose_from_attachments(&[0, 1, 2].map(|i| robots[i] - Vec3::z() * l[i]));
+                hanging = self.payload.hanging_below(robots);
                 hanging.as_ref()
             }
         };
@@ -576,10 +573,7 @@ mod tests {
             );
         }
         assert!(eq.rigid(), "rigidity {}", eq.rigidity_error_m);
-        let l = p.cable_lengths_m();
-        let hanging = p
-            .pose_from_attachments(&[0, 1, 2].map(|i| robots[i] - Vec3::z() * l[i]))
-            .unwrap();
+        let hanging = p.hanging_below(&robots).unwrap();
         let explicit = s
             .solve(&robots, Some(&hanging))
             .unwrap()

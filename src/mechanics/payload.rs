@@ -196,6 +196,14 @@ impl Payload {
         })
     }
 
+    /// The pose of the payload hanging straight below robots at `robots` (W, m): each
+    /// attachment point its cable's length below its robot. `None` when those points are
+    /// collinear (see [`Payload::pose_from_attachments`]).
+    pub fn hanging_below(&self, robots: &[Vec3; 3]) -> Option<Pose> {
+        let l = &self.cable_lengths_m;
+        self.pose_from_attachments(&[0, 1, 2].map(|i| robots[i] - Vec3::z() * l[i]))
+    }
+
     /// Largest deviation of the triangle's edge lengths from the rigid ones (m).
     pub fn rigidity_error_m(&self, p: &[Vec3; 3]) -> f64 {
         EDGES
@@ -250,6 +258,35 @@ mod tests {
         let pl = payload();
         let p = [Vec3::zeros(), Vec3::x(), 2.0 * Vec3::x()];
         assert!(pl.pose_from_attachments(&p).is_none());
+    }
+
+    #[test]
+    fn the_payload_hangs_each_cable_length_straight_below_its_robot() {
+        let pl = Payload::from_config(&PayloadConfig {
+            cable_lengths_m: [0.8, 1.0, 1.3],
+            ..PayloadConfig::default()
+        });
+        let pose = Pose::from_euler(Vec3::new(0.3, -0.2, 1.1), 0.2, -0.3, 2.5);
+        let p = pl.attachments_world(&pose);
+        // The robots written down independently of the code under test: P_i + l_i e3.
+        let robots = [
+            p[0] + 0.8 * Vec3::z(),
+            p[1] + Vec3::z(),
+            p[2] + 1.3 * Vec3::z(),
+        ];
+        let back = pl.hanging_below(&robots).unwrap();
+        assert!((back.position_m - pose.position_m).norm() < 1e-12);
+        assert!(
+            crate::frames::rotation_angle_between(&back.world_from_body, &pose.world_from_body)
+                < 1e-12
+        );
+        // Robots whose hanging points fall on a line hold no pose.
+        let in_line = [
+            0.8 * Vec3::z(),
+            Vec3::x() + Vec3::z(),
+            2.0 * Vec3::x() + 1.3 * Vec3::z(),
+        ];
+        assert!(pl.hanging_below(&in_line).is_none());
     }
 
     #[test]
