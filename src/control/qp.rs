@@ -454,6 +454,8 @@ mod tests {
         assert_eq!(ActiveSet::from_bits(0b1_0101).bits(), 0b0101);
         assert_eq!(ActiveSet::from_bits(0).bits(), 0);
         assert_eq!(set.iter().collect::<Vec<_>>(), [0, 1, 2, 3]);
+        assert!(!set.is_empty() && !ActiveSet::from_bits(0b0100).is_empty());
+        assert!(ActiveSet::EMPTY.is_empty() && ActiveSet::from_bits(0xF0).is_empty());
     }
 
     #[test]
@@ -505,6 +507,15 @@ mod tests {
         assert_eq!(solved(&qp).u, v(1.0, 0.0, 0.0));
         qp.push(Vector3::zeros(), 1.0).unwrap();
         assert_eq!(qp.solve(), QpOutcome::Infeasible);
+        // At the bounds: 0 >= 0 holds (dropped), and a normal of exactly ZERO_NORMAL is a row.
+        let mut qp = Qp3::new(v(1.0, 0.0, 0.0)).unwrap();
+        qp.push(Vector3::zeros(), 0.0).unwrap();
+        assert_eq!(solved(&qp).u, v(1.0, 0.0, 0.0));
+        qp.push(v(ZERO_NORMAL, 0.0, 0.0), 2.0 * ZERO_NORMAL)
+            .unwrap();
+        let s = solved(&qp);
+        assert!((s.u - v(2.0, 0.0, 0.0)).norm() < 1e-12, "{s:?}");
+        assert_eq!(s.active, ActiveSet::from_bits(0b10));
     }
 
     #[test]
@@ -514,10 +525,13 @@ mod tests {
             QpError::NonFinite { field: "target" }
         );
         let mut qp = Qp3::new(Vector3::zeros()).unwrap();
+        assert!(qp.is_empty());
+        assert_eq!(qp.len(), 0);
         assert!(qp.push(v(f64::INFINITY, 0.0, 0.0), 0.0).is_err());
         assert!(qp.push(v(1.0, 0.0, 0.0), f64::NAN).is_err());
-        for _ in 0..4 {
-            qp.push(v(1.0, 0.0, 0.0), 0.0).unwrap();
+        for k in 0..4 {
+            assert_eq!(qp.push(v(1.0, 0.0, 0.0), 0.0).unwrap(), k);
+            assert!(!qp.is_empty() && qp.len() == k + 1);
         }
         assert_eq!(
             qp.push(v(1.0, 0.0, 0.0), 0.0).unwrap_err(),
@@ -567,6 +581,106 @@ mod tests {
     }
 
     #[test]
+    fn only_zero_agrees_with_a_positive_combination_of_the_normals() {
+        // Independent criterion: four normals (all rows tight) positively span R^3 iff the
+        // null vector c of [n_0 .. n_3] (c_k = (-1)^k det of the other three) has all entries
+        // of one strict sign. Random normals, seeded; near-degenerate sets are skipped.
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let (mut only_zero, mut free) = (0, 0);
+        while only_zero + free < 400 {
+            let normals: [Vector3<f64>; 4] = std::array::from_fn(|_| {
+                Vector3::from_fn(|_, _| rng.random_range(-1.0..1.0)).normalize()
+            });
+            let c: [f64; 4] = std::array::from_fn(|k| {
+                let o: Vec<_> = (0..4).filter(|&j| j != k).map(|j| normals[j]).collect();
+                let det = o[0].dot(&o[1].cross(&o[2]));
+                if k % 2 == 0 { det } else { -det }
+            });
+            if c.iter().any(|ck| ck.abs() < 1e-3) {
+                continue;
+            }
+            let spans = c.iter().all(|ck| *ck > 0.0) || c.iter().all(|ck| *ck < 0.0);
+            let mut qp = Qp3::new(v(0.5, -2.0, 1.0)).unwrap();
+            for n in normals {
+                qp.push(n, 0.0).unwrap();
+            }
+            assert_eq!(qp.admits_only_zero(), spans, "{normals:?}, c = {c:?}");
+            if spans { only_zero += 1 } else { free += 1 }
+        }
+        assert!(only_zero >= 20 && free >= 200, "{only_zero} / {free}");
+    }
+
+    #[test]
+    fn only_zero_at_the_bounds_of_its_tolerances() {
+        // A row may exclude u = 0 by up to its KKT tolerance and still count as tight. With
+        // u* = 0 that tolerance is KKT_RTOL (1 + b), whose fixed point b is exactly on it.
+        let b = KKT_RTOL * (1.0 + KKT_RTOL);
+        assert_eq!(KKT_RTOL * (1.0 + b), b);
+        let normals = [
+            v(1.0, 1.0, 1.0),
+            v(1.0, -1.0, -1.0),
+            v(-1.0, 1.0, -1.0),
+            v(-1.0, -1.0, 1.0),
+        ];
+        for (b0, only_zero) in [(b, true), (2.0 * b, false)] {
+            let mut qp = Qp3::new(Vector3::zeros()).unwrap();
+            for (k, n) in normals.iter().enumerate() {
+                qp.push(*n / n.norm(), if k == 0 { b0 } else { 0.0 })
+                    .unwrap();
+            }
+            assert_eq!(qp.admits_only_zero(), only_zero, "b0 = {b0:e}");
+        }
+        // A direction blocked by less than KKT_RTOL (1 + |u*|) stays admissible. Rows x >= 0,
+        // (cos 30, sin 30, 0) u >= 0, z >= 0 and a fourth opposite the first two in the xy
+        // plane, leaning below it by s, so that it alone blocks +z, by `block` (every other
+        // ray is blocked by 1.9 block or more). +z is the intersection of the first two planes,
+        // whose normals' cross product has length 1/2: the check must be on the unit ray.
+        let target = v(0.0, 0.0, 9.0);
+        let tol = KKT_RTOL * (1.0 + target.norm());
+        let (c, sn) = (0.75_f64.sqrt(), 0.5);
+        for (block, only_zero) in [(0.95 * tol, false), (2.0 * tol, true), (1e-6, true)] {
+            let lean = v(-1.0 - c, -sn, 0.0).norm();
+            let s = block * lean;
+            let mut qp = Qp3::new(target).unwrap();
+            for n in [
+                v(1.0, 0.0, 0.0),
+                v(c, sn, 0.0),
+                v(0.0, 0.0, 1.0),
+                v(-1.0 - c, -sn, -s),
+            ] {
+                qp.push(n, 0.0).unwrap();
+            }
+            assert_eq!(qp.admits_only_zero(), only_zero, "blocked by {block:e}");
+        }
+    }
+
+    #[test]
+    fn only_zero_treats_normals_closer_than_the_pair_threshold_as_parallel() {
+        // Rank 1: four rows along +-x leave the whole yz plane free.
+        let mut line = Qp3::new(Vector3::zeros()).unwrap();
+        for x in [1.0, -1.0, 1.0, -1.0] {
+            line.push(v(x, 0.0, 0.0), 0.0).unwrap();
+        }
+        assert!(!line.admits_only_zero());
+        // A tetrahedron squashed towards the x axis positively spans R^3 however thin; but
+        // pairs closer than sqrt(PAIR_DET_MIN) = 1e-6 rad count as parallel, so at 1e-7 rad the
+        // set is taken as rank 1 (motion admissible), and at 1e-5 rad it is {0}.
+        for (eps, only_zero) in [(1e-7, false), (1e-5, true)] {
+            let mut qp = Qp3::new(Vector3::zeros()).unwrap();
+            for n in [
+                v(1.0, eps, eps),
+                v(1.0, -eps, -eps),
+                v(-1.0, eps, -eps),
+                v(-1.0, -eps, eps),
+            ] {
+                qp.push(n, 0.0).unwrap();
+            }
+            assert_eq!(qp.admits_only_zero(), only_zero, "eps {eps:e}");
+        }
+    }
+
+    #[test]
     fn the_hint_does_not_change_the_answer() {
         let mut qp = Qp3::new(v(-1.0, 0.2, -1.0)).unwrap();
         qp.push(v(1.0, 0.0, 0.0), 0.5).unwrap();
@@ -574,6 +688,36 @@ mod tests {
         let reference = qp.solve();
         for bits in 0..16 {
             assert_eq!(qp.solve_with_hint(ActiveSet::from_bits(bits)), reference);
+        }
+        // A dropped zero row (index 2) in the hint: the hint is not tried, whether the answer
+        // needs both live rows or none (the target feasible).
+        for target in [v(-1.0, 0.2, -1.0), v(1.0, 0.2, 1.0)] {
+            let mut qp = Qp3::new(target).unwrap();
+            qp.push(v(1.0, 0.0, 0.0), 0.5).unwrap();
+            qp.push(v(0.0, 0.0, 1.0), 0.5).unwrap();
+            qp.push(Vector3::zeros(), -1.0).unwrap();
+            let reference = qp.solve();
+            assert!(!reference.solution().unwrap().active.contains(2));
+            for bits in 0..16 {
+                assert_eq!(qp.solve_with_hint(ActiveSet::from_bits(bits)), reference);
+            }
+        }
+    }
+
+    #[test]
+    fn a_row_violated_within_its_kkt_tolerance_counts_as_satisfied() {
+        // Row k's tolerance is KKT_RTOL (1 + |u*| + |b_k|): 3e-9 for u* = (1, 0, 0) and
+        // x >= 1 + eps. Within it the target is the answer with no active row; beyond it the row
+        // is active and the answer moves onto it.
+        let target = v(1.0, 0.0, 0.0);
+        let tol = KKT_RTOL * 3.0;
+        for (eps, active) in [(0.9 * tol, false), (1.1 * tol, true)] {
+            let mut qp = Qp3::new(target).unwrap();
+            qp.push(v(1.0, 0.0, 0.0), 1.0 + eps).unwrap();
+            let s = solved(&qp);
+            assert_eq!(s.active.contains(0), active, "eps {eps:e}: {s:?}");
+            let expected = if active { 1.0 + eps } else { 1.0 };
+            assert_eq!(s.u, v(expected, 0.0, 0.0), "eps {eps:e}");
         }
     }
 }

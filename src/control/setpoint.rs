@@ -453,6 +453,34 @@ mod tests {
         let att = force_to_attitude(&Vec3::new(f64::NAN, 0.0, 3.0), 0.0, &m);
         assert!(att.clamped.non_finite && att.thrust_n == 0.0);
         assert!(!force_to_attitude(&Vec3::zeros(), 0.0, &m).clamped.any());
+        // Any one flag alone makes `any`.
+        let none = ClampFlags::default();
+        for one in [
+            ClampFlags { roll: true, ..none },
+            ClampFlags {
+                pitch: true,
+                ..none
+            },
+            ClampFlags {
+                yaw_rate: true,
+                ..none
+            },
+            ClampFlags {
+                thrust_low: true,
+                ..none
+            },
+            ClampFlags {
+                thrust_high: true,
+                ..none
+            },
+            ClampFlags {
+                non_finite: true,
+                ..none
+            },
+        ] {
+            assert!(one.any(), "{one:?}");
+        }
+        assert!(!none.any());
         let (v, f) = m.to_inputs(&AttitudeCommand {
             roll_rad: -1.0,
             pitch_rad: 0.1,
@@ -472,6 +500,83 @@ mod tests {
         assert!((cmd.roll_rad - 0.25).abs() < 1e-15);
         assert!(InputMapping::new(2.0, 0.5, 1.0, 10.0).is_err());
         assert!(InputMapping::new(0.5, 0.5, 0.0, 10.0).is_err());
+    }
+
+    #[test]
+    fn tilts_clamp_to_their_limit_on_either_side_and_not_at_it() {
+        let m = mapping();
+        // Strong sideways forces of both signs: roll = asin(-F'_y / |F|), pitch = atan2(F'_x, F'_z).
+        for sign in [1.0, -1.0] {
+            let att = force_to_attitude(&Vec3::new(0.0, -10.0 * sign, 1.0), 0.0, &m);
+            assert!(att.clamped.roll && !att.clamped.pitch, "{att:?}");
+            assert_eq!(att.roll_rad, sign * m.alpha_max_rad);
+            let att = force_to_attitude(&Vec3::new(10.0 * sign, 0.0, 1.0), 0.0, &m);
+            assert!(att.clamped.pitch && !att.clamped.roll, "{att:?}");
+            assert_eq!(att.pitch_rad, sign * m.beta_max_rad);
+        }
+        // A tilt exactly at the limit is inside it: no clamp, and the thrust stays |F|.
+        let force = Vec3::new(1.0, -1.5, 9.0);
+        let free = force_to_attitude(&force, 0.3, &m);
+        assert!(!free.clamped.any() && free.roll_rad > 0.0 && free.pitch_rad > 0.0);
+        let at = InputMapping::new(free.roll_rad, free.pitch_rad, 1.0, m.f_max_n).unwrap();
+        assert_eq!(force_to_attitude(&force, 0.3, &at), free);
+        let full = force_to_attitude(&Vec3::new(0.0, 0.0, m.f_max_n), 0.3, &m);
+        assert!(
+            !full.clamped.any() && full.thrust_n == m.f_max_n,
+            "{full:?}"
+        );
+        // No force: level, no thrust (not NaN).
+        let zero = force_to_attitude(&Vec3::zeros(), 0.3, &m);
+        assert_eq!(
+            (zero.roll_rad, zero.pitch_rad, zero.thrust_n),
+            (0.0, 0.0, 0.0)
+        );
+    }
+
+    #[test]
+    fn each_input_is_its_value_over_its_own_scale() {
+        // Four different scales, none 1, so that a swapped scale or `*` for `/` shows.
+        let m = InputMapping::new(0.4, 0.25, 2.0, 16.0).unwrap();
+        let cmd = AttitudeCommand {
+            roll_rad: 0.1,
+            pitch_rad: -0.2,
+            yaw_rate_rad_s: 0.5,
+            thrust_n: 4.0,
+        };
+        let (v, f) = m.to_inputs(&cmd);
+        assert!(!f.any(), "{f:?}");
+        let expected = [0.25, -0.8, 0.25, 0.25];
+        for (got, want) in [v.v1, v.v2, v.v3, v.v4].iter().zip(expected) {
+            assert!((got - want).abs() < 1e-15, "{v:?}");
+        }
+        let (back, f) = m.from_inputs(&v);
+        assert!(!f.any(), "{f:?}");
+        let values = |c: &AttitudeCommand| [c.roll_rad, c.pitch_rad, c.yaw_rate_rad_s, c.thrust_n];
+        for (got, want) in values(&back).iter().zip(values(&cmd)) {
+            assert!((got - want).abs() < 1e-15, "{back:?}");
+        }
+        // The intervals are closed: +-1 and 0..1 are inside, no flag.
+        let edge = ControlInputs {
+            v1: 1.0,
+            v2: -1.0,
+            v3: 1.0,
+            v4: 1.0,
+        };
+        let (cmd, f) = m.from_inputs(&edge);
+        assert!(!f.any(), "{f:?}");
+        assert_eq!((cmd.roll_rad, cmd.pitch_rad), (0.4, -0.25));
+        let (_, f) = m.from_inputs(&ControlInputs { v4: 0.0, ..edge });
+        assert!(!f.any(), "{f:?}");
+        // Each axis reports its own clamp.
+        let (cmd, f) = m.from_inputs(&ControlInputs { v2: -1.5, ..edge });
+        assert_eq!(
+            f,
+            ClampFlags {
+                pitch: true,
+                ..ClampFlags::default()
+            }
+        );
+        assert_eq!(cmd.pitch_rad, -0.25);
     }
 
     #[test]

@@ -504,7 +504,18 @@ mod tests {
         assert!((hover.force_n(0.42) - 4.9).abs() < 1e-12);
         assert!(ThrustCurve::new(1.2, 10.0).is_err());
         assert!(ThrustCurve::new(0.5, 0.0).is_err());
-        assert!(ThrustCurve::through(0.5, 0.0, 4.9).is_err());
+        // The operating point must be in (0, 1]; the error names it (not the curve it would
+        // give: 0 and -0.5 would also make a non-positive full thrust).
+        for t in [0.0, -0.5, 1.5, f64::NAN, f64::INFINITY] {
+            match ThrustCurve::through(0.5, t, 4.9) {
+                Err(ControlError::Parameter { field, .. }) => {
+                    assert_eq!(field, "thrust_normalized", "t = {t}")
+                }
+                other => panic!("t = {t}: {other:?}"),
+            }
+        }
+        let full = ThrustCurve::through(0.5, 1.0, 4.9).unwrap();
+        assert_eq!(full.full_thrust_n, 4.9);
         assert!(ThrustMap::from_hover_parameter(0.5, 0.0, -1.0).is_err());
     }
 

@@ -308,6 +308,75 @@ mod tests {
     }
 
     #[test]
+    fn crossed_cables_hold_the_payload_in_an_unstable_equilibrium() {
+        // Every cable pulls (positive tensions) but the robots stand far outside the cones,
+        // crossed: one direction on the manifold lowers the energy. The soft mode has no
+        // frequency; the other two still swing.
+        let payload = Payload::from_config(&PayloadConfig::default());
+        let pose = Pose::from_euler(Vec3::new(0.0, 0.0, 1.0), 0.0, 0.0, 0.0);
+        let sol = solved(&payload, &pose, [-2.0, 0.0, 2.0]);
+        assert!(sol.tensions_n.iter().all(|t| *t > 1.0), "{sol:?}");
+        assert!(!sol.cone.unique());
+        let s = stability(&payload, &pose, &sol.robots_m, &sol.tensions_n);
+        assert!(s.eig_min() < -0.1, "{s:?}");
+        assert!(!s.stable());
+        assert!(s.natural_frequencies_hz[0].is_nan(), "{s:?}");
+        assert!(s.natural_frequencies_hz[1..].iter().all(|f| *f > 0.5));
+        let low = lowest_mode(&payload, &pose, &sol.robots_m, &sol.tensions_n);
+        assert_eq!(low.eig_min, s.eig_min());
+        assert!(low.frequency_hz.is_nan());
+        // The unstable direction is still a mode of the mass metric: x^T H_L x < 0 along it.
+        let x = s.mode_shape(0);
+        let hl = lagrangian_hessian(&payload, &pose, &sol.robots_m, &sol.tensions_n);
+        assert!((x.transpose() * hl * x)[0] < 0.0);
+    }
+
+    #[test]
+    fn stable_means_a_strict_minimum() {
+        let payload = Payload::from_config(&PayloadConfig::default());
+        let pose = Pose::from_euler(Vec3::new(0.0, 0.0, 1.0), 0.0, 0.0, 0.0);
+        let sol = solved(&payload, &pose, [-0.4, -0.3, -0.3]);
+        let s = stability(&payload, &pose, &sol.robots_m, &sol.tensions_n);
+        assert!(s.stable());
+        // A zero eigenvalue is a neutral direction, not a minimum.
+        let neutral = Stability {
+            eigenvalues: [0.0, s.eigenvalues[1], s.eigenvalues[2]],
+            ..s
+        };
+        assert!(!neutral.stable());
+        // Slack cables restore nothing: H = 0, so eig_min = 0 and the screen gives no frequency.
+        let slack = lowest_mode(&payload, &pose, &sol.robots_m, &[0.0; 3]);
+        assert_eq!(slack.eig_min, 0.0);
+        assert!(slack.frequency_hz.is_nan(), "{slack:?}");
+    }
+
+    #[test]
+    fn each_mode_shape_has_its_largest_component_positive() {
+        // The eigensolver's sign is arbitrary; the documented shape is not: over several poses
+        // and spreads (18 modes), the component of largest magnitude is positive.
+        let payload = Payload::from_config(&PayloadConfig::default());
+        let mut modes = 0;
+        for (roll, pitch, yaw) in [(0.0, 0.0, 0.0), (0.3, 0.0, 0.4), (-0.2, 0.25, 1.2)] {
+            let pose = Pose::from_euler(Vec3::new(0.3, -0.2, 1.0), roll, pitch, yaw);
+            for params in [[-0.4, -0.3, -0.3], [-0.8, -0.6, -0.5]] {
+                let sol = solved(&payload, &pose, params);
+                let s = stability(&payload, &pose, &sol.robots_m, &sol.tensions_n);
+                for k in 0..3 {
+                    let x = s.mode_shape(k);
+                    let largest = x
+                        .iter()
+                        .copied()
+                        .max_by(|a, b| a.abs().total_cmp(&b.abs()))
+                        .unwrap();
+                    assert!(largest > 0.0, "mode {k} of {pose:?}: {x:?}");
+                    modes += 1;
+                }
+            }
+        }
+        assert_eq!(modes, 18);
+    }
+
+    #[test]
     fn tangent_basis_is_orthonormal_and_tangent() {
         let payload = Payload::from_config(&PayloadConfig::default());
         let pose = Pose::from_euler(Vec3::new(0.45, 0.5, 1.0), 0.2, 0.1, 0.0);
