@@ -441,6 +441,16 @@ mod tests {
         Vector3::new(x, y, z)
     }
 
+    /// The normals of a tetrahedron's four faces around the origin (not unit length).
+    fn tetrahedron() -> [Vector3<f64>; 4] {
+        [
+            v(1.0, 1.0, 1.0),
+            v(1.0, -1.0, -1.0),
+            v(-1.0, 1.0, -1.0),
+            v(-1.0, -1.0, 1.0),
+        ]
+    }
+
     fn solved(qp: &Qp3) -> QpSolution {
         *qp.solve().solution().expect("feasible")
     }
@@ -541,13 +551,7 @@ mod tests {
 
     #[test]
     fn only_zero_when_four_normals_span_positively() {
-        // The four faces of a tetrahedron around the origin.
-        let normals = [
-            v(1.0, 1.0, 1.0),
-            v(1.0, -1.0, -1.0),
-            v(-1.0, 1.0, -1.0),
-            v(-1.0, -1.0, 1.0),
-        ];
+        let normals = tetrahedron();
         let mut qp = Qp3::new(v(0.3, -0.7, 2.0)).unwrap();
         for n in normals {
             qp.push(n, 0.0).unwrap();
@@ -617,12 +621,7 @@ mod tests {
         // u* = 0 that tolerance is KKT_RTOL (1 + b), whose fixed point b is exactly on it.
         let b = KKT_RTOL * (1.0 + KKT_RTOL);
         assert_eq!(KKT_RTOL * (1.0 + b), b);
-        let normals = [
-            v(1.0, 1.0, 1.0),
-            v(1.0, -1.0, -1.0),
-            v(-1.0, 1.0, -1.0),
-            v(-1.0, -1.0, 1.0),
-        ];
+        let normals = tetrahedron();
         for (b0, only_zero) in [(b, true), (2.0 * b, false)] {
             let mut qp = Qp3::new(Vector3::zeros()).unwrap();
             for (k, n) in normals.iter().enumerate() {
