@@ -520,6 +520,29 @@ mod tests {
     }
 
     #[test]
+    fn a_map_is_its_curve_both_ways_and_knows_whether_it_was_measured() {
+        // MPC_THR_HOVER = 0.4 on a 0.5 kg vehicle: the nominal curve gives m g0 at 0.4.
+        let weight = 0.5 * GRAVITY_M_S2;
+        let map = ThrustMap::from_hover_parameter(0.4, 0.3, 0.5).unwrap();
+        assert!(!map.is_calibrated());
+        assert!((map.force_n(0.4) - weight).abs() < 1e-12, "{map:?}");
+        assert!((map.normalized(weight) - 0.4).abs() < 1e-12);
+        assert_eq!(map.curve().factor, 0.3);
+        let curve = ThrustCurve::new(0.6, 9.0).unwrap();
+        let measured = ThrustMap::Calibrated {
+            curve,
+            hover_thrust: curve.normalized(weight),
+            windows: 3,
+        };
+        assert!(measured.is_calibrated());
+        assert_eq!(measured.curve(), &curve);
+        for t in [0.0, 0.25, 0.7, 1.0] {
+            assert_eq!(measured.force_n(t), curve.force_n(t), "{t}");
+            assert_eq!(map.force_n(t), map.curve().force_n(t), "{t}");
+        }
+    }
+
+    #[test]
     fn the_seen_curve_is_the_motors_behind_px4s_compensation() {
         // No compensation: the motors' own curve; full compensation: linear.
         for k in [0.0, 0.3, 0.7, 1.0] {
@@ -676,6 +699,313 @@ mod tests {
             err_one > 0.02,
             "the one-point fit should have been off: {err_one}"
         );
+    }
+
+    /// Feeds `est` a vehicle holding still every 0.25 s (exact in binary, so windows close
+    /// on a known sample) from `from_s` (inclusive) to `to_s` (exclusive), at normalized thrust
+    /// `thrust` and vertical speed `v_m_s`.
+    fn hold(est: &mut HoverThrustEstimator, from_s: f64, to_s: f64, thrust: f64, v_m_s: f64) {
+        hold_pulled(est, from_s, to_s, thrust, v_m_s, 0.0);
+    }
+
+    /// [`hold`] with the cable's vertical force `cable_z_n` (N, W; up when positive).
+    fn hold_pulled(
+        est: &mut HoverThrustEstimator,
+        from_s: f64,
+        to_s: f64,
+        thrust: f64,
+        v_m_s: f64,
+        cable_z_n: f64,
+    ) {
+        let mut t_s = from_s;
+        while t_s < to_s {
+            est.add(HoverSample {
+                t_s,
+                thrust_normalized: thrust,
+                thrust_axis_z: 1.0,
+                velocity_z_m_s: v_m_s,
+                cable_force_z_n: cable_z_n,
+            });
+            t_s += 0.25;
+        }
+    }
+
+    fn estimator() -> HoverThrustEstimator {
+        HoverThrustEstimator::new(HoverCalibration::new(0.5, 0.0)).unwrap()
+    }
+
+    #[test]
+    fn a_window_closes_after_window_s_of_samples_and_counts_only_if_settled_throughout() {
+        // Samples at 0, 0.25, 0.5, 0.75 span 0.75 s; the one at 1.0 closes the window.
+        let mut est = estimator();
+        hold(&mut est, 0.0, 1.0, 0.5, 0.0);
+        assert_eq!(est.windows(), 0);
+        hold(&mut est, 1.0, 1.25, 0.5, 0.0);
+        assert_eq!(est.windows(), 1);
+        hold(&mut est, 1.25, 3.25, 0.5, 0.05);
+        assert_eq!(est.windows(), 3);
+        // The first sample's speed counts: climbing at 0.5 m/s there spoils the first window.
+        let mut est = estimator();
+        hold(&mut est, 0.0, 0.25, 0.5, 0.5);
+        hold(&mut est, 0.25, 1.25, 0.5, 0.0);
+        assert_eq!(est.windows(), 0);
+        hold(&mut est, 1.25, 2.25, 0.5, 0.0);
+        assert_eq!(est.windows(), 1);
+        // So does the closing one (which also opens the next window).
+        let mut est = estimator();
+        hold(&mut est, 0.0, 1.0, 0.5, 0.0);
+        hold(&mut est, 1.0, 1.25, 0.5, 0.2);
+        assert_eq!(est.windows(), 0);
+        hold(&mut est, 1.25, 2.25, 0.5, 0.0);
+        assert_eq!(est.windows(), 0);
+        hold(&mut est, 2.25, 3.25, 0.5, 0.0);
+        assert_eq!(est.windows(), 1);
+        // No thrust, no operating point: the window is dropped.
+        let mut est = estimator();
+        hold(&mut est, 0.0, 2.25, 0.0, 0.0);
+        assert_eq!(est.windows(), 0);
+        // Only the newest MAX_WINDOWS are kept.
+        let mut est = estimator();
+        hold(&mut est, 0.0, 40.25, 0.5, 0.0);
+        assert_eq!(est.windows(), MAX_WINDOWS);
+    }
+
+    #[test]
+    fn an_interruption_restarts_the_window_at_the_next_sample() {
+        // interrupt(): the window opened at 0 would close at 1.0; it restarts at 0.75.
+        let mut est = estimator();
+        hold(&mut est, 0.0, 0.75, 0.5, 0.0);
+        est.interrupt();
+        hold(&mut est, 0.75, 1.75, 0.5, 0.0);
+        assert_eq!(est.windows(), 0);
+        hold(&mut est, 1.75, 2.0, 0.5, 0.0);
+        assert_eq!(est.windows(), 1);
+        // It also forgets that the open window was unsettled.
+        let mut est = estimator();
+        hold(&mut est, 0.0, 0.5, 0.5, 0.5);
+        est.interrupt();
+        hold(&mut est, 0.5, 1.75, 0.5, 0.0);
+        assert_eq!(est.windows(), 1);
+        // A repeated time interrupts: the window restarts at 0.75 (not kept from 0).
+        let mut est = estimator();
+        hold(&mut est, 0.0, 0.75, 0.5, 0.0);
+        hold(&mut est, 0.5, 0.75, 0.5, 0.0);
+        hold(&mut est, 0.75, 1.75, 0.5, 0.0);
+        assert_eq!(est.windows(), 0);
+        hold(&mut est, 1.75, 2.0, 0.5, 0.0);
+        assert_eq!(est.windows(), 1);
+        // So does a NaN in any field, even with its time in order: the window restarts at
+        // 0.75, after the NaN at 0.5.
+        for field in 0..5 {
+            let mut est = estimator();
+            hold(&mut est, 0.0, 0.5, 0.5, 0.0);
+            let mut bad = HoverSample {
+                t_s: 0.5,
+                thrust_normalized: 0.5,
+                thrust_axis_z: 1.0,
+                velocity_z_m_s: 0.0,
+                cable_force_z_n: 0.0,
+            };
+            *[
+                &mut bad.t_s,
+                &mut bad.thrust_normalized,
+                &mut bad.thrust_axis_z,
+                &mut bad.velocity_z_m_s,
+                &mut bad.cable_force_z_n,
+            ][field] = f64::NAN;
+            est.add(bad);
+            hold(&mut est, 0.75, 1.75, 0.5, 0.0);
+            assert_eq!(est.windows(), 0, "field {field}");
+            hold(&mut est, 1.75, 2.0, 0.5, 0.0);
+            assert_eq!(est.windows(), 1, "field {field}");
+        }
+    }
+
+    #[test]
+    fn a_window_sums_the_impulse_balance_over_its_samples() {
+        // Four steps of 0.25 s, each sample's thrust, tilt and cable force held until the
+        // next (left end), then the closing sample: S1 = sum t b3z dt, S2 = sum t^2 b3z dt,
+        // J = sum (m g0 - f_cable,z) dt + m (v_end - v_start).
+        let m = 0.5;
+        let thrust = [0.4, 0.5, 0.6, 0.5, 0.3];
+        let axis_z = [0.9, 0.8, 1.0, 0.95, 0.7];
+        let cable_z = [0.0, -1.0, -0.5, 0.2, 3.0];
+        let v = [0.03, 0.05, -0.05, 0.02, 0.04];
+        let mut est = estimator();
+        for k in 0..5 {
+            est.add(HoverSample {
+                t_s: 0.25 * k as f64,
+                thrust_normalized: thrust[k],
+                thrust_axis_z: axis_z[k],
+                velocity_z_m_s: v[k],
+                cable_force_z_n: cable_z[k],
+            });
+        }
+        assert_eq!(est.windows(), 1);
+        let w = est.windows[0];
+        let s1 = 0.25 * (0.4 * 0.9 + 0.5 * 0.8 + 0.6 * 1.0 + 0.5 * 0.95);
+        let s2 = 0.25 * (0.16 * 0.9 + 0.25 * 0.8 + 0.36 * 1.0 + 0.25 * 0.95);
+        let j = 0.25 * (4.0 * m * GRAVITY_M_S2 - (0.0 - 1.0 - 0.5 + 0.2)) + m * (0.04 - 0.03);
+        assert!((w.s1 - s1).abs() < 1e-15, "{w:?}");
+        assert!((w.s2 - s2).abs() < 1e-15, "{w:?}");
+        assert!((w.j - j).abs() < 1e-14, "{w:?} vs {j}");
+        assert_eq!(w.duration_s, 1.0);
+    }
+
+    #[test]
+    fn the_estimate_waits_for_min_windows_that_agree_and_fits_all_it_kept() {
+        // Linear prior, level, no cable, no climb: a window at thrust t has S1 = t, S2 = t^2
+        // and J = m g0 over its 1 s, so its own hover thrust is t. The thrust held from a
+        // window's closing sample belongs to the next window.
+        let mut est = estimator();
+        hold(&mut est, 0.0, 3.0, 0.5, 0.0);
+        assert_eq!(est.windows(), 2);
+        assert_eq!(est.estimate(), None, "two windows of three");
+        hold(&mut est, 3.0, 4.0, 0.502, 0.0);
+        let hover = |est: &HoverThrustEstimator| match est.estimate() {
+            Some(ThrustMap::Calibrated {
+                curve,
+                hover_thrust,
+                windows,
+            }) => {
+                assert_eq!(curve.factor, 0.0);
+                assert!((curve.force_n(hover_thrust) - 0.5 * GRAVITY_M_S2).abs() < 1e-12);
+                Some((hover_thrust, windows))
+            }
+            None => None,
+            other => panic!("{other:?}"),
+        };
+        let (h, n) = hover(&est).expect("three windows at 0.5");
+        assert!((h - 0.5).abs() < 1e-12 && n == 3, "{h} {n}");
+        // A window 0.4 % higher still agrees (0.5 % allowed) ...
+        hold(&mut est, 4.0, 5.0, 0.504, 0.0);
+        assert_eq!(hover(&est).map(|(_, n)| n), Some(4));
+        // ... one 0.8 % higher does not (though only 0.004 above: the spread is relative),
+        // until the last three agree again.
+        hold(&mut est, 5.0, 6.0, 0.504, 0.0);
+        assert_eq!(est.windows(), 5);
+        assert_eq!(hover(&est), None, "0.500, 0.502, 0.504 spread 0.8 %");
+        // A tolerance of exactly that spread accepts it: "within".
+        let one = |w: &Window| est.scale_fit(std::slice::from_ref(w)).unwrap();
+        let hovers: Vec<f64> = est.windows[2..]
+            .iter()
+            .map(|w| one(w).normalized(0.5 * GRAVITY_M_S2))
+            .collect();
+        assert!(hovers[0] < hovers[1] && hovers[1] < hovers[2], "{hovers:?}");
+        est.settings.agreement = (hovers[2] - hovers[0]) / hovers[0];
+        assert_eq!(hover(&est).map(|(_, n)| n), Some(5));
+        est.settings.agreement = 0.005;
+        hold(&mut est, 6.0, 8.0, 0.504, 0.0);
+        // One force level: the prior's shape, its scale fitted over all seven windows (least
+        // squares of F t = m g0: hover = sum t^2 / sum t).
+        let ts = [0.5, 0.5, 0.5, 0.502, 0.504, 0.504, 0.504];
+        let want = ts.iter().map(|t| t * t).sum::<f64>() / ts.iter().sum::<f64>();
+        let (h, n) = hover(&est).expect("the last three at 0.504");
+        assert_eq!(n, 7);
+        assert!((h - want).abs() < 1e-12, "{h} vs {want}");
+    }
+
+    /// An estimator (linear prior) fed one 1 s window per thrust in `thrusts`, each at rest
+    /// with the cable taking what `truth` does not lift, so that the window's mean force is
+    /// `truth.force_n(t)`; the window `lifted_nothing` (if any) has a force of 0 instead.
+    fn windows_on(
+        truth: ThrustCurve,
+        thrusts: &[f64],
+        lifted_nothing: Option<usize>,
+    ) -> HoverThrustEstimator {
+        let weight = 0.5 * GRAVITY_M_S2;
+        let mut est = estimator();
+        for (k, &t) in thrusts.iter().enumerate() {
+            let lifted = if lifted_nothing == Some(k) {
+                0.0
+            } else {
+                truth.force_n(t)
+            };
+            hold_pulled(&mut est, k as f64, k as f64 + 1.0, t, 0.0, weight - lifted);
+        }
+        hold(
+            &mut est,
+            thrusts.len() as f64,
+            thrusts.len() as f64 + 0.25,
+            0.5,
+            0.0,
+        );
+        assert_eq!(est.windows(), thrusts.len());
+        est
+    }
+
+    #[test]
+    fn the_shape_is_fitted_only_through_forces_more_than_distinct_force_apart() {
+        let truth = ThrustCurve::new(0.5, 10.0).unwrap();
+        let factor = |est: &HoverThrustEstimator| est.estimate().expect("agreeing").curve().factor;
+        // Thrusts 0.5 and 0.52: forces 3.75 and 3.95 N, 5.4 % apart (10 % needed): the prior
+        // (linear) stays, its scale fitted.
+        let points = [0.5, 0.5, 0.52, 0.52, 0.52];
+        let mut est = windows_on(truth, &points, None);
+        assert_eq!(factor(&est), 0.0);
+        // A threshold exactly at their spread: still one point. Just under it: the shape.
+        let forces: Vec<f64> = est.windows.iter().map(Window::mean_force_n).collect();
+        let (lo, hi) = (forces[0], forces[4]);
+        assert!((lo - 3.75).abs() < 1e-12 && (hi - truth.force_n(0.52)).abs() < 1e-12);
+        est.settings.distinct_force = (hi - lo) / lo;
+        assert_eq!(factor(&est), 0.0);
+        est.settings.distinct_force = 0.999 * (hi - lo) / lo;
+        assert!((factor(&est) - 0.5).abs() < 1e-6, "{}", factor(&est));
+        // A window whose thrust lifted nothing (the cable took the whole weight) is not an
+        // operating point: with it, forces 0, 3.75 and 5.95 N keep the prior, although a fit
+        // through them would give a shape (0.54).
+        let est = windows_on(truth, &[0.05, 0.5, 0.5, 0.7, 0.7, 0.7], Some(0));
+        assert_eq!(est.windows[0].mean_force_n(), 0.0);
+        assert_eq!(factor(&est), 0.0);
+        // Among the last three, such a window has no hover thrust of its own (no scale makes
+        // F(t) = 0): the other two agreeing is not enough.
+        let est = windows_on(truth, &[0.5, 0.5, 0.5, 0.5], Some(3));
+        assert_eq!(est.estimate(), None);
+        assert!(
+            windows_on(truth, &[0.5, 0.5, 0.5, 0.5], Some(0))
+                .estimate()
+                .is_some()
+        );
+    }
+
+    #[test]
+    fn the_shapes_degeneracy_test_is_relative_to_the_windows_scale() {
+        // Level windows of length T at thrusts 0.5 and 0.7 on the truth (factor 0.5, 10 N):
+        // S1 = t T, S2 = t^2 T, J = F(t) T. The fit is the same for T = 1 ms or 1000 s (the
+        // determinant scales as T^4, and so must its threshold).
+        let truth = ThrustCurve::new(0.5, 10.0).unwrap();
+        let window = |t: f64, force_n: f64, duration_s: f64| Window {
+            s1: t * duration_s,
+            s2: t * t * duration_s,
+            j: force_n * duration_s,
+            duration_s,
+        };
+        for duration_s in [1e-3, 1.0, 1e3] {
+            let mut est = estimator();
+            est.windows = [0.5, 0.7]
+                .map(|t| window(t, truth.force_n(t), duration_s))
+                .to_vec();
+            let fit = est.shape_fit().expect("two operating points");
+            assert!((fit.factor - 0.5).abs() < 1e-9, "T = {duration_s}: {fit:?}");
+            assert!(
+                (fit.full_thrust_n - 10.0).abs() < 1e-8,
+                "T = {duration_s}: {fit:?}"
+            );
+            // One thrust, forces 20 % apart: no curve through both, no shape.
+            est.windows = vec![window(0.5, 3.75, duration_s), window(0.5, 4.5, duration_s)];
+            assert_eq!(est.shape_fit(), None, "T = {duration_s}");
+        }
+    }
+
+    #[test]
+    fn a_windows_mean_force_is_its_impulse_over_its_duration() {
+        let w = Window {
+            s1: 0.4,
+            s2: 0.2,
+            j: 6.0,
+            duration_s: 1.5,
+        };
+        assert_eq!(w.mean_force_n(), 4.0);
     }
 
     #[test]

@@ -293,7 +293,22 @@ mod tests {
         let e = densify(&t, &cfg).unwrap_err();
         assert_eq!(e.field(), "waypoints");
         assert!(e.reason().contains("planner.max_pose_step_m"), "{e}");
+        // The first segment alone needs 200 000 steps: that is the error, not the total.
+        assert!(e.reason().contains("a segment needs 2.000e5 steps"), "{e}");
         assert!(!e.is_infeasible());
+        // 1e-5 m steps: each 0.2 m segment is 20 000 steps, within the bound, but the ten of
+        // them make 200 001 poses.
+        cfg.planner.max_pose_step_m = 1e-5;
+        let e = densify(&t, &cfg).unwrap_err();
+        assert_eq!(e.field(), "waypoints");
+        assert!(
+            e.reason()
+                .contains("the trajectory has more than 100000 poses"),
+            "{e}"
+        );
+        assert!(!e.is_infeasible());
+        cfg.planner.max_pose_step_m = 4e-5;
+        assert_eq!(densify(&t, &cfg).unwrap().len(), 50_001);
         // Two admissible attitudes whose shortest arc tilts the payload beyond the limit on
         // the way (|roll| or |pitch| up to 0.87 rad): the error names the segment's end.
         let cfg = Config::default();

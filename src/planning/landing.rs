@@ -433,6 +433,14 @@ mod tests {
             assert!(ws.contains([v.x, v.y, v.z]));
             assert!((v.z - req.landed_height_m).abs() < 1e-12);
             assert!(l.cable_slack_m[i] >= req.cable_margin_m - 1e-9);
+            // The reported slack and clearance are those of the spot.
+            let slack = p.cable_lengths_m()[i] - (v - att[i]).norm();
+            assert!((l.cable_slack_m[i] - slack).abs() < 1e-12, "vehicle {i}");
+            let clearance = distance_to_triangle([v.x, v.y], &fp);
+            assert!(
+                (l.plate_clearance_m[i] - clearance).abs() < 1e-12,
+                "vehicle {i}"
+            );
             assert!(l.slack_climb_m[i] > 0.0);
             // Climbing slack_climb straight up makes the cable exactly taut.
             let top = v + Vec3::z() * l.slack_climb_m[i];
@@ -466,6 +474,23 @@ mod tests {
     }
 
     #[test]
+    fn cables_of_other_lengths_and_a_raised_plate_get_the_slack_of_their_own_geometry() {
+        // Unit cables and a plate at z = 0 make l * l equal l / l and v_z - p_z equal v_z + p_z.
+        let (mut c, _) = lab();
+        c.payload.cable_lengths_m = [1.3, 1.2, 1.4];
+        let p = Payload::from_config(&c.payload);
+        let pose = Pose::from_euler(Vec3::new(0.2, -0.1, 0.15), 0.0, 0.0, 0.4);
+        let req = LandingRequest::new(&c, &p, pose);
+        let l = layout(landing_layout(&p, &req, &c.workspace).unwrap());
+        assert_respects(&l, &p, &req, &c.workspace);
+        assert!(
+            l.slack_climb_m.iter().all(|&h| h > 0.5),
+            "{:?}",
+            l.slack_climb_m
+        );
+    }
+
+    #[test]
     fn near_a_wall_the_spots_stay_in_the_room() {
         let (c, p) = lab();
         // The plate's P2 corner 0.35 m from the +x wall: its outward spot would be outside.
@@ -473,6 +498,43 @@ mod tests {
         let req = LandingRequest::new(&c, &p, pose);
         let l = layout(landing_layout(&p, &req, &c.workspace).unwrap());
         assert_respects(&l, &p, &req, &c.workspace);
+    }
+
+    #[test]
+    fn spots_lie_on_directions_every_10_deg_within_90_deg_of_outward() {
+        let (c, p) = lab();
+        let wall_x = c.workspace.max_m[0];
+        for pose in [
+            resting_at(0.0, 0.0, 0.0),
+            resting_at(wall_x - 0.7, 0.0, 0.0),
+        ] {
+            let req = LandingRequest::new(&c, &p, pose);
+            let l = layout(landing_layout(&p, &req, &c.workspace).unwrap());
+            let att = p.attachments_world(&pose);
+            let centroid = (att[0] + att[1] + att[2]) / 3.0;
+            let mut turns = [0.0; 3];
+            for i in 0..3 {
+                let (out, to) = (att[i] - centroid, l.vehicles_m[i] - att[i]);
+                let turn = (out.x * to.y - out.y * to.x).atan2(out.x * to.x + out.y * to.y);
+                let steps = turn / (10f64).to_radians();
+                assert!(
+                    (steps - steps.round()).abs() < 1e-9,
+                    "vehicle {i}: {turn} rad"
+                );
+                assert!(steps.round().abs() <= 9.0, "vehicle {i}: {turn} rad");
+                turns[i] = turn;
+            }
+            // The plate's corner 0.2 m from the +x wall cannot land straight outward.
+            let nearest = (0..3)
+                .max_by(|&a, &b| att[a].x.total_cmp(&att[b].x))
+                .unwrap();
+            if pose.position_m.x > 0.0 {
+                assert!(turns[nearest].abs() > 0.1, "{turns:?}");
+            } else {
+                // In the open, straight outward: the least turned of equally good spots.
+                assert!(turns.iter().all(|t| t.abs() < 1e-9), "{turns:?}");
+            }
+        }
     }
 
     #[test]
@@ -489,6 +551,9 @@ mod tests {
             }) => {
                 assert_eq!(vehicle, 1);
                 assert!(reach_m < needed_m && needed_m >= req.plate_clearance_m);
+                // The cable's horizontal reach 0.05 m above the plate: reach 0.35 - 0.15 m.
+                let want = (0.2f64 * 0.2 - 0.05 * 0.05).sqrt();
+                assert!((reach_m - want).abs() < 1e-12, "{reach_m} vs {want}");
             }
             other => panic!("{other:?}"),
         }

@@ -409,6 +409,38 @@ mod tests {
     }
 
     #[test]
+    fn rejections_add_merge_and_name_the_dominant_kind_first_in_check_order_on_a_tie() {
+        use ViolationKind::{Cone, RobotStep, Unstable, UpsideDown, Workspace};
+        let mut a = Rejections::default();
+        assert_eq!(a.to_string(), "none");
+        assert_eq!(a.iter().count(), 0);
+        a.add_count(Workspace, 3);
+        a.add_count(Cone, 3);
+        a.add_count(RobotStep, 0);
+        // A tie goes to the first in check order: cone before workspace.
+        assert_eq!(a.dominant(), Some(Cone));
+        assert_eq!(a.iter().collect::<Vec<_>>(), [(Cone, 3), (Workspace, 3)]);
+        let mut b = Rejections::default();
+        b.add_count(Workspace, 2);
+        b.add_sample([Unstable]);
+        a.merge(&b);
+        assert_eq!(
+            a.iter().collect::<Vec<_>>(),
+            [(Cone, 3), (Workspace, 5), (Unstable, 1)]
+        );
+        assert_eq!(a.dominant(), Some(Workspace));
+        assert_eq!(a.to_string(), "cone 3, workspace 5, unstable 1");
+        assert_eq!(b.count(Unstable), 1, "merge leaves its argument alone");
+        // From a map: each kind's count.
+        let r = Rejections::from(BTreeMap::from([(Unstable, 4), (UpsideDown, 1)]));
+        assert_eq!(
+            r.iter().collect::<Vec<_>>(),
+            [(UpsideDown, 1), (Unstable, 4)]
+        );
+        assert_eq!(BTreeMap::from(r).len(), 2);
+    }
+
+    #[test]
     fn rejections_count_once_per_kind_and_serialize_as_a_map() {
         let mut r = Rejections::default();
         r.add_sample([
