@@ -522,8 +522,8 @@ mod tests {
     #[test]
     fn a_map_is_its_curve_both_ways_and_knows_whether_it_was_measured() {
         // MPC_THR_HOVER = 0.4 on a 0.5 kg vehicle: the nominal curve gives m g0 at 0.4.
-        let weight = 0.5 * GRAVITY_M_S2;
-        let map = ThrustMap::from_hover_parameter(0.4, 0.3, 0.5).unwrap();
+        let weight = WEIGHT_N;
+        let map = ThrustMap::from_hover_parameter(0.4, 0.3, MASS_KG).unwrap();
         assert!(!map.is_calibrated());
         assert!((map.force_n(0.4) - weight).abs() < 1e-12, "{map:?}");
         assert!((map.normalized(weight) - 0.4).abs() < 1e-12);
@@ -730,8 +730,15 @@ mod tests {
         }
     }
 
+    /// The mass (kg) of the vehicle of [`estimator`].
+    const MASS_KG: f64 = 0.5;
+
+    /// Its weight m g0 (N).
+    const WEIGHT_N: f64 = MASS_KG * GRAVITY_M_S2;
+
+    /// An estimator for a vehicle of [`MASS_KG`] with a linear prior.
     fn estimator() -> HoverThrustEstimator {
-        HoverThrustEstimator::new(HoverCalibration::new(0.5, 0.0)).unwrap()
+        HoverThrustEstimator::new(HoverCalibration::new(MASS_KG, 0.0)).unwrap()
     }
 
     #[test]
@@ -826,7 +833,7 @@ mod tests {
         // Four steps of 0.25 s, each sample's thrust, tilt and cable force held until the
         // next (left end), then the closing sample: S1 = sum t b3z dt, S2 = sum t^2 b3z dt,
         // J = sum (m g0 - f_cable,z) dt + m (v_end - v_start).
-        let m = 0.5;
+        let m = MASS_KG;
         let thrust = [0.4, 0.5, 0.6, 0.5, 0.3];
         let axis_z = [0.9, 0.8, 1.0, 0.95, 0.7];
         let cable_z = [0.0, -1.0, -0.5, 0.2, 3.0];
@@ -869,7 +876,7 @@ mod tests {
                 windows,
             }) => {
                 assert_eq!(curve.factor, 0.0);
-                assert!((curve.force_n(hover_thrust) - 0.5 * GRAVITY_M_S2).abs() < 1e-12);
+                assert!((curve.force_n(hover_thrust) - WEIGHT_N).abs() < 1e-12);
                 Some((hover_thrust, windows))
             }
             None => None,
@@ -889,7 +896,7 @@ mod tests {
         let one = |w: &Window| est.scale_fit(std::slice::from_ref(w)).unwrap();
         let hovers: Vec<f64> = est.windows[2..]
             .iter()
-            .map(|w| one(w).normalized(0.5 * GRAVITY_M_S2))
+            .map(|w| one(w).normalized(WEIGHT_N))
             .collect();
         assert!(hovers[0] < hovers[1] && hovers[1] < hovers[2], "{hovers:?}");
         est.settings.agreement = (hovers[2] - hovers[0]) / hovers[0];
@@ -913,7 +920,6 @@ mod tests {
         thrusts: &[f64],
         lifted_nothing: Option<usize>,
     ) -> HoverThrustEstimator {
-        let weight = 0.5 * GRAVITY_M_S2;
         let mut est = estimator();
         for (k, &t) in thrusts.iter().enumerate() {
             let lifted = if lifted_nothing == Some(k) {
@@ -921,7 +927,14 @@ mod tests {
             } else {
                 truth.force_n(t)
             };
-            hold_pulled(&mut est, k as f64, k as f64 + 1.0, t, 0.0, weight - lifted);
+            hold_pulled(
+                &mut est,
+                k as f64,
+                k as f64 + 1.0,
+                t,
+                0.0,
+                WEIGHT_N - lifted,
+            );
         }
         hold(
             &mut est,
@@ -1010,7 +1023,7 @@ mod tests {
 
     #[test]
     fn unsettled_or_bad_samples_give_no_estimate() {
-        let mut est = HoverThrustEstimator::new(HoverCalibration::new(0.5, 0.0)).unwrap();
+        let mut est = estimator();
         // Climbing at 0.5 m/s: never settled.
         for k in 0..500 {
             est.add(HoverSample {

@@ -524,11 +524,11 @@ mod tests {
                 assert!(steps.round().abs() <= 9.0, "vehicle {i}: {turn} rad");
                 turns[i] = turn;
             }
-            // The plate's corner 0.2 m from the +x wall cannot land straight outward.
-            let nearest = (0..3)
-                .max_by(|&a, &b| att[a].x.total_cmp(&att[b].x))
-                .unwrap();
             if pose.position_m.x > 0.0 {
+                // The plate's corner 0.2 m from the +x wall cannot land straight outward.
+                let nearest = (0..3)
+                    .max_by(|&a, &b| att[a].x.total_cmp(&att[b].x))
+                    .unwrap();
                 assert!(turns[nearest].abs() > 0.1, "{turns:?}");
             } else {
                 // In the open, straight outward: the least turned of equally good spots.
