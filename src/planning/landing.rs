@@ -113,7 +113,8 @@ pub enum LandingInfeasible {
     CableTooShort {
         /// Team index.
         vehicle: usize,
-        /// Horizontal reach of its cable at the landed height, minus the margin (m).
+        /// Horizontal reach of its cable at the landed height, minus the margin (m); 0 when
+        /// the cable cannot reach the landed height even straight below its attachment point.
         reach_m: f64,
         /// The least horizontal distance from its attachment point that clears the plate (m).
         needed_m: f64,
@@ -212,11 +213,9 @@ fn candidates(
 ) -> Result<Vec<Spot>, LandingInfeasible> {
     let reach = payload.cable_lengths_m()[i] - request.cable_margin_m;
     let dz = request.landed_height_m - p[i].z;
-    let rho_max = if reach > dz.abs() {
-        (reach * reach - dz * dz).sqrt()
-    } else {
-        0.0
-    };
+    // The cable's horizontal reach at the landed height; `None` when it cannot reach that
+    // height even straight below its attachment point.
+    let rho_max = (reach >= dz.abs()).then(|| (reach * reach - dz * dz).sqrt());
     let out = p[i] - centroid;
     let outward = out.y.atan2(out.x);
     let mut spots = Vec::new();
@@ -230,11 +229,16 @@ fn candidates(
             let v = at(d);
             distance_to_triangle([v.x, v.y], footprint) >= request.plate_clearance_m
         };
-        let d_min = nearest_clear(&clear, rho_max.max(4.0 * request.plate_clearance_m + 1.0));
+        let d_min = nearest_clear(
+            &clear,
+            rho_max
+                .unwrap_or(0.0)
+                .max(4.0 * request.plate_clearance_m + 1.0),
+        );
         needed = needed.min(d_min);
-        if d_min > rho_max {
+        let Some(rho_max) = rho_max.filter(|&r| d_min <= r) else {
             continue;
-        }
+        };
         any_clear = true;
         for d in [d_min, 0.5 * (d_min + rho_max)] {
             let v = at(d);
@@ -250,7 +254,7 @@ fn candidates(
     if !any_clear {
         return Err(LandingInfeasible::CableTooShort {
             vehicle: i,
-            reach_m: rho_max,
+            reach_m: rho_max.unwrap_or(0.0),
             needed_m: needed,
         });
     }
@@ -554,6 +558,12 @@ mod tests {
                 // The cable's horizontal reach 0.05 m above the plate: reach 0.35 - 0.15 m.
                 let want = (0.2f64 * 0.2 - 0.05 * 0.05).sqrt();
                 assert!((reach_m - want).abs() < 1e-12, "{reach_m} vs {want}");
+                // Straight outward from a corner of the plate the clearance is reached at
+                // its own distance.
+                assert!(
+                    (needed_m - req.plate_clearance_m).abs() < 1e-9,
+                    "{needed_m}"
+                );
             }
             other => panic!("{other:?}"),
         }
@@ -583,6 +593,211 @@ mod tests {
     }
 
     #[test]
+    fn each_direction_offers_the_nearest_clear_spot_and_the_middle_of_the_reach_left() {
+        let (c, p) = lab();
+        let pose = resting_at(0.1, -0.2, 0.3);
+        let req = LandingRequest::new(&c, &p, pose);
+        let att = p.attachments_world(&pose);
+        let fp = att.map(|a| [a.x, a.y]);
+        let centroid = (att[0] + att[1] + att[2]) / 3.0;
+        for i in 0..3 {
+            let spots = candidates(&p, &req, &c.workspace, &att, &fp, &centroid, i).unwrap();
+            // In the open every direction keeps both of its spots, in order from -90 deg.
+            assert_eq!(spots.len(), 38, "vehicle {i}");
+            let reach = p.cable_lengths_m()[i] - req.cable_margin_m;
+            let dz = req.landed_height_m - att[i].z;
+            let rho_max = (reach * reach - dz * dz).sqrt();
+            let out = att[i] - centroid;
+            for (k, pair) in (-9..=9i32).zip(spots.chunks(2)) {
+                let (near, mid) = (pair[0].at - att[i], pair[1].at - att[i]);
+                let angle = out.y.atan2(out.x) + f64::from(k) * 10f64.to_radians();
+                let h = |v: &Vec3| (v.x * v.x + v.y * v.y).sqrt();
+                for (spot, v) in pair.iter().zip([near, mid]) {
+                    assert!((v.z - dz).abs() < 1e-12);
+                    // Along the direction itself, not its opposite.
+                    let (c, sn) = (angle.cos(), angle.sin());
+                    assert!((v.x * sn - v.y * c).abs() < 1e-12, "{i} {k}");
+                    assert!(v.x * c + v.y * sn > 0.0, "{i} {k}");
+                    assert!(
+                        (spot.turn_rad - f64::from(k.abs()) * 10f64.to_radians()).abs() < 1e-12
+                    );
+                    // A candidate's slack is the reach it leaves.
+                    assert!((spot.slack_m - (reach - v.norm())).abs() < 1e-12);
+                }
+                // The nearest spot clears the plate by exactly the clearance asked for.
+                let clearance = distance_to_triangle([pair[0].at.x, pair[0].at.y], &fp);
+                assert!((clearance - req.plate_clearance_m).abs() < 1e-9, "{i} {k}");
+                // The other halves the distance left to the cable's horizontal reach.
+                let want = 0.5 * (h(&near) + rho_max);
+                assert!(
+                    (h(&mid) - want).abs() < 1e-12,
+                    "{i} {k}: {} vs {want}",
+                    h(&mid)
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_cable_that_just_reaches_the_landed_height_lands_right_below_its_point() {
+        let (c, p) = lab();
+        // The plate on a stand 1 m high.
+        let pose = Pose::from_euler(Vec3::new(0.0, 0.0, 1.0), 0.0, 0.0, 0.0);
+        let att = p.attachments_world(&pose);
+        let l = p.cable_lengths_m();
+        // The cable's end 0.75 m below the plate, a margin that leaves exactly 0.75 m of
+        // reach, and no clearance asked: each vehicle's only spot is straight below.
+        let mut req = LandingRequest::new(&c, &p, pose);
+        req.landed_height_m = att[0].z - 0.75;
+        req.cable_margin_m = l[0] - 0.75;
+        req.plate_clearance_m = 0.0;
+        req.min_separation_m = 0.1;
+        for i in 0..3 {
+            assert_eq!(l[i] - req.cable_margin_m, att[i].z - req.landed_height_m);
+        }
+        let layout = layout(landing_layout(&p, &req, &c.workspace).unwrap());
+        for i in 0..3 {
+            let below = Vec3::new(att[i].x, att[i].y, req.landed_height_m);
+            assert!((layout.vehicles_m[i] - below).norm() < 1e-12, "vehicle {i}");
+            assert!((layout.cable_slack_m[i] - req.cable_margin_m).abs() < 1e-12);
+        }
+        // A millimetre less reach: no spot at all, though nothing is asked of the plate.
+        req.cable_margin_m += 1e-3;
+        match landing_layout(&p, &req, &c.workspace).unwrap() {
+            LandingOutcome::Infeasible(LandingInfeasible::CableTooShort {
+                vehicle,
+                reach_m,
+                ..
+            }) => assert_eq!((vehicle, reach_m), (0, 0.0)),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    fn spot(x: f64, y: f64, slack_m: f64, turn_rad: f64) -> Spot {
+        Spot {
+            at: Vec3::new(x, y, 0.0),
+            slack_m,
+            turn_rad,
+        }
+    }
+
+    #[test]
+    fn the_choice_keeps_spots_exactly_the_separation_apart() {
+        // Vehicles 0 and 1 exactly 1 m apart, 2 farther from both: the separation asked for
+        // is met, not missed.
+        let spots = [
+            vec![spot(0.0, 0.0, 0.5, 0.0)],
+            vec![spot(1.0, 0.0, 0.5, 0.0)],
+            vec![spot(0.0, 2.0, 0.5, 0.0)],
+        ];
+        let (best, sep) = choose(&spots, 1.0).unwrap();
+        assert_eq!(sep, 1.0);
+        assert_eq!(best.map(|s| s.at.x), [0.0, 1.0, 0.0]);
+        assert!(choose(&spots, 1.0 + 1e-12).is_none());
+        assert_eq!(best_separation(&spots), 1.0);
+    }
+
+    #[test]
+    fn the_choice_ranks_slack_then_separation_then_turn() {
+        let pair = [
+            vec![spot(0.0, 0.0, 0.5, 0.0)],
+            vec![spot(3.0, 0.0, 0.5, 0.0)],
+        ];
+        let pick = |third: Vec<Spot>| {
+            let spots = [pair[0].clone(), pair[1].clone(), third];
+            let (best, _) = choose(&spots, 1.0).unwrap();
+            (best[2].at.x, best[2].at.y)
+        };
+        // The tightest vehicle's slack first, even against more separation.
+        assert_eq!(
+            pick(vec![spot(1.5, 1.0, 0.3, 0.0), spot(1.5, 2.0, 0.2, 0.0)]),
+            (1.5, 1.0)
+        );
+        // A slack above the others' does not count: the tightest is the pair's 0.5.
+        assert_eq!(
+            pick(vec![spot(1.5, 1.0, 0.9, 0.0), spot(1.5, 2.0, 0.6, 0.0)]),
+            (1.5, 2.0)
+        );
+        // Equal slack (within a micrometre): the larger separation.
+        assert_eq!(
+            pick(vec![
+                spot(1.5, 1.0, 0.4, 0.0),
+                spot(1.5, 2.0, 0.4 - 1e-7, 0.0)
+            ]),
+            (1.5, 2.0)
+        );
+        // Equal slack and separation: the least turned from outward.
+        assert_eq!(
+            pick(vec![
+                spot(1.5, 2.0, 0.4, 0.3),
+                spot(1.5, 2.0 + 1e-7, 0.4, 0.1)
+            ]),
+            (1.5, 2.0 + 1e-7)
+        );
+        assert_eq!(
+            pick(vec![
+                spot(1.5, 2.0, 0.4, 0.1),
+                spot(1.5, 2.0 + 1e-7, 0.4, 0.3)
+            ]),
+            (1.5, 2.0)
+        );
+    }
+
+    #[test]
+    fn the_best_separation_is_the_largest_smallest_pairwise_distance() {
+        let on_x =
+            |xs: [&[f64]; 3]| xs.map(|v| v.iter().map(|&x| spot(x, 0.0, 0.5, 0.0)).collect());
+        // Each pair in turn the closest, 1 m apart.
+        for xs in [[10.0, 11.0, 13.0], [10.0, 12.0, 13.0], [13.0, 10.0, 12.0]] {
+            assert_eq!(
+                best_separation(&on_x([&[xs[0]], &[xs[1]], &[xs[2]]])),
+                1.0,
+                "{xs:?}"
+            );
+        }
+        // The best of the triples: 0, 11, 13 are at least 2 m apart.
+        assert_eq!(
+            best_separation(&on_x([&[10.0, 0.0], &[11.0], &[13.0]])),
+            2.0
+        );
+    }
+
+    #[test]
+    fn the_turn_that_breaks_a_tie_is_the_triples_total() {
+        let at = |x: f64, y: f64, turns: &[f64]| -> Vec<Spot> {
+            turns.iter().map(|&t| spot(x, y, 0.5, t)).collect()
+        };
+        let turns_of = |spots: [Vec<Spot>; 3]| choose(&spots, 1.0).unwrap().0.map(|s| s.turn_rad);
+        // The same place, turned differently: the least total, each vehicle's own least.
+        let spots = [
+            at(0.0, 0.0, &[0.4, 0.0]),
+            at(3.0, 0.0, &[0.3, 0.1]),
+            at(1.5, 2.0, &[0.3, 0.1]),
+        ];
+        assert_eq!(turns_of(spots), [0.0, 0.1, 0.1]);
+        // Two straight outward: the third's turn still counts.
+        let spots = [
+            at(0.0, 0.0, &[0.0]),
+            at(3.0, 0.0, &[0.0]),
+            at(1.5, 2.0, &[0.3, 0.1]),
+        ];
+        assert_eq!(turns_of(spots), [0.0, 0.0, 0.1]);
+    }
+
+    #[test]
+    fn the_tolerance_makes_keys_within_a_micrometre_equal_and_a_tie_is_not_better() {
+        // Slack 1 um apart (exactly the tolerance) ties: the separation decides.
+        assert!(!better(&(1e-6, 0.0, 0.0), &(0.0, 1.0, 0.0)));
+        assert!(better(&(2e-6, 0.0, 0.0), &(0.0, 1.0, 0.0)));
+        // Separation likewise: the turn decides.
+        assert!(!better(&(0.0, 1e-6, 0.0), &(0.0, 0.0, 1.0)));
+        assert!(better(&(0.0, 2e-6, 0.0), &(0.0, 0.0, 1.0)));
+        // Equal in all three: the first found stays.
+        assert!(!better(&(0.5, 1.0, -0.2), &(0.5, 1.0, -0.2)));
+        assert!(better(&(0.5, 1.0, -0.1), &(0.5, 1.0, -0.2)));
+    }
+
+    #[test]
     fn the_most_cramped_vehicle_takes_off_first() {
         let v = [
             Vec3::new(0.0, 0.0, 0.0),
@@ -591,6 +806,9 @@ mod tests {
         ];
         // 0 and 2 are 0.7 apart (0 first by team order), then 1.
         assert_eq!(takeoff_order(&v), [0, 2, 1]);
+        // Either side of the origin: 1 and 2 are 0.5 apart, 0 is 10 m from both.
+        let v = [-5.0, 5.0, 5.5].map(|x| Vec3::new(x, 0.0, 0.0));
+        assert_eq!(takeoff_order(&v), [1, 2, 0]);
     }
 
     #[test]
@@ -600,5 +818,25 @@ mod tests {
         assert!((distance_to_triangle([2.0, 0.0], &t) - 1.0).abs() < 1e-12);
         assert!((distance_to_triangle([-1.0, -1.0], &t) - 2f64.sqrt()).abs() < 1e-12);
         assert!((distance_to_triangle([1.0, 1.0], &t) - 0.5f64.sqrt()).abs() < 1e-12);
+        // Away from the origin, in either orientation and from any first corner: inside and
+        // on an edge 0; beyond each edge and a corner, the distance to that edge or corner.
+        let ccw = [[1.0, 1.0], [3.0, 1.0], [1.0, 3.0]];
+        let cw = [ccw[0], ccw[2], ccw[1]];
+        let s2 = 2f64.sqrt();
+        for t in [ccw, cw, [ccw[1], ccw[2], ccw[0]], [cw[2], cw[0], cw[1]]] {
+            for (x, want) in [
+                ([1.5, 1.5], 0.0),
+                ([2.0, 1.0], 0.0),
+                ([3.0, 3.0], s2),
+                ([2.0, 0.0], 1.0),
+                ([0.0, 2.0], 1.0),
+                ([4.0, 0.0], s2),
+            ] {
+                let d = distance_to_triangle(x, &t);
+                assert!((d - want).abs() < 1e-12, "{t:?} {x:?}: {d} vs {want}");
+            }
+        }
+        // A segment of zero length is its point.
+        assert_eq!(segment_distance([4.0, 5.0], [1.0, 1.0], [1.0, 1.0]), 5.0);
     }
 }

@@ -408,6 +408,124 @@ mod tests {
         assert_eq!(timed.trajectory_s_at(f64::NAN), 0.0);
     }
 
+    /// A planned pose at `x` m along W x, parameter `s`, with the timing given; the rest zero.
+    fn posed(s: f64, x: f64, time_s: Option<f64>, speed_m_s: Option<f64>) -> PlannedWaypoint {
+        PlannedWaypoint {
+            index: 0,
+            trajectory_waypoint: s.floor() as usize,
+            trajectory_s: s,
+            pose: EulerPose {
+                position: [x, 0.0, 1.0],
+                roll: 0.0,
+                pitch: 0.0,
+                yaw: 0.0,
+            },
+            time_s,
+            speed_m_s,
+            params: [0.0; 3],
+            robots: [[0.0; 3]; 3],
+            attachments: [[0.0; 3]; 3],
+            tensions: [0.0; 3],
+            residual: 0.0,
+            cone_margin: 0.0,
+            eta: [[0.0; 3]; 3],
+            eig_min: 0.0,
+            hessian_eigenvalues: [0.0; 3],
+            natural_frequencies_hz: [0.0; 3],
+            metric_value: None,
+            selection: Selection::MinDistance,
+            step_m: [0.0; 3],
+            samples_tried: 0,
+            samples_accepted: 0,
+            rejected: Rejections::default(),
+        }
+    }
+
+    fn plan_of(waypoints: Vec<PlannedWaypoint>) -> Plan {
+        Plan {
+            metric: Metric::Distance,
+            seed: 0,
+            samples_per_waypoint: 0,
+            trajectory_waypoints: waypoints.len(),
+            waypoints,
+            totals: PlanTotals {
+                path_length: [0.0; 3],
+                total_path_length: 0.0,
+                max_robot_step_m: 0.0,
+                min_cone_margin: 0.0,
+                min_eig_min: 0.0,
+                min_natural_frequency_hz: 0.0,
+                mean_natural_frequency_hz: 0.0,
+                max_tension: 0.0,
+                samples_tried: 0,
+                samples_accepted: 0,
+                rejected: Rejections::default(),
+            },
+        }
+    }
+
+    #[test]
+    fn each_segment_takes_its_time_else_its_speed_else_the_default_over_its_parameter() {
+        let plan = plan_of(vec![
+            posed(0.0, 0.0, Some(0.0), None),
+            // Both ends timed, 2 s apart.
+            posed(1.0, 0.25, Some(2.0), None),
+            // A speed of 0.375 m/s over 0.25 m (the start's time alone does not count).
+            posed(2.0, 0.5, None, Some(0.375)),
+            // A speed where the payload does not move: the default over a parameter of 1.
+            posed(3.0, 0.5, None, Some(0.1)),
+            // Half a trajectory segment, untimed.
+            posed(3.5, 0.75, None, None),
+            // Only the end timed.
+            posed(4.0, 1.0, Some(9.0), None),
+            // Back in time over two trajectory segments: the default over 2.
+            posed(6.0, 1.25, Some(8.0), None),
+            // No speed at all over two more.
+            posed(8.0, 1.5, None, Some(0.0)),
+            // The same parameter twice: the default as it is.
+            posed(8.0, 1.75, None, None),
+        ]);
+        let v = plan.segment_speeds_wp_s(0.25).unwrap();
+        assert_eq!(v, [0.5, 1.5, 0.25, 0.5, 0.5, 0.125, 0.125, 0.25], "{v:?}");
+        // Untimed and undensified: nothing differs from the default.
+        let plain = plan_of(
+            (0..4)
+                .map(|k| posed(f64::from(k), 0.0, None, None))
+                .collect(),
+        );
+        assert_eq!(plain.segment_speeds_wp_s(0.25), None);
+        // One timed pose is enough to give every segment its speed.
+        let mut timed = plain.clone();
+        timed.waypoints[2].time_s = Some(1.0);
+        assert_eq!(timed.segment_speeds_wp_s(0.25), Some(vec![0.25; 3]));
+        let mut paced = plain;
+        paced.waypoints[3].speed_m_s = Some(0.1);
+        assert_eq!(paced.segment_speeds_wp_s(0.25), Some(vec![0.25; 3]));
+        // A nanometre is standing still: a speed over it means nothing.
+        let creep = plan_of(vec![
+            posed(0.0, 0.0, None, None),
+            posed(1.0, 1e-9, None, Some(0.1)),
+        ]);
+        assert_eq!(creep.segment_speeds_wp_s(0.25), Some(vec![0.25]));
+    }
+
+    #[test]
+    fn progress_maps_to_the_trajectory_parameter_clamped_to_the_plan() {
+        let plan = plan_of(vec![
+            posed(2.0, 0.0, None, None),
+            posed(2.5, 0.0, None, None),
+            posed(4.0, 0.0, None, None),
+        ]);
+        assert_eq!(plan.trajectory_s_at(-1.0), 2.0);
+        assert_eq!(plan.trajectory_s_at(0.5), 2.25);
+        assert_eq!(plan.trajectory_s_at(1.5), 3.25);
+        assert_eq!(plan.trajectory_s_at(2.0), 4.0);
+        assert_eq!(plan.trajectory_s_at(f64::INFINITY), 4.0);
+        let single = plan_of(vec![posed(3.0, 0.0, None, None)]);
+        assert_eq!(single.trajectory_s_at(0.7), 3.0);
+        assert_eq!(plan_of(Vec::new()).trajectory_s_at(0.7), 0.0);
+    }
+
     #[test]
     fn rejections_add_merge_and_name_the_dominant_kind_first_in_check_order_on_a_tie() {
         use ViolationKind::{Cone, RobotStep, Unstable, UpsideDown, Workspace};

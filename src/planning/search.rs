@@ -297,6 +297,42 @@ mod tests {
     }
 
     #[test]
+    fn a_step_of_exactly_the_bound_is_within_it_either_way() {
+        // 0.25 m steps (exact in binary) with a bound of 0.25 m: down in x, then up.
+        for xs in [[0.0, 0.25, 0.0], [0.25, 0.0, 0.25]] {
+            let layers: Vec<Vec<Node>> = xs.iter().map(|&x| vec![node(x, 0.0)]).collect();
+            let p = Paths::search(&layers, 0.25, EdgeCost::Distance).unwrap();
+            assert_eq!(p.path_from(0), vec![0, 0, 0], "{xs:?}");
+            assert_eq!(p.cost_from(0), 2.0 * 0.25 * 3f64.sqrt(), "{xs:?}");
+            // A hair more is out of reach.
+            let e = Paths::search(&layers, 0.25 - 1e-9, EdgeCost::Distance).unwrap_err();
+            assert_eq!(e, Unreachable { layer: 1 });
+        }
+        assert!(within_step(
+            &node(0.0, 0.0).robots_m,
+            &node(0.25, 0.0).robots_m,
+            0.25
+        ));
+    }
+
+    #[test]
+    fn equal_costs_go_to_the_lower_candidate_index() {
+        // Candidate 0 lies farther along x than 1, so the window meets it second.
+        let layers = vec![vec![node(0.0, 0.0)], vec![node(0.2, -1.0), node(0.1, -1.0)]];
+        let p = Paths::search(&layers, 0.3, EdgeCost::Zero).unwrap();
+        assert_eq!(p.path_from(0), vec![0, 0]);
+        assert_eq!(p.cost_from(0), -1.0);
+        // And met first, it stays.
+        let layers = vec![vec![node(0.0, 0.0)], vec![node(0.1, -1.0), node(0.2, -1.0)]];
+        let p = Paths::search(&layers, 0.3, EdgeCost::Zero).unwrap();
+        assert_eq!(p.path_from(0), vec![0, 0]);
+        // A strictly cheaper one met second wins whatever its index.
+        let layers = vec![vec![node(0.0, 0.0)], vec![node(0.1, -1.0), node(0.2, -2.0)]];
+        let p = Paths::search(&layers, 0.3, EdgeCost::Zero).unwrap();
+        assert_eq!(p.path_from(0), vec![0, 1]);
+    }
+
+    #[test]
     fn an_unreachable_layer_is_named() {
         let layers = vec![
             vec![node(0.0, 0.0)],

@@ -397,6 +397,61 @@ mod tests {
     }
 
     #[test]
+    fn examples_follow_the_papers_formulas() {
+        let circle = Trajectory::example("circle").unwrap();
+        // theta = n pi / 16: n = 0 and n = 8 (theta = pi / 2), and the last, n = 32, back at
+        // the start.
+        for (n, want) in [
+            (0, ([0.45, 0.5, 1.0], 0.3, 0.0)),
+            (8, ([0.95, 0.0, 1.0], 0.0, 0.3)),
+            (32, ([0.45, 0.5, 1.0], 0.3, 0.0)),
+        ] {
+            let p = circle.waypoints[n].pose;
+            for k in 0..3 {
+                assert!((p.position[k] - want.0[k]).abs() < 1e-12, "n = {n}: {p:?}");
+            }
+            assert!((p.roll - want.1).abs() < 1e-12, "n = {n}: {p:?}");
+            assert!((p.pitch - want.2).abs() < 1e-12, "n = {n}: {p:?}");
+            assert_eq!(p.yaw, 0.0);
+        }
+        let line = Trajectory::example("line").unwrap();
+        assert_eq!(line.waypoints.len(), 11);
+        assert_eq!(line.waypoints[0].pose.position, [-0.55, 0.0, 1.0]);
+        assert!((line.waypoints[10].pose.position[0] - 1.45).abs() < 1e-12);
+        let turn = Trajectory::example("rotate120").unwrap();
+        assert_eq!(
+            turn.waypoints[0].pose.position,
+            turn.waypoints[1].pose.position
+        );
+        assert_eq!(turn.waypoints[0].pose.yaw, 0.0);
+        assert!((turn.waypoints[1].pose.yaw - 120f64.to_radians()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_pose_schema_states_its_bounds() {
+        let schema = schemars::SchemaGenerator::default()
+            .into_root_schema_for::<TrajectoryPose>()
+            .to_value();
+        let props = &schema["properties"];
+        assert_eq!(
+            schema["required"],
+            serde_json::json!(["position", "roll", "pitch", "yaw"])
+        );
+        assert_eq!(
+            props["roll"]["x-maximum-from-config"],
+            "limits.max_tilt_rad"
+        );
+        assert_eq!(
+            props["pitch"]["x-minimum-from-config"],
+            "-limits.max_tilt_rad"
+        );
+        assert_eq!(props["yaw"]["maximum"], MAX_ABS_YAW_RAD);
+        let z = &props["position"]["prefixItems"][2];
+        assert_eq!(z["x-minimum-from-config"], "workspace.min_m.2");
+        assert_eq!(z["x-maximum-from-config"], "workspace.max_m.2");
+    }
+
+    #[test]
     fn json_round_trip() {
         let t = Trajectory::example("rotate120").unwrap();
         let text = serde_json::to_string(&t).unwrap();
