@@ -452,6 +452,27 @@ mod tests {
     }
 
     #[test]
+    fn the_waypoint_count_bounds_are_inclusive() {
+        let cfg = Config::default();
+        let wp = Trajectory::example("line").unwrap().waypoints[0];
+        for (n, ok) in [
+            (MIN_WAYPOINTS - 1, false),
+            (MIN_WAYPOINTS, true),
+            (MAX_WAYPOINTS, true),
+            (MAX_WAYPOINTS + 1, false),
+        ] {
+            let t = Trajectory {
+                waypoints: vec![wp; n],
+            };
+            let got = t.validate(&cfg);
+            assert_eq!(got.is_ok(), ok, "{n} waypoints: {got:?}");
+            if let Err(e) = got {
+                assert_eq!(e.field(), "waypoints");
+            }
+        }
+    }
+
+    #[test]
     fn json_round_trip() {
         let t = Trajectory::example("rotate120").unwrap();
         let text = serde_json::to_string(&t).unwrap();
