@@ -611,11 +611,10 @@ mod tests {
             for (k, pair) in (-9..=9i32).zip(spots.chunks(2)) {
                 let (near, mid) = (pair[0].at - att[i], pair[1].at - att[i]);
                 let angle = out.y.atan2(out.x) + f64::from(k) * 10f64.to_radians();
-                let h = |v: &Vec3| (v.x * v.x + v.y * v.y).sqrt();
+                let (c, sn) = (angle.cos(), angle.sin());
                 for (spot, v) in pair.iter().zip([near, mid]) {
                     assert!((v.z - dz).abs() < 1e-12);
                     // Along the direction itself, not its opposite.
-                    let (c, sn) = (angle.cos(), angle.sin());
                     assert!((v.x * sn - v.y * c).abs() < 1e-12, "{i} {k}");
                     assert!(v.x * c + v.y * sn > 0.0, "{i} {k}");
                     assert!(
@@ -628,11 +627,11 @@ mod tests {
                 let clearance = distance_to_triangle([pair[0].at.x, pair[0].at.y], &fp);
                 assert!((clearance - req.plate_clearance_m).abs() < 1e-9, "{i} {k}");
                 // The other halves the distance left to the cable's horizontal reach.
-                let want = 0.5 * (h(&near) + rho_max);
+                let want = 0.5 * (horizontal(&near) + rho_max);
                 assert!(
-                    (h(&mid) - want).abs() < 1e-12,
+                    (horizontal(&mid) - want).abs() < 1e-12,
                     "{i} {k}: {} vs {want}",
-                    h(&mid)
+                    horizontal(&mid)
                 );
             }
         }
