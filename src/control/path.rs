@@ -322,8 +322,9 @@ impl PathFollower {
         self.s = s_closest;
         let ds = self.speed_at(self.s_goal) * dt_s;
         let lead_end = self.path_at(self.trajectory_at(s_closest) + self.max_lead_wp);
+        // The goal advances by ds, at most to the lead bound and at least ds past s*.
         let s0 = (self.s_goal + ds)
-            .min(lead_end.max(s_closest + ds))
+            .min(lead_end)
             .max(s_closest + ds)
             .min(end);
         self.s_goal = s0;
@@ -464,6 +465,24 @@ mod tests {
             (t.s_goal - t.s_closest - DEFAULT_MAX_LEAD_WP).abs() < 1e-9,
             "{t:?}"
         );
+    }
+
+    #[test]
+    fn a_step_longer_than_the_lead_bound_puts_the_goal_one_step_ahead() {
+        // Twenty unit segments at 1 wp/s, the default lead bound of one waypoint. Held at
+        // s = 3, the goal stops at the bound, s = 4.
+        let wps: Vec<_> = (0..=20).map(|k| config(k as f64)).collect();
+        let mut f = PathFollower::new(wps, 1.0).unwrap();
+        f.reset(3.0);
+        let mut t = f.update(&config(3.0), 0.05, |_| true).unwrap();
+        for _ in 0..40 {
+            t = f.update(&config(3.0), 0.05, |_| true).unwrap();
+        }
+        assert_eq!((t.s_closest, t.s_goal), (3.0, 4.0), "{t:?}");
+        // One step of 3 s advances by ds = 3 wp, more than the bound: the lead is that one
+        // step from the robots (s = 6), not the held goal advanced by it (s = 7).
+        let t = f.update(&config(3.0), 3.0, |_| true).unwrap();
+        assert_eq!((t.s_closest, t.s_goal), (3.0, 6.0), "{t:?}");
     }
 
     #[test]
