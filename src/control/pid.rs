@@ -468,6 +468,18 @@ mod tests {
     }
 
     #[test]
+    fn the_feed_forward_is_the_weight_minus_the_cable_force() {
+        // A cable pulling the vehicle down and sideways: the feed-forward lifts the weight
+        // and cancels the cable's pull (numbers exact in binary).
+        let ff = feed_forward_n(0.5, &Vec3::new(0.25, -0.5, -1.0));
+        assert_eq!(ff, Vec3::new(-0.25, 0.5, 0.5 * GRAVITY_M_S2 + 1.0));
+        assert_eq!(
+            feed_forward_n(0.5, &Vec3::zeros()),
+            Vec3::new(0.0, 0.0, 0.5 * GRAVITY_M_S2)
+        );
+    }
+
+    #[test]
     fn a_hover_calibration_replaces_what_the_integrator_was_making_up_for() {
         use crate::control::thrust::{HoverCalibration, HoverThrustEstimator, ThrustCurve};
         let cfg = Config::default();
