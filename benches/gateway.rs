@@ -54,7 +54,7 @@ fn bench(c: &mut Criterion) {
             v
         })
         .collect();
-    let mut mocap = MocapState::new(&config.mocap, &config.network);
+    let mut mocap = MocapState::new(&config);
     let header = |c| mavlink::MavHeader {
         system_id: 250,
         component_id: c,

@@ -30,7 +30,7 @@
 //! | [`lockstep`] | the ground station and the simulator in one process on one virtual clock, over in-memory MAVLink |
 //! | [`report`] | `skyhook report`: the paper's experiments (Table 1, Fig. 5, Fig. 6, the frequency check) flown in lockstep, as JSON and HTML |
 
-pub use skyhook_core::{cli, config, frames, link};
+pub use skyhook_core::{cli, config, frames, link, mocap};
 
 pub mod api;
 pub mod bridge;

@@ -15,6 +15,7 @@
 //! | [`physics`] | rigid bodies, the identified quadrotor model (Sect. 6.1), unilateral cables, payload plate, floor, one fixed step |
 //! | [`autopilot`] | the PX4-like autopilot, as strict as PX4: parameters, modes and failsafes, offboard monitor, estimator (external vision), land detector, position control, streams |
 //! | [`mocap`] | the motion-capture source (system 250, ODOMETRY per body) with noise and latency |
+//! | [`mocap_server`] | motion capture served as NatNet or VRPN (`--mocap natnet|vrpn`) to the lab's own clients |
 //! | [`noise`] | Gaussian and Gauss-Markov processes of the realism knobs |
 //! | [`scenario`] | the hover and ground starts: placement, where vision comes from, the motors' thrust curves |
 //! | [`sim`] | [`Sim`]: the sans-IO core on a virtual clock (`step`, `handle_datagram`, `poll_outbound`) |
@@ -27,6 +28,7 @@
 pub mod autopilot;
 pub mod config;
 pub mod mocap;
+pub mod mocap_server;
 pub mod noise;
 pub mod physics;
 pub mod runner;

@@ -7,11 +7,12 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, ValueEnum};
+use firmware_sim::mocap_server::{CaptureServer, ServedBodies};
 use firmware_sim::runner::{Endpoints, RunOptions, run_realtime};
 use firmware_sim::{Scenario, Sim, SimConfig, VisionSource};
 use nalgebra::Vector3;
 use skyhook_core::cli::parse_points;
-use skyhook_core::config::Config;
+use skyhook_core::config::{Config, MocapSourceKind};
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -35,6 +36,16 @@ enum VisionArg {
     /// The simulator's own motion capture, as if a bridge forwarded it.
     #[value(name = "self")]
     Mocap,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum MocapArg {
+    /// ODOMETRY per body from system `mocap.system_id` to `mocap.listen`.
+    Mavlink,
+    /// OptiTrack Motive's NatNet on `mocap.natnet` (multicast or unicast).
+    Natnet,
+    /// A VRPN server on `mocap.vrpn.server`, one tracker per body.
+    Vrpn,
 }
 
 #[derive(Parser)]
@@ -63,6 +74,9 @@ struct Cli {
     /// ground.
     #[arg(long, value_enum)]
     vision: Option<VisionArg>,
+    /// The protocol motion capture is served in. Omitted: the lab's `mocap.source`.
+    #[arg(long, value_enum)]
+    mocap: Option<MocapArg>,
     /// Vehicle positions in the world frame, z up (m): "x,y,z;x,y,z;x,y,z". Omitted: a hover
     /// configuration over the middle of the workspace with the payload at 1 m, or for ground
     /// the vehicles on the floor around the payload.
@@ -169,6 +183,26 @@ fn run(cli: Cli) -> Result<()> {
             lab.mocap.system_id, endpoints.mocap_to
         );
     }
+    let protocol = cli.mocap.unwrap_or(match lab.mocap.source {
+        MocapSourceKind::Mavlink => MocapArg::Mavlink,
+        MocapSourceKind::Natnet => MocapArg::Natnet,
+        MocapSourceKind::Vrpn => MocapArg::Vrpn,
+    });
+    let names = lab.mocap_body_names_for(sim.vehicle_count());
+    let bodies = ServedBodies {
+        names: names
+            .robots
+            .into_iter()
+            .chain(sim.payload().is_some().then_some(names.payload))
+            .collect(),
+        up_axis: lab.mocap.up_axis,
+    };
+    let mut server = mocap_server(protocol, &lab, bodies)?;
+    if !cli.quiet
+        && let Some(s) = &server
+    {
+        println!("  motion capture served: {}", s.describe());
+    }
     let options = RunOptions {
         duration_s: cli.duration,
         status_period_s: if cli.quiet { 0.0 } else { 1.0 },
@@ -178,9 +212,14 @@ fn run(cli: Cli) -> Result<()> {
     let on_signal = Arc::clone(&stop);
     ctrlc::set_handler(move || on_signal.store(true, Ordering::Relaxed))
         .context("installing the Ctrl-C / SIGTERM handler")?;
-    let report = run_realtime(&mut sim, &endpoints, &options, &stop, |line| {
-        println!("{line}")
-    })?;
+    let report = run_realtime(
+        &mut sim,
+        &endpoints,
+        &options,
+        &stop,
+        server.as_deref_mut(),
+        |line| println!("{line}"),
+    )?;
     if !cli.quiet {
         println!(
             "firmware-sim: stopped at t={:.1} s; {} datagrams received, {} sent, {} send errors",
@@ -191,6 +230,21 @@ fn run(cli: Cli) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// The server of `protocol`, bound where the lab's configuration says its clients find it;
+/// `None` for MAVLink, which the runner sends itself.
+fn mocap_server(
+    protocol: MocapArg,
+    lab: &Config,
+    bodies: ServedBodies,
+) -> Result<Option<Box<dyn CaptureServer>>> {
+    let _ = (lab, bodies);
+    match protocol {
+        MocapArg::Mavlink => Ok(None),
+        MocapArg::Natnet => bail!("argument `--mocap natnet`: the NatNet server is not built yet"),
+        MocapArg::Vrpn => bail!("argument `--mocap vrpn`: the VRPN server is not built yet"),
+    }
 }
 
 /// With `FIRMWARE_SIM_DIE_WITH_PARENT` ([`skyhook_core::cli::DIE_WITH_PARENT_ENV`]) set to the

@@ -18,6 +18,7 @@
 use crate::noise::normal;
 use crate::physics::RigidBody;
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
+use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use skyhook_core::frames::{ned_frd_from_world_flu, ned_from_world, q_ned_frd};
 use skyhook_core::link::common::{self, MavEstimatorType, MavFrame};
@@ -28,6 +29,40 @@ use std::collections::VecDeque;
 #[derive(Debug)]
 struct Tracker {
     encoder: Encoder,
+    /// Untracked (a dropout) until this time (s).
+    lost_until_s: f64,
+}
+
+/// What the source emits: MAVLink ODOMETRY datagrams (the default), or captures for a server
+/// of the lab's own protocol (NatNet, VRPN) that the runner drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum MocapEmit {
+    /// One ODOMETRY per tracked body, to the station's motion-capture address.
+    #[default]
+    Mavlink,
+    /// [`Capture`]s, released after the latency to [`MocapSource::release_captures`].
+    Captures,
+}
+
+/// One capture of every body, as measured (noise included), for a NatNet or VRPN server.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Capture {
+    /// The capture's number, from 1.
+    pub frame: u64,
+    /// The capture time on the simulator's clock (s since start).
+    pub capture_s: f64,
+    /// Each body as measured in the world frame, in tracker order (robots, then the payload);
+    /// `None` while the body is untracked (a dropout).
+    pub bodies: Vec<Option<RigidBody>>,
+}
+
+/// Dropouts: each body goes untracked at random, as markers are occluded.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Dropouts {
+    /// Mean rate at which a body is lost (1/s, a Poisson process per body); 0: never.
+    pub rate_hz: f64,
+    /// How long a loss lasts (s).
+    pub duration_s: f64,
 }
 
 /// The motion-capture system.
@@ -40,6 +75,10 @@ pub struct MocapSource {
     noise_position_m: f64,
     noise_attitude_rad: f64,
     queue: VecDeque<(f64, Vec<u8>)>,
+    emit: MocapEmit,
+    dropouts: Dropouts,
+    frame: u64,
+    captures: VecDeque<(f64, Capture)>,
 }
 
 impl MocapSource {
@@ -58,6 +97,7 @@ impl MocapSource {
                 .iter()
                 .map(|&c| Tracker {
                     encoder: Encoder::new(system_id, c),
+                    lost_until_s: f64::NEG_INFINITY,
                 })
                 .collect(),
             period_s: 1.0 / rate_hz,
@@ -66,7 +106,28 @@ impl MocapSource {
             noise_position_m,
             noise_attitude_rad,
             queue: VecDeque::new(),
+            emit: MocapEmit::Mavlink,
+            dropouts: Dropouts::default(),
+            frame: 0,
+            captures: VecDeque::new(),
         }
+    }
+
+    /// Emits `emit` from now on.
+    pub fn with_emit(mut self, emit: MocapEmit) -> MocapSource {
+        self.emit = emit;
+        self
+    }
+
+    /// Loses bodies at random as `dropouts` says (off by default).
+    pub fn with_dropouts(mut self, dropouts: Dropouts) -> MocapSource {
+        self.dropouts = dropouts;
+        self
+    }
+
+    /// What the source emits.
+    pub fn emit(&self) -> MocapEmit {
+        self.emit
     }
 
     /// True when a capture is due at `now_s`.
@@ -96,7 +157,19 @@ impl MocapSource {
             self.next_s = now_s + self.period_s;
         }
         let release = now_s + self.latency_s;
+        self.frame += 1;
+        let mut capture = Capture {
+            frame: self.frame,
+            capture_s: now_s,
+            bodies: Vec::with_capacity(bodies.len()),
+        };
         for (tracker, body) in self.trackers.iter_mut().zip(bodies) {
+            // Random draws only with dropouts on, so that runs without them keep their noise.
+            if self.dropouts.rate_hz > 0.0
+                && rng.random::<f64>() < self.dropouts.rate_hz * self.period_s
+            {
+                tracker.lost_until_s = now_s + self.dropouts.duration_s;
+            }
             let mut b = *body;
             if self.noise_position_m > 0.0 {
                 let s = self.noise_position_m;
@@ -107,12 +180,35 @@ impl MocapSource {
                 let d = Vector3::new(normal(rng), normal(rng), normal(rng)) * s;
                 b.attitude *= UnitQuaternion::from_scaled_axis(d);
             }
-            let msg = odometry(now_s, &b, self.noise_position_m, self.noise_attitude_rad);
-            self.queue
-                .push_back((release, tracker.encoder.encode(&msg)));
             measured.push(b);
+            let tracked = now_s >= tracker.lost_until_s;
+            match self.emit {
+                MocapEmit::Mavlink if tracked => {
+                    let msg = odometry(now_s, &b, self.noise_position_m, self.noise_attitude_rad);
+                    self.queue
+                        .push_back((release, tracker.encoder.encode(&msg)));
+                }
+                MocapEmit::Mavlink => {}
+                MocapEmit::Captures => capture.bodies.push(tracked.then_some(b)),
+            }
+        }
+        if self.emit == MocapEmit::Captures {
+            self.captures.push_back((release, capture));
         }
         measured
+    }
+
+    /// Moves every capture whose latency has passed at `now_s` to `out` (with
+    /// [`MocapEmit::Captures`]).
+    pub fn release_captures(&mut self, now_s: f64, out: &mut Vec<Capture>) {
+        while let Some((t, _)) = self.captures.front() {
+            if *t > now_s + 1e-9 {
+                break;
+            }
+            if let Some((_, c)) = self.captures.pop_front() {
+                out.push(c);
+            }
+        }
     }
 
     /// Moves every datagram whose latency has passed at `now_s` to `sink`.

@@ -17,6 +17,7 @@
 //! fatal.
 
 use crate::config::SimConfig;
+use crate::mocap_server::CaptureServer;
 use crate::sim::{Destination, Outbound, Sim};
 use skyhook_core::config::Config;
 use std::io::ErrorKind;
@@ -135,14 +136,20 @@ fn bind(what: String, addr: SocketAddr) -> Result<UdpSocket, RunError> {
 }
 
 /// Runs `sim` in real time until `stop` is set or the duration has passed, calling `status`
-/// with a status line once per period.
+/// with a status line once per period. With a `mocap_server`, motion capture goes to it (as
+/// NatNet or VRPN) instead of as ODOMETRY to `endpoints.mocap_to`.
 pub fn run_realtime(
     sim: &mut Sim,
     endpoints: &Endpoints,
     options: &RunOptions,
     stop: &AtomicBool,
+    mut mocap_server: Option<&mut (dyn CaptureServer + 'static)>,
     mut status: impl FnMut(&str),
 ) -> Result<RunReport, RunError> {
+    if mocap_server.is_some() {
+        sim.serve_mocap_captures();
+    }
+    let mut captures = Vec::new();
     if endpoints.vehicles.len() != sim.vehicle_count() {
         return Err(RunError::Mismatch {
             endpoints: endpoints.vehicles.len(),
@@ -194,6 +201,13 @@ pub fn run_realtime(
         let lag = elapsed - (sim.time_s() - t0);
         if lag > 0.0 {
             sim.step(lag);
+        }
+        if let Some(server) = mocap_server.as_deref_mut() {
+            server.poll(sim.time_s());
+            sim.poll_captures(&mut captures);
+            for c in captures.drain(..) {
+                server.publish(&c, sim.time_s());
+            }
         }
         sim.poll_outbound(&mut out);
         for o in out.drain(..) {

@@ -18,7 +18,7 @@ use crate::autopilot::{
     attitude_from_force,
 };
 use crate::config::{Problem, SimConfig, SimConfigError, check_vehicle_model, field_path};
-use crate::mocap::MocapSource;
+use crate::mocap::{Capture, Dropouts, MocapEmit, MocapSource};
 use crate::noise::GaussMarkov;
 use crate::physics::{
     Cable, PayloadBody, PayloadModel, Pulse, QuadModel, Quadrotor, RigidBody, SettleReport, World,
@@ -192,6 +192,7 @@ pub struct Sim {
     wind: [GaussMarkov; 2],
     thrust_noise: Vec<GaussMarkov>,
     outbound: Vec<Outbound>,
+    captures: Vec<Capture>,
     target_s: f64,
     next_autopilot_s: f64,
     autopilot_period_s: f64,
@@ -253,6 +254,7 @@ impl Sim {
             ],
             thrust_noise: vec![GaussMarkov::new(tn.sigma_n, tn.time_constant_s); n],
             outbound: Vec::new(),
+            captures: Vec::new(),
             target_s: 0.0,
             next_autopilot_s: 0.0,
             autopilot_period_s: 1.0 / cfg.autopilot.rate_hz,
@@ -404,6 +406,23 @@ impl Sim {
         out.append(&mut self.outbound);
     }
 
+    /// Switches motion capture from MAVLink ODOMETRY to captures for a server of the lab's own
+    /// protocol (`--mocap natnet|vrpn`): from now on no ODOMETRY goes to
+    /// [`Destination::Mocap`]; each capture, released after the latency, waits for
+    /// [`Sim::poll_captures`].
+    pub fn serve_mocap_captures(&mut self) {
+        let source = std::mem::replace(
+            &mut self.mocap,
+            MocapSource::new(0, &[], 1.0, 0.0, 0.0, 0.0),
+        );
+        self.mocap = source.with_emit(MocapEmit::Captures);
+    }
+
+    /// Moves the captures released so far to `out` (after [`Sim::serve_mocap_captures`]).
+    pub fn poll_captures(&mut self, out: &mut Vec<Capture>) {
+        out.append(&mut self.captures);
+    }
+
     /// Advances the simulation by `dt_s` (s) in physics steps; a remainder shorter than one step
     /// carries over to the next call. Non-positive or non-finite values do nothing.
     pub fn step(&mut self, dt_s: f64) {
@@ -480,6 +499,7 @@ impl Sim {
                 }
             }
         }
+        self.mocap.release_captures(t, &mut self.captures);
         let outbound = &mut self.outbound;
         self.mocap.release(t, |bytes| {
             outbound.push(Outbound {
@@ -926,6 +946,10 @@ fn build_mocap(lab: &Config, cfg: &SimConfig, links: &[Link], payload: bool) -> 
         cfg.mocap.noise_position_m,
         cfg.mocap.noise_attitude_rad,
     )
+    .with_dropouts(Dropouts {
+        rate_hz: cfg.mocap.dropout_rate_hz,
+        duration_s: cfg.mocap.dropout_s,
+    })
 }
 
 /// Step 9: the scheduled link cuts and restorations, last first.

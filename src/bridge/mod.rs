@@ -13,8 +13,11 @@
 //! What the bridge does, and nothing else (no heartbeat, no command, no setpoint: a heartbeat
 //! of the ground station's system would hide the station's death from PX4's data-link
 //! monitor):
-//! - binds `mocap.listen` and receives the motion-capture system's ODOMETRY;
-//! - relays every datagram as it came to `bridge.station_mocap`, the ground station's
+//! - binds `mocap.listen` and receives the motion-capture system's ODOMETRY, or, with a lab's
+//!   own protocol (`mocap.source = "natnet" | "vrpn"`), reads that server
+//!   ([`crate::gateway::capture`]) and turns each pose into the ODOMETRY a MAVLink source
+//!   would send;
+//! - relays every datagram (as it came, or as turned into ODOMETRY) to `bridge.station_mocap`, the ground station's
 //!   motion-capture input while the bridge is on ([`crate::config::Config::station_mocap_address`]);
 //! - sends each vehicle its own pose as VISION ODOMETRY at `vision.rate_hz` (the forwarder of
 //!   the station, in its [`VisionRole::Bridge`] role: every vehicle counts as connected, no
@@ -30,6 +33,8 @@
 pub mod process;
 
 use crate::config::Config;
+use crate::config::MocapSourceKind;
+use crate::gateway::capture::{CaptureCounters, CaptureFeed, OpenInputError, open_input};
 use crate::gateway::clock::Clock;
 use crate::gateway::mocap::MocapState;
 use crate::gateway::registry::LinkState;
@@ -37,7 +42,8 @@ use crate::gateway::vision::{Outgoing, VisionEvent, VisionForwarder, VisionRole,
 use crate::link::codec::{
     DecodeError, Decoder, Encoder, Frame, SigningKeyFileError, link_codec, signing_options,
 };
-use crate::link::transport::{Transport, TransportError, UdpListener, UdpTransport};
+use crate::link::transport::{Transport, TransportError, UdpListener, UdpTransport, memory_pair};
+use crate::mocap::InputLog;
 use serde::Serialize;
 use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
 use std::sync::Arc;
@@ -66,6 +72,9 @@ pub enum BridgeError {
     /// The signing key file could not be read.
     #[error(transparent)]
     Signing(#[from] SigningKeyFileError),
+    /// The NatNet or VRPN input could not be opened (`mocap.source`).
+    #[error(transparent)]
+    MocapInput(#[from] OpenInputError),
     /// One transport per configured vehicle is needed.
     #[error("{got} vehicle transports for {want} configured vehicles")]
     TransportCount {
@@ -103,6 +112,10 @@ struct VisionLink {
 /// The bridge's core over its transports. See the module documentation.
 pub struct Bridge {
     mocap_in: Box<dyn Transport>,
+    /// A lab's own protocol, turned into ODOMETRY datagrams; `None`: MAVLink on `mocap_in`.
+    capture: Option<CaptureFeed>,
+    captured: Vec<Vec<u8>>,
+    input_log: Vec<InputLog>,
     relay: Box<dyn Transport>,
     vehicles: Vec<VisionLink>,
     decoder: Decoder,
@@ -160,10 +173,13 @@ impl Bridge {
         let system_ids: Vec<u8> = net.vehicles.iter().map(|v| v.system_id).collect();
         Ok(Bridge {
             mocap_in,
+            capture: None,
+            captured: Vec::new(),
+            input_log: Vec::new(),
             relay,
             vehicles,
             decoder: Decoder::new(),
-            mocap: MocapState::new(&config.mocap, net),
+            mocap: MocapState::new(config),
             forwarder: VisionForwarder::new(&config.vision, &config.mocap, &system_ids)
                 .with_role(VisionRole::Bridge),
             links: vec![LinkState::Connected; net.vehicles.len()],
@@ -180,8 +196,15 @@ impl Bridge {
     /// towards `bridge.station_mocap` and towards each vehicle's vision address.
     pub fn bind_udp(config: &Config) -> Result<Bridge, BridgeError> {
         let bind_err = |what: String| move |source| BridgeError::Bind { what, source };
-        let mocap_in = UdpListener::bind(config.mocap.listen)
-            .map_err(bind_err(format!("mocap.listen {}", config.mocap.listen)))?;
+        let own_protocol = config.mocap.source != MocapSourceKind::Mavlink;
+        let mocap_in: Box<dyn Transport> = if own_protocol {
+            Box::new(memory_pair().0)
+        } else {
+            Box::new(
+                UdpListener::bind(config.mocap.listen)
+                    .map_err(bind_err(format!("mocap.listen {}", config.mocap.listen)))?,
+            )
+        };
         let to = config.bridge.station_mocap;
         let relay = UdpTransport::bind(ephemeral_towards(to), to)
             .map_err(bind_err(format!("bridge.station_mocap {to}")))?;
@@ -193,7 +216,44 @@ impl Bridge {
             )))?;
             vehicles.push(Box::new(t));
         }
-        Bridge::new(config, Box::new(mocap_in), Box::new(relay), vehicles)
+        let bridge = Bridge::new(config, mocap_in, Box::new(relay), vehicles)?;
+        Ok(if own_protocol {
+            bridge.with_capture_feed(CaptureFeed::new(config, open_input(config)?))
+        } else {
+            bridge
+        })
+    }
+
+    /// Reads motion capture from `feed` (a lab's NatNet or VRPN) as well as from the
+    /// motion-capture transport.
+    pub fn with_capture_feed(mut self, feed: CaptureFeed) -> Bridge {
+        self.capture = Some(feed);
+        self
+    }
+
+    /// What the capture feed counted, with one.
+    pub fn capture_counters(&self) -> Option<&CaptureCounters> {
+        self.capture.as_ref().map(CaptureFeed::counters)
+    }
+
+    /// What the capture feed's input reported since the last call (connections, the first bad
+    /// input of each kind), for the log.
+    pub fn take_input_log(&mut self) -> Vec<InputLog> {
+        std::mem::take(&mut self.input_log)
+    }
+
+    fn poll_capture_feed(&mut self, now_s: f64) {
+        let Some(feed) = self.capture.as_mut() else {
+            return;
+        };
+        let mut captured = std::mem::take(&mut self.captured);
+        feed.poll(now_s, &mut captured, &mut self.input_log);
+        for datagram in captured.drain(..) {
+            self.rx_buf.clear();
+            self.rx_buf.extend_from_slice(&datagram);
+            self.on_mocap_datagram(now_s);
+        }
+        self.captured = captured;
     }
 
     /// Everything due at `now_s` (s, the bridge's clock): every motion-capture datagram waiting
@@ -203,6 +263,7 @@ impl Bridge {
         while let Ok(true) = self.mocap_in.try_recv(&mut self.rx_buf) {
             self.on_mocap_datagram(now_s);
         }
+        self.poll_capture_feed(now_s);
         self.forwarder.poll(
             now_s,
             &self.links,
@@ -292,7 +353,8 @@ fn ephemeral_towards(to: SocketAddr) -> SocketAddr {
 }
 
 /// Runs `bridge` on `clock` until `stop` is set, calling `status` with a status line every
-/// `status_period_s` (0: never) and `event` with each forwarder event.
+/// `status_period_s` (0: never) and with what a NatNet or VRPN input reports (connections, the
+/// first bad input of each kind), and `event` with each forwarder event.
 pub fn run(
     bridge: &mut Bridge,
     clock: Arc<dyn Clock>,
@@ -306,6 +368,9 @@ pub fn run(
         let now = clock.now_s();
         for (i, e) in bridge.poll(now) {
             event(i, e);
+        }
+        for e in bridge.take_input_log() {
+            status(&format!("motion capture: {e}"));
         }
         if status_period_s > 0.0 && now >= next_status {
             next_status = now + status_period_s;

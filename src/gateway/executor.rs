@@ -745,6 +745,11 @@ impl MissionExecutor {
         if !mocap.fresh(now_s, timeout) {
             return give_up(PreflightFailure::NoMotionCapture {
                 bodies: mocap.stale_bodies(now_s, timeout),
+                never_seen: mocap
+                    .never_seen()
+                    .into_iter()
+                    .map(|b| mocap.name_of(b).to_string())
+                    .collect(),
             });
         }
         Ok(())
@@ -1529,7 +1534,7 @@ mod tests {
             })
             .collect();
         let config = Config::default();
-        let mocap = MocapState::new(&config.mocap, &config.network);
+        let mocap = MocapState::new(&config);
         let mut out = Vec::new();
         exec.tick(0.0, &vehicles, &mocap, &mut out);
         assert_eq!(exec.phase(), MissionPhase::Preflight);
@@ -1730,7 +1735,7 @@ mod tests {
     /// Motion capture that saw, at `t_s`, the payload at the plan's start and the robots at
     /// the path's start.
     fn seen_at_start(exec: &MissionExecutor, config: &Config, t_s: f64) -> MocapState {
-        let mut mocap = MocapState::new(&config.mocap, &config.network);
+        let mut mocap = MocapState::new(config);
         capture(
             &mut mocap,
             t_s,
@@ -1762,7 +1767,7 @@ mod tests {
     #[test]
     fn every_tick_feeds_the_payloads_motion_capture_to_its_velocity_estimate() {
         let config = Config::default();
-        let mut mocap = MocapState::new(&config.mocap, &config.network);
+        let mut mocap = MocapState::new(&config);
         let mut exec = line_executor();
         let robots = exec.follower.at(0.0);
         let mut out = Vec::new();
@@ -1827,7 +1832,7 @@ mod tests {
         robots: &[Vec3; 3],
     ) -> Vec<Action> {
         let config = Config::default();
-        let mut mocap = MocapState::new(&config.mocap, &config.network);
+        let mut mocap = MocapState::new(&config);
         let start = exec.route.pose_at(0.0);
         capture(&mut mocap, t_s, &start, robots);
         let mut out = Vec::new();
@@ -2159,7 +2164,7 @@ mod tests {
         raised.position_m.z += 0.1;
         let offboard = team(Px4Mode::Offboard, true);
         let tick = |exec: &mut MissionExecutor, t_s: f64| {
-            let mut mocap = MocapState::new(&config.mocap, &config.network);
+            let mut mocap = MocapState::new(&config);
             capture(&mut mocap, t_s, &raised, &robots);
             exec.tick(t_s, &offboard, &mocap, &mut Vec::new());
         };

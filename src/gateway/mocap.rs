@@ -1,13 +1,23 @@
-//! Motion capture input (the paper's Vicon, docs/DESIGN.md Sect. 10): ODOMETRY from the motion-capture
-//! system (one MAVLink component per tracked body), converted to the world frame at the boundary
-//! and kept as the latest sample per body.
+//! Motion capture input (the paper's Vicon, docs/DESIGN.md Sect. 10): MAVLink from the
+//! motion-capture system (one component per tracked body: ODOMETRY in LOCAL_NED or LOCAL_FRD,
+//! or ATT_POS_MOCAP, as MAVROS's mocap plugin sends it), converted to the world frame at the
+//! boundary and kept as the latest sample per body.
+//!
+//! A lab's own protocols (NatNet, VRPN) reach this state through [`crate::gateway::capture`],
+//! which turns each rigid body it is asked for into the ODOMETRY such a source would send, so
+//! that one path takes in, logs and replays every source.
+//!
+//! Velocities: a source that sends none (ATT_POS_MOCAP, NatNet, VRPN) or sends them as unknown
+//! (NaN, as MAVLink defines it) gets them derived here, per body, as the least-squares slope of
+//! its positions over the last `mocap.velocity_window_s` on the capture clock ([`VelocityWindow`]).
 
-use crate::config::{MocapConfig, NetworkConfig};
+use crate::config::{Config, MocapConfig, NetworkConfig};
 use crate::frames::{flu_from_frd, world_flu_from_q_ned_frd, world_from_ned};
 use crate::mechanics::{Pose, Vec3};
 use mavlink::MavHeader;
-use mavlink::dialects::common::{MavFrame, MavMessage, ODOMETRY_DATA};
+use mavlink::dialects::common::{ATT_POS_MOCAP_DATA, MavFrame, MavMessage, ODOMETRY_DATA};
 use nalgebra::Rotation3;
+use std::collections::VecDeque;
 
 /// Which body a motion-capture component tracks. JSON: `{"robot": 0}` or `"payload"`.
 #[derive(
@@ -39,7 +49,7 @@ pub struct BodySample {
     pub received_s: f64,
     /// Position in W (m): the body origin (for the payload: its centre of mass).
     pub position_m: Vec3,
-    /// Velocity in W (m/s).
+    /// Velocity in W (m/s): the source's, or derived from its positions when it sent none.
     pub velocity_m_s: Vec3,
     /// Attitude: world from body (FLU).
     pub world_from_body: Rotation3<f64>,
@@ -62,7 +72,8 @@ pub enum MocapReject {
     WrongSystem,
     /// A component that tracks no configured body.
     UnknownBody,
-    /// Not ODOMETRY, or in frames other than LOCAL_NED / BODY_FRD.
+    /// Neither ODOMETRY nor ATT_POS_MOCAP, or ODOMETRY in frames other than LOCAL_NED /
+    /// LOCAL_FRD (pose) and BODY_FRD / LOCAL_NED / LOCAL_FRD (velocity).
     Unsupported,
     /// NaN, infinite or zero quaternion.
     Invalid,
@@ -78,6 +89,10 @@ pub struct MocapState {
     robot_components: Vec<u8>,
     robots: Vec<Option<BodySample>>,
     payload: Option<BodySample>,
+    /// Per body (the robots, then the payload): the positions velocities are derived from.
+    windows: Vec<VelocityWindow>,
+    /// Per body (the robots, then the payload): its name in the motion-capture system.
+    names: Vec<String>,
     /// Frames accepted.
     pub accepted: u64,
     /// Frames rejected.
@@ -85,18 +100,72 @@ pub struct MocapState {
 }
 
 impl MocapState {
-    /// Tracks the payload and one robot per configured vehicle.
-    pub fn new(mocap: &MocapConfig, network: &NetworkConfig) -> MocapState {
+    /// Tracks the payload and one robot per configured vehicle, the bodies named as the
+    /// configuration names them ([`Config::mocap_body_names`]).
+    pub fn new(config: &Config) -> MocapState {
+        let names = config.mocap_body_names();
+        MocapState::with_names(
+            &config.mocap,
+            &config.network,
+            names.robots.into_iter().chain([names.payload]).collect(),
+        )
+    }
+
+    fn with_names(mocap: &MocapConfig, network: &NetworkConfig, names: Vec<String>) -> MocapState {
         let robot_components: Vec<u8> = network.vehicles.iter().map(|v| v.system_id).collect();
+        let n = robot_components.len();
         MocapState {
             system_id: mocap.system_id,
             payload_component: mocap.payload_component_id,
-            robots: vec![None; robot_components.len()],
+            robots: vec![None; n],
             robot_components,
             payload: None,
+            windows: vec![VelocityWindow::new(mocap.velocity_window_s); n + 1],
+            names,
             accepted: 0,
             rejected: 0,
         }
+    }
+
+    /// The name of `body` in the motion-capture system (`network.vehicles[i].mocap_body`,
+    /// `payload.mocap_body`, or their defaults).
+    pub fn name_of(&self, body: Body) -> &str {
+        let i = match body {
+            Body::Robot(i) => i,
+            Body::Payload => self.robots.len(),
+        };
+        self.names.get(i).map_or("", String::as_str)
+    }
+
+    /// The MAVLink component id that carries `body`'s samples (the robot's vehicle system id,
+    /// `mocap.payload_component_id` for the payload); `None` for a robot index out of range.
+    pub fn component_of(&self, body: Body) -> Option<u8> {
+        match body {
+            Body::Payload => Some(self.payload_component),
+            Body::Robot(i) => self.robot_components.get(i).copied(),
+        }
+    }
+
+    /// The body named `name` in the motion-capture system, if the configuration asks for it.
+    pub fn body_named(&self, name: &str) -> Option<Body> {
+        let i = self.names.iter().position(|n| n == name)?;
+        Some(if i == self.robots.len() {
+            Body::Payload
+        } else {
+            Body::Robot(i)
+        })
+    }
+
+    /// The bodies that have never had a sample (the names a preflight reports).
+    pub fn never_seen(&self) -> Vec<Body> {
+        let mut out: Vec<Body> = (0..self.robots.len())
+            .filter(|&i| self.robots[i].is_none())
+            .map(Body::Robot)
+            .collect();
+        if self.payload.is_none() {
+            out.push(Body::Payload);
+        }
+        out
     }
 
     /// The body tracked by `component`.
@@ -137,18 +206,32 @@ impl MocapState {
         let body = self
             .body_of(header.component_id)
             .ok_or(MocapReject::UnknownBody)?;
-        let MavMessage::ODOMETRY(odo) = msg else {
-            return Err(MocapReject::Unsupported);
+        let measured = match msg {
+            MavMessage::ODOMETRY(odo) => measured_from_odometry(odo)?,
+            MavMessage::ATT_POS_MOCAP(m) => measured_from_att_pos_mocap(m)?,
+            _ => return Err(MocapReject::Unsupported),
         };
-        let sample = sample_from_odometry(odo, received_s)?;
+        let index = match body {
+            Body::Robot(i) => i,
+            Body::Payload => self.robots.len(),
+        };
         let slot = match body {
             Body::Payload => &mut self.payload,
             Body::Robot(i) => &mut self.robots[i],
         };
-        if slot.is_some_and(|s| s.time_us >= sample.time_us) {
+        if slot.is_some_and(|s| s.time_us >= measured.time_us) {
             return Err(MocapReject::Stale);
         }
-        *slot = Some(sample);
+        let window = &mut self.windows[index];
+        let t_s = measured.time_us as f64 * 1e-6;
+        let derived = window.push(t_s, &measured.position_m);
+        *slot = Some(BodySample {
+            time_us: measured.time_us,
+            received_s,
+            position_m: measured.position_m,
+            velocity_m_s: measured.velocity_m_s.unwrap_or(derived),
+            world_from_body: measured.world_from_body,
+        });
         Ok(body)
     }
 
@@ -208,36 +291,151 @@ impl MocapState {
     }
 }
 
-/// ODOMETRY (frame LOCAL_NED, child BODY_FRD) to a world-frame sample.
-pub fn sample_from_odometry(
-    odo: &ODOMETRY_DATA,
-    received_s: f64,
-) -> Result<BodySample, MocapReject> {
-    if odo.frame_id != MavFrame::MAV_FRAME_LOCAL_NED {
+/// One frame's measurement in W, before the state adds what the source did not send.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measured {
+    /// Capture time on the motion-capture clock (us).
+    pub time_us: u64,
+    /// Position in W (m).
+    pub position_m: Vec3,
+    /// Velocity in W (m/s); `None` when the source sent none or sent it as unknown (NaN).
+    pub velocity_m_s: Option<Vec3>,
+    /// Attitude: world from body (FLU).
+    pub world_from_body: Rotation3<f64>,
+}
+
+/// ODOMETRY to a world-frame measurement.
+///
+/// Pose frames: LOCAL_NED, and LOCAL_FRD, a local frame whose x points wherever the
+/// motion-capture system's x does (PX4 takes both as a vision frame: mavlink_receiver.cpp,
+/// `handle_message_odometry`); skyhook's world frame W is the motion-capture frame, so an FRD
+/// x axis is W's x as NED's north is. Velocity frames: BODY_FRD, LOCAL_NED, LOCAL_FRD; any
+/// velocity component NaN means "unknown" (the message definition) and the state derives it.
+pub fn measured_from_odometry(odo: &ODOMETRY_DATA) -> Result<Measured, MocapReject> {
+    if !matches!(
+        odo.frame_id,
+        MavFrame::MAV_FRAME_LOCAL_NED | MavFrame::MAV_FRAME_LOCAL_FRD
+    ) {
         return Err(MocapReject::Unsupported);
     }
     let world_from_body = world_flu_from_q_ned_frd(odo.q).ok_or(MocapReject::Invalid)?;
     let position_m = world_from_ned(&Vec3::new(odo.x as f64, odo.y as f64, odo.z as f64));
     let v = Vec3::new(odo.vx as f64, odo.vy as f64, odo.vz as f64);
-    let velocity_m_s = match odo.child_frame_id {
-        MavFrame::MAV_FRAME_BODY_FRD => world_from_body * flu_from_frd(&v),
-        MavFrame::MAV_FRAME_LOCAL_NED => world_from_ned(&v),
-        _ => return Err(MocapReject::Unsupported),
+    let velocity_m_s = if v.iter().any(|x| x.is_nan()) {
+        None
+    } else {
+        Some(match odo.child_frame_id {
+            MavFrame::MAV_FRAME_BODY_FRD => world_from_body * flu_from_frd(&v),
+            MavFrame::MAV_FRAME_LOCAL_NED | MavFrame::MAV_FRAME_LOCAL_FRD => world_from_ned(&v),
+            _ => return Err(MocapReject::Unsupported),
+        })
     };
-    if !(position_m
-        .iter()
-        .chain(velocity_m_s.iter())
-        .all(|x| x.is_finite()))
-    {
+    let finite = position_m.iter().all(|x| x.is_finite())
+        && velocity_m_s.is_none_or(|v| v.iter().all(|x| x.is_finite()));
+    if !finite {
         return Err(MocapReject::Invalid);
     }
-    Ok(BodySample {
+    Ok(Measured {
         time_us: odo.time_usec,
-        received_s,
         position_m,
         velocity_m_s,
         world_from_body,
     })
+}
+
+/// ODOMETRY to a world-frame sample received at `received_s`, without the derivation of
+/// unknown velocities that [`MocapState`] adds (they are zero here).
+pub fn sample_from_odometry(
+    odo: &ODOMETRY_DATA,
+    received_s: f64,
+) -> Result<BodySample, MocapReject> {
+    let m = measured_from_odometry(odo)?;
+    Ok(BodySample {
+        time_us: m.time_us,
+        received_s,
+        position_m: m.position_m,
+        velocity_m_s: m.velocity_m_s.unwrap_or_else(Vec3::zeros),
+        world_from_body: m.world_from_body,
+    })
+}
+
+/// ATT_POS_MOCAP (as MAVROS's mocap plugin sends it: position NED, q = [w, x, y, z] NED from
+/// FRD, no velocity) to a world-frame measurement.
+pub fn measured_from_att_pos_mocap(m: &ATT_POS_MOCAP_DATA) -> Result<Measured, MocapReject> {
+    let world_from_body = world_flu_from_q_ned_frd(m.q).ok_or(MocapReject::Invalid)?;
+    let position_m = world_from_ned(&Vec3::new(m.x as f64, m.y as f64, m.z as f64));
+    if !position_m.iter().all(|x| x.is_finite()) {
+        return Err(MocapReject::Invalid);
+    }
+    Ok(Measured {
+        time_us: m.time_usec,
+        position_m,
+        velocity_m_s: None,
+        world_from_body,
+    })
+}
+
+/// The most samples a [`VelocityWindow`] keeps, whatever its length (at 360 Hz, 60 ms).
+const WINDOW_MAX_SAMPLES: usize = 24;
+
+/// A body's recent positions on the capture clock, and their least-squares slope: the velocity
+/// of a source that sends none.
+///
+/// The slope of a line fitted to N positions h apart, each with noise sigma, has the standard
+/// deviation sigma * sqrt(12 / (N (N^2 - 1))) / h and lags by half the window: 1 mm at 100 Hz
+/// over 50 ms (N = 6) gives 0.024 m/s and 25 ms.
+#[derive(Debug, Clone)]
+pub struct VelocityWindow {
+    window_s: f64,
+    samples: VecDeque<(f64, Vec3)>,
+}
+
+impl VelocityWindow {
+    /// A window `window_s` long (s).
+    pub fn new(window_s: f64) -> VelocityWindow {
+        VelocityWindow {
+            window_s,
+            samples: VecDeque::with_capacity(WINDOW_MAX_SAMPLES),
+        }
+    }
+
+    /// Adds the position `p_m` captured at `t_s` (s) and returns the slope over the window
+    /// (m/s); zero with fewer than two samples. A time not after the last one restarts the
+    /// window (a source restarted its clock).
+    pub fn push(&mut self, t_s: f64, p_m: &Vec3) -> Vec3 {
+        if self.samples.back().is_some_and(|(t, _)| *t >= t_s) {
+            self.samples.clear();
+        }
+        while self
+            .samples
+            .front()
+            .is_some_and(|(t, _)| t_s - t > self.window_s)
+            || self.samples.len() >= WINDOW_MAX_SAMPLES
+        {
+            self.samples.pop_front();
+        }
+        self.samples.push_back((t_s, *p_m));
+        self.slope()
+    }
+
+    fn slope(&self) -> Vec3 {
+        let n = self.samples.len();
+        if n < 2 {
+            return Vec3::zeros();
+        }
+        let t_mean = self.samples.iter().map(|(t, _)| t).sum::<f64>() / n as f64;
+        let p_mean = self.samples.iter().map(|(_, p)| p).sum::<Vec3>() / n as f64;
+        let (mut stt, mut stp) = (0.0, Vec3::zeros());
+        for (t, p) in &self.samples {
+            let dt = t - t_mean;
+            stt += dt * dt;
+            stp += (p - p_mean) * dt;
+        }
+        if stt <= 0.0 {
+            return Vec3::zeros();
+        }
+        stp / stt
+    }
 }
 
 #[cfg(test)]
@@ -268,7 +466,7 @@ mod tests {
     #[test]
     fn odometry_round_trips_to_world_and_rejects_junk() {
         let cfg = Config::default();
-        let mut m = MocapState::new(&cfg.mocap, &cfg.network);
+        let mut m = MocapState::new(&cfg);
         let r = rotation_from_euler(0.2, -0.1, 0.7);
         let p = Vec3::new(0.5, -0.3, 1.2);
         let v = Vec3::new(0.1, 0.2, -0.05);

@@ -2,6 +2,7 @@
 //! capture in and out (to the vehicles as external vision), the PX4 parameters and estimator
 //! health preflight judges, and the mission interface the operator API drives.
 
+pub mod capture;
 pub mod clock;
 pub mod commands;
 pub mod executor;

@@ -287,6 +287,11 @@ pub enum PreflightFailure {
     NoMotionCapture {
         /// The bodies not seen.
         bodies: Vec<Body>,
+        /// The motion-capture names of the bodies never seen at all since the station started
+        /// (`network.vehicles[i].mocap_body`, `payload.mocap_body`): a name that the
+        /// motion-capture software does not stream, or a body it never tracked.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        never_seen: Vec<String>,
     },
     /// A robot is too far from the plan's first configuration.
     AwayFromStart {
@@ -359,8 +364,18 @@ impl fmt::Display for PreflightFailure {
             PreflightFailure::NotConnected { vehicle, link } => {
                 write!(f, "vehicle {} is not connected ({link})", vehicle + 1)
             }
-            PreflightFailure::NoMotionCapture { bodies } => {
-                write!(f, "no motion capture of {}", Bodies(bodies))
+            PreflightFailure::NoMotionCapture { bodies, never_seen } => {
+                write!(f, "no motion capture of {}", Bodies(bodies))?;
+                if !never_seen.is_empty() {
+                    let names: Vec<String> = never_seen.iter().map(|n| format!("`{n}`")).collect();
+                    write!(
+                        f,
+                        " (never seen: {}; check the body names the motion-capture system \
+                         streams against network.vehicles[i].mocap_body and payload.mocap_body)",
+                        names.join(", ")
+                    )?;
+                }
+                Ok(())
             }
             PreflightFailure::AwayFromStart {
                 robot,
@@ -789,6 +804,7 @@ mod tests {
             },
             PreflightFailure::NoMotionCapture {
                 bodies: vec![Body::Payload],
+                never_seen: vec!["payload".into()],
             },
             PreflightFailure::AwayFromStart {
                 robot: 1,

@@ -5,7 +5,8 @@
 //! publishes a telemetry snapshot at `api.telemetry_hz` into a watch channel: readers always see
 //! the newest snapshot and can never slow the control loop down.
 
-use crate::config::Config;
+use crate::config::{Config, MocapSourceKind};
+use crate::gateway::capture::{CaptureFeed, open_input};
 use crate::gateway::clock::{Clock, WallClock};
 use crate::gateway::commands::{CommandId, CommandOutcome};
 use crate::gateway::mission::{MissionControl, MissionError, PendingTermination, Telemetry};
@@ -221,10 +222,21 @@ pub fn start_udp(config: Arc<Config>) -> Result<(GatewayHandle, JoinHandle<()>),
     // Motion capture comes from one source whose address we do not pick: accept any sender on
     // the mocap port, but only frames from the motion-capture system id (checked per frame).
     // With the vision bridge on, the bridge relays it here.
-    let mocap = Box::new(crate::link::transport::UdpListener::bind(
-        config.station_mocap_address(),
-    )?);
-    let station = GroundStation::new(config.clone(), vehicles, mocap)?;
+    // A lab's own protocol (NatNet, VRPN) is read here only without the bridge: with it, the
+    // bridge reads the server and relays the poses as MAVLink.
+    let own_protocol = config.mocap.source != MocapSourceKind::Mavlink && !config.bridge.enabled;
+    let mocap: Box<dyn Transport> = if own_protocol {
+        Box::new(crate::link::transport::memory_pair().0)
+    } else {
+        Box::new(crate::link::transport::UdpListener::bind(
+            config.station_mocap_address(),
+        )?)
+    };
+    let mut station = GroundStation::new(config.clone(), vehicles, mocap)?;
+    if own_protocol {
+        let input = open_input(&config)?;
+        station = station.with_capture_feed(CaptureFeed::new(&config, input));
+    }
     Ok(spawn(station, config, Arc::new(WallClock::new())))
 }
 

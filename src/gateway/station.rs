@@ -21,6 +21,7 @@
 //! status (`tlog_write_errors`), so a tlog that misses frames says so in the telemetry.
 
 use crate::config::{Config, VehicleLinkConfig};
+use crate::gateway::capture::{CaptureCounters, CaptureFeed};
 use crate::gateway::commands::{
     CommandId, CommandKind, CommandRequest, CommandTracker, Finished, HeartbeatReport, SubmitError,
 };
@@ -49,6 +50,7 @@ use crate::link::common::{
 use crate::link::tlog::TlogWriter;
 use crate::link::transport::{MemoryTransport, Transport, TransportError, memory_pair};
 use crate::mechanics::Vec3;
+use crate::mocap::InputLog;
 use crate::planning::Plan;
 use serde::{Deserialize, Serialize};
 use std::collections::{HashSet, VecDeque};
@@ -115,6 +117,14 @@ pub enum StationLog {
     MocapLinkError {
         /// The transport's error.
         error: String,
+    },
+    /// The NatNet or VRPN input connected, lost its server, or met a kind of bad input for
+    /// the first time.
+    MocapInput {
+        /// What happened.
+        event: String,
+        /// True for a lost server, bad input or a socket error.
+        warning: bool,
     },
     /// Nothing valid came from a vehicle for `network.heartbeat_timeout_s`.
     VehicleLost {
@@ -196,6 +206,7 @@ impl StationLog {
             StationLog::TeamCommand { .. } => false,
             StationLog::Terminated { .. } => true,
             StationLog::Vision { event, .. } => event.is_warning(),
+            StationLog::MocapInput { warning, .. } => *warning,
             StationLog::NoTlog { .. }
             | StationLog::TlogWriteFailed { .. }
             | StationLog::NoTrack { .. }
@@ -235,6 +246,7 @@ impl fmt::Display for StationLog {
                 write!(f, "vehicle {} link: {error}", vehicle + 1)
             }
             StationLog::MocapLinkError { error } => write!(f, "motion capture link: {error}"),
+            StationLog::MocapInput { event, .. } => write!(f, "motion capture: {event}"),
             StationLog::VehicleLost { vehicle, timeout_s } => write!(
                 f,
                 "vehicle {} lost: nothing heard for {timeout_s} s",
@@ -346,6 +358,9 @@ pub enum StationError {
         /// Vehicles configured.
         want: usize,
     },
+    /// The NatNet or VRPN input could not be opened (`mocap.source`).
+    #[error(transparent)]
+    MocapInput(#[from] crate::gateway::capture::OpenInputError),
 }
 
 /// The heartbeat the ground station sends every `network.heartbeat_period_s`: a GCS, no
@@ -395,6 +410,13 @@ struct SetpointRepeat {
 
 struct MocapLink {
     transport: Box<dyn Transport>,
+    /// NatNet or VRPN, turned into MAVLink datagrams (`mocap.source`); `None`: MAVLink on the
+    /// transport only.
+    capture: Option<CaptureFeed>,
+    /// Scratch: the datagrams of the capture feed's last poll.
+    captured: Vec<Vec<u8>>,
+    /// Scratch: what the capture feed's input reported for the log.
+    input_log: Vec<InputLog>,
     decoder: Decoder,
     state: MocapState,
     counters: LinkCounters,
@@ -486,8 +508,11 @@ impl GroundStation {
             .collect();
         let mocap = MocapLink {
             transport: mocap_transport,
+            capture: None,
+            captured: Vec::new(),
+            input_log: Vec::new(),
             decoder: Decoder::new(),
-            state: MocapState::new(&config.mocap, &config.network),
+            state: MocapState::new(&config),
             counters: LinkCounters::default(),
         };
         let system_ids: Vec<u8> = net.vehicles.iter().map(|v| v.system_id).collect();
@@ -545,6 +570,20 @@ impl GroundStation {
         let (mocap_end, mocap_wire) = memory_pair();
         let station = GroundStation::new(config, ends, Box::new(mocap_end))?;
         Ok((station, wires, mocap_wire))
+    }
+
+    /// Takes motion capture from `feed` (a lab's NatNet or VRPN, [`CaptureFeed`]) as well as
+    /// from the motion-capture transport: each pose goes through the same path as a MAVLink
+    /// source's ODOMETRY (the tlog records it, the replay plays it).
+    pub fn with_capture_feed(mut self, feed: CaptureFeed) -> GroundStation {
+        self.mocap.capture = Some(feed);
+        self
+    }
+
+    /// What the capture feed counted (`None` without one: the MAVLink source's counters are
+    /// [`GroundStation::mocap_counters`]).
+    pub fn capture_counters(&self) -> Option<&CaptureCounters> {
+        self.mocap.capture.as_ref().map(CaptureFeed::counters)
     }
 
     /// The configuration.
@@ -744,6 +783,29 @@ impl GroundStation {
                     break;
                 }
             }
+        }
+        self.poll_capture_feed();
+    }
+
+    /// Polls the NatNet or VRPN feed, if any, and takes each pose in as a motion-capture
+    /// datagram.
+    fn poll_capture_feed(&mut self) {
+        let Some(feed) = self.mocap.capture.as_mut() else {
+            return;
+        };
+        let mut captured = std::mem::take(&mut self.mocap.captured);
+        feed.poll(self.now_s, &mut captured, &mut self.mocap.input_log);
+        for datagram in captured.drain(..) {
+            self.rx_buf.clear();
+            self.rx_buf.extend_from_slice(&datagram);
+            self.on_mocap_datagram();
+        }
+        self.mocap.captured = captured;
+        for event in self.mocap.input_log.drain(..) {
+            self.log.push(StationLog::MocapInput {
+                warning: event.is_warning(),
+                event: event.to_string(),
+            });
         }
     }
 

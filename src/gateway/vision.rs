@@ -620,7 +620,7 @@ mod tests {
             let ids: Vec<u8> = cfg.network.vehicles.iter().map(|v| v.system_id).collect();
             Rig {
                 fwd: VisionForwarder::new(&cfg.vision, &cfg.mocap, &ids),
-                mocap: MocapState::new(&cfg.mocap, &cfg.network),
+                mocap: MocapState::new(&cfg),
                 cfg,
                 out: Vec::new(),
                 events: Vec::new(),

@@ -81,7 +81,7 @@ impl LiveSim {
                     status_period_s: 0.0,
                     ..RunOptions::default()
                 };
-                run_realtime(&mut sim, &endpoints, &options, &stop, |_| {}).unwrap();
+                run_realtime(&mut sim, &endpoints, &options, &stop, None, |_| {}).unwrap();
             }
         });
         LiveSim { stop, thread }

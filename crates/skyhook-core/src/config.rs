@@ -119,6 +119,11 @@ pub struct PayloadConfig {
     /// Inertia about the centre of mass in B (kg m^2), row-major 3x3. `None`: a uniform thin
     /// triangular plate with the attachment points as corners.
     pub inertia_kg_m2: Option<[[f64; 3]; 3]>,
+    /// The name of the payload's rigid body in the motion-capture software (its pivot at the
+    /// centre of mass, axes those of frame B). Omitted: `payload`. MAVLink sources track it as
+    /// component `mocap.payload_component_id`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mocap_body: Option<String>,
 }
 
 impl Default for PayloadConfig {
@@ -131,6 +136,7 @@ impl Default for PayloadConfig {
             centre_of_mass_m: None,
             cable_lengths_m: [1.0; 3],
             inertia_kg_m2: None,
+            mocap_body: None,
         }
     }
 }
@@ -263,6 +269,11 @@ pub struct VehicleLinkConfig {
     /// address PX4 answers the ground station's link on. Omitted: `remote`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub vision_remote: Option<SocketAddr>,
+    /// The name of this robot's rigid body in the motion-capture software (Motive's asset name,
+    /// the VRPN tracker's name before `@`). Omitted: `robot<i+1>`. MAVLink sources track it by
+    /// component id instead (`system_id`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mocap_body: Option<String>,
 }
 
 impl VehicleLinkConfig {
@@ -327,6 +338,7 @@ impl Default for NetworkConfig {
                     listen: SocketAddr::from(([127, 0, 0, 1], 14540 + i)),
                     remote: SocketAddr::from(([127, 0, 0, 1], 14580 + i)),
                     vision_remote: Some(SocketAddr::from(([127, 0, 0, 1], 14590 + i))),
+                    mocap_body: None,
                 })
                 .collect(),
         }
@@ -348,6 +360,23 @@ pub struct MocapConfig {
     pub rate_hz: f64,
     /// Motion capture is stale after this long without a sample (s).
     pub timeout_s: f64,
+    /// For sources that send no velocity (NatNet, VRPN, ATT_POS_MOCAP, ODOMETRY with NaN
+    /// velocities): each body's velocity is the least-squares slope of its positions over this
+    /// long on the capture clock (s, 0.005 to 1). Longer is smoother and lags more (by half
+    /// the window): 1 mm of noise at 100 Hz gives 0.024 m/s over 0.05 s.
+    pub velocity_window_s: f64,
+    /// The protocol motion capture arrives in (docs/MOCAP.md): MAVLink ODOMETRY or
+    /// ATT_POS_MOCAP on `listen` (the default), OptiTrack NatNet (`[mocap.natnet]`), or VRPN
+    /// (`[mocap.vrpn]`). With `bridge.enabled` only the bridge reads this source; it relays the
+    /// poses to the station as MAVLink.
+    pub source: MocapSourceKind,
+    /// The up axis of the motion-capture system's frame, for NatNet and VRPN: `"z"` (Vicon;
+    /// Motive with Up Axis Z) or `"y"` (Motive's default). MAVLink sources send NED.
+    pub up_axis: crate::mocap::UpAxis,
+    /// OptiTrack Motive's NatNet stream (`source = "natnet"`).
+    pub natnet: NatNetConfig,
+    /// A VRPN server: Motive or Vicon Tracker (`source = "vrpn"`).
+    pub vrpn: VrpnConfig,
 }
 
 impl Default for MocapConfig {
@@ -358,6 +387,117 @@ impl Default for MocapConfig {
             payload_component_id: 100,
             rate_hz: 100.0,
             timeout_s: 0.25,
+            velocity_window_s: 0.05,
+            source: MocapSourceKind::Mavlink,
+            up_axis: crate::mocap::UpAxis::Z,
+            natnet: NatNetConfig::default(),
+            vrpn: VrpnConfig::default(),
+        }
+    }
+}
+
+/// The motion-capture names of the tracked bodies ([`Config::mocap_body_names`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MocapBodyNames {
+    /// Robot i's body, in vehicle order.
+    pub robots: Vec<String>,
+    /// The payload's body.
+    pub payload: String,
+}
+
+/// The protocol of the motion-capture source (`mocap.source`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum MocapSourceKind {
+    /// MAVLink ODOMETRY (or ATT_POS_MOCAP) from system `mocap.system_id` on `mocap.listen`.
+    #[default]
+    Mavlink,
+    /// OptiTrack NatNet from Motive (`[mocap.natnet]`).
+    Natnet,
+    /// VRPN trackers (`[mocap.vrpn]`).
+    Vrpn,
+}
+
+impl std::fmt::Display for MocapSourceKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            MocapSourceKind::Mavlink => "mavlink",
+            MocapSourceKind::Natnet => "natnet",
+            MocapSourceKind::Vrpn => "vrpn",
+        })
+    }
+}
+
+/// How a NatNet client receives frames (`mocap.natnet.transport`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum NatNetTransport {
+    /// Motive's default: frames to the multicast group, joined on `local_interface`.
+    #[default]
+    Multicast,
+    /// Frames sent to the client alone, after its NAT_CONNECT on the command port; kept alive
+    /// with keep-alives every `keepalive_s`.
+    Unicast,
+}
+
+/// OptiTrack Motive's NatNet stream (Motive: View > Data Streaming; docs/MOCAP.md).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct NatNetConfig {
+    /// Motive's address (its "Local Interface" in the streaming pane).
+    pub server: std::net::IpAddr,
+    /// Motive's command port (NAT_CONNECT, MODELDEF requests, keep-alives): 1510.
+    pub command_port: u16,
+    /// The data port frames are sent to: 1511.
+    pub data_port: u16,
+    /// Multicast or unicast.
+    pub transport: NatNetTransport,
+    /// The multicast group (Motive's default 239.255.42.99).
+    pub multicast_group: std::net::Ipv4Addr,
+    /// The local interface address to bind and join the group on (0.0.0.0: any).
+    pub local_interface: std::net::Ipv4Addr,
+    /// Period of the client's keep-alives in unicast, and of its NAT_CONNECT until the server
+    /// answers with SERVERINFO (s).
+    pub keepalive_s: f64,
+    /// Period of MODELDEF requests while a streamed body's id has no name yet (s).
+    pub modeldef_retry_s: f64,
+}
+
+impl Default for NatNetConfig {
+    fn default() -> Self {
+        NatNetConfig {
+            server: std::net::IpAddr::from([127, 0, 0, 1]),
+            command_port: 1510,
+            data_port: 1511,
+            transport: NatNetTransport::Multicast,
+            multicast_group: std::net::Ipv4Addr::new(239, 255, 42, 99),
+            local_interface: std::net::Ipv4Addr::UNSPECIFIED,
+            keepalive_s: 1.0,
+            modeldef_retry_s: 1.0,
+        }
+    }
+}
+
+/// A VRPN server (Motive: Data Streaming > VRPN; Vicon Tracker: VRPN is always on), one tracker
+/// per body named `<mocap_body>@<server>` with the pose in sensor 0.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct VrpnConfig {
+    /// The server's TCP address (VRPN's port is 3883).
+    pub server: SocketAddr,
+    /// Accept the server's UDP data channel where it offers one (VRPN's `lossy` channel): the
+    /// poses then arrive over UDP, the session stays on TCP.
+    pub udp: bool,
+    /// Wait this long before connecting again after the server closed or refused (s).
+    pub reconnect_s: f64,
+}
+
+impl Default for VrpnConfig {
+    fn default() -> Self {
+        VrpnConfig {
+            server: SocketAddr::from(([127, 0, 0, 1], 3883)),
+            udp: true,
+            reconnect_s: 1.0,
         }
     }
 }
@@ -435,6 +575,33 @@ impl Default for BridgeConfig {
 }
 
 impl Config {
+    /// The motion-capture names of the bodies (`network.vehicles[i].mocap_body`,
+    /// `payload.mocap_body`), with their defaults `robot<i+1>` and `payload`.
+    pub fn mocap_body_names(&self) -> MocapBodyNames {
+        self.mocap_body_names_for(self.network.vehicles.len())
+    }
+
+    /// [`Config::mocap_body_names`] for `n` robots (the simulator may fly more vehicles than
+    /// `network.vehicles` lists): `robot<i+1>` beyond the list.
+    pub fn mocap_body_names_for(&self, n: usize) -> MocapBodyNames {
+        MocapBodyNames {
+            robots: (0..n)
+                .map(|i| {
+                    self.network
+                        .vehicles
+                        .get(i)
+                        .and_then(|v| v.mocap_body.clone())
+                        .unwrap_or_else(|| format!("robot{}", i + 1))
+                })
+                .collect(),
+            payload: self
+                .payload
+                .mocap_body
+                .clone()
+                .unwrap_or_else(|| "payload".to_string()),
+        }
+    }
+
     /// Where the ground station receives motion capture: from the bridge while it is on,
     /// else from the motion-capture system itself.
     pub fn station_mocap_address(&self) -> SocketAddr {
@@ -1133,6 +1300,11 @@ impl Config {
         check!(c.mocap.rate_hz, Positive)?;
         check!(c.mocap.timeout_s, Positive)?;
         check!(
+            c.mocap.velocity_window_s,
+            (0.005..=1.0).contains(&c.mocap.velocity_window_s),
+            "must be 0.005 to 1 s"
+        )?;
+        check!(
             c.mocap.system_id,
             c.mocap.system_id != 0,
             "0 is the broadcast id"
@@ -1153,7 +1325,78 @@ impl Config {
             c.mocap.listen,
             links.iter().all(|v| v.listen != c.mocap.listen),
             "equals a vehicle link's listen address"
-        )
+        )?;
+        self.check_mocap_bodies()?;
+        self.check_natnet()?;
+        self.check_vrpn()
+    }
+
+    /// The bodies' names: each non-empty, printable, without `@` (VRPN writes `name@host`), and
+    /// no two the same.
+    fn check_mocap_bodies(&self) -> Result<(), ConfigError> {
+        let c = self;
+        let names = c.mocap_body_names();
+        let valid = |n: &str| {
+            !n.is_empty() && n.len() <= 255 && !n.contains('@') && !n.chars().any(char::is_control)
+        };
+        check!(
+            c.payload.mocap_body,
+            valid(&names.payload),
+            "must be 1 to 255 printable characters without '@', got {:?}",
+            names.payload
+        )?;
+        for i in 0..names.robots.len() {
+            check!(
+                c.network.vehicles[i].mocap_body,
+                valid(&names.robots[i]),
+                "must be 1 to 255 printable characters without '@', got {:?}",
+                names.robots[i]
+            )?;
+            check!(
+                c.network.vehicles[i].mocap_body,
+                names.robots[i] != names.payload
+                    && names.robots[..i].iter().all(|n| *n != names.robots[i]),
+                "{:?} names another body too",
+                names.robots[i]
+            )?;
+        }
+        Ok(())
+    }
+
+    /// NatNet's ports and periods.
+    fn check_natnet(&self) -> Result<(), ConfigError> {
+        let c = self;
+        check!(
+            c.mocap.natnet.command_port,
+            c.mocap.natnet.command_port != 0,
+            "must be a port, not 0"
+        )?;
+        check!(
+            c.mocap.natnet.data_port,
+            c.mocap.natnet.data_port != 0
+                && c.mocap.natnet.data_port != c.mocap.natnet.command_port,
+            "must be a port other than 0 and {}",
+            field_path!(c.mocap.natnet.command_port)
+        )?;
+        check!(
+            c.mocap.natnet.multicast_group,
+            c.mocap.natnet.multicast_group.is_multicast(),
+            "{} is not a multicast address (224.0.0.0/4)",
+            c.mocap.natnet.multicast_group
+        )?;
+        check!(c.mocap.natnet.keepalive_s, Positive)?;
+        check!(c.mocap.natnet.modeldef_retry_s, Positive)
+    }
+
+    /// VRPN's address and period.
+    fn check_vrpn(&self) -> Result<(), ConfigError> {
+        let c = self;
+        check!(
+            c.mocap.vrpn.server,
+            c.mocap.vrpn.server.port() != 0,
+            "needs a port (VRPN's is 3883)"
+        )?;
+        check!(c.mocap.vrpn.reconnect_s, Positive)
     }
 
     /// The vision bridge's addresses: the relay is neither the motion-capture port nor a vehicle

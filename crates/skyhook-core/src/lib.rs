@@ -12,6 +12,7 @@
 //! | [`frames`] | world (z up) / NED and FLU / FRD conversions, Euler angles, quaternions |
 //! | [`cli`] | parsing of command-line point lists, errors naming the argument |
 //! | [`link`] | MAVLink 2 codec (signing), command frames, PX4 modes, transports (UDP, in-memory), tlogs |
+//! | [`mocap`] | motion capture as labs send it: NatNet and VRPN codecs, clients and servers, the lab's up axis |
 //!
 //! No async runtime, no HTTP, no solver: this crate compiles in seconds.
 
@@ -20,3 +21,4 @@ pub mod cli;
 pub mod config;
 pub mod frames;
 pub mod link;
+pub mod mocap;

@@ -405,6 +405,12 @@ pub struct MocapRealism {
     pub noise_attitude_rad: f64,
     /// Delay between capture and sending (s).
     pub latency_s: f64,
+    /// Mean rate at which each body goes untracked (1/s, a Poisson process per body; 0: never),
+    /// as markers are occluded by a cable or another vehicle: no ODOMETRY (MAVLink), the
+    /// tracking-valid flag cleared (NatNet), no report (VRPN).
+    pub dropout_rate_hz: f64,
+    /// How long each dropout lasts (s).
+    pub dropout_s: f64,
     /// Local address the motion-capture source sends from (port 0: any).
     pub bind: SocketAddr,
 }
@@ -415,6 +421,8 @@ impl Default for MocapRealism {
             noise_position_m: 0.0,
             noise_attitude_rad: 0.0,
             latency_s: 0.0,
+            dropout_rate_hz: 0.0,
+            dropout_s: 0.0,
             bind: SocketAddr::from(([127, 0, 0, 1], 0)),
         }
     }
@@ -788,6 +796,8 @@ impl SimConfig {
             field!(self.mocap.noise_position_m),
             field!(self.mocap.noise_attitude_rad),
             field!(self.mocap.latency_s),
+            field!(self.mocap.dropout_rate_hz),
+            field!(self.mocap.dropout_s),
         ] {
             f.non_negative()?;
         }

@@ -1,0 +1,1 @@
+//! OptiTrack NatNet (placeholder of the lead; the NatNet helper fills this module).

@@ -1,0 +1,1 @@
+//! VRPN (placeholder of the lead; the VRPN helper fills this module).
