@@ -8,7 +8,7 @@
 //! Ctrl-C, or exits at once with `--exit-after`.
 
 use crate::api::{self, RunError, Server};
-use crate::config::{Config, MissionStart};
+use crate::config::{Config, MissionStart, MocapSourceKind};
 use crate::gateway::mission::{
     MissionControl, MissionMetrics, MissionPhase, MissionStatus, Telemetry,
 };
@@ -318,13 +318,15 @@ struct PolledJob {
 impl SimulatorProcess {
     /// Starts `binary` with the lab config at `config_path` and, if given, the simulator
     /// settings at `sim_config`: the vehicles hovering at `robots` (world frame, m), or with
-    /// `robots` `None` on the floor in the simulator's ground layout (`--scenario ground`). Its
-    /// stdout is discarded; its stderr is this process's.
+    /// `robots` `None` on the floor in the simulator's ground layout (`--scenario ground`);
+    /// motion capture served in `mocap`'s protocol (`None`: the config file's
+    /// `mocap.source`). Its stdout is discarded; its stderr is this process's.
     pub fn start(
         binary: &Path,
         config_path: &Path,
         robots: Option<&[[f64; 3]]>,
         sim_config: Option<&Path>,
+        mocap: Option<MocapSourceKind>,
     ) -> Result<SimulatorProcess, DemoError> {
         let fail = |reason: String| DemoError::Simulator {
             path: binary.display().to_string(),
@@ -360,6 +362,9 @@ impl SimulatorProcess {
             .stderr(Stdio::inherit());
         if let Some(s) = sim_config {
             cmd.arg("--sim").arg(s);
+        }
+        if let Some(m) = mocap {
+            cmd.arg("--mocap").arg(m.to_string());
         }
         let child = cmd.spawn().map_err(|e| fail(e.to_string()))?;
         Ok(SimulatorProcess {
@@ -754,13 +759,21 @@ pub async fn run(
             "simulator started: three vehicles disarmed on the floor around the resting payload",
         ),
     };
-    let mut simulator =
-        SimulatorProcess::start(&binary, config_path, robots, opts.sim_config.as_deref())?;
+    let mut simulator = SimulatorProcess::start(
+        &binary,
+        config_path,
+        robots,
+        opts.sim_config.as_deref(),
+        Some(services.config.mocap.source),
+    )?;
     progress(narration);
     services
         .wait_for_team(&mut simulator, opts.connect_timeout_s)
         .await?;
-    progress("vehicles connected over MAVLink/UDP, motion capture streaming");
+    progress(&format!(
+        "vehicles connected over MAVLink/UDP, motion capture streaming ({})",
+        services.config.mocap.source
+    ));
     let status = services.fly(&plan_id, &mut simulator, progress).await?;
     let limit = services.config.limits.max_tension_n;
     let end = FinalState::of(&services.gateway.telemetry(), &plan);

@@ -356,6 +356,28 @@ struct DemoArgs {
     /// Directory of the persistent store (default: api.data_dir of the config).
     #[arg(long)]
     data_dir: Option<PathBuf>,
+    /// The protocol motion capture comes in, the simulator serving it and the station reading
+    /// it (default: mocap.source of the config): MAVLink ODOMETRY, OptiTrack NatNet or VRPN.
+    #[arg(long, value_enum)]
+    mocap: Option<MocapArg>,
+}
+
+/// `--mocap` values of the demo.
+#[derive(Clone, Copy, ValueEnum)]
+enum MocapArg {
+    Mavlink,
+    Natnet,
+    Vrpn,
+}
+
+impl From<MocapArg> for skyhook::config::MocapSourceKind {
+    fn from(m: MocapArg) -> Self {
+        match m {
+            MocapArg::Mavlink => skyhook::config::MocapSourceKind::Mavlink,
+            MocapArg::Natnet => skyhook::config::MocapSourceKind::Natnet,
+            MocapArg::Vrpn => skyhook::config::MocapSourceKind::Vrpn,
+        }
+    }
 }
 
 /// Options of `skyhook report`.
@@ -475,9 +497,12 @@ fn demo(args: DemoArgs) -> Result<()> {
     if let Some(dir) = &args.data_dir {
         config.api.data_dir = dir.display().to_string();
     }
+    if let Some(m) = args.mocap {
+        config.mocap.source = m.into();
+    }
     config
         .validate()
-        .context("arguments `--bind` / `--data-dir`")?;
+        .context("arguments `--bind` / `--data-dir` / `--mocap`")?;
     if !args.sim.exists() {
         anyhow::bail!("argument `--sim` ({}): no such file", args.sim.display());
     }

@@ -318,3 +318,50 @@ fn the_quick_mutation_pass_mutates_what_the_full_one_does_with_fewer_of_its_test
         );
     }
 }
+
+#[test]
+fn motion_capture_sources_and_body_names() {
+    let ok = Config::from_toml_str(
+        "[mocap]\nsource = \"natnet\"\nup_axis = \"y\"\n[mocap.natnet]\ntransport = \"unicast\"\n",
+    )
+    .unwrap();
+    assert_eq!(ok.mocap.source, skyhook::config::MocapSourceKind::Natnet);
+    let e = rejected("[mocap]\nsource = \"optitrack\"\n");
+    assert!(e.to_string().contains("source"), "{e}");
+    assert_field(
+        &rejected("[mocap]\nvelocity_window_s = 0.0\n"),
+        "mocap.velocity_window_s",
+        "0.005 to 1 s",
+    );
+    assert_field(
+        &rejected("[payload]\nmocap_body = \"plate@motive\"\n"),
+        "payload.mocap_body",
+        "without '@'",
+    );
+    let twice = "[[network.vehicles]]\nsystem_id = 1\nlisten = \"127.0.0.1:14540\"\n\
+                 remote = \"127.0.0.1:14580\"\nmocap_body = \"hb\"\n\
+                 [[network.vehicles]]\nsystem_id = 2\nlisten = \"127.0.0.1:14541\"\n\
+                 remote = \"127.0.0.1:14581\"\nmocap_body = \"hb\"\n\
+                 [[network.vehicles]]\nsystem_id = 3\nlisten = \"127.0.0.1:14542\"\n\
+                 remote = \"127.0.0.1:14582\"\n";
+    assert_field(
+        &rejected(twice),
+        "network.vehicles[1].mocap_body",
+        "names another body",
+    );
+    assert_field(
+        &rejected("[mocap.natnet]\nmulticast_group = \"10.0.0.1\"\n"),
+        "mocap.natnet.multicast_group",
+        "not a multicast address",
+    );
+    assert_field(
+        &rejected("[mocap.natnet]\ndata_port = 1510\n"),
+        "mocap.natnet.data_port",
+        "other than 0",
+    );
+    assert_field(
+        &rejected("[mocap.vrpn]\nreconnect_s = -1.0\n"),
+        "mocap.vrpn.reconnect_s",
+        "positive",
+    );
+}

@@ -157,7 +157,7 @@ async fn fly_into_following(bridge: bool, slot: u16) -> Flight {
     lab.mission.tlog_dir = dir.path().join("logs").display().to_string();
     let config = write_config(&lab, &format!("restart-{slot}"));
     let sim_lab = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/sim-lab.toml"));
-    let sim = SimulatorProcess::start(&firmware_sim_binary(), &config, None, Some(sim_lab))
+    let sim = SimulatorProcess::start(&firmware_sim_binary(), &config, None, Some(sim_lab), None)
         .expect("firmware-sim starts");
     let serve = Serve::start(&config);
     let addr = serve.addr;

@@ -509,4 +509,122 @@ mod tests {
             vec![Body::Robot(0), Body::Robot(2)]
         );
     }
+
+    fn header(component_id: u8) -> MavHeader {
+        MavHeader {
+            system_id: 250,
+            component_id,
+            sequence: 0,
+        }
+    }
+
+    #[test]
+    fn unknown_velocities_are_derived_from_the_positions_on_the_capture_clock() {
+        let cfg = Config::default();
+        let mut m = MocapState::new(&cfg);
+        let r = rotation_from_euler(0.0, 0.0, 0.3);
+        let v = Vec3::new(0.4, -0.2, 0.1);
+        // Captured every 10 ms, received with jitter: the slope follows the capture clock.
+        for k in 0..10u64 {
+            let t_s = k as f64 * 0.01;
+            let p = Vec3::new(0.1, 0.2, 1.0) + v * t_s;
+            let mut odo = odometry(k * 10_000, p, Vec3::zeros(), &r);
+            (odo.vx, odo.vy, odo.vz) = (f32::NAN, f32::NAN, f32::NAN);
+            let received_s = t_s + 0.02 + if k % 2 == 0 { 0.004 } else { 0.0 };
+            m.on_message(&header(100), &MavMessage::ODOMETRY(odo), received_s)
+                .unwrap();
+        }
+        let s = m.payload().unwrap();
+        assert!((s.velocity_m_s - v).norm() < 1e-4, "{}", s.velocity_m_s);
+        // A source that sends velocities keeps its own.
+        let sent = Vec3::new(1.0, 0.0, 0.0);
+        let odo = odometry(200_000, Vec3::new(0.1, 0.2, 1.0), sent, &r);
+        m.on_message(&header(1), &MavMessage::ODOMETRY(odo), 0.3)
+            .unwrap();
+        assert!((m.robot(0).unwrap().velocity_m_s - sent).norm() < 1e-5);
+    }
+
+    #[test]
+    fn the_velocity_window_fits_a_line_and_restarts_when_the_clock_goes_back() {
+        let mut w = VelocityWindow::new(0.05);
+        assert_eq!(w.push(1.0, &Vec3::new(1.0, 0.0, 0.0)), Vec3::zeros());
+        let v = w.push(1.01, &Vec3::new(1.02, 0.0, 0.0));
+        assert!((v.x - 2.0).abs() < 1e-9);
+        // Samples older than the window leave it: a step long ago no longer counts.
+        for k in 2..20 {
+            w.push(1.0 + k as f64 * 0.01, &Vec3::new(5.0, 0.0, 0.0));
+        }
+        assert!(w.push(1.2, &Vec3::new(5.0, 0.0, 0.0)).norm() < 1e-9);
+        // A capture clock that restarts (a server restarted) restarts the window.
+        assert_eq!(w.push(0.5, &Vec3::new(9.0, 0.0, 0.0)), Vec3::zeros());
+        // The window keeps at most WINDOW_MAX_SAMPLES, however fast the source.
+        let mut fast = VelocityWindow::new(1.0);
+        for k in 0..100 {
+            fast.push(k as f64 * 1e-3, &Vec3::new(k as f64 * 1e-3, 0.0, 0.0));
+        }
+        assert_eq!(fast.samples.len(), WINDOW_MAX_SAMPLES);
+        assert!((fast.slope().x - 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn local_frd_odometry_and_att_pos_mocap_are_taken_in() {
+        let cfg = Config::default();
+        let mut m = MocapState::new(&cfg);
+        let r = rotation_from_euler(0.1, 0.2, -0.4);
+        let p = Vec3::new(0.3, -0.1, 0.8);
+        let mut odo = odometry(1000, p, Vec3::new(0.1, 0.0, 0.0), &r);
+        odo.frame_id = MavFrame::MAV_FRAME_LOCAL_FRD;
+        assert_eq!(
+            m.on_message(&header(2), &MavMessage::ODOMETRY(odo), 0.1),
+            Ok(Body::Robot(1))
+        );
+        assert!((m.robot(1).unwrap().position_m - p).norm() < 1e-6);
+        // A body frame for the pose is not a pose.
+        let mut body = odometry(2000, p, Vec3::zeros(), &r);
+        body.frame_id = MavFrame::MAV_FRAME_BODY_FRD;
+        assert_eq!(
+            m.on_message(&header(2), &MavMessage::ODOMETRY(body), 0.1),
+            Err(MocapReject::Unsupported)
+        );
+        // ATT_POS_MOCAP, as MAVROS's mocap plugin sends it: NED position, q NED from FRD.
+        let pn = ned_from_world(&p);
+        let apm = ATT_POS_MOCAP_DATA {
+            time_usec: 5000,
+            q: q_ned_frd(&r),
+            x: pn.x as f32,
+            y: pn.y as f32,
+            z: pn.z as f32,
+            ..ATT_POS_MOCAP_DATA::DEFAULT
+        };
+        assert_eq!(
+            m.on_message(&header(100), &MavMessage::ATT_POS_MOCAP(apm.clone()), 0.2),
+            Ok(Body::Payload)
+        );
+        let s = m.payload().unwrap();
+        assert!((s.position_m - p).norm() < 1e-6);
+        assert!(crate::frames::rotation_angle_between(&s.world_from_body, &r) < 1e-6);
+        assert_eq!(s.velocity_m_s, Vec3::zeros(), "one sample: no slope yet");
+        let mut nan = apm;
+        nan.time_usec = 6000;
+        nan.x = f32::NAN;
+        assert_eq!(
+            m.on_message(&header(100), &MavMessage::ATT_POS_MOCAP(nan), 0.2),
+            Err(MocapReject::Invalid)
+        );
+    }
+
+    #[test]
+    fn bodies_are_named_as_the_config_names_them() {
+        let mut cfg = Config::default();
+        cfg.network.vehicles[1].mocap_body = Some("hummingbird_b".into());
+        cfg.payload.mocap_body = Some("plate".into());
+        let m = MocapState::new(&cfg);
+        assert_eq!(m.name_of(Body::Robot(0)), "robot1");
+        assert_eq!(m.name_of(Body::Robot(1)), "hummingbird_b");
+        assert_eq!(m.name_of(Body::Payload), "plate");
+        assert_eq!(m.body_named("plate"), Some(Body::Payload));
+        assert_eq!(m.body_named("robot3"), Some(Body::Robot(2)));
+        assert_eq!(m.body_named("payload"), None);
+        assert_eq!(m.never_seen().len(), 4);
+    }
 }

@@ -73,6 +73,7 @@ pub fn start_sim_process(config_path: &std::path::Path, robots: &[Vec3]) -> Simu
         config_path,
         Some(&robots),
         Some(sim_lab),
+        None,
     )
     .expect("firmware-sim starts")
 }
