@@ -504,6 +504,56 @@ mod tests {
     }
 
     #[test]
+    fn a_natnet_or_vrpn_feed_is_relayed_as_odometry_and_forwarded_as_vision() {
+        use crate::gateway::capture::{Scripted, report_of};
+        use crate::mocap::{CaptureReport, UpAxis};
+        let mut r = rig();
+        let mut config = Config::default();
+        config.mocap.up_axis = UpAxis::Y;
+        let input = Scripted::default();
+        let pending = input.pending.clone();
+        r.bridge = r
+            .bridge
+            .with_capture_feed(CaptureFeed::new(&config, Box::new(input)));
+        let level = nalgebra::Rotation3::identity();
+        let bodies = (0..3)
+            .map(|i| {
+                report_of(
+                    &format!("robot{}", i + 1),
+                    [0.5, i as f64, 1.0],
+                    &level,
+                    UpAxis::Y,
+                    true,
+                )
+            })
+            .chain([report_of("wand", [0.0, 0.0, 0.0], &level, UpAxis::Y, true)])
+            .collect();
+        pending.lock().unwrap().push(CaptureReport {
+            frame: 1,
+            capture_s: 3.0,
+            bodies,
+        });
+        r.bridge.poll(0.0);
+        let relayed = received(&mut r.station);
+        assert_eq!(relayed.len(), 3, "the three robots, not the wand");
+        for (i, (h, m)) in relayed.iter().enumerate() {
+            assert_eq!((h.system_id, h.component_id), (250, i as u8 + 1));
+            let MavMessage::ODOMETRY(o) = m else {
+                panic!("{m:?}");
+            };
+            // W (0.5, i, 1.0) in NED: north = y, east = x, down = -z.
+            assert!((o.x - i as f32).abs() < 1e-6 && (o.y - 0.5).abs() < 1e-6);
+            assert!((o.z + 1.0).abs() < 1e-6 && o.vx.is_nan());
+            assert_eq!(o.time_usec, 3_000_000);
+        }
+        assert_eq!(r.bridge.capture_counters().unwrap().ignored["wand"], 1);
+        for (i, v) in r.vehicles.iter_mut().enumerate() {
+            let frames = received(v);
+            assert_eq!(frames.len(), 1, "vehicle {i}: its own pose as vision");
+        }
+    }
+
+    #[test]
     fn vision_goes_on_at_the_rate_without_any_vehicle_answering_and_stops_when_stale() {
         let mut r = rig();
         let period = 1.0 / Config::default().vision.rate_hz;

@@ -215,52 +215,64 @@ pub fn open_input(config: &Config) -> Result<Box<dyn MocapInput>, OpenInputError
     }
 }
 
+/// An input that hands out the captures pushed into it (tests of its owners).
+#[cfg(test)]
+#[derive(Default)]
+pub(crate) struct Scripted {
+    pub(crate) pending: std::sync::Arc<std::sync::Mutex<Vec<CaptureReport>>>,
+    counters: InputCounters,
+}
+
+#[cfg(test)]
+impl MocapInput for Scripted {
+    fn poll(&mut self, _now_s: f64, out: &mut Vec<CaptureReport>, _log: &mut Vec<InputLog>) {
+        let mut pending = self.pending.lock().unwrap();
+        self.counters.captures += pending.len() as u64;
+        out.append(&mut pending);
+    }
+    fn counters(&self) -> &InputCounters {
+        &self.counters
+    }
+}
+
+/// A body of a capture at `p_w` (m, in W) with attitude `r`, as a system with `up` reports it.
+#[cfg(test)]
+pub(crate) fn report_of(
+    name: &str,
+    p_w: [f64; 3],
+    r: &nalgebra::Rotation3<f64>,
+    up: UpAxis,
+    tracked: bool,
+) -> RigidBodyReport {
+    let p = skyhook_core::mocap::mocap_from_world(up, &Vector3::from(p_w));
+    RigidBodyReport {
+        name: name.into(),
+        id: 1,
+        position_m: [p.x, p.y, p.z],
+        q_xyzw: skyhook_core::mocap::mocap_q_from_world(up, r),
+        tracked,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::frames::rotation_from_euler;
     use crate::link::codec::Decoder;
-    use skyhook_core::mocap::mocap_q_from_world;
-
-    /// An input that hands out the captures it was given.
-    struct Scripted {
-        pending: Vec<CaptureReport>,
-        counters: InputCounters,
-    }
-
-    impl MocapInput for Scripted {
-        fn poll(&mut self, _now_s: f64, out: &mut Vec<CaptureReport>, _log: &mut Vec<InputLog>) {
-            self.counters.captures += self.pending.len() as u64;
-            out.append(&mut self.pending);
-        }
-        fn counters(&self) -> &InputCounters {
-            &self.counters
-        }
-    }
 
     fn body(name: &str, p_w: [f64; 3], up: UpAxis, tracked: bool) -> RigidBodyReport {
-        let r = rotation_from_euler(0.1, -0.2, 0.8);
-        let p = skyhook_core::mocap::mocap_from_world(up, &Vector3::from(p_w));
-        RigidBodyReport {
-            name: name.into(),
-            id: 1,
-            position_m: [p.x, p.y, p.z],
-            q_xyzw: mocap_q_from_world(up, &r),
-            tracked,
-        }
+        report_of(name, p_w, &rotation_from_euler(0.1, -0.2, 0.8), up, tracked)
     }
 
     fn feed_with(up: UpAxis, bodies: Vec<RigidBodyReport>) -> (Config, CaptureFeed) {
         let mut config = Config::default();
         config.mocap.up_axis = up;
-        let input = Scripted {
-            pending: vec![CaptureReport {
-                frame: 7,
-                capture_s: 12.5,
-                bodies,
-            }],
-            counters: InputCounters::default(),
-        };
+        let input = Scripted::default();
+        input.pending.lock().unwrap().push(CaptureReport {
+            frame: 7,
+            capture_s: 12.5,
+            bodies,
+        });
         let feed = CaptureFeed::new(&config, Box::new(input));
         (config, feed)
     }
