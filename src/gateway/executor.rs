@@ -1750,6 +1750,7 @@ mod tests {
         let sample = |pose: &Pose| BodySample {
             time_us: (t_s * 1e6).round() as u64,
             received_s: t_s,
+            captured_s: t_s,
             position_m: pose.position_m,
             velocity_m_s: Vec3::zeros(),
             world_from_body: pose.world_from_body,

@@ -47,6 +47,10 @@ pub struct BodySample {
     pub time_us: u64,
     /// When the gateway received it (s, gateway clock).
     pub received_s: f64,
+    /// The capture time mapped onto the gateway clock (s): `time_us` plus the offset between
+    /// the clocks that [`CaptureClock`] estimates (the source's fastest delivery taken as
+    /// instantaneous), never after `received_s`.
+    pub captured_s: f64,
     /// Position in W (m): the body origin (for the payload: its centre of mass).
     pub position_m: Vec3,
     /// Velocity in W (m/s): the source's, or derived from its positions when it sent none.
@@ -93,6 +97,8 @@ pub struct MocapState {
     windows: Vec<VelocityWindow>,
     /// Per body (the robots, then the payload): its name in the motion-capture system.
     names: Vec<String>,
+    /// The motion-capture clock against the gateway's.
+    clock: CaptureClock,
     /// Frames accepted.
     pub accepted: u64,
     /// Frames rejected.
@@ -122,6 +128,7 @@ impl MocapState {
             payload: None,
             windows: vec![VelocityWindow::new(mocap.velocity_window_s); n + 1],
             names,
+            clock: CaptureClock::default(),
             accepted: 0,
             rejected: 0,
         }
@@ -225,9 +232,11 @@ impl MocapState {
         let window = &mut self.windows[index];
         let t_s = measured.time_us as f64 * 1e-6;
         let derived = window.push(t_s, &measured.position_m);
+        let captured_s = self.clock.map(t_s, received_s);
         *slot = Some(BodySample {
             time_us: measured.time_us,
             received_s,
+            captured_s,
             position_m: measured.position_m,
             velocity_m_s: measured.velocity_m_s.unwrap_or(derived),
             world_from_body: measured.world_from_body,
@@ -353,6 +362,7 @@ pub fn sample_from_odometry(
     Ok(BodySample {
         time_us: m.time_us,
         received_s,
+        captured_s: received_s,
         position_m: m.position_m,
         velocity_m_s: m.velocity_m_s.unwrap_or_else(Vec3::zeros),
         world_from_body: m.world_from_body,
@@ -373,6 +383,49 @@ pub fn measured_from_att_pos_mocap(m: &ATT_POS_MOCAP_DATA) -> Result<Measured, M
         velocity_m_s: None,
         world_from_body,
     })
+}
+
+/// How fast the estimated offset between the clocks may grow (s per s of the gateway clock):
+/// 100 ppm, well above a crystal's drift (tens of ppm), so that a drifting clock is followed
+/// while one late sample moves the estimate by no more than this over its gap.
+const CLOCK_DRIFT_S_PER_S: f64 = 1e-4;
+
+/// A jump of the offset larger than this (s) is a restarted clock: the estimate starts again.
+const CLOCK_RESET_S: f64 = 1.0;
+
+/// The offset from a motion-capture clock to the gateway's: the least `received - captured`
+/// seen, allowed to grow at [`CLOCK_DRIFT_S_PER_S`] so that it follows a drifting clock, and
+/// restarted when the source's clock jumps back by more than [`CLOCK_RESET_S`].
+///
+/// A capture mapped with it lands at most at its receipt; the latency of the fastest delivery
+/// is folded into the offset (one-way delay cannot be measured from one side).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct CaptureClock {
+    offset_s: Option<f64>,
+    last_received_s: f64,
+}
+
+impl CaptureClock {
+    /// Maps `capture_s` (s, the source's clock) received at `received_s` (s, the gateway's)
+    /// onto the gateway's clock, updating the estimate.
+    pub fn map(&mut self, capture_s: f64, received_s: f64) -> f64 {
+        let d = received_s - capture_s;
+        let offset = match self.offset_s {
+            Some(o) if d - o <= CLOCK_RESET_S => {
+                let aged = o + CLOCK_DRIFT_S_PER_S * (received_s - self.last_received_s).max(0.0);
+                d.min(aged)
+            }
+            _ => d,
+        };
+        self.offset_s = Some(offset);
+        self.last_received_s = received_s;
+        capture_s + offset
+    }
+
+    /// The current estimate (s): gateway time minus source time; `None` before a sample.
+    pub fn offset_s(&self) -> Option<f64> {
+        self.offset_s
+    }
 }
 
 /// The most samples a [`VelocityWindow`] keeps, whatever its length (at 360 Hz, 60 ms).
@@ -542,6 +595,32 @@ mod tests {
         m.on_message(&header(1), &MavMessage::ODOMETRY(odo), 0.3)
             .unwrap();
         assert!((m.robot(0).unwrap().velocity_m_s - sent).norm() < 1e-5);
+    }
+
+    #[test]
+    fn capture_times_map_onto_the_gateway_clock_through_the_fastest_delivery() {
+        let mut c = CaptureClock::default();
+        // Source clock 100 s ahead; latencies 12, 10, 15 ms.
+        assert!((c.map(100.0, 0.012) - 0.012).abs() < 1e-12);
+        assert!((c.map(100.01, 0.020) - 0.020).abs() < 1e-12);
+        // 15 ms late: mapped 10 ms (the fastest delivery) before its receipt.
+        let late = c.map(100.02, 0.035);
+        assert!((late - 0.030).abs() < 1e-5, "{late}");
+        assert!(
+            (c.offset_s().unwrap() + 99.99).abs() < 1e-5,
+            "aged by 100 ppm of 15 ms"
+        );
+        // A drifting source: its samples arrive later and later; the estimate follows at
+        // 100 ppm at most, and no capture maps after its receipt.
+        let mut t = 0.035;
+        for k in 3..1000 {
+            t += 0.01 + 5e-7;
+            let mapped = c.map(100.0 + k as f64 * 0.01, t);
+            assert!(mapped <= t + 1e-12);
+        }
+        // A restarted source clock (back to 0) starts the estimate again.
+        let mapped = c.map(0.5, t + 0.02);
+        assert!((mapped - (t + 0.02)).abs() < 1e-9);
     }
 
     #[test]

@@ -634,6 +634,7 @@ mod tests {
             let sample = BodySample {
                 time_us: self.t_us,
                 received_s: now_s,
+                captured_s: now_s,
                 position_m: p,
                 velocity_m_s: Vec3::zeros(),
                 world_from_body: rotation_from_euler(0.05, -0.02, 0.7),
