@@ -1,1 +1,0 @@
-//! VRPN (placeholder of the lead; the VRPN helper fills this module).
