@@ -7,7 +7,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, ValueEnum};
-use firmware_sim::mocap_server::{CaptureServer, ServedBodies};
+use firmware_sim::mocap_server::{CaptureServer, ServedBodies, VrpnServer};
 use firmware_sim::runner::{Endpoints, RunOptions, run_realtime};
 use firmware_sim::{Scenario, Sim, SimConfig, VisionSource};
 use nalgebra::Vector3;
@@ -239,11 +239,15 @@ fn mocap_server(
     lab: &Config,
     bodies: ServedBodies,
 ) -> Result<Option<Box<dyn CaptureServer>>> {
-    let _ = (lab, bodies);
     match protocol {
         MocapArg::Mavlink => Ok(None),
         MocapArg::Natnet => bail!("argument `--mocap natnet`: the NatNet server is not built yet"),
-        MocapArg::Vrpn => bail!("argument `--mocap vrpn`: the VRPN server is not built yet"),
+        MocapArg::Vrpn => {
+            let addr = lab.mocap.vrpn.server;
+            let server = VrpnServer::bind(addr, bodies)
+                .with_context(|| format!("mocap.vrpn.server: binding {addr} (TCP and UDP)"))?;
+            Ok(Some(Box::new(server)))
+        }
     }
 }
 

@@ -51,3 +51,6 @@ pub trait CaptureServer: Send {
     /// One line saying where the server listens, for the simulator's banner.
     fn describe(&self) -> String;
 }
+
+pub mod vrpn;
+pub use vrpn::VrpnServer;
