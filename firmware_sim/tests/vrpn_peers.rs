@@ -44,7 +44,7 @@ fn capture(k: u64) -> Capture {
         frame: k,
         capture_s: 0.01 * k as f64,
         bodies: (0..NAMES.len())
-            .map(|i| (!(i == 1 && k % 5 == 0)).then(|| body(i, k)))
+            .map(|i| (!(i == 1 && k.is_multiple_of(5))).then(|| body(i, k)))
             .collect(),
     }
 }
@@ -77,7 +77,10 @@ fn check_reports(up: UpAxis, reports: &[CaptureReport]) {
             .position(|n| *n == b.name)
             .expect("a served name");
         let k = (r.capture_s / 0.01).round() as u64;
-        assert!(!(i == 1 && k % 5 == 0), "a dropped-out body was reported");
+        assert!(
+            !(i == 1 && k.is_multiple_of(5)),
+            "a dropped-out body was reported"
+        );
         assert!(agrees(up, i, k, b.position_m, b.q_xyzw, 1e-9), "{r:?}");
     }
 }
@@ -96,11 +99,15 @@ fn the_stations_input_reads_the_simulators_server_over_tcp_and_udp() {
         let mut input = VrpnInput::new(&cfg, &names);
         let (mut out, mut log) = (Vec::new(), Vec::new());
         let mut k = 0;
-        for step in 0..5000 {
+        for step in 0..5000u32 {
             let t = step as f64 * 0.001;
             server.poll(t);
             input.poll(t, &mut out, &mut log);
-            if input.counters().connected && server.sessions() == 1 && step % 5 == 0 && k < 60 {
+            if input.counters().connected
+                && server.sessions() == 1
+                && step.is_multiple_of(5)
+                && k < 60
+            {
                 k += 1;
                 server.publish(&capture(k), t);
             }
@@ -151,9 +158,9 @@ fn a_udp_connection_request_is_called_back_over_tcp() {
     tcp.write_all(&tx).unwrap();
     let (mut events, mut buf) = (Vec::new(), [0u8; 4096]);
     let mut reports = Vec::new();
-    for step in 0..2000 {
+    for step in 0..2000u32 {
         server.poll(0.0);
-        if server.sessions() == 1 && step % 10 == 0 {
+        if server.sessions() == 1 && step.is_multiple_of(10) {
             server.publish(&capture(7), 0.0);
         }
         if let Ok(n) = tcp.read(&mut buf) {
@@ -267,7 +274,7 @@ fn libmotioncapture_reads_every_pose_the_simulator_publishes() {
             .find(|&k| agrees(up, i, k, p, q, 1e-6))
             .unwrap_or_else(|| panic!("{name} {p:?} {q:?} matches no published capture of it"));
         assert!(
-            !(i == 1 && k % 5 == 0),
+            !(i == 1 && k.is_multiple_of(5)),
             "{name}: reported in its dropout (capture {k})"
         );
         matched[i] += 1;

@@ -97,9 +97,7 @@ impl VrpnInput {
         out: &mut Vec<CaptureReport>,
         log: &mut Vec<InputLog>,
     ) -> Option<String> {
-        let Some(s) = self.session.as_mut() else {
-            return None;
-        };
+        let s = self.session.as_mut()?;
         let time = VrpnTime::from_secs(now_s);
         let mut end = flush(s).err();
         while end.is_none() {

@@ -423,7 +423,7 @@ mod tests {
             .unwrap();
         assert_eq!(ev.last(), Some(&ServerEvent::Ping));
         // The last message sent: the pong, from sender 0, type 1, empty.
-        let mut at = COOKIE_LEN.min(0);
+        let mut at = 0;
         let mut last = None;
         while let Some((m, n)) = codec::decode_message(&tx[at..]).unwrap() {
             last = Some((m.sender, m.type_id, m.payload.len()));
