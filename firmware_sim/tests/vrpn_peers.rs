@@ -125,9 +125,59 @@ fn the_stations_input_reads_the_simulators_server_over_tcp_and_udp() {
         );
         check_reports(up, &out);
         assert_eq!(input.udp_open(), udp);
+        assert_eq!(
+            server.udp_clients(),
+            usize::from(udp),
+            "poses not on the UDP channel"
+        );
         assert!(input.counters().rejected.is_empty());
         assert_eq!(server.counters().clients, 1);
     }
+}
+
+#[test]
+fn the_stations_input_reconnects_when_the_server_comes_back() {
+    let up = UpAxis::Z;
+    let server = VrpnServer::bind("127.0.0.1:0".parse().unwrap(), served(up)).unwrap();
+    let addr = server.local_addr();
+    let cfg = VrpnConfig {
+        server: addr,
+        udp: false,
+        reconnect_s: 0.05,
+    };
+    let names: Vec<String> = NAMES.iter().map(|s| s.to_string()).collect();
+    let mut input = VrpnInput::new(&cfg, &names);
+    let (mut out, mut log) = (Vec::new(), Vec::new());
+    let mut server = Some(server);
+    let mut t = 0.0;
+    let mut restarted = false;
+    for _ in 0..5000 {
+        t += 0.001;
+        if let Some(s) = server.as_mut() {
+            s.poll(t);
+            if s.sessions() == 1 {
+                s.publish(&capture(3), t);
+            }
+        }
+        input.poll(t, &mut out, &mut log);
+        if !restarted && !out.is_empty() {
+            // The server goes away: the input notices, then finds it again.
+            server = None;
+            restarted = true;
+        } else if restarted && server.is_none() && !input.counters().connected {
+            server = Some(VrpnServer::bind(addr, served(up)).unwrap());
+        }
+        if input.counters().connects == 2 && out.len() >= 2 {
+            break;
+        }
+        std::thread::sleep(Duration::from_micros(300));
+    }
+    assert_eq!(input.counters().connects, 2, "{log:?}");
+    assert!(
+        log.iter()
+            .any(|l| matches!(l, skyhook_core::mocap::InputLog::Disconnected { .. }))
+    );
+    check_reports(up, &out);
 }
 
 #[test]
