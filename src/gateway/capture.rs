@@ -16,6 +16,7 @@ use crate::config::{Config, MocapSourceKind};
 use crate::frames::{ned_from_world, q_ned_frd};
 use crate::gateway::mocap::{Body, MocapState};
 use crate::link::codec::Encoder;
+use crate::mocap::vrpn::VrpnInput;
 use crate::mocap::{
     CaptureReport, InputCounters, InputLog, MocapInput, RigidBodyReport, UpAxis, world_from_mocap,
     world_from_mocap_rotation,
@@ -209,9 +210,11 @@ pub fn open_input(config: &Config) -> Result<Box<dyn MocapInput>, OpenInputError
         MocapSourceKind::Natnet => Err(OpenInputError::Open(
             "mocap.source \"natnet\": not built yet".into(),
         )),
-        MocapSourceKind::Vrpn => Err(OpenInputError::Open(
-            "mocap.source \"vrpn\": not built yet".into(),
-        )),
+        MocapSourceKind::Vrpn => {
+            let names = config.mocap_body_names();
+            let trackers: Vec<String> = names.robots.into_iter().chain([names.payload]).collect();
+            Ok(Box::new(VrpnInput::new(&config.mocap.vrpn, &trackers)))
+        }
     }
 }
 
