@@ -1,1 +1,0 @@
-//! OptiTrack NatNet (placeholder of the lead; the NatNet helper fills this module).
