@@ -7,6 +7,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, ValueEnum};
+use firmware_sim::mocap_server::natnet::NatNetServer;
 use firmware_sim::mocap_server::{CaptureServer, ServedBodies};
 use firmware_sim::runner::{Endpoints, RunOptions, run_realtime};
 use firmware_sim::{Scenario, Sim, SimConfig, VisionSource};
@@ -197,7 +198,7 @@ fn run(cli: Cli) -> Result<()> {
             .collect(),
         up_axis: lab.mocap.up_axis,
     };
-    let mut server = mocap_server(protocol, &lab, bodies)?;
+    let mut server = mocap_server(protocol, &lab, &cfg, bodies)?;
     if !cli.quiet
         && let Some(s) = &server
     {
@@ -237,12 +238,16 @@ fn run(cli: Cli) -> Result<()> {
 fn mocap_server(
     protocol: MocapArg,
     lab: &Config,
+    cfg: &SimConfig,
     bodies: ServedBodies,
 ) -> Result<Option<Box<dyn CaptureServer>>> {
-    let _ = (lab, bodies);
     match protocol {
         MocapArg::Mavlink => Ok(None),
-        MocapArg::Natnet => bail!("argument `--mocap natnet`: the NatNet server is not built yet"),
+        MocapArg::Natnet => {
+            let server = NatNetServer::bind(&lab.mocap.natnet, cfg.mocap.natnet_version, bodies)
+                .context("argument `--mocap natnet`: starting the NatNet server")?;
+            Ok(Some(Box::new(server)))
+        }
         MocapArg::Vrpn => bail!("argument `--mocap vrpn`: the VRPN server is not built yet"),
     }
 }

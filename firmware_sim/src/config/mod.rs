@@ -413,6 +413,9 @@ pub struct MocapRealism {
     pub dropout_s: f64,
     /// Local address the motion-capture source sends from (port 0: any).
     pub bind: SocketAddr,
+    /// The NatNet version `firmware-sim --mocap natnet` streams and announces in SERVERINFO:
+    /// `"3.0"`, `"3.1"`, `"4.0"` or `"4.1"` (Motive 3's default, the default here).
+    pub natnet_version: skyhook_core::mocap::natnet::NatNetVersion,
 }
 
 impl Default for MocapRealism {
@@ -424,6 +427,7 @@ impl Default for MocapRealism {
             dropout_rate_hz: 0.0,
             dropout_s: 0.0,
             bind: SocketAddr::from(([127, 0, 0, 1], 0)),
+            natnet_version: skyhook_core::mocap::natnet::NatNetVersion::V4_1,
         }
     }
 }

@@ -12,6 +12,8 @@
 //! independent peers (docs/MOCAP.md), so that neither passes only because it shares the other's
 //! reading of the protocol.
 
+pub mod natnet;
+
 use crate::mocap::Capture;
 use skyhook_core::mocap::UpAxis;
 

@@ -157,9 +157,27 @@ impl NatNetError {
     }
 }
 
-/// A NatNet version `major.minor.build.revision`, as SERVERINFO carries it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
+/// A NatNet version `major.minor.build.revision`, as SERVERINFO carries it; in TOML a string
+/// such as `"4.1"`.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default, serde::Serialize,
+    serde::Deserialize,
+)]
+#[serde(try_from = "String", into = "String")]
 pub struct NatNetVersion(pub [u8; 4]);
+
+impl TryFrom<String> for NatNetVersion {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, Self::Error> {
+        s.parse()
+    }
+}
+
+impl From<NatNetVersion> for String {
+    fn from(v: NatNetVersion) -> String {
+        format!("{}.{}", v.major(), v.minor())
+    }
+}
 
 impl NatNetVersion {
     /// NatNet 3.0.
