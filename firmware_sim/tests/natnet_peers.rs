@@ -86,7 +86,9 @@ fn matches(up: UpAxis, d: &Decoded, want: &RigidBody) -> bool {
     // is not (and can be NaN).
     let rel = UnitQuaternion::from_rotation_matrix(&r).inverse() * want.attitude;
     let angle = 2.0 * rel.imag().norm().atan2(rel.w.abs());
-    (world - want.position_m).amax() < TOL && (by_hand - want.position_m).amax() < TOL && angle < TOL
+    (world - want.position_m).amax() < TOL
+        && (by_hand - want.position_m).amax() < TOL
+        && angle < TOL
 }
 
 fn floats(fields: &[&str]) -> Vec<f64> {
@@ -209,7 +211,10 @@ fn check_natnet(run: Run) {
                 q: [v[5], v[6], v[7], v[8]],
             };
             match &want.bodies[i] {
-                Some(b) => assert!(d.tracked && matches(run.up, &d, b), "frame {n} body {i}: {d:?} vs {b:?}"),
+                Some(b) => assert!(
+                    d.tracked && matches(run.up, &d, b),
+                    "frame {n} body {i}: {d:?} vs {b:?}"
+                ),
                 None => {
                     assert!(!d.tracked, "frame {n} body {i} should be untracked");
                     untracked += 1;
@@ -221,9 +226,15 @@ fn check_natnet(run: Run) {
     assert_eq!(frames, 60, "{lines:?}");
     assert!(untracked > 0);
     let server_line = lines.iter().find(|l| l.starts_with("server ")).unwrap();
-    assert!(server_line.starts_with("server firmware-sim"), "{server_line}");
+    assert!(
+        server_line.starts_with("server firmware-sim"),
+        "{server_line}"
+    );
     let [major, minor, ..] = run.version.0;
-    assert!(server_line.contains(&format!("{major}.{minor}")), "{server_line}");
+    assert!(
+        server_line.contains(&format!("{major}.{minor}")),
+        "{server_line}"
+    );
 }
 
 fn check_motioncapture(run: Run) {

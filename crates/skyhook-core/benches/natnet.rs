@@ -79,7 +79,13 @@ fn bench(c: &mut Criterion) {
     });
     let mut client = connected_client();
     c.bench_function("natnet_client_4_1_frame_4_bodies_to_report", |b| {
-        b.iter(|| black_box(client.on_datagram(black_box(&datagram), 0.0).expect("frame")))
+        b.iter(|| {
+            black_box(
+                client
+                    .on_datagram(black_box(&datagram), 0.0)
+                    .expect("frame"),
+            )
+        })
     });
 }
 

@@ -5,8 +5,8 @@
 
 use natnet::{DataSet, ModelDef, PlannedBody, RigidBodyDef, SyntheticServer, Version};
 use skyhook_core::config::{NatNetConfig, NatNetTransport};
-use skyhook_core::mocap::natnet::codec::{self, Frame, FrameOut, FrameRigidBody, NatNetVersion};
 use skyhook_core::mocap::natnet::NatNetInput;
+use skyhook_core::mocap::natnet::codec::{self, Frame, FrameOut, FrameRigidBody, NatNetVersion};
 use skyhook_core::mocap::{CaptureReport, InputLog, MocapInput};
 use std::net::UdpSocket;
 use std::time::{Duration, Instant};
@@ -88,16 +88,16 @@ fn the_crate_parses_what_our_encoder_writes() {
         };
         let mut bytes = Vec::new();
         codec::encode_frame(&out, ours(v), &mut bytes).unwrap();
-        let parsed = natnet::FrameOfData::parse_with_policy(
-            &bytes,
-            theirs(v),
-            natnet::ParsePolicy::Strict,
-        )
-        .unwrap();
+        let parsed =
+            natnet::FrameOfData::parse_with_policy(&bytes, theirs(v), natnet::ParsePolicy::Strict)
+                .unwrap();
         assert_eq!(parsed.frame_number, 77);
         assert_eq!(parsed.labeled_markers.len(), 3);
         for (p, o) in parsed.rigid_bodies.iter().zip(&out.rigid_bodies) {
-            assert_eq!((p.id, p.position, p.orientation), (o.id, o.position_m, o.q_xyzw));
+            assert_eq!(
+                (p.id, p.position, p.orientation),
+                (o.id, o.position_m, o.q_xyzw)
+            );
             assert_eq!(p.params, o.params);
         }
         let descriptions = vec![codec::RigidBodyDescription {
@@ -195,7 +195,9 @@ fn natnet_input_reports_the_synthetic_servers_poses_by_name() {
                 assert!(n >= 4);
                 server.send_to(&reply, from).unwrap();
             }
-            let named = out.last().is_some_and(|c| c.bodies.iter().all(|b| !b.name.is_empty()));
+            let named = out
+                .last()
+                .is_some_and(|c| c.bodies.iter().all(|b| !b.name.is_empty()));
             if (named || !out.is_empty() || sent == 0) && sent < 20 {
                 sent += 1;
                 let t_s = 0.25 + 0.01 * f64::from(sent);
@@ -211,7 +213,10 @@ fn natnet_input_reports_the_synthetic_servers_poses_by_name() {
         );
         let names = ["robot1", "robot2", "robot3", "payload"];
         let mut checked = 0;
-        for c in out.iter().filter(|c| c.bodies.iter().all(|b| !b.name.is_empty())) {
+        for c in out
+            .iter()
+            .filter(|c| c.bodies.iter().all(|b| !b.name.is_empty()))
+        {
             let n = c.frame as i32;
             assert!((c.capture_s - (0.25 + 0.01 * f64::from(n))).abs() < 1e-6);
             for (b, p) in c.bodies.iter().zip(planned(n)) {
@@ -224,6 +229,10 @@ fn natnet_input_reports_the_synthetic_servers_poses_by_name() {
         }
         assert!(checked >= 10, "{v:?}: only {checked} named captures");
         assert!(input.counters().connected);
-        assert!(input.counters().rejected.is_empty(), "{:?}", input.counters());
+        assert!(
+            input.counters().rejected.is_empty(),
+            "{:?}",
+            input.counters()
+        );
     }
 }

@@ -11,8 +11,16 @@ fn ten_thousand_mutated_packets_are_counted_without_a_panic() {
         // Mutations keep enough structure that some decode, and enough damage that each
         // main kind of refusal is reached.
         assert!(out.accepted > 0);
-        for kind in ["truncated", "count_overrun", "unknown_message", "bad_version"] {
-            assert!(out.rejected.get(kind).copied().unwrap_or(0) > 0, "{kind}: {out:?}");
+        for kind in [
+            "truncated",
+            "count_overrun",
+            "unknown_message",
+            "bad_version",
+        ] {
+            assert!(
+                out.rejected.get(kind).copied().unwrap_or(0) > 0,
+                "{kind}: {out:?}"
+            );
         }
     }
 }

@@ -336,8 +336,10 @@ fn open_command(
         s.set_multicast_loop_v4(true)
             .map_err(socket_error(IF, "looping multicast back to this host"))?;
     }
-    s.set_nonblocking(true)
-        .map_err(socket_error(FIELD, "making the command socket non-blocking"))?;
+    s.set_nonblocking(true).map_err(socket_error(
+        FIELD,
+        "making the command socket non-blocking",
+    ))?;
     Ok(s.into())
 }
 

@@ -65,7 +65,11 @@ pub fn corpus() -> Vec<Vec<u8>> {
         };
         f.skeletons = vec![(3, f.rigid_bodies.clone())];
         if v == NatNetVersion::V4_1 {
-            f.assets = vec![(5, f.rigid_bodies.clone(), vec![codec::LabeledMarker::default()])];
+            f.assets = vec![(
+                5,
+                f.rigid_bodies.clone(),
+                vec![codec::LabeledMarker::default()],
+            )];
         }
         let mut b = Vec::new();
         codec::encode_frame(&f, v, &mut b).unwrap();

@@ -160,7 +160,16 @@ impl NatNetError {
 /// A NatNet version `major.minor.build.revision`, as SERVERINFO carries it; in TOML a string
 /// such as `"4.1"`.
 #[derive(
-    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default, serde::Serialize,
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    Default,
+    serde::Serialize,
     serde::Deserialize,
 )]
 #[serde(try_from = "String", into = "String")]
@@ -227,7 +236,9 @@ impl std::str::FromStr for NatNetVersion {
             return Err(format!("`{s}` is not a version like 4.1"));
         }
         for (slot, p) in out.iter_mut().zip(&parts) {
-            *slot = p.parse().map_err(|_| format!("`{p}` in `{s}` is not 0..=255"))?;
+            *slot = p
+                .parse()
+                .map_err(|_| format!("`{p}` in `{s}` is not 0..=255"))?;
         }
         let v = NatNetVersion(out);
         v.layout().map_err(|e| e.to_string())?;
@@ -1109,7 +1120,11 @@ fn put_labeled_marker(out: &mut Vec<u8>, m: &LabeledMarker) {
     out.put_f32(m.residual_m);
 }
 
-fn put_bodies(out: &mut Vec<u8>, b: &[FrameRigidBody], field: &'static str) -> Result<(), NatNetError> {
+fn put_bodies(
+    out: &mut Vec<u8>,
+    b: &[FrameRigidBody],
+    field: &'static str,
+) -> Result<(), NatNetError> {
     put_count(out, b.len(), field)?;
     b.iter().for_each(|b| put_frame_rigid_body(out, b));
     Ok(())
@@ -1159,12 +1174,18 @@ pub fn encode_frame(
     out.clear();
     out.extend_from_slice(&[0; 4]);
     out.put_i32(f.frame_number);
-    put_section(out, layout, &f.marker_sets, "marker sets", |o, (name, m)| {
-        put_cstr(o, name, "marker set name")?;
-        put_count(o, m.len(), "marker set markers")?;
-        m.iter().for_each(|p| put_vec3(o, *p));
-        Ok(())
-    })?;
+    put_section(
+        out,
+        layout,
+        &f.marker_sets,
+        "marker sets",
+        |o, (name, m)| {
+            put_cstr(o, name, "marker set name")?;
+            put_count(o, m.len(), "marker set markers")?;
+            m.iter().for_each(|p| put_vec3(o, *p));
+            Ok(())
+        },
+    )?;
     put_section(out, layout, &f.other_markers, "other markers", |o, p| {
         put_vec3(o, *p);
         Ok(())
@@ -1186,10 +1207,16 @@ pub fn encode_frame(
             Ok(())
         })?;
     }
-    put_section(out, layout, &f.labeled_markers, "labeled markers", |o, m| {
-        put_labeled_marker(o, m);
-        Ok(())
-    })?;
+    put_section(
+        out,
+        layout,
+        &f.labeled_markers,
+        "labeled markers",
+        |o, m| {
+            put_labeled_marker(o, m);
+            Ok(())
+        },
+    )?;
     put_section(out, layout, &f.force_plates, "force plates", |o, p| {
         put_channels(o, p, "force plate channels")
     })?;

@@ -176,7 +176,13 @@ impl NatNetInput {
     }
 
     /// Hands the datagram in `buf[..n]` to the client and books the outcome.
-    fn take(&mut self, n: usize, now_s: f64, out: &mut Vec<CaptureReport>, log: &mut Vec<InputLog>) {
+    fn take(
+        &mut self,
+        n: usize,
+        now_s: f64,
+        out: &mut Vec<CaptureReport>,
+        log: &mut Vec<InputLog>,
+    ) {
         match self.client.on_datagram(&self.buf[..n], now_s) {
             Ok(ClientEvent::Capture(c)) => {
                 self.counters.captures += 1;
@@ -225,8 +231,10 @@ fn open_command_socket(interface: Ipv4Addr) -> Result<UdpSocket, NatNetInputErro
     const FIELD: &str = "mocap.natnet.local_interface";
     let s = UdpSocket::bind(SocketAddrV4::new(interface, 0))
         .map_err(socket_error(FIELD, "binding the command socket"))?;
-    s.set_nonblocking(true)
-        .map_err(socket_error(FIELD, "making the command socket non-blocking"))?;
+    s.set_nonblocking(true).map_err(socket_error(
+        FIELD,
+        "making the command socket non-blocking",
+    ))?;
     Ok(s)
 }
 

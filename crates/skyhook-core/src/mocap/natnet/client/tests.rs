@@ -85,7 +85,9 @@ fn connects_at_once_and_retries_until_serverinfo_answers() {
     assert_eq!(due(&mut c, 0.0), vec![Request::Connect]);
     assert_eq!(due(&mut c, 0.5), vec![]);
     assert_eq!(due(&mut c, 1.0), vec![Request::Connect]);
-    let e = c.on_datagram(&server_info(NatNetVersion::V4_1, Some(1000)), 1.2).unwrap();
+    let e = c
+        .on_datagram(&server_info(NatNetVersion::V4_1, Some(1000)), 1.2)
+        .unwrap();
     assert!(matches!(e, ClientEvent::Connected(ref i) if i.natnet_version == NatNetVersion::V4_1));
     // Connected: MODELDEF asked at once, no more NAT_CONNECT, no keep-alive in multicast.
     assert_eq!(due(&mut c, 1.2), vec![Request::RequestModelDef]);
@@ -97,14 +99,19 @@ fn modeldef_is_retried_until_it_answers_then_names_the_bodies() {
     let v = NatNetVersion::V4_0;
     let mut c = NatNetClient::new(&config(NatNetTransport::Multicast));
     due(&mut c, 0.0);
-    c.on_datagram(&server_info(v, Some(10_000_000)), 0.0).unwrap();
+    c.on_datagram(&server_info(v, Some(10_000_000)), 0.0)
+        .unwrap();
     assert_eq!(due(&mut c, 0.0), vec![Request::RequestModelDef]);
     assert_eq!(due(&mut c, 0.4), vec![]);
     assert_eq!(due(&mut c, 0.5), vec![Request::RequestModelDef]);
-    let e = c.on_datagram(&model_def(v, &[(1, "robot1"), (2, "payload")]), 0.6).unwrap();
+    let e = c
+        .on_datagram(&model_def(v, &[(1, "robot1"), (2, "payload")]), 0.6)
+        .unwrap();
     assert_eq!(e, ClientEvent::ModelDef { bodies: 2 });
     assert_eq!(due(&mut c, 2.0), vec![]);
-    let ClientEvent::Capture(cap) = c.on_datagram(&frame(v, 5, &[(1, true), (2, false)]), 2.0).unwrap()
+    let ClientEvent::Capture(cap) = c
+        .on_datagram(&frame(v, 5, &[(1, true), (2, false)]), 2.0)
+        .unwrap()
     else {
         panic!()
     };
@@ -125,13 +132,16 @@ fn a_frame_naming_an_unknown_id_asks_for_modeldef_again() {
     c.on_datagram(&server_info(v, Some(1)), 0.0).unwrap();
     c.on_datagram(&model_def(v, &[(1, "robot1")]), 0.0).unwrap();
     assert_eq!(due(&mut c, 1.0), vec![]);
-    let ClientEvent::Capture(cap) = c.on_datagram(&frame(v, 1, &[(1, true), (3, true)]), 1.0).unwrap()
+    let ClientEvent::Capture(cap) = c
+        .on_datagram(&frame(v, 1, &[(1, true), (3, true)]), 1.0)
+        .unwrap()
     else {
         panic!()
     };
     assert_eq!(cap.bodies[1].name, "");
     assert_eq!(due(&mut c, 1.0), vec![Request::RequestModelDef]);
-    c.on_datagram(&model_def(v, &[(1, "robot1"), (3, "robot3")]), 1.1).unwrap();
+    c.on_datagram(&model_def(v, &[(1, "robot1"), (3, "robot3")]), 1.1)
+        .unwrap();
     assert_eq!(c.name_of(3), Some("robot3"));
     assert_eq!(due(&mut c, 5.0), vec![]);
 }
@@ -140,11 +150,14 @@ fn a_frame_naming_an_unknown_id_asks_for_modeldef_again() {
 fn unicast_sends_keepalives_every_period() {
     let mut c = NatNetClient::new(&config(NatNetTransport::Unicast));
     due(&mut c, 0.0);
-    c.on_datagram(&server_info(NatNetVersion::V3_1, Some(1)), 0.0).unwrap();
-    c.on_datagram(&model_def(NatNetVersion::V3_1, &[]), 0.0).unwrap();
+    c.on_datagram(&server_info(NatNetVersion::V3_1, Some(1)), 0.0)
+        .unwrap();
+    c.on_datagram(&model_def(NatNetVersion::V3_1, &[]), 0.0)
+        .unwrap();
     assert_eq!(due(&mut c, 0.5), vec![]);
     assert_eq!(due(&mut c, 1.0), vec![Request::KeepAlive]);
-    c.on_datagram(&frame(NatNetVersion::V3_1, 1, &[]), 1.5).unwrap();
+    c.on_datagram(&frame(NatNetVersion::V3_1, 1, &[]), 1.5)
+        .unwrap();
     assert_eq!(due(&mut c, 1.5), vec![]);
     assert_eq!(due(&mut c, 2.0), vec![Request::KeepAlive]);
 }
@@ -152,8 +165,10 @@ fn unicast_sends_keepalives_every_period() {
 #[test]
 fn silence_loses_the_server_and_connects_again() {
     let mut c = NatNetClient::new(&config(NatNetTransport::Multicast));
-    c.on_datagram(&server_info(NatNetVersion::V4_1, Some(1)), 0.0).unwrap();
-    c.on_datagram(&model_def(NatNetVersion::V4_1, &[]), 0.0).unwrap();
+    c.on_datagram(&server_info(NatNetVersion::V4_1, Some(1)), 0.0)
+        .unwrap();
+    c.on_datagram(&model_def(NatNetVersion::V4_1, &[]), 0.0)
+        .unwrap();
     let mut r = Vec::new();
     assert_eq!(c.poll(4.9, &mut r), None);
     let lost = c.poll(5.1, &mut r);
@@ -166,11 +181,16 @@ fn silence_loses_the_server_and_connects_again() {
 fn frames_before_serverinfo_are_ignored_and_bad_ones_change_nothing() {
     let v = NatNetVersion::V4_1;
     let mut c = NatNetClient::new(&config(NatNetTransport::Multicast));
-    assert_eq!(c.on_datagram(&frame(v, 1, &[(1, true)]), 0.0), Ok(ClientEvent::Ignored));
+    assert_eq!(
+        c.on_datagram(&frame(v, 1, &[(1, true)]), 0.0),
+        Ok(ClientEvent::Ignored)
+    );
     c.on_datagram(&server_info(v, None), 0.0).unwrap();
     let good = frame(v, 1, &[(1, true)]);
     assert_eq!(
-        c.on_datagram(&good[..good.len() - 6], 0.0).unwrap_err().kind(),
+        c.on_datagram(&good[..good.len() - 6], 0.0)
+            .unwrap_err()
+            .kind(),
         "truncated"
     );
     // Without a clock frequency the frame's timestamp is the capture time.
@@ -183,7 +203,8 @@ fn frames_before_serverinfo_are_ignored_and_bad_ones_change_nothing() {
 #[test]
 fn a_server_of_an_undecoded_version_is_refused_at_its_first_frame() {
     let mut c = NatNetClient::new(&config(NatNetTransport::Multicast));
-    c.on_datagram(&server_info(NatNetVersion([2, 9, 0, 0]), None), 0.0).unwrap();
+    c.on_datagram(&server_info(NatNetVersion([2, 9, 0, 0]), None), 0.0)
+        .unwrap();
     let f = frame(NatNetVersion::V3_0, 1, &[]);
     assert_eq!(c.on_datagram(&f, 0.0).unwrap_err().kind(), "bad_version");
 }

@@ -55,8 +55,16 @@ fn full_frame(version: NatNetVersion) -> FrameOut {
             mid_exposure_ticks: 123_456_789,
             data_received_ticks: 123_466_789,
             transmit_ticks: 123_476_789,
-            precision_s: if version == NatNetVersion::V4_1 { 1_700_000_000 } else { 0 },
-            precision_fraction: if version == NatNetVersion::V4_1 { 42 } else { 0 },
+            precision_s: if version == NatNetVersion::V4_1 {
+                1_700_000_000
+            } else {
+                0
+            },
+            precision_fraction: if version == NatNetVersion::V4_1 {
+                42
+            } else {
+                0
+            },
         },
         params: 0x2,
     }
@@ -70,7 +78,10 @@ fn frames_round_trip_in_every_version() {
         encode_frame(&f, v, &mut bytes).unwrap();
         let (id, payload) = split_header(&bytes).unwrap();
         assert_eq!(id, NAT_FRAMEOFDATA);
-        assert_eq!(usize::from(u16::from_le_bytes([bytes[2], bytes[3]])), payload.len());
+        assert_eq!(
+            usize::from(u16::from_le_bytes([bytes[2], bytes[3]])),
+            payload.len()
+        );
         let mut d = Frame::default();
         decode_frame(payload, v, &mut d).unwrap();
         assert_eq!(d.frame_number, 4711, "{v}");
@@ -94,10 +105,20 @@ fn frames_round_trip_in_every_version() {
 #[test]
 fn a_frame_decoded_with_the_wrong_layout_is_refused_not_misread() {
     let mut bytes = Vec::new();
-    encode_frame(&full_frame(NatNetVersion::V4_1), NatNetVersion::V4_1, &mut bytes).unwrap();
+    encode_frame(
+        &full_frame(NatNetVersion::V4_1),
+        NatNetVersion::V4_1,
+        &mut bytes,
+    )
+    .unwrap();
     let mut d = Frame::default();
     assert!(decode_frame(&bytes[4..], NatNetVersion::V4_0, &mut d).is_err());
-    encode_frame(&full_frame(NatNetVersion::V4_0), NatNetVersion::V4_0, &mut bytes).unwrap();
+    encode_frame(
+        &full_frame(NatNetVersion::V4_0),
+        NatNetVersion::V4_0,
+        &mut bytes,
+    )
+    .unwrap();
     assert!(decode_frame(&bytes[4..], NatNetVersion::V4_1, &mut d).is_err());
 }
 
@@ -176,7 +197,10 @@ fn server_info_round_trips_and_has_libmotioncaptures_offsets() {
     // frequency at 268, data port at 276, multicast at 278, group at 279.
     assert_eq!(bytes.len(), 283);
     assert_eq!(&bytes[264..268], &[4, 1, 0, 0]);
-    assert_eq!(u64::from_le_bytes(bytes[268..276].try_into().unwrap()), 10_000_000);
+    assert_eq!(
+        u64::from_le_bytes(bytes[268..276].try_into().unwrap()),
+        10_000_000
+    );
     assert_eq!(u16::from_le_bytes([bytes[276], bytes[277]]), 1511);
     assert_eq!(bytes[278], 1);
     assert_eq!(&bytes[279..283], &[239, 255, 42, 99]);
@@ -321,7 +345,10 @@ fn every_truncation_of_a_frame_is_an_error() {
         for n in 4..b.len() {
             let e = decode_frame(&b[4..n], v, &mut d).unwrap_err();
             assert!(
-                matches!(e.kind(), "truncated" | "count_overrun" | "bad_string" | "size_mismatch"),
+                matches!(
+                    e.kind(),
+                    "truncated" | "count_overrun" | "bad_string" | "size_mismatch"
+                ),
                 "{v} at {n}: {e}"
             );
         }
@@ -344,7 +371,10 @@ fn a_count_overrunning_the_packet_is_refused() {
             "{v}"
         );
         b[8..12].copy_from_slice(&(-1i32).to_le_bytes());
-        assert_eq!(decode_frame(&b[4..], v, &mut d).unwrap_err().kind(), "count_overrun");
+        assert_eq!(
+            decode_frame(&b[4..], v, &mut d).unwrap_err().kind(),
+            "count_overrun"
+        );
     }
 }
 
@@ -363,7 +393,9 @@ fn unknown_messages_and_lying_headers_are_refused() {
     let n = b.len();
     b[n - 4] = 1;
     assert_eq!(
-        decode_frame(&b[4..], NatNetVersion::V4_0, &mut d).unwrap_err().kind(),
+        decode_frame(&b[4..], NatNetVersion::V4_0, &mut d)
+            .unwrap_err()
+            .kind(),
         "bad_end"
     );
     assert_eq!(
@@ -379,7 +411,9 @@ fn encoders_refuse_what_the_wire_cannot_carry() {
     let mut out = Vec::new();
     let mut f = full_frame(NatNetVersion::V4_1);
     assert_eq!(
-        encode_frame(&f, NatNetVersion::V4_0, &mut out).unwrap_err().kind(),
+        encode_frame(&f, NatNetVersion::V4_0, &mut out)
+            .unwrap_err()
+            .kind(),
         "unencodable"
     );
     f.marker_sets[0].0 = "a\0b".into();
@@ -387,7 +421,9 @@ fn encoders_refuse_what_the_wire_cannot_carry() {
     f.marker_sets.clear();
     f.labeled_markers = vec![marker(1); 3000];
     assert_eq!(
-        encode_frame(&f, NatNetVersion::V4_1, &mut out).unwrap_err().kind(),
+        encode_frame(&f, NatNetVersion::V4_1, &mut out)
+            .unwrap_err()
+            .kind(),
         "too_large"
     );
 }
