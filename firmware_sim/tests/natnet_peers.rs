@@ -35,7 +35,7 @@ const TOL: f64 = 1e-6;
 fn capture(n: u64) -> Capture {
     let bodies = (0..4u64)
         .map(|i| {
-            if (n + 3 * i) % 7 == 0 {
+            if (n + 3 * i).is_multiple_of(7) {
                 return None;
             }
             let k = (n * 4 + i) as f64;

@@ -216,3 +216,34 @@ fn bad_datagrams_on_the_data_port_are_counted_by_kind_and_dropped() {
     assert_eq!(rejected_logs, c.rejected.len(), "{:?}", pair.log);
     assert!(pair.out.len() >= good_before + 15, "decoding went on");
 }
+
+#[test]
+fn the_server_answers_unknown_requests_and_counts_undecodable_ones() {
+    let mut pair = Pair::new(NatNetTransport::Unicast, NatNetVersion::V4_1, UpAxis::Z);
+    let at = pair.server.command_address().unwrap();
+    let client = UdpSocket::bind("127.0.0.1:0").unwrap();
+    client
+        .set_read_timeout(Some(Duration::from_millis(50)))
+        .unwrap();
+    // NAT_REQUEST_FRAMEOFDATA (6) is not served, 999 is no request: NAT_UNRECOGNIZED_REQUEST
+    // to each; a lone byte is no datagram at all: counted.
+    client.send_to(&codec::empty_message(6), at).unwrap();
+    client.send_to(&[9], at).unwrap();
+    client.send_to(&codec::empty_message(999), at).unwrap();
+    let mut buf = [0u8; 64];
+    let start = Instant::now();
+    let mut replies = 0;
+    while replies < 2 && start.elapsed() < Duration::from_secs(5) {
+        pair.server.poll(start.elapsed().as_secs_f64());
+        if let Ok((n, _)) = client.recv_from(&mut buf) {
+            assert_eq!(
+                &buf[..n],
+                &codec::empty_message(codec::NAT_UNRECOGNIZED_REQUEST)
+            );
+            replies += 1;
+        }
+    }
+    assert_eq!(replies, 2, "{:?}", pair.server.counters());
+    assert_eq!(pair.server.counters().bad_requests, 1);
+    assert_eq!(pair.server.counters().clients, 0);
+}

@@ -1029,6 +1029,14 @@ mod tests {
     }
 
     #[test]
+    fn a_natnet_version_not_decoded_is_refused_naming_the_field() {
+        let e = SimConfig::from_toml_str("[mocap]\nnatnet_version = \"2.9\"\n").unwrap_err();
+        assert!(e.to_string().contains("natnet_version"), "{e}");
+        let c = SimConfig::from_toml_str("[mocap]\nnatnet_version = \"3.1\"\n").unwrap();
+        assert_eq!(c.mocap.natnet_version.0, [3, 1, 0, 0]);
+    }
+
+    #[test]
     fn errors_name_the_field_and_type_the_problem() {
         let e = SimConfig::from_toml_str("[physics]\nrate_hz = -1\n").unwrap_err();
         assert_eq!(e.field(), Some("physics.rate_hz"), "{e}");

@@ -7,8 +7,9 @@
 //!   port, multicast flag and group;
 //! - NAT_REQUEST_MODELDEF with MODELDEF: one rigid body per [`ServedBodies`] name, id i + 1,
 //!   parent -1, offset zero, no markers;
-//! - NAT_KEEPALIVE keeps a unicast client alive (no answer, as Motive); other requests get
-//!   NAT_UNRECOGNIZED_REQUEST; undecodable datagrams are counted and dropped;
+//! - NAT_KEEPALIVE keeps a unicast client alive (no answer, as Motive); other requests, known
+//!   or not, get NAT_UNRECOGNIZED_REQUEST; datagrams without a whole header are counted and
+//!   dropped;
 //! - frames go to `multicast_group:data_port` (multicast, sent on the interface of
 //!   `mocap.natnet.server`, TTL 0 when that is a loopback address so nothing leaves the
 //!   machine) or to the command-socket address of each client heard from in the last
@@ -191,7 +192,9 @@ impl NatNetServer {
                 self.model_def = d;
             }
             Ok(Request::KeepAlive) => self.heard(from, now_s),
-            Ok(Request::Other) => {
+            // A well-formed request of a kind not served (NAT_REQUEST_FRAMEOFDATA, commands):
+            // NAT_UNRECOGNIZED_REQUEST, as Motive answers.
+            Ok(Request::Other) | Err(NatNetError::UnknownMessage { .. }) => {
                 let d = codec::empty_message(codec::NAT_UNRECOGNIZED_REQUEST);
                 self.reply(from, &d);
             }
