@@ -247,3 +247,45 @@ fn the_server_answers_unknown_requests_and_counts_undecodable_ones() {
     assert_eq!(pair.server.counters().bad_requests, 1);
     assert_eq!(pair.server.counters().clients, 0);
 }
+
+/// 360 frames of n + 1 = 3 bodies published at 360 Hz (paced by the clock, checked by frame
+/// number only): every one decoded, none lost or rejected.
+#[test]
+fn three_hundred_sixty_hz_frames_arrive_without_loss() {
+    let mut pair = Pair::new(NatNetTransport::Multicast, NatNetVersion::V4_1, UpAxis::Y);
+    pair.run(30); // connected and named
+    let first = pair.frame + 1;
+    let start = Instant::now();
+    for k in 0..360u64 {
+        let due = Duration::from_secs_f64(k as f64 / 360.0);
+        while start.elapsed() < due {
+            std::thread::yield_now();
+        }
+        let now_s = pair.start.elapsed().as_secs_f64();
+        pair.server.poll(now_s);
+        pair.frame += 1;
+        pair.server.publish(&capture(pair.frame), now_s);
+        if k % 8 == 0 {
+            pair.input.poll(now_s, &mut pair.out, &mut pair.log);
+        }
+    }
+    let deadline = Instant::now() + Duration::from_secs(2);
+    while !pair.out.iter().any(|c| c.frame == pair.frame) && Instant::now() < deadline {
+        let now_s = pair.start.elapsed().as_secs_f64();
+        pair.input.poll(now_s, &mut pair.out, &mut pair.log);
+    }
+    let got: std::collections::BTreeSet<u64> = pair
+        .out
+        .iter()
+        .map(|c| c.frame)
+        .filter(|&f| f >= first)
+        .collect();
+    assert_eq!(got.len(), 360, "lost {} frames", 360 - got.len());
+    assert!(pair.input.counters().rejected.is_empty());
+    let later: Vec<CaptureReport> = pair.out.into_iter().filter(|c| c.frame >= first).collect();
+    assert_eq!(
+        check_poses(&later, UpAxis::Y),
+        360,
+        "every one named and at its pose"
+    );
+}
