@@ -16,6 +16,7 @@ use crate::config::{Config, MocapSourceKind};
 use crate::frames::{ned_from_world, q_ned_frd};
 use crate::gateway::mocap::{Body, MocapState};
 use crate::link::codec::Encoder;
+use crate::mocap::natnet::NatNetInput;
 use crate::mocap::vrpn::VrpnInput;
 use crate::mocap::{
     CaptureReport, InputCounters, InputLog, MocapInput, RigidBodyReport, UpAxis, world_from_mocap,
@@ -207,9 +208,10 @@ pub enum OpenInputError {
 pub fn open_input(config: &Config) -> Result<Box<dyn MocapInput>, OpenInputError> {
     match config.mocap.source {
         MocapSourceKind::Mavlink => Err(OpenInputError::Mavlink),
-        MocapSourceKind::Natnet => Err(OpenInputError::Open(
-            "mocap.source \"natnet\": not built yet".into(),
-        )),
+        MocapSourceKind::Natnet => match NatNetInput::new(&config.mocap.natnet) {
+            Ok(input) => Ok(Box::new(input)),
+            Err(e) => Err(OpenInputError::Open(e.to_string())),
+        },
         MocapSourceKind::Vrpn => {
             let names = config.mocap_body_names();
             let trackers: Vec<String> = names.robots.into_iter().chain([names.payload]).collect();

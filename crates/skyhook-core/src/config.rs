@@ -454,7 +454,8 @@ pub struct NatNetConfig {
     pub transport: NatNetTransport,
     /// The multicast group (Motive's default 239.255.42.99).
     pub multicast_group: std::net::Ipv4Addr,
-    /// The local interface address to bind and join the group on (0.0.0.0: any).
+    /// The local interface address to bind and join the group on (0.0.0.0: the interface
+    /// that routes to `server`).
     pub local_interface: std::net::Ipv4Addr,
     /// Period of the client's keep-alives in unicast, and of its NAT_CONNECT until the server
     /// answers with SERVERINFO (s).

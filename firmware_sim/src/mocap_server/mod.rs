@@ -12,6 +12,11 @@
 //! independent peers (docs/MOCAP.md), so that neither passes only because it shares the other's
 //! reading of the protocol.
 
+pub mod natnet;
+pub mod vrpn;
+
+pub use vrpn::VrpnServer;
+
 use crate::mocap::Capture;
 use skyhook_core::mocap::UpAxis;
 
@@ -52,5 +57,3 @@ pub trait CaptureServer: Send {
     fn describe(&self) -> String;
 }
 
-pub mod vrpn;
-pub use vrpn::VrpnServer;
