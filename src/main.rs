@@ -75,6 +75,11 @@ enum Command {
         #[arg(long)]
         data_dir: Option<PathBuf>,
     },
+    /// API tokens: make a new one, or hash one you have, for `[[api.tokens]]`.
+    Token {
+        #[command(subcommand)]
+        action: TokenAction,
+    },
     /// The vision bridge: motion capture to the vehicles as their external vision, from a
     /// process of its own (`[bridge]` of the config), until SIGINT, SIGTERM or SIGHUP.
     /// `skyhook serve` starts it when `bridge.enabled`; run it yourself under a service manager
@@ -135,6 +140,82 @@ impl ExampleArg {
             ExampleArg::Circle => "circle",
             ExampleArg::Line => "line",
             ExampleArg::Rotate120 => "rotate120",
+        }
+    }
+}
+
+#[derive(Subcommand)]
+enum TokenAction {
+    /// Print a new random token (256 bits) and the `[[api.tokens]]` table holding its hash.
+    /// Give the token to its holder; only the hash goes in the configuration.
+    New {
+        /// The token's name (the audit trail's actor): letters, digits, `-`, `_`.
+        #[arg(long)]
+        name: String,
+        /// Its roles: observer, operator, safety (comma-separated).
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "observer")]
+        roles: Vec<RoleArg>,
+    },
+    /// Print the `sha256:` hash of a token read from standard input (one line).
+    Hash,
+}
+
+/// `--roles` values.
+#[derive(Clone, Copy, ValueEnum)]
+enum RoleArg {
+    Observer,
+    Operator,
+    Safety,
+}
+
+impl From<RoleArg> for skyhook::config::Role {
+    fn from(r: RoleArg) -> Self {
+        match r {
+            RoleArg::Observer => skyhook::config::Role::Observer,
+            RoleArg::Operator => skyhook::config::Role::Operator,
+            RoleArg::Safety => skyhook::config::Role::Safety,
+        }
+    }
+}
+
+/// `skyhook token ...`.
+fn token(action: TokenAction) -> anyhow::Result<()> {
+    match action {
+        TokenAction::New { name, roles } => {
+            let roles: Vec<skyhook::config::Role> = roles.into_iter().map(Into::into).collect();
+            let entry = skyhook::config::ApiToken {
+                name,
+                roles,
+                hash: String::new(),
+            };
+            let secret = skyhook::api::generate_token().context("no randomness")?;
+            let entry = skyhook::config::ApiToken {
+                hash: skyhook::api::hash_token(&secret),
+                ..entry
+            };
+            skyhook::config::check_tokens(std::slice::from_ref(&entry), "--name/--roles")?;
+            let roles: Vec<String> = entry
+                .roles
+                .iter()
+                .map(|r| format!("\"{}\"", r.name()))
+                .collect();
+            println!("token: {secret}");
+            println!();
+            println!("[[api.tokens]]");
+            println!("name = \"{}\"", entry.name);
+            println!("roles = [{}]", roles.join(", "));
+            println!("hash = \"{}\"", entry.hash);
+            Ok(())
+        }
+        TokenAction::Hash => {
+            let mut line = String::new();
+            std::io::stdin()
+                .read_line(&mut line)
+                .context("standard input")?;
+            let token = line.trim_end_matches(['\r', '\n']);
+            anyhow::ensure!(!token.is_empty(), "standard input: no token");
+            println!("{}", skyhook::api::hash_token(token));
+            Ok(())
         }
     }
 }
@@ -594,6 +675,7 @@ fn run(cli: Cli) -> Result<()> {
             data_dir,
         } => serve(config, bind, data_dir),
         Command::Bridge { config, data_dir } => bridge(config, data_dir),
+        Command::Token { action } => token(action),
         Command::Demo(args) => demo(args),
         Command::Report(args) => report(args),
     }

@@ -23,6 +23,8 @@ pub enum ErrorCode {
     BadRequest,
     /// 401: the token is missing or wrong, or none is configured.
     Unauthorized,
+    /// 403: the token is valid but lacks the role the operation needs (the message names it).
+    Forbidden,
     /// 404: no such route, or no object with this id.
     NotFound,
     /// 405: the route exists but not with this method.
@@ -50,9 +52,10 @@ pub enum ErrorCode {
 
 impl ErrorCode {
     /// Every code, in the order of their statuses.
-    pub const ALL: [ErrorCode; 13] = [
+    pub const ALL: [ErrorCode; 14] = [
         ErrorCode::BadRequest,
         ErrorCode::Unauthorized,
+        ErrorCode::Forbidden,
         ErrorCode::NotFound,
         ErrorCode::MethodNotAllowed,
         ErrorCode::Conflict,
@@ -71,6 +74,7 @@ impl ErrorCode {
         match self {
             ErrorCode::BadRequest => StatusCode::BAD_REQUEST,
             ErrorCode::Unauthorized => StatusCode::UNAUTHORIZED,
+            ErrorCode::Forbidden => StatusCode::FORBIDDEN,
             ErrorCode::NotFound => StatusCode::NOT_FOUND,
             ErrorCode::MethodNotAllowed => StatusCode::METHOD_NOT_ALLOWED,
             ErrorCode::Conflict => StatusCode::CONFLICT,
@@ -162,6 +166,11 @@ impl ApiError {
         let mut e = ApiError::new(ErrorCode::Unauthorized, message);
         e.www_authenticate = Some("Bearer realm=\"skyhook\"");
         e
+    }
+
+    /// 403 `forbidden`: the caller's token lacks a role (the message names the role needed).
+    pub fn forbidden(message: impl Into<String>) -> ApiError {
+        ApiError::new(ErrorCode::Forbidden, message)
     }
 
     /// 404 `not_found` about `field` (the path parameter or body field holding the id).
@@ -343,6 +352,7 @@ mod tests {
         let expected = [
             ("bad_request", 400),
             ("unauthorized", 401),
+            ("forbidden", 403),
             ("not_found", 404),
             ("method_not_allowed", 405),
             ("conflict", 409),

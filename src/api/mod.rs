@@ -33,7 +33,7 @@ pub mod routes;
 pub mod whole;
 pub mod ws;
 
-pub use auth::{Access, Auth, AuthError, generate_token};
+pub use auth::{Access, Auth, AuthError, Caller, generate_token, hash_token};
 pub use error::{ApiError, ErrorCode};
 
 use crate::config::Config;
@@ -231,9 +231,12 @@ impl AppState {
 
 /// Checks the request against the route's access class before the handler runs.
 async fn guard(state: AppState, access: Access, req: Request, next: Next) -> Response {
-    let (parts, body) = req.into_parts();
+    let (mut parts, body) = req.into_parts();
     match state.auth().check(access, &parts) {
-        Ok(()) => next.run(Request::from_parts(parts, body)).await,
+        Ok(caller) => {
+            parts.extensions.insert(caller);
+            next.run(Request::from_parts(parts, body)).await
+        }
         Err(e) => e.into_response(),
     }
 }

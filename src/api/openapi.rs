@@ -383,6 +383,19 @@ fn responses(route: &Route, generators: &mut Generators) -> Map<String, Value> {
             "Token missing or wrong, or none configured (WWW-Authenticate: Bearer)",
         );
     }
+    if let Some(role) = route.access.role()
+        && role != crate::config::Role::Observer
+    {
+        generic(
+            403,
+            match role {
+                crate::config::Role::Safety => {
+                    "The token lacks the safety role (the message names it)"
+                }
+                _ => "The token lacks the operator role (the message names it)",
+            },
+        );
+    }
     if !route.path_params.is_empty() {
         generic(400, "A path parameter is not valid percent-encoded UTF-8");
         generic(404, "No object with that id");
@@ -401,6 +414,12 @@ fn operation(route: &Route, generators: &mut Generators) -> Result<Value, OpenAp
     op.insert("tags".into(), json!([route.tag]));
     op.insert("summary".into(), json!(route.summary));
     op.insert("x-skyhook-access".into(), json!(route.access));
+    if let Some(role) = route.access.role() {
+        op.insert(
+            "description".into(),
+            json!(format!("Needs a token with the `{}` role.", role.name())),
+        );
+    }
     let security = if route.access.needs_token() {
         json!([{ "bearer": [] }])
     } else {
@@ -502,9 +521,12 @@ pub fn document(config: &Config) -> Result<Value, OpenApiError> {
                 "bearer": {
                     "type": "http",
                     "scheme": "bearer",
-                    "description": "api.token or the variable named by api.token_env; routes \
-                                    marked x-skyhook-access: read are open to loopback clients \
-                                    when api.open_reads_on_loopback is set",
+                    "description": "A named token of api.tokens / api.tokens_file (its roles: \
+                                    observer, operator, safety), or the legacy api.token or the \
+                                    variable named by api.token_env (operator and safety). Each \
+                                    operation's x-skyhook-access names the role it needs; \
+                                    `observer` operations are open to loopback clients when \
+                                    api.open_reads_on_loopback is set",
                 }
             }
         }
@@ -892,13 +914,27 @@ mod tests {
     fn operations_carry_access_and_generic_errors() {
         let doc = doc();
         let create = operation(&doc, "/api/v1/plans", "post");
-        assert_eq!(create["x-skyhook-access"], "operate");
+        assert_eq!(create["x-skyhook-access"], "operator");
+        assert_eq!(
+            operation(&doc, "/api/v1/team/terminate", "post")["x-skyhook-access"],
+            "safety"
+        );
+        assert_eq!(
+            operation(&doc, "/api/v1/telemetry", "get")["x-skyhook-access"],
+            "observer"
+        );
+        assert!(
+            create["description"]
+                .as_str()
+                .unwrap()
+                .contains("`operator`")
+        );
         assert_eq!(
             create["requestBody"]["content"]["application/json"]["schema"]["$ref"],
             "#/components/schemas/PlanRequest"
         );
         for status in [
-            "202", "400", "401", "404", "413", "415", "422", "429", "500",
+            "202", "400", "401", "403", "404", "413", "415", "422", "429", "500",
         ] {
             assert!(create["responses"].get(status).is_some(), "{status}");
         }

@@ -52,7 +52,7 @@ pub const ROUTES: &[Route] = &[Route {
     tag: "telemetry",
     summary: "Websocket: telemetry frames (TelemetryFrame JSON text messages) at up to \
               api.telemetry_hz; slow clients skip to the newest frame or are dropped",
-    access: Access::Operate,
+    access: Access::Observer,
     path_params: &[],
     query: Some(inline::<TelemetryQuery>),
     body: None,

@@ -11,6 +11,7 @@ mod http_limits;
 mod openapi;
 mod plan_jobs;
 mod restart;
+mod roles;
 mod router;
 mod team;
 mod telemetry_ws_double;

@@ -258,7 +258,7 @@ async fn track_and_tlog_follow_the_access_rules_of_the_reads() {
             .await
             .expect_error(401, "unauthorized", None);
         let op = &document()["paths"][format!("/api/v1/missions/{{id}}/{what}")]["get"];
-        assert_eq!(op["x-skyhook-access"], "read", "{what}");
+        assert_eq!(op["x-skyhook-access"], "observer", "{what}");
     }
     let tlog_200 = &document()["paths"]["/api/v1/missions/{id}/tlog"]["get"]["responses"]["200"];
     assert!(

@@ -928,9 +928,134 @@ pub struct ApiConfig {
     #[schemars(range(min = 1, max = MAX_QUEUED_PLANS))]
     pub max_queued_plans: usize,
     /// Serve the read-only GET endpoints without a token to clients on loopback addresses
-    /// (peer and `Host` both loopback). Mutating endpoints and the telemetry websocket always
-    /// need the token. `skyhook demo` turns this on.
+    /// (peer and `Host` both loopback): they act as the `observer` role (the telemetry
+    /// websocket included). Mutating endpoints always need a token. `skyhook demo` turns this on.
     pub open_reads_on_loopback: bool,
+    /// Named tokens (`[[api.tokens]]`), each with its roles and the SHA-256 of its secret (the
+    /// secret itself is never stored; `skyhook token new` prints one and its hash).
+    pub tokens: Vec<ApiToken>,
+    /// A TOML file of more named tokens (`[[tokens]]` tables of the same fields), read at start;
+    /// a relative path is taken from the working directory. Names must be unique across it and
+    /// `tokens`.
+    pub tokens_file: Option<String>,
+}
+
+/// What a token may do. Every valid token may do what an [`Role::Observer`] may.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, JsonSchema,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum Role {
+    /// Every GET, `POST /api/v1/solve/*` (it only computes) and the telemetry websocket.
+    Observer,
+    /// Plus trajectories, plans, missions, aborts, the team's resume and land, one vehicle's
+    /// commands.
+    Operator,
+    /// The emergency stop (`/team/terminate`) and, with `operator`, forced vehicle commands.
+    Safety,
+}
+
+impl Role {
+    /// Every role, least first.
+    pub const ALL: [Role; 3] = [Role::Observer, Role::Operator, Role::Safety];
+
+    /// The name the configuration and the API write.
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Observer => "observer",
+            Role::Operator => "operator",
+            Role::Safety => "safety",
+        }
+    }
+}
+
+/// One named token of `api.tokens` or `api.tokens_file`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ApiToken {
+    /// Who holds it: letters, digits, `-` and `_` (1 to 64), unique; the audit trail's actor.
+    pub name: String,
+    /// Its roles (at least one; `observer` is implied by any).
+    pub roles: Vec<Role>,
+    /// `sha256:` and the 64 lower-case hex digits of the SHA-256 of the token's UTF-8 bytes.
+    pub hash: String,
+}
+
+/// The prefix of [`ApiToken::hash`].
+pub const TOKEN_HASH_PREFIX: &str = "sha256:";
+
+/// The `[[tokens]]` tables of `api.tokens_file`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TokensFile {
+    #[serde(default)]
+    tokens: Vec<ApiToken>,
+}
+
+/// Reads and checks `api.tokens_file` at `path` (each error names the file and the field).
+pub fn load_tokens_file(path: &str) -> Result<Vec<ApiToken>, ConfigError> {
+    let field = format!("api.tokens_file ({path})");
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| ConfigError::invalid(&field, format!("cannot read: {e}")))?;
+    let file: TokensFile = toml::from_str(&text)
+        .map_err(|e| ConfigError::invalid(&field, parse_message(&text, &e)))?;
+    check_tokens(&file.tokens, &format!("{field}: tokens"))?;
+    Ok(file.tokens)
+}
+
+/// Checks named tokens: each name well formed and unique, at least one role, no role twice,
+/// and a well-formed hash; errors name `{prefix}[i].field`.
+pub fn check_tokens(tokens: &[ApiToken], prefix: &str) -> Result<(), ConfigError> {
+    let mut names = std::collections::BTreeSet::new();
+    for (i, t) in tokens.iter().enumerate() {
+        let at = |f: &str| format!("{prefix}[{i}].{f}");
+        let name_ok = (1..=64).contains(&t.name.len())
+            && t.name
+                .bytes()
+                .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_');
+        if !name_ok {
+            return Err(ConfigError::invalid(
+                at("name"),
+                format!("`{}` must be 1 to 64 letters, digits, `-` or `_`", t.name),
+            ));
+        }
+        if !names.insert(t.name.as_str()) {
+            return Err(ConfigError::invalid(
+                at("name"),
+                format!("`{}` is used twice", t.name),
+            ));
+        }
+        if t.roles.is_empty() {
+            return Err(ConfigError::invalid(at("roles"), "needs at least one role"));
+        }
+        let distinct: std::collections::BTreeSet<_> = t.roles.iter().collect();
+        if distinct.len() != t.roles.len() {
+            return Err(ConfigError::invalid(at("roles"), "names a role twice"));
+        }
+        if let Err(reason) = check_token_hash(&t.hash) {
+            return Err(ConfigError::invalid(at("hash"), reason));
+        }
+    }
+    Ok(())
+}
+
+/// `Ok` when `hash` is `sha256:` and 64 lower-case hex digits, else why not.
+fn check_token_hash(hash: &str) -> Result<(), String> {
+    let digits = hash.strip_prefix(TOKEN_HASH_PREFIX).ok_or_else(|| {
+        format!("must start with `{TOKEN_HASH_PREFIX}` (what `skyhook token new` prints)")
+    })?;
+    let hex = digits.len() == 64
+        && digits
+            .bytes()
+            .all(|b| matches!(b, b'0'..=b'9' | b'a'..=b'f'));
+    if hex {
+        Ok(())
+    } else {
+        Err(format!(
+            "`{TOKEN_HASH_PREFIX}` must be followed by 64 lower-case hex digits, got {} characters",
+            digits.len()
+        ))
+    }
 }
 
 /// Longest of the API's connection timeouts (s): a day.
@@ -958,6 +1083,8 @@ impl Default for ApiConfig {
             max_connections: 512,
             max_queued_plans: 8,
             open_reads_on_loopback: false,
+            tokens: Vec::new(),
+            tokens_file: None,
         }
     }
 }
@@ -1611,6 +1738,14 @@ impl Config {
                 c.api.token,
                 token.bytes().all(|b| b.is_ascii_graphic()),
                 "must be printable ASCII without spaces (it travels in an HTTP header)"
+            )?;
+        }
+        check_tokens(&c.api.tokens, &field_path!(c.api.tokens))?;
+        if let Some(path) = &c.api.tokens_file {
+            check!(
+                c.api.tokens_file,
+                !path.trim().is_empty(),
+                "must not be empty"
             )?;
         }
         check!(c.api.telemetry_hz, Positive)?;

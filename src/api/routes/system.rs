@@ -49,7 +49,7 @@ pub const ROUTES: &[Route] = &[
         operation_id: "getConfig",
         tag: "system",
         summary: "The effective configuration, with the token redacted",
-        access: Access::Read,
+        access: Access::Observer,
         path_params: &[],
         query: None,
         body: None,
@@ -62,7 +62,7 @@ pub const ROUTES: &[Route] = &[
         operation_id: "listVehicles",
         tag: "vehicles",
         summary: "The vehicle registry: link, armed, mode, battery, pose, packet loss",
-        access: Access::Read,
+        access: Access::Observer,
         path_params: &[],
         query: None,
         body: None,
@@ -109,13 +109,21 @@ pub async fn health(State(state): State<AppState>) -> Json<Health> {
 /// Placeholder of a secret in `GET /api/v1/config`.
 pub const REDACTED: &str = "<redacted>";
 
-/// `GET /api/v1/config`: the effective configuration; `api.token` reads [`REDACTED`] when set.
+/// `GET /api/v1/config`: the effective configuration; `api.token`, `api.tokens_file` and each
+/// `api.tokens[].hash` read [`REDACTED`] when set.
 pub async fn config(State(state): State<AppState>) -> Result<Json<serde_json::Value>, ApiError> {
     let mut value = serde_json::to_value(state.config()).map_err(ApiError::internal)?;
-    if let Some(token) = value.pointer_mut("/api/token")
-        && !token.is_null()
-    {
-        *token = serde_json::Value::String(REDACTED.to_string());
+    for secret in ["/api/token", "/api/tokens_file"] {
+        if let Some(v) = value.pointer_mut(secret)
+            && !v.is_null()
+        {
+            *v = serde_json::Value::String(REDACTED.to_string());
+        }
+    }
+    if let Some(serde_json::Value::Array(tokens)) = value.pointer_mut("/api/tokens") {
+        for t in tokens {
+            t["hash"] = serde_json::Value::String(REDACTED.to_string());
+        }
     }
     Ok(Json(value))
 }

@@ -43,7 +43,7 @@ pub const ROUTES: &[Route] = &[
                   mission and the team found airborne (a restarted station): a recovery \
                   mission adopts it as measured and lands it the same way (back to OFFBOARD, \
                   descend, set_down, release, landing, disarm; `completed` for `recovery`)",
-        access: Access::Operate,
+        access: Access::Operator,
         path_params: &[],
         query: None,
         body: None,
@@ -67,7 +67,7 @@ pub const ROUTES: &[Route] = &[
         tag: "team",
         summary: "While the mission holds the team in the air: go back to what the hold \
                   interrupted (climb, following or descent) from where the team is",
-        access: Access::Operate,
+        access: Access::Operator,
         path_params: &[],
         query: None,
         body: None,
@@ -95,7 +95,7 @@ pub const ROUTES: &[Route] = &[
         summary: "EMERGENCY STOP: MAV_CMD_DO_FLIGHTTERMINATION to every connected, armed \
                   vehicle (motors off, the team falls); the flying mission ends `aborted` for \
                   `terminated` and nothing is streamed after it. Needs `{\"confirm\": true}`",
-        access: Access::Operate,
+        access: Access::Safety,
         path_params: &[],
         query: None,
         body: Some(schema::<TerminateRequest>),

@@ -6,13 +6,15 @@ use super::missions::control_call;
 use super::{Param, ParamKind, Route, error, ok, schema};
 use crate::api::AppState;
 use crate::api::auth::Access;
+use crate::api::auth::Caller;
 use crate::api::error::ApiError;
 use crate::api::extract::{ApiJson, PathParam};
+use crate::config::Role;
 use crate::gateway::operator::{OperatorCommand, OperatorError, OperatorOutcome};
-use axum::Json;
 use axum::extract::State;
 use axum::http::Method;
 use axum::routing::post;
+use axum::{Extension, Json};
 use schemars::JsonSchema;
 use serde::Deserialize;
 use std::time::Duration;
@@ -32,12 +34,16 @@ pub const ROUTES: &[Route] = &[Route {
     tag: "vehicles",
     summary: "Send arm, disarm, land or hold to one vehicle and answer with its outcome \
               (accepted, denied with the MAV_RESULT, or timed out after the retries)",
-    access: Access::Operate,
+    access: Access::Operator,
     path_params: &[SYSTEM_ID],
     query: None,
     body: Some(schema::<VehicleCommandRequest>),
     replies: &[
         ok(schema::<OperatorOutcome>),
+        error(
+            403,
+            "The token lacks the operator role, or `force` is set and it lacks the safety role",
+        ),
         error(
             409,
             "Refused by the interlock (the team is airborne and tied: disarm, land or hold \
@@ -55,7 +61,8 @@ pub const ROUTES: &[Route] = &[Route {
 pub struct VehicleCommandRequest {
     /// What to send.
     pub command: OperatorCommand,
-    /// Send it even though the team is airborne and tied to its payload (disarm, land, hold).
+    /// Send it even though the team is airborne and tied to its payload (disarm, land, hold);
+    /// needs the safety role as well as the operator's.
     #[serde(default)]
     pub force: bool,
 }
@@ -75,13 +82,18 @@ pub(super) fn outcome_wait(net: &crate::config::NetworkConfig) -> (Duration, u32
 
 /// `POST /api/v1/vehicles/{system_id}/command`: 200 with the vehicle's outcome (a denial is an
 /// answer, not an error), 404 for a system id not in the team, 409 when refused before sending.
+/// A forced command needs the safety role as well (403 naming it).
 pub async fn command(
     State(state): State<AppState>,
+    Extension(caller): Extension<Caller>,
     PathParam(raw_id): PathParam,
     ApiJson(req): ApiJson<VehicleCommandRequest>,
 ) -> Result<Json<OperatorOutcome>, ApiError> {
     let system_id = parse_system_id(&raw_id)?;
     let VehicleCommandRequest { command, force } = req;
+    if force {
+        caller.require(Role::Safety, "a forced vehicle command (`force: true`)")?;
+    }
     let submitted = control_call(&state, move |c| {
         c.vehicle_command(system_id, command, force)
     })
