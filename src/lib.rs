@@ -33,6 +33,7 @@
 pub use skyhook_core::{cli, config, frames, link, mocap};
 
 pub mod api;
+pub mod audit;
 pub mod bridge;
 pub mod control;
 pub mod demo;

@@ -24,6 +24,7 @@
 //!   job with the request its plan records. 4 lets a mission have no plan (`plan_id` NULL: a
 //!   recovery, the team found airborne after a restart and landed, [`Store::insert_recovery`]);
 //!   [`Store::open`] rebuilds the `missions` table of an older file with its rows unchanged.
+//!   5 adds the audit trail (`audit`, [`crate::audit`]); an older file gets the empty table.
 //! - [`Store::open`] also fails every job that was `queued` or `running` with the reason
 //!   `interrupted` ([`JobError::interrupted`]): the process stopped before it finished.
 
@@ -43,7 +44,7 @@ use tokio::sync::watch;
 pub const DATABASE_FILE: &str = "skyhook.db";
 
 /// Schema version written to `PRAGMA user_version` (see the module documentation).
-const SCHEMA_VERSION: i64 = 4;
+const SCHEMA_VERSION: i64 = 5;
 
 /// The columns of the `missions` table (schema 4: `plan_id` NULL for a recovery), for its
 /// `CREATE TABLE` in [`SCHEMA`]'s file and in [`migrate_v3_missions`]'s rebuild.
@@ -84,6 +85,18 @@ CREATE TABLE IF NOT EXISTS plan_jobs (
     request         TEXT NOT NULL,
     state           TEXT NOT NULL
 );
+CREATE TABLE IF NOT EXISTS audit (
+    seq         INTEGER PRIMARY KEY AUTOINCREMENT,
+    time_ms     INTEGER NOT NULL,
+    actor       TEXT NOT NULL,
+    client      TEXT NOT NULL,
+    request     TEXT NOT NULL,
+    body        TEXT,
+    status      INTEGER NOT NULL,
+    outcome     TEXT NOT NULL
+);
+CREATE INDEX IF NOT EXISTS audit_time ON audit (time_ms);
+CREATE INDEX IF NOT EXISTS audit_actor ON audit (actor, time_ms);
 ";
 
 /// Why a store operation failed. All of these are server-side faults, never bad input.
@@ -396,6 +409,62 @@ impl Store {
         })
         .await
         .map_err(|e| StoreError::Task(e.to_string()))?
+    }
+
+    /// Appends one record to the audit trail (see [`crate::audit::record`]).
+    pub async fn insert_audit(&self, e: crate::audit::AuditEntry) -> Result<(), StoreError> {
+        self.call(move |c| {
+            c.execute(
+                "INSERT INTO audit (time_ms, actor, client, request, body, status, outcome) \
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
+                params![
+                    sql_ms(e.time_ms),
+                    e.actor,
+                    e.client,
+                    e.request,
+                    e.body,
+                    e.status,
+                    e.outcome
+                ],
+            )?;
+            Ok(())
+        })
+        .await
+    }
+
+    /// The audit records `q` selects, newest first.
+    pub async fn audit(
+        &self,
+        q: crate::audit::AuditQuery,
+    ) -> Result<Vec<crate::audit::AuditRecord>, StoreError> {
+        self.call(move |c| {
+            let mut stmt = c.prepare(
+                "SELECT seq, time_ms, actor, client, request, body, status, outcome FROM audit \
+                 WHERE time_ms >= ?1 AND time_ms < ?2 AND (?3 IS NULL OR actor = ?3) \
+                 ORDER BY seq DESC LIMIT ?4 OFFSET ?5",
+            )?;
+            let since = q.since_ms.map_or(i64::MIN, sql_ms);
+            let until = q.until_ms.map_or(i64::MAX, sql_ms);
+            let rows = stmt.query_map(
+                params![since, until, q.actor, q.page.limit, q.page.offset],
+                |r| {
+                    let time_ms = ms(r.get(1)?);
+                    Ok(crate::audit::AuditRecord {
+                        seq: r.get(0)?,
+                        time_ms,
+                        time: rfc3339(time_ms),
+                        actor: r.get(2)?,
+                        client: r.get(3)?,
+                        request: r.get(4)?,
+                        body: r.get(5)?,
+                        status: r.get(6)?,
+                        outcome: r.get(7)?,
+                    })
+                },
+            )?;
+            Ok(rows.collect::<Result<Vec<_>, _>>()?)
+        })
+        .await
     }
 
     /// Stores a (validated) trajectory under a new id.

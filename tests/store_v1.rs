@@ -173,7 +173,7 @@ fn a_newer_database_is_refused() {
             err,
             skyhook::store::StoreError::Schema {
                 found: 99,
-                known: 4
+                known: 5
             }
         ),
         "{err}"

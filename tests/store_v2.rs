@@ -74,7 +74,7 @@ async fn a_schema_2_database_opens_with_its_plans_as_done_jobs() {
     let version: i64 = conn
         .query_row("PRAGMA user_version", [], |r| r.get(0))
         .unwrap();
-    assert_eq!(version, 4);
+    assert_eq!(version, 5);
     // Opening again changes nothing (the migration ran once).
     drop(conn);
     let store = Store::open(dir.path(), 1_766_000_001_000).unwrap();

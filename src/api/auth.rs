@@ -381,6 +381,21 @@ impl Auth {
         Ok(caller)
     }
 
+    /// The actor of the request in `parts` for the audit trail: the name of the token it
+    /// presents, [`ANONYMOUS_ACTOR`] for none or a wrong one, [`LOOPBACK_ACTOR`] for a loopback
+    /// client without one when loopback reads are open.
+    pub fn actor(&self, parts: &Parts) -> String {
+        match presented_token(&parts.headers) {
+            Ok(Some(presented)) => self
+                .identify(&presented)
+                .map_or(ANONYMOUS_ACTOR.to_string(), |e| e.name.clone()),
+            Ok(None) if self.open_reads_on_loopback && is_loopback_request(parts) => {
+                LOOPBACK_ACTOR.to_string()
+            }
+            _ => ANONYMOUS_ACTOR.to_string(),
+        }
+    }
+
     fn no_token_configured(&self) -> ApiError {
         ApiError::unauthorized(format!(
             "no API token is configured, so this endpoint is closed: set `api.token` or \

@@ -275,9 +275,15 @@ impl IntoResponse for ApiError {
                 .headers_mut()
                 .insert(header::RETRY_AFTER, HeaderValue::from(s));
         }
+        response.extensions_mut().insert(ErrorNote(self.message));
         response
     }
 }
+
+/// The message of an error answer, kept in the response's extensions for the audit trail (so it
+/// need not parse the body again).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ErrorNote(pub String);
 
 impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> ApiError {

@@ -71,6 +71,16 @@ where
     }
 }
 
+/// The answer to a body that could not be read whole: 400 naming `api.body_timeout_s` when the
+/// deadline passed, else 400 with the reason.
+pub(crate) fn unreadable_body(e: &axum::Error) -> ApiError {
+    if timed_out(e) {
+        ApiError::bad_request("the body did not arrive within the server's api.body_timeout_s")
+    } else {
+        ApiError::bad_request(format!("cannot read the body: {e}"))
+    }
+}
+
 /// True when reading the body failed on the server's body deadline (tower-http's
 /// `TimeoutError`, somewhere in the error's source chain).
 fn timed_out(e: &(dyn std::error::Error + 'static)) -> bool {

@@ -241,6 +241,70 @@ async fn guard(state: AppState, access: Access, req: Request, next: Next) -> Res
     }
 }
 
+/// Records a mutating request in the audit trail with its actor, client, request, small body
+/// and outcome, after the handler (or the guard's refusal) answered.
+async fn audit_layer(state: AppState, req: Request, next: Next) -> Response {
+    let (parts, body) = req.into_parts();
+    let actor = state.auth().actor(&parts);
+    let client = parts
+        .extensions
+        .get::<axum::extract::ConnectInfo<SocketAddr>>()
+        .map_or("unknown".to_string(), |c| c.0.to_string());
+    let request = format!(
+        "{} {}",
+        parts.method,
+        parts.uri.path_and_query().map_or("", |p| p.as_str())
+    );
+    let (response, note) = match audit_body(&parts, body).await {
+        Ok((body, note)) => (next.run(Request::from_parts(parts, body)).await, note),
+        Err((e, note)) => (e.into_response(), Some(note)),
+    };
+    let outcome = response
+        .extensions()
+        .get::<error::ErrorNote>()
+        .map_or("ok".to_string(), |n| n.0.clone());
+    let entry = crate::audit::AuditEntry {
+        time_ms: state.now_unix_ms(),
+        actor,
+        client,
+        request,
+        body: note,
+        status: response.status().as_u16(),
+        outcome,
+    };
+    crate::audit::record(state.store(), entry).await;
+    response
+}
+
+/// The body of a request for its audit record: read whole when it declares a length of at most
+/// [`crate::audit::MAX_AUDIT_BODY_BYTES`] (and passed on as read), else passed on untouched and
+/// noted by its declared length.
+async fn audit_body(
+    parts: &axum::http::request::Parts,
+    body: axum::body::Body,
+) -> Result<(axum::body::Body, Option<String>), (ApiError, String)> {
+    let declared = parts
+        .headers
+        .get(axum::http::header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok()?.parse::<usize>().ok());
+    match declared {
+        Some(0) => Ok((body, None)),
+        Some(n) if n <= crate::audit::MAX_AUDIT_BODY_BYTES => {
+            match axum::body::to_bytes(body, crate::audit::MAX_AUDIT_BODY_BYTES).await {
+                Ok(bytes) => {
+                    let note = crate::audit::body_note(&bytes);
+                    Ok((axum::body::Body::from(bytes), note))
+                }
+                // The client broke off, or the body deadline passed: answered here as the
+                // handler's extractor would have.
+                Err(e) => Err((extract::unreadable_body(&e), format!("<{n} bytes, unread>"))),
+            }
+        }
+        Some(n) => Ok((body, Some(format!("<{n} bytes>")))),
+        None => Ok((body, Some("<body of undeclared length>".into()))),
+    }
+}
+
 async fn no_route(method: Method, uri: axum::http::Uri) -> ApiError {
     ApiError::new(
         ErrorCode::NotFound,
@@ -277,6 +341,12 @@ pub fn router(state: AppState) -> Router {
                 move |State(s): State<AppState>, req: Request, next: Next| {
                     guard(s, access, req, next)
                 },
+            ));
+        }
+        if route.method != Method::GET {
+            handler = handler.route_layer(middleware::from_fn_with_state(
+                state.clone(),
+                |State(s): State<AppState>, req: Request, next: Next| audit_layer(s, req, next),
             ));
         }
         let merged = match by_path.remove(route.path) {

@@ -7,6 +7,7 @@
 #[path = "../support/mod.rs"]
 mod support;
 
+mod audit;
 mod http_limits;
 mod openapi;
 mod plan_jobs;

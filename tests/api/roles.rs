@@ -11,7 +11,7 @@ use skyhook::api::hash_token;
 use skyhook::config::{ApiToken, Config, Role};
 
 /// A holder's name, secret and roles.
-const HOLDERS: [(&str, &str, &[Role]); 4] = [
+pub const HOLDERS: [(&str, &str, &[Role]); 4] = [
     ("watcher", "watcher-secret-0123456789", &[Role::Observer]),
     ("pilot", "pilot-secret-0123456789abc", &[Role::Operator]),
     ("officer", "officer-secret-0123456789", &[Role::Safety]),

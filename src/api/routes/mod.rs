@@ -5,6 +5,7 @@
 //! the bodies generated from the Rust types the handlers take and answer, so the two cannot
 //! drift apart.
 
+pub mod audit;
 pub mod missions;
 pub mod plans;
 pub mod solve;
@@ -285,6 +286,7 @@ pub fn table() -> impl Iterator<Item = &'static Route> {
         vehicles::ROUTES,
         team::ROUTES,
         solve::ROUTES,
+        audit::ROUTES,
         super::ws::ROUTES,
     ]
     .into_iter()
