@@ -170,3 +170,33 @@ async fn an_observer_token_opens_the_telemetry_websocket_but_a_wrong_one_does_no
     .await;
     assert_eq!(a.status.as_u16(), 401, "{}", a.text);
 }
+
+#[tokio::test]
+async fn every_answer_carries_the_security_headers() {
+    let app = app_with(roles_config());
+    let health = get(&app.router, "/api/v1/health").await.expect(200);
+    let page = get(&app.router, "/").await.expect(200);
+    let missing = get(&app.router, "/api/v1/nope").await.expect(404);
+    let refused = send(
+        &app.router,
+        with_token(&Method::POST, "/api/v1/team/terminate", HOLDERS[1].1),
+    )
+    .await
+    .expect(403);
+    for a in [&health, &page, &missing, &refused] {
+        assert_eq!(a.headers[header::X_CONTENT_TYPE_OPTIONS], "nosniff");
+        assert_eq!(a.headers[header::REFERRER_POLICY], "no-referrer");
+        assert_eq!(a.headers[header::X_FRAME_OPTIONS], "DENY");
+        let csp = a.headers[header::CONTENT_SECURITY_POLICY].to_str().unwrap();
+        assert!(csp.contains("frame-ancestors 'none'"), "{csp}");
+    }
+    // The page keeps its own policy (its scripts from 'self'); JSON answers load nothing.
+    let csp = page.headers[header::CONTENT_SECURITY_POLICY]
+        .to_str()
+        .unwrap();
+    assert!(csp.contains("script-src 'self'"), "{csp}");
+    assert_eq!(
+        health.headers[header::CONTENT_SECURITY_POLICY],
+        skyhook::api::API_CONTENT_SECURITY_POLICY
+    );
+}
