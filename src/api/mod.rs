@@ -33,7 +33,7 @@ pub mod routes;
 pub mod whole;
 pub mod ws;
 
-pub use auth::{Access, Auth, AuthError, generate_token};
+pub use auth::{Access, Auth, AuthError, Caller, generate_token, hash_token};
 pub use error::{ApiError, ErrorCode};
 
 use crate::config::Config;
@@ -231,11 +231,102 @@ impl AppState {
 
 /// Checks the request against the route's access class before the handler runs.
 async fn guard(state: AppState, access: Access, req: Request, next: Next) -> Response {
-    let (parts, body) = req.into_parts();
+    let (mut parts, body) = req.into_parts();
     match state.auth().check(access, &parts) {
-        Ok(()) => next.run(Request::from_parts(parts, body)).await,
+        Ok(caller) => {
+            parts.extensions.insert(caller);
+            next.run(Request::from_parts(parts, body)).await
+        }
         Err(e) => e.into_response(),
     }
+}
+
+/// Records a mutating request in the audit trail with its actor, client, request, small body
+/// and outcome, after the handler (or the guard's refusal) answered.
+async fn audit_layer(state: AppState, req: Request, next: Next) -> Response {
+    let (parts, body) = req.into_parts();
+    let actor = state.auth().actor(&parts);
+    let client = parts
+        .extensions
+        .get::<axum::extract::ConnectInfo<SocketAddr>>()
+        .map_or("unknown".to_string(), |c| c.0.to_string());
+    let request = format!(
+        "{} {}",
+        parts.method,
+        parts.uri.path_and_query().map_or("", |p| p.as_str())
+    );
+    let (response, note) = match audit_body(&parts, body).await {
+        Ok((body, note)) => (next.run(Request::from_parts(parts, body)).await, note),
+        Err((e, note)) => (e.into_response(), Some(note)),
+    };
+    let outcome = response
+        .extensions()
+        .get::<error::ErrorNote>()
+        .map_or("ok".to_string(), |n| n.0.clone());
+    let entry = crate::audit::AuditEntry {
+        time_ms: state.now_unix_ms(),
+        actor,
+        client,
+        request,
+        body: note,
+        status: response.status().as_u16(),
+        outcome,
+    };
+    crate::audit::record(state.store(), entry).await;
+    response
+}
+
+/// The body of a request for its audit record: read whole when it declares a length of at most
+/// [`crate::audit::MAX_AUDIT_BODY_BYTES`] (and passed on as read), else passed on untouched and
+/// noted by its declared length.
+async fn audit_body(
+    parts: &axum::http::request::Parts,
+    body: axum::body::Body,
+) -> Result<(axum::body::Body, Option<String>), (ApiError, String)> {
+    let declared = parts
+        .headers
+        .get(axum::http::header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok()?.parse::<usize>().ok());
+    match declared {
+        Some(0) => Ok((body, None)),
+        Some(n) if n <= crate::audit::MAX_AUDIT_BODY_BYTES => {
+            match axum::body::to_bytes(body, crate::audit::MAX_AUDIT_BODY_BYTES).await {
+                Ok(bytes) => {
+                    let note = crate::audit::body_note(&bytes);
+                    Ok((axum::body::Body::from(bytes), note))
+                }
+                // The client broke off, or the body deadline passed: answered here as the
+                // handler's extractor would have.
+                Err(e) => Err((extract::unreadable_body(&e), format!("<{n} bytes, unread>"))),
+            }
+        }
+        Some(n) => Ok((body, Some(format!("<{n} bytes>")))),
+        None => Ok((body, Some("<body of undeclared length>".into()))),
+    }
+}
+
+/// `Content-Security-Policy` of the API's own answers (JSON, not a page): nothing may load,
+/// nothing may frame it.
+pub const API_CONTENT_SECURITY_POLICY: &str = "default-src 'none'; frame-ancestors 'none'";
+
+/// Adds the headers every answer carries: `X-Content-Type-Options: nosniff`,
+/// `Referrer-Policy: no-referrer`, `X-Frame-Options: DENY`, and [`API_CONTENT_SECURITY_POLICY`]
+/// unless the answer set its own (the dashboard's files, [`assets::CONTENT_SECURITY_POLICY`]).
+async fn security_headers(mut response: Response) -> Response {
+    use axum::http::{HeaderValue, header};
+    let h = response.headers_mut();
+    h.insert(
+        header::X_CONTENT_TYPE_OPTIONS,
+        HeaderValue::from_static("nosniff"),
+    );
+    h.insert(
+        header::REFERRER_POLICY,
+        HeaderValue::from_static("no-referrer"),
+    );
+    h.insert(header::X_FRAME_OPTIONS, HeaderValue::from_static("DENY"));
+    h.entry(header::CONTENT_SECURITY_POLICY)
+        .or_insert(HeaderValue::from_static(API_CONTENT_SECURITY_POLICY));
+    response
 }
 
 async fn no_route(method: Method, uri: axum::http::Uri) -> ApiError {
@@ -276,6 +367,12 @@ pub fn router(state: AppState) -> Router {
                 },
             ));
         }
+        if route.method != Method::GET {
+            handler = handler.route_layer(middleware::from_fn_with_state(
+                state.clone(),
+                |State(s): State<AppState>, req: Request, next: Next| audit_layer(s, req, next),
+            ));
+        }
         let merged = match by_path.remove(route.path) {
             Some(existing) => existing.merge(handler),
             None => handler,
@@ -292,6 +389,7 @@ pub fn router(state: AppState) -> Router {
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(max_body))
         .layer(CatchPanicLayer::custom(panic_response))
+        .layer(middleware::map_response(security_headers))
         .layer(TraceLayer::new_for_http())
         .with_state(state)
 }

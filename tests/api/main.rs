@@ -7,10 +7,12 @@
 #[path = "../support/mod.rs"]
 mod support;
 
+mod audit;
 mod http_limits;
 mod openapi;
 mod plan_jobs;
 mod restart;
+mod roles;
 mod router;
 mod team;
 mod telemetry_ws_double;
