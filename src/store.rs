@@ -1527,6 +1527,7 @@ mod tests {
             mission: Some(status(id, phase, t)),
             step: None,
             setpoints: Vec::new(),
+            gcs: Vec::new(),
         };
         assert!(r.due(&snap("a", MissionPhase::Following, 0.0)).is_some());
         assert!(r.due(&snap("a", MissionPhase::Following, 0.5)).is_none());

@@ -687,6 +687,7 @@ mod tests {
             mission: Some(mission.clone()),
             step: Some(step),
             setpoints: vec![setpoint],
+            gcs: Vec::new(),
         };
         let payload = crate::mechanics::Payload::from_config(&Config::default().payload);
         let text = crate::api::ws::frame_json(&payload, &telemetry).unwrap();

@@ -485,7 +485,10 @@ mod tests {
             let (h, m) = &frames[0];
             assert_eq!(
                 (h.system_id, h.component_id),
-                (255, BRIDGE_COMPONENT_ID),
+                (
+                    u32::from(Config::default().network.gcs_system_id),
+                    BRIDGE_COMPONENT_ID
+                ),
                 "the ground station's system, the VIO component"
             );
             let MavMessage::ODOMETRY(o) = m else {

@@ -229,6 +229,10 @@ pub struct Telemetry {
     /// Per vehicle: the attitude setpoint last sent and the setpoint rate now.
     #[serde(default)]
     pub setpoints: Vec<VehicleSetpoint>,
+    /// Each stock ground station attached through `gcs.forward`: frames forwarded to it, what
+    /// it sent, taken and refused per kind (empty without any).
+    #[serde(default)]
+    pub gcs: Vec<crate::gateway::gcs::GcsStatus>,
 }
 
 /// Why a mission could not be started or aborted.

@@ -233,11 +233,27 @@ pub fn start_udp(config: Arc<Config>) -> Result<(GatewayHandle, JoinHandle<()>),
         )?)
     };
     let mut station = GroundStation::new(config.clone(), vehicles, mocap)?;
+    station.attach_gcs(bind_gcs(&config)?)?;
     if own_protocol {
         let input = open_input(&config)?;
         station = station.with_capture_feed(CaptureFeed::new(&config, input));
     }
     Ok(spawn(station, config, Arc::new(WallClock::new())))
+}
+
+/// One UDP socket per ground station of `gcs.forward`, on an ephemeral port of the matching
+/// address family, taking frames only from that ground station's address.
+fn bind_gcs(config: &Config) -> Result<Vec<Box<dyn Transport>>, StationError> {
+    let mut links: Vec<Box<dyn Transport>> = Vec::new();
+    for to in &config.gcs.forward {
+        let local: std::net::SocketAddr = if to.is_ipv4() {
+            (std::net::Ipv4Addr::UNSPECIFIED, 0).into()
+        } else {
+            (std::net::Ipv6Addr::UNSPECIFIED, 0).into()
+        };
+        links.push(Box::new(UdpTransport::bind(local, *to)?));
+    }
+    Ok(links)
 }
 
 /// Runs `station` on its own thread with `clock`.

@@ -27,6 +27,7 @@ use crate::gateway::commands::{
 };
 use crate::gateway::executor::{Action, MissionExecutor, StepView};
 use crate::gateway::flight::HoldRefusal;
+use crate::gateway::gcs::{Decision, GateContext, GcsForward, GcsKind, Judged, address_reply};
 use crate::gateway::mission::{
     MissionError, MissionPhase, MissionStatus, PayloadTelemetry, Telemetry,
 };
@@ -180,6 +181,28 @@ pub enum StationLog {
         /// What happened.
         event: VisionEvent,
     },
+    /// An attached ground station's command passed the gate and went to the vehicle (the
+    /// vehicle's answer goes back to that ground station).
+    GcsCommand {
+        /// The ground station's address.
+        gcs: String,
+        /// Team index, `None` for a broadcast.
+        vehicle: Option<usize>,
+        /// What it asked.
+        asked: GcsKind,
+    },
+    /// An attached ground station's frame was refused (logged with the STATUSTEXT sent: every
+    /// refused command, at most one a second per kind for the rest, all of them counted).
+    GcsRefused {
+        /// The ground station's address.
+        gcs: String,
+        /// Team index addressed (the first one for a broadcast).
+        vehicle: Option<usize>,
+        /// What it asked.
+        asked: GcsKind,
+        /// Why.
+        reason: String,
+    },
     /// A mission ended and released its vehicles.
     MissionEnded {
         /// Mission id.
@@ -203,7 +226,8 @@ impl StationLog {
             }
             StationLog::MissionEnded { phase, .. } => *phase != MissionPhase::Completed,
             StationLog::OperatorCommand { forced, .. } => *forced,
-            StationLog::TeamCommand { .. } => false,
+            StationLog::TeamCommand { .. } | StationLog::GcsCommand { .. } => false,
+            StationLog::GcsRefused { .. } => true,
             StationLog::Terminated { .. } => true,
             StationLog::Vision { event, .. } => event.is_warning(),
             StationLog::MocapInput { warning, .. } => *warning,
@@ -288,6 +312,27 @@ impl fmt::Display for StationLog {
             StationLog::PhaseChanged { mission, from, to } => {
                 write!(f, "mission {mission}: {from} -> {to}")
             }
+            StationLog::GcsCommand {
+                gcs,
+                vehicle,
+                asked,
+            } => {
+                write!(
+                    f,
+                    "ground station {gcs}: {asked} sent to {}",
+                    Target(*vehicle)
+                )
+            }
+            StationLog::GcsRefused {
+                gcs,
+                vehicle,
+                asked,
+                reason,
+            } => write!(
+                f,
+                "ground station {gcs}: {asked} to {} refused: {reason}",
+                Target(*vehicle)
+            ),
             StationLog::MissionEnded {
                 mission,
                 phase,
@@ -299,6 +344,18 @@ impl fmt::Display for StationLog {
                     None => Ok(()),
                 }
             }
+        }
+    }
+}
+
+/// A ground station's target for the log: vehicle `i + 1`, or every vehicle.
+struct Target(Option<usize>);
+
+impl fmt::Display for Target {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.0 {
+            Some(i) => write!(f, "vehicle {}", i + 1),
+            None => f.write_str("every vehicle"),
         }
     }
 }
@@ -356,6 +413,14 @@ pub enum StationError {
         /// Transports given.
         got: usize,
         /// Vehicles configured.
+        want: usize,
+    },
+    /// The number of ground-station transports does not match `gcs.forward`.
+    #[error("{got} ground-station transports for {want} addresses in gcs.forward")]
+    GcsTransportCount {
+        /// Transports given.
+        got: usize,
+        /// Addresses configured.
         want: usize,
     },
     /// The NatNet or VRPN input could not be opened (`mocap.source`).
@@ -454,6 +519,13 @@ pub struct GroundStation {
     param_requests: Vec<ParamRequests>,
     /// Scratch: the parameters to ask for now.
     params_due: Vec<LabParam>,
+    /// The stock ground stations attached (`[gcs]`): queues, gate and counters.
+    gcs: GcsForward,
+    /// One transport per ground station, in `gcs.forward` order (empty until
+    /// [`GroundStation::attach_gcs`]).
+    gcs_links: Vec<Box<dyn Transport>>,
+    /// Scratch: the frames of the last ground-station datagram, judged.
+    gcs_judged: Vec<Judged>,
 }
 
 impl std::fmt::Debug for GroundStation {
@@ -516,6 +588,7 @@ impl GroundStation {
             counters: LinkCounters::default(),
         };
         let system_ids: Vec<u8> = net.vehicles.iter().map(|v| v.system_id).collect();
+        let config_gcs = config.gcs.clone();
         Ok(GroundStation {
             // With the vision bridge on, it sends the ODOMETRY; the origin stays here, where the
             // vehicles' answers arrive.
@@ -552,6 +625,9 @@ impl GroundStation {
             executor_commands: HashSet::new(),
             param_requests: vec![ParamRequests::default(); want],
             params_due: Vec::new(),
+            gcs: GcsForward::new(&config_gcs),
+            gcs_links: Vec::new(),
+            gcs_judged: Vec::new(),
         })
     }
 
@@ -570,6 +646,19 @@ impl GroundStation {
         let (mocap_end, mocap_wire) = memory_pair();
         let station = GroundStation::new(config, ends, Box::new(mocap_end))?;
         Ok((station, wires, mocap_wire))
+    }
+
+    /// Attaches the ground stations of `gcs.forward`: one transport each, in order (the
+    /// real-time runner binds a UDP socket per address). Until then nothing is forwarded.
+    pub fn attach_gcs(&mut self, transports: Vec<Box<dyn Transport>>) -> Result<(), StationError> {
+        if transports.len() != self.gcs.len() {
+            return Err(StationError::GcsTransportCount {
+                got: transports.len(),
+                want: self.gcs.len(),
+            });
+        }
+        self.gcs_links = transports;
+        Ok(())
     }
 
     /// Takes motion capture from `feed` (a lab's NatNet or VRPN, [`CaptureFeed`]) as well as
@@ -753,6 +842,84 @@ impl GroundStation {
             };
             self.control_step();
         }
+        // After the control step: forwarding to ground stations never delays a setpoint.
+        self.flush_gcs();
+    }
+
+    /// Sends each attached ground station the vehicle frames queued for it.
+    fn flush_gcs(&mut self) {
+        for g in 0..self.gcs_links.len() {
+            while let Some(bytes) = self.gcs.pop_queued(g) {
+                let ok = self.gcs_links[g].send(&bytes).is_ok();
+                self.gcs.count_send(g, ok);
+            }
+        }
+    }
+
+    /// Judges the frames of one datagram from ground station `g` (in `rx_buf`): each is
+    /// written to the tlog as received, then sent on to its vehicles unchanged or refused
+    /// with the replies (COMMAND_ACK DENIED, STATUSTEXT) sent to the ground station and
+    /// written to the tlog too.
+    fn on_gcs_datagram(&mut self, g: usize) {
+        let vehicles = self.vehicles();
+        let components = self.component_ids();
+        let ctx = GateContext {
+            vehicles: &vehicles,
+            component_ids: &components,
+            mission_active: self.executor.is_some(),
+        };
+        let mut judged = std::mem::take(&mut self.gcs_judged);
+        judged.clear();
+        self.gcs
+            .on_datagram(g, &self.rx_buf, self.now_s, &ctx, &mut judged);
+        let gcs = self
+            .gcs
+            .address(g)
+            .map(|a| a.to_string())
+            .unwrap_or_default();
+        for j in judged.drain(..) {
+            let bytes = self.rx_buf[j.span.clone()].to_vec();
+            tlog_frame(&mut self.tlog, &mut self.log, self.unix_us, &bytes);
+            match j.decision {
+                Decision::Forward { vehicles } => {
+                    if is_logged_command(j.kind) {
+                        self.log.push(StationLog::GcsCommand {
+                            gcs: gcs.clone(),
+                            vehicle: (vehicles.len() == 1).then(|| vehicles[0]),
+                            asked: j.kind,
+                        });
+                    }
+                    for i in vehicles {
+                        self.send_raw(i, &bytes);
+                    }
+                }
+                Decision::Refused {
+                    refusal,
+                    vehicle,
+                    from,
+                    replies,
+                } => {
+                    if !replies.is_empty() {
+                        self.log.push(StationLog::GcsRefused {
+                            gcs: gcs.clone(),
+                            vehicle,
+                            asked: j.kind,
+                            reason: refusal.to_string(),
+                        });
+                    }
+                    let mut encoder = Encoder::new(from.0, from.1);
+                    for mut reply in replies {
+                        address_reply(&mut reply, j.sender);
+                        let out = encoder.encode(&reply);
+                        let ok = self.gcs_links[g].send(&out).is_ok();
+                        self.gcs.count_send(g, ok);
+                        tlog_frame(&mut self.tlog, &mut self.log, self.unix_us, &out);
+                    }
+                }
+                Decision::UnknownTarget(_) => {}
+            }
+        }
+        self.gcs_judged = judged;
     }
 
     fn receive(&mut self) {
@@ -785,6 +952,17 @@ impl GroundStation {
             }
         }
         self.poll_capture_feed();
+        for g in 0..self.gcs_links.len() {
+            loop {
+                match self.gcs_links[g].try_recv(&mut self.rx_buf) {
+                    Ok(true) => self.on_gcs_datagram(g),
+                    Ok(false) => break,
+                    // A ground station's socket error (e.g. ICMP unreachable) is its own; the
+                    // vehicles' links go on.
+                    Err(_) => break,
+                }
+            }
+        }
     }
 
     /// Polls the NatNet or VRPN feed, if any, and takes each pose in as a motion-capture
@@ -830,6 +1008,9 @@ impl GroundStation {
                 continue;
             }
             link.counters.received += 1;
+            // Every frame of the vehicle (any of its components), as it came.
+            self.gcs.queue_vehicle_frame(&self.rx_buf[f.span.clone()]);
+            let link = &mut self.vehicles[i];
             if f.header.component_id != link.config.component_id {
                 continue;
             }
@@ -892,6 +1073,16 @@ impl GroundStation {
             Err(_) => link.counters.send_errors += 1,
         }
         tlog_frame(&mut self.tlog, &mut self.log, self.unix_us, &bytes);
+    }
+
+    /// Sends a ground station's frame to vehicle `i` as it came (its own system id, sequence
+    /// and signature).
+    fn send_raw(&mut self, i: usize, bytes: &[u8]) {
+        let link = &mut self.vehicles[i];
+        match link.transport.send(bytes) {
+            Ok(()) => link.counters.sent += 1,
+            Err(_) => link.counters.send_errors += 1,
+        }
     }
 
     /// Sends the setpoint copies that are due.
@@ -1345,6 +1536,7 @@ impl GroundStation {
             mission: self.mission(),
             step: view.and_then(|v| v.step),
             setpoints: self.setpoints(),
+            gcs: self.gcs.status(),
         }
     }
 
@@ -1368,6 +1560,19 @@ impl GroundStation {
             None => self.last_mission.as_ref().map(|m| m.phase),
         }
     }
+}
+
+/// Whether a passed ground-station frame of `kind` is logged as the ground station's command.
+fn is_logged_command(kind: GcsKind) -> bool {
+    !matches!(
+        kind,
+        GcsKind::Read
+            | GcsKind::Heartbeat
+            | GcsKind::Timesync
+            | GcsKind::Setpoint
+            | GcsKind::ManualControl
+            | GcsKind::Other
+    )
 }
 
 /// One optional position per vehicle (world, m): `points` for the first three, `None` for the

@@ -128,6 +128,7 @@ fn initial_telemetry() -> Telemetry {
         mission: None,
         step: None,
         setpoints: vec![VehicleSetpoint::default(); 3],
+        gcs: Vec::new(),
     }
 }
 

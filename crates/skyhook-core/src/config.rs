@@ -86,6 +86,8 @@ pub struct Config {
     pub vision: VisionConfig,
     /// The vision bridge: external vision from a process of its own (`skyhook bridge`).
     pub bridge: BridgeConfig,
+    /// Stock ground stations (QGroundControl, MAVProxy) attached beside the station.
+    pub gcs: GcsConfig,
     /// The control loop (paper Sects. 4, 5.2, 6.1).
     pub control: ControlConfig,
     /// The sampling-based planner (paper Sect. 5.1).
@@ -291,7 +293,10 @@ fn default_autopilot_component() -> u8 {
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct NetworkConfig {
-    /// The ground station's MAVLink system id.
+    /// The ground station's MAVLink system id. The default, [`DEFAULT_STATION_SYSTEM_ID`]
+    /// (246), is not a stock ground station's: QGroundControl, MAVProxy and Mission Planner
+    /// use 255 and MAVSDK 245, so a QGC attached through `[gcs]` (or beside the station on the
+    /// vehicles' own links) is never taken for this station, nor this station for it.
     pub gcs_system_id: u8,
     /// The ground station's component id (190 = MAV_COMP_ID_MISSIONPLANNER).
     pub gcs_component_id: u8,
@@ -317,13 +322,22 @@ pub struct NetworkConfig {
     pub vehicles: Vec<VehicleLinkConfig>,
 }
 
+/// The station's default MAVLink system id (`network.gcs_system_id`): 246, clear of the stock
+/// ground stations' 255 (QGroundControl, MAVProxy, Mission Planner) and 245 (MAVSDK), of the
+/// vehicles' 1.. and of motion capture's 250.
+pub const DEFAULT_STATION_SYSTEM_ID: u8 = 246;
+
+/// The vision bridge's component id within the station's system (`skyhook bridge`:
+/// MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY), which `network.gcs_component_id` must not take.
+pub const VISION_BRIDGE_COMPONENT_ID: u8 = 197;
+
 /// Most copies `network.setpoint_repeats` may ask for of each attitude setpoint.
 const MAX_SETPOINT_REPEATS: u32 = 3;
 
 impl Default for NetworkConfig {
     fn default() -> Self {
         NetworkConfig {
-            gcs_system_id: 255,
+            gcs_system_id: DEFAULT_STATION_SYSTEM_ID,
             gcs_component_id: 190,
             heartbeat_period_s: 1.0,
             heartbeat_timeout_s: 3.0,
@@ -570,6 +584,52 @@ impl Default for BridgeConfig {
         BridgeConfig {
             enabled: false,
             station_mocap: SocketAddr::from(([127, 0, 0, 1], 14601)),
+        }
+    }
+}
+
+/// What an attached ground station may do (`gcs.mode`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum GcsMode {
+    /// Reads pass; disarm, land, hold and termination go through the operator's interlock;
+    /// mode changes, arming, parameter writes, setpoints and manual control pass only while no
+    /// mission flies.
+    Gate,
+    /// Only reads (and heartbeats, TIMESYNC) pass: a ground station that must only watch.
+    Observe,
+}
+
+/// Stock ground stations attached beside the station (docs/GCS.md): every vehicle's frames
+/// forwarded to each of them unchanged, and what they send routed to the vehicle it addresses
+/// after the station's gate (`mode`).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct GcsConfig {
+    /// The ground stations' UDP addresses (QGroundControl listens on 14550). Empty: off. The
+    /// station sends to each from a socket of its own on an ephemeral port and takes frames
+    /// only from that address.
+    pub forward: Vec<SocketAddr>,
+    /// What they may send.
+    pub mode: GcsMode,
+    /// Frames per second each ground station may send (frames/s, a token bucket holding one
+    /// second's worth): beyond it frames are dropped and counted.
+    pub rate_limit_hz: f64,
+    /// Frames queued towards each ground station between two sends (frames): beyond it they
+    /// are dropped and counted, so a slow ground station never delays the control loop.
+    pub queue_frames: usize,
+}
+
+/// Most frames `gcs.queue_frames` may hold per ground station.
+const MAX_GCS_QUEUE_FRAMES: usize = 65_536;
+
+impl Default for GcsConfig {
+    fn default() -> Self {
+        GcsConfig {
+            forward: Vec::new(),
+            mode: GcsMode::Gate,
+            rate_limit_hz: 200.0,
+            queue_frames: 4096,
         }
     }
 }
@@ -1060,6 +1120,8 @@ impl Config {
         self.check_mocap()?;
         self.check_vision()?;
         self.check_bridge()?;
+        self.check_identities()?;
+        self.check_gcs()?;
         self.check_control()?;
         self.check_planner()?;
         self.check_failsafe()?;
@@ -1426,6 +1488,62 @@ impl Config {
             )?;
         }
         Ok(())
+    }
+
+    /// No two parties share a (system, component) id: the station
+    /// (`network.gcs_system_id`/`gcs_component_id`), its vision bridge (the station's system,
+    /// component 197), motion capture (`mocap.system_id`, every component) and the vehicles
+    /// (checked with their links).
+    fn check_identities(&self) -> Result<(), ConfigError> {
+        let c = self;
+        check!(
+            c.network.gcs_component_id,
+            c.network.gcs_component_id != 0
+                && c.network.gcs_component_id != VISION_BRIDGE_COMPONENT_ID,
+            "must not be 0 (broadcast) or {VISION_BRIDGE_COMPONENT_ID} (the vision bridge's component \
+             of the station's system)"
+        )?;
+        check!(
+            c.network.gcs_system_id,
+            c.network.gcs_system_id != c.mocap.system_id,
+            "equals {}: the station and motion capture would share (system, component) ids",
+            field_path!(c.mocap.system_id)
+        )
+    }
+
+    /// The attached ground stations: addresses no station socket uses, a rate and a queue.
+    fn check_gcs(&self) -> Result<(), ConfigError> {
+        let c = self;
+        let links = &c.network.vehicles;
+        for i in 0..c.gcs.forward.len() {
+            let to = c.gcs.forward[i];
+            check!(
+                c.gcs.forward[i],
+                to.port() != 0,
+                "{to} needs a port (QGroundControl's is 14550)"
+            )?;
+            check!(
+                c.gcs.forward[i],
+                to != c.mocap.listen
+                    && to != c.bridge.station_mocap
+                    && links
+                        .iter()
+                        .all(|v| v.listen != to && v.vision_address() != to && v.remote != to),
+                "{to} is a ground-station, vehicle or motion-capture address"
+            )?;
+            check!(
+                c.gcs.forward[i],
+                !c.gcs.forward[..i].contains(&to),
+                "{to} is listed twice"
+            )?;
+        }
+        check!(c.gcs.rate_limit_hz, Positive)?;
+        check!(
+            c.gcs.queue_frames,
+            (1..=MAX_GCS_QUEUE_FRAMES).contains(&c.gcs.queue_frames),
+            "must be 1..={MAX_GCS_QUEUE_FRAMES}, got {}",
+            c.gcs.queue_frames
+        )
     }
 
     /// Motion capture to the vehicles: a rate PX4 fuses, covariances, an origin on the Earth.
