@@ -99,13 +99,16 @@ fn flies_the_circle_end_to_end_with_the_labs_realism() {
     let path = m.tlog.expect("a tlog");
     let records = read_tlog_file(&path, 0).expect("the tlog parses");
     assert!(records.len() > 10_000, "{} records", records.len());
+    let station_id = u32::from(ls.station.config().network.gcs_system_id);
     let sent_setpoints = records
         .iter()
-        .filter(|r| matches!(r.message, MavMessage::SET_ATTITUDE_TARGET(_)) && r.system_id == 255)
+        .filter(|r| {
+            matches!(r.message, MavMessage::SET_ATTITUDE_TARGET(_)) && r.system_id == station_id
+        })
         .count();
     let heard_heartbeats = records
         .iter()
-        .filter(|r| matches!(r.message, MavMessage::HEARTBEAT(_)) && r.system_id != 255)
+        .filter(|r| matches!(r.message, MavMessage::HEARTBEAT(_)) && r.system_id != station_id)
         .count();
     let mocap = records.iter().filter(|r| r.system_id == 250).count();
     assert!(

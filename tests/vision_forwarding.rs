@@ -43,6 +43,7 @@ fn every_vehicle_gets_its_own_pose_at_the_vision_rate_from_connection_to_the_end
     let lab = Config::default();
     let rate = lab.vision.rate_hz;
     let max_sends = lab.vision.origin_max_sends;
+    let station_id = u32::from(lab.network.gcs_system_id);
     let plan = plan_example(&lab, "line", Metric::Distance);
     let dir = std::env::temp_dir().join(format!("skyhook-vision-{}", std::process::id()));
     let mut ls = Lockstep::new(lab, lab_sim(), start_of(&plan), &dir.display().to_string())
@@ -76,7 +77,7 @@ fn every_vehicle_gets_its_own_pose_at_the_vision_rate_from_connection_to_the_end
                 let MavMessage::ODOMETRY(d) = &f.message else {
                     continue;
                 };
-                assert_eq!(f.header.system_id, 255);
+                assert_eq!(f.header.system_id, station_id);
                 // Its own pose: the simulator's truth for this vehicle, within the motion
                 // capture's noise and latency.
                 let got = sample_from_odometry(d, u.t_s).unwrap().position_m;
@@ -204,7 +205,7 @@ fn every_vehicle_gets_its_own_pose_at_the_vision_rate_from_connection_to_the_end
         let MavMessage::ODOMETRY(d) = &r.message else {
             continue;
         };
-        if r.system_id != 255 {
+        if r.system_id != station_id {
             continue;
         }
         let owner: Vec<usize> = (0..3)

@@ -1,0 +1,200 @@
+//! A stock ground station beside the station (issue 29): pymavlink acting as QGroundControl
+//! (system 255, component 190, `tests/data/gcs_peer.py`) attached through `[gcs] forward` to
+//! the lockstep loop, paced near real time so that the peer's answers arrive during the
+//! flight. It hears the three vehicles' heartbeats (and never the station's own frames), its
+//! parameter read is answered, and its disarm of vehicle 1 and LAND of vehicle 3 during the
+//! mission are refused by the operator API's interlock with COMMAND_ACK DENIED and a
+//! STATUSTEXT, while the mission completes. Without Python's pymavlink the test is skipped
+//! with a message, except with `CI=true`, where it fails.
+
+#[path = "common/lockstep.rs"]
+mod lockstep;
+
+use lockstep::{Lockstep, lab_sim, plan_example, start_of};
+use skyhook::config::Config;
+use skyhook::gateway::gcs::{GcsKind, KindCount};
+use skyhook::gateway::mission::MissionPhase;
+use skyhook::link::common::MavMessage;
+use skyhook::link::tlog::read_tlog_file;
+use skyhook::link::transport::UdpTransport;
+use skyhook::planning::Metric;
+use std::io::{BufRead, BufReader};
+use std::net::SocketAddr;
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+/// The Python interpreter (`PYTHON`, else `python3`).
+fn python() -> String {
+    std::env::var("PYTHON").unwrap_or_else(|_| "python3".into())
+}
+
+/// True when pymavlink imports; a missing one skips the test, or fails it with `CI=true`.
+fn pymavlink_available() -> bool {
+    let ok = Command::new(python())
+        .args(["-c", "import pymavlink"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "pymavlink is missing (pip install pymavlink) and CI=true"
+        );
+        eprintln!("skipped: Python's pymavlink is missing (pip install pymavlink)");
+    }
+    ok
+}
+
+/// The peer started, its port, and its stdout's lines after the first.
+fn start_peer() -> (Child, u16, mpsc::Receiver<String>) {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/gcs_peer.py");
+    let mut child = Command::new(python())
+        .args([script, "120"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("the peer starts");
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let first = lines.next().expect("the peer prints its port").unwrap();
+    let port: u16 = first
+        .strip_prefix("port ")
+        .and_then(|p| p.trim().parse().ok())
+        .unwrap_or_else(|| panic!("the peer printed {first:?}"));
+    let (tx, rx) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in lines.map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    (child, port, rx)
+}
+
+#[test]
+fn qgroundcontrol_hears_every_vehicle_and_its_disarm_and_land_are_refused_in_flight() {
+    if !pymavlink_available() {
+        return;
+    }
+    let (mut child, port, lines) = start_peer();
+    let gcs: SocketAddr = ([127, 0, 0, 1], port).into();
+    let mut config = Config::default();
+    config.gcs.forward = vec![gcs];
+    config.validate().expect("a valid config");
+    let station_id = config.network.gcs_system_id;
+    let plan = plan_example(&config, "line", Metric::Distance);
+    let dir = std::env::temp_dir().join(format!("skyhook-gcs-{}", std::process::id()));
+    let mut ls = Lockstep::new(
+        config,
+        lab_sim(),
+        start_of(&plan),
+        &dir.display().to_string(),
+    )
+    .expect("the lockstep loop starts");
+    let link = UdpTransport::bind(([127, 0, 0, 1], 0).into(), gcs).unwrap();
+    ls.station.attach_gcs(vec![Box::new(link)]).unwrap();
+
+    // Near real time (1 ms of sleep every 2 ms simulated): the peer's replies arrive while the
+    // vehicles fly.
+    let mut steps = 0u64;
+    let mut paced = |_: &mut Lockstep| {
+        steps += 1;
+        if steps % 2 == 0 {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    };
+    ls.run(10.0, |l| {
+        paced(l);
+        !l.station.all_connected()
+    });
+    assert!(ls.station.all_connected());
+    ls.station.start_mission("gcs-1".into(), plan).unwrap();
+    let mut report = None;
+    ls.run(120.0, |l| {
+        paced(l);
+        if report.is_none() {
+            report = lines.try_recv().ok();
+        }
+        let ended = l.station.mission().is_some_and(|m| m.phase.is_final());
+        !(ended && report.is_some())
+    });
+    let report = report.or_else(|| lines.recv_timeout(Duration::from_secs(5)).ok());
+    let _ = child.kill();
+    let _ = child.wait();
+    let report: serde_json::Value =
+        serde_json::from_str(&report.expect("the peer reported")).expect("JSON");
+    eprintln!("peer: {report}");
+
+    // Every vehicle heard, only through the station; never the station itself.
+    assert_eq!(report["heard"], serde_json::json!([1, 2, 3]));
+    let systems: Vec<u64> = serde_json::from_value(report["systems"].clone()).unwrap();
+    assert!(!systems.contains(&u64::from(station_id)), "{systems:?}");
+    // The parameter read answered by vehicle 2.
+    assert_eq!(report["param"]["system"], 2);
+    assert_eq!(report["param"]["name"], "MPC_THR_HOVER");
+    // Disarm (400) of vehicle 1 and DO_SET_MODE (176) LAND of vehicle 3: DENIED (2), in the
+    // vehicles' names, with the reason.
+    assert_eq!(report["acks"]["1:400"], 2, "{report}");
+    assert_eq!(report["acks"]["3:176"], 2, "{report}");
+    let texts: Vec<String> = report["texts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["text"].as_str().unwrap().to_string())
+        .collect();
+    assert!(
+        texts.contains(&"skyhook: disarm refused: a mission holds the team".to_string()),
+        "{texts:?}"
+    );
+    assert!(
+        texts.contains(&"skyhook: land refused: a mission holds the team".to_string()),
+        "{texts:?}"
+    );
+
+    // The mission flew to its end regardless, every vehicle still armed.
+    let m = ls.station.mission().unwrap();
+    assert_eq!(m.phase, MissionPhase::Completed, "{:?}", m.hold_reason);
+    for i in 0..3 {
+        assert!(ls.sim.autopilot(i).status().armed, "vehicle {}", i + 1);
+    }
+
+    // The API's counters: forwarded frames, the refusals per kind, the read taken.
+    let telemetry = ls.station.telemetry();
+    let status = &telemetry.gcs[0];
+    assert_eq!(status.address, gcs.to_string());
+    assert!(status.frames_forwarded > 1000, "{status:?}");
+    let count = |kind| {
+        status
+            .kinds
+            .iter()
+            .find(|k: &&KindCount| k.kind == kind)
+            .copied()
+    };
+    assert_eq!(
+        count(GcsKind::Disarm).map(|k| (k.taken, k.refused)),
+        Some((0, 1))
+    );
+    assert_eq!(
+        count(GcsKind::Land).map(|k| (k.taken, k.refused)),
+        Some((0, 1))
+    );
+    assert!(count(GcsKind::Read).is_some_and(|k| k.taken >= 1 && k.refused == 0));
+    assert!(
+        count(GcsKind::Heartbeat).is_some_and(|k| k.taken >= 1),
+        "{status:?}"
+    );
+
+    // The tlog: the GCS's disarm as received, and the DENIED sent back to it.
+    let records = read_tlog_file(m.tlog.expect("a tlog"), 0).expect("the tlog parses");
+    let disarm = records.iter().any(|r| {
+        r.system_id == 255
+            && matches!(&r.message, MavMessage::COMMAND_LONG(c)
+                if c.command as u32 == 400 && c.target_system == 1 && c.param1 == 0.0)
+    });
+    assert!(disarm, "the GCS's disarm is in the tlog");
+    let denied = records.iter().any(|r| {
+        r.system_id == 1
+            && matches!(&r.message, MavMessage::COMMAND_ACK(a)
+                if a.command as u32 == 400 && a.result as u32 == 2 && a.target_system == 255)
+    });
+    assert!(denied, "the DENIED sent to the GCS is in the tlog");
+}
