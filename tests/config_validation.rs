@@ -365,3 +365,65 @@ fn motion_capture_sources_and_body_names() {
         "positive",
     );
 }
+
+/// The stock ground stations of `[gcs]`, and no two parties on one (system, component) id.
+#[test]
+fn ground_stations_and_shared_ids_are_checked() {
+    let c = Config::default();
+    assert!(c.gcs.forward.is_empty(), "off by default");
+    assert_ne!(c.network.gcs_system_id, 255, "QGroundControl's id");
+    assert_ne!(c.network.gcs_system_id, 245, "MAVSDK's id");
+    let ok = Config::from_toml_str(
+        "[gcs]\nforward = [\"127.0.0.1:14550\", \"10.0.0.9:14550\"]\nmode = \"observe\"",
+    )
+    .unwrap();
+    assert_eq!(ok.gcs.forward.len(), 2);
+    let cases = [
+        (
+            "[network]\ngcs_component_id = 197",
+            "network.gcs_component_id",
+            "vision bridge",
+        ),
+        (
+            "[network]\ngcs_system_id = 250",
+            "network.gcs_system_id",
+            "mocap.system_id",
+        ),
+        (
+            "[network]\ngcs_system_id = 2",
+            "network.vehicles[1].system_id",
+            "network.gcs_system_id",
+        ),
+        (
+            "[gcs]\nforward = [\"127.0.0.1:14540\"]",
+            "gcs.forward[0]",
+            "vehicle",
+        ),
+        (
+            "[gcs]\nforward = [\"127.0.0.1:14600\"]",
+            "gcs.forward[0]",
+            "motion-capture",
+        ),
+        (
+            "[gcs]\nforward = [\"127.0.0.1:14550\", \"127.0.0.1:14550\"]",
+            "gcs.forward[1]",
+            "listed twice",
+        ),
+        (
+            "[gcs]\nforward = [\"127.0.0.1:0\"]",
+            "gcs.forward[0]",
+            "port",
+        ),
+        (
+            "[gcs]\nrate_limit_hz = 0.0",
+            "gcs.rate_limit_hz",
+            "positive",
+        ),
+        ("[gcs]\nqueue_frames = 0", "gcs.queue_frames", "1..="),
+    ];
+    for (toml, field, reason) in cases {
+        assert_field(&rejected(toml), field, reason);
+    }
+    let s = rejected("[gcs]\nmode = \"command\"").to_string();
+    assert!(s.contains("mode") || s.contains("variant"), "{s}");
+}

@@ -98,7 +98,7 @@ fn qgroundcontrol_hears_every_vehicle_and_its_disarm_and_land_are_refused_in_fli
     let mut steps = 0u64;
     let mut paced = |_: &mut Lockstep| {
         steps += 1;
-        if steps % 2 == 0 {
+        if steps.is_multiple_of(2) {
             std::thread::sleep(Duration::from_millis(1));
         }
     };
