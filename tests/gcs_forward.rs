@@ -198,3 +198,68 @@ fn qgroundcontrol_hears_every_vehicle_and_its_disarm_and_land_are_refused_in_fli
     });
     assert!(denied, "the DENIED sent to the GCS is in the tlog");
 }
+
+/// Flies `line` for 12 s of simulated time from its start, with `gcs` ground stations attached
+/// over in-memory links (a stock ground station that only listens); returns every vehicle's
+/// position each 100 ms, the mission's metrics, the valid frames the station received from
+/// the vehicles and, per ground station, the datagrams it got.
+fn fly_line(gcs: usize) -> (Vec<[f64; 3]>, String, usize, Vec<usize>) {
+    let mut config = Config::default();
+    config.gcs.forward = (0..gcs)
+        .map(|g| SocketAddr::from(([127, 0, 0, 1], 14550 + g as u16)))
+        .collect();
+    let plan = plan_example(&config, "line", Metric::Distance);
+    let dir = std::env::temp_dir().join(format!("skyhook-gcs{gcs}-{}", std::process::id()));
+    let mut ls = Lockstep::new(
+        config,
+        lab_sim(),
+        start_of(&plan),
+        &dir.display().to_string(),
+    )
+    .expect("the lockstep loop starts");
+    let mut wires = Vec::new();
+    let mut ends: Vec<Box<dyn skyhook::link::transport::Transport>> = Vec::new();
+    for _ in 0..gcs {
+        let (a, b) = skyhook::link::transport::memory_pair();
+        ends.push(Box::new(a));
+        wires.push(b);
+    }
+    ls.station.attach_gcs(ends).unwrap();
+    ls.connect(5.0).expect("the links come up");
+    ls.station.start_mission("timing".into(), plan).unwrap();
+    let mut positions = Vec::new();
+    let mut k = 0u64;
+    ls.run(12.0, |l| {
+        k += 1;
+        if k.is_multiple_of(100) {
+            for i in 0..3 {
+                let p = l.sim.vehicle(i).body.position_m;
+                positions.push([p.x, p.y, p.z]);
+            }
+        }
+        true
+    });
+    let m = ls.station.mission().unwrap();
+    assert_eq!(m.phase, MissionPhase::Following, "{:?}", m.hold_reason);
+    assert!(m.progress_s > 3.0, "progress {} s", m.progress_s);
+    let metrics = format!("{:?} {:?} {:?}", m.phase, m.progress_s, m.metrics);
+    let heard: u64 = (0..3)
+        .map(|i| ls.station.link_counters(i).unwrap().received)
+        .sum();
+    let got = wires.iter().map(|w| w.pending()).collect();
+    (positions, metrics, heard as usize, got)
+}
+
+/// The control step's timing is the same with two ground stations attached: the lockstep
+/// flight is identical to the bit (positions, progress, metrics with the setpoint rates),
+/// while each ground station got every frame the station heard from the vehicles.
+#[test]
+fn two_attached_ground_stations_leave_the_flight_identical() {
+    let (alone, alone_metrics, _, none) = fly_line(0);
+    let (watched, watched_metrics, heard, got) = fly_line(2);
+    assert!(none.is_empty());
+    assert!(heard > 5000, "{heard} frames heard");
+    assert_eq!(got, vec![heard, heard]);
+    assert_eq!(alone_metrics, watched_metrics);
+    assert_eq!(alone, watched);
+}
