@@ -263,3 +263,118 @@ fn two_attached_ground_stations_leave_the_flight_identical() {
     assert_eq!(alone_metrics, watched_metrics);
     assert_eq!(alone, watched);
 }
+
+/// True when MAVProxy's `mavproxy.py` runs; a missing one skips the test, or fails it with
+/// `CI=true`.
+fn mavproxy_available() -> bool {
+    let ok = Command::new("mavproxy.py")
+        .arg("--help")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        assert!(
+            std::env::var("CI").as_deref() != Ok("true"),
+            "MAVProxy is missing (pip install MAVProxy) and CI=true"
+        );
+        eprintln!("skipped: MAVProxy is missing (pip install MAVProxy)");
+    }
+    ok
+}
+
+/// MAVProxy (PyPI) attached through `[gcs] forward`, its target vehicle 3: its LAND mode
+/// change and its disarm during the mission are refused with DENIED (it prints the
+/// acknowledgements and the reason) and the mission completes. MAVProxy 1.8.75's own
+/// `mode LAND` cannot send a PX4 mode (its `cmd_mode` hands pymavlink's `set_mode_px4` the
+/// `px4_map` tuple, which fails to pack: "required argument is not a float"), so the test
+/// types the frame `set_mode_px4` would send for LAND: `long DO_SET_MODE 1 4 6`
+/// (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, PX4 main mode AUTO, sub mode LAND).
+#[test]
+fn mavproxy_land_and_disarm_are_refused_during_the_mission() {
+    use std::io::Write;
+    if !mavproxy_available() {
+        return;
+    }
+    // A free port for MAVProxy to listen on (udpin), chosen by the OS.
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let gcs: SocketAddr = ([127, 0, 0, 1], port).into();
+    let state = tempfile::tempdir().unwrap();
+    let mut child = Command::new("mavproxy.py")
+        .arg(format!("--master=udpin:{gcs}"))
+        .args(["--target-system=3", "--source-system=255", "--nowait"])
+        .arg(format!("--state-basedir={}", state.path().display()))
+        .current_dir(state.path())
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("MAVProxy starts");
+    let mut stdin = child.stdin.take().unwrap();
+    let out = BufReader::new(child.stdout.take().unwrap());
+    let (tx, lines) = mpsc::channel();
+    std::thread::spawn(move || {
+        for line in out.lines().map_while(Result::ok) {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let mut config = Config::default();
+    config.gcs.forward = vec![gcs];
+    let plan = plan_example(&config, "line", Metric::Distance);
+    let dir = std::env::temp_dir().join(format!("skyhook-mavproxy-{}", std::process::id()));
+    let mut ls = Lockstep::new(
+        config,
+        lab_sim(),
+        start_of(&plan),
+        &dir.display().to_string(),
+    )
+    .expect("the lockstep loop starts");
+    let link = UdpTransport::bind(([127, 0, 0, 1], 0).into(), gcs).unwrap();
+    ls.station.attach_gcs(vec![Box::new(link)]).unwrap();
+    let mut steps = 0u64;
+    let mut printed = Vec::new();
+    let mut sent_at = None;
+    ls.connect(5.0).expect("the links come up");
+    ls.station.start_mission("mavproxy-1".into(), plan).unwrap();
+    ls.run(120.0, |l| {
+        steps += 1;
+        if steps.is_multiple_of(2) {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        printed.extend(lines.try_iter());
+        let heard_it = l.station.telemetry().gcs[0].frames_received > 0;
+        let following = l.station.mission_phase() == Some(MissionPhase::Following);
+        // MAVProxy knows vehicle 3 (its heartbeat) and talks: type the command.
+        if sent_at.is_none() && heard_it && following && steps > 3000 {
+            writeln!(stdin, "long DO_SET_MODE 1 4 6").unwrap();
+            writeln!(stdin, "disarm").unwrap();
+            stdin.flush().unwrap();
+            sent_at = Some(l.sim.time_s());
+        }
+        !l.station.mission().is_some_and(|m| m.phase.is_final())
+    });
+    std::thread::sleep(Duration::from_millis(500));
+    printed.extend(lines.try_iter());
+    let _ = child.kill();
+    let _ = child.wait();
+    let printed = printed.join("\n");
+    eprintln!("MAVProxy:\n{printed}");
+    assert!(sent_at.is_some(), "MAVProxy was never heard");
+
+    let m = ls.station.mission().unwrap();
+    assert_eq!(m.phase, MissionPhase::Completed, "{:?}", m.hold_reason);
+    let status = &ls.station.telemetry().gcs[0];
+    let land = status.kinds.iter().find(|k| k.kind == GcsKind::Land);
+    assert_eq!(
+        land.map(|k| (k.taken, k.refused)),
+        Some((0, 1)),
+        "{status:?}"
+    );
+    assert!(printed.contains("DENIED"), "MAVProxy printed the DENIED");
+}
