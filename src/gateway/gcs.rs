@@ -1089,6 +1089,41 @@ mod tests {
         assert_eq!(fwd.status()[0].frames_forwarded, 3);
     }
 
+    proptest::proptest! {
+        /// Whatever a ground station sends (garbage, or a valid frame with bytes flipped),
+        /// nothing panics and every frame is judged or counted.
+        #[test]
+        fn any_datagram_is_judged_or_counted(
+            noise in proptest::collection::vec(proptest::num::u8::ANY, 0..600),
+            flips in proptest::collection::vec((0usize..64, proptest::num::u8::ANY), 0..4),
+            target in proptest::num::u8::ANY,
+            mission in proptest::bool::ANY,
+        ) {
+            let mut fwd = forward(&one_gcs());
+            let air = team(LandedState::InAir, true);
+            let ctx = GateContext { vehicles: &air, component_ids: &[1, 1, 1], mission_active: mission };
+            let mut qgc = Encoder::new(255, 190);
+            let mut bytes = qgc.encode(&command(MavCmd::MAV_CMD_COMPONENT_ARM_DISARM, target, [0.0; 3]));
+            for (at, x) in flips {
+                let n = bytes.len();
+                bytes[at % n] ^= x;
+            }
+            bytes.extend(noise);
+            let mut out = Vec::new();
+            fwd.on_datagram(0, &bytes, 0.0, &ctx, &mut out);
+            let s = &fwd.status()[0];
+            proptest::prop_assert_eq!(s.frames_received as usize, out.len());
+            for j in &out {
+                proptest::prop_assert!(j.span.end <= bytes.len());
+                if let Decision::Forward { vehicles } = &j.decision {
+                    proptest::prop_assert!(vehicles.iter().all(|&i| i < 3));
+                    // Nothing that splits an airborne team passes.
+                    proptest::prop_assert!(!matches!(j.kind, GcsKind::Disarm | GcsKind::Land | GcsKind::Hold | GcsKind::Terminate));
+                }
+            }
+        }
+    }
+
     #[test]
     fn notices_fit_a_statustext_and_the_bridge_component_matches() {
         for k in GCS_KINDS {
