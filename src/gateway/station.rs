@@ -14,6 +14,10 @@
 //! when a mission starts (so its tlog holds the values its preflight judged) and after a lost
 //! link. With no mission, the operator's land of a team found airborne (a station restarted
 //! while it flew) starts a recovery mission ([`GroundStation::recover`]).
+//! Stock ground stations attached through `[gcs]` ([`crate::gateway::gcs`],
+//! [`GroundStation::attach_gcs`]) are sent every vehicle frame after each poll's control step;
+//! what they send is judged there, written to the tlog as received, and reaches a vehicle only
+//! when the gate lets it.
 //!
 //! What it has to tell comes out as typed [`StationLog`] entries ([`GroundStation::take_log`]),
 //! command outcomes as [`Finished`] ([`GroundStation::take_command_outcomes`], the newest
