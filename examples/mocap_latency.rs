@@ -141,7 +141,11 @@ fn main() {
         "{bodies} bodies at {RATE_HZ} Hz for {seconds} s per protocol, station input polled every 1 ms"
     );
     for (name, transport, port) in [
-        ("natnet 4.1 multicast", NatNetTransport::Multicast, 17_510u16),
+        (
+            "natnet 4.1 multicast",
+            NatNetTransport::Multicast,
+            17_510u16,
+        ),
         ("natnet 4.1 unicast", NatNetTransport::Unicast, 17_520),
     ] {
         let mut cfg = Config::default().mocap.natnet;
@@ -152,7 +156,10 @@ fn main() {
         let server = NatNetServer::bind(&cfg, NatNetVersion::V4_1, served.clone())
             .expect("the NatNet server binds");
         let input = NatNetInput::new(&cfg).expect("the NatNet input binds");
-        report(name, run(Box::new(server), Box::new(input), bodies, seconds));
+        report(
+            name,
+            run(Box::new(server), Box::new(input), bodies, seconds),
+        );
     }
     let mut cfg = Config::default().mocap.vrpn;
     cfg.server = ([127, 0, 0, 1], 17_883).into();
@@ -160,6 +167,9 @@ fn main() {
         cfg.udp = udp;
         let server = VrpnServer::bind(cfg.server, served.clone()).expect("the VRPN server binds");
         let input = VrpnInput::new(&cfg, &names);
-        report(name, run(Box::new(server), Box::new(input), bodies, seconds));
+        report(
+            name,
+            run(Box::new(server), Box::new(input), bodies, seconds),
+        );
     }
 }

@@ -14,13 +14,13 @@ mod lockstep;
 #[path = "common/sim_process.rs"]
 mod sim_process;
 
-use lockstep::lab_sim;
-use sim_process::lab_on_ports;
-use firmware_sim::mocap_server::{CaptureServer, ServedBodies};
 use firmware_sim::mocap_server::natnet::NatNetServer;
 use firmware_sim::mocap_server::vrpn::VrpnServer;
+use firmware_sim::mocap_server::{CaptureServer, ServedBodies};
 use firmware_sim::runner::{Endpoints, RunOptions, run_realtime};
 use firmware_sim::{Scenario, Sim};
+use lockstep::lab_sim;
+use sim_process::lab_on_ports;
 use skyhook::config::{Config, MocapSourceKind, NatNetTransport};
 use skyhook::gateway::mission::MissionControl;
 use skyhook::gateway::runtime::start_udp;
@@ -87,8 +87,15 @@ fn station_sees_the_team(lab: Config) {
                 status_period_s: 0.0,
                 ..RunOptions::default()
             };
-            run_realtime(&mut sim, &endpoints, &options, &stop, server.as_deref_mut(), |_| {})
-                .unwrap();
+            run_realtime(
+                &mut sim,
+                &endpoints,
+                &options,
+                &stop,
+                server.as_deref_mut(),
+                |_| {},
+            )
+            .unwrap();
         }
     });
     let start = Instant::now();

@@ -56,4 +56,3 @@ pub trait CaptureServer: Send {
     /// One line saying where the server listens, for the simulator's banner.
     fn describe(&self) -> String;
 }
-
