@@ -114,9 +114,8 @@ impl MocapSource {
     }
 
     /// Emits `emit` from now on.
-    pub fn with_emit(mut self, emit: MocapEmit) -> MocapSource {
+    pub fn set_emit(&mut self, emit: MocapEmit) {
         self.emit = emit;
-        self
     }
 
     /// Loses bodies at random as `dropouts` says (off by default).
@@ -325,5 +324,44 @@ mod tests {
         // 100 captures of 2 bodies in 1 s, minus the two still in flight at the end.
         assert_eq!(sent.len(), 2 * 98);
         assert!((sent[0].0 - 0.02).abs() < 1e-9);
+    }
+
+    #[test]
+    fn captures_for_a_server_come_after_the_latency_and_dropouts_leave_gaps() {
+        use rand::SeedableRng;
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut m =
+            MocapSource::new(250, &[1, 100], 100.0, 0.02, 0.0, 0.0).with_dropouts(Dropouts {
+                rate_hz: 2.0,
+                duration_s: 0.1,
+            });
+        m.set_emit(MocapEmit::Captures);
+        let b = RigidBody::at_rest(Vector3::new(0.1, 0.2, 1.0), UnitQuaternion::identity());
+        let (mut captures, mut datagrams) = (Vec::new(), 0);
+        for k in 0..10_000 {
+            let t = k as f64 * 1e-3;
+            m.capture(t, &[b, b], &mut rng);
+            m.release_captures(t, &mut captures);
+            m.release(t, |_| datagrams += 1);
+        }
+        assert_eq!(datagrams, 0, "no ODOMETRY while serving captures");
+        // 1000 captures in 10 s, minus the two still in flight; numbered from 1, in order.
+        assert_eq!(captures.len(), 998);
+        assert!(captures.windows(2).all(|w| w[1].frame == w[0].frame + 1));
+        assert_eq!(captures[0].frame, 1);
+        // About 2 losses per second per body of 0.1 s each: some 20 % of the bodies untracked,
+        // in runs of 10 captures or more, and the tracked ones where the body is.
+        let lost = captures
+            .iter()
+            .flat_map(|c| &c.bodies)
+            .filter(|b| b.is_none())
+            .count();
+        let share = lost as f64 / (2.0 * captures.len() as f64);
+        assert!((0.08..0.35).contains(&share), "{share}");
+        for c in &captures {
+            for body in c.bodies.iter().flatten() {
+                assert!((body.position_m - b.position_m).norm() < 1e-12);
+            }
+        }
     }
 }

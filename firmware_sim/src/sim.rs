@@ -411,11 +411,7 @@ impl Sim {
     /// [`Destination::Mocap`]; each capture, released after the latency, waits for
     /// [`Sim::poll_captures`].
     pub fn serve_mocap_captures(&mut self) {
-        let source = std::mem::replace(
-            &mut self.mocap,
-            MocapSource::new(0, &[], 1.0, 0.0, 0.0, 0.0),
-        );
-        self.mocap = source.with_emit(MocapEmit::Captures);
+        self.mocap.set_emit(MocapEmit::Captures);
     }
 
     /// Moves the captures released so far to `out` (after [`Sim::serve_mocap_captures`]).

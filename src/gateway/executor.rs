@@ -1885,6 +1885,48 @@ mod tests {
     }
 
     #[test]
+    fn preflight_names_the_motion_capture_bodies_never_seen() {
+        use crate::gateway::mocap::{Body, BodySample};
+        let mut config = Config::default();
+        config.payload.mocap_body = Some("plate".into());
+        let mut exec = line_executor_with(config.clone());
+        let robots = exec.follower.at(0.0);
+        let vehicles = team(Px4Mode::Position, true);
+        // The robots are seen, the payload never: its name in the motion-capture software is
+        // not what the config says.
+        for t_s in [10.0, 13.0, 15.01] {
+            let mut mocap = MocapState::new(&config);
+            for (i, &p) in robots.iter().enumerate() {
+                let sample = BodySample {
+                    time_us: (t_s * 1e6) as u64,
+                    received_s: t_s,
+                    captured_s: t_s,
+                    position_m: p,
+                    velocity_m_s: Vec3::zeros(),
+                    world_from_body: nalgebra::Rotation3::identity(),
+                };
+                mocap.observe(Body::Robot(i), &sample).unwrap();
+            }
+            exec.tick(t_s, &vehicles, &mocap, &mut Vec::new());
+        }
+        assert_eq!(exec.phase(), MissionPhase::Failed);
+        let Some(HoldReason::Preflight(failure)) = exec.reason.clone() else {
+            panic!("{:?}", exec.reason);
+        };
+        assert_eq!(
+            failure,
+            PreflightFailure::NoMotionCapture {
+                bodies: vec![Body::Payload],
+                never_seen: vec!["plate".into()],
+            }
+        );
+        assert!(
+            failure.to_string().contains("never seen: `plate`"),
+            "{failure}"
+        );
+    }
+
+    #[test]
     fn preflight_gives_up_on_links_after_its_timeout_and_on_arming_five_seconds_later() {
         // heartbeat_timeout_s + 2 s: 5 s, from the hover start and from the ground alike.
         let links_s = Config::default().network.heartbeat_timeout_s + 2.0;
