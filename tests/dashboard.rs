@@ -10,6 +10,7 @@
 mod browser;
 mod support;
 
+use skyhook::gateway::gcs::{GcsKind, GcsStatus, KindCount};
 use std::process::Stdio;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -76,7 +77,32 @@ async fn the_dashboard_shows_vehicles_and_mission_phase_from_live_telemetry() {
     let flight = control.spawn_flight(20.0, 0.005);
     // A cone margin of its own: inside the guard band (below limits.cone_delta = 0.05) but
     // above failsafe.min_cone_margin, so the dashboard must show it as a warning only.
-    control.publish_with(|t| t.payload.cone_margin = Some(0.0437));
+    // And a stock ground station attached through `[gcs] forward`, one of its disarms refused.
+    control.publish_with(|t| {
+        t.payload.cone_margin = Some(0.0437);
+        t.gcs = vec![GcsStatus {
+            address: "127.0.0.1:14550".into(),
+            frames_forwarded: 4321,
+            queue_dropped: 0,
+            send_errors: 0,
+            frames_received: 77,
+            frames_rejected: 2,
+            rate_limited: 5,
+            unknown_target: 0,
+            kinds: vec![
+                KindCount {
+                    kind: GcsKind::Read,
+                    taken: 40,
+                    refused: 0,
+                },
+                KindCount {
+                    kind: GcsKind::Disarm,
+                    taken: 0,
+                    refused: 1,
+                },
+            ],
+        }];
+    });
 
     let url = format!("http://{addr}/#token={TOKEN}");
     let dom = tokio::task::spawn_blocking(move || dump_dom(&url, 8000))
@@ -107,6 +133,14 @@ async fn the_dashboard_shows_vehicles_and_mission_phase_from_live_telemetry() {
     assert!(
         dom.contains("id=\"cone-margin\" class=\"value warn\""),
         "the shown margin is not marked as inside the guard band: {dom}"
+    );
+    // The attached ground station's row: its counters, its refused disarm marked.
+    assert!(dom.contains("data-gcs=\"127.0.0.1:14550\""), "{dom}");
+    assert!(dom.contains(">4321<") && dom.contains(">77<"), "{dom}");
+    assert!(
+        dom.contains("data-field=\"refused\" title=\"disarm: 1\" class=\"num warn\">1<")
+            || dom.contains("class=\"num warn\" data-field=\"refused\" title=\"disarm: 1\">1<"),
+        "{dom}"
     );
     // The dashboard fetched the mission's plan to draw the planned robot paths.
     assert_eq!(text_of(&dom, "plan-id"), plan_id, "{dom}");

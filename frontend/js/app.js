@@ -131,6 +131,7 @@ function onFrame(frame) {
   $("frame-count").textContent = String(state.frames);
   $("gateway-time").textContent = ui.fmt(frame.time_s, 1);
   ui.renderVehicles(frame.vehicles, frame.setpoints);
+  ui.renderGcs(frame.gcs);
   ui.renderMission(frame.mission);
   ui.renderPayload(frame.payload, state.limits, state.team);
   const m = frame.mission;

@@ -80,6 +80,44 @@ export function renderVehicles(vehicles, setpoints) {
   body.replaceChildren(...rows);
 }
 
+/**
+ * The ground stations attached through `[gcs] forward` (the frame's `gcs`: GcsStatus[]): what
+ * each was sent and sent, and its commands taken and refused (per kind in the cell's title).
+ */
+export function renderGcs(list) {
+  const body = $("gcs").tBodies[0];
+  const rows = (list || []).map((g) => {
+    const tr = document.createElement("tr");
+    tr.dataset.gcs = g.address;
+    cell(tr, g.address);
+    for (const n of [g.frames_forwarded, g.frames_received, g.frames_rejected, g.rate_limited, g.queue_dropped]) {
+      cell(tr, String(n), "num");
+    }
+    const kinds = g.kinds || [];
+    const sum = (key) => kinds.reduce((a, k) => a + (k[key] || 0), 0);
+    const per = (key) =>
+      kinds
+        .filter((k) => k[key] > 0)
+        .map((k) => `${k.kind.replace(/_/g, " ")}: ${k[key]}`)
+        .join(", ");
+    const taken = cell(tr, String(sum("taken")), "num");
+    taken.dataset.field = "taken";
+    taken.title = per("taken");
+    const refused = cell(tr, String(sum("refused")), "num");
+    refused.dataset.field = "refused";
+    refused.title = per("refused");
+    if (sum("refused") > 0) refused.classList.add("warn");
+    return tr;
+  });
+  if (rows.length === 0) {
+    const tr = document.createElement("tr");
+    tr.className = "empty";
+    cell(tr, "none attached").colSpan = 8;
+    rows.push(tr);
+  }
+  body.replaceChildren(...rows);
+}
+
 /** The mission panel from a MissionStatus (or null). */
 export function renderMission(m) {
   const phase = $("mission-phase");
