@@ -352,6 +352,7 @@ fn mavproxy_land_and_disarm_are_refused_during_the_mission() {
         let following = l.station.mission_phase() == Some(MissionPhase::Following);
         // MAVProxy knows vehicle 3 (its heartbeat) and talks: type the command.
         if sent_at.is_none() && heard_it && following && steps > 3000 {
+            writeln!(stdin, "param fetch MPC_THR_HOVER").unwrap();
             writeln!(stdin, "long DO_SET_MODE 1 4 6").unwrap();
             writeln!(stdin, "disarm").unwrap();
             stdin.flush().unwrap();
@@ -377,4 +378,18 @@ fn mavproxy_land_and_disarm_are_refused_during_the_mission() {
         "{status:?}"
     );
     assert!(printed.contains("DENIED"), "MAVProxy printed the DENIED");
+    // It heard every vehicle through the station (MAVProxy prints each system it detects), and
+    // its parameter read of vehicle 3 was answered.
+    for sys in 1..=3 {
+        assert!(
+            printed.contains(&format!("Detected vehicle {sys}:1")),
+            "MAVProxy never detected vehicle {sys}"
+        );
+    }
+    assert!(
+        printed
+            .lines()
+            .any(|l| l.contains("MPC_THR_HOVER") && l.contains('=')),
+        "MAVProxy's parameter read was not answered"
+    );
 }
