@@ -113,14 +113,8 @@ fn serve(path: &str, request: &HeaderMap) -> Response {
         h.insert(header::ETAG, v);
     }
     h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-cache"));
-    h.insert(
-        header::X_CONTENT_TYPE_OPTIONS,
-        HeaderValue::from_static("nosniff"),
-    );
-    h.insert(
-        header::REFERRER_POLICY,
-        HeaderValue::from_static("no-referrer"),
-    );
+    // nosniff, Referrer-Policy and framing: the router's security-headers layer, for every
+    // answer alike; the page's own policy is set here.
     if path.ends_with(".html") {
         h.insert(
             header::CONTENT_SECURITY_POLICY,
